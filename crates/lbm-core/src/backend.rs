@@ -1,0 +1,144 @@
+//! The backend trait: device-resident grids, explicit transfers, kernels.
+//!
+//! Shaped after burn's `Backend`: a backend instance owns a device (the CPU
+//! with a rayon pool, or a wgpu device); grids are handles to fields that
+//! live on it. Uploads and downloads are the only transfers; every other
+//! method runs on the device. One instance holds any number of grids, so the
+//! refinement driver keeps a coarse grid and its patches side by side.
+
+use crate::error::Result;
+use crate::geometry::Geometry;
+use crate::grid::GridSpec;
+use crate::lattice::Lattice;
+use crate::real::Real;
+
+/// Per-step parameters of the fused stream-collide kernel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepParams<R> {
+    /// Relaxation rate `1 / tau` (0 means pure streaming, used by tests).
+    pub omega: R,
+    /// Uniform body force, this grid's lattice units (added to a force field if one is set).
+    pub force: [R; 3],
+}
+
+impl<R: Real> StepParams<R> {
+    /// Parameters of `spec`: `omega = 1/tau`, its uniform force.
+    pub fn from_spec(spec: &GridSpec) -> Self {
+        Self {
+            omega: R::from_f64(1.0 / spec.tau),
+            force: spec.force.map(R::from_f64),
+        }
+    }
+}
+
+/// Density and velocity per cell (x fastest). Solid cells report
+/// `rho = 1` and their wall velocity.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MacroFields<R> {
+    /// Density.
+    pub rho: Vec<R>,
+    /// Velocity.
+    pub u: Vec<[R; 3]>,
+}
+
+/// Whole-grid reductions, computed on the device.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Diagnostics {
+    /// Sum of density over non-solid cells.
+    pub mass: f64,
+    /// Sum of `rho u` over non-solid cells.
+    pub momentum: [f64; 3],
+    /// Largest `|u|` over non-solid cells.
+    pub max_speed: f64,
+    /// Cell index of the largest `|u|`.
+    pub max_speed_cell: usize,
+    /// Smallest population anywhere in non-solid cells.
+    pub min_population: f64,
+    /// First cell (lowest index) holding a NaN or infinite population.
+    pub first_non_finite: Option<usize>,
+    /// Number of non-solid cells summed over.
+    pub fluid_cells: usize,
+}
+
+impl Diagnostics {
+    /// Largest Mach number, `max |u| / c_s`.
+    pub fn max_mach(&self) -> f64 {
+        self.max_speed / crate::grid::CS
+    }
+}
+
+/// A compute device that holds grids and runs the kernels on them.
+pub trait Backend: Send + Sync {
+    /// Scalar type of the populations.
+    type Real: Real;
+    /// Velocity set.
+    type Lattice: Lattice;
+    /// A device-resident grid: two population buffers, flags, optional force field.
+    type Grid: Send;
+
+    /// Human-readable backend and device name, e.g. `"cpu (rayon, 2 threads)"`.
+    fn name(&self) -> String;
+
+    /// Allocates a grid for `spec` with geometry `geom`, filled with the rest
+    /// equilibrium (`rho = 1`, `u = 0`) in both buffers.
+    fn create_grid(&self, spec: &GridSpec, geom: &Geometry) -> Result<Self::Grid>;
+
+    /// Replaces the grid's geometry (for moving obstacles); populations are kept.
+    fn set_geometry(&self, grid: &mut Self::Grid, geom: &Geometry) -> Result<()>;
+
+    /// Uploads post-collision populations (structure of arrays, `q * cells + i`)
+    /// into both buffers.
+    fn upload_populations(&self, grid: &mut Self::Grid, f: &[Self::Real]) -> Result<()>;
+
+    /// Downloads the current post-collision populations (same layout).
+    fn download_populations(&self, grid: &Self::Grid) -> Result<Vec<Self::Real>>;
+
+    /// Sets (or clears) a per-cell body force field, structure of arrays `a * cells + i`.
+    fn set_force_field(&self, grid: &mut Self::Grid, force: Option<&[Self::Real]>) -> Result<()>;
+
+    /// One fused pull stream-collide step with the grid's boundaries.
+    fn stream_collide(&self, grid: &mut Self::Grid, p: &StepParams<Self::Real>) -> Result<()>;
+
+    /// Density and velocity of the current state, computed on the device, then downloaded.
+    fn macroscopic(&self, grid: &Self::Grid) -> Result<MacroFields<Self::Real>>;
+
+    /// Mass, momentum, max |u|, min population and NaN check, reduced on the device.
+    fn diagnostics(&self, grid: &Self::Grid) -> Result<Diagnostics>;
+
+    /// Force on each obstacle `0..n` by momentum exchange over its bounce-back
+    /// links in the last step (this grid's lattice units).
+    fn obstacle_forces(&self, grid: &Self::Grid, n: usize) -> Result<Vec<[f64; 3]>>;
+
+    /// Refills cells that a moving obstacle uncovered: equilibrium at the mean
+    /// density of their fluid neighbours and the given wall velocity.
+    fn refill(&self, grid: &mut Self::Grid, cells: &[(u32, [f64; 3])]) -> Result<()>;
+
+    /// Waits until all submitted work is done (benches call it).
+    fn sync(&self) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// Equilibrium (eq. 8 with the D3Q19/D2Q9 coefficients) of direction `i`.
+#[inline(always)]
+pub fn feq<L: Lattice, R: Real>(i: usize, rho: R, u: [R; 3]) -> R {
+    let e = L::E[i];
+    let eu = R::from_f64(e[0] as f64) * u[0]
+        + R::from_f64(e[1] as f64) * u[1]
+        + R::from_f64(e[2] as f64) * u[2];
+    let usq = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+    let c = R::from_f64;
+    c(L::W[i]) * rho * (R::one() + c(3.0) * eu + c(4.5) * eu * eu - c(1.5) * usq)
+}
+
+/// Host helper: populations (SoA) at equilibrium with the given fields.
+pub fn equilibrium_populations<L: Lattice, R: Real>(rho: &[R], u: &[[R; 3]]) -> Vec<R> {
+    let n = rho.len();
+    let mut f = vec![R::zero(); L::Q * n];
+    for c in 0..n {
+        for q in 0..L::Q {
+            f[q * n + c] = feq::<L, R>(q, rho[c], u[c]);
+        }
+    }
+    f
+}

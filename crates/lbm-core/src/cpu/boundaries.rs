@@ -1,0 +1,192 @@
+//! Boundary tables of the CPU kernel (twin of `shaders/boundaries.wgsl`):
+//! bounce-back links and per-cell special operations, sorted by row so the
+//! stream-collide kernel applies them right after gathering a row.
+
+use super::CpuGrid;
+use crate::backend::feq;
+use crate::geometry::{Geometry, Source, pull_source};
+use crate::grid::{CellKind, Face, FaceBc, GridSpec};
+use crate::lattice::Lattice;
+use crate::real::Real;
+
+/// A bounce-back link: population `q` of the cell at `x` in its row comes
+/// back from the wall as `f*_opp(q)(cell) + add` (Ladd's moving-wall term,
+/// `add = 2 w_q rho_0 (e_q . u_w) / c_s^2` with `rho_0 = 1`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Link<R> {
+    /// x coordinate in the row.
+    pub x: u32,
+    /// Direction filled by the bounce-back.
+    pub q: u8,
+    /// `k + 1` for obstacle `k`; 0 for walls.
+    pub obstacle: u16,
+    /// Moving-wall term.
+    pub add: R,
+}
+
+/// What happens to a cell after collision, beside the plain BGK update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SpecialOp<R> {
+    /// Solid: carries the rest equilibrium, never read by fluid cells.
+    Solid,
+    /// Velocity inlet: equilibrium at the pulled density and this velocity.
+    Inlet([R; 3]),
+    /// Fixed-density outlet: equilibrium part reset to this density.
+    Pressure(R),
+}
+
+/// A special cell, by its x coordinate in the row.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Special<R> {
+    /// x coordinate in the row.
+    pub x: u32,
+    /// What to do.
+    pub op: SpecialOp<R>,
+}
+
+/// Links and specials with per-row offsets (`rows + 1` entries each).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct BoundaryTables<R> {
+    pub links: Vec<Link<R>>,
+    pub row_links: Vec<u32>,
+    pub specials: Vec<Special<R>>,
+    pub row_specials: Vec<u32>,
+}
+
+impl<R: Real> BoundaryTables<R> {
+    pub(crate) fn build<L: Lattice>(spec: &GridSpec, geom: &Geometry) -> Self {
+        let d = spec.dims;
+        let faces = &spec.boundaries.faces;
+        let mut t = Self::default();
+        t.row_links.push(0);
+        t.row_specials.push(0);
+        for z in 0..d.nz {
+            for y in 0..d.ny {
+                for x in 0..d.nx {
+                    let c = d.idx(x, y, z);
+                    let kind = geom.kind_at(c);
+                    let op = match kind {
+                        k if k.is_solid() => Some(SpecialOp::Solid),
+                        CellKind::Inlet => inlet_velocity(spec, [x, y, z])
+                            .map(|u| SpecialOp::Inlet(u.map(R::from_f64))),
+                        CellKind::Outlet => outlet_density(spec, [x, y, z])
+                            .map(|r| SpecialOp::Pressure(R::from_f64(r))),
+                        _ => None,
+                    };
+                    if let Some(op) = op {
+                        t.specials.push(Special { x: x as u32, op });
+                    }
+                    if kind.is_solid() {
+                        continue;
+                    }
+                    for q in 1..L::Q {
+                        if let Source::BounceBack { velocity, obstacle } =
+                            pull_source(geom, faces, [x, y, z], L::E[q])
+                        {
+                            let e = L::E[q];
+                            let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
+                            let add = R::from_f64(2.0 * L::W[q] * eu / L::CS2);
+                            t.links.push(Link {
+                                x: x as u32,
+                                q: q as u8,
+                                obstacle,
+                                add,
+                            });
+                        }
+                    }
+                }
+                t.row_links.push(t.links.len() as u32);
+                t.row_specials.push(t.specials.len() as u32);
+            }
+        }
+        t
+    }
+}
+
+/// Velocity of the inlet face(s) a cell lies on (the first in face order).
+pub(crate) fn inlet_velocity(spec: &GridSpec, c: [usize; 3]) -> Option<[f64; 3]> {
+    face_of(spec, c).find_map(|f| match spec.boundaries.get(f) {
+        FaceBc::Inlet { velocity } => Some(velocity),
+        _ => None,
+    })
+}
+
+/// Density of a pressure-outlet face a cell lies on (`None` for zero-gradient).
+pub(crate) fn outlet_density(spec: &GridSpec, c: [usize; 3]) -> Option<f64> {
+    face_of(spec, c).find_map(|f| match spec.boundaries.get(f) {
+        FaceBc::PressureOutlet { rho } => Some(rho),
+        _ => None,
+    })
+}
+
+fn face_of(spec: &GridSpec, c: [usize; 3]) -> impl Iterator<Item = Face> + '_ {
+    let n = spec.dims.arr();
+    Face::ALL.into_iter().filter(move |f| {
+        let a = f.axis();
+        c[a] == if f.is_max() { n[a] - 1 } else { 0 }
+    })
+}
+
+/// Momentum exchange over the bounce-back links of the last step: the
+/// population `f*_i` sent into the wall and the one returned both carry
+/// momentum, `dP = e_i (2 f*_i + add)` with `i = opp(q)`.
+pub(crate) fn obstacle_forces<L: Lattice, R: Real>(grid: &CpuGrid<R>, n: usize) -> Vec<[f64; 3]> {
+    let d = grid.spec.dims;
+    let cells = d.cells();
+    let prev = &grid.f[1 - grid.cur];
+    let mut out = vec![[0.0f64; 3]; n];
+    let rows = d.ny * d.nz;
+    for r in 0..rows {
+        let (lo, hi) = (
+            grid.bc.row_links[r] as usize,
+            grid.bc.row_links[r + 1] as usize,
+        );
+        for l in &grid.bc.links[lo..hi] {
+            if l.obstacle == 0 || l.obstacle as usize > n {
+                continue;
+            }
+            let c = r * d.nx + l.x as usize;
+            let i = L::OPP[l.q as usize];
+            let dp = 2.0 * prev[i * cells + c].to_f64() + l.add.to_f64();
+            let e = L::E[i];
+            let o = &mut out[l.obstacle as usize - 1];
+            for a in 0..3 {
+                o[a] += e[a] as f64 * dp;
+            }
+        }
+    }
+    out
+}
+
+/// Refills uncovered cells with the equilibrium at the mean density of their
+/// fluid neighbours and the wall velocity.
+pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, [f64; 3])]) {
+    let d = grid.spec.dims;
+    let n = d.cells();
+    let f = &mut grid.f[grid.cur];
+    for &(c, u) in cells {
+        let [x, y, z] = d.coords(c as usize);
+        let (mut sum, mut cnt) = (0.0f64, 0usize);
+        for e in &L::E[1..L::Q] {
+            let s = [
+                x as i64 + e[0] as i64,
+                y as i64 + e[1] as i64,
+                z as i64 + e[2] as i64,
+            ];
+            if (0..3).any(|a| s[a] < 0 || s[a] >= d.arr()[a] as i64) {
+                continue;
+            }
+            let j = d.idx(s[0] as usize, s[1] as usize, s[2] as usize);
+            if grid.geom.kind_at(j).is_solid() {
+                continue;
+            }
+            sum += (0..L::Q).map(|q| f[q * n + j].to_f64()).sum::<f64>();
+            cnt += 1;
+        }
+        let rho = R::from_f64(if cnt > 0 { sum / cnt as f64 } else { 1.0 });
+        let u = u.map(R::from_f64);
+        for q in 0..L::Q {
+            f[q * n + c as usize] = feq::<L, R>(q, rho, u);
+        }
+    }
+}

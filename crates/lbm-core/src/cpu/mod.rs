@@ -1,0 +1,217 @@
+//! The rayon CPU backend: the reference implementation of [`Backend`].
+//!
+//! One module per kernel stage, named as the WGSL file of the GPU backend
+//! (`stream_collide.rs` <-> `shaders/stream_collide.wgsl`, ...).
+
+mod boundaries;
+mod diagnostics;
+mod macroscopic;
+mod stream_collide;
+
+use std::marker::PhantomData;
+use std::sync::Arc;
+
+use crate::backend::{Backend, Diagnostics, MacroFields, StepParams};
+use crate::error::{LbmError, Result};
+use crate::geometry::Geometry;
+use crate::grid::{Dims, GridSpec};
+use crate::lattice::Lattice;
+use crate::real::Real;
+
+pub use boundaries::{Link, Special, SpecialOp};
+
+/// The CPU backend for lattice `L` and scalar `R`, running on a rayon pool.
+#[derive(Clone)]
+pub struct CpuBackend<L, R> {
+    pool: Option<Arc<rayon::ThreadPool>>,
+    _m: PhantomData<(L, R)>,
+}
+
+impl<L, R> std::fmt::Debug for CpuBackend<L, R> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "CpuBackend({} threads)", self.threads())
+    }
+}
+
+impl<L, R> Default for CpuBackend<L, R> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<L, R> CpuBackend<L, R> {
+    /// Runs on rayon's global pool.
+    pub fn new() -> Self {
+        Self {
+            pool: None,
+            _m: PhantomData,
+        }
+    }
+    /// Runs on a private pool of `threads` threads (results are bit-identical for any count).
+    pub fn with_threads(threads: usize) -> Result<Self> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| LbmError::Backend(format!("rayon pool: {e}")))?;
+        Ok(Self {
+            pool: Some(Arc::new(pool)),
+            _m: PhantomData,
+        })
+    }
+    /// Number of worker threads.
+    pub fn threads(&self) -> usize {
+        self.pool
+            .as_ref()
+            .map_or_else(rayon::current_num_threads, |p| p.current_num_threads())
+    }
+    fn run<T: Send>(&self, f: impl FnOnce() -> T + Send) -> T {
+        match &self.pool {
+            Some(p) => p.install(f),
+            None => f(),
+        }
+    }
+}
+
+/// A grid held in host memory: two SoA population buffers and the
+/// pre-computed boundary links of its geometry.
+#[derive(Clone, Debug)]
+pub struct CpuGrid<R> {
+    pub(crate) spec: GridSpec,
+    pub(crate) f: [Vec<R>; 2],
+    /// Which of `f` holds the current (post-collision) state.
+    pub(crate) cur: usize,
+    pub(crate) geom: Geometry,
+    pub(crate) bc: boundaries::BoundaryTables<R>,
+    pub(crate) force_field: Option<Vec<R>>,
+}
+
+impl<R: Real> CpuGrid<R> {
+    /// The grid's description.
+    pub fn spec(&self) -> &GridSpec {
+        &self.spec
+    }
+    /// Dimensions.
+    pub fn dims(&self) -> Dims {
+        self.spec.dims
+    }
+    /// The current post-collision populations (SoA).
+    pub fn populations(&self) -> &[R] {
+        &self.f[self.cur]
+    }
+    /// The populations of the previous step (SoA).
+    pub fn previous_populations(&self) -> &[R] {
+        &self.f[1 - self.cur]
+    }
+    /// The geometry in use.
+    pub fn geometry(&self) -> &Geometry {
+        &self.geom
+    }
+}
+
+impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
+    type Real = R;
+    type Lattice = L;
+    type Grid = CpuGrid<R>;
+
+    fn name(&self) -> String {
+        format!(
+            "cpu (rayon, {} threads, {} {})",
+            self.threads(),
+            L::NAME,
+            R::NAME
+        )
+    }
+
+    fn create_grid(&self, spec: &GridSpec, geom: &Geometry) -> Result<CpuGrid<R>> {
+        spec.validate(L::Q, std::mem::size_of::<R>(), L::D)?;
+        check_geom(spec, geom)?;
+        let n = spec.dims.cells();
+        let mut f0 = vec![R::zero(); L::Q * n];
+        for q in 0..L::Q {
+            f0[q * n..(q + 1) * n].fill(R::from_f64(L::W[q]));
+        }
+        let bc = boundaries::BoundaryTables::build::<L>(spec, geom);
+        Ok(CpuGrid {
+            spec: spec.clone(),
+            f: [f0.clone(), f0],
+            cur: 0,
+            geom: geom.clone(),
+            bc,
+            force_field: None,
+        })
+    }
+
+    fn set_geometry(&self, grid: &mut CpuGrid<R>, geom: &Geometry) -> Result<()> {
+        check_geom(&grid.spec, geom)?;
+        grid.bc = boundaries::BoundaryTables::build::<L>(&grid.spec, geom);
+        grid.geom = geom.clone();
+        Ok(())
+    }
+
+    fn upload_populations(&self, grid: &mut CpuGrid<R>, f: &[R]) -> Result<()> {
+        let want = L::Q * grid.spec.dims.cells();
+        if f.len() != want {
+            return Err(LbmError::LengthMismatch {
+                what: "populations",
+                expected: want,
+                got: f.len(),
+            });
+        }
+        grid.f[0].copy_from_slice(f);
+        grid.f[1].copy_from_slice(f);
+        Ok(())
+    }
+
+    fn download_populations(&self, grid: &CpuGrid<R>) -> Result<Vec<R>> {
+        Ok(grid.f[grid.cur].clone())
+    }
+
+    fn set_force_field(&self, grid: &mut CpuGrid<R>, force: Option<&[R]>) -> Result<()> {
+        if let Some(f) = force {
+            let want = 3 * grid.spec.dims.cells();
+            if f.len() != want {
+                return Err(LbmError::LengthMismatch {
+                    what: "force field",
+                    expected: want,
+                    got: f.len(),
+                });
+            }
+        }
+        grid.force_field = force.map(<[R]>::to_vec);
+        Ok(())
+    }
+
+    fn stream_collide(&self, grid: &mut CpuGrid<R>, p: &StepParams<R>) -> Result<()> {
+        self.run(|| stream_collide::run::<L, R>(grid, p, None));
+        Ok(())
+    }
+
+    fn macroscopic(&self, grid: &CpuGrid<R>) -> Result<MacroFields<R>> {
+        Ok(self.run(|| macroscopic::run::<L, R>(grid)))
+    }
+
+    fn diagnostics(&self, grid: &CpuGrid<R>) -> Result<Diagnostics> {
+        Ok(self.run(|| diagnostics::run::<L, R>(grid)))
+    }
+
+    fn obstacle_forces(&self, grid: &CpuGrid<R>, n: usize) -> Result<Vec<[f64; 3]>> {
+        Ok(boundaries::obstacle_forces::<L, R>(grid, n))
+    }
+
+    fn refill(&self, grid: &mut CpuGrid<R>, cells: &[(u32, [f64; 3])]) -> Result<()> {
+        boundaries::refill::<L, R>(grid, cells);
+        Ok(())
+    }
+}
+
+fn check_geom(spec: &GridSpec, geom: &Geometry) -> Result<()> {
+    let n = spec.dims.cells();
+    if geom.dims != spec.dims || geom.kind.len() != n || geom.solid_id.len() != n {
+        return Err(LbmError::LengthMismatch {
+            what: "geometry",
+            expected: n,
+            got: geom.kind.len(),
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,365 @@
+//! Grid descriptions: dimensions, placement in the domain, relaxation time,
+//! face boundary conditions and cell kinds.
+
+use crate::error::{LbmError, Result, invalid};
+
+/// Bytes a grid may take before set-up refuses it (16 GiB): a guard
+/// against typos such as `dims = [4000, 4000, 4000]`.
+pub const MAX_GRID_BYTES: u128 = 16 << 30;
+
+/// Grid dimensions in cells. A 2-D grid has `nz = 1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Dims {
+    /// Cells along x.
+    pub nx: usize,
+    /// Cells along y.
+    pub ny: usize,
+    /// Cells along z (1 for D2Q9).
+    pub nz: usize,
+}
+
+impl Dims {
+    /// New dimensions.
+    pub const fn new(nx: usize, ny: usize, nz: usize) -> Self {
+        Self { nx, ny, nz }
+    }
+    /// Number of cells.
+    pub const fn cells(&self) -> usize {
+        self.nx * self.ny * self.nz
+    }
+    /// As an array.
+    pub const fn arr(&self) -> [usize; 3] {
+        [self.nx, self.ny, self.nz]
+    }
+    /// Linear index of `(x, y, z)`: x fastest.
+    #[inline(always)]
+    pub const fn idx(&self, x: usize, y: usize, z: usize) -> usize {
+        x + self.nx * (y + self.ny * z)
+    }
+    /// Coordinates of linear index `i`.
+    #[inline(always)]
+    pub const fn coords(&self, i: usize) -> [usize; 3] {
+        [
+            i % self.nx,
+            (i / self.nx) % self.ny,
+            i / (self.nx * self.ny),
+        ]
+    }
+}
+
+/// The six faces of a box, in the order used by every per-face array.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Face {
+    /// x = 0
+    XMin = 0,
+    /// x = nx - 1
+    XMax = 1,
+    /// y = 0
+    YMin = 2,
+    /// y = ny - 1
+    YMax = 3,
+    /// z = 0
+    ZMin = 4,
+    /// z = nz - 1
+    ZMax = 5,
+}
+
+impl Face {
+    /// All faces in array order.
+    pub const ALL: [Face; 6] = [
+        Face::XMin,
+        Face::XMax,
+        Face::YMin,
+        Face::YMax,
+        Face::ZMin,
+        Face::ZMax,
+    ];
+    /// Axis (0, 1, 2) the face is normal to.
+    pub const fn axis(self) -> usize {
+        self as usize / 2
+    }
+    /// True for the high face of its axis.
+    pub const fn is_max(self) -> bool {
+        self as usize % 2 == 1
+    }
+    /// Name as written in scene files and messages.
+    pub const fn name(self) -> &'static str {
+        ["x_min", "x_max", "y_min", "y_max", "z_min", "z_max"][self as usize]
+    }
+}
+
+/// Boundary condition on one face of the domain (or of a patch that touches it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FaceBc {
+    /// Wraps to the opposite face; both faces of the axis must say so.
+    Periodic,
+    /// Half-way bounce-back wall, a half cell outside the boundary nodes,
+    /// moving tangentially with `velocity` (a lid) or at rest (`[0; 3]`).
+    Wall {
+        /// Wall velocity in lattice units.
+        velocity: [f64; 3],
+    },
+    /// Velocity inlet: the face's nodes take the equilibrium at the given
+    /// velocity and their own (pulled) density.
+    Inlet {
+        /// Inflow velocity in lattice units.
+        velocity: [f64; 3],
+    },
+    /// Zero-gradient outflow: populations entering from outside are copied
+    /// from the boundary node's own row (first-order extrapolation).
+    Outflow,
+    /// Outflow at fixed density `rho` (pressure outlet): zero-gradient, then
+    /// the equilibrium part is reset to `rho` keeping the non-equilibrium part.
+    PressureOutlet {
+        /// Outlet density.
+        rho: f64,
+    },
+    /// Fine-grid interface: populations come from the coarse grid through
+    /// the refinement transforms. Used only on patch faces inside the domain.
+    Interface,
+}
+
+impl FaceBc {
+    /// A wall at rest.
+    pub const WALL: FaceBc = FaceBc::Wall { velocity: [0.0; 3] };
+}
+
+/// Boundary conditions on the six faces.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Boundaries {
+    /// Per face, in [`Face`] order.
+    pub faces: [FaceBc; 6],
+}
+
+impl Boundaries {
+    /// Periodic in every direction.
+    pub const fn periodic() -> Self {
+        Self {
+            faces: [FaceBc::Periodic; 6],
+        }
+    }
+    /// Walls at rest on every face (a closed box).
+    pub const fn closed() -> Self {
+        Self {
+            faces: [FaceBc::WALL; 6],
+        }
+    }
+    /// Builder: set one face.
+    pub const fn with(mut self, face: Face, bc: FaceBc) -> Self {
+        self.faces[face as usize] = bc;
+        self
+    }
+    /// The condition on `face`.
+    pub const fn get(&self, face: Face) -> FaceBc {
+        self.faces[face as usize]
+    }
+    /// Whether axis `a` is periodic.
+    pub fn periodic_axis(&self, a: usize) -> bool {
+        matches!(self.faces[2 * a], FaceBc::Periodic)
+    }
+    /// Checks that periodicity is paired and values are in range.
+    pub fn validate(&self, dims: Dims) -> Result<()> {
+        for a in 0..3 {
+            let lo = matches!(self.faces[2 * a], FaceBc::Periodic);
+            let hi = matches!(self.faces[2 * a + 1], FaceBc::Periodic);
+            if lo != hi {
+                return Err(invalid(
+                    "boundaries",
+                    format!("{:?} / {:?}", self.faces[2 * a], self.faces[2 * a + 1]),
+                    format!("axis {a}: a periodic face needs a periodic opposite face"),
+                ));
+            }
+        }
+        if dims.nz == 1 && !self.periodic_axis(2) {
+            return Err(invalid(
+                "boundaries.z",
+                "non-periodic",
+                "a 2-D grid (nz = 1) must be periodic in z",
+            ));
+        }
+        for f in Face::ALL {
+            match self.get(f) {
+                FaceBc::Wall { velocity } | FaceBc::Inlet { velocity } => {
+                    check_velocity("boundary velocity", velocity)?
+                }
+                FaceBc::PressureOutlet { rho } if !(rho > 0.0 && rho.is_finite()) => {
+                    return Err(invalid(
+                        "boundary rho",
+                        rho,
+                        "outlet density must be positive and finite",
+                    ));
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Lattice speed of sound, `1/sqrt(3)`.
+pub const CS: f64 = 0.577_350_269_189_625_8;
+
+/// Rejects |u| >= c_s and non-finite values.
+pub fn check_velocity(field: &'static str, u: [f64; 3]) -> Result<()> {
+    let m = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+    if !m.is_finite() {
+        return Err(invalid(field, format!("{u:?}"), "velocity must be finite"));
+    }
+    if m >= CS {
+        return Err(invalid(
+            field,
+            format!("{u:?}"),
+            format!(
+                "|u| = {m:.4} reaches the lattice speed of sound c_s = {CS:.4} (Mach {:.3} >= 1)",
+                m / CS
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Mach number above which set-up warns (BGK loses accuracy and stability).
+pub const MACH_WARN: f64 = 0.3;
+
+/// A warning at set-up, if `u` exceeds [`MACH_WARN`].
+pub fn mach_warning(field: &str, u: [f64; 3]) -> Option<String> {
+    let m = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt() / CS;
+    (m > MACH_WARN).then(|| {
+        format!(
+            "warning: {field} has Mach {m:.3} > {MACH_WARN}: compressibility error grows as Ma^2"
+        )
+    })
+}
+
+/// Everything that fixes a grid: size, placement, relaxation, force, faces.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GridSpec {
+    /// Cells per axis.
+    pub dims: Dims,
+    /// Position of cell (0,0,0) in domain (coarse-lattice) units. Default `[0; 3]`.
+    pub origin: [f64; 3],
+    /// Cell spacing in domain units: 1 for the coarse grid, `1/n` for a patch.
+    pub spacing: f64,
+    /// BGK relaxation time in this grid's lattice units; `nu = (tau - 1/2)/3`.
+    pub tau: f64,
+    /// Uniform body force per unit volume, this grid's lattice units.
+    pub force: [f64; 3],
+    /// Face boundary conditions.
+    pub boundaries: Boundaries,
+}
+
+impl GridSpec {
+    /// A coarse grid at the origin with spacing 1.
+    pub fn new(dims: Dims, tau: f64, boundaries: Boundaries) -> Self {
+        Self {
+            dims,
+            origin: [0.0; 3],
+            spacing: 1.0,
+            tau,
+            force: [0.0; 3],
+            boundaries,
+        }
+    }
+    /// Builder: uniform body force.
+    pub fn with_force(mut self, force: [f64; 3]) -> Self {
+        self.force = force;
+        self
+    }
+    /// Kinematic viscosity in this grid's lattice units (eq. 9).
+    pub fn viscosity(&self) -> f64 {
+        (self.tau - 0.5) / 3.0
+    }
+    /// Bytes of device memory for `q` populations of `real_bytes` each,
+    /// two buffers, plus one flag byte per cell.
+    pub fn bytes(&self, q: usize, real_bytes: usize) -> u128 {
+        self.dims.cells() as u128 * (2 * q * real_bytes + 1) as u128
+    }
+    /// Checks every field; `q` and `real_bytes` size the memory check.
+    pub fn validate(&self, q: usize, real_bytes: usize, d: usize) -> Result<()> {
+        let Dims { nx, ny, nz } = self.dims;
+        let bytes = || self.bytes(q, real_bytes);
+        let size_err = |reason: String| {
+            let b = self.dims.arr().iter().map(|&v| v as u128).product::<u128>()
+                * (2 * q * real_bytes + 1) as u128;
+            LbmError::GridSize {
+                dims: self.dims.arr(),
+                bytes: b,
+                gib: b as f64 / (1u128 << 30) as f64,
+                reason,
+            }
+        };
+        if nx == 0 || ny == 0 || nz == 0 {
+            return Err(size_err("every dimension must be at least 1".into()));
+        }
+        if nx
+            .checked_mul(ny)
+            .and_then(|v| v.checked_mul(nz))
+            .is_none_or(|c| c > u32::MAX as usize)
+        {
+            return Err(size_err(format!("more than {} cells", u32::MAX)));
+        }
+        if bytes() > MAX_GRID_BYTES {
+            return Err(size_err(format!(
+                "over the limit of {} bytes",
+                MAX_GRID_BYTES
+            )));
+        }
+        if d == 2 && nz != 1 {
+            return Err(invalid("dims.z", nz, "a 2-D lattice needs nz = 1"));
+        }
+        if !(self.tau.is_finite() && self.tau > 0.5) {
+            return Err(invalid(
+                "tau",
+                self.tau,
+                "BGK needs tau > 1/2 (nu = (tau - 1/2)/3 must be positive)",
+            ));
+        }
+        if !(self.spacing.is_finite() && self.spacing > 0.0) {
+            return Err(invalid("spacing", self.spacing, "must be positive"));
+        }
+        if self.force.iter().any(|f| !f.is_finite()) {
+            return Err(invalid(
+                "force",
+                format!("{:?}", self.force),
+                "must be finite",
+            ));
+        }
+        self.boundaries.validate(self.dims)
+    }
+}
+
+/// What a cell is. Stored as one byte per cell.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum CellKind {
+    /// Ordinary fluid node.
+    #[default]
+    Fluid = 0,
+    /// Static solid (bounce-back), not part of a named obstacle.
+    Wall = 1,
+    /// Solid node of an obstacle (see [`crate::geometry::Geometry::solid_id`]).
+    Obstacle = 2,
+    /// Velocity-inlet node.
+    Inlet = 3,
+    /// Outflow node (zero-gradient or fixed density).
+    Outlet = 4,
+}
+
+impl CellKind {
+    /// True for nodes that carry no fluid.
+    #[inline(always)]
+    pub const fn is_solid(self) -> bool {
+        matches!(self, CellKind::Wall | CellKind::Obstacle)
+    }
+    /// From the stored byte.
+    #[inline(always)]
+    pub const fn from_u8(v: u8) -> Self {
+        match v {
+            1 => CellKind::Wall,
+            2 => CellKind::Obstacle,
+            3 => CellKind::Inlet,
+            4 => CellKind::Outlet,
+            _ => CellKind::Fluid,
+        }
+    }
+}

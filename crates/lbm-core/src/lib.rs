@@ -1,0 +1,44 @@
+//! # lbm-core
+//!
+//! CPU reference of a locally-refined lattice Boltzmann solver after Zhao,
+//! Qiu, Fan and Kaufman, "Flow Simulation with Locally-Refined LBM" (I3D 2007).
+//!
+//! - [`lattice`]: D3Q19 and D2Q9 velocity sets, one table each.
+//! - [`grid`]: dimensions, placement, relaxation, face boundary conditions.
+//! - [`geometry`]: obstacles, voxelisation, the pull rule at walls.
+//! - [`backend`]: the [`Backend`] trait every device implements.
+//! - [`cpu`]: the rayon backend.
+//! - [`solver`]: the single-grid driver with the instability check.
+//!
+//! ```
+//! use lbm_core::prelude::*;
+//! let spec = GridSpec::new(Dims::new(16, 8, 8), 0.8, Boundaries::periodic());
+//! let mut sim = Simulation::new(CpuBackend::<D3Q19, f32>::new(), spec, vec![], RunParams::default()).unwrap();
+//! sim.run(10).unwrap();
+//! let d = sim.diagnostics().unwrap();
+//! assert!((d.mass - 16.0 * 64.0).abs() < 1e-2);
+//! ```
+#![warn(missing_docs)]
+
+pub mod backend;
+pub mod cpu;
+pub mod error;
+pub mod geometry;
+pub mod grid;
+pub mod lattice;
+pub mod real;
+pub mod solver;
+
+/// The names most programs need.
+pub mod prelude {
+    pub use crate::backend::{
+        Backend, Diagnostics, MacroFields, StepParams, equilibrium_populations, feq,
+    };
+    pub use crate::cpu::CpuBackend;
+    pub use crate::error::{GridId, LbmError, Result};
+    pub use crate::geometry::{Geometry, Obstacle, Shape};
+    pub use crate::grid::{Boundaries, CellKind, Dims, Face, FaceBc, GridSpec};
+    pub use crate::lattice::{D2Q9, D3Q19, Lattice};
+    pub use crate::real::Real;
+    pub use crate::solver::{RunParams, Simulation};
+}

@@ -1,0 +1,225 @@
+//! The single-grid driver, written once against [`Backend`]: set-up
+//! validation, stepping, moving obstacles and the instability check.
+
+use crate::backend::{Backend, Diagnostics, MacroFields, StepParams};
+use crate::error::{GridId, LbmError, Result};
+use crate::geometry::{Geometry, Obstacle, validate_obstacles};
+use crate::grid::{CS, FaceBc, GridSpec, mach_warning};
+use crate::lattice::Lattice;
+use crate::real::Real;
+
+/// Driver parameters, with documented defaults.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunParams {
+    /// Run the instability check every this many steps (default 50; 0 = never).
+    pub check_every: u64,
+    /// Largest |u| (lattice units) accepted by the check before the run is
+    /// stopped as a runaway (default `c_s`, i.e. Mach 1).
+    pub max_speed: f64,
+}
+
+impl Default for RunParams {
+    fn default() -> Self {
+        Self {
+            check_every: 50,
+            max_speed: CS,
+        }
+    }
+}
+
+/// One grid with its obstacles, stepped on backend `B`.
+pub struct Simulation<B: Backend> {
+    backend: B,
+    grid: B::Grid,
+    spec: GridSpec,
+    obstacles: Vec<Obstacle>,
+    geom: Geometry,
+    params: RunParams,
+    step: u64,
+    warnings: Vec<String>,
+}
+
+impl<B: Backend> Simulation<B> {
+    /// Validates the set-up and allocates the grid at rest (`rho = 1`, `u = 0`).
+    /// Mach warnings are collected in [`Simulation::warnings`].
+    pub fn new(
+        backend: B,
+        spec: GridSpec,
+        obstacles: Vec<Obstacle>,
+        params: RunParams,
+    ) -> Result<Self> {
+        spec.validate(
+            <B::Lattice as Lattice>::Q,
+            std::mem::size_of::<B::Real>(),
+            <B::Lattice as Lattice>::D,
+        )?;
+        validate_obstacles(&spec, &obstacles)?;
+        let mut warnings = Vec::new();
+        for f in crate::grid::Face::ALL {
+            if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity } = spec.boundaries.get(f) {
+                warnings.extend(mach_warning(f.name(), velocity));
+            }
+        }
+        for (i, o) in obstacles.iter().enumerate() {
+            warnings.extend(mach_warning(&format!("obstacle {i} velocity"), o.velocity));
+        }
+        let geom = Geometry::voxelise(&spec, &obstacles, 0.0);
+        let grid = backend.create_grid(&spec, &geom)?;
+        Ok(Self {
+            backend,
+            grid,
+            spec,
+            obstacles,
+            geom,
+            params,
+            step: 0,
+            warnings,
+        })
+    }
+
+    /// Warnings raised at set-up (e.g. Mach above 0.3).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+    /// The backend.
+    pub fn backend(&self) -> &B {
+        &self.backend
+    }
+    /// The device grid.
+    pub fn grid(&self) -> &B::Grid {
+        &self.grid
+    }
+    /// The device grid, mutably (to upload an initial state).
+    pub fn grid_mut(&mut self) -> &mut B::Grid {
+        &mut self.grid
+    }
+    /// The grid description.
+    pub fn spec(&self) -> &GridSpec {
+        &self.spec
+    }
+    /// Current geometry.
+    pub fn geometry(&self) -> &Geometry {
+        &self.geom
+    }
+    /// Steps done.
+    pub fn time(&self) -> u64 {
+        self.step
+    }
+
+    /// Advances one step: moves obstacles (re-voxelise, refill uncovered
+    /// cells), streams and collides, and runs the check when due.
+    pub fn step(&mut self) -> Result<()> {
+        if self.obstacles.iter().any(Obstacle::is_moving) {
+            let next = Geometry::voxelise(&self.spec, &self.obstacles, self.step as f64);
+            if next.kind != self.geom.kind {
+                let uncovered: Vec<(u32, [f64; 3])> = (0..next.kind.len())
+                    .filter(|&i| self.geom.kind_at(i).is_solid() && !next.kind_at(i).is_solid())
+                    .map(|i| (i as u32, self.geom.solid_velocity(i)))
+                    .collect();
+                self.backend.set_geometry(&mut self.grid, &next)?;
+                self.backend.refill(&mut self.grid, &uncovered)?;
+                self.geom = next;
+            }
+        }
+        self.backend
+            .stream_collide(&mut self.grid, &StepParams::from_spec(&self.spec))?;
+        self.step += 1;
+        if self.params.check_every > 0 && self.step.is_multiple_of(self.params.check_every) {
+            self.check()?;
+        }
+        Ok(())
+    }
+
+    /// Runs `n` steps, stopping at the first failed check.
+    pub fn run(&mut self, n: u64) -> Result<()> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// Checks for NaN/Inf and runaway velocity now.
+    pub fn check(&self) -> Result<Diagnostics> {
+        let d = self.backend.diagnostics(&self.grid)?;
+        check_diagnostics(
+            &d,
+            &self.spec,
+            self.step,
+            GridId::Coarse,
+            self.params.max_speed,
+        )?;
+        Ok(d)
+    }
+
+    /// Replaces the state with these post-collision populations (SoA).
+    pub fn set_populations(&mut self, f: &[B::Real]) -> Result<()> {
+        self.backend.upload_populations(&mut self.grid, f)
+    }
+    /// Downloads the current populations (SoA).
+    pub fn populations(&self) -> Result<Vec<B::Real>> {
+        self.backend.download_populations(&self.grid)
+    }
+    /// Sets the state to the equilibrium of `(rho, u)` given per cell coordinates.
+    pub fn set_equilibrium(&mut self, field: impl Fn([usize; 3]) -> (f64, [f64; 3])) -> Result<()> {
+        let d = self.spec.dims;
+        let (rho, u): (Vec<B::Real>, Vec<[B::Real; 3]>) = (0..d.cells())
+            .map(|i| {
+                let (r, v) = field(d.coords(i));
+                (B::Real::from_f64(r), v.map(B::Real::from_f64))
+            })
+            .unzip();
+        self.set_populations(&crate::backend::equilibrium_populations::<
+            B::Lattice,
+            B::Real,
+        >(&rho, &u))
+    }
+
+    /// Diagnostics of the current state.
+    pub fn diagnostics(&self) -> Result<Diagnostics> {
+        self.backend.diagnostics(&self.grid)
+    }
+    /// Density and velocity fields.
+    pub fn fields(&self) -> Result<MacroFields<B::Real>> {
+        self.backend.macroscopic(&self.grid)
+    }
+    /// Force on each obstacle from the last step (momentum exchange).
+    pub fn obstacle_forces(&self) -> Result<Vec<[f64; 3]>> {
+        self.backend
+            .obstacle_forces(&self.grid, self.obstacles.len())
+    }
+}
+
+/// Turns diagnostics into an [`LbmError::Unstable`] when they show NaN/Inf or
+/// a speed above `max_speed`.
+pub fn check_diagnostics(
+    d: &Diagnostics,
+    spec: &GridSpec,
+    step: u64,
+    grid: GridId,
+    max_speed: f64,
+) -> Result<()> {
+    if let Some(c) = d.first_non_finite {
+        return Err(LbmError::Unstable {
+            step,
+            grid,
+            cell: spec.dims.coords(c),
+            quantity: "population (NaN or Inf)".into(),
+            value: f64::NAN,
+        });
+    }
+    if d.max_speed.is_nan() || d.max_speed > max_speed {
+        return Err(LbmError::Unstable {
+            step,
+            grid,
+            cell: spec.dims.coords(d.max_speed_cell),
+            quantity: format!("|u| (limit {max_speed:.4})"),
+            value: d.max_speed,
+        });
+    }
+    Ok(())
+}
+
+/// Conversion helper for tests and examples: a field as `f64`.
+pub fn to_f64<R: Real>(v: &[R]) -> Vec<f64> {
+    v.iter().map(|x| x.to_f64()).collect()
+}

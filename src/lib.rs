@@ -1,0 +1,2 @@
+//! facade
+pub use lbm_core as core;
