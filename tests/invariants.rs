@@ -27,8 +27,7 @@ fn collide_once<L: Lattice>(f: &[f64], omega: f64, force: [f64; 3]) -> Vec<f64> 
     let mut g = b.create_grid(&spec, &Geometry::from_faces(&spec)).unwrap();
     b.upload_populations(&mut g, f).unwrap();
     // On a 1-cell periodic grid streaming is the identity: the step is the collision alone.
-    b.stream_collide(&mut g, &StepParams { omega, force })
-        .unwrap();
+    b.stream_collide(&mut g, &StepParams { omega, force }).unwrap();
     b.download_populations(&g).unwrap()
 }
 
@@ -88,11 +87,11 @@ proptest! {
     ) {
         let spec = GridSpec::new(Dims::new(7, 5, 3), 1.0, Boundaries::periodic());
         let n = spec.dims.cells();
-        let b = CpuBackend::<D3Q19, f32>::new();
+        let b = CpuBackend::<D3Q19, f64>::new();
         let mut g = b.create_grid(&spec, &Geometry::from_faces(&spec)).unwrap();
         let mut s = seed | 1;
-        let f0: Vec<f32> = (0..19 * n).map(|_| { s ^= s << 13; s ^= s >> 7; s ^= s << 17; (s % 1000) as f32 / 1000.0 }).collect();
-        let swap = |f: &[f32]| -> Vec<f32> {
+        let f0: Vec<f64> = (0..19 * n).map(|_| { s ^= s << 13; s ^= s >> 7; s ^= s << 17; (s % 1000) as f64 / 1000.0 }).collect();
+        let swap = |f: &[f64]| -> Vec<f64> {
             let mut o = vec![0.0; f.len()];
             for q in 0..19 { o[D3Q19::OPP[q] * n..][..n].copy_from_slice(&f[q * n..][..n]); }
             o
@@ -105,6 +104,9 @@ proptest! {
         b.upload_populations(&mut g, &swap(&moved)).unwrap();
         b.stream_collide(&mut g, &pure).unwrap();
         let back = swap(&b.download_populations(&g).unwrap());
-        prop_assert_eq!(back, f0);
+        // Exact permutation; the only round-off is the backend's shift by w_i on
+        // each of the four transfers (a few ulps of 1).
+        let err = back.iter().zip(&f0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        prop_assert!(err <= 8.0 * f64::EPSILON, "round trip error {err:e}");
     }
 }

@@ -24,10 +24,7 @@ pub struct StepParams<R> {
 impl<R: Real> StepParams<R> {
     /// Parameters of `spec`: `omega = 1/tau`, its uniform force.
     pub fn from_spec(spec: &GridSpec) -> Self {
-        Self {
-            omega: R::from_f64(1.0 / spec.tau),
-            force: spec.force.map(R::from_f64),
-        }
+        Self { omega: R::from_f64(1.0 / spec.tau), force: spec.force.map(R::from_f64) }
     }
 }
 
@@ -123,12 +120,23 @@ pub trait Backend: Send + Sync {
 #[inline(always)]
 pub fn feq<L: Lattice, R: Real>(i: usize, rho: R, u: [R; 3]) -> R {
     let e = L::E[i];
-    let eu = R::from_f64(e[0] as f64) * u[0]
-        + R::from_f64(e[1] as f64) * u[1]
-        + R::from_f64(e[2] as f64) * u[2];
+    let eu = R::from_f64(e[0] as f64) * u[0] + R::from_f64(e[1] as f64) * u[1] + R::from_f64(e[2] as f64) * u[2];
     let usq = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
     let c = R::from_f64;
     c(L::W[i]) * rho * (R::one() + c(3.0) * eu + c(4.5) * eu * eu - c(1.5) * usq)
+}
+
+/// Equilibrium minus its rest value, `f^eq_i - w_i`, from the density
+/// deviation `rho_dev = rho - 1`: the form the CPU backend stores, which keeps
+/// f32 round-off relative to the deviations rather than to `w_i`
+/// ("DDF shifting", as in FluidX3D).
+#[inline(always)]
+pub fn feq_shifted<L: Lattice, R: Real>(i: usize, rho_dev: R, u: [R; 3]) -> R {
+    let e = L::E[i];
+    let eu = R::from_f64(e[0] as f64) * u[0] + R::from_f64(e[1] as f64) * u[1] + R::from_f64(e[2] as f64) * u[2];
+    let usq = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+    let c = R::from_f64;
+    c(L::W[i]) * (rho_dev + (R::one() + rho_dev) * (c(3.0) * eu + c(4.5) * eu * eu - c(1.5) * usq))
 }
 
 /// Host helper: populations (SoA) at equilibrium with the given fields.

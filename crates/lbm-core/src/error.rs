@@ -88,14 +88,6 @@ pub enum LbmError {
 pub type Result<T, E = LbmError> = std::result::Result<T, E>;
 
 /// Shorthand for [`LbmError::InvalidParameter`].
-pub fn invalid(
-    field: &'static str,
-    value: impl std::fmt::Display,
-    reason: impl Into<String>,
-) -> LbmError {
-    LbmError::InvalidParameter {
-        field,
-        value: value.to_string(),
-        reason: reason.into(),
-    }
+pub fn invalid(field: &'static str, value: impl std::fmt::Display, reason: impl Into<String>) -> LbmError {
+    LbmError::InvalidParameter { field, value: value.to_string(), reason: reason.into() }
 }

@@ -38,9 +38,7 @@ impl Shape {
     /// Axis-aligned bounding box `(min, max)`.
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
         match *self {
-            Shape::Sphere { center, radius } => {
-                (center.map(|c| c - radius), center.map(|c| c + radius))
-            }
+            Shape::Sphere { center, radius } => (center.map(|c| c - radius), center.map(|c| c + radius)),
             Shape::Cuboid { min, max } => (min, max),
         }
     }
@@ -48,24 +46,14 @@ impl Shape {
     pub fn translated(&self, d: [f64; 3]) -> Shape {
         let add = |p: [f64; 3]| [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
         match *self {
-            Shape::Sphere { center, radius } => Shape::Sphere {
-                center: add(center),
-                radius,
-            },
-            Shape::Cuboid { min, max } => Shape::Cuboid {
-                min: add(min),
-                max: add(max),
-            },
+            Shape::Sphere { center, radius } => Shape::Sphere { center: add(center), radius },
+            Shape::Cuboid { min, max } => Shape::Cuboid { min: add(min), max: add(max) },
         }
     }
     /// Centre of the shape.
     pub fn center(&self) -> [f64; 3] {
         let (lo, hi) = self.bounds();
-        [
-            (lo[0] + hi[0]) / 2.0,
-            (lo[1] + hi[1]) / 2.0,
-            (lo[2] + hi[2]) / 2.0,
-        ]
+        [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0]
     }
 }
 
@@ -82,10 +70,7 @@ pub struct Obstacle {
 impl Obstacle {
     /// A static obstacle.
     pub fn fixed(shape: Shape) -> Self {
-        Self {
-            shape,
-            velocity: [0.0; 3],
-        }
+        Self { shape, velocity: [0.0; 3] }
     }
     /// True if it moves.
     pub fn is_moving(&self) -> bool {
@@ -107,11 +92,7 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
             Shape::Cuboid { min, max } => (0..3).all(|a| min[a] <= max[a]),
         };
         if !ok {
-            return Err(invalid(
-                "obstacle shape",
-                format!("{:?}", o.shape),
-                "radius must be positive, min <= max",
-            ));
+            return Err(invalid("obstacle shape", format!("{:?}", o.shape), "radius must be positive, min <= max"));
         }
         let (lo, hi) = o.shape.bounds();
         let inside = (0..3).all(|a| {
@@ -119,11 +100,7 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
             lo[a] >= spec.origin[a] - 0.5 * spec.spacing && hi[a] <= top + 0.5 * spec.spacing
         });
         if !inside {
-            return Err(LbmError::ObstacleOutside {
-                index: i,
-                what: format!("{:?}", o.shape),
-                dims: d,
-            });
+            return Err(LbmError::ObstacleOutside { index: i, what: format!("{:?}", o.shape), dims: d });
         }
     }
     Ok(())
@@ -147,12 +124,7 @@ impl Geometry {
     /// All fluid, with inlet/outlet nodes on the faces that have them.
     pub fn from_faces(spec: &GridSpec) -> Self {
         let dims = spec.dims;
-        let mut g = Self {
-            dims,
-            kind: vec![0; dims.cells()],
-            solid_id: vec![0; dims.cells()],
-            velocity: vec![],
-        };
+        let mut g = Self { dims, kind: vec![0; dims.cells()], solid_id: vec![0; dims.cells()], velocity: vec![] };
         for f in Face::ALL {
             let k = match spec.boundaries.get(f) {
                 FaceBc::Inlet { .. } => CellKind::Inlet,
@@ -193,11 +165,7 @@ impl Geometry {
         let range = |a: usize, n: usize| {
             let l = ((lo[a] - spec.origin[a]) / spec.spacing).ceil().max(0.0) as usize;
             let h = ((hi[a] - spec.origin[a]) / spec.spacing).floor();
-            if h < 0.0 {
-                (1, 0)
-            } else {
-                (l, (h as usize).min(n - 1))
-            }
+            if h < 0.0 { (1, 0) } else { (l, (h as usize).min(n - 1)) }
         };
         let (x0, x1) = range(0, dims.nx);
         let (y0, y1) = range(1, dims.ny);
@@ -228,10 +196,7 @@ impl Geometry {
 
     /// Number of fluid (non-solid) cells.
     pub fn fluid_cells(&self) -> usize {
-        self.kind
-            .iter()
-            .filter(|&&k| !CellKind::from_u8(k).is_solid())
-            .count()
+        self.kind.iter().filter(|&&k| !CellKind::from_u8(k).is_solid()).count()
     }
 
     /// Velocity of a solid cell (0 for walls).
@@ -284,17 +249,11 @@ pub fn pull_source(geom: &Geometry, faces: &[FaceBc; 6], c: [usize; 3], e: [i32;
         };
     }
     if let Some(velocity) = wall {
-        return Source::BounceBack {
-            velocity,
-            obstacle: 0,
-        };
+        return Source::BounceBack { velocity, obstacle: 0 };
     }
     let i = geom.dims.idx(s[0], s[1], s[2]);
     if geom.kind_at(i).is_solid() {
-        Source::BounceBack {
-            velocity: geom.solid_velocity(i),
-            obstacle: geom.solid_id[i],
-        }
+        Source::BounceBack { velocity: geom.solid_velocity(i), obstacle: geom.solid_id[i] }
     } else {
         Source::Cell(i)
     }

@@ -39,11 +39,7 @@ impl Dims {
     /// Coordinates of linear index `i`.
     #[inline(always)]
     pub const fn coords(&self, i: usize) -> [usize; 3] {
-        [
-            i % self.nx,
-            (i / self.nx) % self.ny,
-            i / (self.nx * self.ny),
-        ]
+        [i % self.nx, (i / self.nx) % self.ny, i / (self.nx * self.ny)]
     }
 }
 
@@ -66,14 +62,7 @@ pub enum Face {
 
 impl Face {
     /// All faces in array order.
-    pub const ALL: [Face; 6] = [
-        Face::XMin,
-        Face::XMax,
-        Face::YMin,
-        Face::YMax,
-        Face::ZMin,
-        Face::ZMax,
-    ];
+    pub const ALL: [Face; 6] = [Face::XMin, Face::XMax, Face::YMin, Face::YMax, Face::ZMin, Face::ZMax];
     /// Axis (0, 1, 2) the face is normal to.
     pub const fn axis(self) -> usize {
         self as usize / 2
@@ -134,15 +123,11 @@ pub struct Boundaries {
 impl Boundaries {
     /// Periodic in every direction.
     pub const fn periodic() -> Self {
-        Self {
-            faces: [FaceBc::Periodic; 6],
-        }
+        Self { faces: [FaceBc::Periodic; 6] }
     }
     /// Walls at rest on every face (a closed box).
     pub const fn closed() -> Self {
-        Self {
-            faces: [FaceBc::WALL; 6],
-        }
+        Self { faces: [FaceBc::WALL; 6] }
     }
     /// Builder: set one face.
     pub const fn with(mut self, face: Face, bc: FaceBc) -> Self {
@@ -171,11 +156,7 @@ impl Boundaries {
             }
         }
         if dims.nz == 1 && !self.periodic_axis(2) {
-            return Err(invalid(
-                "boundaries.z",
-                "non-periodic",
-                "a 2-D grid (nz = 1) must be periodic in z",
-            ));
+            return Err(invalid("boundaries.z", "non-periodic", "a 2-D grid (nz = 1) must be periodic in z"));
         }
         for f in Face::ALL {
             match self.get(f) {
@@ -183,11 +164,7 @@ impl Boundaries {
                     check_velocity("boundary velocity", velocity)?
                 }
                 FaceBc::PressureOutlet { rho } if !(rho > 0.0 && rho.is_finite()) => {
-                    return Err(invalid(
-                        "boundary rho",
-                        rho,
-                        "outlet density must be positive and finite",
-                    ));
+                    return Err(invalid("boundary rho", rho, "outlet density must be positive and finite"));
                 }
                 _ => {}
             }
@@ -209,10 +186,7 @@ pub fn check_velocity(field: &'static str, u: [f64; 3]) -> Result<()> {
         return Err(invalid(
             field,
             format!("{u:?}"),
-            format!(
-                "|u| = {m:.4} reaches the lattice speed of sound c_s = {CS:.4} (Mach {:.3} >= 1)",
-                m / CS
-            ),
+            format!("|u| = {m:.4} reaches the lattice speed of sound c_s = {CS:.4} (Mach {:.3} >= 1)", m / CS),
         ));
     }
     Ok(())
@@ -224,11 +198,8 @@ pub const MACH_WARN: f64 = 0.3;
 /// A warning at set-up, if `u` exceeds [`MACH_WARN`].
 pub fn mach_warning(field: &str, u: [f64; 3]) -> Option<String> {
     let m = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt() / CS;
-    (m > MACH_WARN).then(|| {
-        format!(
-            "warning: {field} has Mach {m:.3} > {MACH_WARN}: compressibility error grows as Ma^2"
-        )
-    })
+    (m > MACH_WARN)
+        .then(|| format!("warning: {field} has Mach {m:.3} > {MACH_WARN}: compressibility error grows as Ma^2"))
 }
 
 /// Everything that fixes a grid: size, placement, relaxation, force, faces.
@@ -251,14 +222,7 @@ pub struct GridSpec {
 impl GridSpec {
     /// A coarse grid at the origin with spacing 1.
     pub fn new(dims: Dims, tau: f64, boundaries: Boundaries) -> Self {
-        Self {
-            dims,
-            origin: [0.0; 3],
-            spacing: 1.0,
-            tau,
-            force: [0.0; 3],
-            boundaries,
-        }
+        Self { dims, origin: [0.0; 3], spacing: 1.0, tau, force: [0.0; 3], boundaries }
     }
     /// Builder: uniform body force.
     pub fn with_force(mut self, force: [f64; 3]) -> Self {
@@ -279,50 +243,29 @@ impl GridSpec {
         let Dims { nx, ny, nz } = self.dims;
         let bytes = || self.bytes(q, real_bytes);
         let size_err = |reason: String| {
-            let b = self.dims.arr().iter().map(|&v| v as u128).product::<u128>()
-                * (2 * q * real_bytes + 1) as u128;
-            LbmError::GridSize {
-                dims: self.dims.arr(),
-                bytes: b,
-                gib: b as f64 / (1u128 << 30) as f64,
-                reason,
-            }
+            let b = self.dims.arr().iter().map(|&v| v as u128).product::<u128>() * (2 * q * real_bytes + 1) as u128;
+            LbmError::GridSize { dims: self.dims.arr(), bytes: b, gib: b as f64 / (1u128 << 30) as f64, reason }
         };
         if nx == 0 || ny == 0 || nz == 0 {
             return Err(size_err("every dimension must be at least 1".into()));
         }
-        if nx
-            .checked_mul(ny)
-            .and_then(|v| v.checked_mul(nz))
-            .is_none_or(|c| c > u32::MAX as usize)
-        {
+        if nx.checked_mul(ny).and_then(|v| v.checked_mul(nz)).is_none_or(|c| c > u32::MAX as usize) {
             return Err(size_err(format!("more than {} cells", u32::MAX)));
         }
         if bytes() > MAX_GRID_BYTES {
-            return Err(size_err(format!(
-                "over the limit of {} bytes",
-                MAX_GRID_BYTES
-            )));
+            return Err(size_err(format!("over the limit of {} bytes", MAX_GRID_BYTES)));
         }
         if d == 2 && nz != 1 {
             return Err(invalid("dims.z", nz, "a 2-D lattice needs nz = 1"));
         }
         if !(self.tau.is_finite() && self.tau > 0.5) {
-            return Err(invalid(
-                "tau",
-                self.tau,
-                "BGK needs tau > 1/2 (nu = (tau - 1/2)/3 must be positive)",
-            ));
+            return Err(invalid("tau", self.tau, "BGK needs tau > 1/2 (nu = (tau - 1/2)/3 must be positive)"));
         }
         if !(self.spacing.is_finite() && self.spacing > 0.0) {
             return Err(invalid("spacing", self.spacing, "must be positive"));
         }
         if self.force.iter().any(|f| !f.is_finite()) {
-            return Err(invalid(
-                "force",
-                format!("{:?}", self.force),
-                "must be finite",
-            ));
+            return Err(invalid("force", format!("{:?}", self.force), "must be finite"));
         }
         self.boundaries.validate(self.dims)
     }

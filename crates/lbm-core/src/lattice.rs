@@ -62,40 +62,20 @@ impl Lattice for D3Q19 {
         [0, -1, 1],
     ];
     const W: &'static [f64] = &[
-        W0_19, WA_19, WA_19, WA_19, WA_19, WA_19, WA_19, WE_19, WE_19, WE_19, WE_19, WE_19, WE_19,
-        WE_19, WE_19, WE_19, WE_19, WE_19, WE_19,
+        W0_19, WA_19, WA_19, WA_19, WA_19, WA_19, WA_19, WE_19, WE_19, WE_19, WE_19, WE_19, WE_19, WE_19, WE_19, WE_19,
+        WE_19, WE_19, WE_19,
     ];
-    const OPP: &'static [usize] = &[
-        0, 2, 1, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15, 18, 17,
-    ];
+    const OPP: &'static [usize] = &[0, 2, 1, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15, 18, 17];
 }
 
 impl Lattice for D2Q9 {
     const NAME: &'static str = "D2Q9";
     const D: usize = 2;
     const Q: usize = 9;
-    const E: &'static [[i32; 3]] = &[
-        [0, 0, 0],
-        [1, 0, 0],
-        [-1, 0, 0],
-        [0, 1, 0],
-        [0, -1, 0],
-        [1, 1, 0],
-        [-1, -1, 0],
-        [1, -1, 0],
-        [-1, 1, 0],
-    ];
-    const W: &'static [f64] = &[
-        4.0 / 9.0,
-        1.0 / 9.0,
-        1.0 / 9.0,
-        1.0 / 9.0,
-        1.0 / 9.0,
-        1.0 / 36.0,
-        1.0 / 36.0,
-        1.0 / 36.0,
-        1.0 / 36.0,
-    ];
+    const E: &'static [[i32; 3]] =
+        &[[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [1, 1, 0], [-1, -1, 0], [1, -1, 0], [-1, 1, 0]];
+    const W: &'static [f64] =
+        &[4.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0, 1.0 / 36.0, 1.0 / 36.0, 1.0 / 36.0, 1.0 / 36.0];
     const OPP: &'static [usize] = &[0, 2, 1, 4, 3, 6, 5, 8, 7];
 }
 
@@ -108,11 +88,7 @@ mod tests {
         assert_eq!(L::W.len(), L::Q);
         assert_eq!(L::OPP.len(), L::Q);
         let wsum: f64 = L::W.iter().sum();
-        assert!(
-            (wsum - 1.0).abs() < 1e-15,
-            "{} weights sum to {wsum}",
-            L::NAME
-        );
+        assert!((wsum - 1.0).abs() < 1e-15, "{} weights sum to {wsum}", L::NAME);
         for i in 0..L::Q {
             let o = L::OPP[i];
             for d in 0..3 {
@@ -128,9 +104,7 @@ mod tests {
             let m1: f64 = (0..L::Q).map(|i| L::W[i] * L::E[i][a] as f64).sum();
             assert!(m1.abs() < 1e-15);
             for b in 0..L::D {
-                let m2: f64 = (0..L::Q)
-                    .map(|i| L::W[i] * (L::E[i][a] * L::E[i][b]) as f64)
-                    .sum();
+                let m2: f64 = (0..L::Q).map(|i| L::W[i] * (L::E[i][a] * L::E[i][b]) as f64).sum();
                 let want = if a == b { L::CS2 } else { 0.0 };
                 assert!((m2 - want).abs() < 1e-15, "{} m2[{a}{b}] = {m2}", L::NAME);
             }

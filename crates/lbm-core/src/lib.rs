@@ -31,9 +31,7 @@ pub mod solver;
 
 /// The names most programs need.
 pub mod prelude {
-    pub use crate::backend::{
-        Backend, Diagnostics, MacroFields, StepParams, equilibrium_populations, feq,
-    };
+    pub use crate::backend::{Backend, Diagnostics, MacroFields, StepParams, equilibrium_populations, feq};
     pub use crate::cpu::CpuBackend;
     pub use crate::error::{GridId, LbmError, Result};
     pub use crate::geometry::{Geometry, Obstacle, Shape};

@@ -20,10 +20,7 @@ pub struct RunParams {
 
 impl Default for RunParams {
     fn default() -> Self {
-        Self {
-            check_every: 50,
-            max_speed: CS,
-        }
+        Self { check_every: 50, max_speed: CS }
     }
 }
 
@@ -42,17 +39,8 @@ pub struct Simulation<B: Backend> {
 impl<B: Backend> Simulation<B> {
     /// Validates the set-up and allocates the grid at rest (`rho = 1`, `u = 0`).
     /// Mach warnings are collected in [`Simulation::warnings`].
-    pub fn new(
-        backend: B,
-        spec: GridSpec,
-        obstacles: Vec<Obstacle>,
-        params: RunParams,
-    ) -> Result<Self> {
-        spec.validate(
-            <B::Lattice as Lattice>::Q,
-            std::mem::size_of::<B::Real>(),
-            <B::Lattice as Lattice>::D,
-        )?;
+    pub fn new(backend: B, spec: GridSpec, obstacles: Vec<Obstacle>, params: RunParams) -> Result<Self> {
+        spec.validate(<B::Lattice as Lattice>::Q, std::mem::size_of::<B::Real>(), <B::Lattice as Lattice>::D)?;
         validate_obstacles(&spec, &obstacles)?;
         let mut warnings = Vec::new();
         for f in crate::grid::Face::ALL {
@@ -65,16 +53,7 @@ impl<B: Backend> Simulation<B> {
         }
         let geom = Geometry::voxelise(&spec, &obstacles, 0.0);
         let grid = backend.create_grid(&spec, &geom)?;
-        Ok(Self {
-            backend,
-            grid,
-            spec,
-            obstacles,
-            geom,
-            params,
-            step: 0,
-            warnings,
-        })
+        Ok(Self { backend, grid, spec, obstacles, geom, params, step: 0, warnings })
     }
 
     /// Warnings raised at set-up (e.g. Mach above 0.3).
@@ -121,8 +100,7 @@ impl<B: Backend> Simulation<B> {
                 self.geom = next;
             }
         }
-        self.backend
-            .stream_collide(&mut self.grid, &StepParams::from_spec(&self.spec))?;
+        self.backend.stream_collide(&mut self.grid, &StepParams::from_spec(&self.spec))?;
         self.step += 1;
         if self.params.check_every > 0 && self.step.is_multiple_of(self.params.check_every) {
             self.check()?;
@@ -141,13 +119,7 @@ impl<B: Backend> Simulation<B> {
     /// Checks for NaN/Inf and runaway velocity now.
     pub fn check(&self) -> Result<Diagnostics> {
         let d = self.backend.diagnostics(&self.grid)?;
-        check_diagnostics(
-            &d,
-            &self.spec,
-            self.step,
-            GridId::Coarse,
-            self.params.max_speed,
-        )?;
+        check_diagnostics(&d, &self.spec, self.step, GridId::Coarse, self.params.max_speed)?;
         Ok(d)
     }
 
@@ -168,10 +140,7 @@ impl<B: Backend> Simulation<B> {
                 (B::Real::from_f64(r), v.map(B::Real::from_f64))
             })
             .unzip();
-        self.set_populations(&crate::backend::equilibrium_populations::<
-            B::Lattice,
-            B::Real,
-        >(&rho, &u))
+        self.set_populations(&crate::backend::equilibrium_populations::<B::Lattice, B::Real>(&rho, &u))
     }
 
     /// Diagnostics of the current state.
@@ -184,20 +153,13 @@ impl<B: Backend> Simulation<B> {
     }
     /// Force on each obstacle from the last step (momentum exchange).
     pub fn obstacle_forces(&self) -> Result<Vec<[f64; 3]>> {
-        self.backend
-            .obstacle_forces(&self.grid, self.obstacles.len())
+        self.backend.obstacle_forces(&self.grid, self.obstacles.len())
     }
 }
 
 /// Turns diagnostics into an [`LbmError::Unstable`] when they show NaN/Inf or
 /// a speed above `max_speed`.
-pub fn check_diagnostics(
-    d: &Diagnostics,
-    spec: &GridSpec,
-    step: u64,
-    grid: GridId,
-    max_speed: f64,
-) -> Result<()> {
+pub fn check_diagnostics(d: &Diagnostics, spec: &GridSpec, step: u64, grid: GridId, max_speed: f64) -> Result<()> {
     if let Some(c) = d.first_non_finite {
         return Err(LbmError::Unstable {
             step,

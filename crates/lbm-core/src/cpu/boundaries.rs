@@ -3,7 +3,7 @@
 //! stream-collide kernel applies them right after gathering a row.
 
 use super::CpuGrid;
-use crate::backend::feq;
+use crate::backend::feq_shifted;
 use crate::geometry::{Geometry, Source, pull_source};
 use crate::grid::{CellKind, Face, FaceBc, GridSpec};
 use crate::lattice::Lattice;
@@ -67,10 +67,12 @@ impl<R: Real> BoundaryTables<R> {
                     let kind = geom.kind_at(c);
                     let op = match kind {
                         k if k.is_solid() => Some(SpecialOp::Solid),
-                        CellKind::Inlet => inlet_velocity(spec, [x, y, z])
-                            .map(|u| SpecialOp::Inlet(u.map(R::from_f64))),
-                        CellKind::Outlet => outlet_density(spec, [x, y, z])
-                            .map(|r| SpecialOp::Pressure(R::from_f64(r))),
+                        CellKind::Inlet => {
+                            inlet_velocity(spec, [x, y, z]).map(|u| SpecialOp::Inlet(u.map(R::from_f64)))
+                        }
+                        CellKind::Outlet => {
+                            outlet_density(spec, [x, y, z]).map(|r| SpecialOp::Pressure(R::from_f64(r)))
+                        }
                         _ => None,
                     };
                     if let Some(op) = op {
@@ -80,18 +82,12 @@ impl<R: Real> BoundaryTables<R> {
                         continue;
                     }
                     for q in 1..L::Q {
-                        if let Source::BounceBack { velocity, obstacle } =
-                            pull_source(geom, faces, [x, y, z], L::E[q])
+                        if let Source::BounceBack { velocity, obstacle } = pull_source(geom, faces, [x, y, z], L::E[q])
                         {
                             let e = L::E[q];
                             let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
                             let add = R::from_f64(2.0 * L::W[q] * eu / L::CS2);
-                            t.links.push(Link {
-                                x: x as u32,
-                                q: q as u8,
-                                obstacle,
-                                add,
-                            });
+                            t.links.push(Link { x: x as u32, q: q as u8, obstacle, add });
                         }
                     }
                 }
@@ -137,17 +133,15 @@ pub(crate) fn obstacle_forces<L: Lattice, R: Real>(grid: &CpuGrid<R>, n: usize) 
     let mut out = vec![[0.0f64; 3]; n];
     let rows = d.ny * d.nz;
     for r in 0..rows {
-        let (lo, hi) = (
-            grid.bc.row_links[r] as usize,
-            grid.bc.row_links[r + 1] as usize,
-        );
+        let (lo, hi) = (grid.bc.row_links[r] as usize, grid.bc.row_links[r + 1] as usize);
         for l in &grid.bc.links[lo..hi] {
             if l.obstacle == 0 || l.obstacle as usize > n {
                 continue;
             }
             let c = r * d.nx + l.x as usize;
             let i = L::OPP[l.q as usize];
-            let dp = 2.0 * prev[i * cells + c].to_f64() + l.add.to_f64();
+            // Stored values are shifted by w_i: add it back.
+            let dp = 2.0 * (prev[i * cells + c].to_f64() + L::W[i]) + l.add.to_f64();
             let e = L::E[i];
             let o = &mut out[l.obstacle as usize - 1];
             for a in 0..3 {
@@ -168,11 +162,7 @@ pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, 
         let [x, y, z] = d.coords(c as usize);
         let (mut sum, mut cnt) = (0.0f64, 0usize);
         for e in &L::E[1..L::Q] {
-            let s = [
-                x as i64 + e[0] as i64,
-                y as i64 + e[1] as i64,
-                z as i64 + e[2] as i64,
-            ];
+            let s = [x as i64 + e[0] as i64, y as i64 + e[1] as i64, z as i64 + e[2] as i64];
             if (0..3).any(|a| s[a] < 0 || s[a] >= d.arr()[a] as i64) {
                 continue;
             }
@@ -183,10 +173,11 @@ pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, 
             sum += (0..L::Q).map(|q| f[q * n + j].to_f64()).sum::<f64>();
             cnt += 1;
         }
-        let rho = R::from_f64(if cnt > 0 { sum / cnt as f64 } else { 1.0 });
+        // `sum` adds shifted populations: it is the summed density deviation.
+        let rho_dev = R::from_f64(if cnt > 0 { sum / cnt as f64 } else { 0.0 });
         let u = u.map(R::from_f64);
         for q in 0..L::Q {
-            f[q * n + c as usize] = feq::<L, R>(q, rho, u);
+            f[q * n + c as usize] = feq_shifted::<L, R>(q, rho_dev, u);
         }
     }
 }

@@ -20,30 +20,29 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> Diagnostics {
     let rows: Vec<Diagnostics> = (0..d.ny * d.nz)
         .into_par_iter()
         .map(|r| {
-            let mut p = Diagnostics {
-                min_population: f64::INFINITY,
-                ..Default::default()
-            };
+            let mut p = Diagnostics { min_population: f64::INFINITY, ..Default::default() };
             for x in 0..d.nx {
                 let c = r * d.nx + x;
                 if grid.geom.kind_at(c).is_solid() {
                     continue;
                 }
-                let (rho, j) = cell_moments::<L, R>(f, n, c);
-                let (rho, mut j) = (rho.to_f64(), j.map(R::to_f64));
+                let (rd, j) = cell_moments::<L, R>(f, n, c);
+                let (rd, mut j) = (rd.to_f64(), j.map(R::to_f64));
+                let rho = 1.0 + rd;
                 for a in 0..3 {
                     j[a] -= 0.5 * (uniform[a] + field.map_or(0.0, |ff| ff[a * n + c].to_f64()));
                 }
                 let mut bad = !rho.is_finite();
                 for q in 0..L::Q {
-                    let v = f[q * n + c].to_f64();
+                    let v = f[q * n + c].to_f64() + L::W[q];
                     bad |= !v.is_finite();
                     p.min_population = p.min_population.min(v);
                 }
                 if bad && p.first_non_finite.is_none() {
                     p.first_non_finite = Some(c);
                 }
-                p.mass += rho;
+                // Mass is accumulated as deviations; the cell count is added at the end.
+                p.mass += rd;
                 for a in 0..3 {
                     p.momentum[a] += j[a];
                 }
@@ -57,10 +56,7 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> Diagnostics {
             p
         })
         .collect();
-    let mut t = Diagnostics {
-        min_population: f64::INFINITY,
-        ..Default::default()
-    };
+    let mut t = Diagnostics { min_population: f64::INFINITY, ..Default::default() };
     for p in rows {
         t.mass += p.mass;
         for a in 0..3 {
@@ -74,5 +70,6 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> Diagnostics {
         t.first_non_finite = t.first_non_finite.or(p.first_non_finite);
         t.fluid_cells += p.fluid_cells;
     }
+    t.mass += t.fluid_cells as f64;
     t
 }

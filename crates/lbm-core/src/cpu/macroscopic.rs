@@ -9,7 +9,7 @@ use crate::backend::MacroFields;
 use crate::lattice::Lattice;
 use crate::real::Real;
 
-/// Density and velocity of cell `c` from SoA populations `f` of `n` cells.
+/// Density deviation `rho - 1` and first moment of cell `c` from shifted SoA populations `f` of `n` cells.
 #[inline(always)]
 pub(crate) fn cell_moments<L: Lattice, R: Real>(f: &[R], n: usize, c: usize) -> (R, [R; 3]) {
     let mut rho = R::zero();
@@ -40,7 +40,8 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> MacroFields<R> {
             if grid.geom.kind_at(c).is_solid() {
                 return (R::one(), grid.geom.solid_velocity(c).map(R::from_f64));
             }
-            let (rho, j) = cell_moments::<L, R>(f, n, c);
+            let (rd, j) = cell_moments::<L, R>(f, n, c);
+            let rho = R::one() + rd;
             let mut u = [R::zero(); 3];
             for a in 0..3 {
                 let fa = uniform[a] + field.map_or(R::zero(), |ff| ff[a * n + c]);

@@ -42,10 +42,7 @@ impl<L, R> Default for CpuBackend<L, R> {
 impl<L, R> CpuBackend<L, R> {
     /// Runs on rayon's global pool.
     pub fn new() -> Self {
-        Self {
-            pool: None,
-            _m: PhantomData,
-        }
+        Self { pool: None, _m: PhantomData }
     }
     /// Runs on a private pool of `threads` threads (results are bit-identical for any count).
     pub fn with_threads(threads: usize) -> Result<Self> {
@@ -53,16 +50,11 @@ impl<L, R> CpuBackend<L, R> {
             .num_threads(threads)
             .build()
             .map_err(|e| LbmError::Backend(format!("rayon pool: {e}")))?;
-        Ok(Self {
-            pool: Some(Arc::new(pool)),
-            _m: PhantomData,
-        })
+        Ok(Self { pool: Some(Arc::new(pool)), _m: PhantomData })
     }
     /// Number of worker threads.
     pub fn threads(&self) -> usize {
-        self.pool
-            .as_ref()
-            .map_or_else(rayon::current_num_threads, |p| p.current_num_threads())
+        self.pool.as_ref().map_or_else(rayon::current_num_threads, |p| p.current_num_threads())
     }
     fn run<T: Send>(&self, f: impl FnOnce() -> T + Send) -> T {
         match &self.pool {
@@ -72,8 +64,20 @@ impl<L, R> CpuBackend<L, R> {
     }
 }
 
+/// Adds the weights back to shifted populations (see [`CpuGrid`]).
+pub(crate) fn unshift<L: Lattice, R: Real>(f: &[R], n: usize) -> Vec<R> {
+    let mut out = f.to_vec();
+    for q in 0..L::Q {
+        let w = R::from_f64(L::W[q]);
+        out[q * n..(q + 1) * n].iter_mut().for_each(|v| *v += w);
+    }
+    out
+}
+
 /// A grid held in host memory: two SoA population buffers and the
-/// pre-computed boundary links of its geometry.
+/// pre-computed boundary links of its geometry. Populations are stored
+/// shifted by their weights, `f_i - w_i` (see [`crate::backend::feq_shifted`]);
+/// uploads and downloads convert, so callers always see `f_i`.
 #[derive(Clone, Debug)]
 pub struct CpuGrid<R> {
     pub(crate) spec: GridSpec,
@@ -94,14 +98,6 @@ impl<R: Real> CpuGrid<R> {
     pub fn dims(&self) -> Dims {
         self.spec.dims
     }
-    /// The current post-collision populations (SoA).
-    pub fn populations(&self) -> &[R] {
-        &self.f[self.cur]
-    }
-    /// The populations of the previous step (SoA).
-    pub fn previous_populations(&self) -> &[R] {
-        &self.f[1 - self.cur]
-    }
     /// The geometry in use.
     pub fn geometry(&self) -> &Geometry {
         &self.geom
@@ -114,31 +110,17 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     type Grid = CpuGrid<R>;
 
     fn name(&self) -> String {
-        format!(
-            "cpu (rayon, {} threads, {} {})",
-            self.threads(),
-            L::NAME,
-            R::NAME
-        )
+        format!("cpu (rayon, {} threads, {} {})", self.threads(), L::NAME, R::NAME)
     }
 
     fn create_grid(&self, spec: &GridSpec, geom: &Geometry) -> Result<CpuGrid<R>> {
         spec.validate(L::Q, std::mem::size_of::<R>(), L::D)?;
         check_geom(spec, geom)?;
         let n = spec.dims.cells();
-        let mut f0 = vec![R::zero(); L::Q * n];
-        for q in 0..L::Q {
-            f0[q * n..(q + 1) * n].fill(R::from_f64(L::W[q]));
-        }
+        // Stored shifted by the weights: the rest equilibrium is all zeros.
+        let f0 = vec![R::zero(); L::Q * n];
         let bc = boundaries::BoundaryTables::build::<L>(spec, geom);
-        Ok(CpuGrid {
-            spec: spec.clone(),
-            f: [f0.clone(), f0],
-            cur: 0,
-            geom: geom.clone(),
-            bc,
-            force_field: None,
-        })
+        Ok(CpuGrid { spec: spec.clone(), f: [f0.clone(), f0], cur: 0, geom: geom.clone(), bc, force_field: None })
     }
 
     fn set_geometry(&self, grid: &mut CpuGrid<R>, geom: &Geometry) -> Result<()> {
@@ -151,30 +133,29 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     fn upload_populations(&self, grid: &mut CpuGrid<R>, f: &[R]) -> Result<()> {
         let want = L::Q * grid.spec.dims.cells();
         if f.len() != want {
-            return Err(LbmError::LengthMismatch {
-                what: "populations",
-                expected: want,
-                got: f.len(),
-            });
+            return Err(LbmError::LengthMismatch { what: "populations", expected: want, got: f.len() });
         }
-        grid.f[0].copy_from_slice(f);
-        grid.f[1].copy_from_slice(f);
+        let n = grid.spec.dims.cells();
+        for q in 0..L::Q {
+            let w = R::from_f64(L::W[q]);
+            for (d, &s) in grid.f[0][q * n..(q + 1) * n].iter_mut().zip(&f[q * n..(q + 1) * n]) {
+                *d = s - w;
+            }
+        }
+        let (a, b) = grid.f.split_at_mut(1);
+        b[0].copy_from_slice(&a[0]);
         Ok(())
     }
 
     fn download_populations(&self, grid: &CpuGrid<R>) -> Result<Vec<R>> {
-        Ok(grid.f[grid.cur].clone())
+        Ok(unshift::<L, R>(&grid.f[grid.cur], grid.spec.dims.cells()))
     }
 
     fn set_force_field(&self, grid: &mut CpuGrid<R>, force: Option<&[R]>) -> Result<()> {
         if let Some(f) = force {
             let want = 3 * grid.spec.dims.cells();
             if f.len() != want {
-                return Err(LbmError::LengthMismatch {
-                    what: "force field",
-                    expected: want,
-                    got: f.len(),
-                });
+                return Err(LbmError::LengthMismatch { what: "force field", expected: want, got: f.len() });
             }
         }
         grid.force_field = force.map(<[R]>::to_vec);
@@ -207,11 +188,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
 fn check_geom(spec: &GridSpec, geom: &Geometry) -> Result<()> {
     let n = spec.dims.cells();
     if geom.dims != spec.dims || geom.kind.len() != n || geom.solid_id.len() != n {
-        return Err(LbmError::LengthMismatch {
-            what: "geometry",
-            expected: n,
-            got: geom.kind.len(),
-        });
+        return Err(LbmError::LengthMismatch { what: "geometry", expected: n, got: geom.kind.len() });
     }
     Ok(())
 }

@@ -1,0 +1,296 @@
+//! Validation of the single-grid solver against exact invariants and
+//! analytic or published solutions. Each test prints what it measured and
+//! states its tolerance.
+
+mod common;
+
+use common::rel_l2;
+use lbm::core::prelude::*;
+use lbm::core::solver::to_f64;
+use std::f64::consts::PI;
+
+fn sim<L: Lattice, R: Real>(spec: GridSpec, obstacles: Vec<Obstacle>) -> Simulation<CpuBackend<L, R>> {
+    Simulation::new(CpuBackend::new(), spec, obstacles, RunParams::default()).unwrap()
+}
+
+fn max_dev<R: Real>(m: &MacroFields<R>, u0: [f64; 3]) -> f64 {
+    let mut e: f64 = 0.0;
+    for (i, u) in m.u.iter().enumerate() {
+        e = e.max((m.rho[i].to_f64() - 1.0).abs());
+        for a in 0..3 {
+            e = e.max((u[a].to_f64() - u0[a]).abs());
+        }
+    }
+    e
+}
+
+#[test]
+fn rest_stays_at_rest_in_a_closed_box_with_a_sphere() {
+    let spec = GridSpec::new(Dims::new(20, 17, 13), 0.7, Boundaries::closed());
+    let sph = Obstacle::fixed(Shape::Sphere { center: [9.0, 8.0, 6.0], radius: 4.0 });
+    let mut s = sim::<D3Q19, f32>(spec, vec![sph]);
+    s.run(200).unwrap();
+    let e = max_dev(&s.fields().unwrap(), [0.0; 3]);
+    println!("rest, f32, 200 steps: max |rho - 1|, |u| = {e:.3e} (tolerance 1e-6: f32 round-off)");
+    assert!(e < 1e-6);
+}
+
+fn uniform_flow<R: Real>(tol: f64) {
+    let u0 = [0.05, -0.03, 0.02];
+    let spec = GridSpec::new(Dims::new(9, 7, 5), 0.6, Boundaries::periodic());
+    let mut s = sim::<D3Q19, R>(spec, vec![]);
+    s.set_equilibrium(|_| (1.0, u0)).unwrap();
+    s.run(500).unwrap();
+    let e = max_dev(&s.fields().unwrap(), u0);
+    println!("uniform flow {}, 500 steps: max deviation {e:.3e} (tolerance {tol:e}: round-off)", R::NAME);
+    assert!(e < tol);
+}
+
+#[test]
+fn uniform_flow_stays_uniform() {
+    uniform_flow::<f32>(1e-6);
+    uniform_flow::<f64>(1e-14);
+}
+
+fn closed_box_mass<R: Real>(tol: f64) {
+    // A density bump and a swirl in a closed box: walls only, so mass is exactly conserved.
+    let spec = GridSpec::new(Dims::new(24, 20, 16), 0.65, Boundaries::closed());
+    let mut s = sim::<D3Q19, R>(spec, vec![]);
+    s.set_equilibrium(|[x, y, z]| {
+        let r2 = (x as f64 - 12.0).powi(2) + (y as f64 - 10.0).powi(2) + (z as f64 - 8.0).powi(2);
+        (1.0 + 0.05 * (-r2 / 20.0).exp(), [0.02 * (y as f64 / 3.0).sin(), 0.02 * (z as f64 / 4.0).cos(), 0.0])
+    })
+    .unwrap();
+    let m0 = s.diagnostics().unwrap().mass;
+    s.run(1000).unwrap();
+    let m1 = s.diagnostics().unwrap().mass;
+    let rel = ((m1 - m0) / m0).abs();
+    println!("closed box {}, 1000 steps: relative mass drift {rel:.3e} (tolerance {tol:e})", R::NAME);
+    assert!(rel < tol);
+}
+
+#[test]
+fn mass_is_conserved_in_a_closed_box() {
+    closed_box_mass::<f32>(1e-6);
+    closed_box_mass::<f64>(1e-12);
+}
+
+/// Force-driven channel between half-way bounce-back walls at y = -1/2 and
+/// y = h - 1/2; returns the relative L2 error against the parabola.
+fn poiseuille(h: usize, tau: f64) -> f64 {
+    let nu = (tau - 0.5) / 3.0;
+    let umax = 0.02;
+    let fx = 8.0 * nu * umax / (h * h) as f64;
+    let spec = GridSpec::new(
+        Dims::new(2, h, 1),
+        tau,
+        Boundaries::periodic().with(Face::YMin, FaceBc::WALL).with(Face::YMax, FaceBc::WALL),
+    )
+    .with_force([fx, 0.0, 0.0]);
+    let mut s = sim::<D3Q19, f64>(spec, vec![]);
+    let mut last = vec![0.0; h];
+    for _ in 0..400 {
+        s.run(250).unwrap();
+        let u = common::component(&s.fields().unwrap(), 0);
+        let prof: Vec<f64> = (0..h).map(|y| u[y * 2]).collect();
+        let change = prof.iter().zip(&last).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        last = prof;
+        if change < 1e-12 * umax {
+            break;
+        }
+    }
+    let exact: Vec<f64> = (0..h).map(|y| fx / (2.0 * nu) * (y as f64 + 0.5) * (h as f64 - 0.5 - y as f64)).collect();
+    rel_l2(&last, &exact)
+}
+
+#[test]
+fn poiseuille_profile_and_second_order_convergence() {
+    let tau = 0.8;
+    let e16 = poiseuille(16, tau);
+    let e32 = poiseuille(32, tau);
+    let e64 = poiseuille(64, tau);
+    println!("Poiseuille tau {tau}: L2 rel error h=16 {e16:.3e}, h=32 {e32:.3e}, h=64 {e64:.3e}");
+    println!("  ratios {:.3} {:.3} (second order: about 4)", e16 / e32, e32 / e64);
+    assert!(e32 < 0.01, "h = 32 error {e32} over 1 %");
+    for r in [e16 / e32, e32 / e64] {
+        assert!((3.6..4.4).contains(&r), "convergence ratio {r} is not about 4 (+-10 %)");
+    }
+}
+
+/// Fits the decay rate of the velocity amplitude (projection on the initial
+/// mode) between two times after the start-up transient.
+fn decay_rate<L: Lattice>(
+    spec: GridSpec,
+    mode: impl Fn([usize; 3]) -> [f64; 3] + Copy,
+    rho: impl Fn([usize; 3]) -> f64,
+) -> f64 {
+    let d = spec.dims;
+    let mut s = sim::<L, f64>(spec, vec![]);
+    s.set_equilibrium(|c| (rho(c), mode(c))).unwrap();
+    let amp = |s: &Simulation<CpuBackend<L, f64>>| {
+        let m = s.fields().unwrap();
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..d.cells() {
+            let v = mode(d.coords(i));
+            for a in 0..3 {
+                num += m.u[i][a] * v[a];
+                den += v[a] * v[a];
+            }
+        }
+        num / den
+    };
+    let (t1, t2) = (100u64, 600u64);
+    s.run(t1).unwrap();
+    let a1 = amp(&s);
+    s.run(t2 - t1).unwrap();
+    let a2 = amp(&s);
+    (a1 / a2).ln() / (t2 - t1) as f64
+}
+
+#[test]
+fn taylor_green_decay_d2q9_and_extruded_d3q19() {
+    let (n, tau, u0) = (48usize, 0.8, 0.01);
+    let nu = (tau - 0.5) / 3.0;
+    let k = 2.0 * PI / n as f64;
+    let mode = move |[x, y, _]: [usize; 3]| {
+        let (x, y) = (k * x as f64, k * y as f64);
+        [-u0 * x.cos() * y.sin(), u0 * x.sin() * y.cos(), 0.0]
+    };
+    let rho = move |[x, y, _]: [usize; 3]| {
+        1.0 - 3.0 * u0 * u0 / 4.0 * ((2.0 * k * x as f64).cos() + (2.0 * k * y as f64).cos())
+    };
+    let want = 2.0 * nu * k * k;
+    let r2 = decay_rate::<D2Q9>(GridSpec::new(Dims::new(n, n, 1), tau, Boundaries::periodic()), mode, rho);
+    let r3 = decay_rate::<D3Q19>(GridSpec::new(Dims::new(n, n, 4), tau, Boundaries::periodic()), mode, rho);
+    for (name, r) in [("D2Q9", r2), ("D3Q19 extruded", r3)] {
+        let rel = (r / want - 1.0).abs();
+        println!(
+            "Taylor-Green {name}: decay rate {r:.6e}, analytic 2 nu k^2 = {want:.6e}, rel error {rel:.2e} (tolerance 1 %)"
+        );
+        assert!(rel < 0.01);
+    }
+}
+
+#[test]
+fn shear_wave_decays_at_nu_along_every_axis() {
+    let (n, tau, u0) = (32usize, 0.7, 0.01);
+    let nu = (tau - 0.5) / 3.0;
+    let k = 2.0 * PI / n as f64;
+    for axis in 0..3 {
+        let mut dims = [4usize; 3];
+        dims[axis] = n;
+        let vel = (axis + 1) % 3;
+        let mode = move |c: [usize; 3]| {
+            let mut u = [0.0; 3];
+            u[vel] = u0 * (k * c[axis] as f64).sin();
+            u
+        };
+        let r = decay_rate::<D3Q19>(
+            GridSpec::new(Dims::new(dims[0], dims[1], dims[2]), tau, Boundaries::periodic()),
+            mode,
+            |_| 1.0,
+        );
+        let want = nu * k * k;
+        let rel = (r / want - 1.0).abs();
+        println!(
+            "shear wave, k along axis {axis}, u along {vel}: rate {r:.6e} vs nu k^2 {want:.6e}, rel {rel:.2e} (tolerance 1 %)"
+        );
+        assert!(rel < 0.01);
+    }
+}
+
+/// Ghia, Ghia and Shin (1982), Re = 100: u on the vertical centreline and
+/// v on the horizontal centreline.
+const GHIA_U: [(f64, f64); 17] = [
+    (1.0000, 1.00000),
+    (0.9766, 0.84123),
+    (0.9688, 0.78871),
+    (0.9609, 0.73722),
+    (0.9531, 0.68717),
+    (0.8516, 0.23151),
+    (0.7344, 0.00332),
+    (0.6172, -0.13641),
+    (0.5000, -0.20581),
+    (0.4531, -0.21090),
+    (0.2813, -0.15662),
+    (0.1719, -0.10150),
+    (0.1016, -0.06434),
+    (0.0703, -0.04775),
+    (0.0625, -0.04192),
+    (0.0547, -0.03717),
+    (0.0000, 0.00000),
+];
+const GHIA_V: [(f64, f64); 17] = [
+    (1.0000, 0.00000),
+    (0.9688, -0.05906),
+    (0.9609, -0.07391),
+    (0.9531, -0.08864),
+    (0.9453, -0.10313),
+    (0.9063, -0.16914),
+    (0.8594, -0.22445),
+    (0.8047, -0.24533),
+    (0.5000, 0.05454),
+    (0.2344, 0.17527),
+    (0.2266, 0.17507),
+    (0.1563, 0.16077),
+    (0.0938, 0.12317),
+    (0.0781, 0.10890),
+    (0.0703, 0.10091),
+    (0.0625, 0.09233),
+    (0.0000, 0.00000),
+];
+
+#[test]
+fn lid_driven_cavity_re100_matches_ghia() {
+    let (n, ulid, re) = (128usize, 0.1, 100.0);
+    let nu = ulid * n as f64 / re;
+    let tau = 3.0 * nu + 0.5;
+    let spec = GridSpec::new(
+        Dims::new(n, n, 1),
+        tau,
+        Boundaries::closed()
+            .with(Face::ZMin, FaceBc::Periodic)
+            .with(Face::ZMax, FaceBc::Periodic)
+            .with(Face::YMax, FaceBc::Wall { velocity: [ulid, 0.0, 0.0] }),
+    );
+    let mut s = sim::<D2Q9, f64>(spec, vec![]);
+    let mut prev = vec![0.0; n * n];
+    for _ in 0..100 {
+        s.run(1000).unwrap();
+        let u = common::component(&s.fields().unwrap(), 0);
+        let change = u.iter().zip(&prev).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        prev = u;
+        if change < 1e-7 * ulid {
+            break;
+        }
+    }
+    println!("cavity: tau {tau:.4}, {} steps", s.time());
+    let m = s.fields().unwrap();
+    let (ux, uy) = (common::component(&m, 0), common::component(&m, 1));
+    // Node i sits at (i + 1/2)/n in cavity units (walls half a cell outside).
+    let sample = |f: &[f64], x: f64, y: f64| {
+        let (gx, gy) =
+            ((x * n as f64 - 0.5).clamp(0.0, (n - 1) as f64), (y * n as f64 - 0.5).clamp(0.0, (n - 1) as f64));
+        let (i, j) = ((gx as usize).min(n - 2), (gy as usize).min(n - 2));
+        let (tx, ty) = (gx - i as f64, gy - j as f64);
+        let at = |a: usize, b: usize| f[a + n * b];
+        (1.0 - tx) * (1.0 - ty) * at(i, j)
+            + tx * (1.0 - ty) * at(i + 1, j)
+            + (1.0 - tx) * ty * at(i, j + 1)
+            + tx * ty * at(i + 1, j + 1)
+    };
+    let mut worst: f64 = 0.0;
+    // Interior points only: the table's end points sit on the walls, where the
+    // half-way wall is not a node.
+    for &(y, u) in &GHIA_U[1..16] {
+        let e = (sample(&ux, 0.5, y) / ulid - u).abs();
+        worst = worst.max(e);
+    }
+    for &(x, v) in &GHIA_V[1..16] {
+        let e = (sample(&uy, x, 0.5) / ulid - v).abs();
+        worst = worst.max(e);
+    }
+    println!("cavity Re 100, n = {n}: max |u - u_Ghia| / U_lid = {worst:.4} (tolerance 0.02)");
+    assert!(worst < 0.02);
+    let _ = to_f64(&m.rho);
+}
