@@ -1,0 +1,401 @@
+//! [`GpuBackend`]: the wgpu implementation of [`Backend`] for D3Q19 / f32.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use lbm_core::backend::{Backend, Diagnostics, MacroFields, StepParams};
+use lbm_core::error::{LbmError, Result, invalid};
+use lbm_core::geometry::Geometry;
+use lbm_core::grid::GridSpec;
+use lbm_core::lattice::{D3Q19, Lattice};
+
+use crate::context::{Context, GpuOptions};
+use crate::grid::{GpuGrid, check_geom};
+use crate::kernels::{Kernel, Kernels};
+use crate::shader::{MACRO_OUT, SRC};
+use crate::uniforms::{DiagPartial, RefillCell, RefillHeader};
+
+/// Workgroup size of the per-cell kernels (`WG_STREAM`, `WG_MACRO`).
+const WG_CELLS: u32 = 64;
+/// Workgroup size of the reductions (`WG_DIAG`, `WG_FORCES`).
+const WG_REDUCE: u32 = 256;
+/// Most workgroups of a reduction: bounds the partials read back.
+const MAX_REDUCE_GROUPS: u32 = 1024;
+
+/// The wgpu backend: one device and queue, pipelines compiled on first use
+/// and shared by all grids with the same binding split.
+///
+/// ```no_run
+/// use lbm_core::prelude::*;
+/// use lbm_gpu::GpuBackend;
+/// let gpu = GpuBackend::new().expect("a GPU adapter (lavapipe will do)");
+/// let spec = GridSpec::new(Dims::new(16, 8, 8), 0.8, Boundaries::periodic());
+/// let mut sim = Simulation::new(gpu, spec, vec![], RunParams::default()).unwrap();
+/// sim.run(10).unwrap();
+/// ```
+pub struct GpuBackend {
+    ctx: Arc<Context>,
+    opts: GpuOptions,
+    kernels: Mutex<HashMap<u32, Arc<Kernels>>>,
+}
+
+impl std::fmt::Debug for GpuBackend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "GpuBackend({})", self.device_name())
+    }
+}
+
+impl GpuBackend {
+    /// Opens the adapter the environment selects (`WGPU_ADAPTER_NAME`,
+    /// `WGPU_BACKEND`, `WGPU_POWER_PREF`). Fails with
+    /// [`LbmError::Backend`] when there is none.
+    pub fn new() -> Result<Self> {
+        Self::with_options(GpuOptions::default())
+    }
+
+    /// Opens the adapter `opts` selects.
+    pub fn with_options(opts: GpuOptions) -> Result<Self> {
+        if opts.planes_per_binding == Some(0) {
+            return Err(invalid("planes_per_binding", 0, "must be at least 1"));
+        }
+        let ctx = Arc::new(Context::new(&opts)?);
+        if ctx.limits.max_bind_groups < 4 {
+            return Err(LbmError::Backend(format!(
+                "limit exceeded: {} has {} bind groups, the kernels need 4",
+                ctx.info.name, ctx.limits.max_bind_groups
+            )));
+        }
+        Ok(Self { ctx, opts, kernels: Mutex::default() })
+    }
+
+    /// The adapter's name, e.g. `"llvmpipe (LLVM 15.0.6, 256 bits)"`.
+    pub fn device_name(&self) -> &str {
+        &self.ctx.info.name
+    }
+
+    /// The graphics API in use, e.g. `"Vulkan"`.
+    pub fn api(&self) -> String {
+        format!("{:?}", self.ctx.info.backend)
+    }
+
+    /// Whether the adapter has timestamp queries (then every pass is timed).
+    pub fn has_timestamps(&self) -> bool {
+        self.ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY)
+    }
+
+    /// Device time of the last kernel dispatched on this backend (any
+    /// grid), from timestamp queries; `None` without TIMESTAMP_QUERY or
+    /// before the first dispatch. Waits for the queue.
+    pub fn last_kernel_time(&self) -> Result<Option<Duration>> {
+        self.ctx.last_pass_time()
+    }
+
+    /// The largest storage binding the device allows, in bytes.
+    pub fn max_binding_bytes(&self) -> u64 {
+        self.ctx.max_binding_bytes()
+    }
+
+    /// Population planes per storage binding for a grid of `cells` cells,
+    /// or a [`LbmError::Backend`] "limit exceeded" error when one plane does
+    /// not fit a binding or the split needs too many bindings.
+    pub fn planes_per_binding(&self, cells: usize) -> Result<u32> {
+        let plane = 4 * cells as u64;
+        let max = self.ctx.max_binding_bytes();
+        let fit = (max / plane.max(1)).min(SRC.planes as u64) as u32;
+        if fit == 0 {
+            return Err(LbmError::Backend(format!(
+                "limit exceeded: one population plane of {cells} cells is {plane} bytes, \
+                 the largest storage binding of {} is {max} bytes",
+                self.ctx.info.name
+            )));
+        }
+        Ok(self.opts.planes_per_binding.map_or(fit, |p| p.min(fit)))
+    }
+
+    fn kernels(&self, per: u32) -> Result<Arc<Kernels>> {
+        let mut map = self.kernels.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(k) = map.get(&per) {
+            return Ok(k.clone());
+        }
+        let k = Arc::new(Kernels::new(&self.ctx, per));
+        let limit = self.ctx.limits.max_storage_buffers_per_shader_stage;
+        for kernel in Kernel::ALL {
+            let need = k.storage_bindings(kernel);
+            if need > limit {
+                return Err(LbmError::Backend(format!(
+                    "limit exceeded: {} with {per} planes per binding needs {need} storage \
+                     buffers, {} allows {limit} per shader stage",
+                    kernel.entry(),
+                    self.ctx.info.name
+                )));
+            }
+        }
+        map.insert(per, k.clone());
+        Ok(k)
+    }
+
+    /// Launch size of a per-cell kernel.
+    fn cell_launch(&self, cells: usize) -> Result<[u32; 2]> {
+        self.ctx.fold((cells as u64).div_ceil(WG_CELLS as u64) as u32)
+    }
+
+    /// Reads the split `bufs` of `field` planes back into one SoA vector.
+    fn read_planes(&self, bufs: &[wgpu::Buffer], cells: usize) -> Result<Vec<f32>> {
+        let mut out = Vec::new();
+        for b in bufs {
+            let raw = self.ctx.read(b, 0, b.size())?;
+            let vals: &[f32] = bytemuck::cast_slice(&raw);
+            out.extend_from_slice(&vals[..(b.size() as usize / 4 / cells) * cells]);
+        }
+        Ok(out)
+    }
+}
+
+fn reduce_groups(cells: usize) -> u32 {
+    ((cells as u64).div_ceil(WG_REDUCE as u64) as u32).clamp(1, MAX_REDUCE_GROUPS)
+}
+
+impl Backend for GpuBackend {
+    type Real = f32;
+    type Lattice = D3Q19;
+    type Grid = GpuGrid;
+
+    fn name(&self) -> String {
+        format!("wgpu ({}, {}, {} f32)", self.ctx.info.name, self.api(), D3Q19::NAME)
+    }
+
+    fn create_grid(&self, spec: &GridSpec, geom: &Geometry) -> Result<GpuGrid> {
+        spec.validate(D3Q19::Q, 4, D3Q19::D)?;
+        check_geom(spec, geom)?;
+        let per = self.planes_per_binding(spec.dims.cells())?;
+        let kernels = self.kernels(per)?;
+        self.ctx.checked("creating a grid", || GpuGrid::new(&self.ctx, kernels, spec, geom))
+    }
+
+    fn set_geometry(&self, grid: &mut GpuGrid, geom: &Geometry) -> Result<()> {
+        check_geom(&grid.spec, geom)?;
+        self.ctx.checked("set_geometry", || {
+            grid.set_geometry(&self.ctx, geom);
+            Ok(())
+        })
+    }
+
+    fn upload_populations(&self, grid: &mut GpuGrid, f: &[f32]) -> Result<()> {
+        let n = grid.cells();
+        let want = D3Q19::Q * n;
+        if f.len() != want {
+            return Err(LbmError::LengthMismatch { what: "populations", expected: want, got: f.len() });
+        }
+        let per = grid.kernels.per;
+        self.ctx.checked("upload_populations", || {
+            for bufs in &grid.pops {
+                for (g, b) in bufs.iter().enumerate() {
+                    let p = SRC.planes_of(per, g as u32);
+                    let part = &f[p.start as usize * n..p.end as usize * n];
+                    self.ctx.write(b, 0, bytemuck::cast_slice(part));
+                }
+            }
+            Ok(())
+        })
+    }
+
+    fn download_populations(&self, grid: &GpuGrid) -> Result<Vec<f32>> {
+        self.ctx.checked("download_populations", || self.read_planes(&grid.pops[grid.cur], grid.cells()))
+    }
+
+    fn set_force_field(&self, grid: &mut GpuGrid, force: Option<&[f32]>) -> Result<()> {
+        if let Some(f) = force {
+            let want = 3 * grid.cells();
+            if f.len() != want {
+                return Err(LbmError::LengthMismatch { what: "force field", expected: want, got: f.len() });
+            }
+        }
+        self.ctx.checked("set_force_field", || {
+            grid.set_force_field(&self.ctx, force);
+            Ok(())
+        })
+    }
+
+    fn stream_collide(&self, grid: &mut GpuGrid, p: &StepParams<f32>) -> Result<()> {
+        let pipeline = grid.kernels.get(&self.ctx, Kernel::StreamCollide)?;
+        let launch = self.cell_launch(grid.cells())?;
+        self.ctx.checked("stream_collide", || {
+            let prm = &mut grid.params;
+            prm.omega = p.omega;
+            prm.step_force = [p.force[0], p.force[1], p.force[2], 0.0];
+            prm.has_force = (grid.has_field || p.force.iter().any(|&v| v != 0.0)) as u32;
+            self.ctx.write(&grid.params_buf, 0, bytemuck::bytes_of(prm));
+            let cur = grid.cur;
+            self.ctx.dispatch(
+                "stream_collide",
+                &pipeline,
+                &[Some(&grid.grid_bg), Some(&grid.read_bg[cur]), Some(&grid.rw_bg[1 - cur])],
+                launch,
+            );
+            grid.cur = 1 - cur;
+            Ok(())
+        })
+    }
+
+    fn macroscopic(&self, grid: &GpuGrid) -> Result<MacroFields<f32>> {
+        let pipeline = grid.kernels.get(&self.ctx, Kernel::Macroscopic)?;
+        let launch = self.cell_launch(grid.cells())?;
+        let n = grid.cells();
+        let planes = self.ctx.checked("macroscopic", || {
+            let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
+            let per = grid.kernels.per;
+            let (bufs, bg) = s.macro_out.get_or_insert_with(|| {
+                let bufs: Vec<wgpu::Buffer> = (0..MACRO_OUT.buffers(per))
+                    .map(|g| {
+                        let planes = MACRO_OUT.planes_of(per, g).len();
+                        self.ctx.storage("macroscopic out", 4 * (planes * n) as u64)
+                    })
+                    .collect();
+                let refs: Vec<&wgpu::Buffer> = bufs.iter().collect();
+                let bg = self.ctx.bind_group("macroscopic out", &grid.kernels.layouts.macro_out, 0, &refs);
+                (bufs, bg)
+            });
+            self.ctx.dispatch(
+                "macroscopic",
+                &pipeline,
+                &[Some(&grid.grid_bg), Some(&grid.read_bg[grid.cur]), Some(bg)],
+                launch,
+            );
+            self.read_planes(bufs, n)
+        })?;
+        let rho = planes[..n].to_vec();
+        let u = (0..n).map(|c| [planes[n + c], planes[2 * n + c], planes[3 * n + c]]).collect();
+        Ok(MacroFields { rho, u })
+    }
+
+    fn diagnostics(&self, grid: &GpuGrid) -> Result<Diagnostics> {
+        let pipeline = grid.kernels.get(&self.ctx, Kernel::Diagnostics)?;
+        let parts: Vec<DiagPartial> = self.ctx.checked("diagnostics", || {
+            let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
+            let (buf, bg, groups) = s.diag.get_or_insert_with(|| {
+                let groups = reduce_groups(grid.cells());
+                let size = (groups as usize * std::mem::size_of::<DiagPartial>()) as u64;
+                let buf = self.ctx.storage("diagnostics partials", size);
+                let bg = self.ctx.bind_group("diagnostics", &grid.kernels.layouts.partials, 0, &[&buf]);
+                (buf, bg, groups)
+            });
+            self.ctx.dispatch(
+                "diagnostics",
+                &pipeline,
+                &[Some(&grid.grid_bg), Some(&grid.read_bg[grid.cur]), Some(bg)],
+                [*groups, 1],
+            );
+            let size = *groups as u64 * std::mem::size_of::<DiagPartial>() as u64;
+            let raw = self.ctx.read(buf, 0, size)?;
+            Ok(bytemuck::pod_collect_to_vec(&raw))
+        })?;
+        let mut d = Diagnostics { min_population: f64::INFINITY, ..Default::default() };
+        let (mut key, mut cell, mut bad) = (0u32, 0u32, u32::MAX);
+        for p in &parts {
+            d.mass += p.mass as f64;
+            d.momentum[0] += p.mom_x as f64;
+            d.momentum[1] += p.mom_y as f64;
+            d.momentum[2] += p.mom_z as f64;
+            d.min_population = d.min_population.min(p.min_population as f64);
+            if p.max_key > key || (p.max_key == key && p.max_cell < cell) {
+                key = p.max_key;
+                cell = p.max_cell;
+            }
+            bad = bad.min(p.first_bad);
+            d.fluid_cells += p.fluid as usize;
+        }
+        d.max_speed = match key {
+            0 => 0.0,
+            u32::MAX => f64::NAN,
+            k => f32::from_bits(k) as f64,
+        };
+        d.max_speed_cell = if key == 0 { 0 } else { cell as usize };
+        d.first_non_finite = (bad != u32::MAX).then_some(bad as usize);
+        Ok(d)
+    }
+
+    fn obstacle_forces(&self, grid: &GpuGrid, n: usize) -> Result<Vec<[f64; 3]>> {
+        if n == 0 {
+            return Ok(vec![]);
+        }
+        let max = self.ctx.limits.max_compute_workgroups_per_dimension as usize;
+        if n > max {
+            return Err(LbmError::Backend(format!(
+                "limit exceeded: {n} obstacles, one workgroup row each, {max} allowed"
+            )));
+        }
+        let pipeline = grid.kernels.get(&self.ctx, Kernel::ObstacleForces)?;
+        let groups = reduce_groups(grid.cells());
+        let parts: Vec<[f32; 4]> = self.ctx.checked("obstacle_forces", || {
+            let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
+            let need = groups as u64 * n as u64;
+            if s.forces.as_ref().is_none_or(|f| f.2 < need) {
+                let buf = self.ctx.storage("force partials", 16 * need);
+                let bg = self.ctx.bind_group("obstacle forces", &grid.kernels.layouts.partials, 0, &[&buf]);
+                s.forces = Some((buf, bg, need));
+            }
+            let (buf, bg, _) = s.forces.as_ref().expect("allocated above");
+            // Momentum exchange uses the populations the last step read.
+            self.ctx.dispatch(
+                "obstacle_forces",
+                &pipeline,
+                &[Some(&grid.grid_bg), Some(&grid.read_bg[1 - grid.cur]), Some(bg)],
+                [groups, n as u32],
+            );
+            let raw = self.ctx.read(buf, 0, 16 * need)?;
+            Ok(bytemuck::pod_collect_to_vec(&raw))
+        })?;
+        Ok((0..n)
+            .map(|k| {
+                let mut f = [0.0f64; 3];
+                for p in &parts[k * groups as usize..(k + 1) * groups as usize] {
+                    for a in 0..3 {
+                        f[a] += p[a] as f64;
+                    }
+                }
+                f
+            })
+            .collect())
+    }
+
+    fn refill(&self, grid: &mut GpuGrid, cells: &[(u32, [f64; 3])]) -> Result<()> {
+        if cells.is_empty() {
+            return Ok(());
+        }
+        let n = grid.cells();
+        if let Some(&(c, _)) = cells.iter().find(|(c, _)| *c as usize >= n) {
+            return Err(invalid("refill cell", c, format!("outside the grid of {n} cells")));
+        }
+        let pipeline = grid.kernels.get(&self.ctx, Kernel::Refill)?;
+        self.ctx.checked("refill", || {
+            let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
+            if s.refill.as_ref().is_none_or(|r| r.2 < cells.len()) {
+                let cap = cells.len().next_power_of_two();
+                let bytes = (16 + 16 * cap) as u64;
+                let buf = self.ctx.storage("refill list", bytes);
+                let bg = self.ctx.bind_group("refill list", &grid.kernels.layouts.list, 1, &[&buf]);
+                s.refill = Some((buf, bg, cap));
+            }
+            let (buf, bg, _) = s.refill.as_ref().expect("allocated above");
+            let header = RefillHeader { count: cells.len() as u32, pad: [0; 3] };
+            let items: Vec<RefillCell> = cells
+                .iter()
+                .map(|&(cell, u)| RefillCell { cell, ux: u[0] as f32, uy: u[1] as f32, uz: u[2] as f32 })
+                .collect();
+            self.ctx.write(buf, 0, bytemuck::bytes_of(&header));
+            self.ctx.write(buf, 16, bytemuck::cast_slice(&items));
+            self.ctx.dispatch(
+                "refill",
+                &pipeline,
+                &[Some(&grid.grid_bg), None, Some(bg), Some(&grid.rw_bg[grid.cur])],
+                [1, 1],
+            );
+            Ok(())
+        })
+    }
+
+    fn sync(&self) -> Result<()> {
+        self.ctx.wait()
+    }
+}

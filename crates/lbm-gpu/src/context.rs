@@ -1,0 +1,356 @@
+//! The one module that talks to wgpu directly: adapter and device set-up,
+//! buffers, bind groups, pipelines, dispatches, readback, error scopes and
+//! timestamp queries. Every other module goes through [`Context`].
+
+use std::borrow::Cow;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use lbm_core::error::{LbmError, Result};
+
+/// How to pick the device.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct GpuOptions {
+    /// Use the first adapter whose name contains this (case-insensitive).
+    /// Default: `None`, which reads `WGPU_ADAPTER_NAME` and otherwise takes
+    /// wgpu's default adapter for `WGPU_BACKEND` / `WGPU_POWER_PREF`.
+    pub adapter_name: Option<String>,
+    /// Most population planes (one plane = one direction for all cells) per
+    /// storage binding. Default `None`: as many as the adapter's
+    /// `max_storage_buffer_binding_size` allows. Tests set a small value to
+    /// run the split-binding path on small grids.
+    pub planes_per_binding: Option<u32>,
+}
+
+/// Errors no scope caught (e.g. from a dropped resource), kept until the
+/// next checked call reports them.
+type Uncaptured = Arc<Mutex<Option<String>>>;
+
+/// Begin/end timestamps of the last recorded pass.
+struct Timer {
+    set: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    read: wgpu::Buffer,
+    period_ns: f32,
+    recorded: bool,
+}
+
+/// A wgpu device with its queue, the limits it was opened with and the
+/// optional pass timer.
+pub(crate) struct Context {
+    pub(crate) device: wgpu::Device,
+    pub(crate) queue: wgpu::Queue,
+    pub(crate) info: wgpu::AdapterInfo,
+    pub(crate) limits: wgpu::Limits,
+    timer: Option<Mutex<Timer>>,
+    uncaptured: Uncaptured,
+}
+
+fn backend_err(what: &str, e: impl std::fmt::Display) -> LbmError {
+    LbmError::Backend(format!("{what}: {e}"))
+}
+
+/// Buffer access of one binding.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Access {
+    /// A uniform buffer.
+    Uniform,
+    /// A read-only storage buffer.
+    Read,
+    /// A read-write storage buffer.
+    ReadWrite,
+}
+
+impl Context {
+    /// Opens the adapter chosen by `opts` (or the environment) with its own
+    /// limits, and TIMESTAMP_QUERY when it has it.
+    pub(crate) fn new(opts: &GpuOptions) -> Result<Self> {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let wanted =
+            opts.adapter_name.clone().or_else(|| std::env::var("WGPU_ADAPTER_NAME").ok()).filter(|s| !s.is_empty());
+        let adapter = match wanted {
+            Some(name) => {
+                let lower = name.to_lowercase();
+                let all = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+                let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
+                all.into_iter().find(|a| a.get_info().name.to_lowercase().contains(&lower)).ok_or_else(|| {
+                    LbmError::Backend(format!("no GPU adapter named like {name:?} (found: {names:?})"))
+                })?
+            }
+            None => pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::from_env().unwrap_or_default(),
+                ..Default::default()
+            }))
+            .map_err(|e| backend_err("no GPU adapter", e))?,
+        };
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("lbm-gpu"),
+            required_features: features,
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .map_err(|e| backend_err(&format!("request_device on {}", info.name), e))?;
+        let uncaptured: Uncaptured = Arc::default();
+        let sink = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            let mut s = sink.lock().unwrap_or_else(|p| p.into_inner());
+            s.get_or_insert_with(|| e.to_string());
+        }));
+        let timer = features.contains(wgpu::Features::TIMESTAMP_QUERY).then(|| {
+            let usage = wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC;
+            Mutex::new(Timer {
+                set: device.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("pass timestamps"),
+                    ty: wgpu::QueryType::Timestamp,
+                    count: 2,
+                }),
+                resolve: buffer(&device, "timestamps", 16, usage),
+                read: buffer(
+                    &device,
+                    "timestamps readback",
+                    16,
+                    wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                ),
+                period_ns: queue.get_timestamp_period(),
+                recorded: false,
+            })
+        });
+        Ok(Self { device, queue, info, limits, timer, uncaptured })
+    }
+
+    /// Largest storage binding, in bytes.
+    pub(crate) fn max_binding_bytes(&self) -> u64 {
+        self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size)
+    }
+
+    /// Runs `f` inside validation, out-of-memory and internal error scopes
+    /// and turns what they caught (or an earlier uncaptured error) into
+    /// [`LbmError::Backend`].
+    pub(crate) fn checked<T>(&self, what: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
+        let scopes = [
+            self.device.push_error_scope(wgpu::ErrorFilter::Validation),
+            self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory),
+            self.device.push_error_scope(wgpu::ErrorFilter::Internal),
+        ];
+        let out = f();
+        let mut first = None;
+        for s in scopes.into_iter().rev() {
+            if let Some(e) = pollster::block_on(s.pop()) {
+                first.get_or_insert(e.to_string());
+            }
+        }
+        if first.is_none() {
+            first = self.uncaptured.lock().unwrap_or_else(|p| p.into_inner()).take();
+        }
+        match first {
+            Some(e) => Err(LbmError::Backend(format!("{what}: {e}"))),
+            None => out,
+        }
+    }
+
+    /// A buffer of `bytes` bytes (rounded up to 4) for `usage`.
+    pub(crate) fn buffer(&self, label: &str, bytes: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        buffer(&self.device, label, bytes, usage)
+    }
+
+    /// A storage buffer that can also be written and copied from.
+    pub(crate) fn storage(&self, label: &str, bytes: u64) -> wgpu::Buffer {
+        self.buffer(
+            label,
+            bytes,
+            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+        )
+    }
+
+    /// A uniform buffer.
+    pub(crate) fn uniform(&self, label: &str, bytes: u64) -> wgpu::Buffer {
+        self.buffer(label, bytes, wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST)
+    }
+
+    /// Queues a write of `data` at `offset`; it lands before the next submit.
+    pub(crate) fn write(&self, buf: &wgpu::Buffer, offset: u64, data: &[u8]) {
+        self.queue.write_buffer(buf, offset, data);
+    }
+
+    /// A bind group layout with one compute-visible buffer per entry,
+    /// bindings `first..first + entries.len()`.
+    pub(crate) fn layout(&self, label: &str, first: u32, entries: &[Access]) -> wgpu::BindGroupLayout {
+        let e: Vec<wgpu::BindGroupLayoutEntry> = entries
+            .iter()
+            .enumerate()
+            .map(|(i, a)| wgpu::BindGroupLayoutEntry {
+                binding: first + i as u32,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: match a {
+                        Access::Uniform => wgpu::BufferBindingType::Uniform,
+                        Access::Read => wgpu::BufferBindingType::Storage { read_only: true },
+                        Access::ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+                    },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            })
+            .collect();
+        self.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries: &e })
+    }
+
+    /// A bind group binding whole buffers at `first..`.
+    pub(crate) fn bind_group(
+        &self,
+        label: &str,
+        layout: &wgpu::BindGroupLayout,
+        first: u32,
+        buffers: &[&wgpu::Buffer],
+    ) -> wgpu::BindGroup {
+        let e: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry { binding: first + i as u32, resource: b.as_entire_binding() })
+            .collect();
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &e })
+    }
+
+    /// Compiles `source` and builds the compute pipeline of `entry`;
+    /// `layouts[i]` is bind group `i` (`None` leaves it unused).
+    pub(crate) fn pipeline(
+        &self,
+        label: &str,
+        source: &str,
+        entry: &str,
+        layouts: &[Option<&wgpu::BindGroupLayout>],
+    ) -> Result<wgpu::ComputePipeline> {
+        self.checked(&format!("compiling {label}"), || {
+            let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(label),
+                source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(source)),
+            });
+            let layout = self.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(label),
+                bind_group_layouts: layouts,
+                immediate_size: 0,
+            });
+            Ok(self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(label),
+                layout: Some(&layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            }))
+        })
+    }
+
+    /// Workgroup counts `[x, y]` covering `n` workgroups of a 1-D launch,
+    /// folded into y when x would pass the per-dimension limit.
+    pub(crate) fn fold(&self, n: u32) -> Result<[u32; 2]> {
+        let max = self.limits.max_compute_workgroups_per_dimension.max(1);
+        let n = n.max(1);
+        let x = n.min(max);
+        let y = n.div_ceil(x);
+        if y > max {
+            return Err(LbmError::Backend(format!("limit exceeded: {n} workgroups need more than {max} x {max}")));
+        }
+        Ok([x, y])
+    }
+
+    /// Records one compute pass (timed when the adapter can) and submits it.
+    pub(crate) fn dispatch(
+        &self,
+        label: &str,
+        pipeline: &wgpu::ComputePipeline,
+        groups: &[Option<&wgpu::BindGroup>],
+        workgroups: [u32; 2],
+    ) {
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        let mut timer = self.timer.as_ref().map(|t| t.lock().unwrap_or_else(|p| p.into_inner()));
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(label),
+                timestamp_writes: timer.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
+                    query_set: &t.set,
+                    beginning_of_pass_write_index: Some(0),
+                    end_of_pass_write_index: Some(1),
+                }),
+            });
+            pass.set_pipeline(pipeline);
+            for (i, g) in groups.iter().enumerate() {
+                if let Some(g) = g {
+                    pass.set_bind_group(i as u32, *g, &[]);
+                }
+            }
+            pass.dispatch_workgroups(workgroups[0], workgroups[1], 1);
+        }
+        if let Some(t) = timer.as_mut() {
+            enc.resolve_query_set(&t.set, 0..2, &t.resolve, 0);
+            enc.copy_buffer_to_buffer(&t.resolve, 0, &t.read, 0, 16);
+            t.recorded = true;
+        }
+        self.queue.submit([enc.finish()]);
+    }
+
+    /// Waits for all submitted work.
+    pub(crate) fn wait(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| backend_err("waiting for the queue", e))
+    }
+
+    /// Copies `bytes` bytes of `src` from `offset` into host memory.
+    pub(crate) fn read(&self, src: &wgpu::Buffer, offset: u64, bytes: u64) -> Result<Vec<u8>> {
+        let staging = self.buffer("readback", bytes, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST);
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+        enc.copy_buffer_to_buffer(src, offset, &staging, 0, bytes);
+        self.queue.submit([enc.finish()]);
+        map_read(self, &staging, bytes)
+    }
+
+    /// Duration of the last recorded pass, if the adapter has timestamps
+    /// and a pass ran.
+    pub(crate) fn last_pass_time(&self) -> Result<Option<Duration>> {
+        let Some(t) = &self.timer else {
+            return Ok(None);
+        };
+        let t = t.lock().unwrap_or_else(|p| p.into_inner());
+        if !t.recorded {
+            return Ok(None);
+        }
+        let raw = map_read(self, &t.read, 16)?;
+        let ticks: [u64; 2] = bytemuck::pod_read_unaligned(&raw);
+        let ns = ticks[1].saturating_sub(ticks[0]) as f64 * t.period_ns as f64;
+        Ok(Some(Duration::from_nanos(ns as u64)))
+    }
+}
+
+fn buffer(device: &wgpu::Device, label: &str, bytes: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: bytes.max(4).next_multiple_of(4),
+        usage,
+        mapped_at_creation: false,
+    })
+}
+
+/// Maps `buf` (MAP_READ), copies its first `bytes` bytes out and unmaps it.
+fn map_read(ctx: &Context, buf: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
+    let slice = buf.slice(..bytes);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    ctx.wait()?;
+    rx.recv()
+        .map_err(|e| backend_err("readback callback", e))?
+        .map_err(|e| backend_err("mapping a readback buffer", e))?;
+    let out = {
+        let view = slice.get_mapped_range().map_err(|e| backend_err("mapped range", e))?;
+        view.to_vec()
+    };
+    buf.unmap();
+    Ok(out)
+}

@@ -1,0 +1,260 @@
+//! A grid resident on the device: split population buffers A/B, cell flags,
+//! wall table, optional force field, the bind groups over them, and scratch
+//! buffers that stages allocate on first use.
+
+use std::sync::{Arc, Mutex};
+
+use lbm_core::error::{LbmError, Result};
+use lbm_core::geometry::Geometry;
+use lbm_core::grid::{Dims, FaceBc, GridSpec};
+use lbm_core::lattice::{D3Q19, Lattice};
+
+use crate::context::Context;
+use crate::kernels::Kernels;
+use crate::shader::{FORCE, SRC};
+use crate::uniforms::GridParams;
+
+/// Floats per slot of the wall table (`SLOT_STRIDE` in common.wgsl).
+const SLOT_STRIDE: usize = 24;
+/// Face slots before the solid-id slots (`FACE_SLOTS` in common.wgsl).
+const FACE_SLOTS: usize = 6;
+
+/// Buffers a stage allocates the first time it runs on a grid.
+#[derive(Default)]
+pub(crate) struct Scratch {
+    /// Macroscopic output planes and their bind group.
+    pub macro_out: Option<(Vec<wgpu::Buffer>, wgpu::BindGroup)>,
+    /// Diagnostics partials, bind group, number of workgroups.
+    pub diag: Option<(wgpu::Buffer, wgpu::BindGroup, u32)>,
+    /// Obstacle force partials, bind group, capacity in partials.
+    pub forces: Option<(wgpu::Buffer, wgpu::BindGroup, u64)>,
+    /// Refill list, bind group, capacity in cells.
+    pub refill: Option<(wgpu::Buffer, wgpu::BindGroup, usize)>,
+}
+
+/// A D3Q19 f32 grid on a wgpu device. Made by
+/// [`GpuBackend::create_grid`](lbm_core::backend::Backend::create_grid); use it
+/// only with the backend that made it.
+pub struct GpuGrid {
+    pub(crate) spec: GridSpec,
+    pub(crate) kernels: Arc<Kernels>,
+    pub(crate) params: GridParams,
+    pub(crate) params_buf: wgpu::Buffer,
+    pub(crate) cells_buf: wgpu::Buffer,
+    pub(crate) walls_buf: wgpu::Buffer,
+    pub(crate) wall_slots: usize,
+    pub(crate) force: Vec<wgpu::Buffer>,
+    pub(crate) has_field: bool,
+    /// Population buffers A and B, each split into groups of planes.
+    pub(crate) pops: [Vec<wgpu::Buffer>; 2],
+    pub(crate) grid_bg: wgpu::BindGroup,
+    pub(crate) read_bg: [wgpu::BindGroup; 2],
+    pub(crate) rw_bg: [wgpu::BindGroup; 2],
+    /// Which of `pops` holds the current post-collision state.
+    pub(crate) cur: usize,
+    pub(crate) scratch: Mutex<Scratch>,
+}
+
+impl std::fmt::Debug for GpuGrid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "GpuGrid({:?}, {} planes per binding)", self.spec.dims, self.kernels.per)
+    }
+}
+
+impl GpuGrid {
+    /// The grid's description.
+    pub fn spec(&self) -> &GridSpec {
+        &self.spec
+    }
+    /// Dimensions.
+    pub fn dims(&self) -> Dims {
+        self.spec.dims
+    }
+    /// Number of cells.
+    pub fn cells(&self) -> usize {
+        self.spec.dims.cells()
+    }
+    /// Population planes per storage buffer (19 means one buffer per A/B).
+    pub fn planes_per_binding(&self) -> u32 {
+        self.kernels.per
+    }
+    /// Bytes of device memory this grid holds now (populations, flags,
+    /// wall table, force field, scratch buffers).
+    pub fn device_bytes(&self) -> u64 {
+        let mut b: u64 = self.pops.iter().flatten().map(wgpu::Buffer::size).sum();
+        b += self.params_buf.size() + self.cells_buf.size() + self.walls_buf.size();
+        b += self.force.iter().map(wgpu::Buffer::size).sum::<u64>();
+        let s = self.scratch.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some((v, _)) = &s.macro_out {
+            b += v.iter().map(wgpu::Buffer::size).sum::<u64>();
+        }
+        b += s.diag.as_ref().map_or(0, |d| d.0.size());
+        b += s.forces.as_ref().map_or(0, |d| d.0.size());
+        b += s.refill.as_ref().map_or(0, |d| d.0.size());
+        b
+    }
+
+    /// Allocates the buffers of `spec` / `geom` at the rest equilibrium.
+    pub(crate) fn new(ctx: &Context, kernels: Arc<Kernels>, spec: &GridSpec, geom: &Geometry) -> Result<Self> {
+        let n = spec.dims.cells();
+        let per = kernels.per;
+        let mut params = GridParams::new(spec.dims.arr(), &spec.boundaries, spec.force);
+        params.omega = (1.0 / spec.tau) as f32;
+        let params_buf = ctx.uniform("grid params", std::mem::size_of::<GridParams>() as u64);
+        ctx.write(&params_buf, 0, bytemuck::bytes_of(&params));
+        let cells_buf = ctx.storage("cells", 4 * n as u64);
+        let (walls, wall_slots) = wall_table(spec, geom);
+        let walls_buf = ctx.storage("walls", 4 * walls.len() as u64);
+        ctx.write(&cells_buf, 0, bytemuck::cast_slice(&cell_flags(geom)));
+        ctx.write(&walls_buf, 0, bytemuck::cast_slice(&walls));
+        let force = dummy_force(ctx, per);
+        let make = |name: &str| -> Vec<wgpu::Buffer> {
+            (0..SRC.buffers(per))
+                .map(|g| {
+                    let planes = SRC.planes_of(per, g);
+                    let buf = ctx.storage(name, 4 * (planes.len() * n) as u64);
+                    let rest: Vec<f32> =
+                        planes.flat_map(|q| std::iter::repeat_n(D3Q19::W[q as usize] as f32, n)).collect();
+                    ctx.write(&buf, 0, bytemuck::cast_slice(&rest));
+                    buf
+                })
+                .collect()
+        };
+        let pops = [make("populations A"), make("populations B")];
+        let l = &kernels.layouts;
+        let bind = |label: &str, layout: &wgpu::BindGroupLayout, bufs: &[wgpu::Buffer]| {
+            let refs: Vec<&wgpu::Buffer> = bufs.iter().collect();
+            ctx.bind_group(label, layout, 0, &refs)
+        };
+        let read_bg = [bind("A (read)", &l.pop_read, &pops[0]), bind("B (read)", &l.pop_read, &pops[1])];
+        let rw_bg = [bind("A (read-write)", &l.pop_rw, &pops[0]), bind("B (read-write)", &l.pop_rw, &pops[1])];
+        let grid_bg = grid_bind_group(ctx, &kernels, &params_buf, &cells_buf, &walls_buf, &force);
+        Ok(Self {
+            spec: spec.clone(),
+            kernels,
+            params,
+            params_buf,
+            cells_buf,
+            walls_buf,
+            wall_slots,
+            force,
+            has_field: false,
+            pops,
+            grid_bg,
+            read_bg,
+            rw_bg,
+            cur: 0,
+            scratch: Mutex::default(),
+        })
+    }
+
+    /// Rebuilds the group-0 bind group after a buffer in it changed.
+    pub(crate) fn rebind_grid(&mut self, ctx: &Context) {
+        self.grid_bg =
+            grid_bind_group(ctx, &self.kernels, &self.params_buf, &self.cells_buf, &self.walls_buf, &self.force);
+    }
+
+    /// Uploads a new geometry (flags and wall table).
+    pub(crate) fn set_geometry(&mut self, ctx: &Context, geom: &Geometry) {
+        ctx.write(&self.cells_buf, 0, bytemuck::cast_slice(&cell_flags(geom)));
+        let (walls, slots) = wall_table(&self.spec, geom);
+        if slots > self.wall_slots {
+            self.walls_buf = ctx.storage("walls", 4 * walls.len() as u64);
+            self.wall_slots = slots;
+            self.rebind_grid(ctx);
+        }
+        ctx.write(&self.walls_buf, 0, bytemuck::cast_slice(&walls));
+    }
+
+    /// Sets or clears the force field.
+    pub(crate) fn set_force_field(&mut self, ctx: &Context, force: Option<&[f32]>) {
+        let n = self.cells();
+        let per = self.kernels.per;
+        match force {
+            Some(f) => {
+                if !self.has_field {
+                    self.force = (0..FORCE.buffers(per))
+                        .map(|g| ctx.storage("force field", 4 * (FORCE.planes_of(per, g).len() * n) as u64))
+                        .collect();
+                }
+                for (g, buf) in self.force.iter().enumerate() {
+                    let p = FORCE.planes_of(per, g as u32);
+                    let part = &f[p.start as usize * n..p.end as usize * n];
+                    ctx.write(buf, 0, bytemuck::cast_slice(part));
+                }
+                self.has_field = true;
+            }
+            None => {
+                self.force = dummy_force(ctx, per);
+                self.has_field = false;
+            }
+        }
+        self.params.has_field = self.has_field as u32;
+        ctx.write(&self.params_buf, 0, bytemuck::bytes_of(&self.params));
+        self.rebind_grid(ctx);
+    }
+}
+
+fn grid_bind_group(
+    ctx: &Context,
+    kernels: &Kernels,
+    params: &wgpu::Buffer,
+    cells: &wgpu::Buffer,
+    walls: &wgpu::Buffer,
+    force: &[wgpu::Buffer],
+) -> wgpu::BindGroup {
+    let mut b = vec![params, cells, walls];
+    b.extend(force.iter());
+    ctx.bind_group("grid", &kernels.layouts.grid, 0, &b)
+}
+
+/// Stand-ins bound while no force field is set (never read: `has_field = 0`).
+fn dummy_force(ctx: &Context, per: u32) -> Vec<wgpu::Buffer> {
+    (0..FORCE.buffers(per)).map(|_| ctx.storage("no force field", 4)).collect()
+}
+
+/// Per cell: kind in bits 0..8, solid id in bits 16..32.
+fn cell_flags(geom: &Geometry) -> Vec<u32> {
+    geom.kind.iter().zip(&geom.solid_id).map(|(&k, &s)| k as u32 | (s as u32) << 16).collect()
+}
+
+/// The wall table: per slot the Ladd terms `2 w_q (e_q . u_w) / c_s^2`
+/// (computed in f64 and rounded, as the CPU link tables) and the velocity.
+/// Slots 0..6 are the faces, then one per solid id (0: static wall cells).
+fn wall_table(spec: &GridSpec, geom: &Geometry) -> (Vec<f32>, usize) {
+    let ids = geom.solid_id.iter().copied().max().unwrap_or(0).max(geom.velocity.len() as u16) as usize;
+    let slots = FACE_SLOTS + 1 + ids;
+    let mut t = vec![0.0f32; slots * SLOT_STRIDE];
+    for s in 0..slots {
+        let v = if s < FACE_SLOTS {
+            match spec.boundaries.faces[s] {
+                FaceBc::Wall { velocity } => velocity,
+                _ => [0.0; 3],
+            }
+        } else {
+            match s - FACE_SLOTS {
+                0 => [0.0; 3],
+                k => geom.velocity.get(k - 1).copied().unwrap_or([0.0; 3]),
+            }
+        };
+        let slot = &mut t[s * SLOT_STRIDE..(s + 1) * SLOT_STRIDE];
+        for q in 0..D3Q19::Q {
+            let e = D3Q19::E[q];
+            let eu: f64 = (0..3).map(|a| e[a] as f64 * v[a]).sum();
+            slot[q] = (2.0 * D3Q19::W[q] * eu / D3Q19::CS2) as f32;
+        }
+        for a in 0..3 {
+            slot[D3Q19::Q + a] = v[a] as f32;
+        }
+    }
+    (t, slots)
+}
+
+/// Checks that `geom` belongs to `spec` (as the CPU backend does).
+pub(crate) fn check_geom(spec: &GridSpec, geom: &Geometry) -> Result<()> {
+    let n = spec.dims.cells();
+    if geom.dims != spec.dims || geom.kind.len() != n || geom.solid_id.len() != n {
+        return Err(LbmError::LengthMismatch { what: "geometry", expected: n, got: geom.kind.len() });
+    }
+    Ok(())
+}

@@ -1,0 +1,36 @@
+//! # lbm-gpu
+//!
+//! The wgpu backend of the locally-refined lattice Boltzmann solver: the same
+//! [`lbm_core::backend::Backend`] trait as the CPU reference, for D3Q19 with
+//! f32 populations, with WGSL kernels from the repository's `shaders/`
+//! folder (one file per CPU stage module, same names).
+//!
+//! - [`GpuBackend`]: device, queue, pipelines (compiled on first use).
+//! - [`GpuGrid`]: populations A/B stored as structure of arrays
+//!   (`q * cells + i`), split over several storage buffers when one would
+//!   pass the adapter's binding limit (128 MiB on lavapipe).
+//! - [`shader`]: the WGSL sources, the lattice constants generated from
+//!   [`lbm_core::lattice::D3Q19`], naga validation.
+//! - [`uniforms`]: `#[repr(C)]` twins of the shader structs.
+//!
+//! Everything stays on the device during a run; the step's parameters go
+//! through `queue.write_buffer`, and only `download_populations`,
+//! `macroscopic`, `diagnostics` and `obstacle_forces` read back.
+//!
+//! The adapter comes from the environment (`WGPU_ADAPTER_NAME`,
+//! `WGPU_BACKEND`); with none, [`GpuBackend::new`] returns
+//! [`lbm_core::error::LbmError::Backend`].
+#![warn(missing_docs)]
+
+mod backend;
+mod context;
+mod grid;
+pub mod kernels;
+pub mod shader;
+pub mod uniforms;
+
+pub use backend::GpuBackend;
+pub use context::GpuOptions;
+pub use grid::GpuGrid;
+/// naga, as used to validate the shaders (same version as wgpu's).
+pub use naga;

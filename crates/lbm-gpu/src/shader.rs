@@ -1,0 +1,224 @@
+//! WGSL sources: the files in `shaders/`, the lattice constants generated
+//! from [`lbm_core::lattice::D3Q19`], and the bindings of fields split over
+//! several storage buffers.
+//!
+//! A stage's full source is, in order: the generated lattice constants, the
+//! generated split-field bindings and accessors, `shaders/shared/common.wgsl`,
+//! then the stage file. WGSL declarations are order-free, so the files use
+//! `Q`, `E`, `W`, `OPP`, `src_load(q, c)`, `dst_store(q, c, v)` and so on as
+//! if they were written there.
+
+use std::fmt::Write;
+
+use lbm_core::lattice::{D3Q19, Lattice};
+
+/// `shaders/shared/common.wgsl`: uniform, cell flags, wall table, `feq`, pull rule.
+pub const COMMON: &str = include_str!("../../../shaders/shared/common.wgsl");
+
+/// One WGSL file of `shaders/` and what it needs generated in front of it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ShaderFile {
+    /// Path relative to the repository root, for messages.
+    pub path: &'static str,
+    /// Its text.
+    pub text: &'static str,
+    /// Split fields it binds beside the force field of group 0.
+    pub fields: &'static [SplitField],
+}
+
+/// A field of `planes` planes of one f32 per cell, stored as groups of
+/// planes in separate buffers (one binding each) so that no binding passes
+/// the adapter's `max_storage_buffer_binding_size`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SplitField {
+    /// Name prefix: bindings `<name>_0..`, accessors `<name>_load` and `<name>_store`.
+    pub name: &'static str,
+    /// Bind group.
+    pub group: u32,
+    /// Binding of the first buffer; the others follow.
+    pub first_binding: u32,
+    /// Number of planes.
+    pub planes: u32,
+    /// True for `read_write` (also generates `<name>_store`).
+    pub writable: bool,
+}
+
+impl SplitField {
+    /// Number of buffers (bindings) with at most `per` planes each.
+    pub fn buffers(&self, per: u32) -> u32 {
+        self.planes.div_ceil(per.clamp(1, self.planes))
+    }
+    /// Planes of buffer `g`: `start..end`.
+    pub fn planes_of(&self, per: u32, g: u32) -> std::ops::Range<u32> {
+        let per = per.clamp(1, self.planes);
+        g * per..((g + 1) * per).min(self.planes)
+    }
+}
+
+/// Populations read by a stage (group 1).
+pub const SRC: SplitField = SplitField { name: "src", group: 1, first_binding: 0, planes: 19, writable: false };
+/// Populations written by stream-collide (group 2).
+pub const DST: SplitField = SplitField { name: "dst", group: 2, first_binding: 0, planes: 19, writable: true };
+/// Macroscopic output: rho, ux, uy, uz (group 2).
+pub const MACRO_OUT: SplitField = SplitField { name: "out", group: 2, first_binding: 0, planes: 4, writable: true };
+/// Populations updated in place by refill (group 3).
+pub const POP_RW: SplitField = SplitField { name: "pop", group: 3, first_binding: 0, planes: 19, writable: true };
+/// The per-cell body force, SoA `a * cells + i` (group 0, after the fixed bindings).
+pub const FORCE: SplitField = SplitField { name: "force", group: 0, first_binding: 3, planes: 3, writable: false };
+
+/// `shaders/stream_collide.wgsl`.
+pub const STREAM_COLLIDE: ShaderFile = ShaderFile {
+    path: "shaders/stream_collide.wgsl",
+    text: include_str!("../../../shaders/stream_collide.wgsl"),
+    fields: &[SRC, DST],
+};
+/// `shaders/macroscopic.wgsl`.
+pub const MACROSCOPIC: ShaderFile = ShaderFile {
+    path: "shaders/macroscopic.wgsl",
+    text: include_str!("../../../shaders/macroscopic.wgsl"),
+    fields: &[SRC, MACRO_OUT],
+};
+/// `shaders/diagnostics.wgsl`.
+pub const DIAGNOSTICS: ShaderFile = ShaderFile {
+    path: "shaders/diagnostics.wgsl",
+    text: include_str!("../../../shaders/diagnostics.wgsl"),
+    fields: &[SRC],
+};
+/// `shaders/boundaries.wgsl`: obstacle forces and refill.
+pub const BOUNDARIES: ShaderFile = ShaderFile {
+    path: "shaders/boundaries.wgsl",
+    text: include_str!("../../../shaders/boundaries.wgsl"),
+    fields: &[SRC, POP_RW],
+};
+
+/// Every stage file, for validation.
+pub const FILES: [ShaderFile; 4] = [STREAM_COLLIDE, MACROSCOPIC, DIAGNOSTICS, BOUNDARIES];
+
+/// `v` as an exact WGSL hexadecimal f32 literal (no decimal rounding).
+pub fn wgsl_f32(v: f32) -> String {
+    if v == 0.0 {
+        return if v.is_sign_negative() { "-0.0f" } else { "0.0f" }.into();
+    }
+    assert!(v.is_normal(), "only normal constants are emitted, got {v}");
+    let b = v.to_bits();
+    let sign = if b >> 31 == 1 { "-" } else { "" };
+    let exp = ((b >> 23) & 0xff) as i32 - 127;
+    let frac = (b & 0x7f_ffff) << 1;
+    format!("{sign}0x1.{frac:06x}p{exp}f")
+}
+
+/// The WGSL constant block of lattice `L`: `Q`, `E`, `W` (rounded to f32
+/// as the CPU's `R::from_f64` does), `OPP`.
+pub fn lattice_constants<L: Lattice>() -> String {
+    let q = L::Q;
+    let mut s = format!("// generated from lbm_core::lattice::{}\nconst Q: u32 = {q}u;\n", L::NAME);
+    let e: Vec<String> = L::E.iter().map(|e| format!("vec3<i32>({}, {}, {})", e[0], e[1], e[2])).collect();
+    let w: Vec<String> = L::W.iter().map(|&w| wgsl_f32(w as f32)).collect();
+    let o: Vec<String> = L::OPP.iter().map(|o| format!("{o}u")).collect();
+    let _ = writeln!(s, "const E = array<vec3<i32>, {q}>({});", e.join(", "));
+    let _ = writeln!(s, "const W = array<f32, {q}>({});", w.join(", "));
+    let _ = writeln!(s, "const OPP = array<u32, {q}>({});", o.join(", "));
+    s
+}
+
+/// Bindings and accessors of `field` with at most `per` planes per buffer.
+pub fn split_field(field: &SplitField, per: u32) -> String {
+    let per = per.clamp(1, field.planes);
+    let k = field.buffers(per);
+    let n = field.name;
+    let access = if field.writable { "read_write" } else { "read" };
+    let mut s = format!("// {n}: {} planes, {per} per binding, {k} bindings\n", field.planes);
+    for g in 0..k {
+        let _ = writeln!(
+            s,
+            "@group({}) @binding({}) var<storage, {access}> {n}_{g}: array<f32>;",
+            field.group,
+            field.first_binding + g
+        );
+    }
+    let index = if k == 1 { "q * params.cells + c".to_string() } else { format!("(q % {per}u) * params.cells + c") };
+    let arms = |body: &dyn Fn(u32) -> String| {
+        let mut a = String::new();
+        for g in 0..k - 1 {
+            let _ = writeln!(a, "        case {g}u: {{ {} }}", body(g));
+        }
+        let _ = writeln!(a, "        default: {{ {} }}", body(k - 1));
+        a
+    };
+    if k == 1 {
+        let _ = writeln!(s, "fn {n}_load(q: u32, c: u32) -> f32 {{\n    return {n}_0[{index}];\n}}");
+        if field.writable {
+            let _ = writeln!(s, "fn {n}_store(q: u32, c: u32, v: f32) {{\n    {n}_0[{index}] = v;\n}}");
+        }
+    } else {
+        let _ = writeln!(
+            s,
+            "fn {n}_load(q: u32, c: u32) -> f32 {{\n    let i = {index};\n    var v: f32;\n    switch (q / {per}u) {{\n{}    }}\n    return v;\n}}",
+            arms(&|g| format!("v = {n}_{g}[i];"))
+        );
+        if field.writable {
+            let _ = writeln!(
+                s,
+                "fn {n}_store(q: u32, c: u32, v: f32) {{\n    let i = {index};\n    switch (q / {per}u) {{\n{}    }}\n}}",
+                arms(&|g| format!("{n}_{g}[i] = v;"))
+            );
+        }
+    }
+    s
+}
+
+/// The complete source of `file` for buffers of at most `per` planes.
+pub fn source(file: &ShaderFile, per: u32) -> String {
+    let mut s = lattice_constants::<D3Q19>();
+    s.push_str(&split_field(&FORCE, per));
+    for f in file.fields {
+        s.push_str(&split_field(f, per));
+    }
+    s.push_str("// shaders/shared/common.wgsl\n");
+    s.push_str(COMMON);
+    let _ = writeln!(s, "// {}", file.path);
+    s.push_str(file.text);
+    s
+}
+
+/// Parses and validates `source` with naga; the error text points at the
+/// line (named `path`) with a caret.
+pub fn validate(source: &str, path: &str) -> Result<(naga::Module, naga::valid::ModuleInfo), String> {
+    let module = naga::front::wgsl::parse_str(source).map_err(|e| e.emit_to_string_with_path(source, path))?;
+    let info = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
+        .validate(&module)
+        .map_err(|e| e.emit_to_string_with_path(source, path))?;
+    Ok((module, info))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hex_literals_are_exact() {
+        for v in [1.0f32 / 3.0, 1.0 / 18.0, 1.0 / 36.0, -2.5, 1.0, 0.1] {
+            let s = wgsl_f32(v);
+            let t = s.trim_end_matches('f');
+            let neg = t.starts_with('-');
+            let t = t.trim_start_matches('-').trim_start_matches("0x1.");
+            let (m, e) = t.split_once('p').unwrap();
+            let m = u32::from_str_radix(m, 16).unwrap();
+            let e: i32 = e.parse().unwrap();
+            let back = (1.0 + m as f64 / (1u64 << 24) as f64) * 2f64.powi(e);
+            assert_eq!((if neg { -back } else { back }) as f32, v, "{s}");
+        }
+    }
+
+    #[test]
+    fn every_stage_validates_for_several_splits() {
+        for f in FILES {
+            for per in [19, 16, 3, 1] {
+                let src = source(&f, per);
+                if let Err(e) = validate(&src, f.path) {
+                    panic!("{} with {per} planes per binding:\n{e}", f.path);
+                }
+            }
+        }
+    }
+}

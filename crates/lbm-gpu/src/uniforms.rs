@@ -1,0 +1,127 @@
+//! Host twins of the structs the shaders read and write. Each is
+//! `#[repr(C)]` + `Pod` with the WGSL layout; `tests/shaders.rs` checks the
+//! sizes against naga's layouter so the two cannot drift.
+
+use bytemuck::{Pod, Zeroable};
+use lbm_core::grid::{Boundaries, FaceBc};
+
+/// One face of the domain (`FaceBc` in `shaders/shared/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct FaceParams {
+    /// Wall or inlet velocity (w unused).
+    pub vel: [f32; 4],
+    /// Boundary code: 0 periodic, 1 wall, 2 inlet, 3 outflow, 4 pressure outlet, 5 interface.
+    pub kind: u32,
+    /// Outlet density (pressure outlet only).
+    pub rho: f32,
+    /// Padding to 32 bytes.
+    pub pad: [u32; 2],
+}
+
+impl FaceParams {
+    /// The face's condition in shader form (f64 values rounded to f32).
+    pub fn from_bc(bc: FaceBc) -> Self {
+        let v3 = |v: [f64; 3]| [v[0] as f32, v[1] as f32, v[2] as f32, 0.0];
+        let (kind, vel, rho) = match bc {
+            FaceBc::Periodic => (0, [0.0; 4], 0.0),
+            FaceBc::Wall { velocity } => (1, v3(velocity), 0.0),
+            FaceBc::Inlet { velocity } => (2, v3(velocity), 0.0),
+            FaceBc::Outflow => (3, [0.0; 4], 0.0),
+            FaceBc::PressureOutlet { rho } => (4, [0.0; 4], rho as f32),
+            FaceBc::Interface => (5, [0.0; 4], 0.0),
+        };
+        Self { vel, kind, rho, pad: [0; 2] }
+    }
+}
+
+/// The per-grid uniform (`Params` in `shaders/shared/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GridParams {
+    /// Cells along x.
+    pub nx: u32,
+    /// Cells along y.
+    pub ny: u32,
+    /// Cells along z.
+    pub nz: u32,
+    /// `nx * ny * nz`.
+    pub cells: u32,
+    /// Relaxation rate of the step, `1 / tau`.
+    pub omega: f32,
+    /// 1 when the Guo term is on (step force or force field).
+    pub has_force: u32,
+    /// 1 when a force field is bound.
+    pub has_field: u32,
+    /// Padding.
+    pub pad0: u32,
+    /// Uniform force of the step (w unused).
+    pub step_force: [f32; 4],
+    /// Uniform force of the grid spec, for macroscopic and diagnostics (w unused).
+    pub spec_force: [f32; 4],
+    /// Faces in `Face` order.
+    pub faces: [FaceParams; 6],
+}
+
+impl GridParams {
+    /// Parameters of a grid of `dims` with `boundaries` and spec force `force`.
+    pub fn new(dims: [usize; 3], boundaries: &Boundaries, force: [f64; 3]) -> Self {
+        Self {
+            nx: dims[0] as u32,
+            ny: dims[1] as u32,
+            nz: dims[2] as u32,
+            cells: (dims[0] * dims[1] * dims[2]) as u32,
+            spec_force: [force[0] as f32, force[1] as f32, force[2] as f32, 0.0],
+            faces: boundaries.faces.map(FaceParams::from_bc),
+            ..Default::default()
+        }
+    }
+}
+
+/// One workgroup's share of the diagnostics (`DiagPartial` in `shaders/diagnostics.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct DiagPartial {
+    /// Sum of density.
+    pub mass: f32,
+    /// Sum of `rho u`, x.
+    pub mom_x: f32,
+    /// Sum of `rho u`, y.
+    pub mom_y: f32,
+    /// Sum of `rho u`, z.
+    pub mom_z: f32,
+    /// Smallest population (NaN left out).
+    pub min_population: f32,
+    /// Largest speed as an ordered key (0: none positive, `u32::MAX`: NaN, else f32 bits).
+    pub max_key: u32,
+    /// Cell of the largest speed (lowest index among equal keys).
+    pub max_cell: u32,
+    /// Lowest non-finite cell, `u32::MAX` if none.
+    pub first_bad: u32,
+    /// Non-solid cells counted.
+    pub fluid: u32,
+}
+
+/// One entry of the refill list (`RefillCell` in `shaders/boundaries.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct RefillCell {
+    /// Cell index.
+    pub cell: u32,
+    /// Wall velocity, x.
+    pub ux: f32,
+    /// Wall velocity, y.
+    pub uy: f32,
+    /// Wall velocity, z.
+    pub uz: f32,
+}
+
+/// Header of the refill list (`RefillList` in `shaders/boundaries.wgsl`), followed by the cells.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct RefillHeader {
+    /// Number of cells that follow.
+    pub count: u32,
+    /// Padding to 16 bytes.
+    pub pad: [u32; 3],
+}

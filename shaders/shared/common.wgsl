@@ -1,0 +1,187 @@
+// Shared by every stage (twin of lbm-core's backend.rs `feq` and geometry.rs
+// `pull_source`): the grid uniform, cell flags, wall table, equilibrium and
+// the pull rule.
+//
+// Put in front of this file by lbm-gpu (src/shader.rs): the lattice
+// constants Q, E, W, OPP generated from lbm_core::lattice::D3Q19, and the
+// split field bindings with their `<name>_load` / `<name>_store` accessors.
+
+// One face of the domain. `kind` is a BC_* code; `vel` is the wall or inlet
+// velocity, `rho` the outlet density.
+struct FaceBc {
+    vel: vec4<f32>,
+    kind: u32,
+    rho: f32,
+    pad0: u32,
+    pad1: u32,
+}
+
+// Per-grid uniform, rewritten by queue.write_buffer when omega or the step
+// force change. Mirrors `GridParams` in lbm-gpu/src/uniforms.rs.
+struct Params {
+    nx: u32,
+    ny: u32,
+    nz: u32,
+    cells: u32,
+    omega: f32,
+    // 1 when a uniform step force or a force field acts (Guo term on).
+    has_force: u32,
+    // 1 when a per-cell force field is bound.
+    has_field: u32,
+    pad0: u32,
+    // Force of this step (StepParams::force); w unused.
+    step_force: vec4<f32>,
+    // Force of the grid spec, used by macroscopic and diagnostics.
+    spec_force: vec4<f32>,
+    faces: array<FaceBc, 6>,
+}
+
+const KIND_FLUID: u32 = 0u;
+const KIND_WALL: u32 = 1u;
+const KIND_OBSTACLE: u32 = 2u;
+const KIND_INLET: u32 = 3u;
+const KIND_OUTLET: u32 = 4u;
+
+const BC_PERIODIC: u32 = 0u;
+const BC_WALL: u32 = 1u;
+const BC_INLET: u32 = 2u;
+const BC_OUTFLOW: u32 = 3u;
+const BC_PRESSURE: u32 = 4u;
+const BC_INTERFACE: u32 = 5u;
+
+// Wall table: one slot per face (0..6), then one per solid id (6 + id, id 0
+// for static wall cells). A slot holds Q Ladd terms and the velocity.
+const SLOT_STRIDE: u32 = 24u;
+const SLOT_VELOCITY: u32 = 19u;
+const FACE_SLOTS: u32 = 6u;
+
+const NONE: u32 = 0xffffffffu;
+
+@group(0) @binding(0) var<uniform> params: Params;
+// Per cell: kind in bits 0..8, solid id in bits 16..32.
+@group(0) @binding(1) var<storage, read> cells: array<u32>;
+@group(0) @binding(2) var<storage, read> walls: array<f32>;
+
+fn cell_kind(c: u32) -> u32 {
+    return cells[c] & 0xffu;
+}
+
+fn is_solid(kind: u32) -> bool {
+    return kind == KIND_WALL || kind == KIND_OBSTACLE;
+}
+
+// Linear cell of an invocation in a 1-D launch folded into x and y
+// (x is capped at the workgroup-count limit).
+fn launch_index(wid: vec3<u32>, nwg: vec3<u32>, lid: u32, size: u32) -> u32 {
+    return (wid.y * nwg.x + wid.x) * size + lid;
+}
+
+fn cell_coords(c: u32) -> vec3<u32> {
+    return vec3<u32>(c % params.nx, (c / params.nx) % params.ny, c / (params.nx * params.ny));
+}
+
+fn cell_at(p: vec3<u32>) -> u32 {
+    return p.x + params.nx * (p.y + params.ny * p.z);
+}
+
+// Ladd's moving-wall term 2 w_q (e_q . u_w) / c_s^2 of a wall slot, computed
+// on the host in f64 exactly as the CPU tables.
+fn wall_add(slot: u32, q: u32) -> f32 {
+    return walls[slot * SLOT_STRIDE + q];
+}
+
+fn slot_velocity(slot: u32) -> vec3<f32> {
+    let b = slot * SLOT_STRIDE + SLOT_VELOCITY;
+    return vec3<f32>(walls[b], walls[b + 1u], walls[b + 2u]);
+}
+
+// Equilibrium of direction q (eq. 8), same operation order as the CPU.
+fn feq(q: u32, rho: f32, u: vec3<f32>) -> f32 {
+    let e = vec3<f32>(E[q]);
+    let eu = e.x * u.x + e.y * u.y + e.z * u.z;
+    let usq = u.x * u.x + u.y * u.y + u.z * u.z;
+    return W[q] * rho * (1.0 + 3.0 * eu + 4.5 * eu * eu - 1.5 * usq);
+}
+
+// Adds +v, -v or nothing per axis, as the CPU moment loops do (no 0 * v, so
+// an infinite v does not turn into NaN on an axis it does not touch).
+fn accumulate(j: vec3<f32>, e: vec3<i32>, v: f32) -> vec3<f32> {
+    var r = j;
+    if (e.x == 1) { r.x += v; } else if (e.x == -1) { r.x -= v; }
+    if (e.y == 1) { r.y += v; } else if (e.y == -1) { r.y -= v; }
+    if (e.z == 1) { r.z += v; } else if (e.z == -1) { r.z -= v; }
+    return r;
+}
+
+// The pull rule (geometry.rs `pull_source`): where population q of the fluid
+// cell at p comes from. Returns (cell, 0) for a streamed source, (slot, 1)
+// for a bounce-back: out of the domain through a wall face (the first wall
+// axis in x, y, z order), or a solid source cell. Periodic faces wrap, all
+// other faces clamp to the boundary row (zero gradient).
+fn pull_source(q: u32, p: vec3<u32>) -> vec2<u32> {
+    let n = vec3<i32>(i32(params.nx), i32(params.ny), i32(params.nz));
+    let pi = vec3<i32>(p);
+    var s = pi - E[q];
+    var wall = NONE;
+    for (var a = 0u; a < 3u; a++) {
+        let v = s[a];
+        if (v < 0 || v >= n[a]) {
+            let face = 2u * a + select(0u, 1u, v >= n[a]);
+            let bc = params.faces[face].kind;
+            if (bc == BC_PERIODIC) {
+                s[a] = (v + n[a]) % n[a];
+            } else {
+                if (bc == BC_WALL && wall == NONE) {
+                    wall = face;
+                }
+                s[a] = pi[a];
+            }
+        }
+    }
+    if (wall != NONE) {
+        return vec2<u32>(wall, 1u);
+    }
+    let i = cell_at(vec3<u32>(s));
+    let info = cells[i];
+    if (is_solid(info & 0xffu)) {
+        return vec2<u32>(FACE_SLOTS + (info >> 16u), 1u);
+    }
+    return vec2<u32>(i, 0u);
+}
+
+fn on_face(p: vec3<u32>, face: u32) -> bool {
+    let a = face / 2u;
+    let n = vec3<u32>(params.nx, params.ny, params.nz);
+    let layer = select(0u, n[a] - 1u, face % 2u == 1u);
+    return p[a] == layer;
+}
+
+// First face (in Face order) that p lies on with boundary code bc, or NONE.
+fn first_face_with(p: vec3<u32>, bc: u32) -> u32 {
+    for (var f = 0u; f < 6u; f++) {
+        if (on_face(p, f) && params.faces[f].kind == bc) {
+            return f;
+        }
+    }
+    return NONE;
+}
+
+// Body force of the grid spec plus the force field, for the moments of
+// stored populations (u = (sum f e - F/2) / rho).
+fn spec_force_at(c: u32) -> vec3<f32> {
+    var f = params.spec_force.xyz;
+    if (params.has_field != 0u) {
+        f = vec3<f32>(f.x + force_load(0u, c), f.y + force_load(1u, c), f.z + force_load(2u, c));
+    }
+    return f;
+}
+
+// Bit tests: WGSL lets implementations assume finite floats, so NaN and
+// infinity are detected on the bit pattern.
+fn is_finite_f32(v: f32) -> bool {
+    return (bitcast<u32>(v) & 0x7f800000u) != 0x7f800000u;
+}
+
+fn is_nan_f32(v: f32) -> bool {
+    return (bitcast<u32>(v) & 0x7fffffffu) > 0x7f800000u;
+}
