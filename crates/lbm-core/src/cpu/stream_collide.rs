@@ -1,18 +1,20 @@
 //! Fused pull stream-collide with Guo forcing (twin of `shaders/stream_collide.wgsl`).
 //!
-//! Row by row (x fastest): the 19 source rows are gathered into a scratch
-//! block (periodic wrap and zero-gradient clamp at the ends), bounce-back
-//! links overwrite their entries, patch interface nodes take their
-//! pre-collision values from the face buffer, then moments and the BGK
-//! update run with x innermost so they vectorise. Rows are independent, so
-//! the result does not depend on the number of threads.
+//! Row by row (x fastest). A plain row reads its 19 shifted source rows in
+//! place and runs moments and the BGK update with x innermost, so the loops
+//! vectorise; the two end cells (periodic wrap or zero-gradient clamp) and
+//! the few cells with bounce-back links, patch-interface values or special
+//! operations are then redone one by one from a small gathered block. A row
+//! with many such cells (a wall plane, a patch face) is gathered whole
+//! instead. Rows are independent, so the result does not depend on the
+//! number of threads.
 
 use rayon::prelude::*;
 
 use super::CpuGrid;
-use super::boundaries::SpecialOp;
+use super::boundaries::{Link, Special, SpecialOp};
 use crate::backend::{StepParams, feq_shifted};
-use crate::lattice::Lattice;
+use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 
 /// Interface nodes of a patch, by row: node `(x, row)` reads its
@@ -20,7 +22,7 @@ use crate::real::Real;
 pub(crate) struct InterfaceIn<'a, R> {
     /// Per-row offsets into `entries` (`rows + 1`).
     pub row_start: &'a [u32],
-    /// `(x, slot)` per interface node, sorted by row.
+    /// `(x, slot)` per interface node, sorted by row, then x.
     pub entries: &'a [(u32, u32)],
     /// Packed face buffer, SoA over the `m` interface nodes.
     pub face: &'a [R],
@@ -34,18 +36,40 @@ struct OutPtr<R>(*mut R);
 unsafe impl<R> Send for OutPtr<R> {}
 unsafe impl<R> Sync for OutPtr<R> {}
 impl<R> OutPtr<R> {
+    /// The output run of `m` values from `i`.
+    ///
+    /// # Safety
+    /// `i + m` is inside the buffer and no other thread writes that run.
     #[inline(always)]
-    fn at(&self, i: usize) -> *mut R {
-        // SAFETY: callers stay inside the buffer; see `run`.
-        unsafe { self.0.add(i) }
+    unsafe fn run_mut<'a>(&self, i: usize, m: usize) -> &'a mut [R] {
+        // SAFETY: guaranteed by the caller.
+        unsafe { std::slice::from_raw_parts_mut(self.0.add(i), m) }
     }
 }
 
-struct Scratch<R> {
-    f: Vec<R>,
-    rho: Vec<R>,
-    u: [Vec<R>; 3],
-    force: [Vec<R>; 3],
+/// Cells per chunk: the kernel works on fixed-width lanes so every loop
+/// has a compile-time trip count and vectorises without scalar tails.
+const W: usize = 8;
+
+/// What every chunk of a step shares.
+struct Ctx<'a, R> {
+    n: usize,
+    nx: usize,
+    src: &'a [R],
+    out: OutPtr<R>,
+    field: Option<&'a [R]>,
+    has_force: bool,
+    p: &'a StepParams<R>,
+    per_x: bool,
+}
+
+/// The rows of one boundary-table row.
+struct RowTables<'a, R> {
+    base: usize,
+    srow: [usize; MAX_Q],
+    links: &'a [Link<R>],
+    specials: &'a [Special<R>],
+    ifc: &'a [(u32, u32)],
 }
 
 /// One step: reads `f[cur]`, writes `f[1 - cur]`, then flips `cur`.
@@ -55,144 +79,253 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, p: &StepParams<R>,
     let n = d.cells();
     let (a, b) = grid.f.split_at_mut(1);
     let (src, dst) = if grid.cur == 0 { (&a[0][..], &mut b[0][..]) } else { (&b[0][..], &mut a[0][..]) };
-    let out = OutPtr(dst.as_mut_ptr());
     let faces = grid.spec.boundaries.faces;
     let per = [0, 1, 2].map(|ax| matches!(faces[2 * ax], crate::grid::FaceBc::Periodic));
     let bc = &grid.bc;
     let field = grid.force_field.as_deref();
-    let has_force = field.is_some() || p.force.iter().any(|&v| v != R::zero());
-    let new_scratch = || Scratch {
-        f: vec![R::zero(); L::Q * nx],
-        rho: vec![R::zero(); nx],
-        u: std::array::from_fn(|_| vec![R::zero(); nx]),
-        force: std::array::from_fn(|_| vec![R::zero(); nx]),
+    let ctx = Ctx {
+        n,
+        nx,
+        src,
+        out: OutPtr(dst.as_mut_ptr()),
+        field,
+        has_force: field.is_some() || p.force.iter().any(|&v| v != R::zero()),
+        p,
+        per_x: per[0],
     };
-    (0..ny * nz).into_par_iter().with_min_len(2).for_each_init(new_scratch, |s, row| {
+    (0..ny * nz).into_par_iter().with_min_len(2).for_each_init(Vec::<u32>::new, |rest, row| {
         let (y, z) = (row % ny, row / ny);
-        let base = row * nx;
-        // 1. gather: f_q(x) = f*_q(x - e_q)
+        // Start of the source row of each direction: f_q(x) = f*_q(x - e_q).
+        let mut srow = [0usize; MAX_Q];
         for q in 0..L::Q {
             let e = L::E[q];
             let sy = wrap(y as i64 - e[1] as i64, ny, per[1]);
             let sz = wrap(z as i64 - e[2] as i64, nz, per[2]);
-            let srow = &src[q * n + (sy + ny * sz) * nx..][..nx];
-            let t = &mut s.f[q * nx..(q + 1) * nx];
-            match e[0] {
-                0 => t.copy_from_slice(srow),
-                1 => {
-                    t[1..].copy_from_slice(&srow[..nx - 1]);
-                    t[0] = srow[wrap(-1, nx, per[0])];
-                }
-                _ => {
-                    t[..nx - 1].copy_from_slice(&srow[1..]);
-                    t[nx - 1] = srow[wrap(nx as i64, nx, per[0])];
-                }
-            }
+            srow[q] = q * n + (sy + ny * sz) * nx;
         }
-        // 2. bounce-back links (eq. of Ladd for moving walls)
-        for l in &bc.links[bc.row_links[row] as usize..bc.row_links[row + 1] as usize] {
-            let (q, x) = (l.q as usize, l.x as usize);
-            s.f[q * nx + x] = src[L::OPP[q] * n + base + x] + l.add;
-        }
-        // 3. patch interface nodes: pre-collision values from the coarse grid
-        if let Some(i) = iface {
-            for &(x, slot) in &i.entries[i.row_start[row] as usize..i.row_start[row + 1] as usize] {
-                for q in 0..L::Q {
-                    s.f[q * nx + x as usize] = i.face[q * i.m + slot as usize];
-                }
+        let t = RowTables {
+            base: row * nx,
+            srow,
+            links: &bc.links[bc.row_links[row] as usize..bc.row_links[row + 1] as usize],
+            specials: &bc.specials[bc.row_specials[row] as usize..bc.row_specials[row + 1] as usize],
+            ifc: iface.map_or(&[][..], |i| &i.entries[i.row_start[row] as usize..i.row_start[row + 1] as usize]),
+        };
+        rest.clear();
+        let dirty = t.links.len() / 4 + t.specials.len() + t.ifc.len();
+        // Interior chunks read the source rows in place (x - e_x stays inside the row).
+        let mut tail = nx as u32;
+        if dirty <= nx / 8 && nx >= W + 2 {
+            let mut x0 = 1;
+            while x0 + W < nx {
+                direct_chunk::<L, R>(&ctx, &t, x0);
+                x0 += W;
             }
-        }
-        // 4. moments (`rho` holds rho - 1: populations are stored shifted)
-        let Scratch { f, rho, u, force } = s;
-        rho.copy_from_slice(&f[..nx]);
-        for c in u.iter_mut() {
-            c.fill(R::zero());
-        }
-        for q in 1..L::Q {
-            let t = &f[q * nx..(q + 1) * nx];
-            for x in 0..nx {
-                rho[x] += t[x];
+            if x0 < nx - 1 {
+                // Last chunk overlaps the previous one: recomputing a cell gives the same values.
+                direct_chunk::<L, R>(&ctx, &t, nx - 1 - W);
             }
-            for ax in 0..L::D {
-                let c = &mut u[ax];
-                match L::E[q][ax] {
-                    1 => (0..nx).for_each(|x| c[x] += t[x]),
-                    -1 => (0..nx).for_each(|x| c[x] -= t[x]),
-                    _ => {}
-                }
-            }
-        }
-        let half = R::from_f64(0.5);
-        if has_force {
-            for ax in 0..3 {
-                match field {
-                    Some(ff) => {
-                        let fr = &ff[ax * n + base..][..nx];
-                        (0..nx).for_each(|x| force[ax][x] = fr[x] + p.force[ax]);
-                    }
-                    None => force[ax].fill(p.force[ax]),
-                }
-            }
-            for ax in 0..3 {
-                (0..nx).for_each(|x| u[ax][x] = (u[ax][x] + half * force[ax][x]) / (R::one() + rho[x]));
-            }
+            rest.extend([0, nx as u32 - 1]);
+            rest.extend(t.links.iter().map(|l| l.x));
+            rest.extend(t.specials.iter().map(|sp| sp.x));
+            rest.extend(t.ifc.iter().map(|e| e.0));
         } else {
-            for ax in 0..L::D {
-                (0..nx).for_each(|x| u[ax][x] = u[ax][x] / (R::one() + rho[x]));
-            }
+            tail = 0;
         }
-        // 5. BGK collision with Guo's forcing, written to the output rows
-        let c = R::from_f64;
-        let om = p.omega;
-        let one_m_half_om = R::one() - half * om;
-        for q in 0..L::Q {
-            let e = L::E[q];
-            let (ex, ey, ez) = (c(e[0] as f64), c(e[1] as f64), c(e[2] as f64));
-            let w = c(L::W[q]);
-            let t = &f[q * nx..(q + 1) * nx];
-            // SAFETY: row `row` owns indices q*n + base .. + nx of the output.
-            let o = unsafe { std::slice::from_raw_parts_mut(out.at(q * n + base), nx) };
-            for x in 0..nx {
-                let (ux, uy, uz) = (u[0][x], u[1][x], u[2][x]);
-                let eu = ex * ux + ey * uy + ez * uz;
-                let usq = ux * ux + uy * uy + uz * uz;
-                let rd = rho[x];
-                let fe = w * (rd + (R::one() + rd) * (c(3.0) * eu + c(4.5) * eu * eu - c(1.5) * usq));
-                o[x] = t[x] + om * (fe - t[x]);
-            }
-            if has_force {
-                for x in 0..nx {
-                    let (ux, uy, uz) = (u[0][x], u[1][x], u[2][x]);
-                    let (fx, fy, fz) = (force[0][x], force[1][x], force[2][x]);
-                    let eu = ex * ux + ey * uy + ez * uz;
-                    let ef = ex * fx + ey * fy + ez * fz;
-                    let uf = ux * fx + uy * fy + uz * fz;
-                    // Guo: w [3 (e - u) + 9 (e.u) e] . F, times (1 - omega/2)
-                    o[x] += one_m_half_om * w * (c(3.0) * (ef - uf) + c(9.0) * eu * ef);
-                }
-            }
-        }
-        // 6. special cells
-        for sp in &bc.specials[bc.row_specials[row] as usize..bc.row_specials[row + 1] as usize] {
-            let x = sp.x as usize;
-            let ux = [u[0][x], u[1][x], u[2][x]];
-            for q in 0..L::Q {
-                // SAFETY: as above, inside this row.
-                let o = unsafe { &mut *out.at(q * n + base + x) };
-                *o = match sp.op {
-                    SpecialOp::Solid => R::zero(),
-                    SpecialOp::Inlet(uin) => feq_shifted::<L, R>(q, rho[x], uin),
-                    SpecialOp::Pressure(r0) => {
-                        *o - feq_shifted::<L, R>(q, rho[x], ux) + feq_shifted::<L, R>(q, r0 - R::one(), ux)
-                    }
-                };
-            }
+        // Everything else (row ends, the tail, cells with links, interface
+        // values or special ops) is gathered lane by lane and redone.
+        rest.extend(tail..nx as u32);
+        rest.sort_unstable();
+        rest.dedup();
+        for xs in rest.chunks(W) {
+            gathered_chunk::<L, R>(&ctx, &t, xs, iface);
         }
     });
     grid.cur = 1 - grid.cur;
 }
 
+/// `W` consecutive cells from `x0` (`1 <= x0`, `x0 + W < nx`), read in place.
+#[inline(always)]
+fn direct_chunk<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, x0: usize) {
+    let ins: [&[R; W]; MAX_Q] = std::array::from_fn(|q| {
+        let q = q.min(L::Q - 1);
+        let start = (t.srow[q] as i64 + x0 as i64 - L::E[q][0] as i64) as usize;
+        ctx.src[start..start + W].try_into().unwrap()
+    });
+    let force = chunk_force(ctx, |j| t.base + x0 + j);
+    collide_chunk::<L, R>(ctx.p, &ins, &force, ctx.has_force, |q, o| {
+        // SAFETY: this thread owns the row; x0 + W < nx.
+        unsafe { ctx.out.run_mut(q * ctx.n + t.base + x0, W) }.copy_from_slice(o);
+    });
+}
+
+/// Up to `W` cells `xs` of the row (sorted), gathered with their wrap/clamp
+/// sources, bounce-back links and interface values, then scattered back.
+fn gathered_chunk<L: Lattice, R: Real>(
+    ctx: &Ctx<'_, R>,
+    t: &RowTables<'_, R>,
+    xs: &[u32],
+    iface: Option<&InterfaceIn<'_, R>>,
+) {
+    let mut f = [[R::zero(); W]; MAX_Q];
+    for (j, &x) in xs.iter().enumerate() {
+        let x = x as usize;
+        for q in 0..L::Q {
+            let sx = wrap(x as i64 - L::E[q][0] as i64, ctx.nx, ctx.per_x);
+            f[q][j] = ctx.src[t.srow[q] + sx];
+        }
+        // Bounce-back (Ladd's moving-wall form): f_q(x) = f*_opp(q)(x) + add.
+        let lo = t.links.partition_point(|l| (l.x as usize) < x);
+        for l in t.links[lo..].iter().take_while(|l| l.x as usize == x) {
+            let q = l.q as usize;
+            f[q][j] = ctx.src[L::OPP[q] * ctx.n + t.base + x] + l.add;
+        }
+        // Patch interface node: pre-collision populations from the face buffer.
+        if let Some(i) = iface {
+            let k = t.ifc.partition_point(|e| (e.0 as usize) < x);
+            if let Some(&(_, slot)) = t.ifc.get(k).filter(|e| e.0 as usize == x) {
+                for q in 0..L::Q {
+                    f[q][j] = i.face[q * i.m + slot as usize];
+                }
+            }
+        }
+    }
+    let ins: [&[R; W]; MAX_Q] = std::array::from_fn(|q| &f[q]);
+    let force = chunk_force(ctx, |j| t.base + xs.get(j).map_or(0, |&x| x as usize));
+    let (rho, u) = collide_chunk::<L, R>(ctx.p, &ins, &force, ctx.has_force, |q, o| {
+        for (j, &x) in xs.iter().enumerate() {
+            // SAFETY: cell `x` lies in the row this thread owns.
+            let cell = unsafe { ctx.out.run_mut(q * ctx.n + t.base + x as usize, 1) };
+            cell[0] = o[j];
+        }
+    });
+    for (j, &x) in xs.iter().enumerate() {
+        let k = t.specials.partition_point(|sp| sp.x < x);
+        if let Some(sp) = t.specials.get(k).filter(|sp| sp.x == x) {
+            apply_special::<L, R>(ctx, sp, t.base + x as usize, rho[j], [u[0][j], u[1][j], u[2][j]]);
+        }
+    }
+}
+
+/// Per-lane body force: the uniform force plus the field, if any.
+#[inline(always)]
+fn chunk_force<R: Real>(ctx: &Ctx<'_, R>, cell: impl Fn(usize) -> usize) -> [[R; W]; 3] {
+    let mut f = [[R::zero(); W]; 3];
+    if ctx.has_force {
+        for a in 0..3 {
+            for j in 0..W {
+                f[a][j] = ctx.p.force[a] + ctx.field.map_or(R::zero(), |ff| ff[a * ctx.n + cell(j)]);
+            }
+        }
+    }
+    f
+}
+
+/// After collision: solid, inlet and fixed-density outlet cells.
+#[inline(always)]
+fn apply_special<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, sp: &Special<R>, cell: usize, rho_dev: R, u: [R; 3]) {
+    for q in 0..L::Q {
+        // SAFETY: `cell` lies in the row this thread owns.
+        let o = unsafe { &mut ctx.out.run_mut(q * ctx.n + cell, 1)[0] };
+        *o = match sp.op {
+            SpecialOp::Solid => R::zero(),
+            SpecialOp::Inlet(uin) => feq_shifted::<L, R>(q, rho_dev, uin),
+            SpecialOp::Pressure(r0) => {
+                *o - feq_shifted::<L, R>(q, rho_dev, u) + feq_shifted::<L, R>(q, r0 - R::one(), u)
+            }
+        };
+    }
+}
+
+/// Moments, then BGK with Guo's forcing for `W` lanes of pre-collision
+/// populations `ins[q]` (stored shifted by `w_q`). Hands each direction's
+/// post-collision lanes to `store`; returns the density deviation and velocity.
+#[inline(always)]
+fn collide_chunk<L: Lattice, R: Real>(
+    p: &StepParams<R>,
+    ins: &[&[R; W]; MAX_Q],
+    force: &[[R; W]; 3],
+    has_force: bool,
+    store: impl FnMut(usize, &[R; W]),
+) -> ([R; W], [[R; W]; 3]) {
+    // Two instances, so the unforced one carries no forcing work at all.
+    if has_force {
+        collide_chunk_impl::<L, R, true>(p, ins, force, store)
+    } else {
+        collide_chunk_impl::<L, R, false>(p, ins, force, store)
+    }
+}
+
+#[inline(always)]
+fn collide_chunk_impl<L: Lattice, R: Real, const FORCE: bool>(
+    p: &StepParams<R>,
+    ins: &[&[R; W]; MAX_Q],
+    force: &[[R; W]; 3],
+    mut store: impl FnMut(usize, &[R; W]),
+) -> ([R; W], [[R; W]; 3]) {
+    let c = R::from_f64;
+    let mut rho = *ins[0];
+    let mut u = [[R::zero(); W]; 3];
+    for q in 1..L::Q {
+        let t = ins[q];
+        for j in 0..W {
+            rho[j] += t[j];
+        }
+        for ax in 0..L::D {
+            match L::E[q][ax] {
+                1 => (0..W).for_each(|j| u[ax][j] += t[j]),
+                -1 => (0..W).for_each(|j| u[ax][j] -= t[j]),
+                _ => {}
+            }
+        }
+    }
+    let half = c(0.5);
+    let mut usq = [R::zero(); W];
+    for j in 0..W {
+        let inv = R::one() / (R::one() + rho[j]);
+        for ax in 0..3 {
+            u[ax][j] = if FORCE { (u[ax][j] + half * force[ax][j]) * inv } else { u[ax][j] * inv };
+        }
+        usq[j] = u[0][j] * u[0][j] + u[1][j] * u[1][j] + u[2][j] * u[2][j];
+    }
+    let om = p.omega;
+    let guo = R::one() - half * om;
+    let (c3, c45, c15, c9) = (c(3.0), c(4.5), c(1.5), c(9.0));
+    let mut o = [R::zero(); W];
+    for q in 0..L::Q {
+        let e = L::E[q];
+        let (ex, ey, ez) = (c(e[0] as f64), c(e[1] as f64), c(e[2] as f64));
+        let w = c(L::W[q]);
+        let t = ins[q];
+        for j in 0..W {
+            let eu = ex * u[0][j] + ey * u[1][j] + ez * u[2][j];
+            // shifted equilibrium: f^eq - w = w (rho_dev + rho (3 e.u + 4.5 (e.u)^2 - 1.5 u.u))
+            let fe = w * (rho[j] + (R::one() + rho[j]) * (c3 * eu + c45 * eu * eu - c15 * usq[j]));
+            o[j] = t[j] + om * (fe - t[j]);
+        }
+        if FORCE {
+            for j in 0..W {
+                let eu = ex * u[0][j] + ey * u[1][j] + ez * u[2][j];
+                let (fx, fy, fz) = (force[0][j], force[1][j], force[2][j]);
+                let ef = ex * fx + ey * fy + ez * fz;
+                let uf = u[0][j] * fx + u[1][j] * fy + u[2][j] * fz;
+                // Guo: (1 - omega/2) w [3 (e - u) + 9 (e.u) e] . F
+                o[j] += guo * w * (c3 * (ef - uf) + c9 * eu * ef);
+            }
+        }
+        store(q, &o);
+    }
+    (rho, u)
+}
+
 #[inline(always)]
 fn wrap(v: i64, n: usize, periodic: bool) -> usize {
-    if periodic { v.rem_euclid(n as i64) as usize } else { v.clamp(0, n as i64 - 1) as usize }
+    // Sources are at most one cell outside: no division needed.
+    let n = n as i64;
+    (if v < 0 {
+        if periodic { v + n } else { 0 }
+    } else if v >= n {
+        if periodic { v - n } else { n - 1 }
+    } else {
+        v
+    }) as usize
 }

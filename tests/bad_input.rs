@@ -1,0 +1,127 @@
+//! Every rejected set-up returns its error, and the message names the field
+//! and the value.
+
+use lbm::core::prelude::*;
+
+fn try_new(spec: GridSpec, obstacles: Vec<Obstacle>) -> Result<Simulation<CpuBackend<D3Q19, f32>>> {
+    Simulation::new(CpuBackend::new(), spec, obstacles, RunParams::default())
+}
+
+fn err_text(r: Result<Simulation<CpuBackend<D3Q19, f32>>>) -> String {
+    match r {
+        Ok(_) => panic!("set-up was accepted"),
+        Err(e) => {
+            println!("rejected: {e}");
+            e.to_string()
+        }
+    }
+}
+
+fn box8(tau: f64) -> GridSpec {
+    GridSpec::new(Dims::new(8, 8, 8), tau, Boundaries::periodic())
+}
+
+#[test]
+fn tau_at_or_below_one_half() {
+    for tau in [0.5, 0.3, -1.0, f64::NAN] {
+        let m = err_text(try_new(box8(tau), vec![]));
+        assert!(m.contains("tau") && m.contains(&tau.to_string()), "{m}");
+    }
+}
+
+#[test]
+fn speed_at_or_above_sound() {
+    let spec = GridSpec::new(
+        Dims::new(8, 8, 8),
+        0.8,
+        Boundaries::closed()
+            .with(Face::XMin, FaceBc::Inlet { velocity: [0.6, 0.0, 0.0] })
+            .with(Face::XMax, FaceBc::Outflow),
+    );
+    let m = err_text(try_new(spec, vec![]));
+    assert!(m.contains("boundary velocity") && m.contains("0.6") && m.contains("speed of sound"), "{m}");
+    let fast = Obstacle { shape: Shape::Sphere { center: [4.0; 3], radius: 1.0 }, velocity: [0.0, 0.0, -0.7] };
+    let m = err_text(try_new(box8(0.8), vec![fast]));
+    assert!(m.contains("obstacle velocity") && m.contains("0.7"), "{m}");
+}
+
+#[test]
+fn mach_above_0_3_warns() {
+    let u = 0.35 * lbm::core::grid::CS;
+    let spec = GridSpec::new(
+        Dims::new(8, 8, 8),
+        0.8,
+        Boundaries::closed()
+            .with(Face::XMin, FaceBc::Inlet { velocity: [u, 0.0, 0.0] })
+            .with(Face::XMax, FaceBc::Outflow),
+    );
+    let s = try_new(spec.clone(), vec![]).unwrap();
+    println!("warnings: {:?}", s.warnings());
+    assert!(s.warnings().iter().any(|w| w.contains("x_min") && w.contains("Mach 0.350")));
+    let slow = spec.with(0.8, 0.25 * lbm::core::grid::CS);
+    assert!(try_new(slow, vec![]).unwrap().warnings().is_empty());
+}
+
+trait WithInlet {
+    fn with(self, tau: f64, u: f64) -> Self;
+}
+impl WithInlet for GridSpec {
+    fn with(mut self, tau: f64, u: f64) -> Self {
+        self.tau = tau;
+        self.boundaries.faces[0] = FaceBc::Inlet { velocity: [u, 0.0, 0.0] };
+        self
+    }
+}
+
+#[test]
+fn empty_and_absurd_grids() {
+    let m = err_text(try_new(GridSpec::new(Dims::new(0, 8, 8), 0.8, Boundaries::periodic()), vec![]));
+    assert!(m.contains("[0, 8, 8]") && m.contains("at least 1"), "{m}");
+    let m = err_text(try_new(GridSpec::new(Dims::new(4000, 4000, 4000), 0.8, Boundaries::periodic()), vec![]));
+    // 64e9 cells * (2 * 19 * 4 + 1) bytes
+    assert!(m.contains("9792000000000 bytes"), "{m}");
+}
+
+#[test]
+fn obstacle_outside_the_grid() {
+    let o = Obstacle::fixed(Shape::Sphere { center: [12.0, 4.0, 4.0], radius: 2.0 });
+    let m = err_text(try_new(box8(0.8), vec![o]));
+    assert!(m.contains("obstacle 0") && m.contains("12.0") && m.contains("outside"), "{m}");
+    let b = Obstacle::fixed(Shape::Cuboid { min: [2.0, 2.0, 2.0], max: [1.0, 5.0, 5.0] });
+    let m = err_text(try_new(box8(0.8), vec![b]));
+    assert!(m.contains("obstacle shape"), "{m}");
+}
+
+#[test]
+fn unpaired_periodic_face() {
+    let spec = GridSpec::new(Dims::new(8, 8, 8), 0.8, Boundaries::periodic().with(Face::YMax, FaceBc::WALL));
+    let m = err_text(try_new(spec, vec![]));
+    assert!(m.contains("boundaries") && m.contains("axis 1"), "{m}");
+}
+
+#[test]
+fn instability_stops_with_step_grid_and_cell() {
+    // tau barely above 1/2 and a lid near Mach 0.9 in a small box: BGK blows up.
+    let spec = GridSpec::new(
+        Dims::new(16, 16, 16),
+        0.5001,
+        Boundaries::closed().with(Face::YMax, FaceBc::Wall { velocity: [0.5, 0.0, 0.0] }),
+    );
+    let mut s = Simulation::new(
+        CpuBackend::<D3Q19, f32>::new(),
+        spec,
+        vec![],
+        RunParams { check_every: 10, ..Default::default() },
+    )
+    .unwrap();
+    let e = s.run(5000).expect_err("run should go unstable");
+    println!("stopped: {e}");
+    match e {
+        LbmError::Unstable { step, grid, cell, .. } => {
+            assert_eq!(step % 10, 0, "checks run every 10 steps");
+            assert_eq!(grid, GridId::Coarse);
+            assert!(cell.iter().all(|&c| c < 16));
+        }
+        other => panic!("wrong error {other}"),
+    }
+}
