@@ -13,8 +13,8 @@ use lbm_core::lattice::{D3Q19, Lattice};
 use crate::context::{Context, GpuOptions};
 use crate::grid::{GpuGrid, check_geom};
 use crate::kernels::{Kernel, Kernels};
-use crate::shader::{MACRO_OUT, SRC};
-use crate::uniforms::{DiagPartial, RefillCell, RefillHeader};
+use crate::shader::{MACRO_OUT, SRC, W_DEN};
+use crate::uniforms::{DiagPartial, ForcePartial, RefillCell, RefillHeader};
 
 /// Workgroup size of the per-cell kernels (`WG_STREAM`, `WG_MACRO`).
 const WG_CELLS: u32 = 64;
@@ -152,6 +152,19 @@ impl GpuBackend {
     }
 }
 
+/// Adds `sign * w_q` to planes `first..` of `f` (`n` cells each): -1 shifts
+/// populations for storage, +1 restores them, in f32 as the CPU does.
+fn shift(f: &mut [f32], first: usize, n: usize, sign: f32) {
+    for (k, plane) in f.chunks_mut(n).enumerate() {
+        let w = D3Q19::W[first + k] as f32;
+        if sign > 0.0 {
+            plane.iter_mut().for_each(|v| *v += w);
+        } else {
+            plane.iter_mut().for_each(|v| *v -= w);
+        }
+    }
+}
+
 fn reduce_groups(cells: usize) -> u32 {
     ((cells as u64).div_ceil(WG_REDUCE as u64) as u32).clamp(1, MAX_REDUCE_GROUPS)
 }
@@ -189,11 +202,12 @@ impl Backend for GpuBackend {
         }
         let per = grid.kernels.per;
         self.ctx.checked("upload_populations", || {
-            for bufs in &grid.pops {
-                for (g, b) in bufs.iter().enumerate() {
-                    let p = SRC.planes_of(per, g as u32);
-                    let part = &f[p.start as usize * n..p.end as usize * n];
-                    self.ctx.write(b, 0, bytemuck::cast_slice(part));
+            for g in 0..SRC.buffers(per) {
+                let p = SRC.planes_of(per, g);
+                let mut part = f[p.start as usize * n..p.end as usize * n].to_vec();
+                shift(&mut part, p.start as usize, n, -1.0);
+                for bufs in &grid.pops {
+                    self.ctx.write(&bufs[g as usize], 0, bytemuck::cast_slice(&part));
                 }
             }
             Ok(())
@@ -201,7 +215,10 @@ impl Backend for GpuBackend {
     }
 
     fn download_populations(&self, grid: &GpuGrid) -> Result<Vec<f32>> {
-        self.ctx.checked("download_populations", || self.read_planes(&grid.pops[grid.cur], grid.cells()))
+        let mut f =
+            self.ctx.checked("download_populations", || self.read_planes(&grid.pops[grid.cur], grid.cells()))?;
+        shift(&mut f, 0, grid.cells(), 1.0);
+        Ok(f)
     }
 
     fn set_force_field(&self, grid: &mut GpuGrid, force: Option<&[f32]>) -> Result<()> {
@@ -305,6 +322,8 @@ impl Backend for GpuBackend {
             bad = bad.min(p.first_bad);
             d.fluid_cells += p.fluid as usize;
         }
+        // Mass was summed as deviations rho - 1.
+        d.mass += d.fluid_cells as f64;
         d.max_speed = match key {
             0 => 0.0,
             u32::MAX => f64::NAN,
@@ -327,11 +346,12 @@ impl Backend for GpuBackend {
         }
         let pipeline = grid.kernels.get(&self.ctx, Kernel::ObstacleForces)?;
         let groups = reduce_groups(grid.cells());
-        let parts: Vec<[f32; 4]> = self.ctx.checked("obstacle_forces", || {
+        let part_bytes = std::mem::size_of::<ForcePartial>() as u64;
+        let parts: Vec<ForcePartial> = self.ctx.checked("obstacle_forces", || {
             let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
             let need = groups as u64 * n as u64;
             if s.forces.as_ref().is_none_or(|f| f.2 < need) {
-                let buf = self.ctx.storage("force partials", 16 * need);
+                let buf = self.ctx.storage("force partials", part_bytes * need);
                 let bg = self.ctx.bind_group("obstacle forces", &grid.kernels.layouts.partials, 0, &[&buf]);
                 s.forces = Some((buf, bg, need));
             }
@@ -343,18 +363,21 @@ impl Backend for GpuBackend {
                 &[Some(&grid.grid_bg), Some(&grid.read_bg[1 - grid.cur]), Some(bg)],
                 [groups, n as u32],
             );
-            let raw = self.ctx.read(buf, 0, 16 * need)?;
+            let raw = self.ctx.read(buf, 0, part_bytes * need)?;
             Ok(bytemuck::pod_collect_to_vec(&raw))
         })?;
         Ok((0..n)
             .map(|k| {
-                let mut f = [0.0f64; 3];
+                let mut dev = [0.0f64; 3];
+                let mut rest = [0i64; 3];
                 for p in &parts[k * groups as usize..(k + 1) * groups as usize] {
                     for a in 0..3 {
-                        f[a] += p[a] as f64;
+                        dev[a] += p.dev[a] as f64;
+                        rest[a] += p.rest[a] as i64;
                     }
                 }
-                f
+                // dP = e (2 g + add) + e 2 w, with 2 w = 2 W_NUM / W_DEN.
+                std::array::from_fn(|a| dev[a] + 2.0 * rest[a] as f64 / W_DEN as f64)
             })
             .collect())
     }

@@ -111,12 +111,9 @@ impl GpuGrid {
         let make = |name: &str| -> Vec<wgpu::Buffer> {
             (0..SRC.buffers(per))
                 .map(|g| {
-                    let planes = SRC.planes_of(per, g);
-                    let buf = ctx.storage(name, 4 * (planes.len() * n) as u64);
-                    let rest: Vec<f32> =
-                        planes.flat_map(|q| std::iter::repeat_n(D3Q19::W[q as usize] as f32, n)).collect();
-                    ctx.write(&buf, 0, bytemuck::cast_slice(&rest));
-                    buf
+                    // Stored shifted by the weights: the rest state is all zeros,
+                    // which is what a new buffer holds.
+                    ctx.storage(name, 4 * (SRC.planes_of(per, g).len() * n) as u64)
                 })
                 .collect()
         };

@@ -107,17 +107,30 @@ pub fn wgsl_f32(v: f32) -> String {
     format!("{sign}0x1.{frac:06x}p{exp}f")
 }
 
+/// Common denominator of the weights: `W_NUM[q] = W_DEN * w_q` are integers.
+pub const W_DEN: u32 = 36;
+
 /// The WGSL constant block of lattice `L`: `Q`, `E`, `W` (rounded to f32
-/// as the CPU's `R::from_f64` does), `OPP`.
+/// as the CPU's `R::from_f64` does), `OPP`, and `W_NUM = 36 w` as integers
+/// (for exact sums of weights).
 pub fn lattice_constants<L: Lattice>() -> String {
     let q = L::Q;
     let mut s = format!("// generated from lbm_core::lattice::{}\nconst Q: u32 = {q}u;\n", L::NAME);
     let e: Vec<String> = L::E.iter().map(|e| format!("vec3<i32>({}, {}, {})", e[0], e[1], e[2])).collect();
     let w: Vec<String> = L::W.iter().map(|&w| wgsl_f32(w as f32)).collect();
     let o: Vec<String> = L::OPP.iter().map(|o| format!("{o}u")).collect();
+    let num: Vec<String> = L::W
+        .iter()
+        .map(|&w| {
+            let v = w * W_DEN as f64;
+            assert!((v - v.round()).abs() < 1e-9, "{} weight {w} is not a multiple of 1/{W_DEN}", L::NAME);
+            format!("{}", v.round() as i32)
+        })
+        .collect();
     let _ = writeln!(s, "const E = array<vec3<i32>, {q}>({});", e.join(", "));
     let _ = writeln!(s, "const W = array<f32, {q}>({});", w.join(", "));
     let _ = writeln!(s, "const OPP = array<u32, {q}>({});", o.join(", "));
+    let _ = writeln!(s, "const W_NUM = array<i32, {q}>({});", num.join(", "));
     s
 }
 

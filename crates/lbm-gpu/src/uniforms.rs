@@ -82,7 +82,7 @@ impl GridParams {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct DiagPartial {
-    /// Sum of density.
+    /// Sum of `rho - 1`.
     pub mass: f32,
     /// Sum of `rho u`, x.
     pub mom_x: f32,
@@ -124,4 +124,14 @@ pub struct RefillHeader {
     pub count: u32,
     /// Padding to 16 bytes.
     pub pad: [u32; 3],
+}
+
+/// One workgroup's share of an obstacle force (`ForcePartial` in `shaders/boundaries.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ForcePartial {
+    /// Sum of `e (2 g + add)` over the links, shifted populations `g` (w unused).
+    pub dev: [f32; 4],
+    /// Sum of `e 36 w` over the links, exact (w unused).
+    pub rest: [i32; 4],
 }

@@ -1,0 +1,649 @@
+//! Conformance suite: every test is written once, generic over a backend
+//! `B: Backend<Lattice = D3Q19, Real = f32>`, and instantiated by
+//! `conformance_suite!` for the CPU backend (`mod cpu`), the wgpu backend
+//! (`mod gpu`) and the wgpu backend with populations split over many
+//! storage bindings (`mod gpu_split`, 3 planes per binding).
+//!
+//! Each test starts `B` and the CPU reference from the same host state
+//! (seeded random populations near equilibrium), runs the same operations
+//! on both and compares what they return, printing the max abs and rel
+//! differences. Against itself the CPU must agree exactly; the GPU within
+//! the stated tolerance `|x - y| <= max(rel * |x + y|, abs)`.
+//!
+//! Without an adapter the GPU tests print why and pass, unless
+//! `LBM_REQUIRE_GPU=1` (CI on lavapipe), where they fail.
+
+use lbm::core::geometry::{Source, pull_source};
+use lbm::core::prelude::*;
+
+/// The backends under test.
+trait Lbm: Backend<Lattice = D3Q19, Real = f32> {}
+impl<T: Backend<Lattice = D3Q19, Real = f32>> Lbm for T {}
+
+/// The reference every backend is compared with.
+fn reference() -> CpuBackend<D3Q19, f32> {
+    CpuBackend::new()
+}
+
+// ---------------------------------------------------------------- tolerances
+
+/// A stated tolerance: `|x - y| <= max(rel * |x + y|, abs)`.
+#[derive(Clone, Copy, Debug)]
+struct Tol {
+    abs: f64,
+    rel: f64,
+    why: &'static str,
+}
+
+/// One fused update in f32: about 20 roundings of values of size <= 1,
+/// each <= 6e-8; 1e-6 leaves room for FMA contraction by the GPU compiler.
+const ONE_STEP: Tol = Tol { abs: 1e-6, rel: 1e-6, why: "one f32 update: ~20 roundings of O(1) values (~1e-7), FMA" };
+
+/// Moments of 19 values in f32 and one division.
+const MOMENTS: Tol = Tol { abs: 1e-6, rel: 1e-6, why: "19-term f32 sums and one division" };
+
+/// Exactly equal.
+const EXACT: Tol = Tol { abs: 0.0, rel: 0.0, why: "same f32 operations, no rounding in between" };
+
+/// `steps` steps: the one-step bound added up once per step. Round-off is
+/// not amplified in a stable, low-Mach run (the linearised LBM update has
+/// spectral radius <= 1), so differences grow at most linearly.
+fn run_tol(steps: usize) -> Tol {
+    Tol { abs: 1e-6 * steps as f64, rel: 1e-6 * steps as f64, why: "steps x one-step bound (no amplification)" }
+}
+
+/// Compares `got` with `want` element by element and prints the largest differences.
+fn compare(what: &str, got: &[f32], want: &[f32], tol: Tol) {
+    assert_eq!(got.len(), want.len(), "{what}: lengths differ");
+    let (mut max_abs, mut at_abs, mut max_rel, mut bad) = (0.0f64, 0, 0.0f64, None);
+    for (i, (&x, &y)) in got.iter().zip(want).enumerate() {
+        let (x, y) = (x as f64, y as f64);
+        if x.is_nan() && y.is_nan() || x == y {
+            continue;
+        }
+        let d = (x - y).abs();
+        let s = (x + y).abs();
+        if d > max_abs || d.is_nan() {
+            max_abs = d;
+            at_abs = i;
+        }
+        if s > 0.0 {
+            max_rel = max_rel.max(d / s);
+        }
+        if !(d <= (tol.rel * s).max(tol.abs)) && bad.is_none() {
+            bad = Some((i, x, y));
+        }
+    }
+    println!(
+        "{what}: max abs diff {max_abs:.3e} (at {at_abs}), max rel diff {max_rel:.3e}; \
+         tolerance abs {:.1e} rel {:.1e} ({})",
+        tol.abs, tol.rel, tol.why
+    );
+    if let Some((i, x, y)) = bad {
+        panic!("{what}[{i}]: got {x:e}, want {y:e}, |diff| {:e} outside tolerance {tol:?}", (x - y).abs());
+    }
+}
+
+/// Compares two scalars with a tolerance.
+fn compare_scalar(what: &str, got: f64, want: f64, tol: Tol) {
+    let d = (got - want).abs();
+    println!(
+        "{what}: got {got:.9e}, want {want:.9e}, diff {d:.3e}; tolerance abs {:.1e} rel {:.1e} ({})",
+        tol.abs, tol.rel, tol.why
+    );
+    let ok = (got.is_nan() && want.is_nan()) || got == want || d <= (tol.rel * (got + want).abs()).max(tol.abs);
+    assert!(ok, "{what}: got {got:e}, want {want:e}, outside {tol:?}");
+}
+
+// ---------------------------------------------------------------- set-ups
+
+/// SplitMix64: a small seeded generator, so every run sees the same states.
+struct Rng(u64);
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [-1, 1).
+    fn sym(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+}
+
+/// Populations near equilibrium: rho = 1 +- 2 %, |u_a| <= 0.03, plus a
+/// non-equilibrium part of 1 % of w_q.
+fn random_state(dims: Dims, seed: u64) -> Vec<f32> {
+    let n = dims.cells();
+    let mut r = Rng(seed);
+    let mut f = vec![0.0f32; 19 * n];
+    for c in 0..n {
+        let rho = 1.0 + 0.02 * r.sym();
+        let u = [0.03 * r.sym(), 0.03 * r.sym(), 0.03 * r.sym()];
+        for q in 0..19 {
+            let eq = feq::<D3Q19, f64>(q, rho, u);
+            f[q * n + c] = (eq + 0.01 * D3Q19::W[q] * r.sym()) as f32;
+        }
+    }
+    f
+}
+
+/// A random force field of size `scale` per component.
+fn random_field(dims: Dims, seed: u64, scale: f64) -> Vec<f32> {
+    let mut r = Rng(seed);
+    (0..3 * dims.cells()).map(|_| (scale * r.sym()) as f32).collect()
+}
+
+/// One scenario: grid, obstacles, optional force field, initial state seed.
+#[derive(Clone, Debug)]
+struct Setup {
+    spec: GridSpec,
+    obstacles: Vec<Obstacle>,
+    field: Option<Vec<f32>>,
+    seed: u64,
+}
+
+impl Setup {
+    fn new(spec: GridSpec) -> Self {
+        Self { spec, obstacles: vec![], field: None, seed: 7 }
+    }
+    fn geometry(&self, t: f64) -> Geometry {
+        Geometry::voxelise(&self.spec, &self.obstacles, t)
+    }
+    /// A grid on `b` holding the set-up's initial state.
+    fn grid<B: Lbm>(&self, b: &B) -> B::Grid {
+        let mut g = b.create_grid(&self.spec, &self.geometry(0.0)).expect("create_grid");
+        b.upload_populations(&mut g, &random_state(self.spec.dims, self.seed)).expect("upload");
+        if let Some(f) = &self.field {
+            b.set_force_field(&mut g, Some(f)).expect("force field");
+        }
+        g
+    }
+}
+
+const ODD: Dims = Dims::new(17, 12, 9);
+
+fn spec(bc: Boundaries) -> GridSpec {
+    GridSpec::new(ODD, 0.8, bc)
+}
+
+/// x inlet, x outflow (or pressure outlet), walls on y, periodic z.
+fn channel(outlet: FaceBc) -> Boundaries {
+    Boundaries::periodic()
+        .with(Face::XMin, FaceBc::Inlet { velocity: [0.05, 0.01, -0.005] })
+        .with(Face::XMax, outlet)
+        .with(Face::YMin, FaceBc::WALL)
+        .with(Face::YMax, FaceBc::WALL)
+}
+
+fn sphere(center: [f64; 3], radius: f64, velocity: [f64; 3]) -> Obstacle {
+    Obstacle { shape: Shape::Sphere { center, radius }, velocity }
+}
+
+/// Everything a backend reports about a grid.
+struct Report {
+    f: Vec<f32>,
+    rho: Vec<f32>,
+    u: Vec<f32>,
+    diag: Diagnostics,
+}
+
+fn report<B: Lbm>(b: &B, g: &B::Grid) -> Report {
+    let m = b.macroscopic(g).expect("macroscopic");
+    Report {
+        f: b.download_populations(g).expect("download"),
+        rho: m.rho,
+        u: m.u.iter().flatten().copied().collect(),
+        diag: b.diagnostics(g).expect("diagnostics"),
+    }
+}
+
+/// Runs `steps` steps of `setup` with `params` on `b` and on the reference.
+fn run_both<B: Lbm>(b: &B, setup: &Setup, steps: usize, params: StepParams<f32>) -> (Report, Report) {
+    let cpu = reference();
+    let mut g = setup.grid(b);
+    let mut r = setup.grid(&cpu);
+    for _ in 0..steps {
+        b.stream_collide(&mut g, &params).expect("stream_collide");
+        cpu.stream_collide(&mut r, &params).expect("stream_collide (cpu)");
+    }
+    (report(b, &g), report(&cpu, &r))
+}
+
+fn compare_diag(what: &str, got: &Diagnostics, want: &Diagnostics, want_fields: &Report, tol: Tol) {
+    // f64 sums over f32 values: the sum of |rho u| bounds the f32 partial-sum error.
+    let n = want_fields.rho.len();
+    let abs_mom: f64 =
+        (0..n).map(|c| (0..3).map(|a| (want_fields.rho[c] * want_fields.u[3 * c + a]).abs() as f64).sum::<f64>()).sum();
+    let mass_tol =
+        Tol { abs: tol.abs * n as f64, rel: 1e-6, why: "f32 partial sums of rho - 1, per cell tolerance x cells" };
+    compare_scalar(&format!("{what} mass"), got.mass, want.mass, mass_tol);
+    let mom_tol = Tol {
+        abs: 64.0 * f32::EPSILON as f64 * abs_mom + tol.abs * n as f64,
+        rel: 0.0,
+        why: "64 eps sum|rho u| + per-cell",
+    };
+    for a in 0..3 {
+        compare_scalar(&format!("{what} momentum[{a}]"), got.momentum[a], want.momentum[a], mom_tol);
+    }
+    compare_scalar(&format!("{what} max |u|"), got.max_speed, want.max_speed, tol);
+    if got.max_speed_cell != want.max_speed_cell {
+        // Only a near tie may pick another cell: its speed must match the maximum.
+        let c = got.max_speed_cell;
+        let s = (0..3).map(|a| (want_fields.u[3 * c + a] as f64).powi(2)).sum::<f64>().sqrt();
+        compare_scalar(&format!("{what} |u| at the reported cell {c}"), s, want.max_speed, tol);
+    }
+    compare_scalar(&format!("{what} min population"), got.min_population, want.min_population, tol);
+    assert_eq!(got.first_non_finite, want.first_non_finite, "{what} first non-finite cell");
+    assert_eq!(got.fluid_cells, want.fluid_cells, "{what} fluid cells");
+}
+
+fn compare_reports(what: &str, got: &Report, want: &Report, tol: Tol) {
+    compare(&format!("{what} populations"), &got.f, &want.f, tol);
+    compare(&format!("{what} rho"), &got.rho, &want.rho, tol);
+    compare(&format!("{what} u"), &got.u, &want.u, tol);
+    compare_diag(what, &got.diag, &want.diag, want, tol);
+}
+
+fn one_step<B: Lbm>(b: &B, what: &str, setup: &Setup) {
+    let p = StepParams::from_spec(&setup.spec);
+    let (got, want) = run_both(b, setup, 1, p);
+    compare_reports(what, &got, &want, ONE_STEP);
+}
+
+// ---------------------------------------------------------------- tests
+
+fn rest_state_and_round_trip<B: Lbm>(b: &B) {
+    let s = Setup::new(spec(Boundaries::periodic()));
+    let g = b.create_grid(&s.spec, &s.geometry(0.0)).unwrap();
+    let f = b.download_populations(&g).unwrap();
+    let rest: Vec<f32> = (0..19).flat_map(|q| std::iter::repeat_n(D3Q19::W[q] as f32, ODD.cells())).collect();
+    compare("rest state", &f, &rest, EXACT);
+    // Upload then download: the shift by w_q and back, in f32 on both.
+    let mine = report(b, &s.grid(b));
+    let cpu = report(&reference(), &s.grid(&reference()));
+    compare("round trip", &mine.f, &cpu.f, EXACT);
+}
+
+fn step_periodic<B: Lbm>(b: &B) {
+    one_step(b, "periodic", &Setup::new(spec(Boundaries::periodic())));
+}
+
+fn step_walls<B: Lbm>(b: &B) {
+    one_step(b, "closed box", &Setup::new(spec(Boundaries::closed())));
+}
+
+fn step_moving_lid<B: Lbm>(b: &B) {
+    let bc = Boundaries::closed().with(Face::YMax, FaceBc::Wall { velocity: [0.08, 0.0, 0.03] });
+    one_step(b, "moving lid", &Setup::new(spec(bc)));
+}
+
+fn step_mixed_walls<B: Lbm>(b: &B) {
+    // Walls moving on two axes meet at edges: the x wall wins (first axis).
+    let bc = Boundaries::periodic()
+        .with(Face::XMin, FaceBc::Wall { velocity: [0.0, 0.04, 0.0] })
+        .with(Face::XMax, FaceBc::WALL)
+        .with(Face::YMin, FaceBc::Wall { velocity: [0.05, 0.0, 0.02] })
+        .with(Face::YMax, FaceBc::Outflow);
+    one_step(b, "mixed walls", &Setup::new(spec(bc)));
+}
+
+fn step_inlet_outflow<B: Lbm>(b: &B) {
+    one_step(b, "inlet + outflow", &Setup::new(spec(channel(FaceBc::Outflow))));
+}
+
+fn step_pressure_outlet<B: Lbm>(b: &B) {
+    let bc =
+        channel(FaceBc::PressureOutlet { rho: 1.01 }).with(Face::ZMin, FaceBc::WALL).with(Face::ZMax, FaceBc::WALL);
+    one_step(b, "inlet + pressure outlet", &Setup::new(spec(bc)));
+}
+
+fn step_sphere<B: Lbm>(b: &B) {
+    let mut s = Setup::new(spec(channel(FaceBc::Outflow)));
+    s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.6, [0.0; 3])];
+    one_step(b, "static sphere", &s);
+}
+
+fn step_moving_obstacles<B: Lbm>(b: &B) {
+    let mut s = Setup::new(spec(Boundaries::periodic()));
+    s.obstacles = vec![
+        sphere([5.0, 5.5, 4.0], 2.2, [0.03, -0.01, 0.0]),
+        Obstacle { shape: Shape::Cuboid { min: [11.0, 2.0, 2.0], max: [13.5, 8.0, 5.0] }, velocity: [0.0, 0.02, 0.04] },
+    ];
+    one_step(b, "moving obstacles", &s);
+}
+
+fn step_uniform_force<B: Lbm>(b: &B) {
+    let s = Setup::new(spec(Boundaries::periodic()).with_force([2e-4, -1e-4, 5e-5]));
+    one_step(b, "uniform force", &s);
+}
+
+fn step_force_field<B: Lbm>(b: &B) {
+    let mut s = Setup::new(spec(channel(FaceBc::Outflow)).with_force([1e-4, 0.0, 0.0]));
+    s.field = Some(random_field(ODD, 11, 3e-4));
+    s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.0, [0.0; 3])];
+    one_step(b, "force field", &s);
+}
+
+fn step_force_differs_from_spec<B: Lbm>(b: &B) {
+    // The step force comes from StepParams; macroscopic uses the spec's.
+    let s = Setup::new(spec(Boundaries::periodic()).with_force([1e-4, 0.0, 0.0]));
+    let p = StepParams { omega: 1.3, force: [0.0, 3e-4, -2e-4] };
+    let (got, want) = run_both(b, &s, 1, p);
+    compare_reports("step force != spec force", &got, &want, ONE_STEP);
+}
+
+fn pure_streaming_is_exact<B: Lbm>(b: &B) {
+    // omega = 0, no force: f + 0 (feq - f) = f, so a step only moves values
+    // (with the Ladd terms, computed in f64 on both sides): bit-identical.
+    let bc = Boundaries::periodic()
+        .with(Face::YMin, FaceBc::WALL)
+        .with(Face::YMax, FaceBc::Wall { velocity: [0.07, 0.0, -0.02] })
+        .with(Face::XMin, FaceBc::Outflow)
+        .with(Face::XMax, FaceBc::Outflow);
+    let mut s = Setup::new(spec(bc));
+    s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.5, [0.02, 0.01, 0.0])];
+    let p = StepParams { omega: 0.0, force: [0.0; 3] };
+    let (got, want) = run_both(b, &s, 3, p);
+    compare("pure streaming populations", &got.f, &want.f, EXACT);
+}
+
+fn macroscopic_with_forces<B: Lbm>(b: &B) {
+    let mut s = Setup::new(spec(channel(FaceBc::Outflow)).with_force([2e-4, 1e-4, 0.0]));
+    s.field = Some(random_field(ODD, 5, 2e-4));
+    s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.6, [0.01, 0.0, 0.02])];
+    let (got, want) = (report(b, &s.grid(b)), report(&reference(), &s.grid(&reference())));
+    compare("macroscopic rho", &got.rho, &want.rho, MOMENTS);
+    compare("macroscopic u", &got.u, &want.u, MOMENTS);
+}
+
+fn diagnostics_match<B: Lbm>(b: &B) {
+    let mut s = Setup::new(spec(Boundaries::periodic()).with_force([1e-4, 0.0, 0.0]));
+    s.obstacles = vec![sphere([8.0, 6.0, 4.0], 3.0, [0.0; 3])];
+    let (got, want) = (report(b, &s.grid(b)), report(&reference(), &s.grid(&reference())));
+    compare_diag("diagnostics", &got.diag, &want.diag, &want, MOMENTS);
+}
+
+fn diagnostics_non_finite<B: Lbm>(b: &B) {
+    let s = Setup::new(spec(Boundaries::periodic()));
+    let n = ODD.cells();
+    let mut f = random_state(ODD, 3);
+    f[4 * n + 700] = f32::INFINITY;
+    f[9 * n + 300] = f32::NAN;
+    f[2 * n + 1500] = -5.0;
+    let run = |backend: &dyn Fn(&[f32]) -> Diagnostics| backend(&f);
+    let got = run(&|f| {
+        let mut g = b.create_grid(&s.spec, &s.geometry(0.0)).unwrap();
+        b.upload_populations(&mut g, f).unwrap();
+        b.diagnostics(&g).unwrap()
+    });
+    let cpu = reference();
+    let want = run(&|f| {
+        let mut g = cpu.create_grid(&s.spec, &s.geometry(0.0)).unwrap();
+        cpu.upload_populations(&mut g, f).unwrap();
+        cpu.diagnostics(&g).unwrap()
+    });
+    println!("non-finite: got {got:?}\nwant {want:?}");
+    assert_eq!(got.first_non_finite, Some(300));
+    assert_eq!(got.first_non_finite, want.first_non_finite);
+    assert!(got.max_speed.is_nan() && want.max_speed.is_nan(), "NaN speed wins");
+    assert_eq!(got.max_speed_cell, want.max_speed_cell);
+    compare_scalar("min population (NaN skipped)", got.min_population, want.min_population, MOMENTS);
+    assert_eq!(got.fluid_cells, want.fluid_cells);
+}
+
+/// Sum over obstacle `k`'s links of |e . dP| per axis: bounds the
+/// rounding of any order of summation.
+fn force_scale(s: &Setup, f: &[f32], k: usize) -> [f64; 3] {
+    let geom = s.geometry(0.0);
+    let d = s.spec.dims;
+    let n = d.cells();
+    let mut out = [0.0; 3];
+    for c in 0..n {
+        if geom.kind_at(c).is_solid() {
+            continue;
+        }
+        for q in 1..19 {
+            if let Source::BounceBack { velocity, obstacle } =
+                pull_source(&geom, &s.spec.boundaries.faces, d.coords(c), D3Q19::E[q])
+            {
+                if obstacle as usize == k + 1 {
+                    let i = D3Q19::OPP[q];
+                    let e = D3Q19::E[q];
+                    let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
+                    let dp = (2.0 * f[i * n + c] as f64 + 2.0 * D3Q19::W[q] * eu / D3Q19::CS2).abs();
+                    for a in 0..3 {
+                        out[a] += (D3Q19::E[i][a] as f64).abs() * dp;
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+fn obstacle_forces_match<B: Lbm>(b: &B) {
+    let mut s = Setup::new(spec(channel(FaceBc::Outflow)));
+    s.obstacles = vec![sphere([5.0, 6.0, 4.0], 2.4, [0.0; 3]), sphere([12.0, 5.0, 4.0], 2.0, [0.02, 0.01, -0.01])];
+    let cpu = reference();
+    let p = StepParams::from_spec(&s.spec);
+    let (mut g, mut r) = (s.grid(b), s.grid(&cpu));
+    b.stream_collide(&mut g, &p).unwrap();
+    cpu.stream_collide(&mut r, &p).unwrap();
+    let got = b.obstacle_forces(&g, 2).unwrap();
+    let want = cpu.obstacle_forces(&r, 2).unwrap();
+    // The last step read the uploaded state: identical on both backends.
+    let f0 = random_state(ODD, s.seed);
+    for k in 0..2 {
+        let scale = force_scale(&s, &f0, k);
+        for a in 0..3 {
+            // Deviations g = f - w are summed in f32 (< 32 levels of rounding);
+            // the weights exactly.
+            let tol =
+                Tol { abs: 32.0 * f32::EPSILON as f64 * scale[a], rel: 0.0, why: "32 eps x sum over links of |e dP|" };
+            compare_scalar(&format!("obstacle {k} force[{a}]"), got[k][a], want[k][a], tol);
+        }
+    }
+    assert!(b.obstacle_forces(&g, 0).unwrap().is_empty());
+}
+
+fn refill_uncovered_cells<B: Lbm>(b: &B) {
+    let mut s = Setup::new(spec(Boundaries::periodic()));
+    s.obstacles = vec![sphere([6.0, 6.0, 4.0], 2.5, [0.08, 0.03, 0.0])];
+    let cpu = reference();
+    // Twelve steps of motion in one jump: about one cell along x.
+    let (old, new) = (s.geometry(0.0), s.geometry(12.0));
+    // Cells uncovered by the move, in index order, as the solver lists them.
+    let cells: Vec<(u32, [f64; 3])> = (0..old.kind.len())
+        .filter(|&i| old.kind_at(i).is_solid() && !new.kind_at(i).is_solid())
+        .map(|i| (i as u32, old.solid_velocity(i)))
+        .collect();
+    assert!(cells.len() > 5, "the move uncovers cells");
+    let (mut g, mut r) = (s.grid(b), s.grid(&cpu));
+    let p = StepParams::from_spec(&s.spec);
+    b.stream_collide(&mut g, &p).unwrap();
+    cpu.stream_collide(&mut r, &p).unwrap();
+    b.set_geometry(&mut g, &new).unwrap();
+    cpu.set_geometry(&mut r, &new).unwrap();
+    b.refill(&mut g, &cells).unwrap();
+    cpu.refill(&mut r, &cells).unwrap();
+    compare_reports("refill", &report(b, &g), &report(&cpu, &r), ONE_STEP);
+    b.stream_collide(&mut g, &p).unwrap();
+    cpu.stream_collide(&mut r, &p).unwrap();
+    compare_reports("step after refill", &report(b, &g), &report(&cpu, &r), run_tol(2));
+}
+
+fn periodic_box_100_steps<B: Lbm>(b: &B) {
+    let mut s =
+        Setup::new(GridSpec::new(Dims::new(24, 20, 16), 0.7, Boundaries::periodic()).with_force([1e-5, 0.0, 0.0]));
+    s.seed = 21;
+    let (got, want) = run_both(b, &s, 100, StepParams::from_spec(&s.spec));
+    compare_reports("periodic box, 100 steps", &got, &want, run_tol(100));
+    // And a physical check on both: mass is conserved to f32 round-off.
+    let cells = 24.0 * 20.0 * 16.0;
+    let m0 = report(b, &s.grid(b)).diag.mass;
+    println!("mass drift over 100 steps: {:.3e}", got.diag.mass - m0);
+    assert!((got.diag.mass - m0).abs() < 1e-6 * cells);
+}
+
+fn channel_sphere_200_steps<B: Lbm>(b: &B) {
+    let spec = GridSpec::new(
+        Dims::new(40, 17, 15),
+        0.6,
+        Boundaries::periodic()
+            .with(Face::XMin, FaceBc::Inlet { velocity: [0.05, 0.0, 0.0] })
+            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 })
+            .with(Face::YMin, FaceBc::WALL)
+            .with(Face::YMax, FaceBc::WALL)
+            .with(Face::ZMin, FaceBc::WALL)
+            .with(Face::ZMax, FaceBc::WALL),
+    );
+    let mut s = Setup::new(spec);
+    s.obstacles = vec![sphere([11.0, 8.0, 7.0], 3.5, [0.0; 3])];
+    let (got, want) = run_both(b, &s, 200, StepParams::from_spec(&s.spec));
+    compare_reports("channel with sphere, 200 steps", &got, &want, run_tol(200));
+}
+
+fn moving_sphere_run<B: Lbm>(b: &B) {
+    // The solver's moving-obstacle loop: re-voxelise, refill, step.
+    let mut s = Setup::new(GridSpec::new(Dims::new(30, 14, 12), 0.75, Boundaries::closed()));
+    s.obstacles = vec![sphere([8.0, 7.0, 6.0], 3.0, [0.05, 0.0, 0.0])];
+    let cpu = reference();
+    let (mut g, mut r) = (s.grid(b), s.grid(&cpu));
+    let p = StepParams::from_spec(&s.spec);
+    let mut geom = s.geometry(0.0);
+    let steps = 60;
+    for t in 0..steps {
+        let next = s.geometry(t as f64);
+        if next.kind != geom.kind {
+            let cells: Vec<(u32, [f64; 3])> = (0..next.kind.len())
+                .filter(|&i| geom.kind_at(i).is_solid() && !next.kind_at(i).is_solid())
+                .map(|i| (i as u32, geom.solid_velocity(i)))
+                .collect();
+            b.set_geometry(&mut g, &next).unwrap();
+            cpu.set_geometry(&mut r, &next).unwrap();
+            b.refill(&mut g, &cells).unwrap();
+            cpu.refill(&mut r, &cells).unwrap();
+            geom = next;
+        }
+        b.stream_collide(&mut g, &p).unwrap();
+        cpu.stream_collide(&mut r, &p).unwrap();
+    }
+    compare_reports("moving sphere, 60 steps", &report(b, &g), &report(&cpu, &r), run_tol(steps));
+    let fg = b.obstacle_forces(&g, 1).unwrap()[0];
+    let fc = cpu.obstacle_forces(&r, 1).unwrap()[0];
+    for a in 0..3 {
+        // Forces are sums of ~200 links of size ~0.2: the population bound times that.
+        let tol = Tol { abs: run_tol(steps).abs * 200.0 * 0.2 + 1e-5, rel: 0.0, why: "run bound x links x |e dP|" };
+        compare_scalar(&format!("moving sphere force[{a}]"), fg[a], fc[a], tol);
+    }
+}
+
+fn large_grid_split<B: Lbm>(b: &B) {
+    // 128^3 D3Q19 f32 is 159 MB per population buffer: past lavapipe's
+    // 128 MiB storage binding limit, so the GPU must split it.
+    let d = Dims::new(128, 128, 128);
+    let mut s = Setup::new(GridSpec::new(
+        d,
+        0.9,
+        Boundaries::periodic().with(Face::YMin, FaceBc::WALL).with(Face::YMax, FaceBc::WALL),
+    ));
+    s.obstacles = vec![sphere([64.0, 64.0, 64.0], 10.0, [0.0; 3])];
+    let (got, want) = run_both(b, &s, 2, StepParams::from_spec(&s.spec));
+    compare("128^3 populations", &got.f, &want.f, run_tol(2));
+    compare("128^3 u", &got.u, &want.u, run_tol(2));
+    compare_diag("128^3", &got.diag, &want.diag, &want, run_tol(2));
+}
+
+fn rejects_bad_input<B: Lbm>(b: &B) {
+    let s = Setup::new(spec(Boundaries::periodic()));
+    let mut g = b.create_grid(&s.spec, &s.geometry(0.0)).unwrap();
+    assert!(matches!(b.upload_populations(&mut g, &[0.0; 5]), Err(LbmError::LengthMismatch { .. })));
+    assert!(matches!(b.set_force_field(&mut g, Some(&[0.0; 5])), Err(LbmError::LengthMismatch { .. })));
+    let other = Geometry::from_faces(&GridSpec::new(Dims::new(4, 4, 4), 0.8, Boundaries::periodic()));
+    assert!(b.set_geometry(&mut g, &other).is_err());
+    let bad_tau = GridSpec::new(ODD, 0.5, Boundaries::periodic());
+    assert!(b.create_grid(&bad_tau, &Geometry::from_faces(&bad_tau)).is_err());
+}
+
+/// Instantiates every test above for one backend expression of type
+/// `Option<&impl Lbm>` (`None`: skip, after printing why).
+macro_rules! conformance_suite {
+    ($backend:expr) => {
+        conformance_suite!(@tests $backend;
+            rest_state_and_round_trip, step_periodic, step_walls, step_moving_lid, step_mixed_walls,
+            step_inlet_outflow, step_pressure_outlet, step_sphere, step_moving_obstacles,
+            step_uniform_force, step_force_field, step_force_differs_from_spec, pure_streaming_is_exact,
+            macroscopic_with_forces, diagnostics_match, diagnostics_non_finite, obstacle_forces_match,
+            refill_uncovered_cells, periodic_box_100_steps, channel_sphere_200_steps, moving_sphere_run,
+            large_grid_split, rejects_bad_input,
+        );
+    };
+    (@tests $backend:expr; $($name:ident),* $(,)?) => {
+        $(
+            #[test]
+            fn $name() {
+                if let Some(b) = $backend {
+                    super::$name(b);
+                }
+            }
+        )*
+    };
+}
+
+mod cpu {
+    conformance_suite!(Some(&super::reference()));
+}
+
+#[cfg(feature = "gpu")]
+mod gpu_support {
+    use std::sync::OnceLock;
+
+    use lbm::gpu::{GpuBackend, GpuOptions};
+
+    /// The shared backend for `opts`, or `None` (skip) when there is no
+    /// adapter; with `LBM_REQUIRE_GPU=1` a missing adapter fails the test.
+    pub fn backend(
+        cell: &'static OnceLock<Result<GpuBackend, String>>,
+        opts: GpuOptions,
+    ) -> Option<&'static GpuBackend> {
+        match cell.get_or_init(|| GpuBackend::with_options(opts).map_err(|e| e.to_string())) {
+            Ok(b) => {
+                println!("GPU: {}", lbm::core::backend::Backend::name(b));
+                Some(b)
+            }
+            Err(e) if std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
+                panic!("LBM_REQUIRE_GPU=1 but the GPU backend is unavailable: {e}")
+            }
+            Err(e) => {
+                println!("skipping GPU test: {e}");
+                None
+            }
+        }
+    }
+
+    /// The default wgpu backend.
+    pub fn plain() -> Option<&'static GpuBackend> {
+        static B: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
+        backend(&B, GpuOptions::default())
+    }
+
+    /// The wgpu backend with 3 population planes per storage binding, so
+    /// every grid takes the split-binding path (7 bindings per buffer).
+    pub fn split() -> Option<&'static GpuBackend> {
+        static B: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
+        backend(&B, GpuOptions { planes_per_binding: Some(3), ..Default::default() })
+    }
+}
+
+#[cfg(feature = "gpu")]
+mod gpu {
+    conformance_suite!(super::gpu_support::plain());
+}
+
+#[cfg(feature = "gpu")]
+mod gpu_split {
+    conformance_suite!(super::gpu_support::split());
+}
