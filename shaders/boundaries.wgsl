@@ -5,10 +5,21 @@
 //   populations), group 2 binding 0 force partials. Launched as
 //   (workgroups, obstacles): workgroup (g, k) sums obstacle k's links over a
 //   strided share of the cells into partial (k * workgroups + g).
+//   Populations are stored shifted, f = g + w, so dP = e (2 g + add) + e 2 w:
+//   the first part is summed in f32, the second exactly as integers
+//   (36 w = W_NUM), and the host adds both in f64.
 // refill: group 0 grid, group 2 binding 1 the cell list, group 3 `pop`
 //   (read_write; the current populations).
 
-@group(2) @binding(0) var<storage, read_write> force_partials: array<vec4<f32>>;
+// Mirrors `ForcePartial` in lbm-gpu/src/uniforms.rs.
+struct ForcePartial {
+    // Sum of e (2 g + add); w unused.
+    dev: vec4<f32>,
+    // Sum of e 36 w (exact); w unused.
+    rest: vec4<i32>,
+}
+
+@group(2) @binding(0) var<storage, read_write> force_partials: array<ForcePartial>;
 
 // Mirrors `RefillCell` in lbm-gpu/src/uniforms.rs.
 struct RefillCell {
@@ -31,6 +42,7 @@ struct RefillList {
 const WG_FORCES: u32 = 256u;
 
 var<workgroup> s_force: array<vec3<f32>, WG_FORCES>;
+var<workgroup> s_rest: array<vec3<i32>, WG_FORCES>;
 
 // Over every bounce-back link (cell, q) whose source is a solid cell of
 // obstacle k: both the population f*_i sent into the wall and the one that
@@ -43,36 +55,42 @@ fn obstacle_forces(
 ) {
     let id = wid.y + 1u;
     var acc = vec3<f32>(0.0);
+    var rest = vec3<i32>(0);
     let stride = nwg.x * WG_FORCES;
     for (var c = wid.x * WG_FORCES + lid; c < params.cells; c += stride) {
         if (is_solid(cell_kind(c))) {
             continue;
         }
         let p = cell_coords(c);
+        // @unroll
         for (var q = 1u; q < Q; q++) {
             let s = pull_source(q, p);
             if (s.y == 1u && s.x == FACE_SLOTS + id) {
                 let i = OPP[q];
                 let dp = 2.0 * src_load(i, c) + wall_add(s.x, q);
                 acc += vec3<f32>(E[i]) * dp;
+                rest += E[i] * W_NUM[i];
             }
         }
     }
     s_force[lid] = acc;
+    s_rest[lid] = rest;
     workgroupBarrier();
     for (var h = WG_FORCES / 2u; h > 0u; h = h / 2u) {
         if (lid < h) {
             s_force[lid] += s_force[lid + h];
+            s_rest[lid] += s_rest[lid + h];
         }
         workgroupBarrier();
     }
     if (lid == 0u) {
-        force_partials[wid.y * nwg.x + wid.x] = vec4<f32>(s_force[0], 0.0);
+        force_partials[wid.y * nwg.x + wid.x] = ForcePartial(vec4<f32>(s_force[0], 0.0), vec4<i32>(s_rest[0], 0));
     }
 }
 
 // Equilibrium at the mean density of the fluid neighbours (inside the grid,
-// no wrap) and the given velocity. One invocation walks the list in order,
+// no wrap) and the given velocity. Sums of shifted populations are density
+// deviations, so the mean is rho - 1 directly. One invocation walks the list in order,
 // so a cell sees the refilled values of the cells before it, as on the CPU.
 @compute @workgroup_size(1)
 fn refill() {
@@ -92,18 +110,20 @@ fn refill() {
             if (is_solid(cell_kind(j))) {
                 continue;
             }
+            // @unroll
             for (var r = 0u; r < Q; r++) {
                 sum += pop_load(r, j);
             }
             count += 1u;
         }
-        var rho = 1.0;
+        var rd = 0.0;
         if (count > 0u) {
-            rho = sum / f32(count);
+            rd = sum / f32(count);
         }
         let u = vec3<f32>(item.ux, item.uy, item.uz);
+        // @unroll
         for (var q = 0u; q < Q; q++) {
-            pop_store(q, c, feq(q, rho, u));
+            pop_store(q, c, feq_shifted(q, rd, u));
         }
     }
 }

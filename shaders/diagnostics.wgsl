@@ -2,11 +2,14 @@
 // momentum, max |u| and its cell, min population, first non-finite cell,
 // fluid cell count. Each workgroup reduces a strided share of the cells to
 // one DiagPartial; the host adds the partials in f64, in workgroup order.
+// Mass is summed as deviations rho - 1 (populations are stored shifted by
+// w_q); the host adds the fluid cell count.
 //
 // Bindings: group 0 grid, group 1 `src` (read), group 2 binding 0 partials.
 
 // Mirrors `DiagPartial` in lbm-gpu/src/uniforms.rs.
 struct DiagPartial {
+    // Sum of rho - 1.
     mass: f32,
     mom_x: f32,
     mom_y: f32,
@@ -63,26 +66,28 @@ fn diagnostics(
         if (is_solid(cell_kind(c))) {
             continue;
         }
-        var rho = 0.0;
+        var rd = 0.0;
         var j = vec3<f32>(0.0);
         var finite = true;
+        // @unroll
         for (var q = 0u; q < Q; q++) {
-            let v = src_load(q, c);
-            rho += v;
-            j = accumulate(j, E[q], v);
-            finite = finite && is_finite_f32(v);
+            let g = src_load(q, c);
+            rd += g;
+            j = accumulate(j, E[q], g);
+            finite = finite && is_finite_f32(g);
+            let v = g + W[q];
             if (!is_nan_f32(v)) {
                 min_pop = min(min_pop, v);
             }
         }
         let m = j - 0.5 * spec_force_at(c);
-        if ((!finite || !is_finite_f32(rho)) && bad == NONE) {
+        if ((!finite || !is_finite_f32(rd)) && bad == NONE) {
             bad = c;
         }
-        mass += rho;
+        mass += rd;
         mom += m;
         // Cells come in increasing order per invocation: strict > keeps the first.
-        let k = speed_key(sqrt(m.x * m.x + m.y * m.y + m.z * m.z) / rho);
+        let k = speed_key(sqrt(m.x * m.x + m.y * m.y + m.z * m.z) / (1.0 + rd));
         if (k > key) {
             key = k;
             cell = c;

@@ -24,13 +24,16 @@ fn macroscopic(
     if (is_solid(info & 0xffu)) {
         u = slot_velocity(FACE_SLOTS + (info >> 16u));
     } else {
-        rho = 0.0;
+        // Shifted populations: their sum is rho - 1.
+        var rd = 0.0;
         var j = vec3<f32>(0.0);
+        // @unroll
         for (var q = 0u; q < Q; q++) {
             let v = src_load(q, c);
-            rho += v;
+            rd += v;
             j = accumulate(j, E[q], v);
         }
+        rho = 1.0 + rd;
         u = (j - 0.5 * spec_force_at(c)) / rho;
     }
     out_store(0u, c, rho);

@@ -5,6 +5,7 @@
 //
 // Bindings: group 0 grid (common), group 1 `src` (read), group 2 `dst`
 // (read_write), both split over several bindings by the generated accessors.
+// Populations are shifted by w_q (see shared/common.wgsl).
 
 const WG_STREAM: u32 = 64u;
 
@@ -20,9 +21,10 @@ fn stream_collide(
     }
     let kind = cell_kind(c);
     if (is_solid(kind)) {
-        // Solid: the rest equilibrium, never read by fluid cells.
+        // Solid: the rest equilibrium (0 when shifted), never read by fluid cells.
+        // @unroll
         for (var q = 0u; q < Q; q++) {
-            dst_store(q, c, W[q]);
+            dst_store(q, c, 0.0);
         }
         return;
     }
@@ -30,6 +32,7 @@ fn stream_collide(
 
     // 1-2. gather f_q(x) = f*_q(x - e_q), bounce-back f*_opp(q)(x) + add
     var f: array<f32, Q>;
+    // @unroll
     for (var q = 0u; q < Q; q++) {
         let s = pull_source(q, p);
         if (s.y == 1u) {
@@ -39,11 +42,12 @@ fn stream_collide(
         }
     }
 
-    // 4. moments (same summation order as the CPU rows)
-    var rho = f[0];
+    // 4. moments (same summation order as the CPU rows); rd = rho - 1
+    var rd = f[0];
     var j = vec3<f32>(0.0);
+    // @unroll
     for (var q = 1u; q < Q; q++) {
-        rho += f[q];
+        rd += f[q];
         j = accumulate(j, E[q], f[q]);
     }
     let has_force = params.has_force != 0u;
@@ -54,9 +58,9 @@ fn stream_collide(
         if (params.has_field != 0u) {
             force = vec3<f32>(force_load(0u, c) + force.x, force_load(1u, c) + force.y, force_load(2u, c) + force.z);
         }
-        u = (j + 0.5 * force) / rho;
+        u = (j + 0.5 * force) / (1.0 + rd);
     } else {
-        u = j / rho;
+        u = j / (1.0 + rd);
     }
 
     // 6. special cells: velocity inlet, fixed-density outlet
@@ -72,11 +76,12 @@ fn stream_collide(
     let om = params.omega;
     let one_m_half_om = 1.0 - 0.5 * om;
     let usq = u.x * u.x + u.y * u.y + u.z * u.z;
+    // @unroll
     for (var q = 0u; q < Q; q++) {
         let e = vec3<f32>(E[q]);
         let w = W[q];
         let eu = e.x * u.x + e.y * u.y + e.z * u.z;
-        let fe = w * rho * (1.0 + 3.0 * eu + 4.5 * eu * eu - 1.5 * usq);
+        let fe = w * (rd + (1.0 + rd) * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq));
         var o = f[q] + om * (fe - f[q]);
         if (has_force) {
             let ef = e.x * force.x + e.y * force.y + e.z * force.z;
@@ -85,9 +90,9 @@ fn stream_collide(
             o += one_m_half_om * w * (3.0 * (ef - uf) + 9.0 * eu * ef);
         }
         if (inlet != NONE) {
-            o = feq(q, rho, params.faces[inlet].vel.xyz);
+            o = feq_shifted(q, rd, params.faces[inlet].vel.xyz);
         } else if (outlet != NONE) {
-            o = o - feq(q, rho, u) + feq(q, params.faces[outlet].rho, u);
+            o = o - feq_shifted(q, rd, u) + feq_shifted(q, params.faces[outlet].rho - 1.0, u);
         }
         dst_store(q, c, o);
     }

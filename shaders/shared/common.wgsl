@@ -1,10 +1,15 @@
-// Shared by every stage (twin of lbm-core's backend.rs `feq` and geometry.rs
+// Shared by every stage (twin of lbm-core's backend.rs `feq_shifted` and geometry.rs
 // `pull_source`): the grid uniform, cell flags, wall table, equilibrium and
 // the pull rule.
 //
 // Put in front of this file by lbm-gpu (src/shader.rs): the lattice
-// constants Q, E, W, OPP generated from lbm_core::lattice::D3Q19, and the
-// split field bindings with their `<name>_load` / `<name>_store` accessors.
+// constants Q, E, W, OPP, W_NUM (36 w_q as integers) generated from
+// lbm_core::lattice::D3Q19, and the split field bindings with their
+// `<name>_load` / `<name>_store` accessors.
+//
+// Populations are stored shifted by their weights, g_q = f_q - w_q, as the
+// CPU backend stores them ("DDF shifting"): round-off stays relative to the
+// deviations from rest instead of to w_q. Sums of g give rho - 1.
 
 // One face of the domain. `kind` is a BC_* code; `vel` is the wall or inlet
 // velocity, `rho` the outlet density.
@@ -95,12 +100,13 @@ fn slot_velocity(slot: u32) -> vec3<f32> {
     return vec3<f32>(walls[b], walls[b + 1u], walls[b + 2u]);
 }
 
-// Equilibrium of direction q (eq. 8), same operation order as the CPU.
-fn feq(q: u32, rho: f32, u: vec3<f32>) -> f32 {
+// Shifted equilibrium f^eq_q - w_q (eq. 8) from rho_dev = rho - 1, same
+// operation order as backend.rs `feq_shifted`.
+fn feq_shifted(q: u32, rho_dev: f32, u: vec3<f32>) -> f32 {
     let e = vec3<f32>(E[q]);
     let eu = e.x * u.x + e.y * u.y + e.z * u.z;
     let usq = u.x * u.x + u.y * u.y + u.z * u.z;
-    return W[q] * rho * (1.0 + 3.0 * eu + 4.5 * eu * eu - 1.5 * usq);
+    return W[q] * (rho_dev + (1.0 + rho_dev) * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq));
 }
 
 // Adds +v, -v or nothing per axis, as the CPU moment loops do (no 0 * v, so
@@ -119,34 +125,35 @@ fn accumulate(j: vec3<f32>, e: vec3<i32>, v: f32) -> vec3<f32> {
 // axis in x, y, z order), or a solid source cell. Periodic faces wrap, all
 // other faces clamp to the boundary row (zero gradient).
 fn pull_source(q: u32, p: vec3<u32>) -> vec2<u32> {
-    let n = vec3<i32>(i32(params.nx), i32(params.ny), i32(params.nz));
-    let pi = vec3<i32>(p);
-    var s = pi - E[q];
-    var wall = NONE;
-    for (var a = 0u; a < 3u; a++) {
-        let v = s[a];
-        if (v < 0 || v >= n[a]) {
-            let face = 2u * a + select(0u, 1u, v >= n[a]);
-            let bc = params.faces[face].kind;
-            if (bc == BC_PERIODIC) {
-                s[a] = (v + n[a]) % n[a];
-            } else {
-                if (bc == BC_WALL && wall == NONE) {
-                    wall = face;
-                }
-                s[a] = pi[a];
-            }
-        }
-    }
+    let x = pull_axis(i32(p.x) - E[q].x, i32(p.x), i32(params.nx), 0u);
+    let y = pull_axis(i32(p.y) - E[q].y, i32(p.y), i32(params.ny), 2u);
+    let z = pull_axis(i32(p.z) - E[q].z, i32(p.z), i32(params.nz), 4u);
+    // The first wall axis in x, y, z order gives the wall velocity.
+    let wall = select(select(z.y, y.y, y.y != NONE), x.y, x.y != NONE);
     if (wall != NONE) {
         return vec2<u32>(wall, 1u);
     }
-    let i = cell_at(vec3<u32>(s));
+    let i = u32(x.x) + params.nx * (u32(y.x) + params.ny * u32(z.x));
     let info = cells[i];
     if (is_solid(info & 0xffu)) {
         return vec2<u32>(FACE_SLOTS + (info >> 16u), 1u);
     }
     return vec2<u32>(i, 0u);
+}
+
+// One axis of the pull rule: source coordinate v of a cell at own on an
+// axis of n cells whose low face is lo. Returns (coordinate, wall face or
+// NONE): periodic faces wrap, wall faces report themselves, others clamp.
+fn pull_axis(v: i32, own: i32, n: i32, lo: u32) -> vec2<u32> {
+    if (v >= 0 && v < n) {
+        return vec2<u32>(u32(v), NONE);
+    }
+    let face = select(lo, lo + 1u, v >= n);
+    let bc = params.faces[face].kind;
+    if (bc == BC_PERIODIC) {
+        return vec2<u32>(u32(select(v - n, v + n, v < 0)), NONE);
+    }
+    return vec2<u32>(u32(own), select(NONE, face, bc == BC_WALL));
 }
 
 fn on_face(p: vec3<u32>, face: u32) -> bool {

@@ -180,6 +180,60 @@ pub fn split_field(field: &SplitField, per: u32) -> String {
     s
 }
 
+/// Marker comment in front of a loop `for (var q = A; q < Q; q++) { .. }`
+/// that [`unroll`] expands.
+pub const UNROLL: &str = "// @unroll";
+
+/// Expands every loop marked with [`UNROLL`] into one block per direction,
+/// `{ const q = Ku; <body> }`: lattice tables and per-direction arrays are
+/// then indexed by constants, which compilers keep in registers (lavapipe
+/// otherwise spills them to memory and gathers, about 10x slower). The
+/// files stay valid WGSL as written; the marked body may not use `break`
+/// or `continue`.
+pub fn unroll<L: Lattice>(src: &str, path: &str) -> String {
+    let mut out = String::with_capacity(src.len() * 4);
+    let mut rest = src;
+    while let Some(i) = rest.find(UNROLL) {
+        out.push_str(&rest[..i]);
+        let after = rest[i + UNROLL.len()..].trim_start();
+        let bad = |why: &str| -> ! { panic!("{path}: {UNROLL} loop: {why}") };
+        let Some((header, body_and_rest)) = after.split_once('{') else { bad("no loop body") };
+        let h = header.trim();
+        let Some(h) = h.strip_prefix("for (var ").and_then(|h| h.strip_suffix(")")) else {
+            bad("expected `for (var q = A; q < Q; q++)`")
+        };
+        let parts: Vec<&str> = h.split(';').map(str::trim).collect();
+        let Some((name, start)) = parts[0].split_once('=') else { bad("no start value") };
+        let (name, start) = (name.trim(), start.trim().trim_end_matches('u'));
+        let Ok(start) = start.parse::<usize>() else { bad("start must be an integer literal") };
+        if parts.len() != 3 || parts[1] != format!("{name} < Q") || parts[2] != format!("{name}++") {
+            bad("expected `q < Q; q++`");
+        }
+        let mut depth = 1;
+        let end = body_and_rest
+            .char_indices()
+            .find_map(|(j, ch)| {
+                match ch {
+                    '{' => depth += 1,
+                    '}' => depth -= 1,
+                    _ => {}
+                }
+                (depth == 0).then_some(j)
+            })
+            .unwrap_or_else(|| bad("unbalanced braces"));
+        let body = &body_and_rest[..end];
+        if body.contains("break") || body.contains("continue") {
+            bad("break/continue would change meaning when unrolled");
+        }
+        for k in start..L::Q {
+            let _ = write!(out, "{{ const {name} = {k}u;{body}}}\n");
+        }
+        rest = &body_and_rest[end + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// The complete source of `file` for buffers of at most `per` planes.
 pub fn source(file: &ShaderFile, per: u32) -> String {
     let mut s = lattice_constants::<D3Q19>();
@@ -188,9 +242,9 @@ pub fn source(file: &ShaderFile, per: u32) -> String {
         s.push_str(&split_field(f, per));
     }
     s.push_str("// shaders/shared/common.wgsl\n");
-    s.push_str(COMMON);
+    s.push_str(&unroll::<D3Q19>(COMMON, "shaders/shared/common.wgsl"));
     let _ = writeln!(s, "// {}", file.path);
-    s.push_str(file.text);
+    s.push_str(&unroll::<D3Q19>(file.text, file.path));
     s
 }
 
