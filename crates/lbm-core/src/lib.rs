@@ -27,6 +27,7 @@ pub mod geometry;
 pub mod grid;
 pub mod lattice;
 pub mod real;
+pub mod refine;
 pub mod solver;
 
 /// The names most programs need.

@@ -33,6 +33,7 @@ pub struct Simulation<B: Backend> {
     geom: Geometry,
     params: RunParams,
     step: u64,
+    geom_time: Option<u64>,
     warnings: Vec<String>,
 }
 
@@ -53,7 +54,7 @@ impl<B: Backend> Simulation<B> {
         }
         let geom = Geometry::voxelise(&spec, &obstacles, 0.0);
         let grid = backend.create_grid(&spec, &geom)?;
-        Ok(Self { backend, grid, spec, obstacles, geom, params, step: 0, warnings })
+        Ok(Self { backend, grid, spec, obstacles, geom, params, step: 0, geom_time: Some(0), warnings })
     }
 
     /// Warnings raised at set-up (e.g. Mach above 0.3).
@@ -88,24 +89,46 @@ impl<B: Backend> Simulation<B> {
     /// Advances one step: moves obstacles (re-voxelise, refill uncovered
     /// cells), streams and collides, and runs the check when due.
     pub fn step(&mut self) -> Result<()> {
-        if self.obstacles.iter().any(Obstacle::is_moving) {
-            let next = Geometry::voxelise(&self.spec, &self.obstacles, self.step as f64);
-            if next.kind != self.geom.kind {
-                let uncovered: Vec<(u32, [f64; 3])> = (0..next.kind.len())
-                    .filter(|&i| self.geom.kind_at(i).is_solid() && !next.kind_at(i).is_solid())
-                    .map(|i| (i as u32, self.geom.solid_velocity(i)))
-                    .collect();
-                self.backend.set_geometry(&mut self.grid, &next)?;
-                self.backend.refill(&mut self.grid, &uncovered)?;
-                self.geom = next;
-            }
+        self.prepare()?;
+        self.advance()
+    }
+
+    /// Brings the geometry to the current time (moving obstacles are
+    /// voxelised at their position at the start of the step, and the cells
+    /// they uncover refilled). [`Simulation::step`] calls it; the refinement
+    /// driver calls it first so that its transforms see the same geometry.
+    pub fn prepare(&mut self) -> Result<()> {
+        if self.geom_time == Some(self.step) || !self.obstacles.iter().any(Obstacle::is_moving) {
+            return Ok(());
         }
+        let next = Geometry::voxelise(&self.spec, &self.obstacles, self.step as f64);
+        if next.kind != self.geom.kind {
+            let uncovered = uncovered_cells(&self.geom, &next);
+            self.backend.set_geometry(&mut self.grid, &next)?;
+            self.backend.refill(&mut self.grid, &uncovered)?;
+            self.geom = next;
+        }
+        self.geom_time = Some(self.step);
+        Ok(())
+    }
+
+    /// The stream-collide step and the check, with the geometry as it is.
+    pub fn advance(&mut self) -> Result<()> {
         self.backend.stream_collide(&mut self.grid, &StepParams::from_spec(&self.spec))?;
         self.step += 1;
         if self.params.check_every > 0 && self.step.is_multiple_of(self.params.check_every) {
             self.check()?;
         }
         Ok(())
+    }
+
+    /// The obstacles.
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+    /// Driver parameters.
+    pub fn params(&self) -> &RunParams {
+        &self.params
     }
 
     /// Runs `n` steps, stopping at the first failed check.
@@ -179,6 +202,14 @@ pub fn check_diagnostics(d: &Diagnostics, spec: &GridSpec, step: u64, grid: Grid
         });
     }
     Ok(())
+}
+
+/// Cells solid in `old` and fluid in `new`, with the velocity of the obstacle that left them.
+pub fn uncovered_cells(old: &Geometry, new: &Geometry) -> Vec<(u32, [f64; 3])> {
+    (0..new.kind.len())
+        .filter(|&i| old.kind_at(i).is_solid() && !new.kind_at(i).is_solid())
+        .map(|i| (i as u32, old.solid_velocity(i)))
+        .collect()
 }
 
 /// Conversion helper for tests and examples: a field as `f64`.

@@ -6,6 +6,7 @@
 mod boundaries;
 mod diagnostics;
 mod macroscopic;
+mod refine;
 mod stream_collide;
 
 use std::marker::PhantomData;
@@ -19,6 +20,7 @@ use crate::lattice::Lattice;
 use crate::real::Real;
 
 pub use boundaries::{Link, Special, SpecialOp};
+pub use refine::CpuFace;
 
 /// The CPU backend for lattice `L` and scalar `R`, running on a rayon pool.
 #[derive(Clone)]

@@ -206,6 +206,32 @@ fn gathered_chunk<L: Lattice, R: Real>(
     }
 }
 
+/// BGK + Guo collision of `m` nodes of pre-collision (shifted) populations
+/// held SoA in `data` (`q * m + k`), uniform force only; `write(k, q, value)`
+/// receives each post-collision population. Used to fill patches.
+pub(crate) fn collide_soa<L: Lattice, R: Real>(
+    p: &StepParams<R>,
+    data: &[R],
+    m: usize,
+    mut write: impl FnMut(usize, usize, R),
+) {
+    let has_force = p.force.iter().any(|&v| v != R::zero());
+    let force = [[p.force[0]; W], [p.force[1]; W], [p.force[2]; W]];
+    for k0 in (0..m).step_by(W) {
+        let lanes = W.min(m - k0);
+        let mut f = [[R::zero(); W]; MAX_Q];
+        for q in 0..L::Q {
+            f[q][..lanes].copy_from_slice(&data[q * m + k0..q * m + k0 + lanes]);
+        }
+        let ins: [&[R; W]; MAX_Q] = std::array::from_fn(|q| &f[q]);
+        collide_chunk::<L, R>(p, &ins, &force, has_force, |q, o| {
+            for j in 0..lanes {
+                write(k0 + j, q, o[j]);
+            }
+        });
+    }
+}
+
 /// Per-lane body force: the uniform force plus the field, if any.
 #[inline(always)]
 fn chunk_force<R: Real>(ctx: &Ctx<'_, R>, cell: impl Fn(usize) -> usize) -> [[R; W]; 3] {

@@ -1,0 +1,216 @@
+//! Refinement stages of the CPU backend (twins of `shaders/refine_*.wgsl`):
+//! spatial interpolation into a packed face buffer, temporal interpolation,
+//! rescaling, the patch stream-collide, patch filling and shifting.
+
+use rayon::prelude::*;
+
+use super::stream_collide::{self, InterfaceIn};
+use super::{CpuBackend, CpuGrid};
+use crate::backend::{StepParams, feq_shifted};
+use crate::error::{LbmError, Result};
+use crate::geometry::{Source, pull_source};
+use crate::lattice::{Lattice, MAX_Q};
+use crate::real::Real;
+use crate::refine::{
+    FaceLayout, InterpMode, RefineBackend, Rescale, TimeLevel, fluid_stencil, rescale, shift_of, temporal_interp,
+};
+
+/// A face buffer in host memory: pre-collision populations over a layout,
+/// stored shifted by `w_q` like the grids.
+#[derive(Clone, Debug)]
+pub struct CpuFace<R> {
+    layout: FaceLayout,
+    entries: Vec<(u32, u32)>,
+    data: Vec<R>,
+}
+
+impl<R> CpuFace<R> {
+    /// The layout it covers.
+    pub fn layout(&self) -> &FaceLayout {
+        &self.layout
+    }
+}
+
+/// Pre-collision population `q` of coarse cell `c`: the pull of `buf` with
+/// the grid's boundaries (the same rule as the stream-collide kernel).
+#[inline]
+fn pre_collision<L: Lattice, R: Real>(grid: &CpuGrid<R>, buf: &[R], c: usize, q: usize) -> R {
+    let n = grid.spec.dims.cells();
+    match pull_source(&grid.geom, &grid.spec.boundaries.faces, grid.spec.dims.coords(c), L::E[q]) {
+        Source::Cell(s) => buf[q * n + s],
+        Source::BounceBack { velocity, .. } => {
+            let e = L::E[q];
+            let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
+            buf[L::OPP[q] * n + c] + R::from_f64(2.0 * L::W[q] * eu / L::CS2)
+        }
+    }
+}
+
+impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
+    type FaceBuffer = CpuFace<R>;
+
+    fn create_face_buffer(&self, layout: &FaceLayout) -> Result<CpuFace<R>> {
+        let nx = layout.dims.nx as u32;
+        let entries = layout.cells.iter().enumerate().map(|(k, &c)| (c % nx, k as u32)).collect();
+        Ok(CpuFace { layout: layout.clone(), entries, data: vec![R::zero(); L::Q * layout.len()] })
+    }
+
+    fn upload_face(&self, face: &mut CpuFace<R>, f: &[R]) -> Result<()> {
+        if f.len() != face.data.len() {
+            return Err(LbmError::LengthMismatch { what: "face buffer", expected: face.data.len(), got: f.len() });
+        }
+        let m = face.layout.len();
+        for (i, (d, &v)) in face.data.iter_mut().zip(f).enumerate() {
+            *d = v - R::from_f64(L::W[i / m.max(1)]);
+        }
+        Ok(())
+    }
+
+    fn download_face(&self, face: &CpuFace<R>) -> Result<Vec<R>> {
+        Ok(super::unshift::<L, R>(&face.data, face.layout.len()))
+    }
+
+    fn spatial_interp(
+        &self,
+        coarse: &CpuGrid<R>,
+        level: TimeLevel,
+        mode: InterpMode,
+        face: &mut CpuFace<R>,
+    ) -> Result<()> {
+        let buf = match level {
+            TimeLevel::Current => &coarse.f[coarse.cur],
+            TimeLevel::Previous => &coarse.f[1 - coarse.cur],
+        };
+        let half = R::from_f64(0.5);
+        let force = coarse.spec.force.map(R::from_f64);
+        let nodes: Vec<[R; MAX_Q]> = self.run(|| {
+            face.layout
+                .positions
+                .par_iter()
+                .map(|&p| {
+                    let mut out = [R::zero(); MAX_Q];
+                    // No fluid coarse neighbour: rest state (the driver marks such nodes solid).
+                    let Some(st) = fluid_stencil(&coarse.spec, &coarse.geom, p) else { return out };
+                    match mode {
+                        InterpMode::Populations => {
+                            for &(c, w) in st.iter().filter(|e| e.1 != 0.0) {
+                                let w = R::from_f64(w);
+                                for q in 0..L::Q {
+                                    out[q] += w * pre_collision::<L, R>(coarse, buf, c, q);
+                                }
+                            }
+                        }
+                        InterpMode::Moments => {
+                            // Interpolate rho, u and f_neq; rebuild f = f^eq(rho, u) + f_neq.
+                            let (mut rd, mut u) = (R::zero(), [R::zero(); 3]);
+                            let mut neq = [R::zero(); MAX_Q];
+                            for &(c, w) in st.iter().filter(|e| e.1 != 0.0) {
+                                let w = R::from_f64(w);
+                                let f: [R; MAX_Q] = std::array::from_fn(|q| {
+                                    if q < L::Q { pre_collision::<L, R>(coarse, buf, c, q) } else { R::zero() }
+                                });
+                                let (crd, cu) = moments::<L, R>(&f, force, half);
+                                rd += w * crd;
+                                for a in 0..3 {
+                                    u[a] += w * cu[a];
+                                }
+                                for q in 0..L::Q {
+                                    neq[q] += w * (f[q] - feq_shifted::<L, R>(q, crd, cu));
+                                }
+                            }
+                            for q in 0..L::Q {
+                                out[q] = feq_shifted::<L, R>(q, rd, u) + neq[q];
+                            }
+                        }
+                    }
+                    out
+                })
+                .collect()
+        });
+        let m = face.layout.len();
+        for (k, v) in nodes.iter().enumerate() {
+            for q in 0..L::Q {
+                face.data[q * m + k] = v[q];
+            }
+        }
+        Ok(())
+    }
+
+    fn temporal_interp(&self, a: &CpuFace<R>, b: &CpuFace<R>, w: f64, out: &mut CpuFace<R>) -> Result<()> {
+        if a.data.len() != b.data.len() || a.data.len() != out.data.len() {
+            return Err(LbmError::LengthMismatch { what: "face buffers", expected: a.data.len(), got: b.data.len() });
+        }
+        temporal_interp(&a.data, &b.data, R::from_f64(w), &mut out.data);
+        Ok(())
+    }
+
+    fn rescale(&self, face: &mut CpuFace<R>, r: &Rescale) -> Result<()> {
+        let m = face.layout.len();
+        rescale::<L, R>(&mut face.data, m, r, &shift_of::<L, R>(true));
+        Ok(())
+    }
+
+    fn stream_collide_patch(&self, fine: &mut CpuGrid<R>, iface: &CpuFace<R>, p: &StepParams<R>) -> Result<()> {
+        if iface.layout.dims != fine.spec.dims {
+            return Err(LbmError::Backend("interface layout does not match the patch grid".into()));
+        }
+        let i = InterfaceIn {
+            row_start: &iface.layout.row_start,
+            entries: &iface.entries,
+            face: &iface.data,
+            m: iface.layout.len(),
+        };
+        self.run(|| stream_collide::run::<L, R>(fine, p, Some(&i)));
+        Ok(())
+    }
+
+    fn fill_patch(&self, fine: &mut CpuGrid<R>, face: &CpuFace<R>, p: &StepParams<R>) -> Result<()> {
+        let n = fine.spec.dims.cells();
+        let cells = &face.layout.cells;
+        let cur = fine.cur;
+        stream_collide::collide_soa::<L, R>(p, &face.data, face.layout.len(), |k, q, v| {
+            let c = cells[k] as usize;
+            fine.f[cur][q * n + c] = v;
+            fine.f[1 - cur][q * n + c] = v;
+        });
+        Ok(())
+    }
+
+    fn shift_patch(&self, fine: &mut CpuGrid<R>, by: [i32; 3]) -> Result<()> {
+        let d = fine.spec.dims;
+        let n = d.cells();
+        let dn = d.arr();
+        for buf in fine.f.iter_mut() {
+            let old = buf.clone();
+            for q in 0..L::Q {
+                for z in 0..d.nz {
+                    for y in 0..d.ny {
+                        for x in 0..d.nx {
+                            let s = [x as i64 + by[0] as i64, y as i64 + by[1] as i64, z as i64 + by[2] as i64];
+                            if (0..3).all(|a| s[a] >= 0 && s[a] < dn[a] as i64) {
+                                buf[q * n + d.idx(x, y, z)] =
+                                    old[q * n + d.idx(s[0] as usize, s[1] as usize, s[2] as usize)];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Density deviation and velocity of shifted pre-collision populations.
+#[inline]
+fn moments<L: Lattice, R: Real>(f: &[R; MAX_Q], force: [R; 3], half: R) -> (R, [R; 3]) {
+    let mut rd = R::zero();
+    let mut j = [R::zero(); 3];
+    for q in 0..L::Q {
+        rd += f[q];
+        for a in 0..3 {
+            j[a] += R::from_f64(L::E[q][a] as f64) * f[q];
+        }
+    }
+    let rho = R::one() + rd;
+    (rd, std::array::from_fn(|a| (j[a] + half * force[a]) / rho))
+}

@@ -1,0 +1,449 @@
+//! Local refinement (paper sections 3-4): fine grids ("patches") superposed
+//! on the coarse grid, one-way coupled coarse-to-fine.
+//!
+//! - [`PatchSpec`]: where a patch sits, its size and ratio `n`.
+//! - [`FaceLayout`]: the patch's interface nodes packed into one buffer
+//!   (the paper's boundary texture, Fig. 4).
+//! - [`temporal_interp`], [`rescale`] and the backend's `spatial_interp`:
+//!   the three transforms, each its own function (eq. 1, 2, 4).
+//! - [`RefineBackend`]: the device operations the driver needs.
+//! - [`Refined`]: the driver, written once against the trait.
+//!
+//! Conventions (see `docs/numerics.md`): stored populations are
+//! post-collision; the pre-collision populations of time `T + 1` are the
+//! pull of the stored state of `T`. Face buffers hold pre-collision values.
+
+mod driver;
+mod sampling;
+
+pub use driver::{PatchId, PatchSchedule, Refined};
+pub use sampling::FieldSampler;
+
+use crate::backend::{Backend, StepParams, feq};
+use crate::error::{Result, invalid};
+use crate::geometry::Geometry;
+use crate::grid::{Boundaries, Dims, Face, FaceBc, GridSpec};
+use crate::lattice::Lattice;
+use crate::real::Real;
+
+/// How coarse values are interpolated onto fine nodes (eq. 2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum InterpMode {
+    /// The paper's scheme: trilinear interpolation of the raw populations.
+    #[default]
+    Populations,
+    /// Palabos/OpenLB style: interpolate `rho`, `u` and the non-equilibrium
+    /// part, then rebuild `f = f^eq(rho, u) + f^neq`. Reproduces linear
+    /// velocity fields exactly (raw populations are quadratic in `u`).
+    Moments,
+}
+
+/// Which stored state of the coarse grid a transform reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TimeLevel {
+    /// The previous buffer: its pull gives the pre-collision state of time `T`.
+    Previous,
+    /// The current buffer: its pull gives the pre-collision state of `T + 1`.
+    Current,
+}
+
+/// A fine grid superposed on the coarse grid.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PatchSpec {
+    /// Position of fine node (0,0,0) in coarse-lattice units. Must be a
+    /// multiple of `1/(2n)`: on the fine lattice (multiple of `1/n`), or half
+    /// a fine cell off it, which is where a patch meeting a half-way wall
+    /// puts its first node so that both grids see the wall at the same place
+    /// (`-1/2 + 1/(2n)`).
+    pub origin: [f64; 3],
+    /// Fine nodes per axis.
+    pub dims: Dims,
+    /// Refinement ratio `n = dx_c / dx_f >= 2`.
+    pub ratio: usize,
+    /// Interpolation mode (default: the paper's).
+    pub mode: InterpMode,
+}
+
+impl PatchSpec {
+    /// A patch of `dims` fine nodes with node 0 at `origin`, ratio `n`.
+    pub fn new(origin: [f64; 3], dims: Dims, ratio: usize) -> Self {
+        Self { origin, dims, ratio, mode: InterpMode::Populations }
+    }
+    /// Builder: interpolation mode.
+    pub fn with_mode(mut self, mode: InterpMode) -> Self {
+        self.mode = mode;
+        self
+    }
+    /// Upper corner (last fine node) in coarse units.
+    pub fn max_corner(&self) -> [f64; 3] {
+        let d = self.dims.arr();
+        std::array::from_fn(|a| self.origin[a] + (d[a] as f64 - 1.0) / self.ratio as f64)
+    }
+    /// Whether domain point `p` lies inside the patch's box.
+    pub fn contains(&self, p: [f64; 3]) -> bool {
+        let hi = self.max_corner();
+        (0..3).all(|a| p[a] >= self.origin[a] - 1e-12 && p[a] <= hi[a] + 1e-12)
+    }
+}
+
+/// `tau_f = n (tau_c - 1/2) + 1/2` (eq. 3): the same viscosity on both grids.
+pub fn tau_fine(tau_c: f64, n: usize) -> f64 {
+    n as f64 * (tau_c - 0.5) + 0.5
+}
+
+/// The Filippova-Haenel factor on pre-collision populations, `tau_f / (n tau_c)` (eq. 4).
+pub fn rescale_factor(tau_c: f64, n: usize) -> f64 {
+    tau_fine(tau_c, n) / (n as f64 * tau_c)
+}
+
+/// Checks a patch against the coarse grid; returns the fine grid's spec:
+/// spacing `1/n`, `tau_f` (eq. 3), force `F/n`, and per face either the
+/// domain's condition (a face that meets a non-periodic domain face, with its
+/// first node half a fine cell inside the wall; or a periodic axis the patch
+/// spans whole) or [`FaceBc::Interface`].
+pub fn fine_spec(coarse: &GridSpec, p: &PatchSpec) -> Result<GridSpec> {
+    let n = p.ratio;
+    if n < 2 {
+        return Err(invalid("patch.ratio", n, "a refinement ratio must be at least 2"));
+    }
+    if coarse.dims.nz == 1 {
+        return Err(invalid("patch", "2-D coarse grid", "patches are for 3-D grids"));
+    }
+    let d = p.dims.arr();
+    if d.iter().any(|&v| v < 3) {
+        return Err(invalid(
+            "patch.dims",
+            format!("{d:?}"),
+            "a patch needs at least 3 fine nodes per axis (interface, interior, interface)",
+        ));
+    }
+    let nc = coarse.dims.arr();
+    let hi = p.max_corner();
+    let nf = n as f64;
+    let wall = -0.5 + 0.5 / nf;
+    let eps = 1e-9;
+    let mut faces = [FaceBc::Interface; 6];
+    let out_of = |a: usize, why: String| {
+        invalid("patch", format!("origin {:?}, dims {d:?}, ratio {n}", p.origin), format!("axis {a}: {why}"))
+    };
+    for a in 0..3 {
+        let k = p.origin[a] * 2.0 * nf;
+        if !p.origin[a].is_finite() || (k - k.round()).abs() > eps {
+            return Err(invalid(
+                "patch.origin",
+                format!("{:?}", p.origin),
+                format!("axis {a}: must be a multiple of 1/(2n) = {} coarse cells", 0.5 / nf),
+            ));
+        }
+        let top = nc[a] as f64 - 1.0;
+        if coarse.boundaries.periodic_axis(a) {
+            if d[a] == n * nc[a] {
+                faces[2 * a] = FaceBc::Periodic;
+                faces[2 * a + 1] = FaceBc::Periodic;
+            } else if p.origin[a] < -eps || hi[a] > top + 1.0 - 1.0 / nf + eps {
+                return Err(out_of(
+                    a,
+                    format!("nodes span [{}, {}] outside the periodic domain [0, {}]", p.origin[a], hi[a], top + 1.0),
+                ));
+            }
+            continue;
+        }
+        for (s, (pos, wall_pos, inside)) in
+            [(p.origin[a], wall, p.origin[a] >= -eps), (hi[a], top - wall, hi[a] <= top + eps)].into_iter().enumerate()
+        {
+            if inside {
+                continue;
+            }
+            if (pos - wall_pos).abs() > eps {
+                return Err(out_of(
+                    a,
+                    format!(
+                        "node at {pos} lies outside the coarse nodes [0, {top}]; a patch meeting the domain face puts its node at {wall_pos}"
+                    ),
+                ));
+            }
+            faces[2 * a + s] = coarse.boundaries.faces[2 * a + s];
+        }
+    }
+    Ok(GridSpec {
+        dims: p.dims,
+        origin: p.origin,
+        spacing: 1.0 / nf,
+        tau: tau_fine(coarse.tau, n),
+        force: coarse.force.map(|f| f / nf),
+        boundaries: Boundaries { faces },
+    })
+}
+
+/// Rejects patches whose boxes overlap.
+pub fn check_overlap(patches: &[PatchSpec]) -> Result<()> {
+    for i in 0..patches.len() {
+        for j in i + 1..patches.len() {
+            let (a, b) = (&patches[i], &patches[j]);
+            let (ah, bh) = (a.max_corner(), b.max_corner());
+            if (0..3).all(|k| a.origin[k] <= bh[k] && b.origin[k] <= ah[k]) {
+                return Err(invalid("patches", format!("{i} and {j}"), "patch boxes overlap"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The interface nodes of a patch (its outermost layer, less the faces that
+/// meet the domain boundary), packed into one buffer of `m` nodes: the
+/// paper's boundary texture. Buffers over a layout are SoA: `q * m + k`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FaceLayout {
+    /// Fine grid dimensions.
+    pub dims: Dims,
+    /// Fine cell index of each interface node, in increasing order.
+    pub cells: Vec<u32>,
+    /// Each node's position in coarse units.
+    pub positions: Vec<[f64; 3]>,
+    /// Per fine row (`y + ny z`), offsets into `cells` (`rows + 1`).
+    pub row_start: Vec<u32>,
+}
+
+impl FaceLayout {
+    /// The interface nodes of a fine grid with spec `fine` (from [`fine_spec`]).
+    pub fn interface(fine: &GridSpec) -> Self {
+        let d = fine.dims;
+        let n = d.arr();
+        let faces = fine.boundaries.faces;
+        Self::from_cells(fine, |c| {
+            (0..3).any(|a| {
+                (c[a] == 0 && faces[2 * a] == FaceBc::Interface)
+                    || (c[a] == n[a] - 1 && faces[2 * a + 1] == FaceBc::Interface)
+            })
+        })
+    }
+
+    /// All nodes of `fine` for which `pick` holds (used to fill a patch).
+    pub fn from_cells(fine: &GridSpec, pick: impl Fn([usize; 3]) -> bool) -> Self {
+        let d = fine.dims;
+        let mut l = Self { dims: d, cells: vec![], positions: vec![], row_start: vec![0] };
+        for z in 0..d.nz {
+            for y in 0..d.ny {
+                for x in 0..d.nx {
+                    if pick([x, y, z]) {
+                        l.cells.push(d.idx(x, y, z) as u32);
+                        l.positions.push([
+                            fine.origin[0] + fine.spacing * x as f64,
+                            fine.origin[1] + fine.spacing * y as f64,
+                            fine.origin[2] + fine.spacing * z as f64,
+                        ]);
+                    }
+                }
+                l.row_start.push(l.cells.len() as u32);
+            }
+        }
+        l
+    }
+
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+    /// True if there are none.
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+}
+
+/// Trilinear stencil of a domain point on the coarse grid: 8 cell indices and
+/// weights (eq. 2). Periodic axes wrap; elsewhere a point outside the node
+/// range extrapolates linearly from the two boundary nodes.
+pub fn stencil(coarse: &GridSpec, p: [f64; 3]) -> [(usize, f64); 8] {
+    let n = coarse.dims.arr();
+    let mut idx = [[0usize; 2]; 3];
+    let mut t = [0.0f64; 3];
+    for a in 0..3 {
+        if n[a] == 1 {
+            idx[a] = [0, 0];
+            t[a] = 0.0;
+            continue;
+        }
+        if coarse.boundaries.periodic_axis(a) {
+            let f = p[a].floor();
+            let i0 = (f as i64).rem_euclid(n[a] as i64) as usize;
+            idx[a] = [i0, (i0 + 1) % n[a]];
+            t[a] = p[a] - f;
+        } else {
+            let i0 = (p[a].floor().max(0.0) as usize).min(n[a] - 2);
+            idx[a] = [i0, i0 + 1];
+            t[a] = p[a] - i0 as f64;
+        }
+    }
+    std::array::from_fn(|k| {
+        let (bx, by, bz) = (k & 1, (k >> 1) & 1, (k >> 2) & 1);
+        let w = (if bx == 1 { t[0] } else { 1.0 - t[0] })
+            * (if by == 1 { t[1] } else { 1.0 - t[1] })
+            * (if bz == 1 { t[2] } else { 1.0 - t[2] });
+        (coarse.dims.idx(idx[0][bx], idx[1][by], idx[2][bz]), w)
+    })
+}
+
+/// Drops solid stencil nodes and renormalises the remaining weights; where
+/// a point extrapolates and a node is solid, falls back to clamped weights.
+/// Returns `None` when no fluid node is left (the fine node is then solid).
+pub fn fluid_stencil(coarse: &GridSpec, geom: &Geometry, p: [f64; 3]) -> Option<[(usize, f64); 8]> {
+    let mut s = stencil(coarse, p);
+    let solid = |c: usize| geom.kind_at(c).is_solid();
+    if s.iter().all(|&(c, _)| !solid(c)) {
+        return Some(s);
+    }
+    if s.iter().any(|&(_, w)| w < 0.0) {
+        let n = coarse.dims.arr();
+        let q: [f64; 3] = std::array::from_fn(|a| p[a].clamp(0.0, n[a] as f64 - 1.0));
+        s = stencil(coarse, q);
+    }
+    let sum: f64 = s.iter().filter(|&&(c, _)| !solid(c)).map(|&(_, w)| w).sum();
+    if sum <= 1e-12 {
+        return None;
+    }
+    for e in s.iter_mut() {
+        e.1 = if solid(e.0) { 0.0 } else { e.1 / sum };
+    }
+    Some(s)
+}
+
+/// Temporal interpolation (eq. 1): `out = (1 - w) a + w b`, with `w = k/n`
+/// for fine substep `k` of `n`.
+pub fn temporal_interp<R: Real>(a: &[R], b: &[R], w: R, out: &mut [R]) {
+    let w0 = R::one() - w;
+    for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+        *o = w0 * x + w * y;
+    }
+}
+
+/// Parameters of the Filippova-Haenel rescaling (eq. 4) from coarse to fine.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rescale {
+    /// `tau_f / (n tau_c)`: the factor on the non-equilibrium part.
+    pub factor: f64,
+    /// Coarse uniform body force (lattice units of the coarse grid).
+    pub force: [f64; 3],
+    /// `(1 - factor) (tau_c - 1/2)`: with Guo forcing the pre-collision
+    /// non-equilibrium part holds `(tau - 1/2) S_i(F)` besides the strain part
+    /// (Chapman-Enskog), and that part is the same on both grids
+    /// (`(tau_f - 1/2) F_f = (tau_c - 1/2) F_c`), so it must not be scaled.
+    pub force_coef: f64,
+}
+
+impl Rescale {
+    /// Coarse to fine for coarse `tau_c`, ratio `n` and coarse uniform force.
+    pub fn new(tau_c: f64, n: usize, force: [f64; 3]) -> Self {
+        let factor = rescale_factor(tau_c, n);
+        Self { factor, force, force_coef: (1.0 - factor) * (tau_c - 0.5) }
+    }
+    /// A bare factor, no force (tests, inverse transforms).
+    pub fn factor(factor: f64) -> Self {
+        Self { factor, force: [0.0; 3], force_coef: 0.0 }
+    }
+}
+
+/// Filippova-Haenel rescaling (eq. 4) of `m` pre-collision nodes (SoA, `q * m + k`),
+/// in place: `f = f^eq + (f - f^eq) factor + force_coef S_i(F, u)`, with
+/// `f^eq` from the node's own `rho` and `u = (sum f e + F/2) / rho`, and Guo's
+/// source `S_i = w_i [3 (e_i - u) + 9 (e_i . u) e_i] . F`. `shift` holds the
+/// value to add to a stored population to get `f` (zeros for plain
+/// populations, `w_q` for the CPU backend's shifted storage).
+pub fn rescale<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, shift: &[R]) {
+    let c = R::from_f64;
+    let (factor, coef) = (c(r.factor), c(r.force_coef));
+    let force = r.force.map(c);
+    let has_force = r.force.iter().any(|&v| v != 0.0) && r.force_coef != 0.0;
+    for k in 0..m {
+        let mut rho = R::zero();
+        let mut j = [R::zero(); 3];
+        for q in 0..L::Q {
+            let v = face[q * m + k] + shift[q];
+            rho += v;
+            for a in 0..3 {
+                j[a] += c(L::E[q][a] as f64) * v;
+            }
+        }
+        let u: [R; 3] = std::array::from_fn(|a| (j[a] + c(0.5) * force[a]) / rho);
+        for q in 0..L::Q {
+            let fe = feq::<L, R>(q, rho, u) - shift[q];
+            let v = &mut face[q * m + k];
+            *v = fe + (*v - fe) * factor;
+            if has_force {
+                let e = L::E[q].map(|x| c(x as f64));
+                let eu = e[0] * u[0] + e[1] * u[1] + e[2] * u[2];
+                let ef = e[0] * force[0] + e[1] * force[1] + e[2] * force[2];
+                let uf = u[0] * force[0] + u[1] * force[1] + u[2] * force[2];
+                *v += coef * c(L::W[q]) * (c(3.0) * (ef - uf) + c(9.0) * eu * ef);
+            }
+        }
+    }
+}
+
+/// The device operations of the refinement driver, beside [`Backend`].
+pub trait RefineBackend: Backend {
+    /// A device buffer of pre-collision populations on a [`FaceLayout`].
+    type FaceBuffer: Send;
+
+    /// Allocates a face buffer over `layout`, zero-initialised.
+    fn create_face_buffer(&self, layout: &FaceLayout) -> Result<Self::FaceBuffer>;
+    /// Uploads plain populations (SoA over the layout's nodes).
+    fn upload_face(&self, face: &mut Self::FaceBuffer, f: &[Self::Real]) -> Result<()>;
+    /// Downloads plain populations.
+    fn download_face(&self, face: &Self::FaceBuffer) -> Result<Vec<Self::Real>>;
+
+    /// Spatial interpolation (eq. 2): pre-collision coarse populations at
+    /// `level`, trilinearly interpolated at every node of `face`'s layout
+    /// (solid coarse nodes left out, weights renormalised). `mode` picks raw
+    /// populations or moments; `coarse_force` is the coarse uniform force
+    /// (for `u` in moment mode).
+    fn spatial_interp(
+        &self,
+        coarse: &Self::Grid,
+        level: TimeLevel,
+        mode: InterpMode,
+        face: &mut Self::FaceBuffer,
+    ) -> Result<()>;
+
+    /// Temporal interpolation (eq. 1): `out = (1 - w) a + w b`.
+    fn temporal_interp(
+        &self,
+        a: &Self::FaceBuffer,
+        b: &Self::FaceBuffer,
+        w: f64,
+        out: &mut Self::FaceBuffer,
+    ) -> Result<()>;
+
+    /// Rescaling (eq. 4) in place, see [`rescale`].
+    fn rescale(&self, face: &mut Self::FaceBuffer, r: &Rescale) -> Result<()>;
+
+    /// One fine stream-collide step in which the interface nodes take their
+    /// pre-collision populations from `iface` (a rescaled face buffer over
+    /// the grid's interface layout).
+    fn stream_collide_patch(
+        &self,
+        fine: &mut Self::Grid,
+        iface: &Self::FaceBuffer,
+        p: &StepParams<Self::Real>,
+    ) -> Result<()>;
+
+    /// Writes the nodes of `face`'s layout into the fine grid's stored state
+    /// as the post-collision populations of their (pre-collision) values:
+    /// one BGK collision with `p`. Used to start a patch and to fill the slab
+    /// a moving patch uncovers, after `spatial_interp` and `rescale`.
+    fn fill_patch(&self, fine: &mut Self::Grid, face: &Self::FaceBuffer, p: &StepParams<Self::Real>) -> Result<()>;
+
+    /// Moves the fine grid's data by `by` cells: afterwards node `x` holds
+    /// what node `x + by` held (the patch moved by `+by` fine cells). Nodes
+    /// with no source keep stale values and must be filled.
+    fn shift_patch(&self, fine: &mut Self::Grid, by: [i32; 3]) -> Result<()>;
+}
+
+/// Per-direction values to add to stored populations to get plain ones.
+pub fn shift_of<L: Lattice, R: Real>(shifted: bool) -> Vec<R> {
+    (0..L::Q).map(|q| if shifted { R::from_f64(L::W[q]) } else { R::zero() }).collect()
+}
+
+/// Faces of a patch that are interfaces, by name (for messages and summaries).
+pub fn interface_faces(fine: &GridSpec) -> Vec<&'static str> {
+    Face::ALL.iter().filter(|f| fine.boundaries.get(**f) == FaceBc::Interface).map(|f| f.name()).collect()
+}
