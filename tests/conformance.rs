@@ -70,7 +70,7 @@ fn compare(what: &str, got: &[f32], want: &[f32], tol: Tol) {
         if s > 0.0 {
             max_rel = max_rel.max(d / s);
         }
-        if !(d <= (tol.rel * s).max(tol.abs)) && bad.is_none() {
+        if (d.is_nan() || d > (tol.rel * s).max(tol.abs)) && bad.is_none() {
             bad = Some((i, x, y));
         }
     }
@@ -408,15 +408,14 @@ fn force_scale(s: &Setup, f: &[f32], k: usize) -> [f64; 3] {
         for q in 1..19 {
             if let Source::BounceBack { velocity, obstacle } =
                 pull_source(&geom, &s.spec.boundaries.faces, d.coords(c), D3Q19::E[q])
+                && obstacle as usize == k + 1
             {
-                if obstacle as usize == k + 1 {
-                    let i = D3Q19::OPP[q];
-                    let e = D3Q19::E[q];
-                    let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
-                    let dp = (2.0 * f[i * n + c] as f64 + 2.0 * D3Q19::W[q] * eu / D3Q19::CS2).abs();
-                    for a in 0..3 {
-                        out[a] += (D3Q19::E[i][a] as f64).abs() * dp;
-                    }
+                let i = D3Q19::OPP[q];
+                let e = D3Q19::E[q];
+                let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
+                let dp = (2.0 * f[i * n + c] as f64 + 2.0 * D3Q19::W[q] * eu / D3Q19::CS2).abs();
+                for a in 0..3 {
+                    out[a] += (D3Q19::E[i][a] as f64).abs() * dp;
                 }
             }
         }

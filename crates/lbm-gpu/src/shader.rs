@@ -226,7 +226,7 @@ pub fn unroll<L: Lattice>(src: &str, path: &str) -> String {
             bad("break/continue would change meaning when unrolled");
         }
         for k in start..L::Q {
-            let _ = write!(out, "{{ const {name} = {k}u;{body}}}\n");
+            let _ = writeln!(out, "{{ const {name} = {k}u;{body}}}");
         }
         rest = &body_and_rest[end + 1..];
     }
