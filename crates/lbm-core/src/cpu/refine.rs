@@ -84,19 +84,33 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         let half = R::from_f64(0.5);
         let force = coarse.spec.force.map(R::from_f64);
         let nodes: Vec<[R; MAX_Q]> = self.run(|| {
-            face.layout
-                .positions
+            // Stencils first; then the pre-collision populations of each coarse
+            // cell they touch, pulled once (neighbouring fine nodes share cells).
+            let stencils: Vec<Option<[(usize, f64); 8]>> =
+                face.layout.positions.par_iter().map(|&p| fluid_stencil(&coarse.spec, &coarse.geom, p)).collect();
+            let mut cells: Vec<usize> =
+                stencils.iter().flatten().flat_map(|s| s.iter().filter(|e| e.1 != 0.0).map(|e| e.0)).collect();
+            cells.sort_unstable();
+            cells.dedup();
+            let pre: Vec<[R; MAX_Q]> = cells
                 .par_iter()
-                .map(|&p| {
+                .map(|&c| {
+                    std::array::from_fn(|q| if q < L::Q { pre_collision::<L, R>(coarse, buf, c, q) } else { R::zero() })
+                })
+                .collect();
+            let at = |c: usize| &pre[cells.binary_search(&c).expect("stencil cell was gathered")];
+            stencils
+                .par_iter()
+                .map(|st| {
                     let mut out = [R::zero(); MAX_Q];
                     // No fluid coarse neighbour: rest state (the driver marks such nodes solid).
-                    let Some(st) = fluid_stencil(&coarse.spec, &coarse.geom, p) else { return out };
+                    let Some(st) = st else { return out };
                     match mode {
                         InterpMode::Populations => {
                             for &(c, w) in st.iter().filter(|e| e.1 != 0.0) {
-                                let w = R::from_f64(w);
+                                let (w, f) = (R::from_f64(w), at(c));
                                 for q in 0..L::Q {
-                                    out[q] += w * pre_collision::<L, R>(coarse, buf, c, q);
+                                    out[q] += w * f[q];
                                 }
                             }
                         }
@@ -105,11 +119,8 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
                             let (mut rd, mut u) = (R::zero(), [R::zero(); 3]);
                             let mut neq = [R::zero(); MAX_Q];
                             for &(c, w) in st.iter().filter(|e| e.1 != 0.0) {
-                                let w = R::from_f64(w);
-                                let f: [R; MAX_Q] = std::array::from_fn(|q| {
-                                    if q < L::Q { pre_collision::<L, R>(coarse, buf, c, q) } else { R::zero() }
-                                });
-                                let (crd, cu) = moments::<L, R>(&f, force, half);
+                                let (w, f) = (R::from_f64(w), at(c));
+                                let (crd, cu) = moments::<L, R>(f, force, half);
                                 rd += w * crd;
                                 for a in 0..3 {
                                     u[a] += w * cu[a];
@@ -145,8 +156,32 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
     }
 
     fn rescale(&self, face: &mut CpuFace<R>, r: &Rescale) -> Result<()> {
+        // Node blocks in parallel: each block is transposed into its own small
+        // SoA buffer, rescaled, and written back.
         let m = face.layout.len();
-        rescale::<L, R>(&mut face.data, m, r, &shift_of::<L, R>(true));
+        let shift = shift_of::<L, R>(true);
+        const BLOCK: usize = 256;
+        let data = &face.data;
+        let blocks: Vec<(usize, Vec<R>)> = self.run(|| {
+            (0..m.div_ceil(BLOCK))
+                .into_par_iter()
+                .map(|b| {
+                    let (k0, len) = (b * BLOCK, BLOCK.min(m - b * BLOCK));
+                    let mut v = vec![R::zero(); L::Q * len];
+                    for q in 0..L::Q {
+                        v[q * len..(q + 1) * len].copy_from_slice(&data[q * m + k0..q * m + k0 + len]);
+                    }
+                    rescale::<L, R>(&mut v, len, r, &shift);
+                    (k0, v)
+                })
+                .collect()
+        });
+        for (k0, v) in blocks {
+            let len = v.len() / L::Q;
+            for q in 0..L::Q {
+                face.data[q * m + k0..q * m + k0 + len].copy_from_slice(&v[q * len..(q + 1) * len]);
+            }
+        }
         Ok(())
     }
 
