@@ -47,6 +47,22 @@ impl<R> OutPtr<R> {
     }
 }
 
+/// Runs `$body` once per direction with `$q` a compile-time constant, so that
+/// lattice tables indexed by it fold into the code (no loop over a runtime
+/// table). Directions past `L::Q` compile to nothing.
+macro_rules! unroll_q {
+    ($l:ty, $q:ident, $body:block) => {
+        unroll_q!(@each $l, $q, $body, 0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18)
+    };
+    (@each $l:ty, $q:ident, $body:block, $($i:literal)*) => {
+        $( if $i < <$l as Lattice>::Q {
+            #[allow(non_upper_case_globals)]
+            const $q: usize = $i;
+            $body
+        } )*
+    };
+}
+
 /// Cells per chunk: the kernel works on fixed-width lanes so every loop
 /// has a compile-time trip count and vectorises without scalar tails.
 const W: usize = 8;
@@ -291,19 +307,21 @@ fn collide_chunk_impl<L: Lattice, R: Real, const FORCE: bool>(
     let c = R::from_f64;
     let mut rho = *ins[0];
     let mut u = [[R::zero(); W]; 3];
-    for q in 1..L::Q {
-        let t = ins[q];
-        for j in 0..W {
-            rho[j] += t[j];
-        }
-        for ax in 0..L::D {
-            match L::E[q][ax] {
-                1 => (0..W).for_each(|j| u[ax][j] += t[j]),
-                -1 => (0..W).for_each(|j| u[ax][j] -= t[j]),
-                _ => {}
+    unroll_q!(L, q, {
+        if q > 0 {
+            let t = ins[q];
+            for j in 0..W {
+                rho[j] += t[j];
+            }
+            for ax in 0..L::D {
+                match L::E[q][ax] {
+                    1 => (0..W).for_each(|j| u[ax][j] += t[j]),
+                    -1 => (0..W).for_each(|j| u[ax][j] -= t[j]),
+                    _ => {}
+                }
             }
         }
-    }
+    });
     let half = c(0.5);
     let mut usq = [R::zero(); W];
     for j in 0..W {
@@ -317,30 +335,46 @@ fn collide_chunk_impl<L: Lattice, R: Real, const FORCE: bool>(
     let guo = R::one() - half * om;
     let (c3, c45, c15, c9) = (c(3.0), c(4.5), c(1.5), c(9.0));
     let mut o = [R::zero(); W];
-    for q in 0..L::Q {
+    unroll_q!(L, q, {
         let e = L::E[q];
-        let (ex, ey, ez) = (c(e[0] as f64), c(e[1] as f64), c(e[2] as f64));
         let w = c(L::W[q]);
         let t = ins[q];
         for j in 0..W {
-            let eu = ex * u[0][j] + ey * u[1][j] + ez * u[2][j];
+            let eu = edot(e, [u[0][j], u[1][j], u[2][j]]);
             // shifted equilibrium: f^eq - w = w (rho_dev + rho (3 e.u + 4.5 (e.u)^2 - 1.5 u.u))
             let fe = w * (rho[j] + (R::one() + rho[j]) * (c3 * eu + c45 * eu * eu - c15 * usq[j]));
             o[j] = t[j] + om * (fe - t[j]);
         }
         if FORCE {
             for j in 0..W {
-                let eu = ex * u[0][j] + ey * u[1][j] + ez * u[2][j];
+                let eu = edot(e, [u[0][j], u[1][j], u[2][j]]);
                 let (fx, fy, fz) = (force[0][j], force[1][j], force[2][j]);
-                let ef = ex * fx + ey * fy + ez * fz;
+                let ef = edot(e, [fx, fy, fz]);
                 let uf = u[0][j] * fx + u[1][j] * fy + u[2][j] * fz;
                 // Guo: (1 - omega/2) w [3 (e - u) + 9 (e.u) e] . F
                 o[j] += guo * w * (c3 * (ef - uf) + c9 * eu * ef);
             }
         }
         store(q, &o);
-    }
+    });
     (rho, u)
+}
+
+/// `e . v` for a lattice velocity `e` with components in {-1, 0, 1}: adds
+/// and subtracts only, so with `e` known at compile time (inside
+/// [`unroll_q!`]) the zero components cost nothing. Exact: the result equals
+/// `e[0] v[0] + e[1] v[1] + e[2] v[2]` bit for bit.
+#[inline(always)]
+fn edot<R: Real>(e: [i32; 3], v: [R; 3]) -> R {
+    let mut s = R::zero();
+    for a in 0..3 {
+        match e[a] {
+            1 => s += v[a],
+            -1 => s -= v[a],
+            _ => {}
+        }
+    }
+    s
 }
 
 #[inline(always)]
