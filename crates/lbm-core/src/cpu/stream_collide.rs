@@ -165,7 +165,7 @@ fn direct_chunk<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, x0:
     let ins: [&[R; W]; MAX_Q] = std::array::from_fn(|q| {
         let q = q.min(L::Q - 1);
         let start = (t.srow[q] as i64 + x0 as i64 - L::E[q][0] as i64) as usize;
-        ctx.src[start..start + W].try_into().unwrap()
+        ctx.src[start..].first_chunk::<W>().expect("source run inside the buffer")
     });
     let force = chunk_force(ctx, |j| t.base + x0 + j);
     collide_chunk::<L, R>(ctx.p, &ins, &force, ctx.has_force, |q, o| {
