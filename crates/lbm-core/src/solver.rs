@@ -73,6 +73,10 @@ impl<B: Backend> Simulation<B> {
     pub fn grid_mut(&mut self) -> &mut B::Grid {
         &mut self.grid
     }
+    /// The backend, the device grid (mutable) and the spec at once.
+    pub fn parts_mut(&mut self) -> (&B, &mut B::Grid, &GridSpec) {
+        (&self.backend, &mut self.grid, &self.spec)
+    }
     /// The grid description.
     pub fn spec(&self) -> &GridSpec {
         &self.spec

@@ -140,6 +140,23 @@ impl<B: RefineBackend> Refined<B> {
     pub fn patch_diagnostics(&self, id: PatchId) -> Result<Option<Diagnostics>> {
         self.patches[id.0].live.as_ref().map(|l| self.backend().diagnostics(&l.grid)).transpose()
     }
+    /// Calls `f` with the backend and each grid, coarse first, then every
+    /// active patch: the hook for stages that act on all grids between
+    /// steps (e.g. vorticity confinement setting a force field).
+    pub fn for_each_grid_mut(
+        &mut self,
+        mut f: impl FnMut(&B, GridId, &GridSpec, &mut B::Grid) -> Result<()>,
+    ) -> Result<()> {
+        let (backend, grid, spec) = self.coarse.parts_mut();
+        f(backend, GridId::Coarse, spec, grid)?;
+        for (i, p) in self.patches.iter_mut().enumerate() {
+            if let Some(l) = p.live.as_mut() {
+                f(backend, GridId::Patch(i), &l.fine, &mut l.grid)?;
+            }
+        }
+        Ok(())
+    }
+
     /// Bytes of population storage per grid: coarse first, then each active patch.
     pub fn grid_bytes(&self) -> Vec<(GridId, u128)> {
         let q = <B::Lattice as Lattice>::Q;
