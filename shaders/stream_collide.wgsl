@@ -6,6 +6,9 @@
 // Bindings: group 0 grid (common), group 1 `src` (read), group 2 `dst`
 // (read_write), both split over several bindings by the generated accessors.
 // Populations are shifted by w_q (see shared/common.wgsl).
+//
+// `bgk_guo` and `finish_cell` are also used by stream_collide_patch.wgsl
+// (interface nodes of a patch) and refine_fill.wgsl.
 
 const WG_STREAM: u32 = 64u;
 
@@ -41,27 +44,24 @@ fn stream_collide(
             f[q] = src_load(q, s.x);
         }
     }
+    finish_cell(c, kind, p, &f);
+}
 
-    // 4. moments (same summation order as the CPU rows); rd = rho - 1
-    var rd = f[0];
-    var j = vec3<f32>(0.0);
-    // @unroll
-    for (var q = 1u; q < Q; q++) {
-        rd += f[q];
-        j = accumulate(j, E[q], f[q]);
-    }
+// Steps 4-6 for the fluid cell c at p with pre-collision populations f:
+// moments, BGK with Guo's forcing (uniform step force plus the field),
+// special cells, store into dst.
+fn finish_cell(c: u32, kind: u32, p: vec3<u32>, f: ptr<function, array<f32, Q>>) {
     let has_force = params.has_force != 0u;
     var force = vec3<f32>(0.0);
-    var u: vec3<f32>;
     if (has_force) {
         force = params.step_force.xyz;
         if (params.has_field != 0u) {
             force = vec3<f32>(force_load(0u, c) + force.x, force_load(1u, c) + force.y, force_load(2u, c) + force.z);
         }
-        u = (j + 0.5 * force) / (1.0 + rd);
-    } else {
-        u = j / (1.0 + rd);
     }
+    let m = bgk_guo(f, force, has_force, params.omega);
+    let rd = m.x;
+    let u = m.yzw;
 
     // 6. special cells: velocity inlet, fixed-density outlet
     var inlet = NONE;
@@ -71,9 +71,36 @@ fn stream_collide(
     } else if (kind == KIND_OUTLET) {
         outlet = first_face_with(p, BC_PRESSURE);
     }
+    // @unroll
+    for (var q = 0u; q < Q; q++) {
+        var o = (*f)[q];
+        if (inlet != NONE) {
+            o = feq_shifted(q, rd, params.faces[inlet].vel.xyz);
+        } else if (outlet != NONE) {
+            o = o - feq_shifted(q, rd, u) + feq_shifted(q, params.faces[outlet].rho - 1.0, u);
+        }
+        dst_store(q, c, o);
+    }
+}
 
-    // 5. BGK collision with Guo's forcing
-    let om = params.omega;
+// 4-5. Moments (same summation order as the CPU rows; rd = rho - 1), then
+// BGK with Guo's forcing at relaxation rate om, in place: f holds the
+// pre-collision populations on entry and the post-collision ones on return.
+// Returns (rd, u) with u = (sum f e + F/2) / rho.
+fn bgk_guo(f: ptr<function, array<f32, Q>>, force: vec3<f32>, has_force: bool, om: f32) -> vec4<f32> {
+    var rd = (*f)[0];
+    var j = vec3<f32>(0.0);
+    // @unroll
+    for (var q = 1u; q < Q; q++) {
+        rd += (*f)[q];
+        j = accumulate(j, E[q], (*f)[q]);
+    }
+    var u: vec3<f32>;
+    if (has_force) {
+        u = (j + 0.5 * force) / (1.0 + rd);
+    } else {
+        u = j / (1.0 + rd);
+    }
     let one_m_half_om = 1.0 - 0.5 * om;
     let usq = u.x * u.x + u.y * u.y + u.z * u.z;
     // @unroll
@@ -82,18 +109,14 @@ fn stream_collide(
         let w = W[q];
         let eu = e.x * u.x + e.y * u.y + e.z * u.z;
         let fe = w * (rd + (1.0 + rd) * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq));
-        var o = f[q] + om * (fe - f[q]);
+        var o = (*f)[q] + om * (fe - (*f)[q]);
         if (has_force) {
             let ef = e.x * force.x + e.y * force.y + e.z * force.z;
             let uf = u.x * force.x + u.y * force.y + u.z * force.z;
             // Guo: w [3 (e - u) + 9 (e.u) e] . F, times (1 - omega/2)
             o += one_m_half_om * w * (3.0 * (ef - uf) + 9.0 * eu * ef);
         }
-        if (inlet != NONE) {
-            o = feq_shifted(q, rd, params.faces[inlet].vel.xyz);
-        } else if (outlet != NONE) {
-            o = o - feq_shifted(q, rd, u) + feq_shifted(q, params.faces[outlet].rho - 1.0, u);
-        }
-        dst_store(q, c, o);
+        (*f)[q] = o;
     }
+    return vec4<f32>(rd, u);
 }

@@ -10,7 +10,10 @@ use std::path::{Path, PathBuf};
 use lbm::core::lattice::{D3Q19, Lattice};
 use lbm::gpu::naga;
 use lbm::gpu::shader::{self, FILES};
-use lbm::gpu::uniforms::{DiagPartial, FaceParams, ForcePartial, GridParams, RefillCell, RefillHeader};
+use lbm::gpu::uniforms::{
+    DiagPartial, FaceParams, ForcePartial, GridParams, RefillCell, RefillHeader, RefineParams, ShiftParams,
+    StencilEntry,
+};
 
 fn wgsl_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).expect("shaders/ exists") {
@@ -28,16 +31,20 @@ fn every_shader_file_is_validated() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut found = vec![];
     wgsl_files(&root.join("shaders"), &mut found);
-    let mut known: Vec<&str> = FILES.iter().map(|f| f.path).collect();
+    // A stage file, or a file a stage includes (its deps), or common.wgsl.
+    let mut known: Vec<&str> =
+        FILES.iter().flat_map(|f| f.deps.iter().chain(std::iter::once(f))).map(|f| f.path).collect();
     known.push("shaders/shared/common.wgsl");
     for p in &found {
         let rel = p.strip_prefix(root).unwrap().to_string_lossy().replace('\\', "/");
         assert!(known.contains(&rel.as_str()), "{rel} is not part of any stage, so nothing validates it");
     }
     for f in FILES {
-        // The embedded text is the file on disk.
-        let disk = std::fs::read_to_string(root.join(f.path)).unwrap();
-        assert_eq!(disk, f.text, "{} changed since the build", f.path);
+        // The embedded text is the file on disk (its deps too).
+        for d in f.deps.iter().chain(std::iter::once(&f)) {
+            let disk = std::fs::read_to_string(root.join(d.path)).unwrap();
+            assert_eq!(disk, d.text, "{} changed since the build", d.path);
+        }
         for per in [19, 8, 4, 3, 2, 1] {
             let src = shader::source(&f, per);
             match shader::validate(&src, f.path) {
@@ -119,7 +126,7 @@ fn wgsl_size(file: &shader::ShaderFile, name: &str) -> u32 {
 
 #[test]
 fn host_structs_match_wgsl_layouts() {
-    let checks: [(&shader::ShaderFile, &str, usize); 6] = [
+    let checks: [(&shader::ShaderFile, &str, usize); 10] = [
         (&shader::STREAM_COLLIDE, "Params", size_of::<GridParams>()),
         (&shader::STREAM_COLLIDE, "FaceBc", size_of::<FaceParams>()),
         (&shader::DIAGNOSTICS, "DiagPartial", size_of::<DiagPartial>()),
@@ -127,6 +134,10 @@ fn host_structs_match_wgsl_layouts() {
         (&shader::BOUNDARIES, "RefillCell", size_of::<RefillCell>()),
         // The list is a header then the cells: its fixed part is the header.
         (&shader::BOUNDARIES, "RefillList", size_of::<RefillHeader>() + size_of::<RefillCell>()),
+        (&shader::REFINE_SPATIAL, "RefineParams", size_of::<RefineParams>()),
+        (&shader::REFINE_SPATIAL, "StencilEntry", size_of::<StencilEntry>()),
+        (&shader::REFINE_SHIFT, "ShiftParams", size_of::<ShiftParams>()),
+        (&shader::STREAM_COLLIDE_PATCH, "Params", size_of::<GridParams>()),
     ];
     for (file, name, host) in checks {
         let wgsl = wgsl_size(file, name) as usize;

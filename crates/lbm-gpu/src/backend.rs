@@ -12,7 +12,7 @@ use lbm_core::lattice::{D3Q19, Lattice};
 
 use crate::context::{Context, GpuOptions};
 use crate::grid::{GpuGrid, check_geom};
-use crate::kernels::{Kernel, Kernels};
+use crate::kernels::{FaceLayouts, Kernel, Kernels};
 use crate::shader::{MACRO_OUT, SRC, W_DEN};
 use crate::uniforms::{DiagPartial, ForcePartial, RefillCell, RefillHeader};
 
@@ -35,9 +35,25 @@ const MAX_REDUCE_GROUPS: u32 = 1024;
 /// sim.run(10).unwrap();
 /// ```
 pub struct GpuBackend {
-    ctx: Arc<Context>,
+    pub(crate) ctx: Arc<Context>,
     opts: GpuOptions,
-    kernels: Mutex<HashMap<u32, Arc<Kernels>>>,
+    /// Pipelines per population split, shared by clones.
+    kernels: Arc<Mutex<HashMap<u32, Arc<Kernels>>>>,
+    pub(crate) face_layouts: FaceLayouts,
+}
+
+/// A second handle on the same device and queue, sharing the compiled
+/// pipelines (as `CpuBackend` clones share the rayon pool): grids made by
+/// either work with both.
+impl Clone for GpuBackend {
+    fn clone(&self) -> Self {
+        Self {
+            ctx: self.ctx.clone(),
+            opts: self.opts.clone(),
+            kernels: self.kernels.clone(),
+            face_layouts: self.face_layouts.clone(),
+        }
+    }
 }
 
 impl std::fmt::Debug for GpuBackend {
@@ -66,7 +82,8 @@ impl GpuBackend {
                 ctx.info.name, ctx.limits.max_bind_groups
             )));
         }
-        Ok(Self { ctx, opts, kernels: Mutex::default() })
+        let face_layouts = FaceLayouts::new(&ctx);
+        Ok(Self { ctx, opts, kernels: Arc::default(), face_layouts })
     }
 
     /// The adapter's name, e.g. `"llvmpipe (LLVM 15.0.6, 256 bits)"`.
@@ -113,12 +130,12 @@ impl GpuBackend {
         Ok(self.opts.planes_per_binding.map_or(fit, |p| p.min(fit)))
     }
 
-    fn kernels(&self, per: u32) -> Result<Arc<Kernels>> {
+    pub(crate) fn kernels(&self, per: u32) -> Result<Arc<Kernels>> {
         let mut map = self.kernels.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(k) = map.get(&per) {
             return Ok(k.clone());
         }
-        let k = Arc::new(Kernels::new(&self.ctx, per));
+        let k = Arc::new(Kernels::new(&self.ctx, per, &self.face_layouts));
         let limit = self.ctx.limits.max_storage_buffers_per_shader_stage;
         for kernel in Kernel::ALL {
             let need = k.storage_bindings(kernel);
@@ -136,7 +153,7 @@ impl GpuBackend {
     }
 
     /// Launch size of a per-cell kernel.
-    fn cell_launch(&self, cells: usize) -> Result<[u32; 2]> {
+    pub(crate) fn cell_launch(&self, cells: usize) -> Result<[u32; 2]> {
         self.ctx.fold((cells as u64).div_ceil(WG_CELLS as u64) as u32)
     }
 
@@ -154,7 +171,10 @@ impl GpuBackend {
 
 /// Adds `sign * w_q` to planes `first..` of `f` (`n` cells each): -1 shifts
 /// populations for storage, +1 restores them, in f32 as the CPU does.
-fn shift(f: &mut [f32], first: usize, n: usize, sign: f32) {
+pub(crate) fn shift(f: &mut [f32], first: usize, n: usize, sign: f32) {
+    if n == 0 {
+        return;
+    }
     for (k, plane) in f.chunks_mut(n).enumerate() {
         let w = D3Q19::W[first + k] as f32;
         if sign > 0.0 {

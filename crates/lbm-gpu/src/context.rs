@@ -293,6 +293,13 @@ impl Context {
         self.queue.submit([enc.finish()]);
     }
 
+    /// Copies `bytes` bytes from the start of `src` to the start of `dst` on the queue.
+    pub(crate) fn copy(&self, src: &wgpu::Buffer, dst: &wgpu::Buffer, bytes: u64) {
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("copy") });
+        enc.copy_buffer_to_buffer(src, 0, dst, 0, bytes);
+        self.queue.submit([enc.finish()]);
+    }
+
     /// Waits for all submitted work.
     pub(crate) fn wait(&self) -> Result<()> {
         self.device

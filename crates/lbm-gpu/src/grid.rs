@@ -2,6 +2,7 @@
 //! wall table, optional force field, the bind groups over them, and scratch
 //! buffers that stages allocate on first use.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use lbm_core::error::{LbmError, Result};
@@ -30,13 +31,37 @@ pub(crate) struct Scratch {
     pub forces: Option<(wgpu::Buffer, wgpu::BindGroup, u64)>,
     /// Refill list, bind group, capacity in cells.
     pub refill: Option<(wgpu::Buffer, wgpu::BindGroup, usize)>,
+    /// Patch shifts: a copy of one population buffer with its read bind
+    /// group, the offset uniform and its bind group.
+    pub shift: Option<ShiftScratch>,
 }
+
+/// What `shift_patch` needs beside the grid: the data before the move.
+pub(crate) struct ShiftScratch {
+    /// Copy of one population buffer, split as the grid's.
+    pub copy: Vec<wgpu::Buffer>,
+    /// `copy` as group 1 (`src`).
+    pub copy_bg: wgpu::BindGroup,
+    /// The offset (`ShiftParams`).
+    pub params: wgpu::Buffer,
+    /// `params` as group 3.
+    pub params_bg: wgpu::BindGroup,
+}
+
+/// Source of grid ids (face buffers remember which grid's stencils they hold).
+static NEXT_ID: AtomicU64 = AtomicU64::new(0);
 
 /// A D3Q19 f32 grid on a wgpu device. Made by
 /// [`GpuBackend::create_grid`](lbm_core::backend::Backend::create_grid); use it
 /// only with the backend that made it.
 pub struct GpuGrid {
     pub(crate) spec: GridSpec,
+    /// Host copy of the geometry (refinement stencils leave solid cells out).
+    pub(crate) geom: Geometry,
+    /// Unique per grid of this process.
+    pub(crate) id: u64,
+    /// Bumped by every `set_geometry`.
+    pub(crate) geom_gen: u64,
     pub(crate) kernels: Arc<Kernels>,
     pub(crate) params: GridParams,
     pub(crate) params_buf: wgpu::Buffer,
@@ -91,6 +116,9 @@ impl GpuGrid {
         b += s.diag.as_ref().map_or(0, |d| d.0.size());
         b += s.forces.as_ref().map_or(0, |d| d.0.size());
         b += s.refill.as_ref().map_or(0, |d| d.0.size());
+        if let Some(sh) = &s.shift {
+            b += sh.copy.iter().map(wgpu::Buffer::size).sum::<u64>() + sh.params.size();
+        }
         b
     }
 
@@ -128,6 +156,9 @@ impl GpuGrid {
         let grid_bg = grid_bind_group(ctx, &kernels, &params_buf, &cells_buf, &walls_buf, &force);
         Ok(Self {
             spec: spec.clone(),
+            geom: geom.clone(),
+            id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
+            geom_gen: 0,
             kernels,
             params,
             params_buf,
@@ -161,6 +192,8 @@ impl GpuGrid {
             self.rebind_grid(ctx);
         }
         ctx.write(&self.walls_buf, 0, bytemuck::cast_slice(&walls));
+        self.geom = geom.clone();
+        self.geom_gen += 1;
     }
 
     /// Sets or clears the force field.

@@ -26,12 +26,35 @@ pub enum Kernel {
     ObstacleForces,
     /// `boundaries.wgsl`, `refill`: uncovered cells.
     Refill,
+    /// `stream_collide_patch.wgsl`: a patch's interface nodes from the face buffer.
+    StreamCollidePatch,
+    /// `refine_spatial.wgsl`: spatial interpolation onto a face buffer (eq. 2).
+    RefineSpatial,
+    /// `refine_temporal.wgsl`: temporal interpolation of face buffers (eq. 1).
+    RefineTemporal,
+    /// `refine_rescale.wgsl`: rescaling of a face buffer (eq. 4).
+    RefineRescale,
+    /// `refine_fill.wgsl`: face values collided into a patch.
+    RefineFill,
+    /// `refine_shift.wgsl`: a patch's data moved by whole cells.
+    RefineShift,
 }
 
 impl Kernel {
     /// All kernels.
-    pub const ALL: [Kernel; 5] =
-        [Kernel::StreamCollide, Kernel::Macroscopic, Kernel::Diagnostics, Kernel::ObstacleForces, Kernel::Refill];
+    pub const ALL: [Kernel; 11] = [
+        Kernel::StreamCollide,
+        Kernel::Macroscopic,
+        Kernel::Diagnostics,
+        Kernel::ObstacleForces,
+        Kernel::Refill,
+        Kernel::StreamCollidePatch,
+        Kernel::RefineSpatial,
+        Kernel::RefineTemporal,
+        Kernel::RefineRescale,
+        Kernel::RefineFill,
+        Kernel::RefineShift,
+    ];
     /// The file it is in.
     pub fn file(self) -> ShaderFile {
         match self {
@@ -39,6 +62,12 @@ impl Kernel {
             Kernel::Macroscopic => shader::MACROSCOPIC,
             Kernel::Diagnostics => shader::DIAGNOSTICS,
             Kernel::ObstacleForces | Kernel::Refill => shader::BOUNDARIES,
+            Kernel::StreamCollidePatch => shader::STREAM_COLLIDE_PATCH,
+            Kernel::RefineSpatial => shader::REFINE_SPATIAL,
+            Kernel::RefineTemporal => shader::REFINE_TEMPORAL,
+            Kernel::RefineRescale => shader::REFINE_RESCALE,
+            Kernel::RefineFill => shader::REFINE_FILL,
+            Kernel::RefineShift => shader::REFINE_SHIFT,
         }
     }
     /// Its entry point.
@@ -49,6 +78,12 @@ impl Kernel {
             Kernel::Diagnostics => "diagnostics",
             Kernel::ObstacleForces => "obstacle_forces",
             Kernel::Refill => "refill",
+            Kernel::StreamCollidePatch => "stream_collide_patch",
+            Kernel::RefineSpatial => "refine_spatial",
+            Kernel::RefineTemporal => "refine_temporal",
+            Kernel::RefineRescale => "refine_rescale",
+            Kernel::RefineFill => "refine_fill",
+            Kernel::RefineShift => "refine_shift",
         }
     }
 }
@@ -67,6 +102,32 @@ pub(crate) struct Layouts {
     pub partials: wgpu::BindGroupLayout,
     /// One read-only buffer at binding 1 (refill list).
     pub list: wgpu::BindGroupLayout,
+    /// Face buffers (shared by every split).
+    pub face: FaceLayouts,
+}
+
+/// Bind group layouts of face buffers. Made once per backend and shared by
+/// the kernels of every split, since a face buffer is not tied to a grid.
+#[derive(Clone)]
+pub(crate) struct FaceLayouts {
+    /// Group 3 of the refinement stages: uniform, values (read-write),
+    /// node cells, stencils (`shaders/shared/refine.wgsl`).
+    pub rw: wgpu::BindGroupLayout,
+    /// One read-only buffer at binding 0: a face buffer's values (temporal inputs).
+    pub read: wgpu::BindGroupLayout,
+    /// One uniform at binding 0: the offset of `refine_shift`.
+    pub shift: wgpu::BindGroupLayout,
+}
+
+impl FaceLayouts {
+    /// The layouts on `ctx`'s device.
+    pub(crate) fn new(ctx: &Context) -> Self {
+        Self {
+            rw: ctx.layout("face buffer", 0, &[Access::Uniform, Access::ReadWrite, Access::Read, Access::Read]),
+            read: ctx.layout("face buffer (read)", 0, &[Access::Read]),
+            shift: ctx.layout("shift offset", 0, &[Access::Uniform]),
+        }
+    }
 }
 
 /// The pipelines for one population split (`per` planes per binding).
@@ -75,12 +136,12 @@ pub(crate) struct Kernels {
     pub per: u32,
     /// Layouts of the bind groups.
     pub layouts: Layouts,
-    pipelines: [Mutex<Option<wgpu::ComputePipeline>>; 5],
+    pipelines: [Mutex<Option<wgpu::ComputePipeline>>; Kernel::ALL.len()],
 }
 
 impl Kernels {
-    /// Layouts for `per` planes per binding; pipelines come later.
-    pub(crate) fn new(ctx: &Context, per: u32) -> Self {
+    /// Layouts for `per` planes per binding (face layouts shared); pipelines come later.
+    pub(crate) fn new(ctx: &Context, per: u32, face: &FaceLayouts) -> Self {
         let rep = |a: Access, n: u32| vec![a; n as usize];
         let mut grid = vec![Access::Uniform, Access::Read, Access::Read];
         grid.extend(rep(Access::Read, FORCE.buffers(per)));
@@ -92,6 +153,7 @@ impl Kernels {
             macro_out: ctx.layout("macroscopic out", 0, &rep(Access::ReadWrite, MACRO_OUT.buffers(per))),
             partials: ctx.layout("partials", 0, &[Access::ReadWrite]),
             list: ctx.layout("refill list", 1, &[Access::Read]),
+            face: face.clone(),
         };
         Self { per, layouts, pipelines: Default::default() }
     }
@@ -100,10 +162,15 @@ impl Kernels {
     pub(crate) fn storage_bindings(&self, k: Kernel) -> u32 {
         let grid = 2 + FORCE.buffers(self.per);
         let pops = SRC.buffers(self.per);
-        grid + match k {
-            Kernel::StreamCollide => 2 * pops,
-            Kernel::Macroscopic => pops + MACRO_OUT.buffers(self.per),
-            Kernel::Diagnostics | Kernel::ObstacleForces | Kernel::Refill => pops + 1,
+        // Values, node cells and stencils of a face buffer.
+        let face = 3;
+        match k {
+            Kernel::StreamCollide | Kernel::RefineShift => grid + 2 * pops,
+            Kernel::Macroscopic => grid + pops + MACRO_OUT.buffers(self.per),
+            Kernel::Diagnostics | Kernel::ObstacleForces | Kernel::Refill => grid + pops + 1,
+            Kernel::StreamCollidePatch | Kernel::RefineSpatial | Kernel::RefineFill => grid + pops + face,
+            Kernel::RefineTemporal => 2 + face,
+            Kernel::RefineRescale => face,
         }
     }
 
@@ -122,6 +189,13 @@ impl Kernels {
                 vec![Some(&l.grid), Some(&l.pop_read), Some(&l.partials)]
             }
             Kernel::Refill => vec![Some(&l.grid), None, Some(&l.list), Some(&l.pop_rw)],
+            Kernel::StreamCollidePatch | Kernel::RefineFill => {
+                vec![Some(&l.grid), None, Some(&l.pop_rw), Some(&l.face.rw)]
+            }
+            Kernel::RefineSpatial => vec![Some(&l.grid), Some(&l.pop_read), None, Some(&l.face.rw)],
+            Kernel::RefineTemporal => vec![None, Some(&l.face.read), Some(&l.face.read), Some(&l.face.rw)],
+            Kernel::RefineRescale => vec![None, None, None, Some(&l.face.rw)],
+            Kernel::RefineShift => vec![Some(&l.grid), Some(&l.pop_read), Some(&l.pop_rw), Some(&l.face.shift)],
         };
         let file = k.file();
         let src = shader::source(&file, self.per);

@@ -12,6 +12,8 @@
 //! - [`shader`]: the WGSL sources, the lattice constants generated from
 //!   [`lbm_core::lattice::D3Q19`], naga validation.
 //! - [`uniforms`]: `#[repr(C)]` twins of the shader structs.
+//! - [`GpuFace`]: a face buffer of a patch; `GpuBackend` implements
+//!   [`lbm_core::refine::RefineBackend`] with one WGSL file per stage.
 //!
 //! Everything stays on the device during a run; the step's parameters go
 //! through `queue.write_buffer`, and only `download_populations`,
@@ -26,6 +28,7 @@ mod backend;
 mod context;
 mod grid;
 pub mod kernels;
+mod refine;
 pub mod shader;
 pub mod uniforms;
 
@@ -34,3 +37,4 @@ pub use context::GpuOptions;
 pub use grid::GpuGrid;
 /// naga, as used to validate the shaders (same version as wgpu's).
 pub use naga;
+pub use refine::GpuFace;

@@ -24,6 +24,10 @@ pub struct ShaderFile {
     pub text: &'static str,
     /// Split fields it binds beside the force field of group 0.
     pub fields: &'static [SplitField],
+    /// Files whose text goes in front of this one (after `common.wgsl`), in
+    /// order: shared declarations and functions of other stages it calls.
+    /// Their split fields are bound too.
+    pub deps: &'static [ShaderFile],
 }
 
 /// A field of `planes` planes of one f32 per cell, stored as groups of
@@ -71,28 +75,95 @@ pub const STREAM_COLLIDE: ShaderFile = ShaderFile {
     path: "shaders/stream_collide.wgsl",
     text: include_str!("../../../shaders/stream_collide.wgsl"),
     fields: &[SRC, DST],
+    deps: &[],
 };
 /// `shaders/macroscopic.wgsl`.
 pub const MACROSCOPIC: ShaderFile = ShaderFile {
     path: "shaders/macroscopic.wgsl",
     text: include_str!("../../../shaders/macroscopic.wgsl"),
     fields: &[SRC, MACRO_OUT],
+    deps: &[],
 };
 /// `shaders/diagnostics.wgsl`.
 pub const DIAGNOSTICS: ShaderFile = ShaderFile {
     path: "shaders/diagnostics.wgsl",
     text: include_str!("../../../shaders/diagnostics.wgsl"),
     fields: &[SRC],
+    deps: &[],
 };
 /// `shaders/boundaries.wgsl`: obstacle forces and refill.
 pub const BOUNDARIES: ShaderFile = ShaderFile {
     path: "shaders/boundaries.wgsl",
     text: include_str!("../../../shaders/boundaries.wgsl"),
     fields: &[SRC, POP_RW],
+    deps: &[],
+};
+
+/// `shaders/shared/refine.wgsl`: the face buffer bindings of the refinement
+/// stages (group 3) and their uniform. Not a stage: included by them.
+pub const REFINE_SHARED: ShaderFile = ShaderFile {
+    path: "shaders/shared/refine.wgsl",
+    text: include_str!("../../../shaders/shared/refine.wgsl"),
+    fields: &[],
+    deps: &[],
+};
+/// `shaders/stream_collide_patch.wgsl`: interface nodes of a patch, collided
+/// from the face buffer after the plain step (uses `stream_collide.wgsl`).
+pub const STREAM_COLLIDE_PATCH: ShaderFile = ShaderFile {
+    path: "shaders/stream_collide_patch.wgsl",
+    text: include_str!("../../../shaders/stream_collide_patch.wgsl"),
+    fields: &[],
+    deps: &[REFINE_SHARED, STREAM_COLLIDE],
+};
+/// `shaders/refine_spatial.wgsl`: trilinear interpolation of pulled coarse populations (eq. 2).
+pub const REFINE_SPATIAL: ShaderFile = ShaderFile {
+    path: "shaders/refine_spatial.wgsl",
+    text: include_str!("../../../shaders/refine_spatial.wgsl"),
+    fields: &[SRC],
+    deps: &[REFINE_SHARED],
+};
+/// `shaders/refine_temporal.wgsl`: linear interpolation between two face buffers (eq. 1).
+pub const REFINE_TEMPORAL: ShaderFile = ShaderFile {
+    path: "shaders/refine_temporal.wgsl",
+    text: include_str!("../../../shaders/refine_temporal.wgsl"),
+    fields: &[],
+    deps: &[REFINE_SHARED],
+};
+/// `shaders/refine_rescale.wgsl`: Filippova-Haenel rescaling with the Guo term (eq. 4).
+pub const REFINE_RESCALE: ShaderFile = ShaderFile {
+    path: "shaders/refine_rescale.wgsl",
+    text: include_str!("../../../shaders/refine_rescale.wgsl"),
+    fields: &[],
+    deps: &[REFINE_SHARED],
+};
+/// `shaders/refine_fill.wgsl`: one collision of face values into a patch (uses `stream_collide.wgsl`).
+pub const REFINE_FILL: ShaderFile = ShaderFile {
+    path: "shaders/refine_fill.wgsl",
+    text: include_str!("../../../shaders/refine_fill.wgsl"),
+    fields: &[DST],
+    deps: &[REFINE_SHARED, STREAM_COLLIDE],
+};
+/// `shaders/refine_shift.wgsl`: moves a patch's data by whole cells.
+pub const REFINE_SHIFT: ShaderFile = ShaderFile {
+    path: "shaders/refine_shift.wgsl",
+    text: include_str!("../../../shaders/refine_shift.wgsl"),
+    fields: &[SRC, DST],
+    deps: &[],
 };
 
 /// Every stage file, for validation.
-pub const FILES: [ShaderFile; 4] = [STREAM_COLLIDE, MACROSCOPIC, DIAGNOSTICS, BOUNDARIES];
+pub const FILES: [ShaderFile; 10] = [
+    STREAM_COLLIDE,
+    MACROSCOPIC,
+    DIAGNOSTICS,
+    BOUNDARIES,
+    STREAM_COLLIDE_PATCH,
+    REFINE_SPATIAL,
+    REFINE_TEMPORAL,
+    REFINE_RESCALE,
+    REFINE_FILL,
+    REFINE_SHIFT,
+];
 
 /// `v` as an exact WGSL hexadecimal f32 literal (no decimal rounding).
 pub fn wgsl_f32(v: f32) -> String {
@@ -234,17 +305,27 @@ pub fn unroll<L: Lattice>(src: &str, path: &str) -> String {
     out
 }
 
-/// The complete source of `file` for buffers of at most `per` planes.
+/// The complete source of `file` for buffers of at most `per` planes: the
+/// generated constants and bindings (the split fields of `file` and of its
+/// dependencies, each once), `common.wgsl`, the dependencies, then `file`.
 pub fn source(file: &ShaderFile, per: u32) -> String {
     let mut s = lattice_constants::<D3Q19>();
     s.push_str(&split_field(&FORCE, per));
-    for f in file.fields {
+    let mut fields: Vec<&SplitField> = Vec::new();
+    for f in file.deps.iter().chain(std::iter::once(file)).flat_map(|d| d.fields) {
+        if !fields.contains(&f) {
+            fields.push(f);
+        }
+    }
+    for f in fields {
         s.push_str(&split_field(f, per));
     }
     s.push_str("// shaders/shared/common.wgsl\n");
     s.push_str(&unroll::<D3Q19>(COMMON, "shaders/shared/common.wgsl"));
-    let _ = writeln!(s, "// {}", file.path);
-    s.push_str(&unroll::<D3Q19>(file.text, file.path));
+    for d in file.deps.iter().chain(std::iter::once(file)) {
+        let _ = writeln!(s, "// {}", d.path);
+        s.push_str(&unroll::<D3Q19>(d.text, d.path));
+    }
     s
 }
 

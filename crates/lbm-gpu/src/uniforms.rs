@@ -135,3 +135,47 @@ pub struct ForcePartial {
     /// Sum of `e 36 w` over the links, exact (w unused).
     pub rest: [i32; 4],
 }
+
+/// The uniform of a face buffer (`RefineParams` in `shaders/shared/refine.wgsl`);
+/// each refinement stage reads the fields it needs.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct RefineParams {
+    /// Nodes in the layout.
+    pub m: u32,
+    /// Spatial interpolation: 0 raw populations, 1 moments.
+    pub mode: u32,
+    /// Temporal interpolation: weight of the second buffer.
+    pub weight: f32,
+    /// Rescaling: `tau_f / (n tau_c)`.
+    pub factor: f32,
+    /// Rescaling: coefficient of the unscaled Guo part.
+    pub force_coef: f32,
+    /// Rescaling: 1 when the Guo part is added; fill: 1 when the Guo term is on.
+    pub has_force: u32,
+    /// Fill: relaxation rate.
+    pub omega: f32,
+    /// Padding.
+    pub pad0: u32,
+    /// Rescaling: coarse force; fill: the step's uniform force (w unused).
+    pub force: [f32; 4],
+}
+
+/// One of the 8 trilinear stencil entries of a face node (`StencilEntry`
+/// in `shaders/shared/refine.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct StencilEntry {
+    /// Coarse cell index.
+    pub cell: u32,
+    /// Weight (0: left out).
+    pub w: f32,
+}
+
+/// Offset of a patch shift (`ShiftParams` in `shaders/refine_shift.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ShiftParams {
+    /// Node `x` takes node `x + by` (w unused).
+    pub by: [i32; 4],
+}

@@ -1,0 +1,345 @@
+//! [`RefineBackend`] for [`GpuBackend`]: face buffers on the device and the
+//! refinement stages (twins of lbm-core's `cpu/refine.rs`, one WGSL file each:
+//! `refine_spatial`, `refine_temporal`, `refine_rescale`, `refine_fill`,
+//! `refine_shift`, and `stream_collide_patch`).
+//!
+//! Stencils (eq. 2) are computed on the host with
+//! [`lbm_core::refine::fluid_stencil`], the same function the CPU uses, and
+//! uploaded once per face buffer and coarse geometry; the kernels do the
+//! pulls and weighted sums.
+
+use lbm_core::backend::{Backend, StepParams};
+use lbm_core::error::{LbmError, Result};
+use lbm_core::lattice::{D3Q19, Lattice};
+use lbm_core::refine::{FaceLayout, InterpMode, RefineBackend, Rescale, TimeLevel, fluid_stencil};
+
+use crate::backend::{GpuBackend, shift};
+use crate::grid::{GpuGrid, ShiftScratch};
+use crate::kernels::Kernel;
+use crate::shader::SRC;
+use crate::uniforms::{RefineParams, ShiftParams, StencilEntry};
+
+/// Workgroup size of the per-node kernels (`WG_FACE` in `shared/refine.wgsl`).
+const WG_FACE: u32 = 64;
+
+/// A face buffer on the device: pre-collision populations over a
+/// [`FaceLayout`], SoA `q * m + k`, stored shifted by `w_q` like the grids,
+/// with the fine cell of every node and (after the first spatial
+/// interpolation) the 8 stencil cells and weights of every node.
+pub struct GpuFace {
+    layout: FaceLayout,
+    params: wgpu::Buffer,
+    data: wgpu::Buffer,
+    cells: wgpu::Buffer,
+    stencils: wgpu::Buffer,
+    /// `(grid id, geometry generation)` of the coarse grid the stencils were made for.
+    stencils_for: Option<(u64, u64)>,
+    /// Group 3 of the stages: uniform, values, cells, stencils.
+    rw_bg: wgpu::BindGroup,
+    /// The values alone, read-only (temporal inputs).
+    read_bg: wgpu::BindGroup,
+}
+
+impl std::fmt::Debug for GpuFace {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "GpuFace({} nodes)", self.layout.len())
+    }
+}
+
+impl GpuFace {
+    /// The layout it covers.
+    pub fn layout(&self) -> &FaceLayout {
+        &self.layout
+    }
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.layout.len()
+    }
+    /// True if the layout has no nodes.
+    pub fn is_empty(&self) -> bool {
+        self.layout.is_empty()
+    }
+    /// Bytes of device memory it holds (values, cells, stencils, uniform).
+    pub fn device_bytes(&self) -> u64 {
+        self.data.size() + self.cells.size() + self.stencils.size() + self.params.size()
+    }
+    fn values(&self) -> usize {
+        D3Q19::Q * self.layout.len()
+    }
+}
+
+impl GpuBackend {
+    /// Group 3 bind group of a face buffer.
+    fn face_bind_group(&self, f: &GpuFace) -> wgpu::BindGroup {
+        self.ctx.bind_group("face buffer", &self.face_layouts.rw, 0, &[&f.params, &f.data, &f.cells, &f.stencils])
+    }
+
+    /// Writes a face buffer's uniform: `m` plus whatever the stage sets.
+    fn write_face_params(&self, f: &GpuFace, p: RefineParams) {
+        let p = RefineParams { m: f.layout.len() as u32, ..p };
+        self.ctx.write(&f.params, 0, bytemuck::bytes_of(&p));
+    }
+
+    /// Launch of `count` invocations of a per-node kernel.
+    fn node_launch(&self, count: usize) -> Result<[u32; 2]> {
+        self.ctx.fold((count as u64).div_ceil(WG_FACE as u64) as u32)
+    }
+
+    /// The pipelines of the stages that bind no grid (any split will do).
+    fn face_kernel(&self, k: Kernel) -> Result<wgpu::ComputePipeline> {
+        self.kernels(SRC.planes)?.get(&self.ctx, k)
+    }
+
+    /// Computes and uploads the stencils of `face` on `coarse`, unless they
+    /// are already there for this grid and geometry.
+    fn ensure_stencils(&self, coarse: &GpuGrid, face: &mut GpuFace) {
+        let key = (coarse.id, coarse.geom_gen);
+        if face.stencils_for == Some(key) {
+            return;
+        }
+        let m = face.layout.len();
+        let entries: Vec<StencilEntry> = face
+            .layout
+            .positions
+            .iter()
+            .flat_map(|&p| {
+                // No fluid coarse neighbour: all weights 0, the rest state.
+                let st = fluid_stencil(&coarse.spec, &coarse.geom, p);
+                let st = st.unwrap_or([(0, 0.0); 8]);
+                st.map(|(c, w)| StencilEntry { cell: c as u32, w: w as f32 })
+            })
+            .collect();
+        let bytes = (8 * m * std::mem::size_of::<StencilEntry>()) as u64;
+        if face.stencils.size() < bytes {
+            face.stencils = self.ctx.storage("face stencils", bytes);
+            face.rw_bg = self.face_bind_group(face);
+        }
+        self.ctx.write(&face.stencils, 0, bytemuck::cast_slice(&entries));
+        face.stencils_for = Some(key);
+    }
+
+    /// The shift scratch of `grid`, allocated on first use.
+    fn shift_scratch<'a>(&self, grid: &GpuGrid, s: &'a mut Option<ShiftScratch>) -> &'a ShiftScratch {
+        s.get_or_insert_with(|| {
+            let copy: Vec<wgpu::Buffer> =
+                grid.pops[0].iter().map(|b| self.ctx.storage("shift copy", b.size())).collect();
+            let refs: Vec<&wgpu::Buffer> = copy.iter().collect();
+            let copy_bg = self.ctx.bind_group("shift copy", &grid.kernels.layouts.pop_read, 0, &refs);
+            let params = self.ctx.uniform("shift offset", std::mem::size_of::<ShiftParams>() as u64);
+            let params_bg = self.ctx.bind_group("shift offset", &self.face_layouts.shift, 0, &[&params]);
+            ShiftScratch { copy, copy_bg, params, params_bg }
+        })
+    }
+}
+
+/// The layout of `face` must be over `grid`'s cells.
+fn check_layout(face: &GpuFace, grid: &GpuGrid, what: &str) -> Result<()> {
+    if face.layout.dims != grid.spec.dims {
+        return Err(LbmError::Backend(format!("{what}: the face layout does not match the patch grid")));
+    }
+    Ok(())
+}
+
+fn check_len(what: &'static str, expected: usize, got: usize) -> Result<()> {
+    if expected != got {
+        return Err(LbmError::LengthMismatch { what, expected, got });
+    }
+    Ok(())
+}
+
+impl RefineBackend for GpuBackend {
+    type FaceBuffer = GpuFace;
+
+    fn create_face_buffer(&self, layout: &FaceLayout) -> Result<GpuFace> {
+        let m = layout.len();
+        self.ctx.checked("create_face_buffer", || {
+            let params = self.ctx.uniform("face params", std::mem::size_of::<RefineParams>() as u64);
+            // Zero-initialised: the rest state in shifted storage.
+            let data = self.ctx.storage("face values", 4 * (D3Q19::Q * m) as u64);
+            let cells = self.ctx.storage("face cells", 4 * m as u64);
+            self.ctx.write(&cells, 0, bytemuck::cast_slice(&layout.cells));
+            // Stencils come with the first spatial interpolation.
+            let stencils = self.ctx.storage("face stencils (none yet)", 4);
+            let read_bg = self.ctx.bind_group("face values (read)", &self.face_layouts.read, 0, &[&data]);
+            let rw_bg =
+                self.ctx.bind_group("face buffer", &self.face_layouts.rw, 0, &[&params, &data, &cells, &stencils]);
+            let face =
+                GpuFace { layout: layout.clone(), params, data, cells, stencils, stencils_for: None, rw_bg, read_bg };
+            self.write_face_params(&face, RefineParams::default());
+            Ok(face)
+        })
+    }
+
+    fn upload_face(&self, face: &mut GpuFace, f: &[f32]) -> Result<()> {
+        check_len("face buffer", face.values(), f.len())?;
+        let mut v = f.to_vec();
+        shift(&mut v, 0, face.layout.len(), -1.0);
+        self.ctx.checked("upload_face", || {
+            self.ctx.write(&face.data, 0, bytemuck::cast_slice(&v));
+            Ok(())
+        })
+    }
+
+    fn download_face(&self, face: &GpuFace) -> Result<Vec<f32>> {
+        let n = face.values();
+        if n == 0 {
+            return Ok(vec![]);
+        }
+        let raw = self.ctx.checked("download_face", || self.ctx.read(&face.data, 0, 4 * n as u64))?;
+        let mut v: Vec<f32> = bytemuck::pod_collect_to_vec(&raw);
+        shift(&mut v, 0, face.layout.len(), 1.0);
+        Ok(v)
+    }
+
+    fn spatial_interp(&self, coarse: &GpuGrid, level: TimeLevel, mode: InterpMode, face: &mut GpuFace) -> Result<()> {
+        let m = face.layout.len();
+        if m == 0 {
+            return Ok(());
+        }
+        let pipeline = coarse.kernels.get(&self.ctx, Kernel::RefineSpatial)?;
+        let launch = self.node_launch(m)?;
+        self.ctx.checked("spatial_interp", || {
+            self.ensure_stencils(coarse, face);
+            let mode = match mode {
+                InterpMode::Populations => 0,
+                InterpMode::Moments => 1,
+            };
+            self.write_face_params(face, RefineParams { mode, ..Default::default() });
+            let buf = match level {
+                TimeLevel::Current => coarse.cur,
+                TimeLevel::Previous => 1 - coarse.cur,
+            };
+            self.ctx.dispatch(
+                "refine_spatial",
+                &pipeline,
+                &[Some(&coarse.grid_bg), Some(&coarse.read_bg[buf]), None, Some(&face.rw_bg)],
+                launch,
+            );
+            Ok(())
+        })
+    }
+
+    fn temporal_interp(&self, a: &GpuFace, b: &GpuFace, w: f64, out: &mut GpuFace) -> Result<()> {
+        check_len("face buffers", a.values(), b.values())?;
+        check_len("face buffers", a.values(), out.values())?;
+        if out.values() == 0 {
+            return Ok(());
+        }
+        let pipeline = self.face_kernel(Kernel::RefineTemporal)?;
+        let launch = self.node_launch(out.values())?;
+        self.ctx.checked("temporal_interp", || {
+            self.write_face_params(out, RefineParams { weight: w as f32, ..Default::default() });
+            self.ctx.dispatch(
+                "refine_temporal",
+                &pipeline,
+                &[None, Some(&a.read_bg), Some(&b.read_bg), Some(&out.rw_bg)],
+                launch,
+            );
+            Ok(())
+        })
+    }
+
+    fn rescale(&self, face: &mut GpuFace, r: &Rescale) -> Result<()> {
+        let m = face.layout.len();
+        if m == 0 {
+            return Ok(());
+        }
+        let pipeline = self.face_kernel(Kernel::RefineRescale)?;
+        let launch = self.node_launch(m)?;
+        // As lbm_core::refine::rescale: the Guo part only with a force and a coefficient.
+        let has_force = r.force.iter().any(|&v| v != 0.0) && r.force_coef != 0.0;
+        self.ctx.checked("rescale", || {
+            self.write_face_params(
+                face,
+                RefineParams {
+                    factor: r.factor as f32,
+                    force_coef: r.force_coef as f32,
+                    has_force: has_force as u32,
+                    force: [r.force[0] as f32, r.force[1] as f32, r.force[2] as f32, 0.0],
+                    ..Default::default()
+                },
+            );
+            self.ctx.dispatch("refine_rescale", &pipeline, &[None, None, None, Some(&face.rw_bg)], launch);
+            Ok(())
+        })
+    }
+
+    fn stream_collide_patch(&self, fine: &mut GpuGrid, iface: &GpuFace, p: &StepParams<f32>) -> Result<()> {
+        check_layout(iface, fine, "stream_collide_patch")?;
+        // The plain step for every cell, then the interface nodes redone from
+        // the face buffer into the buffer the step just wrote.
+        self.stream_collide(fine, p)?;
+        let m = iface.layout.len();
+        if m == 0 {
+            return Ok(());
+        }
+        let pipeline = fine.kernels.get(&self.ctx, Kernel::StreamCollidePatch)?;
+        let launch = self.node_launch(m)?;
+        self.ctx.checked("stream_collide_patch", || {
+            self.ctx.dispatch(
+                "stream_collide_patch",
+                &pipeline,
+                &[Some(&fine.grid_bg), None, Some(&fine.rw_bg[fine.cur]), Some(&iface.rw_bg)],
+                launch,
+            );
+            Ok(())
+        })
+    }
+
+    fn fill_patch(&self, fine: &mut GpuGrid, face: &GpuFace, p: &StepParams<f32>) -> Result<()> {
+        check_layout(face, fine, "fill_patch")?;
+        let m = face.layout.len();
+        if m == 0 {
+            return Ok(());
+        }
+        let pipeline = fine.kernels.get(&self.ctx, Kernel::RefineFill)?;
+        let launch = self.node_launch(m)?;
+        self.ctx.checked("fill_patch", || {
+            self.write_face_params(
+                face,
+                RefineParams {
+                    omega: p.omega,
+                    has_force: p.force.iter().any(|&v| v != 0.0) as u32,
+                    force: [p.force[0], p.force[1], p.force[2], 0.0],
+                    ..Default::default()
+                },
+            );
+            // Both population buffers hold the filled values, as on the CPU.
+            for rw in &fine.rw_bg {
+                self.ctx.dispatch(
+                    "refine_fill",
+                    &pipeline,
+                    &[Some(&fine.grid_bg), None, Some(rw), Some(&face.rw_bg)],
+                    launch,
+                );
+            }
+            Ok(())
+        })
+    }
+
+    fn shift_patch(&self, fine: &mut GpuGrid, by: [i32; 3]) -> Result<()> {
+        if by == [0; 3] {
+            return Ok(());
+        }
+        let pipeline = fine.kernels.get(&self.ctx, Kernel::RefineShift)?;
+        let launch = self.cell_launch(fine.cells())?;
+        self.ctx.checked("shift_patch", || {
+            let mut s = fine.scratch.lock().unwrap_or_else(|p| p.into_inner());
+            let sh = self.shift_scratch(fine, &mut s.shift);
+            self.ctx.write(&sh.params, 0, bytemuck::bytes_of(&ShiftParams { by: [by[0], by[1], by[2], 0] }));
+            for b in 0..2 {
+                // The kernel reads a copy, so no node sees an already moved value.
+                for (src, dst) in fine.pops[b].iter().zip(&sh.copy) {
+                    self.ctx.copy(src, dst, src.size());
+                }
+                self.ctx.dispatch(
+                    "refine_shift",
+                    &pipeline,
+                    &[Some(&fine.grid_bg), Some(&sh.copy_bg), Some(&fine.rw_bg[b]), Some(&sh.params_bg)],
+                    launch,
+                );
+            }
+            Ok(())
+        })
+    }
+}

@@ -1,0 +1,34 @@
+// Filling a patch (twin of fill_patch in lbm-core's cpu/refine.rs): the
+// pre-collision values of a face buffer collided once (BGK with Guo's
+// forcing, uniform force, no special cells: bgk_guo in stream_collide.wgsl)
+// and written at the layout's fine cells. The host runs it once per
+// population buffer, so both hold the filled values.
+//
+// Bindings: group 0 the fine grid, group 2 `dst` (one population buffer),
+// group 3 the face buffer with omega and force in its uniform
+// (shared/refine.wgsl). One invocation per node.
+
+@compute @workgroup_size(64)
+fn refine_fill(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let k = launch_index(wid, nwg, lid, WG_FACE);
+    let m = face_params.m;
+    if (k >= m) {
+        return;
+    }
+    var f: array<f32, Q>;
+    // @unroll
+    for (var q = 0u; q < Q; q++) {
+        f[q] = face[q * m + k];
+    }
+    let has_force = face_params.has_force != 0u;
+    bgk_guo(&f, face_params.force.xyz, has_force, face_params.omega);
+    let c = face_cells[k];
+    // @unroll
+    for (var q = 0u; q < Q; q++) {
+        dst_store(q, c, f[q]);
+    }
+}

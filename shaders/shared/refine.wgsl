@@ -1,0 +1,43 @@
+// Shared by the refinement stages (refine_*.wgsl, stream_collide_patch.wgsl):
+// the face buffer being written or read, bound as group 3.
+//
+// A face buffer holds pre-collision populations of the m nodes of a
+// FaceLayout, SoA `q * m + k`, shifted by w_q like the grids. Beside it:
+// the fine cell of each node and, for spatial interpolation, 8 coarse
+// stencil cells with their weights per node (computed on the host with
+// lbm_core::refine::fluid_stencil; weight 0 = left out).
+
+// Mirrors `RefineParams` in lbm-gpu/src/uniforms.rs. One uniform per face
+// buffer; each stage reads the fields it needs.
+struct RefineParams {
+    // Nodes in the layout.
+    m: u32,
+    // Spatial: 0 raw populations, 1 moments.
+    mode: u32,
+    // Temporal: weight w of the second buffer.
+    weight: f32,
+    // Rescale: tau_f / (n tau_c).
+    factor: f32,
+    // Rescale: coefficient of the unscaled Guo part.
+    force_coef: f32,
+    // Rescale: 1 when the Guo part is added. Fill: 1 when the Guo term is on.
+    has_force: u32,
+    // Fill: relaxation rate of the collision.
+    omega: f32,
+    pad0: u32,
+    // Rescale: coarse force. Fill: the step's uniform force. w unused.
+    force: vec4<f32>,
+}
+
+// Mirrors `StencilEntry` in lbm-gpu/src/uniforms.rs.
+struct StencilEntry {
+    cell: u32,
+    w: f32,
+}
+
+const WG_FACE: u32 = 64u;
+
+@group(3) @binding(0) var<uniform> face_params: RefineParams;
+@group(3) @binding(1) var<storage, read_write> face: array<f32>;
+@group(3) @binding(2) var<storage, read> face_cells: array<u32>;
+@group(3) @binding(3) var<storage, read> stencils: array<StencilEntry>;
