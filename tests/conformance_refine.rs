@@ -1,0 +1,648 @@
+//! Conformance of the refinement stages: every test is written once, generic
+//! over `B: RefineBackend<Lattice = D3Q19, Real = f32>`, and instantiated
+//! for the CPU backend (`mod cpu`) and the wgpu backend (`mod gpu`, feature
+//! `gpu`). Each starts `B` and the CPU reference from the same host state
+//! (seeded random near-equilibrium populations), applies the same operation
+//! on both and compares what they return, printing the max abs and rel
+//! differences. Against itself the CPU must agree exactly.
+//!
+//! Part 1: one application of each stage (`spatial_interp` in both modes at
+//! both time levels, `temporal_interp`, `rescale` with a force,
+//! `stream_collide_patch`, `fill_patch`, `shift_patch`) on an odd coarse grid
+//! (17x12x9, inlet, pressure outlet, walls, a sphere) with patches of ratio
+//! 2, 3 and 4 whose origins lie off the coarse nodes. Part 2: whole runs of
+//! the driver (`Refined`): a static patch, a patch following a moving
+//! sphere, patches started and stopped mid-run.
+//!
+//! Without an adapter the GPU tests print why and pass, unless
+//! `LBM_REQUIRE_GPU=1`, where they fail.
+
+use std::any::TypeId;
+
+use lbm::core::prelude::*;
+use lbm::core::refine::{
+    FaceLayout, InterpMode, PatchId, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, TimeLevel, fine_spec,
+    fluid_stencil,
+};
+
+/// The backends under test (`Clone`: the driver owns its backend).
+trait Rb: RefineBackend<Lattice = D3Q19, Real = f32> + Clone + 'static {}
+impl<T: RefineBackend<Lattice = D3Q19, Real = f32> + Clone + 'static> Rb for T {}
+
+type Cpu = CpuBackend<D3Q19, f32>;
+
+fn reference() -> Cpu {
+    Cpu::new()
+}
+
+// ---------------------------------------------------------------- tolerances
+
+/// A stated tolerance: `|x - y| <= max(rel * |x + y|, abs)`.
+#[derive(Clone, Copy, Debug)]
+struct Tol {
+    abs: f64,
+    rel: f64,
+    why: &'static str,
+}
+
+/// One transform in f32 on values of size <= 1: at most a few dozen
+/// roundings of about 6e-8 each (a stencil of 8 pulls times weights, or the
+/// moments, f^eq and a BGK update of 19 values), and the GPU compiler may
+/// contract a * b + c into an FMA, which rounds differently.
+const TRANSFORM: Tol =
+    Tol { abs: 1e-6, rel: 1e-6, why: "one f32 transform: a few dozen roundings of O(1) values (~1e-7 each), FMA" };
+
+/// Pure data movement (shift): no arithmetic at all.
+const EXACT: Tol = Tol { abs: 0.0, rel: 0.0, why: "copies only" };
+
+/// A whole refined run of `steps` coarse steps with ratio `n`. Per coarse
+/// step the coarse grid takes one update (the one-step bound) and the patch
+/// `n` substeps, each of which applies temporal interpolation, rescaling and
+/// an update at the interface after a spatial interpolation per coarse step:
+/// at most `1 + 4 n` transform bounds per coarse step. Round-off is not
+/// amplified in a stable low-Mach run (the linearised update has spectral
+/// radius <= 1, and the rescaling factor tau_f / (n tau_c) is below 1), so
+/// the difference grows at most linearly in the number of steps.
+fn run_tol(steps: u64, n: usize) -> Tol {
+    let k = (steps * (1 + 4 * n as u64)) as f64;
+    Tol { abs: 1e-6 * k, rel: 1e-6 * k, why: "steps x (1 + 4 n) transform bounds (no amplification)" }
+}
+
+/// The tolerance for `B` against the reference: exact for the reference itself.
+fn tol_for<B: Rb>(t: Tol) -> Tol {
+    if TypeId::of::<B>() == TypeId::of::<Cpu>() { Tol { why: "the reference against itself", ..EXACT } } else { t }
+}
+
+/// Compares `got` with `want` element by element and prints the largest differences.
+fn compare(what: &str, got: &[f32], want: &[f32], tol: Tol) {
+    assert_eq!(got.len(), want.len(), "{what}: lengths differ");
+    let (mut max_abs, mut at_abs, mut max_rel, mut bad) = (0.0f64, 0, 0.0f64, None);
+    for (i, (&x, &y)) in got.iter().zip(want).enumerate() {
+        let (x, y) = (x as f64, y as f64);
+        if x == y {
+            continue;
+        }
+        let d = (x - y).abs();
+        let s = (x + y).abs();
+        if d > max_abs || d.is_nan() {
+            max_abs = d;
+            at_abs = i;
+        }
+        if s > 0.0 {
+            max_rel = max_rel.max(d / s);
+        }
+        if (d.is_nan() || d > (tol.rel * s).max(tol.abs)) && bad.is_none() {
+            bad = Some((i, x, y));
+        }
+    }
+    println!(
+        "{what}: max abs diff {max_abs:.3e} (at {at_abs}), max rel diff {max_rel:.3e}; \
+         tolerance abs {:.1e} rel {:.1e} ({})",
+        tol.abs, tol.rel, tol.why
+    );
+    if let Some((i, x, y)) = bad {
+        panic!("{what}[{i}]: got {x:e}, want {y:e}, |diff| {:e} outside tolerance {tol:?}", (x - y).abs());
+    }
+}
+
+// ---------------------------------------------------------------- set-ups
+
+/// SplitMix64: a small seeded generator, so every run sees the same states.
+struct Rng(u64);
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [-1, 1).
+    fn sym(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+}
+
+/// `m` nodes of plain populations near equilibrium (SoA): rho = 1 +- 2 %,
+/// |u_a| <= 0.03, plus a non-equilibrium part of 1 % of w_q.
+fn random_state(m: usize, seed: u64) -> Vec<f32> {
+    let mut r = Rng(seed);
+    let mut f = vec![0.0f32; 19 * m];
+    for c in 0..m {
+        let rho = 1.0 + 0.02 * r.sym();
+        let u = [0.03 * r.sym(), 0.03 * r.sym(), 0.03 * r.sym()];
+        for q in 0..19 {
+            let eq = feq::<D3Q19, f64>(q, rho, u);
+            f[q * m + c] = (eq + 0.01 * D3Q19::W[q] * r.sym()) as f32;
+        }
+    }
+    f
+}
+
+/// The coarse force of the transform tests.
+const FORCE: [f64; 3] = [2e-5, -1e-5, 5e-6];
+
+/// 17x12x9, velocity inlet at x_min, pressure outlet at x_max, walls on y
+/// and z, a uniform force, and a sphere inside the patches.
+fn coarse_spec() -> GridSpec {
+    GridSpec::new(
+        Dims::new(17, 12, 9),
+        0.7,
+        Boundaries::closed()
+            .with(Face::XMin, FaceBc::Inlet { velocity: [0.04, 0.005, 0.0] })
+            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
+    )
+    .with_force(FORCE)
+}
+
+fn coarse_obstacles() -> Vec<Obstacle> {
+    vec![Obstacle::fixed(Shape::Sphere { center: [8.3, 5.6, 4.4], radius: 2.3 })]
+}
+
+/// The patches of the transform tests: ratio `n`, origin off the coarse
+/// nodes; for n = 3 the patch meets the y_min wall (its first node half a
+/// fine cell inside it), so the stencils there extrapolate.
+fn patch_for(n: usize) -> PatchSpec {
+    let f = n as f64;
+    match n {
+        3 => PatchSpec::new([4.0 + 1.0 / f, -0.5 + 0.5 / f, 1.0 + 2.0 / f], Dims::new(7 * n + 1, 6 * n + 2, 5 * n), n),
+        _ => PatchSpec::new([4.0 + 1.0 / f, 2.0 + 1.0 / f, 1.0 + 1.0 / f], Dims::new(7 * n + 1, 6 * n, 5 * n + 1), n),
+    }
+}
+
+/// Coarse and fine grids of one transform test on one backend.
+struct Grids<B: Rb> {
+    coarse_spec: GridSpec,
+    coarse: B::Grid,
+    fine_spec: GridSpec,
+    fine_geom: Geometry,
+    layout: FaceLayout,
+}
+
+/// The coarse grid holding random state `s0` in its previous buffer and the
+/// pure streaming of `s0` (omega = 0, exact on every backend up to the
+/// inlet and outlet nodes, which re-evaluate f^eq) in its current buffer, so
+/// the two time levels differ. The fine spec, geometry and interface layout
+/// of `patch` as the driver makes them.
+fn grids<B: Rb>(b: &B, patch: &PatchSpec) -> Grids<B> {
+    let cs = coarse_spec();
+    let cg = Geometry::voxelise(&cs, &coarse_obstacles(), 0.0);
+    let mut coarse = b.create_grid(&cs, &cg).expect("coarse grid");
+    b.upload_populations(&mut coarse, &random_state(cs.dims.cells(), 3)).expect("upload");
+    b.stream_collide(&mut coarse, &StepParams { omega: 0.0, force: [0.0; 3] }).expect("streaming");
+    let fs = fine_spec(&cs, patch).expect("patch inside the domain");
+    let layout = FaceLayout::interface(&fs);
+    // As the driver: fine obstacles, and interface nodes without a fluid
+    // coarse stencil made solid.
+    let mut fine_geom = Geometry::voxelise(&fs, &coarse_obstacles(), 0.0);
+    for (k, &c) in layout.cells.iter().enumerate() {
+        if fluid_stencil(&cs, &cg, layout.positions[k]).is_none() {
+            fine_geom.kind[c as usize] = CellKind::Wall as u8;
+        }
+    }
+    Grids { coarse_spec: cs, coarse, fine_spec: fs, fine_geom, layout }
+}
+
+/// A face buffer on `b` holding `f`.
+fn face_with<B: Rb>(b: &B, layout: &FaceLayout, f: &[f32]) -> B::FaceBuffer {
+    let mut face = b.create_face_buffer(layout).expect("face buffer");
+    b.upload_face(&mut face, f).expect("upload_face");
+    face
+}
+
+/// A fine grid on `b` with random state (seed `seed`).
+fn fine_grid<B: Rb>(b: &B, g: &Grids<B>, seed: u64) -> B::Grid {
+    let mut fine = b.create_grid(&g.fine_spec, &g.fine_geom).expect("fine grid");
+    b.upload_populations(&mut fine, &random_state(g.fine_spec.dims.cells(), seed)).expect("upload");
+    fine
+}
+
+const RATIOS: [usize; 3] = [2, 3, 4];
+
+// ---------------------------------------------------------------- one application
+
+fn coarse_state_matches<B: Rb>(b: &B) {
+    // The shared starting point of the transform tests: the two time levels.
+    let cpu = reference();
+    let p = patch_for(2);
+    let (g, r) = (grids(b, &p), grids(&cpu, &p));
+    let tol = tol_for::<B>(TRANSFORM);
+    compare(
+        "coarse current buffer",
+        &b.download_populations(&g.coarse).unwrap(),
+        &cpu.download_populations(&r.coarse).unwrap(),
+        tol,
+    );
+}
+
+fn spatial_interp_matches<B: Rb>(b: &B) {
+    let cpu = reference();
+    for n in RATIOS {
+        let p = patch_for(n);
+        let (g, r) = (grids(b, &p), grids(&cpu, &p));
+        assert!(!g.layout.is_empty());
+        for mode in [InterpMode::Populations, InterpMode::Moments] {
+            for level in [TimeLevel::Previous, TimeLevel::Current] {
+                let mut fg = b.create_face_buffer(&g.layout).unwrap();
+                let mut fr = cpu.create_face_buffer(&r.layout).unwrap();
+                b.spatial_interp(&g.coarse, level, mode, &mut fg).unwrap();
+                cpu.spatial_interp(&r.coarse, level, mode, &mut fr).unwrap();
+                let (got, want) = (b.download_face(&fg).unwrap(), cpu.download_face(&fr).unwrap());
+                compare(
+                    &format!("spatial n={n} {mode:?} {level:?} ({} nodes)", g.layout.len()),
+                    &got,
+                    &want,
+                    tol_for::<B>(TRANSFORM),
+                );
+                // A second call reuses the stencils: the same values again.
+                b.spatial_interp(&g.coarse, level, mode, &mut fg).unwrap();
+                compare(
+                    &format!("spatial n={n} {mode:?} {level:?}, again"),
+                    &b.download_face(&fg).unwrap(),
+                    &got,
+                    EXACT,
+                );
+            }
+        }
+        // Current and previous really differ (the test sees the level).
+        let mut a = b.create_face_buffer(&g.layout).unwrap();
+        let mut c = b.create_face_buffer(&g.layout).unwrap();
+        b.spatial_interp(&g.coarse, TimeLevel::Previous, InterpMode::Populations, &mut a).unwrap();
+        b.spatial_interp(&g.coarse, TimeLevel::Current, InterpMode::Populations, &mut c).unwrap();
+        let (a, c) = (b.download_face(&a).unwrap(), b.download_face(&c).unwrap());
+        let d = a.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        println!("n={n}: previous vs current differ by up to {d:.3e}");
+        assert!(d > 1e-4, "the two time levels must differ");
+    }
+}
+
+fn spatial_interp_after_geometry_change<B: Rb>(b: &B) {
+    // Stencils cached per coarse geometry must follow set_geometry.
+    let cpu = reference();
+    let p = patch_for(2);
+    let (mut g, mut r) = (grids(b, &p), grids(&cpu, &p));
+    let mut fg = b.create_face_buffer(&g.layout).unwrap();
+    let mut fr = cpu.create_face_buffer(&r.layout).unwrap();
+    b.spatial_interp(&g.coarse, TimeLevel::Current, InterpMode::Populations, &mut fg).unwrap();
+    let moved = vec![Obstacle::fixed(Shape::Sphere { center: [7.1, 4.9, 3.6], radius: 2.6 })];
+    let geom = Geometry::voxelise(&g.coarse_spec, &moved, 0.0);
+    b.set_geometry(&mut g.coarse, &geom).unwrap();
+    cpu.set_geometry(&mut r.coarse, &geom).unwrap();
+    b.spatial_interp(&g.coarse, TimeLevel::Current, InterpMode::Populations, &mut fg).unwrap();
+    cpu.spatial_interp(&r.coarse, TimeLevel::Current, InterpMode::Populations, &mut fr).unwrap();
+    compare(
+        "spatial after set_geometry",
+        &b.download_face(&fg).unwrap(),
+        &cpu.download_face(&fr).unwrap(),
+        tol_for::<B>(TRANSFORM),
+    );
+}
+
+fn face_round_trip<B: Rb>(b: &B) {
+    let cpu = reference();
+    let g = grids(b, &patch_for(3));
+    let f = random_state(g.layout.len(), 5);
+    let got = b.download_face(&face_with(b, &g.layout, &f)).unwrap();
+    let want = cpu.download_face(&face_with(&cpu, &g.layout, &f)).unwrap();
+    // The shift by w_q and back, in f32 on both.
+    compare("face round trip", &got, &want, EXACT);
+    let zero = b.download_face(&b.create_face_buffer(&g.layout).unwrap()).unwrap();
+    let rest: Vec<f32> = (0..19).flat_map(|q| std::iter::repeat_n(D3Q19::W[q] as f32, g.layout.len())).collect();
+    compare("new face buffer is at rest", &zero, &rest, EXACT);
+    let mut face = b.create_face_buffer(&g.layout).unwrap();
+    assert!(matches!(b.upload_face(&mut face, &[0.0; 7]), Err(LbmError::LengthMismatch { .. })));
+}
+
+fn temporal_interp_matches<B: Rb>(b: &B) {
+    let cpu = reference();
+    for n in RATIOS {
+        let g = grids(b, &patch_for(n));
+        let m = g.layout.len();
+        let (fa, fb) = (random_state(m, 11), random_state(m, 12));
+        for k in 1..=n {
+            let w = k as f64 / n as f64;
+            let run = |be: &dyn Fn(&[f32], &[f32]) -> Vec<f32>| be(&fa, &fb);
+            let got = run(&|x, y| {
+                let mut out = b.create_face_buffer(&g.layout).unwrap();
+                b.temporal_interp(&face_with(b, &g.layout, x), &face_with(b, &g.layout, y), w, &mut out).unwrap();
+                b.download_face(&out).unwrap()
+            });
+            let want = run(&|x, y| {
+                let mut out = cpu.create_face_buffer(&g.layout).unwrap();
+                cpu.temporal_interp(&face_with(&cpu, &g.layout, x), &face_with(&cpu, &g.layout, y), w, &mut out)
+                    .unwrap();
+                cpu.download_face(&out).unwrap()
+            });
+            compare(&format!("temporal n={n} w={k}/{n}"), &got, &want, tol_for::<B>(TRANSFORM));
+        }
+    }
+}
+
+fn rescale_matches<B: Rb>(b: &B) {
+    let cpu = reference();
+    for n in RATIOS {
+        let g = grids(b, &patch_for(n));
+        let f = random_state(g.layout.len(), 13);
+        for (what, r) in [
+            ("with force", Rescale::new(0.7, n, FORCE)),
+            ("no force", Rescale::new(0.7, n, [0.0; 3])),
+            ("bare factor", Rescale::factor(0.9)),
+        ] {
+            let mut fg = face_with(b, &g.layout, &f);
+            let mut fr = face_with(&cpu, &g.layout, &f);
+            b.rescale(&mut fg, &r).unwrap();
+            cpu.rescale(&mut fr, &r).unwrap();
+            compare(
+                &format!("rescale n={n} {what}"),
+                &b.download_face(&fg).unwrap(),
+                &cpu.download_face(&fr).unwrap(),
+                tol_for::<B>(TRANSFORM),
+            );
+        }
+    }
+}
+
+fn stream_collide_patch_matches<B: Rb>(b: &B) {
+    let cpu = reference();
+    for n in RATIOS {
+        let p = patch_for(n);
+        let (g, r) = (grids(b, &p), grids(&cpu, &p));
+        let f = random_state(g.layout.len(), 17);
+        let (mut fine_g, mut fine_r) = (fine_grid(b, &g, 19), fine_grid(&cpu, &r, 19));
+        let (fg, fr) = (face_with(b, &g.layout, &f), face_with(&cpu, &r.layout, &f));
+        // The fine spec's force is F_c / n: the Guo term is on.
+        let params = StepParams::from_spec(&g.fine_spec);
+        b.stream_collide_patch(&mut fine_g, &fg, &params).unwrap();
+        cpu.stream_collide_patch(&mut fine_r, &fr, &params).unwrap();
+        let what = format!("stream_collide_patch n={n} ({} interface nodes)", g.layout.len());
+        compare(
+            &what,
+            &b.download_populations(&fine_g).unwrap(),
+            &cpu.download_populations(&fine_r).unwrap(),
+            tol_for::<B>(TRANSFORM),
+        );
+        let (mg, mr) = (b.macroscopic(&fine_g).unwrap(), cpu.macroscopic(&fine_r).unwrap());
+        compare(&format!("{what} rho"), &mg.rho, &mr.rho, tol_for::<B>(TRANSFORM));
+    }
+    // A layout of another grid is refused.
+    let g = grids(b, &patch_for(2));
+    let other = grids(b, &patch_for(3));
+    let mut fine = fine_grid(b, &g, 1);
+    let face = b.create_face_buffer(&other.layout).unwrap();
+    assert!(b.stream_collide_patch(&mut fine, &face, &StepParams::from_spec(&g.fine_spec)).is_err());
+}
+
+/// What the previous (non-current) population buffer of `grid` holds, as
+/// far as anything can see it: its pull at every cell, read through
+/// `spatial_interp` at `TimeLevel::Previous` with a probe layout whose
+/// positions are the grid's own nodes (stencil weight 1 on that node).
+fn previous_buffer<B: Rb>(b: &B, grid: &B::Grid, spec: &GridSpec) -> Vec<f32> {
+    let d = spec.dims;
+    let mut probe = FaceLayout { dims: d, cells: vec![], positions: vec![], row_start: vec![0] };
+    for z in 0..d.nz {
+        for y in 0..d.ny {
+            for x in 0..d.nx {
+                probe.cells.push(d.idx(x, y, z) as u32);
+                probe.positions.push([x as f64, y as f64, z as f64]);
+            }
+            probe.row_start.push(probe.cells.len() as u32);
+        }
+    }
+    let mut face = b.create_face_buffer(&probe).unwrap();
+    b.spatial_interp(grid, TimeLevel::Previous, InterpMode::Populations, &mut face).unwrap();
+    b.download_face(&face).unwrap()
+}
+
+/// Compares both population buffers of a fine grid on `b` and on the reference.
+fn compare_both_buffers<B: Rb>(what: &str, b: &B, g: &B::Grid, r: &<Cpu as Backend>::Grid, spec: &GridSpec, tol: Tol) {
+    let cpu = reference();
+    compare(
+        &format!("{what}, current buffer"),
+        &b.download_populations(g).unwrap(),
+        &cpu.download_populations(r).unwrap(),
+        tol,
+    );
+    compare(
+        &format!("{what}, previous buffer (pulled)"),
+        &previous_buffer(b, g, spec),
+        &previous_buffer(&cpu, r, spec),
+        tol,
+    );
+}
+
+fn fill_patch_matches<B: Rb>(b: &B) {
+    let cpu = reference();
+    for n in RATIOS {
+        let p = patch_for(n);
+        let (g, r) = (grids(b, &p), grids(&cpu, &p));
+        // A slab, as a moving patch uncovers, and the whole patch, as a start does.
+        let nz = g.fine_spec.dims.nz;
+        let slab = FaceLayout::from_cells(&g.fine_spec, |c| c[0] < 2 || c[2] >= nz - 1);
+        let all = FaceLayout::from_cells(&g.fine_spec, |_| true);
+        for (what, layout) in [("slab", slab), ("whole patch", all)] {
+            let f = random_state(layout.len(), 23);
+            let (mut fine_g, mut fine_r) = (fine_grid(b, &g, 29), fine_grid(&cpu, &r, 29));
+            // With the fine force (Guo term on).
+            let params = StepParams::from_spec(&g.fine_spec);
+            b.fill_patch(&mut fine_g, &face_with(b, &layout, &f), &params).unwrap();
+            cpu.fill_patch(&mut fine_r, &face_with(&cpu, &layout, &f), &params).unwrap();
+            let what = format!("fill_patch n={n} {what} ({} nodes)", layout.len());
+            compare_both_buffers(&what, b, &fine_g, &fine_r, &g.fine_spec, tol_for::<B>(TRANSFORM));
+        }
+    }
+}
+
+fn shift_patch_matches<B: Rb>(b: &B) {
+    let cpu = reference();
+    let p = patch_for(3);
+    let (g, r) = (grids(b, &p), grids(&cpu, &p));
+    // The uploaded state is the same on both: its shifts must agree exactly.
+    let (mut fine_g, mut fine_r) = (fine_grid(b, &g, 37), fine_grid(&cpu, &r, 37));
+    b.shift_patch(&mut fine_g, [2, -1, 1]).unwrap();
+    cpu.shift_patch(&mut fine_r, [2, -1, 1]).unwrap();
+    compare_both_buffers("shift_patch of an uploaded state", b, &fine_g, &fine_r, &g.fine_spec, tol_for::<B>(EXACT));
+    // After a step the buffers differ from each other (and between backends
+    // by one update's round-off): shifts in several directions move both.
+    let params = StepParams::from_spec(&g.fine_spec);
+    b.stream_collide(&mut fine_g, &params).unwrap();
+    cpu.stream_collide(&mut fine_r, &params).unwrap();
+    for by in [[1, 0, 0], [-2, 1, 0], [0, -1, 3], [0, 0, 0]] {
+        b.shift_patch(&mut fine_g, by).unwrap();
+        cpu.shift_patch(&mut fine_r, by).unwrap();
+        compare_both_buffers(
+            &format!("shift_patch by {by:?}"),
+            b,
+            &fine_g,
+            &fine_r,
+            &g.fine_spec,
+            tol_for::<B>(TRANSFORM),
+        );
+    }
+}
+
+// ---------------------------------------------------------------- whole runs
+
+const U_IN: f64 = 0.05;
+
+/// A channel of `dims` with the Fig. 5 boundaries (inlet at x_min, pressure
+/// outlet at x_max, walls elsewhere), started at the inlet's uniform flow.
+fn channel_sim<B: Rb>(b: &B, dims: Dims, tau: f64, obstacles: Vec<Obstacle>) -> Simulation<B> {
+    let spec = GridSpec::new(
+        dims,
+        tau,
+        Boundaries::closed()
+            .with(Face::XMin, FaceBc::Inlet { velocity: [U_IN, 0.0, 0.0] })
+            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
+    );
+    let mut s = Simulation::new(b.clone(), spec, obstacles, RunParams::default()).expect("coarse simulation");
+    s.set_equilibrium(|_| (1.0, [U_IN, 0.0, 0.0])).unwrap();
+    s
+}
+
+/// Compares the coarse grid and every active patch of two drivers.
+fn compare_runs<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, tol: Tol) {
+    assert_eq!(got.time(), want.time());
+    let (cg, cw) = (got.coarse().populations().unwrap(), want.coarse().populations().unwrap());
+    compare(&format!("{what}: coarse populations"), &cg, &cw, tol);
+    let (mg, mw) = (got.coarse().fields().unwrap(), want.coarse().fields().unwrap());
+    compare(&format!("{what}: coarse rho"), &mg.rho, &mw.rho, tol);
+    let flat = |u: &[[f32; 3]]| u.iter().flatten().copied().collect::<Vec<f32>>();
+    compare(&format!("{what}: coarse u"), &flat(&mg.u), &flat(&mw.u), tol);
+    assert_eq!(got.patch_count(), want.patch_count());
+    for i in 0..got.patch_count() {
+        let id = PatchId(i);
+        assert_eq!(got.is_active(id), want.is_active(id), "{what}: patch {i} active on one backend only");
+        if !got.is_active(id) {
+            continue;
+        }
+        assert_eq!(got.patch_spec(id), want.patch_spec(id), "{what}: patch {i} placement");
+        let fg = got.backend().download_populations(got.patch_grid(id).unwrap()).unwrap();
+        let fw = want.backend().download_populations(want.patch_grid(id).unwrap()).unwrap();
+        compare(&format!("{what}: patch {i} populations"), &fg, &fw, tol);
+        let (pg, pw) = (got.patch_fields(id).unwrap().unwrap(), want.patch_fields(id).unwrap().unwrap());
+        compare(&format!("{what}: patch {i} rho"), &pg.rho, &pw.rho, tol);
+        compare(&format!("{what}: patch {i} u"), &flat(&pg.u), &flat(&pw.u), tol);
+    }
+}
+
+fn static_patch_30_steps<B: Rb>(b: &B) {
+    // A small version of the paper's Fig. 5 set-up.
+    let sphere = || vec![Obstacle::fixed(Shape::Sphere { center: [10.0, 8.0, 7.0], radius: 2.5 })];
+    let mut got = Refined::new(channel_sim(b, Dims::new(25, 17, 15), 0.6, sphere()));
+    let mut want = Refined::new(channel_sim(&reference(), Dims::new(25, 17, 15), 0.6, sphere()));
+    let spec = PatchSpec::new([5.5, 3.5, 3.0], Dims::new(21, 19, 17), 2);
+    for r in [&mut got as &mut dyn AddPatch, &mut want] {
+        r.add(spec, None, PatchSchedule::ALWAYS);
+    }
+    got.run(30).unwrap();
+    want.run(30).unwrap();
+    compare_runs("static patch n=2, 30 coarse steps", &got, &want, tol_for::<B>(run_tol(30, 2)));
+}
+
+fn moving_patch_follows_sphere<B: Rb>(b: &B) {
+    // The sphere moves 0.04 coarse cells per step: the n = 3 patch following
+    // it shifts by a fine cell about every 8 steps, and both grids re-voxelise.
+    let sphere =
+        || vec![Obstacle { shape: Shape::Sphere { center: [8.0, 8.0, 7.0], radius: 2.2 }, velocity: [0.04, 0.0, 0.0] }];
+    let mut got = Refined::new(channel_sim(b, Dims::new(27, 17, 15), 0.65, sphere()));
+    let mut want = Refined::new(channel_sim(&reference(), Dims::new(27, 17, 15), 0.65, sphere()));
+    let n = 3;
+    let spec = PatchSpec::new([4.0 + 1.0 / 3.0, 4.0, 3.0 + 2.0 / 3.0], Dims::new(25, 25, 20), n);
+    for r in [&mut got as &mut dyn AddPatch, &mut want] {
+        r.add(spec, Some(0), PatchSchedule::ALWAYS);
+    }
+    let steps = 25;
+    got.run(steps).unwrap();
+    want.run(steps).unwrap();
+    let moved = got.patch_spec(PatchId(0)).unwrap().origin[0] - spec.origin[0];
+    println!("the patch moved by {moved:.4} coarse cells");
+    assert!(moved > 0.9, "the patch must have moved");
+    compare_runs("patch following a moving sphere, n=3", &got, &want, tol_for::<B>(run_tol(steps, n)));
+}
+
+fn patches_started_and_stopped<B: Rb>(b: &B) {
+    let sphere = || vec![Obstacle::fixed(Shape::Sphere { center: [9.0, 8.0, 7.0], radius: 2.0 })];
+    let mut got = Refined::new(channel_sim(b, Dims::new(25, 17, 15), 0.7, sphere()));
+    let mut want = Refined::new(channel_sim(&reference(), Dims::new(25, 17, 15), 0.7, sphere()));
+    let a = PatchSpec::new([5.5, 4.5, 3.5], Dims::new(15, 15, 15), 2);
+    let c = PatchSpec::new([15.25, 3.0, 3.0], Dims::new(25, 29, 25), 4).with_mode(InterpMode::Moments);
+    for r in [&mut got as &mut dyn AddPatch, &mut want] {
+        r.add(a, None, PatchSchedule { start: 4, stop: Some(16) });
+        r.add(c, None, PatchSchedule { start: 9, stop: None });
+    }
+    got.run(12).unwrap();
+    want.run(12).unwrap();
+    assert!(got.is_active(PatchId(0)) && got.is_active(PatchId(1)));
+    compare_runs("started patches, step 12", &got, &want, tol_for::<B>(run_tol(12, 4)));
+    got.run(10).unwrap();
+    want.run(10).unwrap();
+    assert!(!got.is_active(PatchId(0)) && got.is_active(PatchId(1)));
+    compare_runs("one patch stopped, step 22", &got, &want, tol_for::<B>(run_tol(22, 4)));
+}
+
+/// `add_patch` on a driver of either backend (so one loop sets up both).
+trait AddPatch {
+    fn add(&mut self, spec: PatchSpec, follow: Option<usize>, schedule: PatchSchedule);
+}
+impl<B: Rb> AddPatch for Refined<B> {
+    fn add(&mut self, spec: PatchSpec, follow: Option<usize>, schedule: PatchSchedule) {
+        self.add_patch(spec, follow, schedule).expect("patch");
+    }
+}
+
+// ---------------------------------------------------------------- instantiation
+
+/// Instantiates every test above for one backend expression of type
+/// `Option<&impl Rb>` (`None`: skip, after printing why).
+macro_rules! refine_suite {
+    ($backend:expr) => {
+        refine_suite!(@tests $backend;
+            coarse_state_matches, spatial_interp_matches, spatial_interp_after_geometry_change,
+            face_round_trip, temporal_interp_matches, rescale_matches, stream_collide_patch_matches,
+            fill_patch_matches, shift_patch_matches, static_patch_30_steps, moving_patch_follows_sphere,
+            patches_started_and_stopped,
+        );
+    };
+    (@tests $backend:expr; $($name:ident),* $(,)?) => {
+        $(
+            #[test]
+            fn $name() {
+                if let Some(b) = $backend {
+                    super::$name(b);
+                }
+            }
+        )*
+    };
+}
+
+mod cpu {
+    refine_suite!(Some(&super::reference()));
+}
+
+#[cfg(feature = "gpu")]
+mod gpu {
+    use std::sync::OnceLock;
+
+    use lbm::gpu::GpuBackend;
+
+    /// The shared backend, or `None` (skip) when there is no adapter; with
+    /// `LBM_REQUIRE_GPU=1` a missing adapter fails the test.
+    fn backend() -> Option<&'static GpuBackend> {
+        static B: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
+        match B.get_or_init(|| GpuBackend::new().map_err(|e| e.to_string())) {
+            Ok(b) => {
+                println!("GPU: {}", lbm::core::backend::Backend::name(b));
+                Some(b)
+            }
+            Err(e) if std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
+                panic!("LBM_REQUIRE_GPU=1 but the GPU backend is unavailable: {e}")
+            }
+            Err(e) => {
+                println!("skipping GPU test: {e}");
+                None
+            }
+        }
+    }
+
+    refine_suite!(backend());
+}
