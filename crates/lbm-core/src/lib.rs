@@ -28,6 +28,7 @@ pub mod grid;
 pub mod lattice;
 pub mod real;
 pub mod refine;
+pub mod smoke;
 pub mod solver;
 
 /// The names most programs need.

@@ -1,0 +1,349 @@
+//! Smoke (paper section 6): a scalar density carried by the flow.
+//!
+//! - [`ScalarGrid`]: a density on a regular grid (the coarse grid, or a patch
+//!   at its fine resolution), sampled by [`mono_cubic`] interpolation.
+//! - [`Smoke`]: the coarse density plus one fine density per active patch,
+//!   advected by semi-Lagrangian back-tracing (Stam 1999) with velocity from
+//!   the finest grid covering each point, and blended across each patch edge.
+//!
+//! Units: positions in domain (coarse-lattice) units, velocities in lattice
+//! units, which are domain units per coarse step on every grid (acoustic
+//! scaling), so one smoke step of `dt = 1` is one coarse step.
+
+use rayon::prelude::*;
+
+use crate::geometry::Shape;
+use crate::grid::{Dims, GridSpec};
+
+/// Monotone cubic Hermite interpolation between `f[1]` (at `t = 0`) and
+/// `f[2]` (at `t = 1`), `f[0]` and `f[3]` being the outer neighbours
+/// (Fedkiw, Stam and Jensen 2001). Slopes are central differences, set to
+/// zero where they disagree in sign with `f[2] - f[1]` and limited to three
+/// times it (Fritsch-Carlson), which makes the cubic monotone on the
+/// interval: the result never leaves `[min(f1, f2), max(f1, f2)]`.
+#[inline]
+pub fn mono_cubic(f: [f64; 4], t: f64) -> f64 {
+    let delta = f[2] - f[1];
+    let limit = |d: f64| {
+        if d * delta <= 0.0 {
+            0.0
+        } else if d.abs() > 3.0 * delta.abs() {
+            3.0 * delta
+        } else {
+            d
+        }
+    };
+    let d1 = limit(0.5 * (f[2] - f[0]));
+    let d2 = limit(0.5 * (f[3] - f[1]));
+    let a3 = d1 + d2 - 2.0 * delta;
+    let a2 = 3.0 * delta - 2.0 * d1 - d2;
+    let v = f[1] + t * (d1 + t * (a2 + t * a3));
+    // Exact arithmetic stays in range; clamp only the last-bit round-off.
+    let (lo, hi) = if f[1] <= f[2] { (f[1], f[2]) } else { (f[2], f[1]) };
+    v.clamp(lo, hi)
+}
+
+/// A scalar field on a regular grid: node `(i, j, k)` sits at
+/// `origin + spacing * (i, j, k)` in domain units; x fastest.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScalarGrid {
+    /// Nodes per axis.
+    pub dims: Dims,
+    /// Position of node (0,0,0), domain units.
+    pub origin: [f64; 3],
+    /// Node spacing, domain units.
+    pub spacing: f64,
+    /// Per axis, whether indices wrap (periodic domain) or clamp.
+    pub periodic: [bool; 3],
+    /// Values, `dims.idx(i, j, k)`.
+    pub data: Vec<f32>,
+}
+
+impl ScalarGrid {
+    /// A zero field.
+    pub fn new(dims: Dims, origin: [f64; 3], spacing: f64, periodic: [bool; 3]) -> Self {
+        Self { dims, origin, spacing, periodic, data: vec![0.0; dims.cells()] }
+    }
+
+    /// A zero field on the nodes of a lattice grid; a periodic axis wraps
+    /// only if the grid spans it whole (the coarse grid).
+    pub fn on_grid(spec: &GridSpec, whole_domain: bool) -> Self {
+        let periodic = std::array::from_fn(|a| whole_domain && spec.boundaries.periodic_axis(a));
+        Self::new(spec.dims, spec.origin, spec.spacing, periodic)
+    }
+
+    /// Bytes of the values.
+    pub fn bytes(&self) -> usize {
+        self.data.len() * std::mem::size_of::<f32>()
+    }
+
+    /// Position of node `c`.
+    #[inline]
+    pub fn position(&self, c: [usize; 3]) -> [f64; 3] {
+        std::array::from_fn(|a| self.origin[a] + self.spacing * c[a] as f64)
+    }
+
+    /// Local (node-index) coordinates of domain point `p`.
+    #[inline]
+    pub fn local(&self, p: [f64; 3]) -> [f64; 3] {
+        std::array::from_fn(|a| (p[a] - self.origin[a]) / self.spacing)
+    }
+
+    #[inline]
+    fn index(&self, a: usize, i: i64) -> usize {
+        let n = self.dims.arr()[a] as i64;
+        if self.periodic[a] { i.rem_euclid(n) as usize } else { i.clamp(0, n - 1) as usize }
+    }
+
+    /// Monotone tricubic value at `p`: [`mono_cubic`] along x on 16 rows,
+    /// along y on 4, along z once. Each pass stays within the range of its
+    /// inputs, so the result lies within the range of the 64 nodes used.
+    pub fn sample_cubic(&self, p: [f64; 3]) -> f64 {
+        let l = self.local(p);
+        let f = l.map(f64::floor);
+        let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
+        let n = self.dims.arr();
+        let mut ix = [[0usize; 4]; 3];
+        for a in 0..3 {
+            for k in 0..4 {
+                ix[a][k] = if n[a] == 1 { 0 } else { self.index(a, f[a] as i64 - 1 + k as i64) };
+            }
+        }
+        let mut zs = [0.0; 4];
+        for (kz, z) in zs.iter_mut().enumerate() {
+            let mut ys = [0.0; 4];
+            for (ky, y) in ys.iter_mut().enumerate() {
+                let row = self.dims.idx(0, ix[1][ky], ix[2][kz]);
+                let xs = ix[0].map(|i| self.data[row + i] as f64);
+                *y = mono_cubic(xs, t[0]);
+            }
+            *z = mono_cubic(ys, t[1]);
+        }
+        mono_cubic(zs, t[2])
+    }
+
+    /// Trilinear value at `p` (indices clamped or wrapped like [`ScalarGrid::sample_cubic`]).
+    pub fn sample_linear(&self, p: [f64; 3]) -> f64 {
+        let l = self.local(p);
+        let f = l.map(f64::floor);
+        let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
+        let i0: [usize; 3] = std::array::from_fn(|a| self.index(a, f[a] as i64));
+        let i1: [usize; 3] = std::array::from_fn(|a| self.index(a, f[a] as i64 + 1));
+        let mut v = 0.0;
+        for k in 0..8 {
+            let b = [k & 1, (k >> 1) & 1, (k >> 2) & 1];
+            let mut w = 1.0;
+            let mut c = [0usize; 3];
+            for a in 0..3 {
+                w *= if b[a] == 1 { t[a] } else { 1.0 - t[a] };
+                c[a] = if b[a] == 1 { i1[a] } else { i0[a] };
+            }
+            if w != 0.0 {
+                v += w * self.data[self.dims.idx(c[0], c[1], c[2])] as f64;
+            }
+        }
+        v
+    }
+
+    /// Weight of this grid where it is superposed on a coarser one: 0 within
+    /// one node of its edge (where the cubic stencil would leave the grid),
+    /// rising linearly to 1 over `width` nodes further in.
+    pub fn edge_weight(&self, p: [f64; 3], width: f64) -> f64 {
+        let l = self.local(p);
+        let n = self.dims.arr();
+        let mut m = f64::INFINITY;
+        for a in 0..3 {
+            m = m.min(l[a]).min(n[a] as f64 - 1.0 - l[a]);
+        }
+        ((m - 1.0) / width.max(1e-9)).clamp(0.0, 1.0)
+    }
+
+    /// Sum of values times the cell volume (`spacing^3`): the smoke mass.
+    pub fn mass(&self) -> f64 {
+        self.data.iter().map(|&v| v as f64).sum::<f64>() * self.spacing.powi(3)
+    }
+}
+
+/// A region that emits smoke: nodes inside `shape` are raised to `density`
+/// after every advection step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SmokeSource {
+    /// Where, domain units.
+    pub shape: Shape,
+    /// Density the nodes inside are kept at (at least).
+    pub density: f32,
+}
+
+/// Smoke parameters, with documented defaults.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SmokeParams {
+    /// Width of the blend across a patch edge, in fine nodes, beyond the
+    /// one-node margin the cubic stencil needs (default 3).
+    pub blend_width: f64,
+}
+
+impl Default for SmokeParams {
+    fn default() -> Self {
+        Self { blend_width: 3.0 }
+    }
+}
+
+/// The smoke density: a coarse field over the domain and a fine field per
+/// active patch, each advected with the finest velocity available.
+#[derive(Clone, Debug)]
+pub struct Smoke {
+    coarse: ScalarGrid,
+    fine: Vec<Option<ScalarGrid>>,
+    sources: Vec<SmokeSource>,
+    params: SmokeParams,
+    scratch: Vec<f32>,
+}
+
+impl Smoke {
+    /// Zero density on the coarse grid `coarse` (spacing 1, whole domain).
+    pub fn new(coarse: &GridSpec, sources: Vec<SmokeSource>, params: SmokeParams) -> Self {
+        Self { coarse: ScalarGrid::on_grid(coarse, true), fine: vec![], sources, params, scratch: vec![] }
+    }
+
+    /// The coarse density.
+    pub fn coarse(&self) -> &ScalarGrid {
+        &self.coarse
+    }
+    /// The coarse density, mutably (to set an initial state).
+    pub fn coarse_mut(&mut self) -> &mut ScalarGrid {
+        &mut self.coarse
+    }
+    /// The fine density of patch slot `i`, if that patch is active.
+    pub fn fine(&self, i: usize) -> Option<&ScalarGrid> {
+        self.fine.get(i).and_then(|f| f.as_ref())
+    }
+    /// Bytes held: coarse field first, then each fine field.
+    pub fn bytes(&self) -> Vec<usize> {
+        std::iter::once(self.coarse.bytes()).chain(self.fine.iter().flatten().map(ScalarGrid::bytes)).collect()
+    }
+
+    /// Matches the fine fields to the patches: slot `i` gets the grid of
+    /// `patches[i]` (`None`: inactive). A new or moved patch is filled by
+    /// sampling the current (blended) density at its nodes; a stopped one
+    /// is dropped, its detail lost as in the paper's Fig. 7.
+    pub fn sync_patches(&mut self, patches: &[Option<GridSpec>]) {
+        self.fine.resize(patches.len(), None);
+        for (i, p) in patches.iter().enumerate() {
+            let Some(s) = p else {
+                self.fine[i] = None;
+                continue;
+            };
+            let same = self.fine[i].as_ref().is_some_and(|g| g.origin == s.origin && g.dims == s.dims);
+            if !same {
+                {
+                    let mut g = ScalarGrid::on_grid(s, false);
+                    let d = g.dims;
+                    let vals: Vec<f32> = (0..d.cells())
+                        .into_par_iter()
+                        .map(|c| self.density_at(g.position(d.coords(c))) as f32)
+                        .collect();
+                    g.data = vals;
+                    self.fine[i] = Some(g);
+                }
+            }
+        }
+    }
+
+    /// Density at domain point `p`: the fine fields blended over the coarse
+    /// one by their [`ScalarGrid::edge_weight`], first fine field first.
+    pub fn density_at(&self, p: [f64; 3]) -> f64 {
+        for g in self.fine.iter().flatten() {
+            let w = g.edge_weight(p, self.params.blend_width);
+            if w >= 1.0 {
+                return g.sample_cubic(p);
+            }
+            if w > 0.0 {
+                return w * g.sample_cubic(p) + (1.0 - w) * self.coarse.sample_cubic(p);
+            }
+        }
+        self.coarse.sample_cubic(p)
+    }
+
+    /// One semi-Lagrangian step of length `dt` (coarse steps): every node of
+    /// every field takes the density at its back-traced position
+    /// (midpoint rule with `velocity`, which should come from the finest
+    /// grid covering a point), then the sources are applied.
+    pub fn advect(&mut self, velocity: impl Fn([f64; 3]) -> [f64; 3] + Sync, dt: f64) {
+        let trace = |x: [f64; 3]| {
+            let u0 = velocity(x);
+            let mid: [f64; 3] = std::array::from_fn(|a| x[a] - 0.5 * dt * u0[a]);
+            let u1 = velocity(mid);
+            std::array::from_fn::<f64, 3, _>(|a| x[a] - dt * u1[a])
+        };
+        let mut new_coarse = std::mem::take(&mut self.scratch);
+        let this = &*self;
+        let advect_grid = |g: &ScalarGrid, out: &mut Vec<f32>| {
+            let d = g.dims;
+            out.resize(d.cells(), 0.0);
+            out.par_chunks_mut(d.nx).enumerate().for_each(|(row, line)| {
+                let (y, z) = (row % d.ny, row / d.ny);
+                for (x, v) in line.iter_mut().enumerate() {
+                    *v = this.density_at(trace(g.position([x, y, z]))) as f32;
+                }
+            });
+        };
+        advect_grid(&self.coarse, &mut new_coarse);
+        let mut new_fine: Vec<Option<Vec<f32>>> = Vec::with_capacity(self.fine.len());
+        for g in &self.fine {
+            new_fine.push(g.as_ref().map(|g| {
+                let mut v = Vec::new();
+                advect_grid(g, &mut v);
+                v
+            }));
+        }
+        self.scratch = std::mem::replace(&mut self.coarse.data, new_coarse);
+        for (g, v) in self.fine.iter_mut().zip(new_fine) {
+            if let (Some(g), Some(v)) = (g.as_mut(), v) {
+                g.data = v;
+            }
+        }
+        self.apply_sources();
+    }
+
+    /// Raises the nodes inside each source to its density, on every field.
+    pub fn apply_sources(&mut self) {
+        let sources = &self.sources;
+        if sources.is_empty() {
+            return;
+        }
+        let paint = |g: &mut ScalarGrid| {
+            let (d, o, h) = (g.dims, g.origin, g.spacing);
+            g.data.par_chunks_mut(d.nx).enumerate().for_each(|(row, line)| {
+                let (y, z) = (row % d.ny, row / d.ny);
+                for (x, v) in line.iter_mut().enumerate() {
+                    let p = [o[0] + h * x as f64, o[1] + h * y as f64, o[2] + h * z as f64];
+                    for s in sources {
+                        if s.shape.contains(p) && *v < s.density {
+                            *v = s.density;
+                        }
+                    }
+                }
+            });
+        };
+        paint(&mut self.coarse);
+        for g in self.fine.iter_mut().flatten() {
+            paint(g);
+        }
+    }
+
+    /// The blended density resampled on a regular grid over the coarse
+    /// domain at `spacing` (e.g. `1/n` of the finest patch), for rendering
+    /// and output. Trilinear within fine fields would show their nodes; the
+    /// blended cubic sampler is used everywhere.
+    pub fn resample(&self, spacing: f64) -> ScalarGrid {
+        let n = self.coarse.dims.arr();
+        let m: [usize; 3] =
+            std::array::from_fn(|a| if n[a] == 1 { 1 } else { (((n[a] - 1) as f64 / spacing).round() as usize) + 1 });
+        let dims = Dims::new(m[0], m[1], m[2]);
+        let mut g = ScalarGrid::new(dims, self.coarse.origin, spacing, [false; 3]);
+        let vals: Vec<f32> =
+            (0..dims.cells()).into_par_iter().map(|c| self.density_at(g.position(dims.coords(c))) as f32).collect();
+        g.data = vals;
+        g
+    }
+}
