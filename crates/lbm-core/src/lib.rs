@@ -30,6 +30,7 @@ pub mod real;
 pub mod refine;
 pub mod smoke;
 pub mod solver;
+pub mod vorticity;
 
 /// The names most programs need.
 pub mod prelude {

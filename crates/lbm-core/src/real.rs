@@ -40,6 +40,7 @@ pub trait Real:
     fn abs(self) -> Self;
     /// True unless NaN or infinite.
     fn is_finite(self) -> bool;
+
     /// `0`.
     #[inline(always)]
     fn zero() -> Self {

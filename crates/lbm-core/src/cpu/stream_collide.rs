@@ -109,7 +109,8 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, p: &StepParams<R>,
         p,
         per_x: per[0],
     };
-    (0..ny * nz).into_par_iter().with_min_len(2).for_each_init(Vec::<u32>::new, |rest, row| {
+    let scratch = || (Vec::<u32>::new(), vec![R::zero(); L::Q * nx]);
+    (0..ny * nz).into_par_iter().with_min_len(2).for_each_init(scratch, |(rest, rows), row| {
         let (y, z) = (row % ny, row / ny);
         // Start of the source row of each direction: f_q(x) = f*_q(x - e_q).
         let mut srow = [0usize; MAX_Q];
@@ -128,30 +129,25 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, p: &StepParams<R>,
         };
         rest.clear();
         let dirty = t.links.len() / 4 + t.specials.len() + t.ifc.len();
-        // Interior chunks read the source rows in place (x - e_x stays inside the row).
-        let mut tail = nx as u32;
-        if dirty <= nx / 8 && nx >= W + 2 {
-            let mut x0 = 1;
-            while x0 + W < nx {
-                direct_chunk::<L, R>(&ctx, &t, x0);
-                x0 += W;
-            }
-            if x0 < nx - 1 {
-                // Last chunk overlaps the previous one: recomputing a cell gives the same values.
-                direct_chunk::<L, R>(&ctx, &t, nx - 1 - W);
-            }
+        if nx < W + 2 {
+            // Short rows: every cell gathered lane by lane.
+            rest.extend(0..nx as u32);
+        } else if dirty > nx / 8 {
+            // Many boundary cells (a wall plane, a patch face): gather the whole row.
+            gathered_row::<L, R>(&ctx, &t, rows, iface);
+            return;
+        } else {
+            // Interior chunks read the source rows in place (x - e_x stays inside
+            // the row); the row ends and the few cells with links, interface
+            // values or special ops are then gathered lane by lane and redone.
+            direct_row::<L, R>(&ctx, &t);
             rest.extend([0, nx as u32 - 1]);
             rest.extend(t.links.iter().map(|l| l.x));
             rest.extend(t.specials.iter().map(|sp| sp.x));
             rest.extend(t.ifc.iter().map(|e| e.0));
-        } else {
-            tail = 0;
+            rest.sort_unstable();
+            rest.dedup();
         }
-        // Everything else (row ends, the tail, cells with links, interface
-        // values or special ops) is gathered lane by lane and redone.
-        rest.extend(tail..nx as u32);
-        rest.sort_unstable();
-        rest.dedup();
         for xs in rest.chunks(W) {
             gathered_chunk::<L, R>(&ctx, &t, xs, iface);
         }
@@ -159,19 +155,104 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, p: &StepParams<R>,
     grid.cur = 1 - grid.cur;
 }
 
-/// `W` consecutive cells from `x0` (`1 <= x0`, `x0 + W < nx`), read in place.
+/// The row's interior `1..nx-1` in chunks of `W` cells read in place (the
+/// last chunk overlaps its neighbour: recomputing a cell gives the same
+/// values). Needs `nx >= W + 2`.
 #[inline(always)]
-fn direct_chunk<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, x0: usize) {
-    let ins: [&[R; W]; MAX_Q] = std::array::from_fn(|q| {
+fn direct_row<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>) {
+    let nx = ctx.nx;
+    // Source and destination of each direction for x = 0 of this row.
+    let src0: [isize; MAX_Q] = std::array::from_fn(|q| {
         let q = q.min(L::Q - 1);
-        let start = (t.srow[q] as i64 + x0 as i64 - L::E[q][0] as i64) as usize;
-        ctx.src[start..].first_chunk::<W>().expect("source run inside the buffer")
+        t.srow[q] as isize - L::E[q][0] as isize
     });
-    let force = chunk_force(ctx, |j| t.base + x0 + j);
-    collide_chunk::<L, R>(ctx.p, &ins, &force, ctx.has_force, |q, o| {
-        // SAFETY: this thread owns the row; x0 + W < nx.
-        unsafe { ctx.out.run_mut(q * ctx.n + t.base + x0, W) }.copy_from_slice(o);
-    });
+    let dst0: [usize; MAX_Q] = std::array::from_fn(|q| q * ctx.n + t.base);
+    let last = nx - 1 - W;
+    let mut x0 = 1;
+    loop {
+        let x = x0.min(last);
+        let ins: [&[R; W]; MAX_Q] = std::array::from_fn(|q| {
+            // In range: 1 <= x, x + W < nx, and |e_x| <= 1 keep the run inside the source row.
+            let start = (src0[q] + x as isize) as usize;
+            ctx.src[start..].first_chunk::<W>().expect("source run inside the row")
+        });
+        let force = chunk_force(ctx, |j| t.base + x + j);
+        collide_chunk::<L, R>(ctx.p, &ins, &force, ctx.has_force, |q, o| {
+            // SAFETY: this thread owns the row; x + W < nx.
+            unsafe { ctx.out.run_mut(dst0[q] + x, W) }.copy_from_slice(o);
+        });
+        if x == last {
+            break;
+        }
+        x0 += W;
+    }
+}
+
+/// A whole row gathered into `rows` (`q * nx + x`): shifted source rows
+/// copied with wrap/clamp at the ends, bounce-back links and interface
+/// values written over them, then collided in chunks (`nx >= W`).
+fn gathered_row<L: Lattice, R: Real>(
+    ctx: &Ctx<'_, R>,
+    t: &RowTables<'_, R>,
+    rows: &mut [R],
+    iface: Option<&InterfaceIn<'_, R>>,
+) {
+    let nx = ctx.nx;
+    for q in 0..L::Q {
+        let srow = &ctx.src[t.srow[q]..t.srow[q] + nx];
+        let r = &mut rows[q * nx..(q + 1) * nx];
+        match L::E[q][0] {
+            0 => r.copy_from_slice(srow),
+            1 => {
+                r[1..].copy_from_slice(&srow[..nx - 1]);
+                r[0] = srow[wrap(-1, nx, ctx.per_x)];
+            }
+            _ => {
+                r[..nx - 1].copy_from_slice(&srow[1..]);
+                r[nx - 1] = srow[wrap(nx as i64, nx, ctx.per_x)];
+            }
+        }
+    }
+    // Bounce-back (Ladd's moving-wall form): f_q(x) = f*_opp(q)(x) + add.
+    for l in t.links {
+        let (q, x) = (l.q as usize, l.x as usize);
+        rows[q * nx + x] = ctx.src[L::OPP[q] * ctx.n + t.base + x] + l.add;
+    }
+    // Patch interface nodes: pre-collision populations from the face buffer.
+    if let Some(i) = iface {
+        for &(x, slot) in t.ifc {
+            for q in 0..L::Q {
+                rows[q * nx + x as usize] = i.face[q * i.m + slot as usize];
+            }
+        }
+    }
+    let mut sp = 0;
+    let mut x0 = 0;
+    loop {
+        let x = x0.min(nx - W);
+        let ins: [&[R; W]; MAX_Q] =
+            std::array::from_fn(|q| rows[q.min(L::Q - 1) * nx + x..].first_chunk::<W>().expect("inside the row"));
+        let force = chunk_force(ctx, |j| t.base + x + j);
+        let (rho, u) = collide_chunk::<L, R>(ctx.p, &ins, &force, ctx.has_force, |q, o| {
+            // SAFETY: this thread owns the row; x + W <= nx.
+            unsafe { ctx.out.run_mut(q * ctx.n + t.base + x, W) }.copy_from_slice(o);
+        });
+        // Specials of this chunk, after its collision (a cell the overlapping
+        // last chunk recomputes gets its special op again).
+        while sp > 0 && t.specials[sp - 1].x as usize >= x {
+            sp -= 1;
+        }
+        while sp < t.specials.len() && (t.specials[sp].x as usize) < x + W {
+            let s = &t.specials[sp];
+            let j = s.x as usize - x;
+            apply_special::<L, R>(ctx, s, t.base + s.x as usize, rho[j], [u[0][j], u[1][j], u[2][j]]);
+            sp += 1;
+        }
+        if x == nx - W {
+            break;
+        }
+        x0 += W;
+    }
 }
 
 /// Up to `W` cells `xs` of the row (sorted), gathered with their wrap/clamp
