@@ -128,3 +128,83 @@ fn patch_density_blends_into_the_coarse_field() {
     println!("largest extra jump across the patch edge: {worst:e}");
     assert!(worst < 0.05, "seam at the patch edge: {worst}");
 }
+
+mod confinement {
+    use lbm_core::grid::Dims;
+    use lbm_core::vorticity::{confinement_force, vorticity};
+
+    /// A Lamb-Oseen vortex about the z axis through the box centre:
+    /// `u_phi = G/(2 pi r) (1 - exp(-r^2/s^2))`, `omega_z = G/(pi s^2) exp(-r^2/s^2)`.
+    fn lamb_oseen(dims: Dims, g: f64, s: f64) -> Vec<[f32; 3]> {
+        let c = [(dims.nx - 1) as f64 / 2.0, (dims.ny - 1) as f64 / 2.0];
+        (0..dims.cells())
+            .map(|i| {
+                let [x, y, _] = dims.coords(i);
+                let (dx, dy) = (x as f64 - c[0], y as f64 - c[1]);
+                let r2 = dx * dx + dy * dy;
+                if r2 == 0.0 {
+                    return [0.0; 3];
+                }
+                let uphi = g / (2.0 * std::f64::consts::PI * r2.sqrt()) * (1.0 - (-r2 / (s * s)).exp());
+                let r = r2.sqrt();
+                [(-uphi * dy / r) as f32, (uphi * dx / r) as f32, 0.0]
+            })
+            .collect()
+    }
+
+    /// `|omega|` falls outward, so `N` points to the axis and `N x omega`
+    /// points along the rotation (+phi for omega_z > 0): the force feeds the
+    /// vortex. It is linear in `eps` and in `h`.
+    #[test]
+    fn force_spins_up_an_analytic_vortex_and_scales_with_eps() {
+        let dims = Dims::new(33, 33, 5);
+        let (g, s) = (0.5, 5.0);
+        let u = lamb_oseen(dims, g, s);
+        let solid = vec![false; dims.cells()];
+        let per = [false, false, true];
+        let w = vorticity(dims, &u, &solid, per);
+        let centre = dims.idx(16, 16, 2);
+        let expect = g / (std::f64::consts::PI * s * s);
+        println!("omega_z at the axis: {:.5} (analytic {expect:.5})", w[centre][2]);
+        assert!((w[centre][2] - expect).abs() < 0.05 * expect, "vorticity of the vortex off by > 5 %");
+        let f1 = confinement_force(dims, &u, &solid, per, 0.1, 1.0);
+        let f2 = confinement_force(dims, &u, &solid, per, 0.2, 1.0);
+        let fh = confinement_force(dims, &u, &solid, per, 0.1, 0.5);
+        let n = dims.cells();
+        let mut checked = 0;
+        for (x, y) in [(22, 16), (16, 23), (10, 16), (16, 9), (21, 21), (11, 12)] {
+            let i = dims.idx(x, y, 2);
+            let (dx, dy) = (x as f64 - 16.0, y as f64 - 16.0);
+            let r = (dx * dx + dy * dy).sqrt();
+            let phi = [-dy / r, dx / r];
+            let f = [f1[i] as f64, f1[n + i] as f64, f1[2 * n + i] as f64];
+            let along = f[0] * phi[0] + f[1] * phi[1];
+            let radial = (f[0] * dx + f[1] * dy) / r;
+            println!("({x},{y}): F.phi = {along:.3e}, F.r = {radial:.3e}, F.z = {:.1e}", f[2]);
+            assert!(along > 0.0, "force against the rotation at ({x},{y})");
+            assert!(radial.abs() < 0.05 * along, "force not azimuthal at ({x},{y})");
+            assert!(f[2].abs() < 1e-9);
+            for a in 0..3 {
+                let (v1, v2, vh) = (f1[a * n + i] as f64, f2[a * n + i] as f64, fh[a * n + i] as f64);
+                assert!((v2 - 2.0 * v1).abs() <= 1e-6 * v1.abs().max(1e-12), "not linear in eps");
+                assert!((vh - 0.5 * v1).abs() <= 1e-6 * v1.abs().max(1e-12), "not linear in h");
+            }
+            checked += 1;
+        }
+        assert_eq!(checked, 6);
+    }
+
+    /// Solid cells get no force and do not enter their neighbours' differences.
+    #[test]
+    fn solids_get_no_force() {
+        let dims = Dims::new(17, 17, 3);
+        let u = lamb_oseen(dims, 0.5, 3.0);
+        let mut solid = vec![false; dims.cells()];
+        solid[dims.idx(12, 8, 1)] = true;
+        let f = confinement_force(dims, &u, &solid, [false, false, true], 0.3, 1.0);
+        let n = dims.cells();
+        let i = dims.idx(12, 8, 1);
+        assert_eq!([f[i], f[n + i], f[2 * n + i]], [0.0; 3]);
+        assert!(f.iter().all(|v| v.is_finite()));
+    }
+}
