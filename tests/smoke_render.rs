@@ -208,3 +208,88 @@ mod confinement {
         assert!(f.iter().all(|v| v.is_finite()));
     }
 }
+
+mod rendering {
+    use lbm_core::geometry::Shape;
+    use lbm_core::grid::Dims;
+    use lbm_core::render::{Camera, Light, RenderParams, light_volume, render, trace};
+    use lbm_core::smoke::ScalarGrid;
+
+    fn volume(n: usize, value: f32) -> ScalarGrid {
+        let mut g = ScalarGrid::new(Dims::new(n, n, n), [0.0; 3], 1.0, [false; 3]);
+        g.data.iter_mut().for_each(|v| *v = value);
+        g
+    }
+
+    fn camera(n: usize, px: usize) -> Camera {
+        let c = (n - 1) as f64 / 2.0;
+        Camera { width: px, height: px, ..Camera::looking_at([c, c, c + 3.0 * n as f64], [c, c, c]) }
+    }
+
+    /// With no smoke and no obstacle every pixel is the background colour.
+    #[test]
+    fn empty_volume_renders_the_background() {
+        let p = RenderParams::default();
+        let img = render(&volume(12, 0.0), &[], &camera(12, 64), &Light::default(), &p);
+        let bg = p.background.map(|c| (c * 255.0).round() as u8);
+        let off = (0..64 * 64).filter(|&i| img.pixel(i % 64, i / 64) != bg).count();
+        println!("pixels differing from the background: {off}");
+        assert_eq!(off, 0);
+    }
+
+    /// Along the same ray, more density leaves less transmittance and hides
+    /// the background more; a larger image difference to the empty frame.
+    #[test]
+    fn denser_volume_is_more_opaque() {
+        let p = RenderParams::default();
+        let light = Light::default();
+        let mut last_tr = 1.0;
+        for rho in [0.05f32, 0.2, 1.0] {
+            let v = volume(12, rho);
+            let lv = light_volume(&v, &[], &light, p.extinction);
+            let s = trace(&v, &lv, &[], &light, &p, [5.5, 5.5, 40.0], [0.0, 0.0, -1.0]);
+            // Path through the box is 11 units: transmittance exp(-0.8 rho 11).
+            let expect = (-p.extinction * rho as f64 * 11.0).exp();
+            println!("rho {rho}: transmittance {:.4} (Beer-Lambert {expect:.4})", s.transmittance);
+            assert!(s.transmittance < last_tr, "not more opaque");
+            assert!((s.transmittance - expect).abs() < 0.02, "transmittance off Beer-Lambert by > 0.02");
+            last_tr = s.transmittance;
+        }
+        // The light volume falls off away from the light.
+        let v = volume(12, 0.3);
+        let lv = light_volume(&v, &[], &Light { direction: [0.0, -1.0, 0.0], intensity: 1.0 }, p.extinction);
+        let top = lv.data[v.dims.idx(6, 11, 6)];
+        let bottom = lv.data[v.dims.idx(6, 0, 6)];
+        println!("light at top {top:.4}, bottom {bottom:.4} (expected {:.4})", (-0.8f64 * 0.3 * 11.0).exp());
+        assert_eq!(top, 1.0);
+        assert!((bottom as f64 - (-0.8f64 * 0.3 * 11.0).exp()).abs() < 1e-3);
+    }
+
+    /// A sphere seen head-on: pixels inside its projected radius show the
+    /// obstacle, pixels outside the background; the silhouette edge lies
+    /// within one pixel of the pinhole projection.
+    #[test]
+    fn sphere_silhouette_where_expected() {
+        let n = 21;
+        let px = 128;
+        let cam = camera(n, px);
+        let c = 10.0;
+        let r = 4.0;
+        let sphere = Shape::Sphere { center: [c, c, c], radius: r };
+        let p = RenderParams::default();
+        let img = render(&volume(n, 0.0), &[sphere], &cam, &Light::default(), &p);
+        let bg = p.background.map(|v| (v * 255.0).round() as u8);
+        // Angular radius of the sphere from the eye, in pixels.
+        let dist = 3.0 * n as f64;
+        let ang = (r / dist).asin();
+        let f = px as f64 / 2.0 / (cam.fov_deg.to_radians() / 2.0).tan();
+        let r_px = f * ang.tan();
+        let row = px / 2;
+        let edge = (px / 2..px).find(|&x| img.pixel(x, row) == bg).expect("silhouette ends");
+        let measured = edge as f64 - px as f64 / 2.0;
+        println!("silhouette radius: measured {measured} px, projected {r_px:.2} px");
+        assert!((measured - r_px).abs() <= 1.5);
+        assert_ne!(img.pixel(px / 2, px / 2), bg, "centre pixel should show the sphere");
+        assert_eq!(img.pixel(2, 2), bg);
+    }
+}

@@ -28,6 +28,7 @@ pub mod grid;
 pub mod lattice;
 pub mod real;
 pub mod refine;
+pub mod render;
 pub mod smoke;
 pub mod solver;
 pub mod vorticity;

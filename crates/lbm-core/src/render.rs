@@ -1,0 +1,365 @@
+//! Volume rendering of the smoke (paper section 6): single scattering.
+//!
+//! 1. [`light_volume`]: light intensity per voxel, built slice by slice away
+//!    from the light; each slice is the previous one attenuated by the
+//!    density between them (and blocked by obstacles).
+//! 2. [`render`]: one ray per pixel, marched front to back through the
+//!    volume's box, accumulating in-scattered light and opacity, and ended
+//!    at the first obstacle surface, which is shaded (Lambert, shadowed by
+//!    the light volume) and seen through the smoke in front of it.
+//!
+//! Positions are in domain (coarse-lattice) units; the density volume is a
+//! [`ScalarGrid`] (e.g. [`crate::smoke::Smoke::resample`]).
+
+use rayon::prelude::*;
+
+use crate::geometry::Shape;
+use crate::smoke::ScalarGrid;
+
+/// A pinhole camera.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    /// Eye position, domain units.
+    pub eye: [f64; 3],
+    /// Point looked at.
+    pub target: [f64; 3],
+    /// Up direction (need not be orthogonal to the view).
+    pub up: [f64; 3],
+    /// Vertical field of view, degrees (default 40).
+    pub fov_deg: f64,
+    /// Image width in pixels (default 512).
+    pub width: usize,
+    /// Image height in pixels (default 512).
+    pub height: usize,
+}
+
+impl Camera {
+    /// A 512x512 camera with a 40 degree field of view, looking from `eye` at `target`, y up.
+    pub fn looking_at(eye: [f64; 3], target: [f64; 3]) -> Self {
+        Self { eye, target, up: [0.0, 1.0, 0.0], fov_deg: 40.0, width: 512, height: 512 }
+    }
+
+    /// Direction of the ray through pixel `(px, py)` (row 0 at the top), normalised.
+    pub fn ray(&self, px: f64, py: f64) -> [f64; 3] {
+        let fwd = normalize(sub(self.target, self.eye));
+        let right = normalize(cross(fwd, self.up));
+        let up = cross(right, fwd);
+        let t = (self.fov_deg.to_radians() / 2.0).tan();
+        let aspect = self.width as f64 / self.height as f64;
+        let sx = (2.0 * (px + 0.5) / self.width as f64 - 1.0) * t * aspect;
+        let sy = (1.0 - 2.0 * (py + 0.5) / self.height as f64) * t;
+        normalize(std::array::from_fn(|a| fwd[a] + sx * right[a] + sy * up[a]))
+    }
+}
+
+/// A directional light.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Light {
+    /// Direction the light travels in (from the light into the scene).
+    pub direction: [f64; 3],
+    /// Intensity entering the volume (default 1).
+    pub intensity: f64,
+}
+
+impl Default for Light {
+    fn default() -> Self {
+        Self { direction: [0.4, -1.0, -0.3], intensity: 1.0 }
+    }
+}
+
+/// Optical and colour parameters, with documented defaults.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderParams {
+    /// Extinction per unit density per domain unit of path (default 0.8).
+    pub extinction: f64,
+    /// Fraction of extinguished light scattered towards the eye (default 0.9).
+    pub albedo: f64,
+    /// Light reaching every point regardless of shadows (default 0.15).
+    pub ambient: f64,
+    /// Smoke colour, linear RGB in [0, 1] (default near white).
+    pub smoke_color: [f64; 3],
+    /// Obstacle colour (default a muted red).
+    pub obstacle_color: [f64; 3],
+    /// Background colour (default dark blue-grey).
+    pub background: [f64; 3],
+    /// Ray step in voxels of the density volume (default 0.5).
+    pub step: f64,
+    /// Stop a ray once its transmittance falls below this (default 0.005).
+    pub min_transmittance: f64,
+}
+
+impl Default for RenderParams {
+    fn default() -> Self {
+        Self {
+            extinction: 0.8,
+            albedo: 0.9,
+            ambient: 0.15,
+            smoke_color: [0.95, 0.95, 0.92],
+            obstacle_color: [0.75, 0.25, 0.2],
+            background: [0.08, 0.09, 0.12],
+            step: 0.5,
+            min_transmittance: 0.005,
+        }
+    }
+}
+
+/// An RGB8 image, rows top to bottom.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// `3 * (x + width * y)` + channel.
+    pub rgb: Vec<u8>,
+}
+
+impl Image {
+    /// The pixel at `(x, y)`.
+    pub fn pixel(&self, x: usize, y: usize) -> [u8; 3] {
+        let i = 3 * (x + self.width * y);
+        [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
+    }
+    /// Mean absolute difference per channel to `other`, as a fraction of 255.
+    pub fn mean_abs_diff(&self, other: &Image) -> f64 {
+        let s: u64 = self.rgb.iter().zip(&other.rgb).map(|(a, b)| (*a as i32 - *b as i32).unsigned_abs() as u64).sum();
+        s as f64 / (self.rgb.len().max(1) as f64 * 255.0)
+    }
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+fn normalize(a: [f64; 3]) -> [f64; 3] {
+    let l = dot(a, a).sqrt();
+    if l > 0.0 { a.map(|v| v / l) } else { a }
+}
+fn at(o: [f64; 3], d: [f64; 3], t: f64) -> [f64; 3] {
+    std::array::from_fn(|a| o[a] + t * d[a])
+}
+
+/// The light volume: same nodes as `density`; value = light intensity
+/// arriving at the node. Slices are normal to the light's dominant axis and
+/// built in the order the light crosses them: the first holds the light's
+/// intensity, each next one the previous one (bilinear, at the point one
+/// slice back along the light) times `exp(-extinction * density * path)`.
+/// Light entering through a side face arrives unattenuated; nodes inside an
+/// obstacle get none.
+pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, extinction: f64) -> ScalarGrid {
+    let dir = normalize(light.direction);
+    let ax = (0..3).max_by(|&a, &b| dir[a].abs().total_cmp(&dir[b].abs())).unwrap_or(0);
+    let (u, v) = ((ax + 1) % 3, (ax + 2) % 3);
+    let n = density.dims.arr();
+    let h = density.spacing;
+    // Moving one slice along the light moves `step` in the other two axes.
+    let step: [f64; 3] = dir.map(|c| c / dir[ax].abs());
+    let path = h * dot(step, step).sqrt();
+    let mut out = density.clone();
+    let idx = |c: [usize; 3]| density.dims.idx(c[0], c[1], c[2]);
+    let slices: Vec<usize> = if dir[ax] >= 0.0 { (0..n[ax]).collect() } else { (0..n[ax]).rev().collect() };
+    let inside_obstacle = |p: [f64; 3]| obstacles.iter().any(|s| s.contains(p));
+    let mut prev = vec![light.intensity as f32; n[u] * n[v]];
+    let mut prev_density = vec![0.0f32; n[u] * n[v]];
+    for (k, &s) in slices.iter().enumerate() {
+        let cur: Vec<(f32, f32)> = (0..n[u] * n[v])
+            .into_par_iter()
+            .map(|j| {
+                let (iu, iv) = (j % n[u], j / n[u]);
+                let mut c = [0usize; 3];
+                c[ax] = s;
+                c[u] = iu;
+                c[v] = iv;
+                let d = density.data[idx(c)];
+                let p = density.position(c);
+                if inside_obstacle(p) {
+                    return (0.0, d);
+                }
+                if k == 0 {
+                    return (light.intensity as f32, d);
+                }
+                // Source point on the previous slice, in its (u, v) node coordinates.
+                let su = iu as f64 - step[u];
+                let sv = iv as f64 - step[v];
+                if su < 0.0 || sv < 0.0 || su > (n[u] - 1) as f64 || sv > (n[v] - 1) as f64 {
+                    return ((light.intensity * (-extinction * d as f64 * 0.5 * path).exp()) as f32, d);
+                }
+                let (fu, fv) = (su.floor() as usize, sv.floor() as usize);
+                let (tu, tv) = (su - fu as f64, sv - fv as f64);
+                let (gu, gv) = ((fu + 1).min(n[u] - 1), (fv + 1).min(n[v] - 1));
+                let bil = |f: &[f32]| {
+                    let g = |a: usize, b: usize| f[a + n[u] * b] as f64;
+                    (1.0 - tv) * ((1.0 - tu) * g(fu, fv) + tu * g(gu, fv))
+                        + tv * ((1.0 - tu) * g(fu, gv) + tu * g(gu, gv))
+                };
+                let (l0, d0) = (bil(&prev), bil(&prev_density));
+                // Trapezoid rule for the density along the segment.
+                ((l0 * (-extinction * 0.5 * (d0 + d as f64) * path).exp()) as f32, d)
+            })
+            .collect();
+        for (j, &(l, d)) in cur.iter().enumerate() {
+            prev[j] = l;
+            prev_density[j] = d;
+            let mut c = [0usize; 3];
+            c[ax] = s;
+            c[u] = j % n[u];
+            c[v] = j / n[u];
+            out.data[idx(c)] = l;
+        }
+    }
+    out
+}
+
+/// Entry and exit distances of a ray through an axis-aligned box, if it hits.
+fn ray_box(o: [f64; 3], d: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for a in 0..3 {
+        if d[a].abs() < 1e-300 {
+            if o[a] < lo[a] || o[a] > hi[a] {
+                return None;
+            }
+            continue;
+        }
+        let (mut ta, mut tb) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
+        if ta > tb {
+            std::mem::swap(&mut ta, &mut tb);
+        }
+        t0 = t0.max(ta);
+        t1 = t1.min(tb);
+    }
+    (t0 <= t1).then_some((t0, t1))
+}
+
+/// First hit of a ray on a shape: distance and outward normal.
+pub fn ray_shape(o: [f64; 3], d: [f64; 3], s: &Shape) -> Option<(f64, [f64; 3])> {
+    match *s {
+        Shape::Sphere { center, radius } => {
+            let oc = sub(o, center);
+            let b = dot(oc, d);
+            let c = dot(oc, oc) - radius * radius;
+            let disc = b * b - c;
+            if disc < 0.0 {
+                return None;
+            }
+            let sq = disc.sqrt();
+            let t = if -b - sq > 0.0 { -b - sq } else { -b + sq };
+            (t > 0.0).then(|| (t, normalize(sub(at(o, d, t), center))))
+        }
+        Shape::Cuboid { min, max } => {
+            let (t0, _) = ray_box(o, d, min, max)?;
+            let p = at(o, d, t0);
+            let mut nrm = [0.0; 3];
+            let mut best = f64::INFINITY;
+            for a in 0..3 {
+                for (face, sign) in [(min[a], -1.0), (max[a], 1.0)] {
+                    let e = (p[a] - face).abs();
+                    if e < best {
+                        best = e;
+                        nrm = [0.0; 3];
+                        nrm[a] = sign;
+                    }
+                }
+            }
+            Some((t0, nrm))
+        }
+    }
+}
+
+/// What one ray gathered: colour in linear [0, 1] and the transmittance
+/// left when it ended (1 = clear view of what lies behind).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RaySample {
+    /// Colour, linear RGB.
+    pub color: [f64; 3],
+    /// Transmittance of the smoke along the ray.
+    pub transmittance: f64,
+    /// Whether the ray ended on an obstacle.
+    pub hit_obstacle: bool,
+}
+
+/// Marches one ray from `o` along the unit vector `d`, front to back.
+pub fn trace(
+    density: &ScalarGrid,
+    light_vol: &ScalarGrid,
+    obstacles: &[Shape],
+    light: &Light,
+    p: &RenderParams,
+    o: [f64; 3],
+    d: [f64; 3],
+) -> RaySample {
+    let n = density.dims.arr();
+    let lo = density.origin;
+    let hi: [f64; 3] = std::array::from_fn(|a| lo[a] + density.spacing * (n[a] as f64 - 1.0));
+    let hit = obstacles.iter().filter_map(|s| ray_shape(o, d, s)).min_by(|a, b| a.0.total_cmp(&b.0));
+    let mut color = [0.0; 3];
+    let mut tr = 1.0;
+    let t_end = hit.map_or(f64::INFINITY, |h| h.0);
+    if let Some((t0, t1)) = ray_box(o, d, lo, hi) {
+        let ds = p.step * density.spacing;
+        let stop = t1.min(t_end);
+        let mut t = t0 + 0.5 * ds;
+        while t < stop && tr > p.min_transmittance {
+            let q = at(o, d, t);
+            let rho = density.sample_linear(q).max(0.0);
+            if rho > 0.0 {
+                let alpha = 1.0 - (-p.extinction * rho * ds).exp();
+                let l = light_vol.sample_linear(q) * p.albedo + p.ambient;
+                for c in 0..3 {
+                    color[c] += tr * alpha * l * p.smoke_color[c];
+                }
+                tr *= 1.0 - alpha;
+            }
+            t += ds;
+        }
+    }
+    let behind = match hit {
+        Some((t, nrm)) => {
+            let q = at(o, d, t);
+            let ldir = normalize(light.direction);
+            let lambert = (-dot(nrm, ldir)).max(0.0);
+            // Light at the surface, one voxel out (inside the body it is zero).
+            let lit = light_vol.sample_linear(at(q, nrm, density.spacing)) / light.intensity.max(1e-12);
+            let s = p.ambient + (1.0 - p.ambient) * lambert * lit;
+            p.obstacle_color.map(|c| c * s)
+        }
+        None => p.background,
+    };
+    for c in 0..3 {
+        color[c] += tr * behind[c];
+    }
+    RaySample { color, transmittance: tr, hit_obstacle: hit.is_some() }
+}
+
+/// Renders the density volume with obstacles: builds the light volume, then
+/// casts one ray per pixel (rayon over rows). Returns an RGB8 image.
+pub fn render(density: &ScalarGrid, obstacles: &[Shape], cam: &Camera, light: &Light, p: &RenderParams) -> Image {
+    let lv = light_volume(density, obstacles, light, p.extinction);
+    render_with_light(density, &lv, obstacles, cam, light, p)
+}
+
+/// [`render`] with a light volume computed beforehand.
+pub fn render_with_light(
+    density: &ScalarGrid,
+    light_vol: &ScalarGrid,
+    obstacles: &[Shape],
+    cam: &Camera,
+    light: &Light,
+    p: &RenderParams,
+) -> Image {
+    let (w, h) = (cam.width, cam.height);
+    let mut rgb = vec![0u8; 3 * w * h];
+    rgb.par_chunks_mut(3 * w).enumerate().for_each(|(y, row)| {
+        for x in 0..w {
+            let s = trace(density, light_vol, obstacles, light, p, cam.eye, cam.ray(x as f64, y as f64));
+            for c in 0..3 {
+                row[3 * x + c] = (s.color[c].clamp(0.0, 1.0) * 255.0).round() as u8;
+            }
+        }
+    });
+    Image { width: w, height: h, rgb }
+}
