@@ -125,3 +125,64 @@ fn instability_stops_with_step_grid_and_cell() {
         other => panic!("wrong error {other}"),
     }
 }
+
+mod patches {
+    use lbm::core::prelude::*;
+    use lbm::core::refine::{PatchSchedule, PatchSpec, Refined};
+
+    fn refined() -> Refined<CpuBackend<D3Q19, f32>> {
+        let spec = GridSpec::new(Dims::new(20, 16, 16), 0.7, Boundaries::closed());
+        let o = Obstacle { shape: Shape::Sphere { center: [8.0, 8.0, 8.0], radius: 2.0 }, velocity: [0.05, 0.0, 0.0] };
+        Refined::new(Simulation::new(CpuBackend::new(), spec, vec![o], RunParams::default()).unwrap())
+    }
+
+    fn rejected(spec: PatchSpec, follow: Option<usize>, schedule: PatchSchedule) -> String {
+        let mut r = refined();
+        r.add_patch(PatchSpec::new([2.0, 2.0, 2.0], Dims::new(7, 7, 7), 2), None, PatchSchedule::ALWAYS).unwrap();
+        let e = r.add_patch(spec, follow, schedule).expect_err("patch accepted");
+        println!("rejected: {e}");
+        e.to_string()
+    }
+
+    #[test]
+    fn ratio_below_two() {
+        let m = rejected(PatchSpec::new([10.0, 4.0, 4.0], Dims::new(5, 5, 5), 1), None, PatchSchedule::ALWAYS);
+        assert!(m.contains("patch.ratio") && m.contains("1"), "{m}");
+    }
+
+    #[test]
+    fn outside_the_domain() {
+        let m = rejected(PatchSpec::new([15.0, 4.0, 4.0], Dims::new(21, 5, 5), 2), None, PatchSchedule::ALWAYS);
+        assert!(m.contains("axis 0") && m.contains("outside the coarse nodes"), "{m}");
+    }
+
+    #[test]
+    fn origin_off_the_lattice() {
+        let m = rejected(PatchSpec::new([10.1, 4.0, 4.0], Dims::new(5, 5, 5), 2), None, PatchSchedule::ALWAYS);
+        assert!(m.contains("patch.origin") && m.contains("10.1"), "{m}");
+    }
+
+    #[test]
+    fn overlapping_another_patch() {
+        let m = rejected(PatchSpec::new([4.0, 4.0, 4.0], Dims::new(5, 5, 5), 2), None, PatchSchedule::ALWAYS);
+        assert!(m.contains("overlap") && m.contains("0 and 1"), "{m}");
+    }
+
+    #[test]
+    fn stop_before_start_and_unknown_obstacle() {
+        let m = rejected(
+            PatchSpec::new([10.0, 4.0, 4.0], Dims::new(5, 5, 5), 2),
+            None,
+            PatchSchedule { start: 50, stop: Some(20) },
+        );
+        assert!(m.contains("patch.stop") && m.contains("20") && m.contains("50"), "{m}");
+        let m = rejected(PatchSpec::new([10.0, 4.0, 4.0], Dims::new(5, 5, 5), 2), Some(3), PatchSchedule::ALWAYS);
+        assert!(m.contains("patch.follow") && m.contains("3"), "{m}");
+    }
+
+    #[test]
+    fn too_small() {
+        let m = rejected(PatchSpec::new([10.0, 4.0, 4.0], Dims::new(2, 5, 5), 2), None, PatchSchedule::ALWAYS);
+        assert!(m.contains("patch.dims") && m.contains("at least 3"), "{m}");
+    }
+}
