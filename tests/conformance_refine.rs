@@ -313,6 +313,13 @@ fn face_round_trip<B: Rb>(b: &B) {
     assert!(matches!(b.upload_face(&mut face, &[0.0; 7]), Err(LbmError::LengthMismatch { .. })));
 }
 
+/// `(1 - w) a + w b` on backend `b`, from host values to host values.
+fn temporal_on<B: Rb>(b: &B, layout: &FaceLayout, a: &[f32], c: &[f32], w: f64) -> Vec<f32> {
+    let mut out = b.create_face_buffer(layout).unwrap();
+    b.temporal_interp(&face_with(b, layout, a), &face_with(b, layout, c), w, &mut out).unwrap();
+    b.download_face(&out).unwrap()
+}
+
 fn temporal_interp_matches<B: Rb>(b: &B) {
     let cpu = reference();
     for n in RATIOS {
@@ -321,18 +328,8 @@ fn temporal_interp_matches<B: Rb>(b: &B) {
         let (fa, fb) = (random_state(m, 11), random_state(m, 12));
         for k in 1..=n {
             let w = k as f64 / n as f64;
-            let run = |be: &dyn Fn(&[f32], &[f32]) -> Vec<f32>| be(&fa, &fb);
-            let got = run(&|x, y| {
-                let mut out = b.create_face_buffer(&g.layout).unwrap();
-                b.temporal_interp(&face_with(b, &g.layout, x), &face_with(b, &g.layout, y), w, &mut out).unwrap();
-                b.download_face(&out).unwrap()
-            });
-            let want = run(&|x, y| {
-                let mut out = cpu.create_face_buffer(&g.layout).unwrap();
-                cpu.temporal_interp(&face_with(&cpu, &g.layout, x), &face_with(&cpu, &g.layout, y), w, &mut out)
-                    .unwrap();
-                cpu.download_face(&out).unwrap()
-            });
+            let got = temporal_on(b, &g.layout, &fa, &fb, w);
+            let want = temporal_on(&cpu, &g.layout, &fa, &fb, w);
             compare(&format!("temporal n={n} w={k}/{n}"), &got, &want, tol_for::<B>(TRANSFORM));
         }
     }
