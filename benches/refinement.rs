@@ -54,6 +54,18 @@ fn bench(c: &mut Criterion) {
         ub as f64 / rb as f64,
         cells_uniform as f64 / cells_refined as f64
     );
+    refined.reset_stage_times();
+    refined.run(50).unwrap();
+    let st = refined.stage_times();
+    let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3 / st.steps as f64;
+    println!(
+        "fig5 refined step breakdown (ms per coarse step, 50 steps): coarse {:.2}, spatial interp {:.2}, temporal+rescale {:.2}, fine (2 substeps) {:.2}, lifecycle {:.2}",
+        ms(st.coarse),
+        ms(st.spatial),
+        ms(st.temporal_rescale),
+        ms(st.fine),
+        ms(st.lifecycle)
+    );
     let mut g = c.benchmark_group("fig5");
     g.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(5));
     g.throughput(Throughput::Elements(cells_refined));

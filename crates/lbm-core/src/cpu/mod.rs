@@ -87,6 +87,9 @@ pub struct CpuGrid<R> {
     /// Which of `f` holds the current (post-collision) state.
     pub(crate) cur: usize,
     pub(crate) geom: Geometry,
+    /// Unique per grid and per geometry change: caches built from the
+    /// geometry (refinement stencils) are keyed on it.
+    pub(crate) geom_key: u64,
     pub(crate) bc: boundaries::BoundaryTables<R>,
     pub(crate) force_field: Option<Vec<R>>,
 }
@@ -122,13 +125,22 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
         // Stored shifted by the weights: the rest equilibrium is all zeros.
         let f0 = vec![R::zero(); L::Q * n];
         let bc = boundaries::BoundaryTables::build::<L>(spec, geom);
-        Ok(CpuGrid { spec: spec.clone(), f: [f0.clone(), f0], cur: 0, geom: geom.clone(), bc, force_field: None })
+        Ok(CpuGrid {
+            spec: spec.clone(),
+            f: [f0.clone(), f0],
+            cur: 0,
+            geom: geom.clone(),
+            geom_key: next_key(),
+            bc,
+            force_field: None,
+        })
     }
 
     fn set_geometry(&self, grid: &mut CpuGrid<R>, geom: &Geometry) -> Result<()> {
         check_geom(&grid.spec, geom)?;
         grid.bc = boundaries::BoundaryTables::build::<L>(&grid.spec, geom);
         grid.geom = geom.clone();
+        grid.geom_key = next_key();
         Ok(())
     }
 
@@ -185,6 +197,12 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
         boundaries::refill::<L, R>(grid, cells);
         Ok(())
     }
+}
+
+/// A fresh key for [`CpuGrid::geom_key`].
+fn next_key() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 fn check_geom(spec: &GridSpec, geom: &Geometry) -> Result<()> {

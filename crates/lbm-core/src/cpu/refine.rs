@@ -22,6 +22,67 @@ pub struct CpuFace<R> {
     layout: FaceLayout,
     entries: Vec<(u32, u32)>,
     data: Vec<R>,
+    cache: Option<SpatialCache<R>>,
+}
+
+/// What spatial interpolation derives from the coarse geometry alone, kept
+/// while the coarse grid and its geometry stay the same (a static patch
+/// builds it once).
+#[derive(Clone, Debug)]
+struct SpatialCache<R> {
+    /// [`CpuGrid::geom_key`] of the coarse grid it was built for.
+    key: u64,
+    /// Per node: up to 8 (index into `cells`, weight); `None`: no fluid neighbour.
+    stencils: Vec<Option<[(u32, R); 8]>>,
+    /// Per cell and direction: the pre-collision value is `buf[offset] + add`
+    /// (a plain pull, or a bounce-back with Ladd's term).
+    pulls: Vec<[(u32, R); MAX_Q]>,
+}
+
+impl<R: Real> SpatialCache<R> {
+    fn build<L: Lattice>(coarse: &CpuGrid<R>, layout: &FaceLayout) -> Self {
+        let n = coarse.spec.dims.cells();
+        let st: Vec<Option<[(usize, f64); 8]>> =
+            layout.positions.par_iter().map(|&p| fluid_stencil(&coarse.spec, &coarse.geom, p)).collect();
+        let mut cells: Vec<usize> =
+            st.iter().flatten().flat_map(|s| s.iter().filter(|e| e.1 != 0.0).map(|e| e.0)).collect();
+        cells.sort_unstable();
+        cells.dedup();
+        let stencils = st
+            .iter()
+            .map(|s| {
+                s.map(|s| {
+                    s.map(|(c, w)| {
+                        if w == 0.0 {
+                            (0, R::zero())
+                        } else {
+                            (cells.binary_search(&c).expect("gathered") as u32, R::from_f64(w))
+                        }
+                    })
+                })
+            })
+            .collect();
+        let faces = &coarse.spec.boundaries.faces;
+        let pulls = cells
+            .par_iter()
+            .map(|&c| {
+                std::array::from_fn(|q| {
+                    if q >= L::Q {
+                        return (0, R::zero());
+                    }
+                    match pull_source(&coarse.geom, faces, coarse.spec.dims.coords(c), L::E[q]) {
+                        Source::Cell(s) => ((q * n + s) as u32, R::zero()),
+                        Source::BounceBack { velocity, .. } => {
+                            let e = L::E[q];
+                            let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
+                            ((L::OPP[q] * n + c) as u32, R::from_f64(2.0 * L::W[q] * eu / L::CS2))
+                        }
+                    }
+                })
+            })
+            .collect();
+        Self { key: coarse.geom_key, stencils, pulls }
+    }
 }
 
 impl<R> CpuFace<R> {
@@ -31,28 +92,13 @@ impl<R> CpuFace<R> {
     }
 }
 
-/// Pre-collision population `q` of coarse cell `c`: the pull of `buf` with
-/// the grid's boundaries (the same rule as the stream-collide kernel).
-#[inline]
-fn pre_collision<L: Lattice, R: Real>(grid: &CpuGrid<R>, buf: &[R], c: usize, q: usize) -> R {
-    let n = grid.spec.dims.cells();
-    match pull_source(&grid.geom, &grid.spec.boundaries.faces, grid.spec.dims.coords(c), L::E[q]) {
-        Source::Cell(s) => buf[q * n + s],
-        Source::BounceBack { velocity, .. } => {
-            let e = L::E[q];
-            let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
-            buf[L::OPP[q] * n + c] + R::from_f64(2.0 * L::W[q] * eu / L::CS2)
-        }
-    }
-}
-
 impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
     type FaceBuffer = CpuFace<R>;
 
     fn create_face_buffer(&self, layout: &FaceLayout) -> Result<CpuFace<R>> {
         let nx = layout.dims.nx as u32;
         let entries = layout.cells.iter().enumerate().map(|(k, &c)| (c % nx, k as u32)).collect();
-        Ok(CpuFace { layout: layout.clone(), entries, data: vec![R::zero(); L::Q * layout.len()] })
+        Ok(CpuFace { layout: layout.clone(), entries, data: vec![R::zero(); L::Q * layout.len()], cache: None })
     }
 
     fn upload_face(&self, face: &mut CpuFace<R>, f: &[R]) -> Result<()> {
@@ -83,23 +129,20 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         };
         let half = R::from_f64(0.5);
         let force = coarse.spec.force.map(R::from_f64);
+        if face.cache.as_ref().is_none_or(|c| c.key != coarse.geom_key) {
+            face.cache = Some(self.run(|| SpatialCache::build::<L>(coarse, &face.layout)));
+        }
+        let cache = face.cache.as_ref().expect("built above");
         let nodes: Vec<[R; MAX_Q]> = self.run(|| {
-            // Stencils first; then the pre-collision populations of each coarse
-            // cell they touch, pulled once (neighbouring fine nodes share cells).
-            let stencils: Vec<Option<[(usize, f64); 8]>> =
-                face.layout.positions.par_iter().map(|&p| fluid_stencil(&coarse.spec, &coarse.geom, p)).collect();
-            let mut cells: Vec<usize> =
-                stencils.iter().flatten().flat_map(|s| s.iter().filter(|e| e.1 != 0.0).map(|e| e.0)).collect();
-            cells.sort_unstable();
-            cells.dedup();
-            let pre: Vec<[R; MAX_Q]> = cells
+            // The pre-collision populations of each coarse cell the stencils
+            // touch, pulled once (neighbouring fine nodes share cells).
+            let pre: Vec<[R; MAX_Q]> = cache
+                .pulls
                 .par_iter()
-                .map(|&c| {
-                    std::array::from_fn(|q| if q < L::Q { pre_collision::<L, R>(coarse, buf, c, q) } else { R::zero() })
-                })
+                .map(|p| std::array::from_fn(|q| if q < L::Q { buf[p[q].0 as usize] + p[q].1 } else { R::zero() }))
                 .collect();
-            let at = |c: usize| &pre[cells.binary_search(&c).expect("stencil cell was gathered")];
-            stencils
+            cache
+                .stencils
                 .par_iter()
                 .map(|st| {
                     let mut out = [R::zero(); MAX_Q];
@@ -107,8 +150,8 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
                     let Some(st) = st else { return out };
                     match mode {
                         InterpMode::Populations => {
-                            for &(c, w) in st.iter().filter(|e| e.1 != 0.0) {
-                                let (w, f) = (R::from_f64(w), at(c));
+                            for &(c, w) in st.iter().filter(|e| e.1 != R::zero()) {
+                                let f = &pre[c as usize];
                                 for q in 0..L::Q {
                                     out[q] += w * f[q];
                                 }
@@ -118,8 +161,8 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
                             // Interpolate rho, u and f_neq; rebuild f = f^eq(rho, u) + f_neq.
                             let (mut rd, mut u) = (R::zero(), [R::zero(); 3]);
                             let mut neq = [R::zero(); MAX_Q];
-                            for &(c, w) in st.iter().filter(|e| e.1 != 0.0) {
-                                let (w, f) = (R::from_f64(w), at(c));
+                            for &(c, w) in st.iter().filter(|e| e.1 != R::zero()) {
+                                let f = &pre[c as usize];
                                 let (crd, cu) = moments::<L, R>(f, force, half);
                                 rd += w * crd;
                                 for a in 0..3 {

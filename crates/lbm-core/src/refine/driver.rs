@@ -9,6 +9,7 @@ use crate::geometry::{Geometry, Obstacle};
 use crate::grid::{CellKind, GridSpec};
 use crate::lattice::Lattice;
 use crate::solver::{Simulation, check_diagnostics, uncovered_cells};
+use std::time::{Duration, Instant};
 
 /// When a patch exists, in coarse steps: from `start` (inclusive) to `stop` (exclusive).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -25,6 +26,26 @@ impl PatchSchedule {
     fn active_at(&self, t: u64) -> bool {
         t >= self.start && self.stop.is_none_or(|s| t < s)
     }
+}
+
+/// Wall time spent in each stage of [`Refined::step`] since the start (or the
+/// last [`Refined::reset_stage_times`]). On a device backend the work is
+/// queued asynchronously, so these measure submission unless the backend
+/// syncs; the CPU backend runs each stage to completion.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Coarse stream-collide (and its check).
+    pub coarse: Duration,
+    /// Spatial interpolation onto the face buffers.
+    pub spatial: Duration,
+    /// Temporal interpolation and rescaling.
+    pub temporal_rescale: Duration,
+    /// Fine stream-collide steps.
+    pub fine: Duration,
+    /// Starting, moving and re-voxelising patches.
+    pub lifecycle: Duration,
+    /// Coarse steps counted.
+    pub steps: u64,
 }
 
 /// Handle of a patch in a [`Refined`] driver.
@@ -58,12 +79,13 @@ struct Patch<B: RefineBackend> {
 pub struct Refined<B: RefineBackend> {
     coarse: Simulation<B>,
     patches: Vec<Patch<B>>,
+    times: StageTimes,
 }
 
 impl<B: RefineBackend> Refined<B> {
     /// Wraps a coarse simulation (its grid, obstacles and run parameters).
     pub fn new(coarse: Simulation<B>) -> Self {
-        Self { coarse, patches: vec![] }
+        Self { coarse, patches: vec![], times: StageTimes::default() }
     }
 
     /// Adds a patch. `follow` makes it move with that obstacle, by whole fine
@@ -98,6 +120,15 @@ impl<B: RefineBackend> Refined<B> {
         check_overlap(&all)?;
         self.patches.push(Patch { spec, follow, schedule, offset: [0; 3], live: None });
         Ok(PatchId(self.patches.len() - 1))
+    }
+
+    /// Time spent per stage so far.
+    pub fn stage_times(&self) -> StageTimes {
+        self.times
+    }
+    /// Zeroes the stage timers.
+    pub fn reset_stage_times(&mut self) {
+        self.times = StageTimes::default();
     }
 
     /// The coarse simulation.
@@ -282,7 +313,9 @@ impl<B: RefineBackend> Refined<B> {
     /// paper's order (see the module docs of [`crate::refine`]).
     pub fn step(&mut self) -> Result<()> {
         let t = self.coarse.time();
+        let clock = Instant::now();
         self.coarse.prepare()?;
+        let mut spatial = Duration::ZERO;
         for i in 0..self.patches.len() {
             let active = self.patches[i].schedule.active_at(t);
             match (active, self.patches[i].live.is_some()) {
@@ -291,6 +324,7 @@ impl<B: RefineBackend> Refined<B> {
                 (true, true) if self.patches[i].follow.is_some() => self.follow(i, t)?,
                 _ => {}
             }
+            let s0 = Instant::now();
             let mode = self.patches[i].spec.mode;
             let Some(mut live) = self.patches[i].live.take() else { continue };
             let b = self.coarse.backend();
@@ -303,8 +337,13 @@ impl<B: RefineBackend> Refined<B> {
             }
             b.spatial_interp(self.coarse.grid(), TimeLevel::Current, mode, &mut live.face_next)?;
             self.patches[i].live = Some(live);
+            spatial += s0.elapsed();
         }
+        self.times.spatial += spatial;
+        self.times.lifecycle += clock.elapsed() - spatial;
+        let clock = Instant::now();
         self.coarse.advance()?;
+        self.times.coarse += clock.elapsed();
         let moving = self.coarse.obstacles().iter().any(Obstacle::is_moving);
         let (tau_c, force_c) = (self.coarse.spec().tau, self.coarse.spec().force);
         for i in 0..self.patches.len() {
@@ -312,6 +351,7 @@ impl<B: RefineBackend> Refined<B> {
             let n = self.patches[i].spec.ratio;
             let params = StepParams::from_spec(&live.fine);
             for k in 1..=n {
+                let clock = Instant::now();
                 if moving {
                     let g = self.fine_geometry(&live.fine, &live.layout, live.fine_time);
                     if g.kind != live.geom.kind {
@@ -322,14 +362,20 @@ impl<B: RefineBackend> Refined<B> {
                     }
                 }
                 let b = self.backend();
+                let c1 = Instant::now();
                 // (2) temporal interpolation at T + k/n, (3) rescaling, then the fine step.
                 b.temporal_interp(&live.face_prev, &live.face_next, k as f64 / n as f64, &mut live.face_tmp)?;
                 b.rescale(&mut live.face_tmp, &Rescale::new(tau_c, n, force_c))?;
+                let c2 = Instant::now();
                 b.stream_collide_patch(&mut live.grid, &live.face_tmp, &params)?;
+                self.times.lifecycle += c1 - clock;
+                self.times.temporal_rescale += c2 - c1;
+                self.times.fine += c2.elapsed();
                 live.fine_time = t as f64 + k as f64 / n as f64;
             }
             self.patches[i].live = Some(live);
         }
+        self.times.steps += 1;
         let every = self.coarse.params().check_every;
         if every > 0 && self.time().is_multiple_of(every) {
             self.check_patches()?;

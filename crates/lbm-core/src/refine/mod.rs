@@ -16,10 +16,10 @@
 mod driver;
 mod sampling;
 
-pub use driver::{PatchId, PatchSchedule, Refined};
+pub use driver::{PatchId, PatchSchedule, Refined, StageTimes};
 pub use sampling::FieldSampler;
 
-use crate::backend::{Backend, StepParams, feq};
+use crate::backend::{Backend, StepParams};
 use crate::error::{Result, invalid};
 use crate::geometry::Geometry;
 use crate::grid::{Boundaries, Dims, Face, FaceBc, GridSpec};
@@ -353,27 +353,40 @@ pub fn rescale<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, shift
     let (factor, coef) = (c(r.factor), c(r.force_coef));
     let force = r.force.map(c);
     let has_force = r.force.iter().any(|&v| v != 0.0) && r.force_coef != 0.0;
-    for k in 0..m {
-        let mut rho = R::zero();
-        let mut j = [R::zero(); 3];
-        for q in 0..L::Q {
-            let v = face[q * m + k] + shift[q];
-            rho += v;
+    // Direction-outer, node-inner loops over the SoA rows, so they vectorise.
+    let mut rho = vec![R::zero(); m];
+    let mut u = [vec![R::zero(); m], vec![R::zero(); m], vec![R::zero(); m]];
+    for q in 0..L::Q {
+        let row = &face[q * m..(q + 1) * m];
+        let e = L::E[q];
+        for k in 0..m {
+            let v = row[k] + shift[q];
+            rho[k] += v;
             for a in 0..3 {
-                j[a] += c(L::E[q][a] as f64) * v;
+                u[a][k] += c(e[a] as f64) * v;
             }
         }
-        let u: [R; 3] = std::array::from_fn(|a| (j[a] + c(0.5) * force[a]) / rho);
-        for q in 0..L::Q {
-            let fe = feq::<L, R>(q, rho, u) - shift[q];
-            let v = &mut face[q * m + k];
+    }
+    for k in 0..m {
+        for a in 0..3 {
+            u[a][k] = (u[a][k] + c(0.5) * force[a]) / rho[k];
+        }
+    }
+    for q in 0..L::Q {
+        let e = L::E[q].map(|x| c(x as f64));
+        let (w, s) = (c(L::W[q]), shift[q]);
+        let ef = e[0] * force[0] + e[1] * force[1] + e[2] * force[2];
+        let row = &mut face[q * m..(q + 1) * m];
+        for k in 0..m {
+            let uk = [u[0][k], u[1][k], u[2][k]];
+            let eu = e[0] * uk[0] + e[1] * uk[1] + e[2] * uk[2];
+            let usq = uk[0] * uk[0] + uk[1] * uk[1] + uk[2] * uk[2];
+            let fe = w * rho[k] * (R::one() + c(3.0) * eu + c(4.5) * eu * eu - c(1.5) * usq) - s;
+            let v = &mut row[k];
             *v = fe + (*v - fe) * factor;
             if has_force {
-                let e = L::E[q].map(|x| c(x as f64));
-                let eu = e[0] * u[0] + e[1] * u[1] + e[2] * u[2];
-                let ef = e[0] * force[0] + e[1] * force[1] + e[2] * force[2];
-                let uf = u[0] * force[0] + u[1] * force[1] + u[2] * force[2];
-                *v += coef * c(L::W[q]) * (c(3.0) * (ef - uf) + c(9.0) * eu * ef);
+                let uf = uk[0] * force[0] + uk[1] * force[1] + uk[2] * force[2];
+                *v += coef * w * (c(3.0) * (ef - uf) + c(9.0) * eu * ef);
             }
         }
     }
