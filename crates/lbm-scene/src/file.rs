@@ -1,0 +1,405 @@
+//! The scene file as written: serde structs, unknown keys rejected.
+
+use serde::Deserialize;
+use std::path::PathBuf;
+
+use crate::{Problem, problem};
+use lbm_core::geometry::Shape;
+use lbm_core::grid::FaceBc;
+
+/// Top level of a scene file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Coarse steps to run (default 1000).
+    #[serde(default = "default_steps")]
+    pub steps: u64,
+    /// Backend: `cpu`, `gpu` or `auto` (default `auto`).
+    #[serde(default)]
+    pub backend: BackendChoice,
+    /// The coarse grid.
+    pub domain: DomainDef,
+    /// Viscosity or Reynolds number, body force, check interval.
+    pub fluid: FluidDef,
+    /// Per-face conditions; a face not given is a wall at rest.
+    #[serde(default)]
+    pub boundaries: BoundariesDef,
+    /// Obstacles, referred to by index.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleDef>,
+    /// Fine grids.
+    #[serde(default)]
+    pub patches: Vec<PatchDef>,
+    /// Smoke sources (no section: no smoke stage).
+    pub smoke: Option<SmokeDef>,
+    /// Vorticity confinement (no section or strength 0: no stage).
+    pub vorticity: Option<VorticityDef>,
+    /// Outputs.
+    pub output: Option<OutputDef>,
+}
+
+fn default_steps() -> u64 {
+    1000
+}
+
+/// Which device runs the scene.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BackendChoice {
+    /// The rayon CPU backend.
+    Cpu,
+    /// The wgpu backend (fails if there is no adapter).
+    Gpu,
+    /// The GPU if one opens, else the CPU with a printed reason.
+    #[default]
+    Auto,
+}
+
+/// `[domain]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainDef {
+    /// Coarse cells per axis.
+    pub size: [usize; 3],
+}
+
+/// `[fluid]`: give `viscosity`, or `reynolds` with `length` and `velocity`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidDef {
+    /// Kinematic viscosity, coarse lattice units; `tau = 3 nu + 1/2`.
+    pub viscosity: Option<f64>,
+    /// Reynolds number `U L / nu`.
+    pub reynolds: Option<f64>,
+    /// Reference length `L` for `reynolds`, coarse cells.
+    pub length: Option<f64>,
+    /// Reference speed `U` for `reynolds`, lattice units.
+    pub velocity: Option<f64>,
+    /// Uniform body force, coarse lattice units (default none).
+    pub force: Option<[f64; 3]>,
+    /// Instability check every this many steps (default 50).
+    pub check_every: Option<u64>,
+}
+
+/// `[boundaries]`: one entry per face.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundariesDef {
+    /// Face x = 0.
+    pub x_min: Option<FaceDef>,
+    /// Face x = max.
+    pub x_max: Option<FaceDef>,
+    /// Face y = 0.
+    pub y_min: Option<FaceDef>,
+    /// Face y = max.
+    pub y_max: Option<FaceDef>,
+    /// Face z = 0.
+    pub z_min: Option<FaceDef>,
+    /// Face z = max.
+    pub z_max: Option<FaceDef>,
+}
+
+/// Kind of a face condition.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaceKind {
+    /// Wraps to the opposite face (both must say so).
+    Periodic,
+    /// Half-way bounce-back, optionally moving tangentially (`velocity`).
+    Wall,
+    /// Velocity inlet (`velocity` required).
+    Inlet,
+    /// Zero-gradient outflow.
+    Outflow,
+    /// Outflow at fixed density (`rho`, default 1).
+    PressureOutlet,
+}
+
+/// One face: `{ type = "inlet", velocity = [0.05, 0, 0] }`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaceDef {
+    /// The condition.
+    #[serde(rename = "type")]
+    pub kind: FaceKind,
+    /// Wall or inlet velocity, lattice units.
+    pub velocity: Option<[f64; 3]>,
+    /// Outlet density.
+    pub rho: Option<f64>,
+}
+
+impl FaceDef {
+    pub(crate) fn to_bc(&self) -> Result<FaceBc, String> {
+        let no = |what: &str, set: bool| {
+            if set { Err(format!("`{what}` does not apply to this face type")) } else { Ok(()) }
+        };
+        Ok(match self.kind {
+            FaceKind::Periodic => {
+                no("velocity", self.velocity.is_some())?;
+                no("rho", self.rho.is_some())?;
+                FaceBc::Periodic
+            }
+            FaceKind::Wall => {
+                no("rho", self.rho.is_some())?;
+                FaceBc::Wall { velocity: self.velocity.unwrap_or([0.0; 3]) }
+            }
+            FaceKind::Inlet => {
+                no("rho", self.rho.is_some())?;
+                FaceBc::Inlet { velocity: self.velocity.ok_or("an inlet needs velocity = [ux, uy, uz]")? }
+            }
+            FaceKind::Outflow => {
+                no("velocity", self.velocity.is_some())?;
+                no("rho", self.rho.is_some())?;
+                FaceBc::Outflow
+            }
+            FaceKind::PressureOutlet => {
+                no("velocity", self.velocity.is_some())?;
+                FaceBc::PressureOutlet { rho: self.rho.unwrap_or(1.0) }
+            }
+        })
+    }
+}
+
+/// Kind of a shape.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShapeKind {
+    /// `center` and `radius`.
+    Sphere,
+    /// `min` and `max` corners.
+    Box,
+}
+
+/// A shape: `shape = "sphere", center = [..], radius = 4` or `shape = "box", min = [..], max = [..]`.
+#[derive(Clone, Debug)]
+pub struct ShapeDef {
+    /// Sphere or box.
+    pub shape: ShapeKind,
+    /// Sphere centre, coarse units.
+    pub center: Option<[f64; 3]>,
+    /// Sphere radius, coarse cells.
+    pub radius: Option<f64>,
+    /// Box lower corner.
+    pub min: Option<[f64; 3]>,
+    /// Box upper corner.
+    pub max: Option<[f64; 3]>,
+}
+
+impl ShapeDef {
+    pub(crate) fn to_shape(&self, key: &str) -> Result<Shape, Problem> {
+        let miss =
+            |what: &str| problem(format!("{key}.{what}"), "(missing)", format!("a {:?} needs {what}", self.shape));
+        let extra =
+            |what: &str| problem(format!("{key}.{what}"), "set", format!("does not apply to a {:?}", self.shape));
+        match self.shape {
+            ShapeKind::Sphere => {
+                if self.min.is_some() || self.max.is_some() {
+                    return Err(extra("min/max"));
+                }
+                let center = self.center.ok_or_else(|| miss("center"))?;
+                let radius = self.radius.ok_or_else(|| miss("radius"))?;
+                if !(radius.is_finite() && radius > 0.0) {
+                    return Err(problem(format!("{key}.radius"), radius, "must be positive"));
+                }
+                Ok(Shape::Sphere { center, radius })
+            }
+            ShapeKind::Box => {
+                if self.center.is_some() || self.radius.is_some() {
+                    return Err(extra("center/radius"));
+                }
+                let min = self.min.ok_or_else(|| miss("min"))?;
+                let max = self.max.ok_or_else(|| miss("max"))?;
+                if (0..3).any(|a| min[a] > max[a]) {
+                    return Err(problem(format!("{key}.max"), format!("{max:?}"), format!("below min = {min:?}")));
+                }
+                Ok(Shape::Cuboid { min, max })
+            }
+        }
+    }
+    pub(crate) fn describe(&self) -> String {
+        match self.shape {
+            ShapeKind::Sphere => format!(
+                "sphere centre {:?} radius {:?}",
+                self.center.unwrap_or_default(),
+                self.radius.unwrap_or_default()
+            ),
+            ShapeKind::Box => format!("box {:?}..{:?}", self.min.unwrap_or_default(), self.max.unwrap_or_default()),
+        }
+    }
+}
+
+/// `[[obstacles]]`: a shape and its motion.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleDef {
+    /// Sphere or box.
+    pub shape: ShapeKind,
+    /// Sphere centre, coarse units.
+    pub center: Option<[f64; 3]>,
+    /// Sphere radius, coarse cells.
+    pub radius: Option<f64>,
+    /// Box lower corner.
+    pub min: Option<[f64; 3]>,
+    /// Box upper corner.
+    pub max: Option<[f64; 3]>,
+    /// Constant velocity, lattice units (default at rest). Waypoint paths
+    /// are not supported: lbm-core obstacles move at constant velocity.
+    pub velocity: Option<[f64; 3]>,
+}
+
+/// `[[patches]]`: a fine grid.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PatchDef {
+    /// Fine nodes per axis.
+    pub dims: [usize; 3],
+    /// Refinement ratio `n >= 2` (default 2).
+    #[serde(default = "default_ratio")]
+    pub ratio: usize,
+    /// Position of fine node 0, coarse units (a multiple of `1/(2n)`).
+    pub origin: Option<[f64; 3]>,
+    /// Follow this obstacle: the box is centred on it (plus `offset`) and moves with it.
+    pub follow: Option<usize>,
+    /// Offset of the box centre from the followed obstacle's centre, coarse units.
+    pub offset: Option<[f64; 3]>,
+    /// First coarse step with the patch (default 0).
+    #[serde(default)]
+    pub start: u64,
+    /// Coarse step at which it is dropped (default never).
+    pub stop: Option<u64>,
+}
+
+impl ObstacleDef {
+    /// The shape fields.
+    pub fn shape_def(&self) -> ShapeDef {
+        ShapeDef { shape: self.shape, center: self.center, radius: self.radius, min: self.min, max: self.max }
+    }
+}
+
+impl SourceDef {
+    /// The shape fields.
+    pub fn shape_def(&self) -> ShapeDef {
+        ShapeDef { shape: self.shape, center: self.center, radius: self.radius, min: self.min, max: self.max }
+    }
+}
+
+fn default_ratio() -> usize {
+    2
+}
+
+/// `[smoke]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SmokeDef {
+    /// Emitting regions.
+    pub sources: Vec<SourceDef>,
+    /// Blend width across patch edges, fine nodes (default 3).
+    pub blend_width: Option<f64>,
+}
+
+/// `[[smoke.sources]]`: a shape whose nodes are kept at `density`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourceDef {
+    /// Sphere or box.
+    pub shape: ShapeKind,
+    /// Sphere centre, coarse units.
+    pub center: Option<[f64; 3]>,
+    /// Sphere radius, coarse cells.
+    pub radius: Option<f64>,
+    /// Box lower corner.
+    pub min: Option<[f64; 3]>,
+    /// Box upper corner.
+    pub max: Option<[f64; 3]>,
+    /// Density kept inside (default 1).
+    #[serde(default = "one")]
+    pub density: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// `[vorticity]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VorticityDef {
+    /// Confinement strength `eps` (0 disables the stage).
+    pub strength: f64,
+}
+
+/// `[output]`.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputDef {
+    /// Folder (default `out`; `--out` overrides).
+    pub dir: Option<PathBuf>,
+    /// PNG frames.
+    pub png: Option<PngDef>,
+    /// VTK ImageData snapshots of the coarse grid.
+    pub vtk: Option<EveryDef>,
+    /// Obstacle force CSV.
+    pub forces: Option<EveryDef>,
+    /// Point probe CSV.
+    pub probes: Option<ProbesDef>,
+}
+
+/// An interval.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EveryDef {
+    /// Every this many steps.
+    pub every: u64,
+}
+
+/// `[output.png]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PngDef {
+    /// A frame every this many steps.
+    pub every: u64,
+    /// Width in pixels (default 512).
+    pub width: Option<usize>,
+    /// Height in pixels (default 512).
+    pub height: Option<usize>,
+    /// Extinction per unit density and length (default 0.8).
+    pub extinction: Option<f64>,
+    /// Camera (default: above and in front of the domain centre).
+    pub camera: Option<CameraDef>,
+    /// Light (default from above-left).
+    pub light: Option<LightDef>,
+}
+
+/// `[output.png.camera]`.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraDef {
+    /// Eye, coarse units.
+    pub eye: Option<[f64; 3]>,
+    /// Point looked at (default the domain centre).
+    pub target: Option<[f64; 3]>,
+    /// Up vector (default +y).
+    pub up: Option<[f64; 3]>,
+    /// Vertical field of view, degrees (default 40).
+    pub fov: Option<f64>,
+}
+
+/// `[output.png.light]`.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightDef {
+    /// Direction the light travels.
+    pub direction: Option<[f64; 3]>,
+    /// Intensity (default 1).
+    pub intensity: Option<f64>,
+}
+
+/// `[output.probes]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbesDef {
+    /// Every this many steps.
+    pub every: u64,
+    /// Points, coarse units.
+    pub points: Vec<[f64; 3]>,
+}

@@ -1,0 +1,508 @@
+//! # lbm-scene
+//!
+//! Scene files for the locally-refined LBM: a TOML file (unknown keys
+//! rejected) is parsed into [`SceneFile`], checked into a [`Scene`] (every
+//! problem reported, each naming its key and value), and turned into a
+//! [`Pipeline`] holding only the stages the scene uses.
+//!
+//! ```
+//! let text = r#"
+//! steps = 10
+//! [domain]
+//! size = [12, 10, 10]
+//! [fluid]
+//! viscosity = 0.05
+//! "#;
+//! let scene = lbm_scene::Scene::from_toml(text).unwrap();
+//! assert!((scene.tau - 0.65).abs() < 1e-12);
+//! ```
+#![warn(missing_docs)]
+
+mod file;
+pub mod output;
+mod pipeline;
+
+pub use file::*;
+pub use pipeline::{Pipeline, RunSummary, Stage, StageTimes};
+
+use lbm_core::geometry::{Obstacle, Shape, validate_obstacles};
+use lbm_core::grid::{Boundaries, Dims, Face, FaceBc, GridSpec};
+use lbm_core::refine::{PatchSchedule, PatchSpec, check_overlap, fine_spec};
+use lbm_core::render::{Camera, Light, RenderParams};
+use lbm_core::smoke::SmokeSource;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// One thing wrong with a scene: the key, the value given, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    /// Dotted key as written in the file, e.g. `patches[0].ratio`.
+    pub key: String,
+    /// The offending value, formatted.
+    pub value: String,
+    /// Why it is rejected.
+    pub reason: String,
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} = {}: {}", self.key, self.value, self.reason)
+    }
+}
+
+/// Every problem found in a scene (never empty).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneError {
+    /// The problems, in file order.
+    pub problems: Vec<Problem>,
+}
+
+impl fmt::Display for SceneError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, p) in self.problems.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "{p}")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for SceneError {}
+
+fn problem(key: impl Into<String>, value: impl fmt::Display, reason: impl Into<String>) -> Problem {
+    Problem { key: key.into(), value: value.to_string(), reason: reason.into() }
+}
+
+/// A patch as the driver takes it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PatchPlan {
+    /// Placement and ratio (with the followed obstacle at its time-0 position).
+    pub spec: PatchSpec,
+    /// Obstacle it follows.
+    pub follow: Option<usize>,
+    /// When it exists.
+    pub schedule: PatchSchedule,
+}
+
+/// PNG frame output, resolved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PngPlan {
+    /// Write a frame every this many steps (and after the last step).
+    pub every: u64,
+    /// Camera.
+    pub camera: Camera,
+    /// Light.
+    pub light: Light,
+    /// Optics and colours.
+    pub params: RenderParams,
+}
+
+/// A checked scene: everything in lattice units, ready to build a [`Pipeline`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    /// Steps to run (coarse steps).
+    pub steps: u64,
+    /// Backend asked for.
+    pub backend: BackendChoice,
+    /// The coarse grid.
+    pub coarse: GridSpec,
+    /// Coarse relaxation time, from the viscosity or the Reynolds number.
+    pub tau: f64,
+    /// How `tau` was obtained, for the run summary.
+    pub tau_note: String,
+    /// Obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Patches.
+    pub patches: Vec<PatchPlan>,
+    /// Smoke sources (empty: no smoke stage).
+    pub smoke: Vec<SmokeSource>,
+    /// Smoke blend width across patch edges, fine nodes.
+    pub smoke_blend: f64,
+    /// Vorticity confinement strength `eps` (0: no stage).
+    pub vorticity: f64,
+    /// Instability check interval.
+    pub check_every: u64,
+    /// Output folder.
+    pub out_dir: PathBuf,
+    /// PNG frames.
+    pub png: Option<PngPlan>,
+    /// VTK ImageData snapshots every this many steps.
+    pub vtk_every: Option<u64>,
+    /// Obstacle force CSV every this many steps.
+    pub forces_every: Option<u64>,
+    /// Probe points and their CSV interval.
+    pub probes: Option<(u64, Vec<[f64; 3]>)>,
+    /// Mach warnings raised by the set-up.
+    pub warnings: Vec<String>,
+}
+
+impl Scene {
+    /// Parses and checks TOML text; the output folder defaults to `out`.
+    pub fn from_toml(text: &str) -> Result<Scene, SceneError> {
+        let file: SceneFile = toml::from_str(text).map_err(|e| SceneError { problems: vec![toml_problem(&e)] })?;
+        file.check()
+    }
+
+    /// Reads, parses and checks a scene file.
+    pub fn load(path: &Path) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SceneError { problems: vec![problem("scene", path.display(), e.to_string())] })?;
+        Self::from_toml(&text)
+    }
+
+    /// The names of the stages this scene needs, in pipeline order.
+    pub fn stages(&self) -> Vec<Stage> {
+        let mut s = vec![Stage::Lbm];
+        if !self.patches.is_empty() {
+            s.push(Stage::Patches);
+        }
+        if self.obstacles.iter().any(Obstacle::is_moving) {
+            s.push(Stage::MovingObstacles);
+        }
+        if self.vorticity > 0.0 {
+            s.push(Stage::Vorticity);
+        }
+        if !self.smoke.is_empty() {
+            s.push(Stage::Smoke);
+        }
+        if self.png.is_some() {
+            s.push(Stage::Render);
+        }
+        if self.forces_every.is_some() {
+            s.push(Stage::Forces);
+        }
+        if self.probes.is_some() {
+            s.push(Stage::Probes);
+        }
+        if self.vtk_every.is_some() {
+            s.push(Stage::Vtk);
+        }
+        s
+    }
+
+    /// Checks that the output folder can be written: creates it if missing
+    /// (parents included) and writes and removes a probe file. Call it only
+    /// once every other check passed, so a bad scene leaves nothing behind.
+    pub fn prepare_output(&self) -> Result<(), SceneError> {
+        let fail = |e: std::io::Error| SceneError {
+            problems: vec![problem("output.dir", self.out_dir.display(), format!("cannot write there: {e}"))],
+        };
+        std::fs::create_dir_all(&self.out_dir).map_err(fail)?;
+        let probe = self.out_dir.join(".lbm-write-test");
+        std::fs::write(&probe, b"").map_err(fail)?;
+        std::fs::remove_file(&probe).map_err(fail)
+    }
+}
+
+/// A parse error (malformed TOML, unknown key, wrong type): toml's message
+/// names the key, the line and the column.
+fn toml_problem(e: &toml::de::Error) -> Problem {
+    let key = e.span().map_or_else(|| "scene".to_string(), |s| format!("scene bytes {}..{}", s.start, s.end));
+    problem(key, "(see the marked line)", e.to_string().trim_end().to_string())
+}
+
+impl SceneFile {
+    /// Checks every field, collecting every problem; returns the scene in lattice units.
+    pub fn check(&self) -> Result<Scene, SceneError> {
+        let mut p: Vec<Problem> = Vec::new();
+        let size = self.domain.size;
+        if size.iter().any(|&v| v < 3) {
+            p.push(problem("domain.size", format!("{size:?}"), "every axis needs at least 3 cells"));
+        }
+        let dims = Dims::new(size[0].max(3), size[1].max(3), size[2].max(3));
+
+        // Relaxation time.
+        let f = &self.fluid;
+        let (tau, tau_note) = match (f.viscosity, f.reynolds) {
+            (Some(nu), None) => (3.0 * nu + 0.5, format!("tau = {:.4} from viscosity {nu}", 3.0 * nu + 0.5)),
+            (None, Some(re)) => match (f.length, f.velocity) {
+                (Some(l), Some(u)) if re > 0.0 => {
+                    let nu = u * l / re;
+                    (
+                        3.0 * nu + 0.5,
+                        format!("tau = {:.4} from Re = {re} (U = {u}, L = {l}: nu = {nu:.5})", 3.0 * nu + 0.5),
+                    )
+                }
+                (Some(_), Some(_)) => {
+                    p.push(problem("fluid.reynolds", re, "must be positive"));
+                    (1.0, String::new())
+                }
+                _ => {
+                    p.push(problem(
+                        "fluid.reynolds",
+                        re,
+                        "needs fluid.length and fluid.velocity (lattice units) to give a viscosity",
+                    ));
+                    (1.0, String::new())
+                }
+            },
+            (Some(nu), Some(re)) => {
+                p.push(problem("fluid", format!("viscosity = {nu}, reynolds = {re}"), "give one of the two"));
+                (1.0, String::new())
+            }
+            (None, None) => {
+                p.push(problem("fluid", "(none)", "needs viscosity or reynolds"));
+                (1.0, String::new())
+            }
+        };
+        if !(tau.is_finite() && tau > 0.5) {
+            p.push(problem(
+                "fluid.viscosity",
+                format!("{} (tau = {tau})", (tau - 0.5) / 3.0),
+                "tau must be > 0.5: BGK needs a positive viscosity",
+            ));
+        }
+
+        // Faces.
+        let mut faces = [FaceBc::WALL; 6];
+        let b = &self.boundaries;
+        for (face, def) in Face::ALL.iter().zip([&b.x_min, &b.x_max, &b.y_min, &b.y_max, &b.z_min, &b.z_max]) {
+            let Some(def) = def else { continue };
+            let key = format!("boundaries.{}", face.name());
+            match def.to_bc() {
+                Ok(bc) => faces[*face as usize] = bc,
+                Err(reason) => p.push(problem(key, format!("{def:?}"), reason)),
+            }
+        }
+        let boundaries = Boundaries { faces };
+        let mut coarse = GridSpec::new(dims, tau.max(0.500001), boundaries);
+        coarse.force = self.fluid.force.unwrap_or([0.0; 3]);
+        if let Err(e) = coarse.validate(19, 4, 3) {
+            // tau was reported above.
+            if !matches!(&e, lbm_core::error::LbmError::InvalidParameter { field: "tau", .. }) {
+                p.push(problem("domain/boundaries", format!("{size:?}"), e.to_string()));
+            }
+        }
+        let mut warnings = Vec::new();
+        for f in Face::ALL {
+            if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity } = boundaries.get(f) {
+                warnings.extend(lbm_core::grid::mach_warning(f.name(), velocity));
+            }
+        }
+
+        // Obstacles.
+        let mut obstacles = Vec::new();
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let key = format!("obstacles[{i}]");
+            match o.shape_def().to_shape(&key) {
+                Ok(shape) => {
+                    let ob = Obstacle { shape, velocity: o.velocity.unwrap_or([0.0; 3]) };
+                    if let Err(e) = validate_obstacles(&coarse, &[ob]) {
+                        let e = e.to_string().replacen("obstacle 0", &format!("obstacle {i}"), 1);
+                        p.push(problem(key.clone(), o.shape_def().describe(), e));
+                    }
+                    warnings.extend(lbm_core::grid::mach_warning(&format!("{key}.velocity"), ob.velocity));
+                    obstacles.push(ob);
+                }
+                Err(e) => {
+                    p.push(e);
+                    obstacles.push(Obstacle::fixed(Shape::Sphere { center: [0.0; 3], radius: 1.0 }));
+                }
+            }
+        }
+
+        // Patches.
+        let mut patches = Vec::new();
+        for (i, pd) in self.patches.iter().enumerate() {
+            let key = format!("patches[{i}]");
+            if pd.ratio < 2 {
+                p.push(problem(format!("{key}.ratio"), pd.ratio, "a refinement ratio must be at least 2"));
+                continue;
+            }
+            let origin = match (&pd.origin, pd.follow, pd.offset) {
+                (Some(o), None, None) => *o,
+                (None, Some(k), off) => match obstacles.get(k) {
+                    Some(ob) => {
+                        // Centre the box on the obstacle (plus offset), snapped to the fine lattice.
+                        let c = ob.shape.center();
+                        let n = pd.ratio as f64;
+                        let off = off.unwrap_or([0.0; 3]);
+                        std::array::from_fn(|a| {
+                            let half = (pd.dims[a] as f64 - 1.0) / (2.0 * n);
+                            ((c[a] + off[a] - half) * n).round() / n
+                        })
+                    }
+                    None => {
+                        p.push(problem(format!("{key}.follow"), k, "no obstacle with this index"));
+                        continue;
+                    }
+                },
+                (Some(_), Some(_), _) => {
+                    p.push(problem(
+                        key,
+                        "origin and follow",
+                        "give an explicit origin or follow an obstacle, not both",
+                    ));
+                    continue;
+                }
+                (Some(_), None, Some(_)) => {
+                    p.push(problem(
+                        format!("{key}.offset"),
+                        "set",
+                        "offset applies to a patch that follows an obstacle",
+                    ));
+                    continue;
+                }
+                (None, None, _) => {
+                    p.push(problem(key, "(no placement)", "needs origin = [x, y, z] or follow = <obstacle index>"));
+                    continue;
+                }
+            };
+            let spec = PatchSpec::new(origin, Dims::new(pd.dims[0], pd.dims[1], pd.dims[2]), pd.ratio);
+            if let Err(e) = fine_spec(&coarse, &spec) {
+                p.push(problem(key.clone(), format!("origin {origin:?}, dims {:?}", pd.dims), e.to_string()));
+                continue;
+            }
+            if let Some(stop) = pd.stop
+                && stop <= pd.start
+            {
+                p.push(problem(format!("{key}.stop"), stop, format!("must come after start = {}", pd.start)));
+                continue;
+            }
+            if let Some(k) = pd.follow {
+                let v = obstacles[k].velocity;
+                if v.iter().any(|c| c.abs() > 1.0) {
+                    p.push(problem(
+                        format!("{key}.follow"),
+                        k,
+                        "the followed obstacle moves faster than one cell per step",
+                    ));
+                }
+            }
+            patches.push(PatchPlan {
+                spec,
+                follow: pd.follow,
+                schedule: PatchSchedule { start: pd.start, stop: pd.stop },
+            });
+        }
+        let specs: Vec<PatchSpec> = patches.iter().map(|q| q.spec).collect();
+        if let Err(e) = check_overlap(&specs) {
+            p.push(problem("patches", format!("{} patches", specs.len()), e.to_string()));
+        }
+
+        // Smoke.
+        let mut smoke = Vec::new();
+        if let Some(s) = &self.smoke {
+            if s.sources.is_empty() {
+                p.push(problem("smoke.sources", "[]", "a smoke section needs at least one source"));
+            }
+            for (i, src) in s.sources.iter().enumerate() {
+                let key = format!("smoke.sources[{i}]");
+                match src.shape_def().to_shape(&key) {
+                    Ok(shape) => {
+                        if !(src.density.is_finite() && src.density > 0.0) {
+                            p.push(problem(format!("{key}.density"), src.density, "must be positive"));
+                        }
+                        smoke.push(SmokeSource { shape, density: src.density as f32 });
+                    }
+                    Err(e) => p.push(e),
+                }
+            }
+        }
+        let vorticity = self.vorticity.as_ref().map_or(0.0, |v| v.strength);
+        if !(vorticity.is_finite() && vorticity >= 0.0) {
+            p.push(problem("vorticity.strength", vorticity, "must be zero or positive"));
+        }
+
+        // Outputs.
+        let out = self.output.clone().unwrap_or_default();
+        let every_ok = |p: &mut Vec<Problem>, key: &str, v: u64| {
+            if v == 0 {
+                p.push(problem(key, 0, "must be at least 1"));
+            }
+        };
+        let domain_center = [(size[0] as f64 - 1.0) / 2.0, (size[1] as f64 - 1.0) / 2.0, (size[2] as f64 - 1.0) / 2.0];
+        let png = out.png.as_ref().map(|g| {
+            every_ok(&mut p, "output.png.every", g.every);
+            let ext = size.iter().cloned().fold(0, usize::max) as f64;
+            let cam = g.camera.clone().unwrap_or_default();
+            let target = cam.target.unwrap_or(domain_center);
+            let eye = cam.eye.unwrap_or([target[0] - 0.2 * ext, target[1] + 0.6 * ext, target[2] + 2.2 * ext]);
+            let (w, h) = (g.width.unwrap_or(512), g.height.unwrap_or(512));
+            if w == 0 || h == 0 || w > 8192 || h > 8192 {
+                p.push(problem("output.png.width/height", format!("{w}x{h}"), "must be 1..=8192"));
+            }
+            let mut camera = Camera::looking_at(eye, target);
+            camera.width = w.clamp(1, 8192);
+            camera.height = h.clamp(1, 8192);
+            if let Some(up) = cam.up {
+                camera.up = up;
+            }
+            if let Some(fov) = cam.fov {
+                if !(fov > 1.0 && fov < 170.0) {
+                    p.push(problem("output.png.camera.fov", fov, "degrees, between 1 and 170"));
+                }
+                camera.fov_deg = fov;
+            }
+            let lt = g.light.clone().unwrap_or_default();
+            let mut light = Light::default();
+            if let Some(d) = lt.direction {
+                if d.iter().all(|&c| c == 0.0) {
+                    p.push(problem("output.png.light.direction", format!("{d:?}"), "must not be zero"));
+                }
+                light.direction = d;
+            }
+            if let Some(i) = lt.intensity {
+                light.intensity = i;
+            }
+            let mut params = RenderParams::default();
+            if let Some(e) = g.extinction {
+                if !(e > 0.0) {
+                    p.push(problem("output.png.extinction", e, "must be positive"));
+                }
+                params.extinction = e;
+            }
+            PngPlan { every: g.every.max(1), camera, light, params }
+        });
+        if let Some(v) = out.vtk.as_ref() {
+            every_ok(&mut p, "output.vtk.every", v.every);
+        }
+        if let Some(v) = out.forces.as_ref() {
+            every_ok(&mut p, "output.forces.every", v.every);
+            if self.obstacles.is_empty() {
+                p.push(problem("output.forces", "set", "the scene has no obstacles"));
+            }
+        }
+        let probes = out.probes.as_ref().map(|pr| {
+            every_ok(&mut p, "output.probes.every", pr.every);
+            for (i, pt) in pr.points.iter().enumerate() {
+                if (0..3).any(|a| !(pt[a] >= 0.0 && pt[a] <= size[a] as f64 - 1.0)) {
+                    p.push(problem(format!("output.probes.points[{i}]"), format!("{pt:?}"), "outside the domain"));
+                }
+            }
+            (pr.every.max(1), pr.points.clone())
+        });
+        if self.steps == 0 {
+            p.push(problem("steps", 0, "must be at least 1"));
+        }
+        if self.fluid.check_every == Some(0) {
+            p.push(problem("fluid.check_every", 0, "must be at least 1"));
+        }
+
+        if !p.is_empty() {
+            return Err(SceneError { problems: p });
+        }
+        coarse.tau = tau;
+        Ok(Scene {
+            steps: self.steps,
+            backend: self.backend,
+            coarse,
+            tau,
+            tau_note,
+            obstacles,
+            patches,
+            smoke,
+            smoke_blend: self.smoke.as_ref().and_then(|s| s.blend_width).unwrap_or(3.0),
+            vorticity,
+            check_every: self.fluid.check_every.unwrap_or(50),
+            out_dir: out.dir.clone().unwrap_or_else(|| PathBuf::from("out")),
+            png,
+            vtk_every: out.vtk.map(|v| v.every),
+            forces_every: out.forces.map(|v| v.every),
+            probes,
+            warnings,
+        })
+    }
+}

@@ -1,0 +1,500 @@
+//! A checked [`Scene`] as a pipeline of only the stages it uses, written
+//! once against [`RefineBackend`] so the CPU and GPU backends share it.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use lbm_core::error::{GridId, LbmError, Result};
+use lbm_core::geometry::Shape;
+use lbm_core::grid::GridSpec;
+use lbm_core::lattice::D3Q19;
+use lbm_core::refine::{PatchId, RefineBackend, Refined};
+use lbm_core::render::render;
+use lbm_core::smoke::{ScalarGrid, Smoke, SmokeParams};
+use lbm_core::solver::{RunParams, Simulation};
+use lbm_core::vorticity::confinement_force;
+
+use crate::Scene;
+use crate::output::{CsvTable, VtkArray, pvd, vti, write_atomic, write_png};
+
+/// A stage of the pipeline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// The coarse lattice Boltzmann step (always there).
+    Lbm,
+    /// Fine grids and their coupling.
+    Patches,
+    /// Moving obstacles: per-step voxelisation and refill.
+    MovingObstacles,
+    /// Vorticity confinement force fields.
+    Vorticity,
+    /// Smoke advection.
+    Smoke,
+    /// Volume rendering to PNG.
+    Render,
+    /// Obstacle force CSV.
+    Forces,
+    /// Point probe CSV.
+    Probes,
+    /// VTK ImageData snapshots.
+    Vtk,
+}
+
+impl Stage {
+    /// Name in summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Lbm => "lbm",
+            Stage::Patches => "patches",
+            Stage::MovingObstacles => "moving obstacles",
+            Stage::Vorticity => "vorticity confinement",
+            Stage::Smoke => "smoke",
+            Stage::Render => "render",
+            Stage::Forces => "forces csv",
+            Stage::Probes => "probes csv",
+            Stage::Vtk => "vtk",
+        }
+    }
+}
+
+/// Time spent per stage, summed over the run.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Coarse and fine lattice Boltzmann steps (backend synced).
+    pub lbm: Duration,
+    /// Vorticity: read back velocity, compute and upload the force.
+    pub vorticity: Duration,
+    /// Smoke: read back velocity (sampler) and advect.
+    pub smoke: Duration,
+    /// Rendering: resample, light volume, rays, PNG encoding.
+    pub render: Duration,
+    /// CSV and VTK output.
+    pub output: Duration,
+    /// Frames rendered.
+    pub frames: u64,
+}
+
+/// What a run did, for the console and `--json`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSummary {
+    /// Coarse steps done.
+    pub steps: u64,
+    /// Wall-clock seconds of the stepping loop.
+    pub wall_s: f64,
+    /// Million lattice-cell updates per second (fine substeps counted).
+    pub mlups: f64,
+    /// Milliseconds per step of each active stage; render is per frame.
+    pub stage_ms: Vec<(&'static str, f64)>,
+    /// Relative change of the coarse-grid mass from step 0.
+    pub mass_drift: f64,
+    /// Largest Mach number seen (sampled at frames and at the end), any grid.
+    pub max_mach: f64,
+    /// Force on each obstacle at the end, coarse lattice units, finest grid covering it.
+    pub forces: Vec<[f64; 3]>,
+    /// Bytes per grid and buffer.
+    pub bytes: Vec<(String, u128)>,
+    /// Active stages.
+    pub stages: Vec<&'static str>,
+    /// Backend and device.
+    pub backend: String,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+    /// Whether the run was stopped early (Ctrl-C or error).
+    pub interrupted: bool,
+}
+
+impl RunSummary {
+    /// As a JSON value.
+    pub fn to_json(&self) -> serde_json::Value {
+        let stage_ms: serde_json::Map<String, serde_json::Value> =
+            self.stage_ms.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect();
+        let bytes: serde_json::Map<String, serde_json::Value> =
+            self.bytes.iter().map(|(k, v)| (k.clone(), serde_json::json!(*v as u64))).collect();
+        serde_json::json!({
+            "steps": self.steps,
+            "wall_seconds": self.wall_s,
+            "mlups": self.mlups,
+            "ms_per_step": stage_ms,
+            "mass_drift": self.mass_drift,
+            "max_mach": self.max_mach,
+            "obstacle_forces": self.forces,
+            "bytes": bytes,
+            "active_stages": self.stages,
+            "backend": self.backend,
+            "files": self.files.len(),
+            "interrupted": self.interrupted,
+        })
+    }
+}
+
+struct VtkSeries {
+    entries: Vec<(u64, String)>,
+}
+
+/// The scene's stages on backend `B`. Stages the scene does not use hold
+/// nothing: no smoke field without sources, no force field without
+/// vorticity confinement, no CSV buffer without that output.
+pub struct Pipeline<B: RefineBackend<Lattice = D3Q19, Real = f32>> {
+    scene: Scene,
+    sim: Refined<B>,
+    patch_ids: Vec<PatchId>,
+    smoke: Option<Smoke>,
+    forces: Option<CsvTable>,
+    probes: Option<CsvTable>,
+    vtk: Option<VtkSeries>,
+    times: StageTimes,
+    mass0: f64,
+    max_mach: f64,
+    cell_updates: u128,
+    last_frame: Option<u64>,
+    render_bytes: u128,
+    files: Vec<PathBuf>,
+    wall: Duration,
+}
+
+impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
+    /// Builds the grids and stages on `backend`. Writes no file.
+    pub fn new(backend: B, scene: Scene) -> Result<Self> {
+        let params = RunParams { check_every: scene.check_every, ..RunParams::default() };
+        let coarse = Simulation::new(backend, scene.coarse.clone(), scene.obstacles.clone(), params)?;
+        let mass0 = coarse.diagnostics()?.mass;
+        let mut sim = Refined::new(coarse);
+        let mut patch_ids = Vec::new();
+        for p in &scene.patches {
+            patch_ids.push(sim.add_patch(p.spec, p.follow, p.schedule)?);
+        }
+        let smoke = (!scene.smoke.is_empty()).then(|| {
+            let mut s = Smoke::new(&scene.coarse, scene.smoke.clone(), SmokeParams { blend_width: scene.smoke_blend });
+            s.apply_sources();
+            s
+        });
+        let dir = &scene.out_dir;
+        let forces = scene.forces_every.map(|_| CsvTable::new(dir.join("forces.csv"), "step,obstacle,grid,fx,fy,fz"));
+        let probes =
+            scene.probes.as_ref().map(|_| CsvTable::new(dir.join("probes.csv"), "step,probe,x,y,z,rho,ux,uy,uz"));
+        let vtk = scene.vtk_every.map(|_| VtkSeries { entries: vec![] });
+        Ok(Self {
+            scene,
+            sim,
+            patch_ids,
+            smoke,
+            forces,
+            probes,
+            vtk,
+            times: StageTimes::default(),
+            mass0,
+            max_mach: 0.0,
+            cell_updates: 0,
+            last_frame: None,
+            render_bytes: 0,
+            files: vec![],
+            wall: Duration::ZERO,
+        })
+    }
+
+    /// The scene.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+    /// The refinement driver.
+    pub fn simulation(&self) -> &Refined<B> {
+        &self.sim
+    }
+    /// The smoke stage, if the scene has one.
+    pub fn smoke(&self) -> Option<&Smoke> {
+        self.smoke.as_ref()
+    }
+    /// Stage times so far.
+    pub fn times(&self) -> &StageTimes {
+        &self.times
+    }
+    /// Coarse steps done.
+    pub fn time(&self) -> u64 {
+        self.sim.time()
+    }
+    /// Active stages.
+    pub fn stages(&self) -> Vec<Stage> {
+        self.scene.stages()
+    }
+    /// Cell updates of the last step (coarse cells plus `n` times each active patch's cells).
+    pub fn cells_per_step(&self) -> u128 {
+        let mut c = self.scene.coarse.dims.cells() as u128;
+        for (i, id) in self.patch_ids.iter().enumerate() {
+            if let Some(s) = self.sim.patch_spec(*id) {
+                c += s.dims.cells() as u128 * self.scene.patches[i].spec.ratio as u128;
+            }
+        }
+        c
+    }
+
+    /// Bytes held per grid and buffer.
+    pub fn bytes(&self) -> Vec<(String, u128)> {
+        let mut v: Vec<(String, u128)> = Vec::new();
+        let force_field = |cells: usize| 3 * 4 * cells as u128;
+        for (id, b) in self.sim.grid_bytes() {
+            v.push((format!("{id} populations"), b));
+        }
+        if self.scene.vorticity > 0.0 {
+            v.push(("coarse grid force field".into(), force_field(self.scene.coarse.dims.cells())));
+            for (i, id) in self.patch_ids.iter().enumerate() {
+                if let Some(s) = self.sim.patch_spec(*id) {
+                    v.push((format!("patch {i} force field"), force_field(s.dims.cells())));
+                }
+            }
+        }
+        if let Some(s) = &self.smoke {
+            for (i, b) in s.bytes().into_iter().enumerate() {
+                let name =
+                    if i == 0 { "smoke coarse density".to_string() } else { format!("smoke fine density {}", i - 1) };
+                v.push((name, b as u128));
+            }
+        }
+        if self.render_bytes > 0 {
+            v.push(("render volume + light volume".into(), self.render_bytes));
+        }
+        v
+    }
+
+    fn solid_masks(&self) -> Vec<Vec<bool>> {
+        let solid = |k: &[u8]| k.iter().map(|&c| lbm_core::grid::CellKind::from_u8(c).is_solid()).collect();
+        let mut m = vec![solid(&self.sim.coarse().geometry().kind)];
+        for id in &self.patch_ids {
+            if let Some(g) = self.sim.patch_geometry(*id) {
+                m.push(solid(&g.kind));
+            }
+        }
+        m
+    }
+
+    fn apply_vorticity(&mut self) -> Result<()> {
+        let eps = self.scene.vorticity;
+        let masks = self.solid_masks();
+        let mut k = 0;
+        self.sim.for_each_grid_mut(|b, _id, spec: &GridSpec, grid| {
+            let m = b.macroscopic(grid)?;
+            let periodic = std::array::from_fn(|a| spec.boundaries.periodic_axis(a));
+            let f = confinement_force(spec.dims, &m.u, &masks[k], periodic, eps, spec.spacing);
+            k += 1;
+            b.set_force_field(grid, Some(&f))
+        })
+    }
+
+    /// One coarse step through every active stage, then the outputs due.
+    pub fn step(&mut self) -> Result<()> {
+        let start = Instant::now();
+        if self.scene.vorticity > 0.0 {
+            let t = Instant::now();
+            self.apply_vorticity()?;
+            self.times.vorticity += t.elapsed();
+        }
+        let t = Instant::now();
+        self.sim.step()?;
+        self.sim.backend().sync()?;
+        self.times.lbm += t.elapsed();
+        self.cell_updates += self.cells_per_step();
+        if self.smoke.is_some() {
+            let t = Instant::now();
+            let specs: Vec<Option<GridSpec>> =
+                self.patch_ids.iter().map(|id| self.sim.patch_spec(*id).cloned()).collect();
+            let sampler = self.sim.sampler()?;
+            let smoke = self.smoke.as_mut().expect("smoke stage");
+            smoke.sync_patches(&specs);
+            smoke.advect(|p| sampler.sample(p).1, 1.0);
+            self.times.smoke += t.elapsed();
+        }
+        self.outputs(false)?;
+        self.wall += start.elapsed();
+        Ok(())
+    }
+
+    fn io(&self, what: &str, e: std::io::Error) -> LbmError {
+        LbmError::Backend(format!("writing {what} in {}: {e}", self.scene.out_dir.display()))
+    }
+
+    fn outputs(&mut self, last: bool) -> Result<()> {
+        let now = self.sim.time();
+        let due = |every: Option<u64>| every.is_some_and(|k| now.is_multiple_of(k));
+        if let Some(png) = &self.scene.png
+            && (now.is_multiple_of(png.every) || last)
+            && self.last_frame != Some(now)
+        {
+            self.frame()?;
+        }
+        let t = Instant::now();
+        let n_obs = self.scene.obstacles.len();
+        if self.forces.is_some() && (due(self.scene.forces_every) || last) {
+            let f = self.obstacle_forces()?;
+            let table = self.forces.as_mut().expect("forces");
+            for (k, (grid, v)) in f.iter().enumerate().take(n_obs) {
+                table.row(format!("{now},{k},{grid},{:e},{:e},{:e}", v[0], v[1], v[2]));
+            }
+        }
+        if let Some((every, points)) = &self.scene.probes
+            && (now.is_multiple_of(*every) || last)
+        {
+            let s = self.sim.sampler()?;
+            let table = self.probes.as_mut().expect("probes");
+            for (k, p) in points.iter().enumerate() {
+                let (rho, u) = s.sample(*p);
+                table.row(format!("{now},{k},{},{},{},{rho:.7},{:e},{:e},{:e}", p[0], p[1], p[2], u[0], u[1], u[2]));
+            }
+        }
+        if self.vtk.is_some() && (due(self.scene.vtk_every) || last) {
+            self.write_vtk(now)?;
+        }
+        if last || self.last_frame == Some(now) {
+            self.flush()?;
+        }
+        self.times.output += t.elapsed();
+        Ok(())
+    }
+
+    /// Flushes the CSV tables (atomic rewrite).
+    pub fn flush(&mut self) -> Result<()> {
+        for t in [self.forces.as_mut(), self.probes.as_mut()].into_iter().flatten() {
+            t.flush().map_err(|e| LbmError::Backend(format!("writing csv: {e}")))?;
+        }
+        for name in ["forces.csv", "probes.csv"] {
+            let p = self.scene.out_dir.join(name);
+            if p.exists() && !self.files.contains(&p) {
+                self.files.push(p);
+            }
+        }
+        Ok(())
+    }
+
+    /// Force on each obstacle from the finest grid covering its centre, in
+    /// coarse lattice units (a patch's momentum exchange per fine step,
+    /// `F_f`, is `n^2 F_c`: mass per fine cell `1/n^3`, `n` substeps).
+    pub fn obstacle_forces(&self) -> Result<Vec<(String, [f64; 3])>> {
+        let n_obs = self.scene.obstacles.len();
+        let coarse = self.sim.coarse().obstacle_forces()?;
+        let mut out: Vec<(String, [f64; 3])> = coarse.into_iter().map(|f| ("coarse".to_string(), f)).collect();
+        let t = self.sim.time() as f64;
+        for (i, id) in self.patch_ids.iter().enumerate() {
+            let (Some(spec), Some(grid)) = (self.sim.patch_spec(*id), self.sim.patch_grid(*id)) else { continue };
+            let n = self.scene.patches[i].spec.ratio as f64;
+            let f = self.sim.backend().obstacle_forces(grid, n_obs)?;
+            for (k, o) in self.scene.obstacles.iter().enumerate() {
+                let c = o.shape_at(t).center();
+                let hi: [f64; 3] =
+                    std::array::from_fn(|a| spec.origin[a] + spec.spacing * (spec.dims.arr()[a] - 1) as f64);
+                if (0..3).all(|a| c[a] >= spec.origin[a] && c[a] <= hi[a]) {
+                    out[k] = (format!("patch {i}"), f[k].map(|v| v / (n * n)));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    fn frame(&mut self) -> Result<()> {
+        let png = self.scene.png.clone().expect("png stage");
+        let t0 = Instant::now();
+        let now = self.sim.time();
+        let ratio = self
+            .patch_ids
+            .iter()
+            .enumerate()
+            .filter(|(_, id)| self.sim.is_active(**id))
+            .map(|(i, _)| self.scene.patches[i].spec.ratio)
+            .max()
+            .unwrap_or(1);
+        let vol = match &self.smoke {
+            Some(s) => s.resample(1.0 / ratio as f64),
+            None => ScalarGrid::on_grid(&self.scene.coarse, false),
+        };
+        self.render_bytes = 2 * vol.bytes() as u128;
+        let shapes: Vec<Shape> = self.scene.obstacles.iter().map(|o| o.shape_at(now as f64)).collect();
+        let img = render(&vol, &shapes, &png.camera, &png.light, &png.params);
+        let path = self.scene.out_dir.join(format!("frame_{now:06}.png"));
+        write_png(&path, &img).map_err(|e| self.io("a frame", e))?;
+        self.files.push(path);
+        self.times.render += t0.elapsed();
+        self.times.frames += 1;
+        self.last_frame = Some(now);
+        self.sample_mach()?;
+        Ok(())
+    }
+
+    fn sample_mach(&mut self) -> Result<()> {
+        let mut m = self.sim.coarse().diagnostics()?.max_mach();
+        for id in &self.patch_ids {
+            if let Some(d) = self.sim.patch_diagnostics(*id)? {
+                m = m.max(d.max_mach());
+            }
+        }
+        self.max_mach = self.max_mach.max(m);
+        Ok(())
+    }
+
+    fn write_vtk(&mut self, now: u64) -> Result<()> {
+        let f = self.sim.coarse().fields()?;
+        let d = self.scene.coarse.dims.arr();
+        let mut arrays = vec![VtkArray::Scalar("rho", &f.rho), VtkArray::Vector("velocity", &f.u)];
+        if let Some(s) = &self.smoke {
+            arrays.push(VtkArray::Scalar("smoke", &s.coarse().data));
+        }
+        let text = vti(d, [0.0; 3], 1.0, &arrays);
+        let name = format!("coarse_{now:06}.vti");
+        let path = self.scene.out_dir.join(&name);
+        write_atomic(&path, text.as_bytes()).map_err(|e| self.io("vti", e))?;
+        self.files.push(path);
+        let series = self.vtk.as_mut().expect("vtk stage");
+        series.entries.push((now, name));
+        let list = pvd(&series.entries);
+        let p = self.scene.out_dir.join("coarse.pvd");
+        write_atomic(&p, list.as_bytes()).map_err(|e| self.io("pvd", e))?;
+        if !self.files.contains(&p) {
+            self.files.push(p);
+        }
+        Ok(())
+    }
+
+    /// Writes the outputs of the final state (a last frame if it is not
+    /// there yet, the CSV tables) and returns the summary. Call it after the
+    /// last step, after Ctrl-C, or after an error (to keep what was written).
+    pub fn finish(&mut self, interrupted: bool) -> Result<RunSummary> {
+        if self.sim.time() > 0 && !interrupted {
+            self.outputs(true)?;
+        } else {
+            self.flush()?;
+        }
+        self.sample_mach()?;
+        let steps = self.sim.time();
+        let per = |d: Duration| if steps == 0 { 0.0 } else { d.as_secs_f64() * 1e3 / steps as f64 };
+        let stages = self.stages();
+        let mut stage_ms = vec![("lbm", per(self.times.lbm))];
+        if stages.contains(&Stage::Vorticity) {
+            stage_ms.push(("vorticity", per(self.times.vorticity)));
+        }
+        if stages.contains(&Stage::Smoke) {
+            stage_ms.push(("smoke", per(self.times.smoke)));
+        }
+        if stages.contains(&Stage::Render) {
+            let f = self.times.frames.max(1) as f64;
+            stage_ms.push(("render_per_frame", self.times.render.as_secs_f64() * 1e3 / f));
+        }
+        stage_ms.push(("output", per(self.times.output)));
+        let mass = self.sim.coarse().diagnostics()?.mass;
+        let wall = self.wall.as_secs_f64();
+        Ok(RunSummary {
+            steps,
+            wall_s: wall,
+            mlups: if wall > 0.0 { self.cell_updates as f64 / wall / 1e6 } else { 0.0 },
+            stage_ms,
+            mass_drift: (mass - self.mass0) / self.mass0,
+            max_mach: self.max_mach,
+            forces: self.obstacle_forces()?.into_iter().map(|(_, f)| f).collect(),
+            bytes: self.bytes(),
+            stages: stages.iter().map(|s| s.name()).collect(),
+            backend: self.sim.backend().name(),
+            files: self.files.clone(),
+            interrupted,
+        })
+    }
+
+    /// Which grid an error names, for messages.
+    pub fn grid_name(id: GridId) -> String {
+        id.to_string()
+    }
+}
