@@ -307,7 +307,7 @@ fn a_moving_patch_follows_its_sphere() {
         worst_lag = worst_lag.max((moved - obstacle_moved).abs() * n as f64);
         let d = r.patch_diagnostics(id).unwrap().unwrap();
         assert!(d.first_non_finite.is_none(), "NaN at step {}", r.time());
-        if r.time() % 20 == 0 {
+        if r.time().is_multiple_of(20) {
             masses.push(d.mass / d.fluid_cells as f64 / coarse_density_over_patch(&r, id) - 1.0);
         }
     }

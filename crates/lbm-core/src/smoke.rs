@@ -265,15 +265,15 @@ impl Smoke {
     }
 
     /// One semi-Lagrangian step of length `dt` (coarse steps): every node of
-    /// every field takes the density at its back-traced position
-    /// (midpoint rule with `velocity`, which should come from the finest
-    /// grid covering a point), then the sources are applied.
+    /// every field takes the density at its back-traced position `x - dt u(x)`
+    /// (`velocity` should come from the finest grid covering a point), then
+    /// the sources are applied.
     pub fn advect(&mut self, velocity: impl Fn([f64; 3]) -> [f64; 3] + Sync, dt: f64) {
+        // One Euler step back: scene speeds are below 0.1 cells per step, so
+        // the midpoint correction, O(dt^2 |u| |grad u|), is ~1e-4 cells.
         let trace = |x: [f64; 3]| {
-            let u0 = velocity(x);
-            let mid: [f64; 3] = std::array::from_fn(|a| x[a] - 0.5 * dt * u0[a]);
-            let u1 = velocity(mid);
-            std::array::from_fn::<f64, 3, _>(|a| x[a] - dt * u1[a])
+            let u = velocity(x);
+            std::array::from_fn::<f64, 3, _>(|a| x[a] - dt * u[a])
         };
         let mut new_coarse = std::mem::take(&mut self.scratch);
         let this = &*self;

@@ -13,26 +13,36 @@ use rayon::prelude::*;
 
 use crate::grid::Dims;
 
-/// Central difference of `value` along axis `a` at cell `c`, in cells:
-/// one-sided where one neighbour is solid or outside (and the axis is not
-/// periodic), zero where both are.
-#[inline]
-fn diff(dims: Dims, solid: &[bool], periodic: [bool; 3], c: [usize; 3], a: usize, value: impl Fn(usize) -> f64) -> f64 {
+/// Neighbours of a cell along each axis (`None`: outside a non-periodic
+/// edge, or solid), found with strides rather than coordinates.
+#[inline(always)]
+fn neighbours(dims: Dims, solid: &[bool], periodic: [bool; 3], c: [usize; 3], i: usize) -> [[Option<usize>; 2]; 3] {
     let n = dims.arr();
-    let neighbour = |s: i64| -> Option<usize> {
-        let mut q = c.map(|v| v as i64);
-        q[a] += s;
-        if q[a] < 0 || q[a] >= n[a] as i64 {
-            if !periodic[a] {
-                return None;
-            }
-            q[a] = q[a].rem_euclid(n[a] as i64);
-        }
-        let i = dims.idx(q[0] as usize, q[1] as usize, q[2] as usize);
-        (!solid[i]).then_some(i)
-    };
-    let here = dims.idx(c[0], c[1], c[2]);
-    match (neighbour(-1), neighbour(1)) {
+    let stride = [1, n[0], n[0] * n[1]];
+    std::array::from_fn(|a| {
+        let lo = if c[a] > 0 {
+            Some(i - stride[a])
+        } else if periodic[a] {
+            Some(i + (n[a] - 1) * stride[a])
+        } else {
+            None
+        };
+        let hi = if c[a] + 1 < n[a] {
+            Some(i + stride[a])
+        } else if periodic[a] {
+            Some(i - (n[a] - 1) * stride[a])
+        } else {
+            None
+        };
+        [lo.filter(|&j| !solid[j]), hi.filter(|&j| !solid[j])]
+    })
+}
+
+/// Central difference along one axis, in cells: one-sided where one
+/// neighbour is missing, zero where both are.
+#[inline(always)]
+fn diff(nb: [Option<usize>; 2], here: usize, value: impl Fn(usize) -> f64) -> f64 {
+    match (nb[0], nb[1]) {
         (Some(m), Some(p)) => 0.5 * (value(p) - value(m)),
         (None, Some(p)) => value(p) - value(here),
         (Some(m), None) => value(here) - value(m),
@@ -48,8 +58,8 @@ pub fn vorticity(dims: Dims, u: &[[f32; 3]], solid: &[bool], periodic: [bool; 3]
             if solid[i] {
                 return [0.0; 3];
             }
-            let c = dims.coords(i);
-            let d = |a: usize, comp: usize| diff(dims, solid, periodic, c, a, |j| u[j][comp] as f64);
+            let nb = neighbours(dims, solid, periodic, dims.coords(i), i);
+            let d = |a: usize, comp: usize| diff(nb[a], i, |j| u[j][comp] as f64);
             [d(1, 2) - d(2, 1), d(2, 0) - d(0, 2), d(0, 1) - d(1, 0)]
         })
         .collect()
@@ -76,8 +86,8 @@ pub fn confinement_force(
             if solid[i] {
                 return [0.0; 3];
             }
-            let c = dims.coords(i);
-            let g: [f64; 3] = std::array::from_fn(|a| diff(dims, solid, periodic, c, a, |j| mag[j]));
+            let nb = neighbours(dims, solid, periodic, dims.coords(i), i);
+            let g: [f64; 3] = std::array::from_fn(|a| diff(nb[a], i, |j| mag[j]));
             let gl = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
             // Below this the direction N is round-off (flat |omega|).
             if gl < 1e-12 {

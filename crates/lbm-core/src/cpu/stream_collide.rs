@@ -389,6 +389,8 @@ fn collide_chunk_impl<L: Lattice, R: Real, const FORCE: bool>(
     let mut rho = *ins[0];
     let mut u = [[R::zero(); W]; 3];
     unroll_q!(L, q, {
+        // The rest direction (q = 0) seeded `rho` above and carries no momentum.
+        #[allow(clippy::absurd_extreme_comparisons)]
         if q > 0 {
             let t = ins[q];
             for j in 0..W {
