@@ -70,7 +70,7 @@ impl Default for Light {
 /// Optical and colour parameters, with documented defaults.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderParams {
-    /// Extinction per unit density per domain unit of path (default 0.8).
+    /// Extinction per unit density per domain unit of path (default 0.25).
     pub extinction: f64,
     /// Fraction of extinguished light scattered towards the eye (default 0.9).
     pub albedo: f64,
@@ -91,7 +91,7 @@ pub struct RenderParams {
 impl Default for RenderParams {
     fn default() -> Self {
         Self {
-            extinction: 0.8,
+            extinction: 0.25,
             albedo: 0.9,
             ambient: 0.15,
             smoke_color: [0.95, 0.95, 0.92],

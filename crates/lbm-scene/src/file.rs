@@ -362,7 +362,7 @@ pub struct PngDef {
     pub width: Option<usize>,
     /// Height in pixels (default 512).
     pub height: Option<usize>,
-    /// Extinction per unit density and length (default 0.8).
+    /// Extinction per unit density and length (default 0.25).
     pub extinction: Option<f64>,
     /// Camera (default: above and in front of the domain centre).
     pub camera: Option<CameraDef>,

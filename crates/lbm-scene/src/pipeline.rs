@@ -147,6 +147,9 @@ pub struct Pipeline<B: RefineBackend<Lattice = D3Q19, Real = f32>> {
     max_mach: f64,
     cell_updates: u128,
     last_frame: Option<u64>,
+    /// Step of the last forces, probes and VTK output, so the final
+    /// outputs do not repeat a row written at the same step.
+    last_rows: [Option<u64>; 3],
     render_bytes: u128,
     files: Vec<PathBuf>,
     wall: Duration,
@@ -186,6 +189,7 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             max_mach: 0.0,
             cell_updates: 0,
             last_frame: None,
+            last_rows: [None; 3],
             render_bytes: 0,
             files: vec![],
             wall: Duration::ZERO,
@@ -313,7 +317,10 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
 
     fn outputs(&mut self, last: bool) -> Result<()> {
         let now = self.sim.time();
-        let due = |every: Option<u64>| every.is_some_and(|k| now.is_multiple_of(k));
+        let rows = self.last_rows;
+        let due = |every: Option<u64>, k: usize| {
+            rows[k] != Some(now) && (last || every.is_some_and(|e| now.is_multiple_of(e)))
+        };
         if let Some(png) = &self.scene.png
             && (now.is_multiple_of(png.every) || last)
             && self.last_frame != Some(now)
@@ -322,16 +329,17 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         }
         let t = Instant::now();
         let n_obs = self.scene.obstacles.len();
-        if self.forces.is_some() && (due(self.scene.forces_every) || last) {
+        if self.forces.is_some() && due(self.scene.forces_every, 0) {
+            self.last_rows[0] = Some(now);
             let f = self.obstacle_forces()?;
             let table = self.forces.as_mut().expect("forces");
             for (k, (grid, v)) in f.iter().enumerate().take(n_obs) {
                 table.row(format!("{now},{k},{grid},{:e},{:e},{:e}", v[0], v[1], v[2]));
             }
         }
-        if let Some((every, points)) = &self.scene.probes
-            && (now.is_multiple_of(*every) || last)
-        {
+        if self.probes.is_some() && due(self.scene.probes.as_ref().map(|p| p.0), 1) {
+            self.last_rows[1] = Some(now);
+            let points = &self.scene.probes.as_ref().expect("probes").1;
             let s = self.sim.sampler()?;
             let table = self.probes.as_mut().expect("probes");
             for (k, p) in points.iter().enumerate() {
@@ -339,7 +347,8 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
                 table.row(format!("{now},{k},{},{},{},{rho:.7},{:e},{:e},{:e}", p[0], p[1], p[2], u[0], u[1], u[2]));
             }
         }
-        if self.vtk.is_some() && (due(self.scene.vtk_every) || last) {
+        if self.vtk.is_some() && due(self.scene.vtk_every, 2) {
+            self.last_rows[2] = Some(now);
             self.write_vtk(now)?;
         }
         if last || self.last_frame == Some(now) {
