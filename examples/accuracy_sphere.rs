@@ -38,6 +38,7 @@ fn uniform_spec(n: usize) -> GridSpec {
         tau: n as f64 * (TAU_C - 0.5) + 0.5,
         force: [0.0; 3],
         boundaries: boundaries(),
+        collision: Collision::Bgk,
     }
 }
 

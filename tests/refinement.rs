@@ -27,8 +27,9 @@ fn coarse_sim(spec: GridSpec, obstacles: Vec<Obstacle>) -> Simulation<B> {
 #[test]
 fn uniform_flow_through_a_patch_stays_uniform() {
     let u0 = [0.04, -0.02, 0.03];
-    for n in [2usize, 3, 4] {
-        let spec = GridSpec::new(Dims::new(16, 12, 10), 0.6, Boundaries::periodic());
+    let models = [Collision::Bgk, Collision::Trt { magic: 0.25 }, Collision::Regularized];
+    for (n, c) in [(2usize, models[0]), (3, models[0]), (4, models[0]), (2, models[1]), (3, models[2])] {
+        let spec = GridSpec::new(Dims::new(16, 12, 10), 0.6, Boundaries::periodic()).with_collision(c);
         let mut coarse = Simulation::new(B::new(), spec, vec![], RunParams::default()).unwrap();
         coarse.set_equilibrium(|_| (1.0, u0)).unwrap();
         let mut r = Refined::new(coarse);
@@ -48,7 +49,10 @@ fn uniform_flow_through_a_patch_stays_uniform() {
                 e = e.max((u[a] - u0[a]).abs());
             }
         }
-        println!("n = {n}: max deviation on the patch after 20 coarse steps {e:.2e} (tolerance 1e-13: f64 round-off)");
+        println!(
+            "n = {n}, {}: max deviation on the patch after 20 coarse steps {e:.2e} (tolerance 1e-13: f64 round-off)",
+            c.name()
+        );
         assert!(e < 1e-13);
     }
 }
@@ -57,6 +61,10 @@ fn uniform_flow_through_a_patch_stays_uniform() {
 /// in x and z; a patch meeting both walls covers the middle of x and all of z.
 /// Returns (coarse rel L2, fine rel L2, max interface jump / umax).
 fn channel(n: usize, mode: InterpMode, lid: f64, force: f64, steps: u64) -> (f64, f64, f64) {
+    channel_with(n, mode, Collision::Bgk, lid, force, steps)
+}
+
+fn channel_with(n: usize, mode: InterpMode, collision: Collision, lid: f64, force: f64, steps: u64) -> (f64, f64, f64) {
     let h = 12usize;
     let tau = 0.8;
     let nu = (tau - 0.5) / 3.0;
@@ -67,7 +75,8 @@ fn channel(n: usize, mode: InterpMode, lid: f64, force: f64, steps: u64) -> (f64
             .with(Face::YMin, FaceBc::WALL)
             .with(Face::YMax, FaceBc::Wall { velocity: [lid, 0.0, 0.0] }),
     )
-    .with_force([force, 0.0, 0.0]);
+    .with_force([force, 0.0, 0.0])
+    .with_collision(collision);
     let exact = |y: f64| lid * (y + 0.5) / h as f64 + force / (2.0 * nu) * (y + 0.5) * (h as f64 - 0.5 - y);
     let mut r = refined(spec, vec![]);
     let nf = n as f64;
@@ -133,6 +142,22 @@ fn couette_and_poiseuille_crossing_a_patch() {
             assert!(fe <= ce, "fine error {fe} above coarse {ce}");
             assert!(jump < 0.02);
         }
+    }
+}
+
+#[test]
+fn poiseuille_crossing_a_patch_with_trt_and_regularised() {
+    // Patches inherit the collision operator; the rescaling follows it
+    // (docs/numerics.md). Same expectation as for BGK: against the parabola
+    // at the same points the fine solution is no worse than the coarse one.
+    for c in [Collision::Trt { magic: 3.0 / 16.0 }, Collision::Regularized] {
+        let (ce, fe, jump) = channel_with(2, InterpMode::Populations, c, 0.0, 2e-5, 2500);
+        println!(
+            "Poiseuille n = 2 {}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max",
+            c.name()
+        );
+        assert!(fe <= ce, "fine error {fe} above coarse {ce}");
+        assert!(jump < 0.02);
     }
 }
 

@@ -269,3 +269,55 @@ fn moment_interpolation_reproduces_a_linear_velocity_field_exactly() {
     assert!((errs[0] / want - 1.0).abs() < 1e-6, "paper mode error {} vs s^2/8 = {want}", errs[0]);
     assert!(errs[1] < 1e-15, "moment mode not exact: {}", errs[1]);
 }
+
+#[test]
+fn rescaling_for_trt_and_regularised() {
+    // Equilibrium populations pass unchanged through every operator's
+    // rescaling, and all keep mass and momentum (with a force, the fine
+    // momentum is the Guo value rho u - F_f / 2, F_f = F/n). (TRT at the
+    // coarse grid's Lambda_BGK is not BGK on the patch: Lambda is kept, so
+    // tau-_f = 1/2 + (tau_c - 1/2)/n differs from tau+_f.)
+    let mut r = rng(7);
+    let m = 5;
+    let zero = vec![0.0; 19];
+    let (tau, n, force) = (0.8, 2usize, [2e-4, -1e-4, 5e-5]);
+    let mut state = vec![0.0; 19 * m];
+    let mut eq = vec![0.0; 19 * m];
+    for k in 0..m {
+        let u = [0.05 * (r() - 0.5), 0.05 * (r() - 0.5), 0.05 * (r() - 0.5)];
+        for q in 0..19 {
+            eq[q * m + k] = feq::<D3Q19, f64>(q, 1.0, u);
+            state[q * m + k] = eq[q * m + k] + 1e-4 * (r() - 0.5);
+        }
+    }
+    let moments = |f: &[f64], k: usize| {
+        let rho: f64 = (0..19).map(|q| f[q * m + k]).sum();
+        let j: [f64; 3] = std::array::from_fn(|a| (0..19).map(|q| D3Q19::E[q][a] as f64 * f[q * m + k]).sum());
+        (rho, j)
+    };
+    let models = [
+        Collision::Bgk,
+        Collision::Trt { magic: 0.25 },
+        Collision::Trt { magic: (tau - 0.5) * (tau - 0.5) },
+        Collision::Regularized,
+    ];
+    for c in models {
+        let mut e = eq.clone();
+        rescale::<D3Q19, f64>(&mut e, m, &Rescale::for_collision(&c, tau, n, [0.0; 3]), &zero);
+        let e_err = max_abs(&e, &eq);
+        let mut f = state.clone();
+        rescale::<D3Q19, f64>(&mut f, m, &Rescale::for_collision(&c, tau, n, force), &zero);
+        let mut c_err: f64 = 0.0;
+        for k in 0..m {
+            let (r0, j0) = moments(&state, k);
+            let (r1, j1) = moments(&f, k);
+            c_err = c_err.max((r1 - r0).abs());
+            for a in 0..3 {
+                // j0 = rho u - F/2 on the coarse grid; the fine grid needs rho u - F/(2n).
+                c_err = c_err.max((j1[a] - (j0[a] + 0.5 * force[a] - 0.5 * force[a] / n as f64)).abs());
+            }
+        }
+        println!("{c:?}: equilibrium changed by {e_err:.1e}, mass/momentum error {c_err:.1e} (tolerance 1e-15)");
+        assert!(e_err < 1e-15 && c_err < 1e-15);
+    }
+}

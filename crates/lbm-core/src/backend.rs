@@ -110,6 +110,12 @@ pub trait Backend: Send + Sync {
     /// density of their fluid neighbours and the given wall velocity.
     fn refill(&self, grid: &mut Self::Grid, cells: &[(u32, [f64; 3])]) -> Result<()>;
 
+    /// Whether the kernels implement this collision operator (BGK by default;
+    /// the drivers refuse a set-up the backend cannot run).
+    fn supports_collision(&self, c: &crate::grid::Collision) -> bool {
+        matches!(c, crate::grid::Collision::Bgk)
+    }
+
     /// Waits until all submitted work is done (benches call it).
     fn sync(&self) -> Result<()> {
         Ok(())

@@ -202,6 +202,46 @@ pub fn mach_warning(field: &str, u: [f64; 3]) -> Option<String> {
         .then(|| format!("warning: {field} has Mach {m:.3} > {MACH_WARN}: compressibility error grows as Ma^2"))
 }
 
+/// Collision operator of a grid. Patches inherit the coarse grid's.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Collision {
+    /// Single relaxation time (paper eq. 6), `omega = 1/tau`.
+    #[default]
+    Bgk,
+    /// Two relaxation times (Ginzburg): the symmetric part of `f - f^eq`
+    /// relaxes with `omega+ = 1/tau` (viscosity), the antisymmetric part with
+    /// `omega-` fixed by the "magic" parameter
+    /// `Lambda = (1/omega+ - 1/2)(1/omega- - 1/2)`. `Lambda = 3/16` puts
+    /// half-way bounce-back walls exactly mid-link for Poiseuille flow;
+    /// `Lambda = 1/4` is the most stable choice.
+    Trt {
+        /// `Lambda`, positive.
+        magic: f64,
+    },
+    /// Regularised BGK (Latt and Chopard 2006): before relaxing, `f - f^eq`
+    /// is replaced by its projection on the second-order Hermite moments
+    /// (`Pi_neq`), which removes the non-hydrodynamic ("ghost") modes.
+    Regularized,
+}
+
+impl Collision {
+    /// `omega-` of TRT for `omega+`; `omega+` itself for the other models.
+    pub fn omega_minus(&self, omega_plus: f64) -> f64 {
+        match *self {
+            Collision::Trt { magic } => 1.0 / (0.5 + magic / (1.0 / omega_plus - 0.5)),
+            _ => omega_plus,
+        }
+    }
+    /// Short name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Collision::Bgk => "BGK",
+            Collision::Trt { .. } => "TRT",
+            Collision::Regularized => "regularised BGK",
+        }
+    }
+}
+
 /// Everything that fixes a grid: size, placement, relaxation, force, faces.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GridSpec {
@@ -217,12 +257,19 @@ pub struct GridSpec {
     pub force: [f64; 3],
     /// Face boundary conditions.
     pub boundaries: Boundaries,
+    /// Collision operator (default BGK).
+    pub collision: Collision,
 }
 
 impl GridSpec {
     /// A coarse grid at the origin with spacing 1.
     pub fn new(dims: Dims, tau: f64, boundaries: Boundaries) -> Self {
-        Self { dims, origin: [0.0; 3], spacing: 1.0, tau, force: [0.0; 3], boundaries }
+        Self { dims, origin: [0.0; 3], spacing: 1.0, tau, force: [0.0; 3], boundaries, collision: Collision::Bgk }
+    }
+    /// Builder: collision operator.
+    pub fn with_collision(mut self, collision: Collision) -> Self {
+        self.collision = collision;
+        self
     }
     /// Builder: uniform body force.
     pub fn with_force(mut self, force: [f64; 3]) -> Self {
@@ -260,6 +307,11 @@ impl GridSpec {
         }
         if !(self.tau.is_finite() && self.tau > 0.5) {
             return Err(invalid("tau", self.tau, "BGK needs tau > 1/2 (nu = (tau - 1/2)/3 must be positive)"));
+        }
+        if let Collision::Trt { magic } = self.collision
+            && !(magic.is_finite() && magic > 0.0)
+        {
+            return Err(invalid("collision.magic", magic, "the TRT magic parameter must be positive"));
         }
         if !(self.spacing.is_finite() && self.spacing > 0.0) {
             return Err(invalid("spacing", self.spacing, "must be positive"));

@@ -39,7 +39,7 @@ pub mod prelude {
     pub use crate::cpu::CpuBackend;
     pub use crate::error::{GridId, LbmError, Result};
     pub use crate::geometry::{Geometry, Obstacle, Shape};
-    pub use crate::grid::{Boundaries, CellKind, Dims, Face, FaceBc, GridSpec};
+    pub use crate::grid::{Boundaries, CellKind, Collision, Dims, Face, FaceBc, GridSpec};
     pub use crate::lattice::{D2Q9, D3Q19, Lattice};
     pub use crate::real::Real;
     pub use crate::solver::{RunParams, Simulation};

@@ -43,6 +43,13 @@ impl<B: Backend> Simulation<B> {
     pub fn new(backend: B, spec: GridSpec, obstacles: Vec<Obstacle>, params: RunParams) -> Result<Self> {
         spec.validate(<B::Lattice as Lattice>::Q, std::mem::size_of::<B::Real>(), <B::Lattice as Lattice>::D)?;
         validate_obstacles(&spec, &obstacles)?;
+        if !backend.supports_collision(&spec.collision) {
+            return Err(crate::error::invalid(
+                "collision",
+                spec.collision.name(),
+                format!("not implemented by the {} backend", backend.name()),
+            ));
+        }
         let mut warnings = Vec::new();
         for f in crate::grid::Face::ALL {
             if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity } = spec.boundaries.get(f) {

@@ -193,6 +193,10 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
         Ok(boundaries::obstacle_forces::<L, R>(grid, n))
     }
 
+    fn supports_collision(&self, _: &crate::grid::Collision) -> bool {
+        true
+    }
+
     fn refill(&self, grid: &mut CpuGrid<R>, cells: &[(u32, [f64; 3])]) -> Result<()> {
         boundaries::refill::<L, R>(grid, cells);
         Ok(())

@@ -246,11 +246,17 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         let n = fine.spec.dims.cells();
         let cells = &face.layout.cells;
         let cur = fine.cur;
-        stream_collide::collide_soa::<L, R>(p, &face.data, face.layout.len(), |k, q, v| {
-            let c = cells[k] as usize;
-            fine.f[cur][q * n + c] = v;
-            fine.f[1 - cur][q * n + c] = v;
-        });
+        stream_collide::collide_soa::<L, R>(
+            &fine.spec.collision.clone(),
+            p,
+            &face.data,
+            face.layout.len(),
+            |k, q, v| {
+                let c = cells[k] as usize;
+                fine.f[cur][q * n + c] = v;
+                fine.f[1 - cur][q * n + c] = v;
+            },
+        );
         Ok(())
     }
 

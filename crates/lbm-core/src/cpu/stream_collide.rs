@@ -74,7 +74,7 @@ struct Ctx<'a, R> {
     src: &'a [R],
     out: OutPtr<R>,
     field: Option<&'a [R]>,
-    has_force: bool,
+    relax: Relax<R>,
     p: &'a StepParams<R>,
     per_x: bool,
 }
@@ -105,7 +105,7 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, p: &StepParams<R>,
         src,
         out: OutPtr(dst.as_mut_ptr()),
         field,
-        has_force: field.is_some() || p.force.iter().any(|&v| v != R::zero()),
+        relax: Relax::new(&grid.spec.collision, p, field.is_some()),
         p,
         per_x: per[0],
     };
@@ -177,7 +177,7 @@ fn direct_row<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>) {
             ctx.src[start..].first_chunk::<W>().expect("source run inside the row")
         });
         let force = chunk_force(ctx, |j| t.base + x + j);
-        collide_chunk::<L, R>(ctx.p, &ins, &force, ctx.has_force, |q, o| {
+        collide_chunk::<L, R>(ctx.p, &ins, &force, &ctx.relax, |q, o| {
             // SAFETY: this thread owns the row; x + W < nx.
             unsafe { ctx.out.run_mut(dst0[q] + x, W) }.copy_from_slice(o);
         });
@@ -233,7 +233,7 @@ fn gathered_row<L: Lattice, R: Real>(
         let ins: [&[R; W]; MAX_Q] =
             std::array::from_fn(|q| rows[q.min(L::Q - 1) * nx + x..].first_chunk::<W>().expect("inside the row"));
         let force = chunk_force(ctx, |j| t.base + x + j);
-        let (rho, u) = collide_chunk::<L, R>(ctx.p, &ins, &force, ctx.has_force, |q, o| {
+        let (rho, u) = collide_chunk::<L, R>(ctx.p, &ins, &force, &ctx.relax, |q, o| {
             // SAFETY: this thread owns the row; x + W <= nx.
             unsafe { ctx.out.run_mut(q * ctx.n + t.base + x, W) }.copy_from_slice(o);
         });
@@ -288,7 +288,7 @@ fn gathered_chunk<L: Lattice, R: Real>(
     }
     let ins: [&[R; W]; MAX_Q] = std::array::from_fn(|q| &f[q]);
     let force = chunk_force(ctx, |j| t.base + xs.get(j).map_or(0, |&x| x as usize));
-    let (rho, u) = collide_chunk::<L, R>(ctx.p, &ins, &force, ctx.has_force, |q, o| {
+    let (rho, u) = collide_chunk::<L, R>(ctx.p, &ins, &force, &ctx.relax, |q, o| {
         for (j, &x) in xs.iter().enumerate() {
             // SAFETY: cell `x` lies in the row this thread owns.
             let cell = unsafe { ctx.out.run_mut(q * ctx.n + t.base + x as usize, 1) };
@@ -307,12 +307,13 @@ fn gathered_chunk<L: Lattice, R: Real>(
 /// held SoA in `data` (`q * m + k`), uniform force only; `write(k, q, value)`
 /// receives each post-collision population. Used to fill patches.
 pub(crate) fn collide_soa<L: Lattice, R: Real>(
+    collision: &crate::grid::Collision,
     p: &StepParams<R>,
     data: &[R],
     m: usize,
     mut write: impl FnMut(usize, usize, R),
 ) {
-    let has_force = p.force.iter().any(|&v| v != R::zero());
+    let relax = Relax::new(collision, p, false);
     let force = [[p.force[0]; W], [p.force[1]; W], [p.force[2]; W]];
     for k0 in (0..m).step_by(W) {
         let lanes = W.min(m - k0);
@@ -321,7 +322,7 @@ pub(crate) fn collide_soa<L: Lattice, R: Real>(
             f[q][..lanes].copy_from_slice(&data[q * m + k0..q * m + k0 + lanes]);
         }
         let ins: [&[R; W]; MAX_Q] = std::array::from_fn(|q| &f[q]);
-        collide_chunk::<L, R>(p, &ins, &force, has_force, |q, o| {
+        collide_chunk::<L, R>(p, &ins, &force, &relax, |q, o| {
             for j in 0..lanes {
                 write(k0 + j, q, o[j]);
             }
@@ -333,7 +334,7 @@ pub(crate) fn collide_soa<L: Lattice, R: Real>(
 #[inline(always)]
 fn chunk_force<R: Real>(ctx: &Ctx<'_, R>, cell: impl Fn(usize) -> usize) -> [[R; W]; 3] {
     let mut f = [[R::zero(); W]; 3];
-    if ctx.has_force {
+    if ctx.relax.force {
         for a in 0..3 {
             for j in 0..W {
                 f[a][j] = ctx.p.force[a] + ctx.field.map_or(R::zero(), |ff| ff[a * ctx.n + cell(j)]);
@@ -359,28 +360,64 @@ fn apply_special<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, sp: &Special<R>, cell: u
     }
 }
 
-/// Moments, then BGK with Guo's forcing for `W` lanes of pre-collision
-/// populations `ins[q]` (stored shifted by `w_q`). Hands each direction's
-/// post-collision lanes to `store`; returns the density deviation and velocity.
+/// The collision operator of a step, resolved once: which kernel instance
+/// runs, and TRT's `omega-`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Relax<R> {
+    /// Any body force (uniform or field).
+    pub force: bool,
+    model: u8,
+    omega_minus: R,
+}
+
+const BGK: u8 = 0;
+const TRT: u8 = 1;
+const REG: u8 = 2;
+
+impl<R: Real> Relax<R> {
+    pub(crate) fn new(c: &crate::grid::Collision, p: &StepParams<R>, field: bool) -> Self {
+        use crate::grid::Collision;
+        let model = match c {
+            Collision::Bgk => BGK,
+            Collision::Trt { .. } => TRT,
+            Collision::Regularized => REG,
+        };
+        Self {
+            force: field || p.force.iter().any(|&v| v != R::zero()),
+            model,
+            omega_minus: R::from_f64(c.omega_minus(p.omega.to_f64())),
+        }
+    }
+}
+
+/// Moments, then the collision (BGK, TRT or regularised, with Guo's forcing)
+/// for `W` lanes of pre-collision populations `ins[q]` (stored shifted by
+/// `w_q`). Hands each direction's post-collision lanes to `store`; returns
+/// the density deviation and velocity.
 #[inline(always)]
 fn collide_chunk<L: Lattice, R: Real>(
     p: &StepParams<R>,
     ins: &[&[R; W]; MAX_Q],
     force: &[[R; W]; 3],
-    has_force: bool,
+    relax: &Relax<R>,
     store: impl FnMut(usize, &[R; W]),
 ) -> ([R; W], [[R; W]; 3]) {
-    // Two instances, so the unforced one carries no forcing work at all.
-    if has_force {
-        collide_chunk_impl::<L, R, true>(p, ins, force, store)
-    } else {
-        collide_chunk_impl::<L, R, false>(p, ins, force, store)
+    // One instance per operator and forcing, so each carries only its own work.
+    let om = relax.omega_minus;
+    match (relax.model, relax.force) {
+        (BGK, true) => collide_chunk_impl::<L, R, true, BGK>(p, om, ins, force, store),
+        (BGK, false) => collide_chunk_impl::<L, R, false, BGK>(p, om, ins, force, store),
+        (TRT, true) => collide_chunk_impl::<L, R, true, TRT>(p, om, ins, force, store),
+        (TRT, false) => collide_chunk_impl::<L, R, false, TRT>(p, om, ins, force, store),
+        (_, true) => collide_chunk_impl::<L, R, true, REG>(p, om, ins, force, store),
+        (_, false) => collide_chunk_impl::<L, R, false, REG>(p, om, ins, force, store),
     }
 }
 
 #[inline(always)]
-fn collide_chunk_impl<L: Lattice, R: Real, const FORCE: bool>(
+fn collide_chunk_impl<L: Lattice, R: Real, const FORCE: bool, const MODEL: u8>(
     p: &StepParams<R>,
+    omega_minus: R,
     ins: &[&[R; W]; MAX_Q],
     force: &[[R; W]; 3],
     mut store: impl FnMut(usize, &[R; W]),
@@ -417,29 +454,110 @@ fn collide_chunk_impl<L: Lattice, R: Real, const FORCE: bool>(
     let om = p.omega;
     let guo = R::one() - half * om;
     let (c3, c45, c15, c9) = (c(3.0), c(4.5), c(1.5), c(9.0));
-    let mut o = [R::zero(); W];
-    unroll_q!(L, q, {
-        let e = L::E[q];
+    // Shifted equilibrium: f^eq - w = w (rho_dev + rho (3 e.u + 4.5 (e.u)^2 - 1.5 u.u)).
+    let feq = |q: usize, j: usize, eu: R| {
         let w = c(L::W[q]);
-        let t = ins[q];
-        for j in 0..W {
-            let eu = edot(e, [u[0][j], u[1][j], u[2][j]]);
-            // shifted equilibrium: f^eq - w = w (rho_dev + rho (3 e.u + 4.5 (e.u)^2 - 1.5 u.u))
-            let fe = w * (rho[j] + (R::one() + rho[j]) * (c3 * eu + c45 * eu * eu - c15 * usq[j]));
-            o[j] = t[j] + om * (fe - t[j]);
-        }
-        if FORCE {
+        w * (rho[j] + (R::one() + rho[j]) * (c3 * eu + c45 * eu * eu - c15 * usq[j]))
+    };
+    // Guo's source S_q = w [3 (e - u) + 9 (e.u) e] . F.
+    let source = |q: usize, j: usize, eu: R| {
+        let e = L::E[q];
+        let (fx, fy, fz) = (force[0][j], force[1][j], force[2][j]);
+        let ef = edot(e, [fx, fy, fz]);
+        let uf = u[0][j] * fx + u[1][j] * fy + u[2][j] * fz;
+        c(L::W[q]) * (c3 * (ef - uf) + c9 * eu * ef)
+    };
+    let mut o = [R::zero(); W];
+    if MODEL == BGK {
+        unroll_q!(L, q, {
+            let e = L::E[q];
+            let t = ins[q];
             for j in 0..W {
                 let eu = edot(e, [u[0][j], u[1][j], u[2][j]]);
-                let (fx, fy, fz) = (force[0][j], force[1][j], force[2][j]);
-                let ef = edot(e, [fx, fy, fz]);
-                let uf = u[0][j] * fx + u[1][j] * fy + u[2][j] * fz;
-                // Guo: (1 - omega/2) w [3 (e - u) + 9 (e.u) e] . F
-                o[j] += guo * w * (c3 * (ef - uf) + c9 * eu * ef);
+                let fe = feq(q, j, eu);
+                o[j] = t[j] + om * (fe - t[j]);
+                if FORCE {
+                    o[j] += guo * source(q, j, eu);
+                }
             }
-        }
-        store(q, &o);
-    });
+            store(q, &o);
+        });
+    } else if MODEL == TRT {
+        // Pairs (q, opp q): symmetric part relaxed with omega+, antisymmetric with omega-.
+        let guo_minus = R::one() - half * omega_minus;
+        let mut o2 = [R::zero(); W];
+        unroll_q!(L, q, {
+            let b = L::OPP[q];
+            #[allow(clippy::absurd_extreme_comparisons)]
+            if q == 0 || b > q {
+                let (ta, tb) = (ins[q], ins[b]);
+                for j in 0..W {
+                    let ea = edot(L::E[q], [u[0][j], u[1][j], u[2][j]]);
+                    let (na, nb) = (ta[j] - feq(q, j, ea), tb[j] - feq(b, j, -ea));
+                    let (sym, asym) = (half * (na + nb), half * (na - nb));
+                    o[j] = ta[j] - om * sym - omega_minus * asym;
+                    o2[j] = tb[j] - om * sym + omega_minus * asym;
+                    if FORCE {
+                        let (sa, sb) = (source(q, j, ea), source(b, j, -ea));
+                        let (sp, sm) = (half * (sa + sb), half * (sa - sb));
+                        o[j] += guo * sp + guo_minus * sm;
+                        o2[j] += guo * sp - guo_minus * sm;
+                    }
+                }
+                store(q, &o);
+                if b != q {
+                    store(b, &o2);
+                }
+            }
+        });
+    } else {
+        // Regularised: f_neq -> w_q / (2 c_s^4) Q_q : Pi_neq, Q = e e - c_s^2 I,
+        // with Pi_neq = sum e e (f - f^eq) (components xx yy zz xy xz yz),
+        // plus the first-order Hermite part when a force makes it non-zero.
+        let mut fe_all = [[R::zero(); W]; MAX_Q];
+        let mut pi = [[R::zero(); W]; 6];
+        unroll_q!(L, q, {
+            let e = L::E[q];
+            let t = ins[q];
+            for j in 0..W {
+                let fe = feq(q, j, edot(e, [u[0][j], u[1][j], u[2][j]]));
+                fe_all[q][j] = fe;
+                let nq = t[j] - fe;
+                let prod = [e[0] * e[0], e[1] * e[1], e[2] * e[2], e[0] * e[1], e[0] * e[2], e[1] * e[2]];
+                for k in 0..6 {
+                    match prod[k] {
+                        1 => pi[k][j] += nq,
+                        -1 => pi[k][j] -= nq,
+                        _ => {}
+                    }
+                }
+            }
+        });
+        let cs2 = c(L::CS2);
+        unroll_q!(L, q, {
+            let e = L::E[q];
+            let w45 = c(L::W[q] * 4.5);
+            let qd = [c((e[0] * e[0]) as f64) - cs2, c((e[1] * e[1]) as f64) - cs2, c((e[2] * e[2]) as f64) - cs2];
+            let qo = [c((2 * e[0] * e[1]) as f64), c((2 * e[0] * e[2]) as f64), c((2 * e[1] * e[2]) as f64)];
+            for j in 0..W {
+                let contr = qd[0] * pi[0][j]
+                    + qd[1] * pi[1][j]
+                    + qd[2] * pi[2][j]
+                    + qo[0] * pi[3][j]
+                    + qo[1] * pi[4][j]
+                    + qo[2] * pi[5][j];
+                o[j] = fe_all[q][j] + (R::one() - om) * w45 * contr;
+                if FORCE {
+                    // The first-order part of f_neq, whose momentum is -F/2 with Guo's
+                    // u, is kept as BGK keeps it: w 3 e.(-F/2), times (1 - omega).
+                    let ef = edot(e, [force[0][j], force[1][j], force[2][j]]);
+                    o[j] += guo * source(q, j, edot(e, [u[0][j], u[1][j], u[2][j]]))
+                        - (R::one() - om) * c(1.5 * L::W[q]) * ef;
+                }
+            }
+            store(q, &o);
+        });
+    }
     (rho, u)
 }
 

@@ -246,7 +246,8 @@ impl<B: RefineBackend> Refined<B> {
         let b = self.backend();
         let mut face = b.create_face_buffer(&layout)?;
         b.spatial_interp(self.coarse.grid(), TimeLevel::Previous, mode, &mut face)?;
-        b.rescale(&mut face, &Rescale::new(self.coarse.spec().tau, n, self.coarse.spec().force))?;
+        let c = self.coarse.spec();
+        b.rescale(&mut face, &Rescale::for_collision(&c.collision, c.tau, n, c.force))?;
         b.fill_patch(&mut live.grid, &face, &StepParams::from_spec(&live.fine))
     }
 
@@ -345,7 +346,8 @@ impl<B: RefineBackend> Refined<B> {
         self.coarse.advance()?;
         self.times.coarse += clock.elapsed();
         let moving = self.coarse.obstacles().iter().any(Obstacle::is_moving);
-        let (tau_c, force_c) = (self.coarse.spec().tau, self.coarse.spec().force);
+        let (tau_c, force_c, collision) =
+            (self.coarse.spec().tau, self.coarse.spec().force, self.coarse.spec().collision);
         for i in 0..self.patches.len() {
             let Some(mut live) = self.patches[i].live.take() else { continue };
             let n = self.patches[i].spec.ratio;
@@ -365,7 +367,7 @@ impl<B: RefineBackend> Refined<B> {
                 let c1 = Instant::now();
                 // (2) temporal interpolation at T + k/n, (3) rescaling, then the fine step.
                 b.temporal_interp(&live.face_prev, &live.face_next, k as f64 / n as f64, &mut live.face_tmp)?;
-                b.rescale(&mut live.face_tmp, &Rescale::new(tau_c, n, force_c))?;
+                b.rescale(&mut live.face_tmp, &Rescale::for_collision(&collision, tau_c, n, force_c))?;
                 let c2 = Instant::now();
                 b.stream_collide_patch(&mut live.grid, &live.face_tmp, &params)?;
                 self.times.lifecycle += c1 - clock;

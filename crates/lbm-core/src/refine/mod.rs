@@ -19,7 +19,7 @@ mod sampling;
 pub use driver::{PatchId, PatchSchedule, Refined, StageTimes};
 pub use sampling::FieldSampler;
 
-use crate::backend::{Backend, StepParams};
+use crate::backend::{Backend, StepParams, feq};
 use crate::error::{Result, invalid};
 use crate::geometry::Geometry;
 use crate::grid::{Boundaries, Dims, Face, FaceBc, GridSpec};
@@ -172,6 +172,7 @@ pub fn fine_spec(coarse: &GridSpec, p: &PatchSpec) -> Result<GridSpec> {
         tau: tau_fine(coarse.tau, n),
         force: coarse.force.map(|f| f / nf),
         boundaries: Boundaries { faces },
+        collision: coarse.collision,
     })
 }
 
@@ -328,17 +329,60 @@ pub struct Rescale {
     /// (Chapman-Enskog), and that part is the same on both grids
     /// (`(tau_f - 1/2) F_f = (tau_c - 1/2) F_c`), so it must not be scaled.
     pub force_coef: f64,
+    /// TRT: the antisymmetric part scales with its own relaxation time.
+    pub trt: Option<TrtRescale>,
+    /// Regularised BGK: the non-equilibrium part is projected on its
+    /// second-order Hermite moments before scaling (Latt and Chopard 2006;
+    /// the form Lagrava et al. 2012 use at grid interfaces).
+    pub regularize: bool,
+}
+
+/// The TRT form of the rescaling: the Chapman-Enskog argument of Dupuis and
+/// Chopard (2003) applied to each TRT eigenspace. The symmetric part of
+/// `f - f^eq` is `-tau+ (strain) + (tau+ - 1/2) S+`, the antisymmetric part
+/// `-tau- (gradients) + (tau- - 1/2) S-`; each gradient part scales by
+/// `tau_f/(n tau_c)` of its own relaxation time (the magic parameter is the
+/// same on both grids), each force part is rebuilt for the fine force.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrtRescale {
+    /// `tau-_f / (n tau-_c)`.
+    pub factor_minus: f64,
+    /// `tau+_c - 1/2` and `tau-_c - 1/2`: the coarse force parts' weights.
+    pub coarse_force: [f64; 2],
+    /// `tau+_f - 1/2` and `tau-_f - 1/2`, divided by `n` (the fine force is `F/n`).
+    pub fine_force: [f64; 2],
 }
 
 impl Rescale {
-    /// Coarse to fine for coarse `tau_c`, ratio `n` and coarse uniform force.
+    /// Coarse to fine (BGK) for coarse `tau_c`, ratio `n` and coarse uniform force.
     pub fn new(tau_c: f64, n: usize, force: [f64; 3]) -> Self {
         let factor = rescale_factor(tau_c, n);
-        Self { factor, force, force_coef: (1.0 - factor) * (tau_c - 0.5) }
+        Self { factor, force, force_coef: (1.0 - factor) * (tau_c - 0.5), trt: None, regularize: false }
+    }
+    /// Coarse to fine for the coarse grid's collision operator.
+    pub fn for_collision(c: &crate::grid::Collision, tau_c: f64, n: usize, force: [f64; 3]) -> Self {
+        use crate::grid::Collision;
+        let mut r = Self::new(tau_c, n, force);
+        match *c {
+            Collision::Bgk => {}
+            Collision::Regularized => r.regularize = true,
+            Collision::Trt { .. } => {
+                let tau_f = tau_fine(tau_c, n);
+                let minus = |tau: f64| 1.0 / c.omega_minus(1.0 / tau);
+                let (mc, mf) = (minus(tau_c), minus(tau_f));
+                let nf = n as f64;
+                r.trt = Some(TrtRescale {
+                    factor_minus: mf / (nf * mc),
+                    coarse_force: [tau_c - 0.5, mc - 0.5],
+                    fine_force: [(tau_f - 0.5) / nf, (mf - 0.5) / nf],
+                });
+            }
+        }
+        r
     }
     /// A bare factor, no force (tests, inverse transforms).
     pub fn factor(factor: f64) -> Self {
-        Self { factor, force: [0.0; 3], force_coef: 0.0 }
+        Self { factor, force: [0.0; 3], force_coef: 0.0, trt: None, regularize: false }
     }
 }
 
@@ -349,6 +393,9 @@ impl Rescale {
 /// value to add to a stored population to get `f` (zeros for plain
 /// populations, `w_q` for the CPU backend's shifted storage).
 pub fn rescale<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, shift: &[R]) {
+    if r.trt.is_some() || r.regularize {
+        return rescale_general::<L, R>(face, m, r, shift);
+    }
     let c = R::from_f64;
     let (factor, coef) = (c(r.factor), c(r.force_coef));
     let force = r.force.map(c);
@@ -388,6 +435,75 @@ pub fn rescale<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, shift
                 let uf = uk[0] * force[0] + uk[1] * force[1] + uk[2] * force[2];
                 *v += coef * w * (c(3.0) * (ef - uf) + c(9.0) * eu * ef);
             }
+        }
+    }
+}
+
+/// TRT and regularised rescaling, node by node (see [`TrtRescale`] and
+/// [`Rescale::regularize`]); the force parts are split off first and rebuilt
+/// for the fine grid.
+fn rescale_general<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, shift: &[R]) {
+    let q_n = L::Q;
+    let force = r.force;
+    let (fm, cf, ff) = match r.trt {
+        Some(t) => (t.factor_minus, t.coarse_force, t.fine_force),
+        // BGK-like: both parts share the factor; (tau_f - 1/2)/n = tau_c - 1/2.
+        None => (r.factor, [r.force_coef / (1.0 - r.factor).max(f64::MIN_POSITIVE); 2], [0.0; 2]),
+    };
+    let (cf, ff) = if r.trt.is_some() { (cf, ff) } else { ([cf[0]; 2], cf) };
+    for k in 0..m {
+        let f: Vec<f64> = (0..q_n).map(|q| (face[q * m + k] + shift[q]).to_f64()).collect();
+        let rho: f64 = f.iter().sum();
+        let u: [f64; 3] =
+            std::array::from_fn(|a| ((0..q_n).map(|q| L::E[q][a] as f64 * f[q]).sum::<f64>() + 0.5 * force[a]) / rho);
+        let feq_q = |q: usize| feq::<L, f64>(q, rho, u);
+        let src = |q: usize| {
+            let e = L::E[q].map(|v| v as f64);
+            let eu: f64 = (0..3).map(|a| e[a] * u[a]).sum();
+            let ef: f64 = (0..3).map(|a| e[a] * force[a]).sum();
+            let uf: f64 = (0..3).map(|a| u[a] * force[a]).sum();
+            L::W[q] * (3.0 * (ef - uf) + 9.0 * eu * ef)
+        };
+        // Non-equilibrium part without its force parts (coarse weights).
+        let mut neq: Vec<f64> = vec![0.0; q_n];
+        let mut s_plus = vec![0.0; q_n];
+        let mut s_minus = vec![0.0; q_n];
+        for q in 0..q_n {
+            let o = L::OPP[q];
+            s_plus[q] = 0.5 * (src(q) + src(o));
+            s_minus[q] = 0.5 * (src(q) - src(o));
+            neq[q] = f[q] - feq_q(q) - cf[0] * s_plus[q] - cf[1] * s_minus[q];
+        }
+        if r.regularize {
+            // Project on w_q [e_q . m / c_s^2 + Q_q : Pi / (2 c_s^4)], the first- and
+            // second-order Hermite parts (m = sum e neq, Pi = sum e e neq).
+            let mut pi = [[0.0f64; 3]; 3];
+            let mut mom = [0.0f64; 3];
+            for q in 0..q_n {
+                for a in 0..3 {
+                    mom[a] += L::E[q][a] as f64 * neq[q];
+                    for b in 0..3 {
+                        pi[a][b] += (L::E[q][a] * L::E[q][b]) as f64 * neq[q];
+                    }
+                }
+            }
+            for q in 0..q_n {
+                let em: f64 = (0..3).map(|a| L::E[q][a] as f64 * mom[a]).sum();
+                let mut c = 0.0;
+                for a in 0..3 {
+                    for b in 0..3 {
+                        let qab = (L::E[q][a] * L::E[q][b]) as f64 - if a == b { L::CS2 } else { 0.0 };
+                        c += qab * pi[a][b];
+                    }
+                }
+                neq[q] = L::W[q] * (em / L::CS2 + c / (2.0 * L::CS2 * L::CS2));
+            }
+        }
+        for q in 0..q_n {
+            let o = L::OPP[q];
+            let (np, nm) = (0.5 * (neq[q] + neq[o]), 0.5 * (neq[q] - neq[o]));
+            let v = feq_q(q) + r.factor * np + fm * nm + ff[0] * s_plus[q] + ff[1] * s_minus[q];
+            face[q * m + k] = R::from_f64(v) - shift[q];
         }
     }
 }
