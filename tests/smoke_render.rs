@@ -248,7 +248,7 @@ mod rendering {
             let v = volume(12, rho);
             let lv = light_volume(&v, &[], &light, p.extinction);
             let s = trace(&v, &lv, &[], &light, &p, [5.5, 5.5, 40.0], [0.0, 0.0, -1.0]);
-            // Path through the box is 11 units: transmittance exp(-0.8 rho 11).
+            // Path through the box is 11 units: transmittance exp(-extinction rho 11).
             let expect = (-p.extinction * rho as f64 * 11.0).exp();
             println!("rho {rho}: transmittance {:.4} (Beer-Lambert {expect:.4})", s.transmittance);
             assert!(s.transmittance < last_tr, "not more opaque");
@@ -260,9 +260,9 @@ mod rendering {
         let lv = light_volume(&v, &[], &Light { direction: [0.0, -1.0, 0.0], intensity: 1.0 }, p.extinction);
         let top = lv.data[v.dims.idx(6, 11, 6)];
         let bottom = lv.data[v.dims.idx(6, 0, 6)];
-        println!("light at top {top:.4}, bottom {bottom:.4} (expected {:.4})", (-0.8f64 * 0.3 * 11.0).exp());
+        println!("light at top {top:.4}, bottom {bottom:.4} (expected {:.4})", (-p.extinction * 0.3 * 11.0).exp());
         assert_eq!(top, 1.0);
-        assert!((bottom as f64 - (-0.8f64 * 0.3 * 11.0).exp()).abs() < 1e-3);
+        assert!((bottom as f64 - (-p.extinction * 0.3 * 11.0).exp()).abs() < 1e-3);
     }
 
     /// A sphere seen head-on: pixels inside its projected radius show the

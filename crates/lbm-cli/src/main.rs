@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use lbm_core::backend::Backend;
 use lbm_core::cpu::CpuBackend;
 use lbm_core::lattice::D3Q19;
 use lbm_core::refine::RefineBackend;
@@ -142,7 +143,16 @@ fn run(path: PathBuf, backend: Option<BackendArg>, out: Option<PathBuf>, steps: 
             }
         },
         BackendChoice::Auto => match open_gpu() {
-            Ok(g) => go_gpu(g, scene, json),
+            Ok(g) if !is_software(&g) => go_gpu(g, scene, json),
+            Ok(g) => {
+                eprintln!(
+                    "backend auto: the only adapter, {}, is a software rasteriser, slower than the CPU backend; \
+                     using the CPU (--backend gpu forces it)",
+                    g.name()
+                );
+                drop(g);
+                go(CpuBackend::<D3Q19, f32>::new(), scene, json)
+            }
             Err(e) => {
                 eprintln!("backend auto: no GPU ({e}); using the CPU");
                 go(CpuBackend::<D3Q19, f32>::new(), scene, json)
@@ -163,6 +173,13 @@ fn open_gpu() -> Result<Gpu, String> {
 #[cfg(not(feature = "gpu"))]
 fn open_gpu() -> Result<Gpu, String> {
     Err("this lbm was built without the `gpu` feature".into())
+}
+
+/// Software Vulkan/GL adapters (Mesa's llvmpipe/lavapipe, SwiftShader) run
+/// the kernels on the CPU, several times slower than the rayon backend.
+fn is_software(g: &Gpu) -> bool {
+    let n = g.name().to_lowercase();
+    ["llvmpipe", "lavapipe", "swiftshader", "softpipe"].iter().any(|s| n.contains(s))
 }
 
 fn go_gpu(g: Gpu, scene: Scene, json: bool) -> ExitCode {

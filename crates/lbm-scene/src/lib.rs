@@ -449,7 +449,7 @@ impl SceneFile {
             }
             let mut params = RenderParams::default();
             if let Some(e) = g.extinction {
-                if !(e > 0.0) {
+                if e.is_nan() || e <= 0.0 {
                     p.push(problem("output.png.extinction", e, "must be positive"));
                 }
                 params.extinction = e;

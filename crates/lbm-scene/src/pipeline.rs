@@ -296,12 +296,11 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         self.sim.backend().sync()?;
         self.times.lbm += t.elapsed();
         self.cell_updates += self.cells_per_step();
-        if self.smoke.is_some() {
+        if let Some(smoke) = self.smoke.as_mut() {
             let t = Instant::now();
             let specs: Vec<Option<GridSpec>> =
                 self.patch_ids.iter().map(|id| self.sim.patch_spec(*id).cloned()).collect();
             let sampler = self.sim.sampler()?;
-            let smoke = self.smoke.as_mut().expect("smoke stage");
             smoke.sync_patches(&specs);
             smoke.advect(|p| sampler.sample(p).1, 1.0);
             self.times.smoke += t.elapsed();
@@ -332,16 +331,17 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         if self.forces.is_some() && due(self.scene.forces_every, 0) {
             self.last_rows[0] = Some(now);
             let f = self.obstacle_forces()?;
-            let table = self.forces.as_mut().expect("forces");
+            let Some(table) = self.forces.as_mut() else { unreachable!("checked above") };
             for (k, (grid, v)) in f.iter().enumerate().take(n_obs) {
                 table.row(format!("{now},{k},{grid},{:e},{:e},{:e}", v[0], v[1], v[2]));
             }
         }
-        if self.probes.is_some() && due(self.scene.probes.as_ref().map(|p| p.0), 1) {
+        if let (Some(table), Some((every, points))) = (self.probes.as_mut(), self.scene.probes.as_ref())
+            && rows[1] != Some(now)
+            && (last || now.is_multiple_of(*every))
+        {
             self.last_rows[1] = Some(now);
-            let points = &self.scene.probes.as_ref().expect("probes").1;
             let s = self.sim.sampler()?;
-            let table = self.probes.as_mut().expect("probes");
             for (k, p) in points.iter().enumerate() {
                 let (rho, u) = s.sample(*p);
                 table.row(format!("{now},{k},{},{},{},{rho:.7},{:e},{:e},{:e}", p[0], p[1], p[2], u[0], u[1], u[2]));
