@@ -1,5 +1,5 @@
 // Whole-grid reductions (twin of lbm-core's cpu/diagnostics.rs): mass,
-// momentum, max |u| and its cell, min population, first non-finite cell,
+// momentum, max |u| and its cell, min population and its cell, first non-finite cell,
 // fluid cell count. Each workgroup reduces a strided share of the cells to
 // one DiagPartial; the host adds the partials in f64, in workgroup order.
 // Mass is summed as deviations rho - 1 (populations are stored shifted by
@@ -15,6 +15,8 @@ struct DiagPartial {
     mom_y: f32,
     mom_z: f32,
     min_population: f32,
+    // Cell of min_population, lowest among equal values; NONE if none below +inf.
+    min_cell: u32,
     // Speed as an ordered key: 0 for |u| <= 0, the f32 bits for positive
     // speeds (+inf included), NONE for NaN (NaN wins, as on the CPU).
     max_key: u32,
@@ -33,6 +35,7 @@ var<workgroup> s_mx: array<f32, WG_DIAG>;
 var<workgroup> s_my: array<f32, WG_DIAG>;
 var<workgroup> s_mz: array<f32, WG_DIAG>;
 var<workgroup> s_min: array<f32, WG_DIAG>;
+var<workgroup> s_min_cell: array<u32, WG_DIAG>;
 var<workgroup> s_key: array<u32, WG_DIAG>;
 var<workgroup> s_cell: array<u32, WG_DIAG>;
 var<workgroup> s_bad: array<u32, WG_DIAG>;
@@ -57,6 +60,7 @@ fn diagnostics(
     var mass = 0.0;
     var mom = vec3<f32>(0.0);
     var min_pop = bitcast<f32>(INF_BITS);
+    var min_cell = NONE;
     var key = 0u;
     var cell = 0u;
     var bad = NONE;
@@ -76,8 +80,10 @@ fn diagnostics(
             j = accumulate(j, E[q], g);
             finite = finite && is_finite_f32(g);
             let v = g + W[q];
-            if (!is_nan_f32(v)) {
-                min_pop = min(min_pop, v);
+            // Strict <: the first cell (and direction) with the value stays, as on the CPU.
+            if (!is_nan_f32(v) && v < min_pop) {
+                min_pop = v;
+                min_cell = c;
             }
         }
         let m = j - 0.5 * spec_force_at(c);
@@ -99,6 +105,7 @@ fn diagnostics(
     s_my[lid] = mom.y;
     s_mz[lid] = mom.z;
     s_min[lid] = min_pop;
+    s_min_cell[lid] = min_cell;
     s_key[lid] = key;
     s_cell[lid] = cell;
     s_bad[lid] = bad;
@@ -111,7 +118,11 @@ fn diagnostics(
             s_mx[lid] += s_mx[o];
             s_my[lid] += s_my[o];
             s_mz[lid] += s_mz[o];
-            s_min[lid] = min(s_min[lid], s_min[o]);
+            // Smallest value, lowest cell among equal values.
+            if (s_min[o] < s_min[lid] || (s_min[o] == s_min[lid] && s_min_cell[o] < s_min_cell[lid])) {
+                s_min[lid] = s_min[o];
+                s_min_cell[lid] = s_min_cell[o];
+            }
             // Largest key, lowest cell among equal keys.
             if (s_key[o] > s_key[lid] || (s_key[o] == s_key[lid] && s_cell[o] < s_cell[lid])) {
                 s_key[lid] = s_key[o];
@@ -124,7 +135,8 @@ fn diagnostics(
     }
     if (lid == 0u) {
         partials[wid.x] = DiagPartial(
-            s_mass[0], s_mx[0], s_my[0], s_mz[0], s_min[0], s_key[0], s_cell[0], s_bad[0], s_fluid[0],
+            s_mass[0], s_mx[0], s_my[0], s_mz[0], s_min[0], s_min_cell[0], s_key[0], s_cell[0], s_bad[0],
+            s_fluid[0],
         );
     }
 }

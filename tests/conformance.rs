@@ -236,6 +236,12 @@ fn compare_diag(what: &str, got: &Diagnostics, want: &Diagnostics, want_fields: 
         compare_scalar(&format!("{what} |u| at the reported cell {c}"), s, want.max_speed, tol);
     }
     compare_scalar(&format!("{what} min population"), got.min_population, want.min_population, tol);
+    if got.min_population_cell != want.min_population_cell {
+        // Only a near tie may pick another cell: its smallest population must match the minimum.
+        let c = got.min_population_cell;
+        let at = (0..19).map(|q| want_fields.f[q * n + c] as f64).fold(f64::INFINITY, f64::min);
+        compare_scalar(&format!("{what} min population at the reported cell {c}"), at, want.min_population, tol);
+    }
     assert_eq!(got.first_non_finite, want.first_non_finite, "{what} first non-finite cell");
     assert_eq!(got.fluid_cells, want.fluid_cells, "{what} fluid cells");
 }
@@ -392,6 +398,53 @@ fn diagnostics_non_finite<B: Lbm>(b: &B) {
     assert_eq!(got.max_speed_cell, want.max_speed_cell);
     compare_scalar("min population (NaN skipped)", got.min_population, want.min_population, MOMENTS);
     assert_eq!(got.fluid_cells, want.fluid_cells);
+}
+
+fn diagnostics_min_population_cell<B: Lbm>(b: &B) {
+    // A planted minimum, planted twice (same direction, same value: an exact
+    // tie in f32 and f64, so the lower cell must win), a lower value in a
+    // solid cell (left out), and a NaN (skipped).
+    let mut s = Setup::new(spec(Boundaries::periodic()));
+    s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.5, [0.0; 3])];
+    let geom = s.geometry(0.0);
+    let n = ODD.cells();
+    let solid = (0..n).find(|&c| geom.kind_at(c).is_solid()).expect("a solid cell");
+    let (low, high) = (1234, 1500);
+    assert!(!geom.kind_at(low).is_solid() && !geom.kind_at(high).is_solid());
+    let mut f = random_state(ODD, 9);
+    f[5 * n + high] = -0.03;
+    f[5 * n + low] = -0.03;
+    f[8 * n + 1600] = -0.029;
+    f[3 * n + solid] = -1.0;
+    f[11 * n + 200] = f32::NAN;
+    let diag = |backend: &dyn Fn(&[f32]) -> Diagnostics| backend(&f);
+    let got = diag(&|f| {
+        let mut g = b.create_grid(&s.spec, &geom).unwrap();
+        b.upload_populations(&mut g, f).unwrap();
+        b.diagnostics(&g).unwrap()
+    });
+    let cpu = reference();
+    let want = diag(&|f| {
+        let mut g = cpu.create_grid(&s.spec, &geom).unwrap();
+        cpu.upload_populations(&mut g, f).unwrap();
+        cpu.diagnostics(&g).unwrap()
+    });
+    println!(
+        "planted minimum: got {:e} at cell {}, want {:e} at cell {}",
+        got.min_population, got.min_population_cell, want.min_population, want.min_population_cell
+    );
+    // The upload shifts by w_q in f32 and the GPU adds it back in f32: one
+    // rounding of a value of size w_q (1/18) each way.
+    compare_scalar("planted min population", got.min_population, want.min_population, MOMENTS);
+    assert_eq!(want.min_population_cell, low, "the reference picks the lowest of the tied cells");
+    assert_eq!(got.min_population_cell, want.min_population_cell, "min population cell");
+    // The unplanted state: a random minimum somewhere, same cell on both.
+    let (got, want) = (report(b, &s.grid(b)), report(&cpu, &s.grid(&cpu)));
+    println!(
+        "random state: min at cell {} (got) / {} (want)",
+        got.diag.min_population_cell, want.diag.min_population_cell
+    );
+    compare_diag("random state", &got.diag, &want.diag, &want, MOMENTS);
 }
 
 /// Sum over obstacle `k`'s links of |e . dP| per axis: bounds the
@@ -575,7 +628,8 @@ macro_rules! conformance_suite {
             rest_state_and_round_trip, step_periodic, step_walls, step_moving_lid, step_mixed_walls,
             step_inlet_outflow, step_pressure_outlet, step_sphere, step_moving_obstacles,
             step_uniform_force, step_force_field, step_force_differs_from_spec, pure_streaming_is_exact,
-            macroscopic_with_forces, diagnostics_match, diagnostics_non_finite, obstacle_forces_match,
+            macroscopic_with_forces, diagnostics_match, diagnostics_non_finite, diagnostics_min_population_cell,
+            obstacle_forces_match,
             refill_uncovered_cells, periodic_box_100_steps, channel_sphere_200_steps, moving_sphere_run,
             large_grid_split, rejects_bad_input,
         );

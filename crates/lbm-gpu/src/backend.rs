@@ -328,13 +328,19 @@ impl Backend for GpuBackend {
             Ok(bytemuck::pod_collect_to_vec(&raw))
         })?;
         let mut d = Diagnostics { min_population: f64::INFINITY, ..Default::default() };
-        let (mut key, mut cell, mut bad) = (0u32, 0u32, u32::MAX);
+        let (mut key, mut cell, mut bad, mut min_cell) = (0u32, 0u32, u32::MAX, u32::MAX);
         for p in &parts {
             d.mass += p.mass as f64;
             d.momentum[0] += p.mom_x as f64;
             d.momentum[1] += p.mom_y as f64;
             d.momentum[2] += p.mom_z as f64;
-            d.min_population = d.min_population.min(p.min_population as f64);
+            // Partials come in cell order per workgroup but interleaved across
+            // workgroups: ties go to the lowest cell explicitly.
+            let v = p.min_population as f64;
+            if p.min_cell != u32::MAX && (v < d.min_population || (v == d.min_population && p.min_cell < min_cell)) {
+                d.min_population = v;
+                min_cell = p.min_cell;
+            }
             if p.max_key > key || (p.max_key == key && p.max_cell < cell) {
                 key = p.max_key;
                 cell = p.max_cell;
@@ -351,6 +357,8 @@ impl Backend for GpuBackend {
         };
         d.max_speed_cell = if key == 0 { 0 } else { cell as usize };
         d.first_non_finite = (bad != u32::MAX).then_some(bad as usize);
+        // As the CPU: cell 0 when no population was below +inf.
+        d.min_population_cell = if min_cell == u32::MAX { 0 } else { min_cell as usize };
         Ok(d)
     }
 

@@ -92,6 +92,9 @@ pub struct DiagPartial {
     pub mom_z: f32,
     /// Smallest population (NaN left out).
     pub min_population: f32,
+    /// Cell of the smallest population (lowest index among equal values;
+    /// `u32::MAX` when no value was below +inf).
+    pub min_cell: u32,
     /// Largest speed as an ordered key (0: none positive, `u32::MAX`: NaN, else f32 bits).
     pub max_key: u32,
     /// Cell of the largest speed (lowest index among equal keys).
