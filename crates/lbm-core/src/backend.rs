@@ -51,6 +51,8 @@ pub struct Diagnostics {
     pub max_speed_cell: usize,
     /// Smallest population anywhere in non-solid cells.
     pub min_population: f64,
+    /// Cell index of the smallest population.
+    pub min_population_cell: usize,
     /// First cell (lowest index) holding a NaN or infinite population.
     pub first_non_finite: Option<usize>,
     /// Number of non-solid cells summed over.

@@ -16,12 +16,30 @@ pub struct RunParams {
     /// Largest |u| (lattice units) accepted by the check before the run is
     /// stopped as a runaway (default `c_s`, i.e. Mach 1).
     pub max_speed: f64,
+    /// Early warning: the smallest population accepted (default -0.05; the
+    /// weights are 1/36 to 1/3, so a population this negative means the
+    /// distribution has left the physical range).
+    pub min_population: f64,
+    /// Early warning: the largest factor by which max |u| may grow from one
+    /// check to the next once it is above `growth_floor` (default 4).
+    pub max_growth: f64,
+    /// Speeds below this are not tested for growth (default 0.1, Mach 0.17: a
+    /// flow starting from rest, or the pressure wave of an impulsive start,
+    /// grows fast but stays below it; a blow-up passes it on its way to Mach 1).
+    pub growth_floor: f64,
 }
 
 impl Default for RunParams {
     fn default() -> Self {
-        Self { check_every: 50, max_speed: CS }
+        Self { check_every: 50, max_speed: CS, min_population: -0.05, max_growth: 4.0, growth_floor: 0.1 }
     }
+}
+
+/// What the early warning remembers from one check to the next, per grid.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CheckState {
+    /// Max |u| at the last check.
+    pub last_max_speed: f64,
 }
 
 /// One grid with its obstacles, stepped on backend `B`.
@@ -34,6 +52,7 @@ pub struct Simulation<B: Backend> {
     params: RunParams,
     step: u64,
     geom_time: Option<u64>,
+    check_state: CheckState,
     warnings: Vec<String>,
 }
 
@@ -61,7 +80,18 @@ impl<B: Backend> Simulation<B> {
         }
         let geom = Geometry::voxelise(&spec, &obstacles, 0.0);
         let grid = backend.create_grid(&spec, &geom)?;
-        Ok(Self { backend, grid, spec, obstacles, geom, params, step: 0, geom_time: Some(0), warnings })
+        Ok(Self {
+            backend,
+            grid,
+            spec,
+            obstacles,
+            geom,
+            params,
+            step: 0,
+            geom_time: Some(0),
+            check_state: CheckState::default(),
+            warnings,
+        })
     }
 
     /// Warnings raised at set-up (e.g. Mach above 0.3).
@@ -150,10 +180,10 @@ impl<B: Backend> Simulation<B> {
         Ok(())
     }
 
-    /// Checks for NaN/Inf and runaway velocity now.
-    pub fn check(&self) -> Result<Diagnostics> {
+    /// Checks for NaN/Inf, runaway velocity and the early-warning signs now.
+    pub fn check(&mut self) -> Result<Diagnostics> {
         let d = self.backend.diagnostics(&self.grid)?;
-        check_diagnostics(&d, &self.spec, self.step, GridId::Coarse, self.params.max_speed)?;
+        check_diagnostics(&d, &self.spec, self.step, GridId::Coarse, &self.params, &mut self.check_state)?;
         Ok(d)
     }
 
@@ -191,26 +221,49 @@ impl<B: Backend> Simulation<B> {
     }
 }
 
-/// Turns diagnostics into an [`LbmError::Unstable`] when they show NaN/Inf or
-/// a speed above `max_speed`.
-pub fn check_diagnostics(d: &Diagnostics, spec: &GridSpec, step: u64, grid: GridId, max_speed: f64) -> Result<()> {
+/// Turns diagnostics into an [`LbmError::Unstable`] when they show NaN/Inf,
+/// a speed above `max_speed`, a population below `min_population`, or max
+/// |u| growing faster than `max_growth` per check; updates `state`.
+pub fn check_diagnostics(
+    d: &Diagnostics,
+    spec: &GridSpec,
+    step: u64,
+    grid: GridId,
+    p: &RunParams,
+    state: &mut CheckState,
+) -> Result<()> {
+    let fail = |cell: usize, quantity: String, value: f64| LbmError::Unstable {
+        step,
+        grid,
+        cell: spec.dims.coords(cell),
+        quantity,
+        value,
+    };
     if let Some(c) = d.first_non_finite {
-        return Err(LbmError::Unstable {
-            step,
-            grid,
-            cell: spec.dims.coords(c),
-            quantity: "population (NaN or Inf)".into(),
-            value: f64::NAN,
-        });
+        return Err(fail(c, "population (NaN or Inf)".into(), f64::NAN));
     }
-    if d.max_speed.is_nan() || d.max_speed > max_speed {
-        return Err(LbmError::Unstable {
-            step,
-            grid,
-            cell: spec.dims.coords(d.max_speed_cell),
-            quantity: format!("|u| (limit {max_speed:.4})"),
-            value: d.max_speed,
-        });
+    if d.max_speed.is_nan() || d.max_speed > p.max_speed {
+        return Err(fail(d.max_speed_cell, format!("|u| (limit {:.4})", p.max_speed), d.max_speed));
+    }
+    if d.min_population < p.min_population {
+        return Err(fail(
+            d.min_population_cell,
+            format!("population (early warning: below {})", p.min_population),
+            d.min_population,
+        ));
+    }
+    let last = state.last_max_speed;
+    state.last_max_speed = d.max_speed;
+    if last >= p.growth_floor && d.max_speed > p.max_growth * last {
+        return Err(fail(
+            d.max_speed_cell,
+            format!(
+                "growth of max |u| (early warning: x{:.1} since the last check, limit x{})",
+                d.max_speed / last,
+                p.max_growth
+            ),
+            d.max_speed,
+        ));
     }
     Ok(())
 }

@@ -36,7 +36,10 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> Diagnostics {
                 for q in 0..L::Q {
                     let v = f[q * n + c].to_f64() + L::W[q];
                     bad |= !v.is_finite();
-                    p.min_population = p.min_population.min(v);
+                    if v < p.min_population {
+                        p.min_population = v;
+                        p.min_population_cell = c;
+                    }
                 }
                 if bad && p.first_non_finite.is_none() {
                     p.first_non_finite = Some(c);
@@ -66,7 +69,10 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> Diagnostics {
             t.max_speed = p.max_speed;
             t.max_speed_cell = p.max_speed_cell;
         }
-        t.min_population = t.min_population.min(p.min_population);
+        if p.min_population < t.min_population {
+            t.min_population = p.min_population;
+            t.min_population_cell = p.min_population_cell;
+        }
         t.first_non_finite = t.first_non_finite.or(p.first_non_finite);
         t.fluid_cells += p.fluid_cells;
     }

@@ -8,7 +8,7 @@ use crate::error::{GridId, Result, invalid};
 use crate::geometry::{Geometry, Obstacle};
 use crate::grid::{CellKind, GridSpec};
 use crate::lattice::Lattice;
-use crate::solver::{Simulation, check_diagnostics, uncovered_cells};
+use crate::solver::{CheckState, Simulation, check_diagnostics, uncovered_cells};
 use std::time::{Duration, Instant};
 
 /// When a patch exists, in coarse steps: from `start` (inclusive) to `stop` (exclusive).
@@ -63,6 +63,7 @@ struct Live<B: RefineBackend> {
     /// `face_prev` must be recomputed (just started or moved).
     fresh: bool,
     fine_time: f64,
+    check: CheckState,
 }
 
 struct Patch<B: RefineBackend> {
@@ -267,6 +268,7 @@ impl<B: RefineBackend> Refined<B> {
             layout,
             fresh: true,
             fine_time: t as f64,
+            check: CheckState::default(),
         };
         self.fill(&mut live, |_| true, spec.mode, spec.ratio)?;
         let p = &mut self.patches[i];
@@ -394,12 +396,14 @@ impl<B: RefineBackend> Refined<B> {
     }
 
     /// The instability check on every active patch (the coarse grid checks itself).
-    pub fn check_patches(&self) -> Result<()> {
-        let max = self.coarse.params().max_speed;
-        for (i, p) in self.patches.iter().enumerate() {
-            if let Some(l) = &p.live {
-                let d = self.backend().diagnostics(&l.grid)?;
-                check_diagnostics(&d, &l.fine, self.time(), GridId::Patch(i), max)?;
+    pub fn check_patches(&mut self) -> Result<()> {
+        let params = *self.coarse.params();
+        let t = self.time();
+        let backend = self.coarse.backend();
+        for (i, p) in self.patches.iter_mut().enumerate() {
+            if let Some(l) = p.live.as_mut() {
+                let d = backend.diagnostics(&l.grid)?;
+                check_diagnostics(&d, &l.fine, t, GridId::Patch(i), &params, &mut l.check)?;
             }
         }
         Ok(())
