@@ -1,11 +1,12 @@
 // Filling a patch (twin of fill_patch in lbm-core's cpu/refine.rs): the
-// pre-collision values of a face buffer collided once (BGK with Guo's
-// forcing, uniform force, no special cells: bgk_guo in stream_collide.wgsl)
+// pre-collision values of a face buffer collided once (the fine grid's
+// operator with Guo's forcing, uniform force, no special cells: collide in
+// stream_collide.wgsl)
 // and written at the layout's fine cells. The host runs it once per
 // population buffer, so both hold the filled values.
 //
 // Bindings: group 0 the fine grid, group 2 `dst` (one population buffer),
-// group 3 the face buffer with omega and force in its uniform
+// group 3 the face buffer with omega, operator, omega- and force in its uniform
 // (shared/refine.wgsl). One invocation per node.
 
 @compute @workgroup_size(64)
@@ -25,7 +26,7 @@ fn refine_fill(
         f[q] = face[q * m + k];
     }
     let has_force = face_params.has_force != 0u;
-    bgk_guo(&f, face_params.force.xyz, has_force, face_params.omega);
+    collide(&f, face_params.force.xyz, has_force, face_params.omega, face_params.model, face_params.omega_minus);
     let c = face_cells[k];
     // @unroll
     for (var q = 0u; q < Q; q++) {

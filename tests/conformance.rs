@@ -253,12 +253,6 @@ fn compare_reports(what: &str, got: &Report, want: &Report, tol: Tol) {
     compare_diag(what, &got.diag, &want.diag, want, tol);
 }
 
-fn one_step<B: Lbm>(b: &B, what: &str, setup: &Setup) {
-    let p = StepParams::from_spec(&setup.spec);
-    let (got, want) = run_both(b, setup, 1, p);
-    compare_reports(what, &got, &want, ONE_STEP);
-}
-
 // ---------------------------------------------------------------- tests
 
 fn rest_state_and_round_trip<B: Lbm>(b: &B) {
@@ -273,72 +267,130 @@ fn rest_state_and_round_trip<B: Lbm>(b: &B) {
     compare("round trip", &mine.f, &cpu.f, EXACT);
 }
 
-fn step_periodic<B: Lbm>(b: &B) {
-    one_step(b, "periodic", &Setup::new(spec(Boundaries::periodic())));
-}
-
-fn step_walls<B: Lbm>(b: &B) {
-    one_step(b, "closed box", &Setup::new(spec(Boundaries::closed())));
-}
-
-fn step_moving_lid<B: Lbm>(b: &B) {
-    let bc = Boundaries::closed().with(Face::YMax, FaceBc::Wall { velocity: [0.08, 0.0, 0.03] });
-    one_step(b, "moving lid", &Setup::new(spec(bc)));
-}
-
-fn step_mixed_walls<B: Lbm>(b: &B) {
-    // Walls moving on two axes meet at edges: the x wall wins (first axis).
-    let bc = Boundaries::periodic()
-        .with(Face::XMin, FaceBc::Wall { velocity: [0.0, 0.04, 0.0] })
-        .with(Face::XMax, FaceBc::WALL)
-        .with(Face::YMin, FaceBc::Wall { velocity: [0.05, 0.0, 0.02] })
-        .with(Face::YMax, FaceBc::Outflow);
-    one_step(b, "mixed walls", &Setup::new(spec(bc)));
-}
-
-fn step_inlet_outflow<B: Lbm>(b: &B) {
-    one_step(b, "inlet + outflow", &Setup::new(spec(channel(FaceBc::Outflow))));
-}
-
-fn step_pressure_outlet<B: Lbm>(b: &B) {
-    let bc =
-        channel(FaceBc::PressureOutlet { rho: 1.01 }).with(Face::ZMin, FaceBc::WALL).with(Face::ZMax, FaceBc::WALL);
-    one_step(b, "inlet + pressure outlet", &Setup::new(spec(bc)));
-}
-
-fn step_sphere<B: Lbm>(b: &B) {
+/// The one-step set-ups on the odd grid: every face condition, obstacles
+/// (static and moving), uniform force, force field, and a step force that
+/// differs from the spec's (its `StepParams`; `None`: from the spec).
+fn boundary_setups() -> Vec<(&'static str, Setup, Option<StepParams<f32>>)> {
+    let plain = |name, bc| (name, Setup::new(spec(bc)), None);
+    let mut out = vec![
+        plain("periodic", Boundaries::periodic()),
+        plain("closed box", Boundaries::closed()),
+        plain("moving lid", Boundaries::closed().with(Face::YMax, FaceBc::Wall { velocity: [0.08, 0.0, 0.03] })),
+        // Walls moving on two axes meet at edges: the x wall wins (first axis).
+        plain(
+            "mixed walls",
+            Boundaries::periodic()
+                .with(Face::XMin, FaceBc::Wall { velocity: [0.0, 0.04, 0.0] })
+                .with(Face::XMax, FaceBc::WALL)
+                .with(Face::YMin, FaceBc::Wall { velocity: [0.05, 0.0, 0.02] })
+                .with(Face::YMax, FaceBc::Outflow),
+        ),
+        plain("inlet + outflow", channel(FaceBc::Outflow)),
+        plain(
+            "inlet + pressure outlet",
+            channel(FaceBc::PressureOutlet { rho: 1.01 }).with(Face::ZMin, FaceBc::WALL).with(Face::ZMax, FaceBc::WALL),
+        ),
+    ];
     let mut s = Setup::new(spec(channel(FaceBc::Outflow)));
     s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.6, [0.0; 3])];
-    one_step(b, "static sphere", &s);
-}
-
-fn step_moving_obstacles<B: Lbm>(b: &B) {
+    out.push(("static sphere", s, None));
     let mut s = Setup::new(spec(Boundaries::periodic()));
     s.obstacles = vec![
         sphere([5.0, 5.5, 4.0], 2.2, [0.03, -0.01, 0.0]),
         Obstacle { shape: Shape::Cuboid { min: [11.0, 2.0, 2.0], max: [13.5, 8.0, 5.0] }, velocity: [0.0, 0.02, 0.04] },
     ];
-    one_step(b, "moving obstacles", &s);
-}
-
-fn step_uniform_force<B: Lbm>(b: &B) {
-    let s = Setup::new(spec(Boundaries::periodic()).with_force([2e-4, -1e-4, 5e-5]));
-    one_step(b, "uniform force", &s);
-}
-
-fn step_force_field<B: Lbm>(b: &B) {
+    out.push(("moving obstacles", s, None));
+    out.push(("uniform force", Setup::new(spec(Boundaries::periodic()).with_force([2e-4, -1e-4, 5e-5])), None));
     let mut s = Setup::new(spec(channel(FaceBc::Outflow)).with_force([1e-4, 0.0, 0.0]));
     s.field = Some(random_field(ODD, 11, 3e-4));
     s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.0, [0.0; 3])];
-    one_step(b, "force field", &s);
+    out.push(("force field", s, None));
+    // The step force comes from StepParams; macroscopic uses the spec's.
+    let s = Setup::new(spec(Boundaries::periodic()).with_force([1e-4, 0.0, 0.0]));
+    out.push(("step force != spec force", s, Some(StepParams { omega: 1.3, force: [0.0, 3e-4, -2e-4] })));
+    out
+}
+
+/// One step of the set-up `name` of [`boundary_setups`] with operator `c`.
+fn one_step_of<B: Lbm>(b: &B, name: &str, c: Collision) {
+    let (what, mut s, p) = boundary_setups().into_iter().find(|x| x.0 == name).expect("a known set-up");
+    s.spec.collision = c;
+    let p = p.unwrap_or_else(|| StepParams::from_spec(&s.spec));
+    let (got, want) = run_both(b, &s, 1, p);
+    let label = if c == Collision::Bgk { what.to_string() } else { format!("{c:?}: {what}") };
+    compare_reports(&label, &got, &want, ONE_STEP);
+}
+
+fn step_periodic<B: Lbm>(b: &B) {
+    one_step_of(b, "periodic", Collision::Bgk);
+}
+
+fn step_walls<B: Lbm>(b: &B) {
+    one_step_of(b, "closed box", Collision::Bgk);
+}
+
+fn step_moving_lid<B: Lbm>(b: &B) {
+    one_step_of(b, "moving lid", Collision::Bgk);
+}
+
+fn step_mixed_walls<B: Lbm>(b: &B) {
+    one_step_of(b, "mixed walls", Collision::Bgk);
+}
+
+fn step_inlet_outflow<B: Lbm>(b: &B) {
+    one_step_of(b, "inlet + outflow", Collision::Bgk);
+}
+
+fn step_pressure_outlet<B: Lbm>(b: &B) {
+    one_step_of(b, "inlet + pressure outlet", Collision::Bgk);
+}
+
+fn step_sphere<B: Lbm>(b: &B) {
+    one_step_of(b, "static sphere", Collision::Bgk);
+}
+
+fn step_moving_obstacles<B: Lbm>(b: &B) {
+    one_step_of(b, "moving obstacles", Collision::Bgk);
+}
+
+fn step_uniform_force<B: Lbm>(b: &B) {
+    one_step_of(b, "uniform force", Collision::Bgk);
+}
+
+fn step_force_field<B: Lbm>(b: &B) {
+    one_step_of(b, "force field", Collision::Bgk);
 }
 
 fn step_force_differs_from_spec<B: Lbm>(b: &B) {
-    // The step force comes from StepParams; macroscopic uses the spec's.
-    let s = Setup::new(spec(Boundaries::periodic()).with_force([1e-4, 0.0, 0.0]));
-    let p = StepParams { omega: 1.3, force: [0.0, 3e-4, -2e-4] };
-    let (got, want) = run_both(b, &s, 1, p);
-    compare_reports("step force != spec force", &got, &want, ONE_STEP);
+    one_step_of(b, "step force != spec force", Collision::Bgk);
+}
+
+/// TRT at the most stable magic parameter, at the one that puts walls
+/// mid-link, and regularised BGK.
+const OTHER_MODELS: [Collision; 3] =
+    [Collision::Trt { magic: 0.25 }, Collision::Trt { magic: 3.0 / 16.0 }, Collision::Regularized];
+
+/// One step of every set-up with `c`. Tolerance ONE_STEP as for BGK: TRT
+/// adds the pair sums and the split source, the regularised operator the six
+/// 19-term Pi_neq sums (of values ~1e-3) and their contraction, a few dozen
+/// more f32 roundings of values <= 1, still well below 1e-6.
+fn every_setup_with<B: Lbm>(b: &B, c: Collision) {
+    assert!(b.supports_collision(&c), "{} declared", c.name());
+    for (name, _, _) in boundary_setups() {
+        one_step_of(b, name, c);
+    }
+}
+
+fn step_trt_quarter<B: Lbm>(b: &B) {
+    every_setup_with(b, OTHER_MODELS[0]);
+}
+
+fn step_trt_three_sixteenths<B: Lbm>(b: &B) {
+    every_setup_with(b, OTHER_MODELS[1]);
+}
+
+fn step_regularized<B: Lbm>(b: &B) {
+    every_setup_with(b, OTHER_MODELS[2]);
 }
 
 fn pure_streaming_is_exact<B: Lbm>(b: &B) {
@@ -527,17 +579,33 @@ fn refill_uncovered_cells<B: Lbm>(b: &B) {
     compare_reports("step after refill", &report(b, &g), &report(&cpu, &r), run_tol(2));
 }
 
-fn periodic_box_100_steps<B: Lbm>(b: &B) {
-    let mut s =
-        Setup::new(GridSpec::new(Dims::new(24, 20, 16), 0.7, Boundaries::periodic()).with_force([1e-5, 0.0, 0.0]));
+fn periodic_box_run<B: Lbm>(b: &B, c: Collision) {
+    let mut s = Setup::new(
+        GridSpec::new(Dims::new(24, 20, 16), 0.7, Boundaries::periodic())
+            .with_force([1e-5, 0.0, 0.0])
+            .with_collision(c),
+    );
     s.seed = 21;
     let (got, want) = run_both(b, &s, 100, StepParams::from_spec(&s.spec));
-    compare_reports("periodic box, 100 steps", &got, &want, run_tol(100));
+    compare_reports(&format!("periodic box, {c:?}, 100 steps"), &got, &want, run_tol(100));
     // And a physical check on both: mass is conserved to f32 round-off.
     let cells = 24.0 * 20.0 * 16.0;
     let m0 = report(b, &s.grid(b)).diag.mass;
     println!("mass drift over 100 steps: {:.3e}", got.diag.mass - m0);
     assert!((got.diag.mass - m0).abs() < 1e-6 * cells);
+}
+
+fn periodic_box_100_steps<B: Lbm>(b: &B) {
+    periodic_box_run(b, Collision::Bgk);
+}
+
+/// The run bound holds for TRT and regularised BGK as for BGK: both are
+/// linearly stable at tau = 0.7 and low Mach (the regularised operator
+/// damps the ghost modes more, TRT at Lambda <= 1/4 no less than BGK).
+fn periodic_box_100_steps_other_models<B: Lbm>(b: &B) {
+    for c in OTHER_MODELS {
+        periodic_box_run(b, c);
+    }
 }
 
 fn channel_sphere_200_steps<B: Lbm>(b: &B) {
@@ -627,10 +695,12 @@ macro_rules! conformance_suite {
         conformance_suite!(@tests $backend;
             rest_state_and_round_trip, step_periodic, step_walls, step_moving_lid, step_mixed_walls,
             step_inlet_outflow, step_pressure_outlet, step_sphere, step_moving_obstacles,
-            step_uniform_force, step_force_field, step_force_differs_from_spec, pure_streaming_is_exact,
+            step_uniform_force, step_force_field, step_force_differs_from_spec, step_trt_quarter,
+            step_trt_three_sixteenths, step_regularized, pure_streaming_is_exact,
             macroscopic_with_forces, diagnostics_match, diagnostics_non_finite, diagnostics_min_population_cell,
             obstacle_forces_match,
-            refill_uncovered_cells, periodic_box_100_steps, channel_sphere_200_steps, moving_sphere_run,
+            refill_uncovered_cells, periodic_box_100_steps, periodic_box_100_steps_other_models,
+            channel_sphere_200_steps, moving_sphere_run,
             large_grid_split, rejects_bad_input,
         );
     };

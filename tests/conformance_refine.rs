@@ -8,10 +8,12 @@
 //!
 //! Part 1: one application of each stage (`spatial_interp` in both modes at
 //! both time levels, `temporal_interp`, `rescale` with a force,
-//! `stream_collide_patch`, `fill_patch`, `shift_patch`) on an odd coarse grid
+//! `stream_collide_patch`, `fill_patch`, `shift_patch`; the rescaling, the
+//! patch step and the fill also with TRT at Lambda 1/4 and 3/16 and with
+//! regularised BGK) on an odd coarse grid
 //! (17x12x9, inlet, pressure outlet, walls, a sphere) with patches of ratio
 //! 2, 3 and 4 whose origins lie off the coarse nodes. Part 2: whole runs of
-//! the driver (`Refined`): a static patch, a patch following a moving
+//! the driver (`Refined`): a static patch (with each operator), a patch following a moving
 //! sphere, patches started and stopped mid-run.
 //!
 //! Without an adapter the GPU tests print why and pass, unless
@@ -144,7 +146,8 @@ const FORCE: [f64; 3] = [2e-5, -1e-5, 5e-6];
 
 /// 17x12x9, velocity inlet at x_min, pressure outlet at x_max, walls on y
 /// and z, a uniform force, and a sphere inside the patches.
-fn coarse_spec() -> GridSpec {
+/// The collision operator is `c` (the patches inherit it).
+fn coarse_spec_with(c: Collision) -> GridSpec {
     GridSpec::new(
         Dims::new(17, 12, 9),
         0.7,
@@ -153,7 +156,13 @@ fn coarse_spec() -> GridSpec {
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     )
     .with_force(FORCE)
+    .with_collision(c)
 }
+
+/// TRT at the most stable magic parameter, at the one that puts walls
+/// mid-link, and regularised BGK.
+const OTHER_MODELS: [Collision; 3] =
+    [Collision::Trt { magic: 0.25 }, Collision::Trt { magic: 3.0 / 16.0 }, Collision::Regularized];
 
 fn coarse_obstacles() -> Vec<Obstacle> {
     vec![Obstacle::fixed(Shape::Sphere { center: [8.3, 5.6, 4.4], radius: 2.3 })]
@@ -185,7 +194,12 @@ struct Grids<B: Rb> {
 /// the two time levels differ. The fine spec, geometry and interface layout
 /// of `patch` as the driver makes them.
 fn grids<B: Rb>(b: &B, patch: &PatchSpec) -> Grids<B> {
-    let cs = coarse_spec();
+    grids_with(b, patch, Collision::Bgk)
+}
+
+/// [`grids`] with collision operator `c` on both grids.
+fn grids_with<B: Rb>(b: &B, patch: &PatchSpec, c: Collision) -> Grids<B> {
+    let cs = coarse_spec_with(c);
     let cg = Geometry::voxelise(&cs, &coarse_obstacles(), 0.0);
     let mut coarse = b.create_grid(&cs, &cg).expect("coarse grid");
     b.upload_populations(&mut coarse, &random_state(cs.dims.cells(), 3)).expect("upload");
@@ -359,11 +373,60 @@ fn rescale_matches<B: Rb>(b: &B) {
     }
 }
 
+fn rescale_other_models_match<B: Rb>(b: &B) {
+    // The TRT / regularised forms (Rescale::trt, Rescale::regularize): the
+    // CPU works in f64 node by node, the GPU in f32 on plain f, so the GPU's
+    // error is its own f32 round-off (a few dozen roundings, TRANSFORM).
+    let cpu = reference();
+    for n in RATIOS {
+        let g = grids(b, &patch_for(n));
+        let f = random_state(g.layout.len(), 13);
+        for c in OTHER_MODELS {
+            for (what, force) in [("with force", FORCE), ("no force", [0.0; 3])] {
+                let r = Rescale::for_collision(&c, 0.7, n, force);
+                assert!(r.trt.is_some() || r.regularize, "{c:?} takes the general form");
+                let mut fg = face_with(b, &g.layout, &f);
+                let mut fr = face_with(&cpu, &g.layout, &f);
+                b.rescale(&mut fg, &r).unwrap();
+                cpu.rescale(&mut fr, &r).unwrap();
+                let (got, want) = (b.download_face(&fg).unwrap(), cpu.download_face(&fr).unwrap());
+                compare(&format!("rescale n={n} {c:?} {what}"), &got, &want, tol_for::<B>(TRANSFORM));
+                // And it is not the BGK form (the test sees the operator).
+                let mut fb = face_with(&cpu, &g.layout, &f);
+                cpu.rescale(&mut fb, &Rescale::new(0.7, n, force)).unwrap();
+                let d =
+                    cpu.download_face(&fb).unwrap().iter().zip(&want).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+                println!("rescale n={n} {c:?} {what}: differs from the BGK form by up to {d:.3e}");
+                if matches!(c, Collision::Regularized) {
+                    assert!(d > 1e-6, "the projection changes the random non-equilibrium part");
+                }
+            }
+        }
+    }
+}
+
 fn stream_collide_patch_matches<B: Rb>(b: &B) {
+    stream_collide_patch_with(b, Collision::Bgk);
+    // A layout of another grid is refused.
+    let g = grids(b, &patch_for(2));
+    let other = grids(b, &patch_for(3));
+    let mut fine = fine_grid(b, &g, 1);
+    let face = b.create_face_buffer(&other.layout).unwrap();
+    assert!(b.stream_collide_patch(&mut fine, &face, &StepParams::from_spec(&g.fine_spec)).is_err());
+}
+
+fn stream_collide_patch_other_models<B: Rb>(b: &B) {
+    for c in OTHER_MODELS {
+        stream_collide_patch_with(b, c);
+    }
+}
+
+fn stream_collide_patch_with<B: Rb>(b: &B, c: Collision) {
     let cpu = reference();
     for n in RATIOS {
         let p = patch_for(n);
-        let (g, r) = (grids(b, &p), grids(&cpu, &p));
+        let (g, r) = (grids_with(b, &p, c), grids_with(&cpu, &p, c));
+        assert_eq!(g.fine_spec.collision, c, "the patch inherits the operator");
         let f = random_state(g.layout.len(), 17);
         let (mut fine_g, mut fine_r) = (fine_grid(b, &g, 19), fine_grid(&cpu, &r, 19));
         let (fg, fr) = (face_with(b, &g.layout, &f), face_with(&cpu, &r.layout, &f));
@@ -371,7 +434,7 @@ fn stream_collide_patch_matches<B: Rb>(b: &B) {
         let params = StepParams::from_spec(&g.fine_spec);
         b.stream_collide_patch(&mut fine_g, &fg, &params).unwrap();
         cpu.stream_collide_patch(&mut fine_r, &fr, &params).unwrap();
-        let what = format!("stream_collide_patch n={n} ({} interface nodes)", g.layout.len());
+        let what = format!("stream_collide_patch {c:?} n={n} ({} interface nodes)", g.layout.len());
         compare(
             &what,
             &b.download_populations(&fine_g).unwrap(),
@@ -381,12 +444,6 @@ fn stream_collide_patch_matches<B: Rb>(b: &B) {
         let (mg, mr) = (b.macroscopic(&fine_g).unwrap(), cpu.macroscopic(&fine_r).unwrap());
         compare(&format!("{what} rho"), &mg.rho, &mr.rho, tol_for::<B>(TRANSFORM));
     }
-    // A layout of another grid is refused.
-    let g = grids(b, &patch_for(2));
-    let other = grids(b, &patch_for(3));
-    let mut fine = fine_grid(b, &g, 1);
-    let face = b.create_face_buffer(&other.layout).unwrap();
-    assert!(b.stream_collide_patch(&mut fine, &face, &StepParams::from_spec(&g.fine_spec)).is_err());
 }
 
 /// What the previous (non-current) population buffer of `grid` holds, as
@@ -428,10 +485,20 @@ fn compare_both_buffers<B: Rb>(what: &str, b: &B, g: &B::Grid, r: &<Cpu as Backe
 }
 
 fn fill_patch_matches<B: Rb>(b: &B) {
+    fill_patch_with(b, Collision::Bgk);
+}
+
+fn fill_patch_other_models<B: Rb>(b: &B) {
+    for c in OTHER_MODELS {
+        fill_patch_with(b, c);
+    }
+}
+
+fn fill_patch_with<B: Rb>(b: &B, c: Collision) {
     let cpu = reference();
     for n in RATIOS {
         let p = patch_for(n);
-        let (g, r) = (grids(b, &p), grids(&cpu, &p));
+        let (g, r) = (grids_with(b, &p, c), grids_with(&cpu, &p, c));
         // A slab, as a moving patch uncovers, and the whole patch, as a start does.
         let nz = g.fine_spec.dims.nz;
         let slab = FaceLayout::from_cells(&g.fine_spec, |c| c[0] < 2 || c[2] >= nz - 1);
@@ -443,7 +510,7 @@ fn fill_patch_matches<B: Rb>(b: &B) {
             let params = StepParams::from_spec(&g.fine_spec);
             b.fill_patch(&mut fine_g, &face_with(b, &layout, &f), &params).unwrap();
             cpu.fill_patch(&mut fine_r, &face_with(&cpu, &layout, &f), &params).unwrap();
-            let what = format!("fill_patch n={n} {what} ({} nodes)", layout.len());
+            let what = format!("fill_patch {c:?} n={n} {what} ({} nodes)", layout.len());
             compare_both_buffers(&what, b, &fine_g, &fine_r, &g.fine_spec, tol_for::<B>(TRANSFORM));
         }
     }
@@ -484,13 +551,19 @@ const U_IN: f64 = 0.05;
 /// A channel of `dims` with the Fig. 5 boundaries (inlet at x_min, pressure
 /// outlet at x_max, walls elsewhere), started at the inlet's uniform flow.
 fn channel_sim<B: Rb>(b: &B, dims: Dims, tau: f64, obstacles: Vec<Obstacle>) -> Simulation<B> {
+    channel_sim_with(b, dims, tau, obstacles, Collision::Bgk)
+}
+
+/// [`channel_sim`] with collision operator `c`.
+fn channel_sim_with<B: Rb>(b: &B, dims: Dims, tau: f64, obstacles: Vec<Obstacle>, c: Collision) -> Simulation<B> {
     let spec = GridSpec::new(
         dims,
         tau,
         Boundaries::closed()
             .with(Face::XMin, FaceBc::Inlet { velocity: [U_IN, 0.0, 0.0] })
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
-    );
+    )
+    .with_collision(c);
     let mut s = Simulation::new(b.clone(), spec, obstacles, RunParams::default()).expect("coarse simulation");
     s.set_equilibrium(|_| (1.0, [U_IN, 0.0, 0.0])).unwrap();
     s
@@ -523,17 +596,30 @@ fn compare_runs<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, tol: T
 }
 
 fn static_patch_30_steps<B: Rb>(b: &B) {
+    static_patch_run(b, Collision::Bgk);
+}
+
+/// The same run bound as BGK: both operators are linearly stable here
+/// (tau 0.6 coarse, 0.7 fine, Mach 0.09), so round-off is not amplified.
+fn static_patch_30_steps_other_models<B: Rb>(b: &B) {
+    for c in OTHER_MODELS {
+        static_patch_run(b, c);
+    }
+}
+
+fn static_patch_run<B: Rb>(b: &B, c: Collision) {
     // A small version of the paper's Fig. 5 set-up.
     let sphere = || vec![Obstacle::fixed(Shape::Sphere { center: [10.0, 8.0, 7.0], radius: 2.5 })];
-    let mut got = Refined::new(channel_sim(b, Dims::new(25, 17, 15), 0.6, sphere()));
-    let mut want = Refined::new(channel_sim(&reference(), Dims::new(25, 17, 15), 0.6, sphere()));
+    let dims = Dims::new(25, 17, 15);
+    let mut got = Refined::new(channel_sim_with(b, dims, 0.6, sphere(), c));
+    let mut want = Refined::new(channel_sim_with(&reference(), dims, 0.6, sphere(), c));
     let spec = PatchSpec::new([5.5, 3.5, 3.0], Dims::new(21, 19, 17), 2);
     for r in [&mut got as &mut dyn AddPatch, &mut want] {
         r.add(spec, None, PatchSchedule::ALWAYS);
     }
     got.run(30).unwrap();
     want.run(30).unwrap();
-    compare_runs("static patch n=2, 30 coarse steps", &got, &want, tol_for::<B>(run_tol(30, 2)));
+    compare_runs(&format!("static patch n=2 {c:?}, 30 coarse steps"), &got, &want, tol_for::<B>(run_tol(30, 2)));
 }
 
 fn moving_patch_follows_sphere<B: Rb>(b: &B) {
@@ -595,8 +681,10 @@ macro_rules! refine_suite {
     ($backend:expr) => {
         refine_suite!(@tests $backend;
             coarse_state_matches, spatial_interp_matches, spatial_interp_after_geometry_change,
-            face_round_trip, temporal_interp_matches, rescale_matches, stream_collide_patch_matches,
-            fill_patch_matches, shift_patch_matches, static_patch_30_steps, moving_patch_follows_sphere,
+            face_round_trip, temporal_interp_matches, rescale_matches, rescale_other_models_match,
+            stream_collide_patch_matches, stream_collide_patch_other_models, fill_patch_matches,
+            fill_patch_other_models, shift_patch_matches, static_patch_30_steps,
+            static_patch_30_steps_other_models, moving_patch_follows_sphere,
             patches_started_and_stopped,
         );
     };

@@ -103,6 +103,15 @@ fn lattice_constants_match_the_rust_table() {
     for q in 0..D3Q19::Q {
         assert_eq!((w[q] as f32).to_bits(), (D3Q19::W[q] as f32).to_bits(), "W[{q}]");
     }
+    // The regularised operator's constants: f64 products rounded once.
+    let cs2 = constant(&m, "CS2");
+    assert_eq!((cs2[0] as f32).to_bits(), (D3Q19::CS2 as f32).to_bits(), "CS2");
+    for (name, k) in [("W_45", 4.5), ("W_15", 1.5)] {
+        let v = constant(&m, name);
+        for q in 0..D3Q19::Q {
+            assert_eq!((v[q] as f32).to_bits(), ((D3Q19::W[q] * k) as f32).to_bits(), "{name}[{q}]");
+        }
+    }
     let num = constant(&m, "W_NUM");
     for q in 0..D3Q19::Q {
         assert_eq!(num[q] / shader::W_DEN as f64, D3Q19::W[q], "W_NUM[{q}]");
@@ -143,5 +152,56 @@ fn host_structs_match_wgsl_layouts() {
         let wgsl = wgsl_size(file, name) as usize;
         println!("{name}: WGSL {wgsl} bytes, Rust {host} bytes");
         assert_eq!(wgsl, host, "{name} in {} and its Rust twin differ", file.path);
+    }
+}
+
+/// naga's member offsets of the struct `name` in the stage `file`, by member name.
+fn wgsl_offsets(file: &shader::ShaderFile, name: &str) -> Vec<(String, u32)> {
+    let src = shader::source(file, 19);
+    let (m, _) = shader::validate(&src, file.path).unwrap();
+    let ty = m.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).map(|(_, t)| t);
+    match ty.map(|t| &t.inner) {
+        Some(naga::TypeInner::Struct { members, .. }) => {
+            members.iter().map(|mb| (mb.name.clone().unwrap_or_default(), mb.offset)).collect()
+        }
+        _ => panic!("no struct {name} in {}", file.path),
+    }
+}
+
+#[test]
+fn uniform_fields_sit_where_the_shaders_read_them() {
+    // Same size is not enough: two fields swapped would pass the size check.
+    use std::mem::offset_of;
+    let grid = [
+        ("omega", offset_of!(GridParams, omega)),
+        ("has_force", offset_of!(GridParams, has_force)),
+        ("has_field", offset_of!(GridParams, has_field)),
+        ("collision", offset_of!(GridParams, collision)),
+        ("step_force", offset_of!(GridParams, step_force)),
+        ("spec_force", offset_of!(GridParams, spec_force)),
+        ("omega_minus", offset_of!(GridParams, omega_minus)),
+        ("faces", offset_of!(GridParams, faces)),
+    ];
+    let refine = [
+        ("factor", offset_of!(RefineParams, factor)),
+        ("force_coef", offset_of!(RefineParams, force_coef)),
+        ("has_force", offset_of!(RefineParams, has_force)),
+        ("omega", offset_of!(RefineParams, omega)),
+        ("model", offset_of!(RefineParams, model)),
+        ("force", offset_of!(RefineParams, force)),
+        ("factor_minus", offset_of!(RefineParams, factor_minus)),
+        ("omega_minus", offset_of!(RefineParams, omega_minus)),
+        ("regularize", offset_of!(RefineParams, regularize)),
+        ("split_force", offset_of!(RefineParams, split_force)),
+    ];
+    for (file, name, fields) in
+        [(&shader::STREAM_COLLIDE, "Params", &grid[..]), (&shader::REFINE_RESCALE, "RefineParams", &refine[..])]
+    {
+        let wgsl = wgsl_offsets(file, name);
+        for &(field, host) in fields {
+            let at = wgsl.iter().find(|(n, _)| n == field).unwrap_or_else(|| panic!("{name}.{field} not in WGSL")).1;
+            assert_eq!(at as usize, host, "{name}.{field}: WGSL offset {at}, Rust {host}");
+        }
+        println!("{name}: {} field offsets agree", fields.len());
     }
 }

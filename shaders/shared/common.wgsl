@@ -33,13 +33,24 @@ struct Params {
     has_force: u32,
     // 1 when a per-cell force field is bound.
     has_field: u32,
-    pad0: u32,
+    // Collision operator of the grid (COLL_*).
+    collision: u32,
     // Force of this step (StepParams::force); w unused.
     step_force: vec4<f32>,
     // Force of the grid spec, used by macroscopic and diagnostics.
     spec_force: vec4<f32>,
+    // TRT's omega- for this step's omega (rounded from f64 on the host).
+    omega_minus: f32,
+    pad1: u32,
+    pad2: u32,
+    pad3: u32,
     faces: array<FaceBc, 6>,
 }
+
+// Collision operators (lbm_core::grid::Collision; lbm-gpu uniforms.rs COLL_*).
+const COLL_BGK: u32 = 0u;
+const COLL_TRT: u32 = 1u;
+const COLL_REG: u32 = 2u;
 
 const KIND_FLUID: u32 = 0u;
 const KIND_WALL: u32 = 1u;
@@ -107,6 +118,28 @@ fn feq_shifted(q: u32, rho_dev: f32, u: vec3<f32>) -> f32 {
     let eu = e.x * u.x + e.y * u.y + e.z * u.z;
     let usq = u.x * u.x + u.y * u.y + u.z * u.z;
     return W[q] * (rho_dev + (1.0 + rho_dev) * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq));
+}
+
+// Guo's source S_q = w_q [3 (e_q - u) + 9 (e_q . u) e_q] . F (same
+// operation order as the CPU's `source`).
+fn guo_source(q: u32, u: vec3<f32>, force: vec3<f32>) -> f32 {
+    let e = vec3<f32>(E[q]);
+    let eu = e.x * u.x + e.y * u.y + e.z * u.z;
+    let ef = e.x * force.x + e.y * force.y + e.z * force.z;
+    let uf = u.x * force.x + u.y * force.y + u.z * force.z;
+    return W[q] * (3.0 * (ef - uf) + 9.0 * eu * ef);
+}
+
+// a + s v for a sign s in {-1, 0, 1}, without multiplying (as the CPU's
+// moment loops: an infinite v does not turn into NaN where s = 0).
+fn add_signed(a: f32, s: i32, v: f32) -> f32 {
+    if (s == 1) {
+        return a + v;
+    }
+    if (s == -1) {
+        return a - v;
+    }
+    return a;
 }
 
 // Adds +v, -v or nothing per axis, as the CPU moment loops do (no 0 * v, so

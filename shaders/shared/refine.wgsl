@@ -24,9 +24,21 @@ struct RefineParams {
     has_force: u32,
     // Fill: relaxation rate of the collision.
     omega: f32,
-    pad0: u32,
+    // Fill: the fine grid's collision operator (COLL_*). Rescale: 0 the BGK
+    // form, 1 the TRT / regularised form.
+    model: u32,
     // Rescale: coarse force. Fill: the step's uniform force. w unused.
     force: vec4<f32>,
+    // Rescale (TRT / regularised form): factor on the antisymmetric part.
+    factor_minus: f32,
+    // Fill: TRT's omega-.
+    omega_minus: f32,
+    // Rescale (TRT / regularised form): 1 to project on the Hermite moments.
+    regularize: u32,
+    pad1: u32,
+    // Rescale (TRT / regularised form): weights of the symmetric and
+    // antisymmetric force parts, coarse (x, y) and fine (z, w).
+    split_force: vec4<f32>,
 }
 
 // Mirrors `StencilEntry` in lbm-gpu/src/uniforms.rs.

@@ -260,6 +260,8 @@ impl Backend for GpuBackend {
         self.ctx.checked("stream_collide", || {
             let prm = &mut grid.params;
             prm.omega = p.omega;
+            // As the CPU's Relax::new: omega- from the step's omega, in f64.
+            prm.omega_minus = grid.spec.collision.omega_minus(p.omega as f64) as f32;
             prm.step_force = [p.force[0], p.force[1], p.force[2], 0.0];
             prm.has_force = (grid.has_field || p.force.iter().any(|&v| v != 0.0)) as u32;
             self.ctx.write(&grid.params_buf, 0, bytemuck::bytes_of(prm));
@@ -444,6 +446,12 @@ impl Backend for GpuBackend {
             );
             Ok(())
         })
+    }
+
+    /// BGK, TRT and regularised BGK: every kernel that collides (the step,
+    /// its patch variant, the fill) and the rescaling run all three.
+    fn supports_collision(&self, _: &lbm_core::grid::Collision) -> bool {
+        true
     }
 
     fn sync(&self) -> Result<()> {

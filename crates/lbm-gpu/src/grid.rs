@@ -13,7 +13,7 @@ use lbm_core::lattice::{D3Q19, Lattice};
 use crate::context::Context;
 use crate::kernels::Kernels;
 use crate::shader::{FORCE, SRC};
-use crate::uniforms::GridParams;
+use crate::uniforms::{GridParams, collision_code};
 
 /// Floats per slot of the wall table (`SLOT_STRIDE` in common.wgsl).
 const SLOT_STRIDE: usize = 24;
@@ -128,6 +128,8 @@ impl GpuGrid {
         let per = kernels.per;
         let mut params = GridParams::new(spec.dims.arr(), &spec.boundaries, spec.force);
         params.omega = (1.0 / spec.tau) as f32;
+        params.collision = collision_code(&spec.collision);
+        params.omega_minus = spec.collision.omega_minus(1.0 / spec.tau) as f32;
         let params_buf = ctx.uniform("grid params", std::mem::size_of::<GridParams>() as u64);
         ctx.write(&params_buf, 0, bytemuck::bytes_of(&params));
         let cells_buf = ctx.storage("cells", 4 * n as u64);

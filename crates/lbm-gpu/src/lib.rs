@@ -15,6 +15,11 @@
 //! - [`GpuFace`]: a face buffer of a patch; `GpuBackend` implements
 //!   [`lbm_core::refine::RefineBackend`] with one WGSL file per stage.
 //!
+//! The collision operator is the grid's ([`lbm_core::grid::Collision`]:
+//! BGK, TRT, regularised BGK), a code in its uniform: one pipeline runs all
+//! three, branching uniformly per dispatch; the rescaling of face buffers
+//! takes the TRT / regularised form when the coarse grid's operator asks.
+//!
 //! Everything stays on the device during a run; the step's parameters go
 //! through `queue.write_buffer`, and only `download_populations`,
 //! `macroscopic`, `diagnostics` and `obstacle_forces` read back.

@@ -17,7 +17,7 @@ use crate::backend::{GpuBackend, shift};
 use crate::grid::{GpuGrid, ShiftScratch};
 use crate::kernels::Kernel;
 use crate::shader::SRC;
-use crate::uniforms::{RefineParams, ShiftParams, StencilEntry};
+use crate::uniforms::{RefineParams, ShiftParams, StencilEntry, collision_code};
 
 /// Workgroup size of the per-node kernels (`WG_FACE` in `shared/refine.wgsl`).
 const WG_FACE: u32 = 64;
@@ -248,6 +248,15 @@ impl RefineBackend for GpuBackend {
         let launch = self.node_launch(m)?;
         // As lbm_core::refine::rescale: the Guo part only with a force and a coefficient.
         let has_force = r.force.iter().any(|&v| v != 0.0) && r.force_coef != 0.0;
+        let general = r.trt.is_some() || r.regularize;
+        // The weights of rescale_general, computed as it does (in f64).
+        let (factor_minus, w_in, w_out) = match r.trt {
+            Some(t) => (t.factor_minus, t.coarse_force, t.fine_force),
+            None => {
+                let c = r.force_coef / (1.0 - r.factor).max(f64::MIN_POSITIVE);
+                (r.factor, [c; 2], [c; 2])
+            }
+        };
         self.ctx.checked("rescale", || {
             self.write_face_params(
                 face,
@@ -256,6 +265,10 @@ impl RefineBackend for GpuBackend {
                     force_coef: r.force_coef as f32,
                     has_force: has_force as u32,
                     force: [r.force[0] as f32, r.force[1] as f32, r.force[2] as f32, 0.0],
+                    model: general as u32,
+                    factor_minus: factor_minus as f32,
+                    regularize: r.regularize as u32,
+                    split_force: [w_in[0] as f32, w_in[1] as f32, w_out[0] as f32, w_out[1] as f32],
                     ..Default::default()
                 },
             );
@@ -299,6 +312,9 @@ impl RefineBackend for GpuBackend {
                 face,
                 RefineParams {
                     omega: p.omega,
+                    // The fine grid's operator, omega- as in its step.
+                    model: collision_code(&fine.spec.collision),
+                    omega_minus: fine.spec.collision.omega_minus(p.omega as f64) as f32,
                     has_force: p.force.iter().any(|&v| v != 0.0) as u32,
                     force: [p.force[0], p.force[1], p.force[2], 0.0],
                     ..Default::default()

@@ -182,8 +182,10 @@ pub fn wgsl_f32(v: f32) -> String {
 pub const W_DEN: u32 = 36;
 
 /// The WGSL constant block of lattice `L`: `Q`, `E`, `W` (rounded to f32
-/// as the CPU's `R::from_f64` does), `OPP`, and `W_NUM = 36 w` as integers
-/// (for exact sums of weights).
+/// as the CPU's `R::from_f64` does), `OPP`, `W_NUM = 36 w` as integers
+/// (for exact sums of weights), and for the regularised collision `CS2`
+/// (`c_s^2`), `W_45 = 4.5 w` and `W_15 = 1.5 w`, each product taken in f64
+/// and rounded once, as the CPU's `R::from_f64(L::W[q] * 4.5)`.
 pub fn lattice_constants<L: Lattice>() -> String {
     let q = L::Q;
     let mut s = format!("// generated from lbm_core::lattice::{}\nconst Q: u32 = {q}u;\n", L::NAME);
@@ -202,6 +204,10 @@ pub fn lattice_constants<L: Lattice>() -> String {
     let _ = writeln!(s, "const W = array<f32, {q}>({});", w.join(", "));
     let _ = writeln!(s, "const OPP = array<u32, {q}>({});", o.join(", "));
     let _ = writeln!(s, "const W_NUM = array<i32, {q}>({});", num.join(", "));
+    let scaled = |k: f64| -> String { L::W.iter().map(|&w| wgsl_f32((w * k) as f32)).collect::<Vec<_>>().join(", ") };
+    let _ = writeln!(s, "const CS2: f32 = {};", wgsl_f32(L::CS2 as f32));
+    let _ = writeln!(s, "const W_45 = array<f32, {q}>({});", scaled(4.5));
+    let _ = writeln!(s, "const W_15 = array<f32, {q}>({});", scaled(1.5));
     s
 }
 

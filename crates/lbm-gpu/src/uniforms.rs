@@ -3,7 +3,7 @@
 //! sizes against naga's layouter so the two cannot drift.
 
 use bytemuck::{Pod, Zeroable};
-use lbm_core::grid::{Boundaries, FaceBc};
+use lbm_core::grid::{Boundaries, Collision, FaceBc};
 
 /// One face of the domain (`FaceBc` in `shaders/shared/common.wgsl`).
 #[repr(C)]
@@ -53,18 +53,40 @@ pub struct GridParams {
     pub has_force: u32,
     /// 1 when a force field is bound.
     pub has_field: u32,
-    /// Padding.
-    pub pad0: u32,
+    /// Collision operator of the grid, a [`collision_code`].
+    pub collision: u32,
     /// Uniform force of the step (w unused).
     pub step_force: [f32; 4],
     /// Uniform force of the grid spec, for macroscopic and diagnostics (w unused).
     pub spec_force: [f32; 4],
+    /// TRT's `omega-` for the step's `omega` ([`Collision::omega_minus`],
+    /// in f64 and rounded, as the CPU does); unused by the other operators.
+    pub omega_minus: f32,
+    /// Padding to 16 bytes.
+    pub pad1: [u32; 3],
     /// Faces in `Face` order.
     pub faces: [FaceParams; 6],
 }
 
+/// `COLL_BGK` in `shaders/shared/common.wgsl`.
+pub const COLL_BGK: u32 = 0;
+/// `COLL_TRT` in `shaders/shared/common.wgsl`.
+pub const COLL_TRT: u32 = 1;
+/// `COLL_REG` (regularised BGK) in `shaders/shared/common.wgsl`.
+pub const COLL_REG: u32 = 2;
+
+/// The shader code of a collision operator.
+pub fn collision_code(c: &Collision) -> u32 {
+    match c {
+        Collision::Bgk => COLL_BGK,
+        Collision::Trt { .. } => COLL_TRT,
+        Collision::Regularized => COLL_REG,
+    }
+}
+
 impl GridParams {
-    /// Parameters of a grid of `dims` with `boundaries` and spec force `force`.
+    /// Parameters of a grid of `dims` with `boundaries` and spec force `force`
+    /// (BGK; set `collision` and `omega_minus` for the others).
     pub fn new(dims: [usize; 3], boundaries: &Boundaries, force: [f64; 3]) -> Self {
         Self {
             nx: dims[0] as u32,
@@ -158,10 +180,24 @@ pub struct RefineParams {
     pub has_force: u32,
     /// Fill: relaxation rate.
     pub omega: f32,
-    /// Padding.
-    pub pad0: u32,
+    /// Fill: the fine grid's collision operator ([`collision_code`]).
+    /// Rescaling: 0 for the BGK form (eq. 4), 1 for the TRT / regularised
+    /// form (`lbm_core::refine::Rescale::trt` or `regularize` set).
+    pub model: u32,
     /// Rescaling: coarse force; fill: the step's uniform force (w unused).
     pub force: [f32; 4],
+    /// Rescaling (TRT / regularised form): factor on the antisymmetric part.
+    pub factor_minus: f32,
+    /// Fill: TRT's `omega-` for `omega`.
+    pub omega_minus: f32,
+    /// Rescaling (TRT / regularised form): 1 to project on the Hermite moments first.
+    pub regularize: u32,
+    /// Padding.
+    pub pad1: u32,
+    /// Rescaling (TRT / regularised form): weights of the symmetric and
+    /// antisymmetric force parts taken out (coarse, x y) and put back
+    /// (fine, z w).
+    pub split_force: [f32; 4],
 }
 
 /// One of the 8 trilinear stencil entries of a face node (`StencilEntry`
