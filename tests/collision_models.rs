@@ -3,29 +3,12 @@
 //! and the regularised operator stays bounded. CPU backend (the GPU backend
 //! runs BGK only and refuses the others at set-up).
 
+mod common;
+
+use common::{collide_once, moments};
 use lbm::core::prelude::*;
 use proptest::prelude::*;
 use std::f64::consts::PI;
-
-fn collide_once<L: Lattice>(f: &[f64], tau: f64, force: [f64; 3], c: Collision) -> Vec<f64> {
-    let b = CpuBackend::<L, f64>::new();
-    let spec = GridSpec::new(Dims::new(1, 1, 1), tau, Boundaries::periodic()).with_collision(c);
-    let mut g = b.create_grid(&spec, &Geometry::from_faces(&spec)).unwrap();
-    b.upload_populations(&mut g, f).unwrap();
-    // On a 1-cell periodic grid streaming is the identity: the step is the collision alone.
-    b.stream_collide(&mut g, &StepParams { omega: 1.0 / tau, force }).unwrap();
-    b.download_populations(&g).unwrap()
-}
-
-fn moments<L: Lattice>(f: &[f64]) -> (f64, [f64; 3]) {
-    let mut j = [0.0; 3];
-    for q in 0..L::Q {
-        for a in 0..3 {
-            j[a] += L::E[q][a] as f64 * f[q];
-        }
-    }
-    (f.iter().sum(), j)
-}
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]

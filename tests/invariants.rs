@@ -3,33 +3,10 @@
 
 mod common;
 
+use common::{collide_once, moments};
+
 use lbm::core::prelude::*;
 use proptest::prelude::*;
-
-fn one_cell() -> GridSpec {
-    GridSpec::new(Dims::new(1, 1, 1), 1.0, Boundaries::periodic())
-}
-
-/// Mass and momentum of one cell's populations.
-fn moments<L: Lattice>(f: &[f64]) -> (f64, [f64; 3]) {
-    let mut j = [0.0; 3];
-    for q in 0..L::Q {
-        for a in 0..3 {
-            j[a] += L::E[q][a] as f64 * f[q];
-        }
-    }
-    (f.iter().sum(), j)
-}
-
-fn collide_once<L: Lattice>(f: &[f64], omega: f64, force: [f64; 3]) -> Vec<f64> {
-    let b = CpuBackend::<L, f64>::new();
-    let spec = one_cell();
-    let mut g = b.create_grid(&spec, &Geometry::from_faces(&spec)).unwrap();
-    b.upload_populations(&mut g, f).unwrap();
-    // On a 1-cell periodic grid streaming is the identity: the step is the collision alone.
-    b.stream_collide(&mut g, &StepParams { omega, force }).unwrap();
-    b.download_populations(&g).unwrap()
-}
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
@@ -39,7 +16,7 @@ proptest! {
         f in prop::collection::vec(0.01f64..0.2, 19),
         omega in 0.1f64..1.99,
     ) {
-        let g = collide_once::<D3Q19>(&f, omega, [0.0; 3]);
+        let g = collide_once::<D3Q19>(&f, 1.0 / omega, [0.0; 3], Collision::Bgk);
         let (m0, j0) = moments::<D3Q19>(&f);
         let (m1, j1) = moments::<D3Q19>(&g);
         let err = (m1 - m0).abs().max((0..3).map(|a| (j1[a] - j0[a]).abs()).fold(0.0, f64::max));
@@ -53,7 +30,7 @@ proptest! {
         omega in 0.1f64..1.99,
         fx in -1e-3f64..1e-3, fy in -1e-3f64..1e-3,
     ) {
-        let g = collide_once::<D2Q9>(&f, omega, [fx, fy, 0.0]);
+        let g = collide_once::<D2Q9>(&f, 1.0 / omega, [fx, fy, 0.0], Collision::Bgk);
         let (m0, j0) = moments::<D2Q9>(&f);
         let (m1, j1) = moments::<D2Q9>(&g);
         // Post-collision momentum = pre-collision momentum + F (Guo scheme).

@@ -16,3 +16,26 @@ pub fn rel_l2(a: &[f64], b: &[f64]) -> f64 {
 pub fn component<R: Real>(m: &MacroFields<R>, a: usize) -> Vec<f64> {
     m.u.iter().map(|v| v[a].to_f64()).collect()
 }
+
+/// Mass and momentum of one cell's populations.
+pub fn moments<L: Lattice>(f: &[f64]) -> (f64, [f64; 3]) {
+    let mut j = [0.0; 3];
+    for q in 0..L::Q {
+        for a in 0..3 {
+            j[a] += L::E[q][a] as f64 * f[q];
+        }
+    }
+    (f.iter().sum(), j)
+}
+
+/// One collision of one cell's populations with relaxation time `tau`, force
+/// and operator `c`: on a 1-cell periodic grid streaming is the identity, so
+/// a step is the collision alone.
+pub fn collide_once<L: Lattice>(f: &[f64], tau: f64, force: [f64; 3], c: Collision) -> Vec<f64> {
+    let b = CpuBackend::<L, f64>::new();
+    let spec = GridSpec::new(Dims::new(1, 1, 1), tau, Boundaries::periodic()).with_collision(c);
+    let mut g = b.create_grid(&spec, &Geometry::from_faces(&spec)).unwrap();
+    b.upload_populations(&mut g, f).unwrap();
+    b.stream_collide(&mut g, &StepParams { omega: 1.0 / tau, force }).unwrap();
+    b.download_populations(&g).unwrap()
+}
