@@ -1,7 +1,7 @@
 //! TRT and regularised BGK beside BGK: the invariants, the viscosity, TRT's
 //! exact Poiseuille walls at Lambda = 3/16, and a stiff case where BGK fails
 //! and the regularised operator stays bounded. CPU backend (the GPU backend
-//! runs BGK only and refuses the others at set-up).
+//! is held to it by `tests/conformance.rs`).
 
 mod common;
 
