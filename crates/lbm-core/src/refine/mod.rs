@@ -557,7 +557,7 @@ pub trait RefineBackend: Backend {
 
     /// Writes the nodes of `face`'s layout into the fine grid's stored state
     /// as the post-collision populations of their (pre-collision) values:
-    /// one BGK collision with `p`. Used to start a patch and to fill the slab
+    /// one collision with `p` and the fine grid's operator. Used to start a patch and to fill the slab
     /// a moving patch uncovers, after `spatial_interp` and `rescale`.
     fn fill_patch(&self, fine: &mut Self::Grid, face: &Self::FaceBuffer, p: &StepParams<Self::Real>) -> Result<()>;
 
