@@ -87,11 +87,15 @@ fn error(s: &FieldSampler, reference: &[[f64; 3]], pts: &[[f64; 3]]) -> f64 {
 }
 
 fn main() {
-    let steps: u64 = std::env::args().skip_while(|a| a != "--steps").nth(1).map_or(1500, |v| v.parse().expect("--steps N"));
+    let steps: u64 =
+        std::env::args().skip_while(|a| a != "--steps").nth(1).map_or(1500, |v| v.parse().expect("--steps N"));
     let pts = probes();
     let area = std::f64::consts::PI * RADIUS * RADIUS;
     let cd = |fx: f64, spacing: f64| 2.0 * fx * spacing * spacing / (U_IN * U_IN * area);
-    println!("flow past a sphere: coarse {N:?}, r = {RADIUS}, u_in = {U_IN}, tau_c = {TAU_C}, {steps} coarse steps, {} probe points", pts.len());
+    println!(
+        "flow past a sphere: coarse {N:?}, r = {RADIUS}, u_in = {U_IN}, tau_c = {TAU_C}, {steps} coarse steps, {} probe points",
+        pts.len()
+    );
 
     // Reference: uniform grid at twice the resolution, twice the steps.
     let t = Instant::now();
@@ -125,7 +129,10 @@ fn main() {
         drag: cd(coarse.obstacle_forces().unwrap()[0][0], 1.0),
     });
 
-    for (name, mode) in [("coarse + patch (paper: populations)", InterpMode::Populations), ("coarse + patch (moments)", InterpMode::Moments)] {
+    for (name, mode) in [
+        ("coarse + patch (paper: populations)", InterpMode::Populations),
+        ("coarse + patch (moments)", InterpMode::Moments),
+    ] {
         let t = Instant::now();
         let mut r = Refined::new(sim(uniform_spec(1)));
         let p = PatchSpec::new([6.0, 5.5, 5.5], Dims::new(41, 27, 27), 2).with_mode(mode);
@@ -150,12 +157,24 @@ fn main() {
     }
 
     let mut md = String::new();
-    let mut csv = String::from("configuration,cells,cell_updates_per_coarse_step,bytes,wall_seconds,velocity_error_rel_l2,drag_coefficient\n");
+    let mut csv = String::from(
+        "configuration,cells,cell_updates_per_coarse_step,bytes,wall_seconds,velocity_error_rel_l2,drag_coefficient\n",
+    );
     writeln!(md, "| configuration | cells | cell updates / coarse step | bytes | wall s | velocity error (rel. L2 vs reference) | C_d |").unwrap();
     writeln!(md, "|---|---|---|---|---|---|---|").unwrap();
     for r in &rows {
-        writeln!(md, "| {} | {} | {} | {} | {:.2} | {:.2e} | {:.3} |", r.name, r.cells, r.updates_per_coarse_step, r.bytes, r.seconds, r.error, r.drag).unwrap();
-        writeln!(csv, "{},{},{},{},{:.4},{:.6e},{:.5}", r.name, r.cells, r.updates_per_coarse_step, r.bytes, r.seconds, r.error, r.drag).unwrap();
+        writeln!(
+            md,
+            "| {} | {} | {} | {} | {:.2} | {:.2e} | {:.3} |",
+            r.name, r.cells, r.updates_per_coarse_step, r.bytes, r.seconds, r.error, r.drag
+        )
+        .unwrap();
+        writeln!(
+            csv,
+            "{},{},{},{},{:.4},{:.6e},{:.5}",
+            r.name, r.cells, r.updates_per_coarse_step, r.bytes, r.seconds, r.error, r.drag
+        )
+        .unwrap();
     }
     print!("{md}");
     let threads = rayon::current_num_threads();
