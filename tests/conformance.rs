@@ -13,6 +13,10 @@
 //! Without an adapter the GPU tests print why and pass, unless
 //! `LBM_REQUIRE_GPU=1` (CI on lavapipe), where they fail.
 
+mod common;
+
+use common::compare::{Rng, Tol, compare_nan_equal};
+
 use lbm::core::geometry::{Source, pull_source};
 use lbm::core::prelude::*;
 
@@ -26,14 +30,6 @@ fn reference() -> CpuBackend<D3Q19, f32> {
 }
 
 // ---------------------------------------------------------------- tolerances
-
-/// A stated tolerance: `|x - y| <= max(rel * |x + y|, abs)`.
-#[derive(Clone, Copy, Debug)]
-struct Tol {
-    abs: f64,
-    rel: f64,
-    why: &'static str,
-}
 
 /// One fused update in f32: about 20 roundings of values of size <= 1,
 /// each <= 6e-8; 1e-6 leaves room for FMA contraction by the GPU compiler.
@@ -52,38 +48,6 @@ fn run_tol(steps: usize) -> Tol {
     Tol { abs: 1e-6 * steps as f64, rel: 1e-6 * steps as f64, why: "steps x one-step bound (no amplification)" }
 }
 
-/// Compares `got` with `want` element by element and prints the largest differences.
-fn compare(what: &str, got: &[f32], want: &[f32], tol: Tol) {
-    assert_eq!(got.len(), want.len(), "{what}: lengths differ");
-    let (mut max_abs, mut at_abs, mut max_rel, mut bad) = (0.0f64, 0, 0.0f64, None);
-    for (i, (&x, &y)) in got.iter().zip(want).enumerate() {
-        let (x, y) = (x as f64, y as f64);
-        if x.is_nan() && y.is_nan() || x == y {
-            continue;
-        }
-        let d = (x - y).abs();
-        let s = (x + y).abs();
-        if d > max_abs || d.is_nan() {
-            max_abs = d;
-            at_abs = i;
-        }
-        if s > 0.0 {
-            max_rel = max_rel.max(d / s);
-        }
-        if (d.is_nan() || d > (tol.rel * s).max(tol.abs)) && bad.is_none() {
-            bad = Some((i, x, y));
-        }
-    }
-    println!(
-        "{what}: max abs diff {max_abs:.3e} (at {at_abs}), max rel diff {max_rel:.3e}; \
-         tolerance abs {:.1e} rel {:.1e} ({})",
-        tol.abs, tol.rel, tol.why
-    );
-    if let Some((i, x, y)) = bad {
-        panic!("{what}[{i}]: got {x:e}, want {y:e}, |diff| {:e} outside tolerance {tol:?}", (x - y).abs());
-    }
-}
-
 /// Compares two scalars with a tolerance.
 fn compare_scalar(what: &str, got: f64, want: f64, tol: Tol) {
     let d = (got - want).abs();
@@ -96,22 +60,6 @@ fn compare_scalar(what: &str, got: f64, want: f64, tol: Tol) {
 }
 
 // ---------------------------------------------------------------- set-ups
-
-/// SplitMix64: a small seeded generator, so every run sees the same states.
-struct Rng(u64);
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [-1, 1).
-    fn sym(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-}
 
 /// Populations near equilibrium: rho = 1 +- 2 %, |u_a| <= 0.03, plus a
 /// non-equilibrium part of 1 % of w_q.
@@ -247,9 +195,9 @@ fn compare_diag(what: &str, got: &Diagnostics, want: &Diagnostics, want_fields: 
 }
 
 fn compare_reports(what: &str, got: &Report, want: &Report, tol: Tol) {
-    compare(&format!("{what} populations"), &got.f, &want.f, tol);
-    compare(&format!("{what} rho"), &got.rho, &want.rho, tol);
-    compare(&format!("{what} u"), &got.u, &want.u, tol);
+    compare_nan_equal(&format!("{what} populations"), &got.f, &want.f, tol);
+    compare_nan_equal(&format!("{what} rho"), &got.rho, &want.rho, tol);
+    compare_nan_equal(&format!("{what} u"), &got.u, &want.u, tol);
     compare_diag(what, &got.diag, &want.diag, want, tol);
 }
 
@@ -260,11 +208,11 @@ fn rest_state_and_round_trip<B: Lbm>(b: &B) {
     let g = b.create_grid(&s.spec, &s.geometry(0.0)).unwrap();
     let f = b.download_populations(&g).unwrap();
     let rest: Vec<f32> = (0..19).flat_map(|q| std::iter::repeat_n(D3Q19::W[q] as f32, ODD.cells())).collect();
-    compare("rest state", &f, &rest, EXACT);
+    compare_nan_equal("rest state", &f, &rest, EXACT);
     // Upload then download: the shift by w_q and back, in f32 on both.
     let mine = report(b, &s.grid(b));
     let cpu = report(&reference(), &s.grid(&reference()));
-    compare("round trip", &mine.f, &cpu.f, EXACT);
+    compare_nan_equal("round trip", &mine.f, &cpu.f, EXACT);
 }
 
 /// The one-step set-ups on the odd grid: every face condition, obstacles
@@ -405,7 +353,7 @@ fn pure_streaming_is_exact<B: Lbm>(b: &B) {
     s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.5, [0.02, 0.01, 0.0])];
     let p = StepParams { omega: 0.0, force: [0.0; 3] };
     let (got, want) = run_both(b, &s, 3, p);
-    compare("pure streaming populations", &got.f, &want.f, EXACT);
+    compare_nan_equal("pure streaming populations", &got.f, &want.f, EXACT);
 }
 
 fn macroscopic_with_forces<B: Lbm>(b: &B) {
@@ -413,8 +361,8 @@ fn macroscopic_with_forces<B: Lbm>(b: &B) {
     s.field = Some(random_field(ODD, 5, 2e-4));
     s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.6, [0.01, 0.0, 0.02])];
     let (got, want) = (report(b, &s.grid(b)), report(&reference(), &s.grid(&reference())));
-    compare("macroscopic rho", &got.rho, &want.rho, MOMENTS);
-    compare("macroscopic u", &got.u, &want.u, MOMENTS);
+    compare_nan_equal("macroscopic rho", &got.rho, &want.rho, MOMENTS);
+    compare_nan_equal("macroscopic u", &got.u, &want.u, MOMENTS);
 }
 
 fn diagnostics_match<B: Lbm>(b: &B) {
@@ -672,8 +620,8 @@ fn large_grid_split<B: Lbm>(b: &B) {
     ));
     s.obstacles = vec![sphere([64.0, 64.0, 64.0], 10.0, [0.0; 3])];
     let (got, want) = run_both(b, &s, 2, StepParams::from_spec(&s.spec));
-    compare("128^3 populations", &got.f, &want.f, run_tol(2));
-    compare("128^3 u", &got.u, &want.u, run_tol(2));
+    compare_nan_equal("128^3 populations", &got.f, &want.f, run_tol(2));
+    compare_nan_equal("128^3 u", &got.u, &want.u, run_tol(2));
     compare_diag("128^3", &got.diag, &want.diag, &want, run_tol(2));
 }
 

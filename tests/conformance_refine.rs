@@ -19,6 +19,10 @@
 //! Without an adapter the GPU tests print why and pass, unless
 //! `LBM_REQUIRE_GPU=1`, where they fail.
 
+mod common;
+
+use common::compare::{Rng, Tol, compare};
+
 use std::any::TypeId;
 
 use lbm::core::prelude::*;
@@ -38,14 +42,6 @@ fn reference() -> Cpu {
 }
 
 // ---------------------------------------------------------------- tolerances
-
-/// A stated tolerance: `|x - y| <= max(rel * |x + y|, abs)`.
-#[derive(Clone, Copy, Debug)]
-struct Tol {
-    abs: f64,
-    rel: f64,
-    why: &'static str,
-}
 
 /// One transform in f32 on values of size <= 1: at most a few dozen
 /// roundings of about 6e-8 each (a stencil of 8 pulls times weights, or the
@@ -73,56 +69,6 @@ fn run_tol(steps: u64, n: usize) -> Tol {
 /// The tolerance for `B` against the reference: exact for the reference itself.
 fn tol_for<B: Rb>(t: Tol) -> Tol {
     if TypeId::of::<B>() == TypeId::of::<Cpu>() { Tol { why: "the reference against itself", ..EXACT } } else { t }
-}
-
-/// Compares `got` with `want` element by element and prints the largest differences.
-fn compare(what: &str, got: &[f32], want: &[f32], tol: Tol) {
-    assert_eq!(got.len(), want.len(), "{what}: lengths differ");
-    let (mut max_abs, mut at_abs, mut max_rel, mut bad) = (0.0f64, 0, 0.0f64, None);
-    for (i, (&x, &y)) in got.iter().zip(want).enumerate() {
-        let (x, y) = (x as f64, y as f64);
-        if x == y {
-            continue;
-        }
-        let d = (x - y).abs();
-        let s = (x + y).abs();
-        if d > max_abs || d.is_nan() {
-            max_abs = d;
-            at_abs = i;
-        }
-        if s > 0.0 {
-            max_rel = max_rel.max(d / s);
-        }
-        if (d.is_nan() || d > (tol.rel * s).max(tol.abs)) && bad.is_none() {
-            bad = Some((i, x, y));
-        }
-    }
-    println!(
-        "{what}: max abs diff {max_abs:.3e} (at {at_abs}), max rel diff {max_rel:.3e}; \
-         tolerance abs {:.1e} rel {:.1e} ({})",
-        tol.abs, tol.rel, tol.why
-    );
-    if let Some((i, x, y)) = bad {
-        panic!("{what}[{i}]: got {x:e}, want {y:e}, |diff| {:e} outside tolerance {tol:?}", (x - y).abs());
-    }
-}
-
-// ---------------------------------------------------------------- set-ups
-
-/// SplitMix64: a small seeded generator, so every run sees the same states.
-struct Rng(u64);
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [-1, 1).
-    fn sym(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
 }
 
 /// `m` nodes of plain populations near equilibrium (SoA): rho = 1 +- 2 %,

@@ -3,6 +3,8 @@
 //! instantiates the same functions.
 #![allow(dead_code)]
 
+pub mod compare;
+
 use lbm::core::prelude::*;
 
 /// Relative L2 error of `a` against `b`.
