@@ -9,14 +9,13 @@
 //! `cargo bench --features gpu --bench gpu` (any adapter, lavapipe included;
 //! none: prints why and exits, unless `LBM_REQUIRE_GPU=1`).
 
+mod common;
+
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use lbm::core::prelude::*;
-use lbm::core::refine::{PatchSchedule, PatchSpec, Refined};
 use lbm::gpu::GpuBackend;
-
-const U_IN: f64 = 0.05;
 
 fn gpu() -> Option<GpuBackend> {
     match GpuBackend::new() {
@@ -80,32 +79,12 @@ fn uniform(c: &mut Criterion, b: &GpuBackend) {
     g.finish();
 }
 
-fn channel(n: usize, tau: f64) -> GridSpec {
-    GridSpec::new(
-        Dims::new(n, n, n),
-        tau,
-        Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [U_IN, 0.0, 0.0] })
-            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
-    )
-}
-
-/// The Fig. 5 set-up of `benches/refinement.rs`, on the GPU.
-fn fig5_refined(b: &GpuBackend) -> Refined<GpuBackend> {
-    let sphere = Obstacle::fixed(Shape::Sphere { center: [20.0, 20.0, 20.0], radius: 4.0 });
-    let mut s = Simulation::new(b.clone(), channel(41, 0.6), vec![sphere], RunParams::default()).unwrap();
-    s.set_equilibrium(|_| (1.0, [U_IN, 0.0, 0.0])).unwrap();
-    let mut r = Refined::new(s);
-    r.add_patch(PatchSpec::new([11.5, 12.0, 12.0], Dims::new(35, 33, 33), 2), None, PatchSchedule::ALWAYS).unwrap();
-    r
-}
-
 fn refined(c: &mut Criterion, b: &GpuBackend) {
-    let mut r = fig5_refined(b);
+    let mut r = common::fig5_refined(b.clone());
     // Compiles every pipeline and fills the face buffers' stencils.
     r.run(2).unwrap();
     b.sync().unwrap();
-    let cells = 41u64.pow(3) + 2 * 35 * 33 * 33;
+    let cells = common::FIG5_CELL_UPDATES;
     let mut g = c.benchmark_group("gpu_fig5");
     g.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(5));
     g.throughput(Throughput::Elements(cells));

@@ -5,47 +5,24 @@
 //!
 //! `cargo bench --bench refinement`
 
+mod common;
+
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use lbm::core::prelude::*;
-use lbm::core::refine::{PatchSchedule, PatchSpec, Refined};
 use std::time::Duration;
-
-const U_IN: f64 = 0.05;
-
-fn channel(n: usize, tau: f64) -> GridSpec {
-    GridSpec::new(
-        Dims::new(n, n, n),
-        tau,
-        Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [U_IN, 0.0, 0.0] })
-            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
-    )
-}
-
-fn fig5_refined() -> Refined<CpuBackend<D3Q19, f32>> {
-    let sphere = Obstacle::fixed(Shape::Sphere { center: [20.0, 20.0, 20.0], radius: 4.0 });
-    let mut s = Simulation::new(CpuBackend::new(), channel(41, 0.6), vec![sphere], RunParams::default()).unwrap();
-    s.set_equilibrium(|_| (1.0, [U_IN, 0.0, 0.0])).unwrap();
-    let mut r = Refined::new(s);
-    r.add_patch(PatchSpec::new([11.5, 12.0, 12.0], Dims::new(35, 33, 33), 2), None, PatchSchedule::ALWAYS).unwrap();
-    r
-}
 
 fn uniform82() -> Simulation<CpuBackend<D3Q19, f32>> {
     // Same physical set-up at twice the resolution: tau_f = 2 (tau_c - 1/2) + 1/2.
-    let sphere = Obstacle::fixed(Shape::Sphere { center: [40.5, 40.5, 40.5], radius: 8.0 });
-    let mut s = Simulation::new(CpuBackend::new(), channel(82, 0.7), vec![sphere], RunParams::default()).unwrap();
-    s.set_equilibrium(|_| (1.0, [U_IN, 0.0, 0.0])).unwrap();
-    s
+    common::channel_sim(CpuBackend::new(), 82, 0.7, 40.5, 8.0)
 }
 
 fn bench(c: &mut Criterion) {
-    let mut refined = fig5_refined();
+    let mut refined = common::fig5_refined(CpuBackend::<D3Q19, f32>::new());
     refined.run(2).unwrap();
     let mut uniform = uniform82();
     let rb: u128 = refined.grid_bytes().iter().map(|g| g.1).sum();
     let ub = uniform.spec().bytes(19, 4);
-    let cells_refined = 41u64.pow(3) + 2 * 35 * 33 * 33;
+    let cells_refined = common::FIG5_CELL_UPDATES;
     let cells_uniform = 2 * 82u64.pow(3);
     println!(
         "fig5 memory: refined {rb} B ({:.1} MB), uniform 82^3 {ub} B ({:.1} MB), ratio {:.2}; cell updates per coarse step {cells_refined} vs {cells_uniform} (ideal ratio {:.2})",

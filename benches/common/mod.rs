@@ -1,0 +1,41 @@
+//! The paper's Fig. 5 set-up, shared by the CPU and GPU benches: a 41^3
+//! channel (velocity inlet 0.05 at x_min, fixed-density outlet at x_max,
+//! walls elsewhere), a sphere of radius 4 in the middle, and one 35x33x33
+//! patch at ratio 2 around it.
+#![allow(dead_code)]
+
+use lbm::core::prelude::*;
+use lbm::core::refine::{PatchSchedule, PatchSpec, RefineBackend, Refined};
+
+/// Inlet velocity, lattice units.
+pub const U_IN: f64 = 0.05;
+
+/// Cell updates of one refined coarse step: the coarse grid once, the patch twice.
+pub const FIG5_CELL_UPDATES: u64 = 41u64.pow(3) + 2 * 35 * 33 * 33;
+
+/// A cubic channel of `n` cells with relaxation time `tau`.
+pub fn channel(n: usize, tau: f64) -> GridSpec {
+    GridSpec::new(
+        Dims::new(n, n, n),
+        tau,
+        Boundaries::closed()
+            .with(Face::XMin, FaceBc::Inlet { velocity: [U_IN, 0.0, 0.0] })
+            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
+    )
+}
+
+/// The channel at `n` cells with a sphere of `radius` at its centre
+/// `center`, started from the inlet's uniform flow.
+pub fn channel_sim<B: Backend>(b: B, n: usize, tau: f64, center: f64, radius: f64) -> Simulation<B> {
+    let sphere = Obstacle::fixed(Shape::Sphere { center: [center; 3], radius });
+    let mut s = Simulation::new(b, channel(n, tau), vec![sphere], RunParams::default()).unwrap();
+    s.set_equilibrium(|_| (1.0, [U_IN, 0.0, 0.0])).unwrap();
+    s
+}
+
+/// Fig. 5: 41^3 coarse, tau 0.6, the patch at [11.5, 12, 12].
+pub fn fig5_refined<B: RefineBackend>(b: B) -> Refined<B> {
+    let mut r = Refined::new(channel_sim(b, 41, 0.6, 20.0, 4.0));
+    r.add_patch(PatchSpec::new([11.5, 12.0, 12.0], Dims::new(35, 33, 33), 2), None, PatchSchedule::ALWAYS).unwrap();
+    r
+}
