@@ -249,14 +249,8 @@ impl RefineBackend for GpuBackend {
         // As lbm_core::refine::rescale: the Guo part only with a force and a coefficient.
         let has_force = r.force.iter().any(|&v| v != 0.0) && r.force_coef != 0.0;
         let general = r.trt.is_some() || r.regularize;
-        // The weights of rescale_general, computed as it does (in f64).
-        let (factor_minus, w_in, w_out) = match r.trt {
-            Some(t) => (t.factor_minus, t.coarse_force, t.fine_force),
-            None => {
-                let c = r.force_coef / (1.0 - r.factor).max(f64::MIN_POSITIVE);
-                (r.factor, [c; 2], [c; 2])
-            }
-        };
+        // The weights of rescale_general, from the same function (in f64).
+        let (factor_minus, w_in, w_out) = r.general_weights();
         self.ctx.checked("rescale", || {
             self.write_face_params(
                 face,

@@ -380,6 +380,21 @@ impl Rescale {
         }
         r
     }
+    /// The weights of the TRT / regularised rescaling: the antisymmetric
+    /// factor, and the weights of the force parts `S+`, `S-` on the coarse
+    /// (removed) and fine (rebuilt) side. Without TRT both parts share
+    /// `factor`, and both weights are `tau_c - 1/2` (`(tau_f - 1/2)/n = tau_c - 1/2`),
+    /// recovered from `force_coef = (1 - factor)(tau_c - 1/2)` (`factor < 1` for `n >= 2`).
+    pub fn general_weights(&self) -> (f64, [f64; 2], [f64; 2]) {
+        match self.trt {
+            Some(t) => (t.factor_minus, t.coarse_force, t.fine_force),
+            None => {
+                let a = self.force_coef / (1.0 - self.factor).max(f64::MIN_POSITIVE);
+                (self.factor, [a; 2], [a; 2])
+            }
+        }
+    }
+
     /// A bare factor, no force (tests, inverse transforms).
     pub fn factor(factor: f64) -> Self {
         Self { factor, force: [0.0; 3], force_coef: 0.0, trt: None, regularize: false }
@@ -445,12 +460,7 @@ pub fn rescale<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, shift
 fn rescale_general<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, shift: &[R]) {
     let q_n = L::Q;
     let force = r.force;
-    let (fm, cf, ff) = match r.trt {
-        Some(t) => (t.factor_minus, t.coarse_force, t.fine_force),
-        // BGK-like: both parts share the factor; (tau_f - 1/2)/n = tau_c - 1/2.
-        None => (r.factor, [r.force_coef / (1.0 - r.factor).max(f64::MIN_POSITIVE); 2], [0.0; 2]),
-    };
-    let (cf, ff) = if r.trt.is_some() { (cf, ff) } else { ([cf[0]; 2], cf) };
+    let (fm, cf, ff) = r.general_weights();
     for k in 0..m {
         let f: Vec<f64> = (0..q_n).map(|q| (face[q * m + k] + shift[q]).to_f64()).collect();
         let rho: f64 = f.iter().sum();
