@@ -6,7 +6,6 @@ mod common;
 
 use common::rel_l2;
 use lbm::core::prelude::*;
-use lbm::core::solver::to_f64;
 use std::f64::consts::PI;
 
 fn sim<L: Lattice, R: Real>(spec: GridSpec, obstacles: Vec<Obstacle>) -> Simulation<CpuBackend<L, R>> {
@@ -292,5 +291,4 @@ fn lid_driven_cavity_re100_matches_ghia() {
     }
     println!("cavity Re 100, n = {n}: max |u - u_Ghia| / U_lid = {worst:.4} (tolerance 0.02)");
     assert!(worst < 0.02);
-    let _ = to_f64(&m.rho);
 }

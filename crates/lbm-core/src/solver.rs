@@ -275,8 +275,3 @@ pub fn uncovered_cells(old: &Geometry, new: &Geometry) -> Vec<(u32, [f64; 3])> {
         .map(|i| (i as u32, old.solid_velocity(i)))
         .collect()
 }
-
-/// Conversion helper for tests and examples: a field as `f64`.
-pub fn to_f64<R: Real>(v: &[R]) -> Vec<f64> {
-    v.iter().map(|x| x.to_f64()).collect()
-}
