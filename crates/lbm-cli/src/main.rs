@@ -1,6 +1,10 @@
 //! The `lbm` command: `lbm run SCENE` and `lbm check SCENE`.
 #![warn(missing_docs)]
 
+mod accuracy;
+mod plot;
+mod stability;
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -47,6 +51,10 @@ enum Cmd {
         /// Scene file (TOML).
         scene: PathBuf,
     },
+    /// Error against run time on reference cases; writes docs/accuracy.md, a CSV and a PNG plot.
+    Accuracy(accuracy::Args),
+    /// Stability map over (tau, inlet velocity) for each collision model and refinement ratio.
+    Stability(stability::Args),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -74,6 +82,8 @@ fn main() -> ExitCode {
             }
         },
         Cmd::Run { scene, backend, out, steps, json } => run(scene, backend, out, steps, json),
+        Cmd::Accuracy(a) => accuracy::run(a),
+        Cmd::Stability(a) => stability::run(a),
     }
 }
 

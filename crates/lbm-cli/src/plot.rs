@@ -1,0 +1,30 @@
+//! Shared plumbing for the charts the `accuracy` and `stability` commands
+//! draw in-process with plotters: an embedded font (no system fonts needed)
+//! and an atomic PNG write.
+
+use std::path::Path;
+use std::sync::Once;
+
+/// Font family name the charts use; registered from embedded DejaVu Sans.
+pub const FONT: &str = "sans-serif";
+
+/// Registers DejaVu Sans (regular and bold) under [`FONT`] once per process.
+pub fn register_fonts() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        use plotters::style::FontStyle;
+        // The bytes are a valid TTF shipped by the dejavu crate; a failure
+        // here is a build problem, and the chart then reports FontUnavailable.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular());
+        let _ = plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold());
+    });
+}
+
+/// Writes an RGB8 buffer (`w * h * 3` bytes, rows top to bottom) as a PNG,
+/// to a temporary name first and then renamed, so no half file is left.
+pub fn save_png(path: &Path, w: u32, h: u32, rgb: Vec<u8>) -> Result<(), String> {
+    let img = image::RgbImage::from_raw(w, h, rgb).ok_or_else(|| format!("{}: buffer size mismatch", path.display()))?;
+    let tmp = path.with_extension("png.tmp");
+    img.save_with_format(&tmp, image::ImageFormat::Png).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}
