@@ -40,7 +40,7 @@ fn speed_at_or_above_sound() {
     );
     let m = err_text(try_new(spec, vec![]));
     assert!(m.contains("boundary velocity") && m.contains("0.6") && m.contains("speed of sound"), "{m}");
-    let fast = Obstacle { shape: Shape::Sphere { center: [4.0; 3], radius: 1.0 }, velocity: [0.0, 0.0, -0.7] };
+    let fast = Obstacle::moving(Shape::Sphere { center: [4.0; 3], radius: 1.0 }, [0.0, 0.0, -0.7]);
     let m = err_text(try_new(box8(0.8), vec![fast]));
     assert!(m.contains("obstacle velocity") && m.contains("0.7"), "{m}");
 }
@@ -132,7 +132,7 @@ mod patches {
 
     fn refined() -> Refined<CpuBackend<D3Q19, f32>> {
         let spec = GridSpec::new(Dims::new(20, 16, 16), 0.7, Boundaries::closed());
-        let o = Obstacle { shape: Shape::Sphere { center: [8.0, 8.0, 8.0], radius: 2.0 }, velocity: [0.05, 0.0, 0.0] };
+        let o = Obstacle::moving(Shape::Sphere { center: [8.0, 8.0, 8.0], radius: 2.0 }, [0.05, 0.0, 0.0]);
         Refined::new(Simulation::new(CpuBackend::new(), spec, vec![o], RunParams::default()).unwrap())
     }
 

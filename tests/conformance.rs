@@ -127,7 +127,7 @@ fn channel(outlet: FaceBc) -> Boundaries {
 }
 
 fn sphere(center: [f64; 3], radius: f64, velocity: [f64; 3]) -> Obstacle {
-    Obstacle { shape: Shape::Sphere { center, radius }, velocity }
+    Obstacle::moving(Shape::Sphere { center, radius }, velocity)
 }
 
 /// Everything a backend reports about a grid.
@@ -245,7 +245,7 @@ fn boundary_setups() -> Vec<(&'static str, Setup, Option<StepParams<f32>>)> {
     let mut s = Setup::new(spec(Boundaries::periodic()));
     s.obstacles = vec![
         sphere([5.0, 5.5, 4.0], 2.2, [0.03, -0.01, 0.0]),
-        Obstacle { shape: Shape::Cuboid { min: [11.0, 2.0, 2.0], max: [13.5, 8.0, 5.0] }, velocity: [0.0, 0.02, 0.04] },
+        Obstacle::moving(Shape::Cuboid { min: [11.0, 2.0, 2.0], max: [13.5, 8.0, 5.0] }, [0.0, 0.02, 0.04]),
     ];
     out.push(("moving obstacles", s, None));
     out.push(("uniform force", Setup::new(spec(Boundaries::periodic()).with_force([2e-4, -1e-4, 5e-5])), None));

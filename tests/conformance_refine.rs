@@ -571,8 +571,7 @@ fn static_patch_run<B: Rb>(b: &B, c: Collision) {
 fn moving_patch_follows_sphere<B: Rb>(b: &B) {
     // The sphere moves 0.04 coarse cells per step: the n = 3 patch following
     // it shifts by a fine cell about every 8 steps, and both grids re-voxelise.
-    let sphere =
-        || vec![Obstacle { shape: Shape::Sphere { center: [8.0, 8.0, 7.0], radius: 2.2 }, velocity: [0.04, 0.0, 0.0] }];
+    let sphere = || vec![Obstacle::moving(Shape::Sphere { center: [8.0, 8.0, 7.0], radius: 2.2 }, [0.04, 0.0, 0.0])];
     let mut got = Refined::new(channel_sim(b, Dims::new(27, 17, 15), 0.65, sphere()));
     let mut want = Refined::new(channel_sim(&reference(), Dims::new(27, 17, 15), 0.65, sphere()));
     let n = 3;

@@ -223,7 +223,7 @@ fn sphere_channel() -> (GridSpec, Obstacle) {
 #[test]
 fn coarse_is_bit_identical_with_and_without_patches() {
     let (spec, sph) = sphere_channel();
-    let mut plain = coarse_sim(spec.clone(), vec![sph]);
+    let mut plain = coarse_sim(spec.clone(), vec![sph.clone()]);
     plain.run(40).unwrap();
     let mut r = refined(spec, vec![sph]);
     let a = r
@@ -273,7 +273,7 @@ fn coarse_density_over_patch(r: &Refined<B>, id: PatchId) -> f64 {
 #[test]
 fn a_patch_started_stopped_and_restarted_mid_run() {
     let (spec, sph) = sphere_channel();
-    let mut r = refined(spec, vec![sph]);
+    let mut r = refined(spec, vec![sph.clone()]);
     let p = PatchSpec::new([5.0, 3.5, 3.0], Dims::new(21, 18, 19), 2).with_mode(InterpMode::Moments);
     let first = r.add_patch(p, None, PatchSchedule { start: 10, stop: Some(30) }).unwrap();
     r.run(29).unwrap();
@@ -316,7 +316,7 @@ fn a_moving_patch_follows_its_sphere() {
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     );
     let v = -0.05;
-    let sph = Obstacle { shape: Shape::Sphere { center: [28.0, 7.5, 7.5], radius: 2.5 }, velocity: [v, 0.0, 0.0] };
+    let sph = Obstacle::moving(Shape::Sphere { center: [28.0, 7.5, 7.5], radius: 2.5 }, [v, 0.0, 0.0]);
     let mut r = refined(spec, vec![sph]);
     let n = 2usize;
     let p = PatchSpec::new([23.0, 3.0, 3.0], Dims::new(21, 19, 19), n);
@@ -343,4 +343,51 @@ fn a_moving_patch_follows_its_sphere() {
     assert!(worst_lag <= 1.0);
     // One-way coupled: the patch's mass follows the coarse grid's.
     assert!(worst < 5e-3);
+}
+
+#[test]
+fn a_patch_follows_a_sphere_along_waypoints() {
+    // A path with a turn and two rests: towards the inlet at 0.05, a rest,
+    // sideways at 0.025, then at rest from step 160 on.
+    let spec = GridSpec::new(
+        Dims::new(40, 18, 18),
+        0.6,
+        Boundaries::closed()
+            .with(Face::XMin, FaceBc::Inlet { velocity: [0.03, 0.0, 0.0] })
+            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
+    );
+    let shape = Shape::Sphere { center: [28.0, 7.5, 8.5], radius: 2.5 };
+    let w = |t: f64, dx: f64, dy: f64| Waypoint { t, offset: [dx, dy, 0.0] };
+    let path = vec![w(0.0, 0.0, 0.0), w(60.0, -3.0, 0.0), w(100.0, -3.0, 0.0), w(160.0, -3.0, 1.5)];
+    let sph = Obstacle::along(shape, path);
+    assert_eq!(sph.velocity_at(30.0), [-0.05, 0.0, 0.0]);
+    assert_eq!(sph.velocity_at(80.0), [0.0; 3]);
+    assert_eq!(sph.offset_at(130.0), [-3.0, 0.75, 0.0]);
+    let mut r = refined(spec.clone(), vec![sph.clone()]);
+    let n = 2usize;
+    let p = PatchSpec::new([23.0, 3.0, 4.0], Dims::new(21, 19, 19), n);
+    let id = r.add_patch(p, Some(0), PatchSchedule::ALWAYS).unwrap();
+    let mut worst_lag: f64 = 0.0;
+    for _ in 0..200 {
+        r.step().unwrap();
+        let s = r.patch_spec(id).unwrap();
+        let off = sph.offset_at(r.time() as f64);
+        for a in 0..3 {
+            worst_lag = worst_lag.max((s.origin[a] - p.origin[a] - off[a]).abs() * n as f64);
+        }
+        let d = r.patch_diagnostics(id).unwrap().unwrap();
+        assert!(d.first_non_finite.is_none(), "NaN at step {}", r.time());
+    }
+    // Where the path ends, at rest: the coarse geometry is the sphere
+    // voxelised there, its wall velocity zero (a stale velocity would keep
+    // pushing fluid through the Ladd term).
+    let at_end = Geometry::voxelise(&spec, std::slice::from_ref(&sph), 200.0);
+    let g = r.coarse().geometry();
+    let differ = g.kind.iter().zip(&at_end.kind).filter(|(a, b)| a != b).count();
+    println!(
+        "waypoint patch: max lag {worst_lag:.2} fine cells (tolerance 0.5: rounding to the fine lattice), {differ} coarse cells differ from the end position"
+    );
+    assert!(worst_lag <= 0.5 + 1e-9);
+    assert_eq!(differ, 0);
+    assert_eq!(g.velocity, vec![[0.0; 3]]);
 }

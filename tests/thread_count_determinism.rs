@@ -14,8 +14,7 @@ fn run(threads: usize) -> (Vec<f32>, Diagnostics, Vec<[f64; 3]>) {
             .with(Face::XMax, FaceBc::Outflow),
     )
     .with_force([1e-6, 0.0, 0.0]);
-    let sphere =
-        Obstacle { shape: Shape::Sphere { center: [12.0, 8.0, 7.0], radius: 3.5 }, velocity: [0.02, 0.0, 0.0] };
+    let sphere = Obstacle::moving(Shape::Sphere { center: [12.0, 8.0, 7.0], radius: 3.5 }, [0.02, 0.0, 0.0]);
     let b = CpuBackend::<D3Q19, f32>::with_threads(threads).unwrap();
     let mut s = Simulation::new(b, spec, vec![sphere], RunParams::default()).unwrap();
     s.run(150).unwrap();

@@ -1,6 +1,8 @@
 //! Obstacles, their voxelisation on a grid of any resolution, and the pull
 //! rule that every backend follows at walls and obstacles.
 
+use std::sync::Arc;
+
 use crate::error::{LbmError, Result, invalid};
 use crate::grid::{CellKind, Dims, Face, FaceBc, GridSpec, check_velocity};
 
@@ -57,36 +59,138 @@ impl Shape {
     }
 }
 
-/// A solid body in the flow: a shape and a constant velocity (domain units
-/// per coarse step; zero for a static obstacle).
+/// One point of an obstacle's path: at coarse time `t` the shape is
+/// displaced by `offset` (domain units) from where it was defined.
 #[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Waypoint {
+    /// Coarse time.
+    pub t: f64,
+    /// Displacement of the shape at `t`.
+    pub offset: [f64; 3],
+}
+
+/// How an obstacle moves. Velocities are in lattice units, i.e. domain
+/// units per coarse step, the same on every grid under acoustic scaling.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Motion {
+    /// Constant velocity (zero: at rest).
+    Constant([f64; 3]),
+    /// Piecewise-linear path through waypoints with strictly increasing
+    /// times: the velocity is constant on each segment. Before the first
+    /// waypoint the obstacle rests at the first, after the last at the last.
+    Path(Arc<[Waypoint]>),
+}
+
+/// A solid body in the flow: a shape and its motion.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Obstacle {
-    /// Shape at time 0.
+    /// Shape at time 0 before any displacement (for a path: where the
+    /// waypoints' offsets are measured from).
     pub shape: Shape,
-    /// Velocity in lattice units (the same on every grid under acoustic scaling).
-    pub velocity: [f64; 3],
+    /// Motion.
+    pub motion: Motion,
 }
 
 impl Obstacle {
     /// A static obstacle.
     pub fn fixed(shape: Shape) -> Self {
-        Self { shape, velocity: [0.0; 3] }
+        Self { shape, motion: Motion::Constant([0.0; 3]) }
     }
-    /// True if it moves.
+    /// An obstacle moving at constant `velocity`.
+    pub fn moving(shape: Shape, velocity: [f64; 3]) -> Self {
+        Self { shape, motion: Motion::Constant(velocity) }
+    }
+    /// An obstacle following `waypoints` (checked by [`validate_obstacles`]).
+    pub fn along(shape: Shape, waypoints: Vec<Waypoint>) -> Self {
+        Self { shape, motion: Motion::Path(waypoints.into()) }
+    }
+    /// True if it ever moves.
     pub fn is_moving(&self) -> bool {
-        self.velocity.iter().any(|&v| v != 0.0)
+        self.segment_velocities().iter().any(|v| v.iter().any(|&c| c != 0.0))
+    }
+    /// Displacement at coarse time `t`.
+    pub fn offset_at(&self, t: f64) -> [f64; 3] {
+        match &self.motion {
+            Motion::Constant(v) => v.map(|c| c * t),
+            Motion::Path(w) => {
+                let (Some(first), Some(last)) = (w.first(), w.last()) else { return [0.0; 3] };
+                if t <= first.t {
+                    return first.offset;
+                }
+                if t >= last.t {
+                    return last.offset;
+                }
+                let j = w.partition_point(|p| p.t <= t);
+                let (a, b) = (w[j - 1], w[j]);
+                let s = (t - a.t) / (b.t - a.t);
+                std::array::from_fn(|k| a.offset[k] + s * (b.offset[k] - a.offset[k]))
+            }
+        }
+    }
+    /// Velocity at coarse time `t`: on a path, that of the segment holding
+    /// `[t, t + dt)` for small `dt` (zero before the first and from the last
+    /// waypoint on).
+    pub fn velocity_at(&self, t: f64) -> [f64; 3] {
+        match &self.motion {
+            Motion::Constant(v) => *v,
+            Motion::Path(w) => {
+                let j = w.partition_point(|p| p.t <= t);
+                if j == 0 || j == w.len() {
+                    return [0.0; 3];
+                }
+                segment_velocity(w[j - 1], w[j])
+            }
+        }
+    }
+    /// Every velocity the obstacle takes (one per path segment).
+    pub fn segment_velocities(&self) -> Vec<[f64; 3]> {
+        match &self.motion {
+            Motion::Constant(v) => vec![*v],
+            Motion::Path(w) => w.windows(2).map(|p| segment_velocity(p[0], p[1])).collect(),
+        }
+    }
+    /// Largest speed along each axis over the whole motion.
+    pub fn max_axis_speed(&self) -> f64 {
+        self.segment_velocities().iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()))
     }
     /// Shape at coarse time `t`.
     pub fn shape_at(&self, t: f64) -> Shape {
-        self.shape.translated(self.velocity.map(|v| v * t))
+        self.shape.translated(self.offset_at(t))
     }
+}
+
+fn segment_velocity(a: Waypoint, b: Waypoint) -> [f64; 3] {
+    std::array::from_fn(|k| (b.offset[k] - a.offset[k]) / (b.t - a.t))
 }
 
 /// Checks obstacles against the domain of the coarse grid `spec`.
 pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()> {
     let d = spec.dims.arr();
     for (i, o) in obstacles.iter().enumerate() {
-        check_velocity("obstacle velocity", o.velocity)?;
+        if let Motion::Path(w) = &o.motion {
+            if w.is_empty() {
+                return Err(invalid("obstacle waypoints", "[]", "a path needs at least one waypoint"));
+            }
+            for (j, p) in w.iter().enumerate() {
+                if !p.t.is_finite() || p.t < 0.0 || !p.offset.iter().all(|c| c.is_finite()) {
+                    return Err(invalid(
+                        "obstacle waypoints",
+                        format!("{p:?}"),
+                        "times and offsets must be finite, t >= 0",
+                    ));
+                }
+                if j > 0 && p.t <= w[j - 1].t {
+                    return Err(invalid(
+                        "obstacle waypoints",
+                        format!("t = {} after t = {}", p.t, w[j - 1].t),
+                        "waypoint times must increase strictly",
+                    ));
+                }
+            }
+        }
+        for v in o.segment_velocities() {
+            check_velocity("obstacle velocity", v)?;
+        }
         let ok = match o.shape {
             Shape::Sphere { radius, .. } => radius.is_finite() && radius > 0.0,
             Shape::Cuboid { min, max } => (0..3).all(|a| min[a] <= max[a]),
@@ -94,13 +198,21 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
         if !ok {
             return Err(invalid("obstacle shape", format!("{:?}", o.shape), "radius must be positive, min <= max"));
         }
-        let (lo, hi) = o.shape.bounds();
-        let inside = (0..3).all(|a| {
-            let top = spec.origin[a] + spec.spacing * (d[a] as f64 - 1.0);
-            lo[a] >= spec.origin[a] - 0.5 * spec.spacing && hi[a] <= top + 0.5 * spec.spacing
-        });
-        if !inside {
-            return Err(LbmError::ObstacleOutside { index: i, what: format!("{:?}", o.shape), dims: d });
+        // A path is checked at every waypoint (the domain is a box, so the
+        // segments between stay inside too); a constant velocity at t = 0.
+        let shapes: Vec<Shape> = match &o.motion {
+            Motion::Constant(_) => vec![o.shape],
+            Motion::Path(w) => w.iter().map(|p| o.shape.translated(p.offset)).collect(),
+        };
+        for shape in shapes {
+            let (lo, hi) = shape.bounds();
+            let inside = (0..3).all(|a| {
+                let top = spec.origin[a] + spec.spacing * (d[a] as f64 - 1.0);
+                lo[a] >= spec.origin[a] - 0.5 * spec.spacing && hi[a] <= top + 0.5 * spec.spacing
+            });
+            if !inside {
+                return Err(LbmError::ObstacleOutside { index: i, what: format!("{shape:?}"), dims: d });
+            }
         }
     }
     Ok(())
@@ -151,7 +263,7 @@ impl Geometry {
     /// resolution (cell centres `origin + spacing * (i, j, k)`).
     pub fn voxelise(spec: &GridSpec, obstacles: &[Obstacle], t: f64) -> Self {
         let mut g = Self::from_faces(spec);
-        g.velocity = obstacles.iter().map(|o| o.velocity).collect();
+        g.velocity = obstacles.iter().map(|o| o.velocity_at(t)).collect();
         for (k, o) in obstacles.iter().enumerate() {
             g.paint(spec, &o.shape_at(t), k);
         }
@@ -256,5 +368,48 @@ pub fn pull_source(geom: &Geometry, faces: &[FaceBc; 6], c: [usize; 3], e: [i32;
         Source::BounceBack { velocity: geom.solid_velocity(i), obstacle: geom.solid_id[i] }
     } else {
         Source::Cell(i)
+    }
+}
+
+#[cfg(test)]
+mod motion_tests {
+    use super::*;
+    use crate::grid::{Boundaries, Dims};
+
+    fn path(points: &[(f64, [f64; 3])]) -> Obstacle {
+        let shape = Shape::Sphere { center: [10.0; 3], radius: 2.0 };
+        Obstacle::along(shape, points.iter().map(|&(t, offset)| Waypoint { t, offset }).collect())
+    }
+
+    #[test]
+    fn a_path_is_piecewise_linear_and_rests_at_its_ends() {
+        let o = path(&[(10.0, [1.0, 0.0, 0.0]), (20.0, [3.0, 0.0, 0.0]), (40.0, [3.0, -1.0, 0.5])]);
+        assert_eq!(o.offset_at(0.0), [1.0, 0.0, 0.0]);
+        assert_eq!(o.velocity_at(5.0), [0.0; 3]);
+        assert_eq!(o.offset_at(15.0), [2.0, 0.0, 0.0]);
+        assert_eq!(o.velocity_at(10.0), [0.2, 0.0, 0.0]);
+        // At a waypoint the next segment's velocity applies.
+        assert_eq!(o.velocity_at(20.0), [0.0, -0.05, 0.025]);
+        assert_eq!(o.offset_at(30.0), [3.0, -0.5, 0.25]);
+        assert_eq!(o.offset_at(99.0), [3.0, -1.0, 0.5]);
+        assert_eq!(o.velocity_at(40.0), [0.0; 3]);
+        assert!(o.is_moving());
+        assert_eq!(o.max_axis_speed(), 0.2);
+        assert!(!path(&[(0.0, [1.0; 3]), (5.0, [1.0; 3])]).is_moving());
+    }
+
+    #[test]
+    fn bad_paths_are_rejected_naming_the_field() {
+        let spec = GridSpec::new(Dims::new(24, 24, 24), 0.6, Boundaries::closed());
+        let msg = |o: Obstacle| validate_obstacles(&spec, &[o]).unwrap_err().to_string();
+        let m = msg(path(&[(0.0, [0.0; 3]), (0.0, [1.0, 0.0, 0.0])]));
+        assert!(m.contains("waypoints") && m.contains("increase"), "{m}");
+        // 6 cells in 10 steps: 0.6 > c_s.
+        let m = msg(path(&[(0.0, [0.0; 3]), (10.0, [6.0, 0.0, 0.0])]));
+        assert!(m.contains("obstacle velocity") && m.contains("0.6"), "{m}");
+        // The second waypoint puts the sphere through the x_max face.
+        let m = msg(path(&[(0.0, [0.0; 3]), (100.0, [13.0, 0.0, 0.0])]));
+        assert!(m.contains("outside") || m.contains("domain"), "{m}");
+        assert!(validate_obstacles(&spec, &[path(&[(0.0, [0.0; 3]), (100.0, [5.0, 0.0, 0.0])])]).is_ok());
     }
 }

@@ -38,7 +38,7 @@ pub mod prelude {
     pub use crate::backend::{Backend, Diagnostics, MacroFields, StepParams, equilibrium_populations, feq};
     pub use crate::cpu::CpuBackend;
     pub use crate::error::{GridId, LbmError, Result};
-    pub use crate::geometry::{Geometry, Obstacle, Shape};
+    pub use crate::geometry::{Geometry, Motion, Obstacle, Shape, Waypoint};
     pub use crate::grid::{Boundaries, CellKind, Collision, Dims, Face, FaceBc, GridSpec};
     pub use crate::lattice::{D2Q9, D3Q19, Lattice};
     pub use crate::real::Real;

@@ -76,7 +76,9 @@ impl<B: Backend> Simulation<B> {
             }
         }
         for (i, o) in obstacles.iter().enumerate() {
-            warnings.extend(mach_warning(&format!("obstacle {i} velocity"), o.velocity));
+            for v in o.segment_velocities() {
+                warnings.extend(mach_warning(&format!("obstacle {i} velocity"), v));
+            }
         }
         let geom = Geometry::voxelise(&spec, &obstacles, 0.0);
         let grid = backend.create_grid(&spec, &geom)?;
@@ -143,7 +145,8 @@ impl<B: Backend> Simulation<B> {
             return Ok(());
         }
         let next = Geometry::voxelise(&self.spec, &self.obstacles, self.step as f64);
-        if next.kind != self.geom.kind {
+        // A path changes the velocity at its waypoints even where the cells stay.
+        if next.kind != self.geom.kind || next.velocity != self.geom.velocity {
             let uncovered = uncovered_cells(&self.geom, &next);
             self.backend.set_geometry(&mut self.grid, &next)?;
             self.backend.refill(&mut self.grid, &uncovered)?;

@@ -242,9 +242,12 @@ pub struct ObstacleDef {
     pub min: Option<[f64; 3]>,
     /// Box upper corner.
     pub max: Option<[f64; 3]>,
-    /// Constant velocity, lattice units (default at rest). Waypoint paths
-    /// are not supported: lbm-core obstacles move at constant velocity.
+    /// Constant velocity, lattice units (default at rest).
     pub velocity: Option<[f64; 3]>,
+    /// A path instead: `[[t, x, y, z], ...]`, the shape's centre at coarse
+    /// step `t`, times increasing; straight at constant speed between
+    /// waypoints, at rest before the first and after the last.
+    pub waypoints: Option<Vec<[f64; 4]>>,
 }
 
 /// `[[patches]]`: a fine grid.

@@ -25,7 +25,7 @@ mod pipeline;
 pub use file::*;
 pub use pipeline::{Pipeline, RunSummary, Stage, StageTimes};
 
-use lbm_core::geometry::{Obstacle, Shape, validate_obstacles};
+use lbm_core::geometry::{Obstacle, Shape, Waypoint, validate_obstacles};
 use lbm_core::grid::{Boundaries, Dims, Face, FaceBc, GridSpec};
 use lbm_core::refine::{PatchSchedule, PatchSpec, check_overlap, fine_spec};
 use lbm_core::render::{Camera, Light, RenderParams};
@@ -288,12 +288,31 @@ impl SceneFile {
             let key = format!("obstacles[{i}]");
             match o.shape_def().to_shape(&key) {
                 Ok(shape) => {
-                    let ob = Obstacle { shape, velocity: o.velocity.unwrap_or([0.0; 3]) };
-                    if let Err(e) = validate_obstacles(&coarse, &[ob]) {
+                    let ob = match (&o.waypoints, o.velocity) {
+                        (Some(_), Some(_)) => {
+                            p.push(problem(
+                                format!("{key}.waypoints"),
+                                "given with velocity",
+                                "give either velocity or waypoints, not both",
+                            ));
+                            Obstacle::fixed(shape)
+                        }
+                        (Some(w), None) => {
+                            let c = shape.center();
+                            let path = w
+                                .iter()
+                                .map(|q| Waypoint { t: q[0], offset: std::array::from_fn(|a| q[a + 1] - c[a]) });
+                            Obstacle::along(shape, path.collect())
+                        }
+                        (None, v) => Obstacle::moving(shape, v.unwrap_or([0.0; 3])),
+                    };
+                    if let Err(e) = validate_obstacles(&coarse, std::slice::from_ref(&ob)) {
                         let e = e.to_string().replacen("obstacle 0", &format!("obstacle {i}"), 1);
                         p.push(problem(key.clone(), o.shape_def().describe(), e));
                     }
-                    warnings.extend(lbm_core::grid::mach_warning(&format!("{key}.velocity"), ob.velocity));
+                    for v in ob.segment_velocities() {
+                        warnings.extend(lbm_core::grid::mach_warning(&format!("{key}.velocity"), v));
+                    }
                     obstacles.push(ob);
                 }
                 Err(e) => {
@@ -362,8 +381,7 @@ impl SceneFile {
                 continue;
             }
             if let Some(k) = pd.follow {
-                let v = obstacles[k].velocity;
-                if v.iter().any(|c| c.abs() > 1.0) {
+                if obstacles[k].max_axis_speed() > 1.0 {
                     p.push(problem(
                         format!("{key}.follow"),
                         k,

@@ -102,7 +102,7 @@ impl<B: RefineBackend> Refined<B> {
                 .ok_or_else(|| invalid("patch.follow", k, "no obstacle with this index"))?;
             // The patch stays on the fine lattice, so it can move by whole fine
             // cells per fine step at most: the obstacle must not outrun it.
-            let vmax = o.velocity.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let vmax = o.max_axis_speed();
             if vmax > 1.0 {
                 return Err(invalid(
                     "obstacle velocity",
@@ -209,7 +209,7 @@ impl<B: RefineBackend> Refined<B> {
         let Some(k) = p.follow else { return (p.spec, [0; 3]) };
         let o = &self.coarse.obstacles()[k];
         let n = p.spec.ratio as f64;
-        let off: [i64; 3] = std::array::from_fn(|a| (o.velocity[a] * t as f64 * n).round() as i64);
+        let off: [i64; 3] = std::array::from_fn(|a| (o.offset_at(t as f64)[a] * n).round() as i64);
         let mut s = p.spec;
         for a in 0..3 {
             s.origin[a] += off[a] as f64 / n;
@@ -358,7 +358,7 @@ impl<B: RefineBackend> Refined<B> {
                 let clock = Instant::now();
                 if moving {
                     let g = self.fine_geometry(&live.fine, &live.layout, live.fine_time);
-                    if g.kind != live.geom.kind {
+                    if g.kind != live.geom.kind || g.velocity != live.geom.velocity {
                         let b = self.backend();
                         b.set_geometry(&mut live.grid, &g)?;
                         b.refill(&mut live.grid, &uncovered_cells(&live.geom, &g))?;
