@@ -109,13 +109,14 @@ pub fn vti(dims: [usize; 3], origin: [f64; 3], spacing: f64, arrays: &[VtkArray]
     s
 }
 
-/// A ParaView `.pvd` collection listing `(time, file name)` pairs.
-pub fn pvd(entries: &[(u64, String)]) -> String {
+/// A ParaView `.pvd` collection listing `(time, part, file name)`: entries
+/// sharing a time with different parts load as one multiblock data set.
+pub fn pvd(entries: &[(u64, usize, String)]) -> String {
     let mut s = String::from(
         "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n<Collection>\n",
     );
-    for (t, f) in entries {
-        s.push_str(&format!("<DataSet timestep=\"{t}\" group=\"\" part=\"0\" file=\"{f}\"/>\n"));
+    for (t, part, f) in entries {
+        s.push_str(&format!("<DataSet timestep=\"{t}\" group=\"\" part=\"{part}\" file=\"{f}\"/>\n"));
     }
     s.push_str("</Collection>\n</VTKFile>\n");
     s

@@ -172,9 +172,39 @@ fn a_small_run_writes_its_outputs_atomically() {
         assert!(names.iter().any(|n| n == want), "{want} missing");
     }
     assert!(!names.iter().any(|n| n.ends_with(".tmp")), "temporary file left");
+    // The fine grid has its own .vti at its place and spacing, and grids.pvd
+    // lists it beside the coarse grid as part 1 of each time step.
+    let fine = std::fs::read_to_string(dir.join("patch0_000006.vti")).expect("patch0_000006.vti");
+    assert!(fine.contains("Origin=\"4 3.5 3.5\"") && fine.contains("Spacing=\"0.5 0.5 0.5\""), "{}", &fine[..300]);
+    let vel = fine.split("Name=\"velocity\"").nth(1).and_then(|t| t.split("</DataArray>").next()).unwrap();
+    assert_eq!(vel.split_whitespace().count() - 2, 3 * 11 * 11 * 11, "one velocity per fine node");
+    let pvd = std::fs::read_to_string(dir.join("grids.pvd")).unwrap();
+    assert!(
+        pvd.contains("part=\"1\" file=\"patch0_000006.vti\"") && pvd.contains("part=\"0\" file=\"coarse_000003.vti\"")
+    );
     let forces = std::fs::read_to_string(dir.join("forces.csv")).unwrap();
     assert_eq!(forces.lines().count(), 1 + 3, "header + steps 2, 4, 6: {forces}");
     assert!(forces.contains("patch 0"), "the sphere lies in the patch: force from the fine grid");
     assert!(sum.stages.contains(&"smoke") && sum.steps == 6 && sum.mlups > 0.0);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn waypoints_move_an_obstacle_and_bad_paths_are_named() {
+    let path = "[[obstacles]]\nshape = \"sphere\"\ncenter = [12.0, 6.0, 6.0]\nradius = 1.5\n";
+    let ok = format!("{BASE}{path}waypoints = [[0, 12.0, 6.0, 6.0], [40, 10.0, 6.0, 6.0], [80, 10.0, 7.0, 6.0]]\n");
+    let s = Scene::from_toml(&ok).unwrap();
+    let o = &s.obstacles[1];
+    assert_eq!(o.shape_at(20.0).center(), [11.0, 6.0, 6.0]);
+    assert_eq!(o.velocity_at(50.0), [0.0, 0.025, 0.0]);
+    assert!(s.stages().contains(&Stage::MovingObstacles));
+    let both = format!("{BASE}{path}velocity = [0.01, 0, 0]\nwaypoints = [[0, 12.0, 6.0, 6.0]]\n");
+    let p = problems(&both);
+    assert!(p.len() == 1 && p[0].contains("obstacles[1].waypoints"), "{p:?}");
+    let back = format!("{BASE}{path}waypoints = [[10, 12.0, 6.0, 6.0], [5, 11.0, 6.0, 6.0]]\n");
+    let p = problems(&back);
+    assert!(p.len() == 1 && p[0].contains("obstacles[1]") && p[0].contains("increase"), "{p:?}");
+    let fast = format!("{BASE}{path}waypoints = [[0, 12.0, 6.0, 6.0], [2, 10.0, 6.0, 6.0]]\n");
+    let p = problems(&fast);
+    assert!(p.len() == 1 && p[0].contains("obstacles[1]") && p[0].contains("Mach"), "{p:?}");
 }
