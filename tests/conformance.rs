@@ -669,52 +669,11 @@ mod cpu {
 }
 
 #[cfg(feature = "gpu")]
-mod gpu_support {
-    use std::sync::OnceLock;
-
-    use lbm::gpu::{GpuBackend, GpuOptions};
-
-    /// The shared backend for `opts`, or `None` (skip) when there is no
-    /// adapter; with `LBM_REQUIRE_GPU=1` a missing adapter fails the test.
-    pub fn backend(
-        cell: &'static OnceLock<Result<GpuBackend, String>>,
-        opts: GpuOptions,
-    ) -> Option<&'static GpuBackend> {
-        match cell.get_or_init(|| GpuBackend::with_options(opts).map_err(|e| e.to_string())) {
-            Ok(b) => {
-                println!("GPU: {}", lbm::core::backend::Backend::name(b));
-                Some(b)
-            }
-            Err(e) if std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
-                panic!("LBM_REQUIRE_GPU=1 but the GPU backend is unavailable: {e}")
-            }
-            Err(e) => {
-                println!("skipping GPU test: {e}");
-                None
-            }
-        }
-    }
-
-    /// The default wgpu backend.
-    pub fn plain() -> Option<&'static GpuBackend> {
-        static B: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
-        backend(&B, GpuOptions::default())
-    }
-
-    /// The wgpu backend with 3 population planes per storage binding, so
-    /// every grid takes the split-binding path (7 bindings per buffer).
-    pub fn split() -> Option<&'static GpuBackend> {
-        static B: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
-        backend(&B, GpuOptions { planes_per_binding: Some(3), ..Default::default() })
-    }
-}
-
-#[cfg(feature = "gpu")]
 mod gpu {
-    conformance_suite!(super::gpu_support::plain());
+    conformance_suite!(crate::common::gpu::plain());
 }
 
 #[cfg(feature = "gpu")]
 mod gpu_split {
-    conformance_suite!(super::gpu_support::split());
+    conformance_suite!(crate::common::gpu::split());
 }

@@ -651,28 +651,5 @@ mod cpu {
 
 #[cfg(feature = "gpu")]
 mod gpu {
-    use std::sync::OnceLock;
-
-    use lbm::gpu::GpuBackend;
-
-    /// The shared backend, or `None` (skip) when there is no adapter; with
-    /// `LBM_REQUIRE_GPU=1` a missing adapter fails the test.
-    fn backend() -> Option<&'static GpuBackend> {
-        static B: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
-        match B.get_or_init(|| GpuBackend::new().map_err(|e| e.to_string())) {
-            Ok(b) => {
-                println!("GPU: {}", lbm::core::backend::Backend::name(b));
-                Some(b)
-            }
-            Err(e) if std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
-                panic!("LBM_REQUIRE_GPU=1 but the GPU backend is unavailable: {e}")
-            }
-            Err(e) => {
-                println!("skipping GPU test: {e}");
-                None
-            }
-        }
-    }
-
-    refine_suite!(backend());
+    refine_suite!(crate::common::gpu::plain());
 }

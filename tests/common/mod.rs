@@ -4,6 +4,8 @@
 #![allow(dead_code)]
 
 pub mod compare;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 
 use lbm::core::prelude::*;
 

@@ -198,7 +198,9 @@ pub const MACH_WARN: f64 = 0.3;
 /// A warning at set-up, if `u` exceeds [`MACH_WARN`].
 pub fn mach_warning(field: &str, u: [f64; 3]) -> Option<String> {
     let m = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt() / CS;
-    (m > MACH_WARN)
+    // Mach 0.3 itself is allowed: `0.3 * c_s` given as a velocity can come
+    // back from the square root an ulp above 0.3.
+    (m > MACH_WARN * (1.0 + 1e-12))
         .then(|| format!("warning: {field} has Mach {m:.3} > {MACH_WARN}: compressibility error grows as Ma^2"))
 }
 
