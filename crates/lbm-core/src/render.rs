@@ -39,6 +39,42 @@ impl Camera {
         Self { eye, target, up: [0.0, 1.0, 0.0], fov_deg: 40.0, width: 512, height: 512 }
     }
 
+    /// A camera looking along `view` at the centre of the box `[lo, hi]`,
+    /// y up, from the nearest distance at which all eight corners of the box
+    /// lie inside the frame, `margin` (e.g. 0.9) of the half-width and
+    /// half-height from the centre.
+    pub fn framing(
+        lo: [f64; 3],
+        hi: [f64; 3],
+        view: [f64; 3],
+        fov_deg: f64,
+        width: usize,
+        height: usize,
+        margin: f64,
+    ) -> Self {
+        let target: [f64; 3] = std::array::from_fn(|a| 0.5 * (lo[a] + hi[a]));
+        let fwd = normalize(view);
+        let mut cam = Self { eye: sub(target, fwd), target, up: [0.0, 1.0, 0.0], fov_deg, width, height };
+        if cross(fwd, cam.up).iter().all(|c| c.abs() < 1e-9) {
+            cam.up = [0.0, 0.0, -1.0];
+        }
+        let right = normalize(cross(fwd, cam.up));
+        let up = cross(right, fwd);
+        let ty = (fov_deg.to_radians() / 2.0).tan() * margin;
+        let tx = ty * width as f64 / height as f64;
+        // A corner at (x, y, z) in view axes projects to x / (z + d): inside
+        // the frame when d >= |x| / tx - z (and likewise for y).
+        let mut d: f64 = 0.0;
+        for k in 0..8 {
+            let c: [f64; 3] = std::array::from_fn(|a| if k >> a & 1 == 1 { hi[a] } else { lo[a] });
+            let r = sub(c, target);
+            let (x, y, z) = (dot(r, right), dot(r, up), dot(r, fwd));
+            d = d.max(x.abs() / tx - z).max(y.abs() / ty - z);
+        }
+        cam.eye = std::array::from_fn(|a| target[a] - d * fwd[a]);
+        cam
+    }
+
     /// Direction of the ray through pixel `(px, py)` (row 0 at the top), normalised.
     pub fn ray(&self, px: f64, py: f64) -> [f64; 3] {
         let fwd = normalize(sub(self.target, self.eye));
@@ -362,4 +398,34 @@ pub fn render_with_light(
         }
     });
     Image { width: w, height: h, rgb }
+}
+
+#[cfg(test)]
+mod framing_tests {
+    use super::*;
+
+    #[test]
+    fn framing_puts_every_corner_inside_and_one_on_the_margin() {
+        let (lo, hi) = ([0.0, 0.0, 0.0], [49.0, 24.0, 24.0]);
+        for view in [[0.2, -0.6, -2.2], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [-0.3, -0.4, 1.0]] {
+            let cam = Camera::framing(lo, hi, view, 40.0, 512, 384, 0.9);
+            let fwd = normalize(sub(cam.target, cam.eye));
+            let right = normalize(cross(fwd, cam.up));
+            let up = cross(right, fwd);
+            let t = (40f64.to_radians() / 2.0).tan();
+            let mut worst: f64 = 0.0;
+            for k in 0..8 {
+                let c: [f64; 3] = std::array::from_fn(|a| if k >> a & 1 == 1 { hi[a] } else { lo[a] });
+                let r = sub(c, cam.eye);
+                let z = dot(r, fwd);
+                assert!(z > 0.0, "corner behind the eye");
+                let sx = dot(r, right) / z / (t * 512.0 / 384.0);
+                let sy = dot(r, up) / z / t;
+                worst = worst.max(sx.abs()).max(sy.abs());
+            }
+            println!("view {view:?}: largest corner at {worst:.6} of the half-frame (margin 0.9)");
+            // Tight: the farthest-out corner sits on the margin, to rounding.
+            assert!((worst - 0.9).abs() < 1e-9, "{worst}");
+        }
+    }
 }
