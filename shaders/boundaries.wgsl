@@ -88,10 +88,31 @@ fn obstacle_forces(
     }
 }
 
+// True if cell `j` is still waiting in the list after item `k` (the list is
+// sorted by cell index): it holds the solid's rest state, not fluid.
+fn refill_pending(j: u32, k: u32) -> bool {
+    var lo = k + 1u;
+    var hi = refill_list.count;
+    while (lo < hi) {
+        let mid = (lo + hi) / 2u;
+        let m = refill_list.items[mid].cell;
+        if (m == j) {
+            return true;
+        }
+        if (m < j) {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
+    }
+    return false;
+}
+
 // Equilibrium at the mean density of the fluid neighbours (inside the grid,
 // no wrap) and the given velocity. Sums of shifted populations are density
 // deviations, so the mean is rho - 1 directly. One invocation walks the list in order,
-// so a cell sees the refilled values of the cells before it, as on the CPU.
+// so a cell sees the refilled values of the cells before it, as on the CPU,
+// and leaves out the neighbours still waiting in the list.
 @compute @workgroup_size(1)
 fn refill() {
     let dims = vec3<i32>(i32(params.nx), i32(params.ny), i32(params.nz));
@@ -107,7 +128,7 @@ fn refill() {
                 continue;
             }
             let j = cell_at(vec3<u32>(s));
-            if (is_solid(cell_kind(j))) {
+            if (is_solid(cell_kind(j)) || refill_pending(j, k)) {
                 continue;
             }
             // @unroll

@@ -527,6 +527,38 @@ fn refill_uncovered_cells<B: Lbm>(b: &B) {
     compare_reports("step after refill", &report(b, &g), &report(&cpu, &r), run_tol(2));
 }
 
+/// A line of cells uncovered at once, in fluid at rho = 1.1 at rest: each
+/// refilled cell must get 1.1, the mean of its fluid neighbours; a neighbour
+/// still waiting in the list holds the solid's rest state (rho = 1) and must
+/// not be averaged in.
+fn refill_leaves_out_pending_neighbours<B: Lbm>(b: &B) {
+    let spec = GridSpec::new(Dims::new(9, 8, 7), 0.8, Boundaries::periodic());
+    let bar = Obstacle::fixed(Shape::Cuboid { min: [2.0, 4.0, 3.0], max: [6.0, 4.0, 3.0] });
+    let old = Geometry::voxelise(&spec, &[bar], 0.0);
+    let new = Geometry::voxelise(&spec, &[], 0.0);
+    let n = spec.dims.cells();
+    let mut f = vec![0f32; 19 * n];
+    for i in 0..n {
+        let rho = if old.kind_at(i).is_solid() { 1.0 } else { 1.1 };
+        for q in 0..19 {
+            f[q * n + i] = feq::<D3Q19, f32>(q, rho, [0.0; 3]);
+        }
+    }
+    let cells: Vec<(u32, [f64; 3])> =
+        (0..n).filter(|&i| old.kind_at(i).is_solid()).map(|i| (i as u32, [0.0; 3])).collect();
+    assert_eq!(cells.len(), 5, "the bar covers 5 cells");
+    let mut g = b.create_grid(&spec, &old).unwrap();
+    b.upload_populations(&mut g, &f).unwrap();
+    b.set_geometry(&mut g, &new).unwrap();
+    b.refill(&mut g, &cells).unwrap();
+    let got = b.download_populations(&g).unwrap();
+    let rho = |i: usize| (0..19).map(|q| got[q * n + i] as f64).sum::<f64>();
+    let worst = cells.iter().map(|&(c, _)| (rho(c as usize) - 1.1).abs()).fold(0.0f64, f64::max);
+    println!("refilled line: max |rho - 1.1| = {worst:.2e} (tolerance 1e-6: 19 f32 sums of values near 0.1)");
+    assert!((rho(0) - 1.1).abs() < 1e-6, "fluid cell untouched: {}", rho(0));
+    assert!(worst < 1e-6);
+}
+
 fn periodic_box_run<B: Lbm>(b: &B, c: Collision) {
     let mut s = Setup::new(
         GridSpec::new(Dims::new(24, 20, 16), 0.7, Boundaries::periodic())
@@ -647,7 +679,7 @@ macro_rules! conformance_suite {
             step_trt_three_sixteenths, step_regularized, pure_streaming_is_exact,
             macroscopic_with_forces, diagnostics_match, diagnostics_non_finite, diagnostics_min_population_cell,
             obstacle_forces_match,
-            refill_uncovered_cells, periodic_box_100_steps, periodic_box_100_steps_other_models,
+            refill_uncovered_cells, refill_leaves_out_pending_neighbours, periodic_box_100_steps, periodic_box_100_steps_other_models,
             channel_sphere_200_steps, moving_sphere_run,
             large_grid_split, rejects_bad_input,
         );

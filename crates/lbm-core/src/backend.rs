@@ -109,7 +109,9 @@ pub trait Backend: Send + Sync {
     fn obstacle_forces(&self, grid: &Self::Grid, n: usize) -> Result<Vec<[f64; 3]>>;
 
     /// Refills cells that a moving obstacle uncovered: equilibrium at the mean
-    /// density of their fluid neighbours and the given wall velocity.
+    /// density of their fluid neighbours and the given wall velocity. `cells`
+    /// is sorted by cell index and refilled in that order; neighbours still
+    /// waiting in the list are not fluid yet and are left out of the mean.
     fn refill(&self, grid: &mut Self::Grid, cells: &[(u32, [f64; 3])]) -> Result<()>;
 
     /// Whether the kernels implement this collision operator (BGK by default;

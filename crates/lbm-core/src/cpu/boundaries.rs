@@ -152,13 +152,17 @@ pub(crate) fn obstacle_forces<L: Lattice, R: Real>(grid: &CpuGrid<R>, n: usize) 
     out
 }
 
-/// Refills uncovered cells with the equilibrium at the mean density of their
-/// fluid neighbours and the wall velocity.
+/// Refills uncovered cells, in the list's (increasing) order, with the
+/// equilibrium at the mean density of their fluid neighbours and the wall
+/// velocity. A neighbour still waiting in the list holds the solid's rest
+/// state, not fluid: it is left out (cells refilled before it count).
 pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, [f64; 3])]) {
     let d = grid.spec.dims;
     let n = d.cells();
     let f = &mut grid.f[grid.cur];
-    for &(c, u) in cells {
+    debug_assert!(cells.windows(2).all(|w| w[0].0 < w[1].0), "refill cells must be sorted by index");
+    for (k, &(c, u)) in cells.iter().enumerate() {
+        let pending = &cells[k + 1..];
         let [x, y, z] = d.coords(c as usize);
         let (mut sum, mut cnt) = (0.0f64, 0usize);
         for e in &L::E[1..L::Q] {
@@ -167,7 +171,7 @@ pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, 
                 continue;
             }
             let j = d.idx(s[0] as usize, s[1] as usize, s[2] as usize);
-            if grid.geom.kind_at(j).is_solid() {
+            if grid.geom.kind_at(j).is_solid() || pending.binary_search_by_key(&(j as u32), |p| p.0).is_ok() {
                 continue;
             }
             sum += (0..L::Q).map(|q| f[q * n + j].to_f64()).sum::<f64>();
