@@ -157,6 +157,36 @@ impl GpuBackend {
         self.ctx.fold((cells as u64).div_ceil(WG_CELLS as u64) as u32)
     }
 
+    /// Runs `macroscopic.wgsl` on `grid` into its scratch output planes
+    /// (rho, ux, uy, uz, split as [`MACRO_OUT`]), allocated on first use,
+    /// and reads nothing back: stages that stay on the device (smoke) copy
+    /// from there.
+    pub(crate) fn macroscopic_on_device(&self, grid: &GpuGrid) -> Result<()> {
+        let pipeline = grid.kernels.get(&self.ctx, Kernel::Macroscopic)?;
+        let launch = self.cell_launch(grid.cells())?;
+        let n = grid.cells();
+        let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
+        let per = grid.kernels.per;
+        let (_, bg) = s.macro_out.get_or_insert_with(|| {
+            let bufs: Vec<wgpu::Buffer> = (0..MACRO_OUT.buffers(per))
+                .map(|g| {
+                    let planes = MACRO_OUT.planes_of(per, g).len();
+                    self.ctx.storage("macroscopic out", 4 * (planes * n) as u64)
+                })
+                .collect();
+            let refs: Vec<&wgpu::Buffer> = bufs.iter().collect();
+            let bg = self.ctx.bind_group("macroscopic out", &grid.kernels.layouts.macro_out, 0, &refs);
+            (bufs, bg)
+        });
+        self.ctx.dispatch(
+            "macroscopic",
+            &pipeline,
+            &[Some(&grid.grid_bg), Some(&grid.read_bg[grid.cur]), Some(bg)],
+            launch,
+        );
+        Ok(())
+    }
+
     /// Reads the split `bufs` of `field` planes back into one SoA vector.
     fn read_planes(&self, bufs: &[wgpu::Buffer], cells: usize) -> Result<Vec<f32>> {
         let mut out = Vec::new();
@@ -278,29 +308,11 @@ impl Backend for GpuBackend {
     }
 
     fn macroscopic(&self, grid: &GpuGrid) -> Result<MacroFields<f32>> {
-        let pipeline = grid.kernels.get(&self.ctx, Kernel::Macroscopic)?;
-        let launch = self.cell_launch(grid.cells())?;
         let n = grid.cells();
         let planes = self.ctx.checked("macroscopic", || {
-            let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
-            let per = grid.kernels.per;
-            let (bufs, bg) = s.macro_out.get_or_insert_with(|| {
-                let bufs: Vec<wgpu::Buffer> = (0..MACRO_OUT.buffers(per))
-                    .map(|g| {
-                        let planes = MACRO_OUT.planes_of(per, g).len();
-                        self.ctx.storage("macroscopic out", 4 * (planes * n) as u64)
-                    })
-                    .collect();
-                let refs: Vec<&wgpu::Buffer> = bufs.iter().collect();
-                let bg = self.ctx.bind_group("macroscopic out", &grid.kernels.layouts.macro_out, 0, &refs);
-                (bufs, bg)
-            });
-            self.ctx.dispatch(
-                "macroscopic",
-                &pipeline,
-                &[Some(&grid.grid_bg), Some(&grid.read_bg[grid.cur]), Some(bg)],
-                launch,
-            );
+            self.macroscopic_on_device(grid)?;
+            let s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
+            let (bufs, _) = s.macro_out.as_ref().expect("allocated by macroscopic_on_device");
             self.read_planes(bufs, n)
         })?;
         let rho = planes[..n].to_vec();

@@ -215,6 +215,35 @@ impl Context {
         self.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &e })
     }
 
+    /// A bind group binding `(buffer, offset, size)` ranges at `first..`
+    /// (offsets must be multiples of the adapter's offset alignment).
+    pub(crate) fn bind_group_ranges(
+        &self,
+        label: &str,
+        layout: &wgpu::BindGroupLayout,
+        first: u32,
+        ranges: &[(&wgpu::Buffer, u64, u64)],
+    ) -> wgpu::BindGroup {
+        let e: Vec<wgpu::BindGroupEntry> = ranges
+            .iter()
+            .enumerate()
+            .map(|(i, &(b, offset, size))| wgpu::BindGroupEntry {
+                binding: first + i as u32,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: b,
+                    offset,
+                    size: wgpu::BufferSize::new(size),
+                }),
+            })
+            .collect();
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &e })
+    }
+
+    /// Alignment of uniform binding offsets, in bytes.
+    pub(crate) fn uniform_alignment(&self) -> u64 {
+        self.limits.min_uniform_buffer_offset_alignment.max(16) as u64
+    }
+
     /// Compiles `source` and builds the compute pipeline of `entry`;
     /// `layouts[i]` is bind group `i` (`None` leaves it unused).
     pub(crate) fn pipeline(
@@ -266,6 +295,13 @@ impl Context {
         groups: &[Option<&wgpu::BindGroup>],
         workgroups: [u32; 2],
     ) {
+        self.dispatch_pass(label, &[Dispatch { pipeline, groups: groups.to_vec(), workgroups }]);
+    }
+
+    /// Records several dispatches in one compute pass (timed as one when the
+    /// adapter can) and submits it. Each dispatch sees what the ones before
+    /// it wrote (WebGPU orders dispatches of a pass as separate usage scopes).
+    pub(crate) fn dispatch_pass(&self, label: &str, steps: &[Dispatch<'_>]) {
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
         let mut timer = self.timer.as_ref().map(|t| t.lock().unwrap_or_else(|p| p.into_inner()));
         {
@@ -277,18 +313,31 @@ impl Context {
                     end_of_pass_write_index: Some(1),
                 }),
             });
-            pass.set_pipeline(pipeline);
-            for (i, g) in groups.iter().enumerate() {
-                if let Some(g) = g {
-                    pass.set_bind_group(i as u32, *g, &[]);
+            for s in steps {
+                pass.set_pipeline(s.pipeline);
+                for (i, g) in s.groups.iter().enumerate() {
+                    if let Some(g) = g {
+                        pass.set_bind_group(i as u32, *g, &[]);
+                    }
                 }
+                pass.dispatch_workgroups(s.workgroups[0], s.workgroups[1], 1);
             }
-            pass.dispatch_workgroups(workgroups[0], workgroups[1], 1);
         }
         if let Some(t) = timer.as_mut() {
             enc.resolve_query_set(&t.set, 0..2, &t.resolve, 0);
             enc.copy_buffer_to_buffer(&t.resolve, 0, &t.read, 0, 16);
             t.recorded = true;
+        }
+        self.queue.submit([enc.finish()]);
+    }
+
+    /// Copies `(src, src_offset, dst, dst_offset, bytes)` ranges in one submit.
+    pub(crate) fn copy_ranges(&self, ranges: &[(&wgpu::Buffer, u64, &wgpu::Buffer, u64, u64)]) {
+        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("copies") });
+        for &(src, so, dst, d_o, bytes) in ranges {
+            if bytes > 0 {
+                enc.copy_buffer_to_buffer(src, so, dst, d_o, bytes);
+            }
         }
         self.queue.submit([enc.finish()]);
     }
@@ -332,6 +381,16 @@ impl Context {
         let ns = ticks[1].saturating_sub(ticks[0]) as f64 * t.period_ns as f64;
         Ok(Some(Duration::from_nanos(ns as u64)))
     }
+}
+
+/// One dispatch of [`Context::dispatch_pass`].
+pub(crate) struct Dispatch<'a> {
+    /// The pipeline.
+    pub pipeline: &'a wgpu::ComputePipeline,
+    /// Bind group `i` (`None`: unused).
+    pub groups: Vec<Option<&'a wgpu::BindGroup>>,
+    /// Workgroup counts in x and y.
+    pub workgroups: [u32; 2],
 }
 
 fn buffer(device: &wgpu::Device, label: &str, bytes: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {

@@ -14,6 +14,11 @@
 //! - [`uniforms`]: `#[repr(C)]` twins of the shader structs.
 //! - [`GpuFace`]: a face buffer of a patch; `GpuBackend` implements
 //!   [`lbm_core::refine::RefineBackend`] with one WGSL file per stage.
+//! - [`GpuSmoke`]: the smoke density advected on the device with the grids'
+//!   velocity (`shaders/smoke_advect.wgsl`), twin of `lbm_core::smoke::Smoke`.
+//! - [`GpuRenderer`]: the volume renderer of `lbm_core::render` on the device
+//!   (`shaders/render_light.wgsl`, `shaders/render_rays.wgsl`), reading a
+//!   [`GpuVolume`] (uploaded, or resampled from a `GpuSmoke`).
 //!
 //! The collision operator is the grid's ([`lbm_core::grid::Collision`]:
 //! BGK, TRT, regularised BGK), a code in its uniform: one pipeline runs all
@@ -22,7 +27,8 @@
 //!
 //! Everything stays on the device during a run; the step's parameters go
 //! through `queue.write_buffer`, and only `download_populations`,
-//! `macroscopic`, `diagnostics` and `obstacle_forces` read back.
+//! `macroscopic`, `diagnostics` and `obstacle_forces` read back (and, of
+//! the smoke and render stages, the image and explicit downloads).
 //!
 //! The adapter comes from the environment (`WGPU_ADAPTER_NAME`,
 //! `WGPU_BACKEND`); with none, [`GpuBackend::new`] returns
@@ -34,7 +40,9 @@ mod context;
 mod grid;
 pub mod kernels;
 mod refine;
+mod render;
 pub mod shader;
+mod smoke;
 pub mod uniforms;
 
 pub use backend::GpuBackend;
@@ -43,3 +51,5 @@ pub use grid::GpuGrid;
 /// naga, as used to validate the shaders (same version as wgpu's).
 pub use naga;
 pub use refine::GpuFace;
+pub use render::{GpuRenderer, GpuShape, GpuVolume, LightSlice, RenderUniform};
+pub use smoke::{GpuSmoke, SmokeField, SmokeUniform};

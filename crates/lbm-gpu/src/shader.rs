@@ -151,8 +151,45 @@ pub const REFINE_SHIFT: ShaderFile = ShaderFile {
     deps: &[],
 };
 
+/// `shaders/shared/shapes.wgsl`: obstacle and source shapes (`Shape`). Not a stage.
+pub const SHAPES_SHARED: ShaderFile = ShaderFile {
+    path: "shaders/shared/shapes.wgsl",
+    text: include_str!("../../../shaders/shared/shapes.wgsl"),
+    fields: &[],
+    deps: &[],
+};
+/// `shaders/smoke_advect.wgsl`: semi-Lagrangian smoke advection, sources, resampling.
+pub const SMOKE_ADVECT: ShaderFile = ShaderFile {
+    path: "shaders/smoke_advect.wgsl",
+    text: include_str!("../../../shaders/smoke_advect.wgsl"),
+    fields: &[],
+    deps: &[SHAPES_SHARED],
+};
+/// `shaders/shared/render.wgsl`: the view uniform and volume sampling of the
+/// render stages. Not a stage.
+pub const RENDER_SHARED: ShaderFile = ShaderFile {
+    path: "shaders/shared/render.wgsl",
+    text: include_str!("../../../shaders/shared/render.wgsl"),
+    fields: &[],
+    deps: &[],
+};
+/// `shaders/render_light.wgsl`: the light volume, one dispatch per slice.
+pub const RENDER_LIGHT: ShaderFile = ShaderFile {
+    path: "shaders/render_light.wgsl",
+    text: include_str!("../../../shaders/render_light.wgsl"),
+    fields: &[],
+    deps: &[SHAPES_SHARED, RENDER_SHARED],
+};
+/// `shaders/render_rays.wgsl`: one ray per pixel through the density and light volumes.
+pub const RENDER_RAYS: ShaderFile = ShaderFile {
+    path: "shaders/render_rays.wgsl",
+    text: include_str!("../../../shaders/render_rays.wgsl"),
+    fields: &[],
+    deps: &[SHAPES_SHARED, RENDER_SHARED],
+};
+
 /// Every stage file, for validation.
-pub const FILES: [ShaderFile; 10] = [
+pub const FILES: [ShaderFile; 13] = [
     STREAM_COLLIDE,
     MACROSCOPIC,
     DIAGNOSTICS,
@@ -163,6 +200,9 @@ pub const FILES: [ShaderFile; 10] = [
     REFINE_RESCALE,
     REFINE_FILL,
     REFINE_SHIFT,
+    SMOKE_ADVECT,
+    RENDER_LIGHT,
+    RENDER_RAYS,
 ];
 
 /// `v` as an exact WGSL hexadecimal f32 literal (no decimal rounding).

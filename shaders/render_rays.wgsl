@@ -1,0 +1,182 @@
+// One ray per pixel (twin of lbm-core's render.rs `trace` and
+// `render_with_light`): marched front to back through the density volume,
+// gathering in-scattered light and opacity, ended at the first obstacle
+// surface, which is shaded (Lambert, shadowed by the light volume).
+//
+// Put in front by lbm-gpu: the generated constants, shared/common.wgsl
+// (`launch_index`), shared/shapes.wgsl, shared/render.wgsl.
+//
+// Bindings: group 1 as shared/render.wgsl, plus 2 `light_vol` (read) and
+// 4 `pixels` (read_write, one RGB8 pixel per u32: r | g << 8 | b << 16).
+
+// No WGSL literal for infinity: every distance here is far below this.
+const FAR: f32 = 3.0e38;
+
+@group(1) @binding(2) var<storage, read> light_vol: array<f32>;
+@group(1) @binding(4) var<storage, read_write> pixels: array<u32>;
+
+// ScalarGrid::sample_linear of the light volume.
+fn sample_light(s: Trilinear) -> f32 {
+    var v = 0.0;
+    for (var k = 0u; k < 8u; k++) {
+        let w = corner_weight(s, k);
+        if (w != 0.0) {
+            v += w * light_vol[corner_node(s, k)];
+        }
+    }
+    return v;
+}
+
+// Camera::ray: the unit direction through the centre of pixel (px, py).
+fn camera_ray(px: f32, py: f32) -> vec3<f32> {
+    let t = view.eye.w;
+    let aspect = view.forward.w;
+    let sx = (2.0 * (px + 0.5) / f32(view.image.x) - 1.0) * t * aspect;
+    let sy = (1.0 - 2.0 * (py + 0.5) / f32(view.image.y)) * t;
+    return normalize(view.forward.xyz + sx * view.right.xyz + sy * view.up.xyz);
+}
+
+// Entry and exit distances through a box; z = 1 when the ray hits it.
+fn ray_box(o: vec3<f32>, d: vec3<f32>, lo: vec3<f32>, hi: vec3<f32>) -> vec3<f32> {
+    var t0 = 0.0;
+    var t1 = FAR;
+    for (var a = 0u; a < 3u; a++) {
+        if (abs(d[a]) < 1e-30) {
+            if (o[a] < lo[a] || o[a] > hi[a]) {
+                return vec3<f32>(0.0, 0.0, 0.0);
+            }
+            continue;
+        }
+        var ta = (lo[a] - o[a]) / d[a];
+        var tb = (hi[a] - o[a]) / d[a];
+        if (ta > tb) {
+            let s = ta;
+            ta = tb;
+            tb = s;
+        }
+        t0 = max(t0, ta);
+        t1 = min(t1, tb);
+    }
+    return vec3<f32>(t0, t1, select(0.0, 1.0, t0 <= t1));
+}
+
+struct Hit {
+    t: f32,
+    normal: vec3<f32>,
+    ok: bool,
+}
+
+// render.rs `ray_shape`: first hit and outward normal.
+fn ray_shape(o: vec3<f32>, d: vec3<f32>, s: GpuShape) -> Hit {
+    var h = Hit(0.0, vec3<f32>(0.0), false);
+    if (s.kind == SHAPE_SPHERE) {
+        let oc = o - s.a.xyz;
+        let r = s.a.w;
+        let b = dot(oc, d);
+        // b^2 - (|oc|^2 - r^2) of the CPU, as r^2 - |oc - b d|^2 (equal for
+        // |d| = 1): no cancellation of two large squares in f32.
+        let q = oc - b * d;
+        let disc = r * r - dot(q, q);
+        if (disc < 0.0) {
+            return h;
+        }
+        let sq = sqrt(disc);
+        let t = select(-b + sq, -b - sq, -b - sq > 0.0);
+        if (t > 0.0) {
+            h = Hit(t, normalize(o + t * d - s.a.xyz), true);
+        }
+        return h;
+    }
+    let bx = ray_box(o, d, s.a.xyz, s.b.xyz);
+    if (bx.z == 0.0) {
+        return h;
+    }
+    let p = o + bx.x * d;
+    var nrm = vec3<f32>(0.0);
+    var best = FAR;
+    for (var a = 0u; a < 3u; a++) {
+        let e_lo = abs(p[a] - s.a[a]);
+        if (e_lo < best) {
+            best = e_lo;
+            nrm = vec3<f32>(0.0);
+            nrm[a] = -1.0;
+        }
+        let e_hi = abs(p[a] - s.b[a]);
+        if (e_hi < best) {
+            best = e_hi;
+            nrm = vec3<f32>(0.0);
+            nrm[a] = 1.0;
+        }
+    }
+    return Hit(bx.x, nrm, true);
+}
+
+// render.rs `trace`: colour of one ray, linear RGB.
+fn trace(o: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
+    let n = vec3<f32>(view.size.xyz);
+    let h = view.place.w;
+    let lo = view.place.xyz;
+    let hi = lo + h * (n - 1.0);
+    // Nearest obstacle; the first of equal distances, as min_by.
+    var hit = Hit(0.0, vec3<f32>(0.0), false);
+    for (var k = 0u; k < view.image.z; k++) {
+        let c = ray_shape(o, d, obstacles[k]);
+        if (c.ok && (!hit.ok || c.t < hit.t)) {
+            hit = c;
+        }
+    }
+    let t_end = select(FAR, hit.t, hit.ok);
+    let ext = view.optics.x;
+    let albedo = view.optics.y;
+    let ambient = view.optics.z;
+    var color = vec3<f32>(0.0);
+    var tr = 1.0;
+    let bx = ray_box(o, d, lo, hi);
+    if (bx.z != 0.0) {
+        let ds = view.optics.w * h;
+        let stop = min(bx.y, t_end);
+        // t = t0 + (k + 1/2) ds from k, not by summing ds (f32 would drift).
+        for (var k = 0u; k < 16777216u; k++) {
+            let t = bx.x + (f32(k) + 0.5) * ds;
+            if (!(t < stop && tr > view.smoke_color.w)) {
+                break;
+            }
+            // One cell lookup for both volumes (same nodes).
+            let cell = trilinear(o + t * d);
+            let rho = max(sample_density(cell), 0.0);
+            if (rho > 0.0) {
+                let alpha = 1.0 - exp(-ext * rho * ds);
+                let l = sample_light(cell) * albedo + ambient;
+                color += tr * alpha * l * view.smoke_color.xyz;
+                tr *= 1.0 - alpha;
+            }
+        }
+    }
+    var behind = view.background.xyz;
+    if (hit.ok) {
+        let q = o + hit.t * d;
+        let lambert = max(-dot(hit.normal, view.light.xyz), 0.0);
+        // Light at the surface, one voxel out (inside the body it is zero).
+        let lit = sample_light(trilinear(q + hit.normal * h)) / max(view.light.w, 1e-12);
+        let s = ambient + (1.0 - ambient) * lambert * lit;
+        behind = view.obstacle_color.xyz * s;
+    }
+    return color + tr * behind;
+}
+
+@compute @workgroup_size(64)
+fn render_rays(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let i = launch_index(wid, nwg, lid, WG_RENDER);
+    let w = view.image.x;
+    if (i >= w * view.image.y) {
+        return;
+    }
+    let c = trace(view.eye.xyz, camera_ray(f32(i % w), f32(i / w)));
+    // (c.clamp(0, 1) * 255).round(): half away from zero, as Rust's round.
+    let b = vec3<u32>(floor(clamp(c, vec3<f32>(0.0), vec3<f32>(1.0)) * 255.0 + 0.5));
+    pixels[i] = b.x | (b.y << 8u) | (b.z << 16u);
+}
