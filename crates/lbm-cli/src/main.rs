@@ -196,7 +196,10 @@ fn go_gpu(g: Gpu, scene: Scene, json: bool) -> ExitCode {
     go(g, scene, json)
 }
 
-fn go<B: RefineBackend<Lattice = D3Q19, Real = f32>>(backend: B, scene: Scene, json: bool) -> ExitCode {
+fn go<B: RefineBackend<Lattice = D3Q19, Real = f32> + 'static>(backend: B, scene: Scene, json: bool) -> ExitCode
+where
+    B::Grid: 'static,
+{
     let name = backend.name();
     let steps = scene.steps;
     let mut pipe = match Pipeline::new(backend, scene) {
@@ -248,6 +251,15 @@ fn go<B: RefineBackend<Lattice = D3Q19, Real = f32>>(backend: B, scene: Scene, j
         }
     }
     bar.finish_and_clear();
+    if let Some(e @ lbm_core::error::LbmError::Unstable { .. }) = &error {
+        match pipe.write_failure_snapshot(e) {
+            Ok(paths) => {
+                let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+                eprintln!("final diagnostic snapshot: {}", names.join(", "));
+            }
+            Err(w) => eprintln!("warning: the diagnostic snapshot could not be written: {w}"),
+        }
+    }
     if interrupted {
         eprintln!("stopped by Ctrl-C after step {}; keeping the outputs written so far", pipe.time());
     }

@@ -89,4 +89,88 @@ fn instability_stops_with_step_grid_and_cell_keeping_files() {
     assert_eq!(o.status.code(), Some(1));
     assert!(err.contains("unstable at step") && err.contains("coarse grid") && err.contains("cell"), "{err}");
     assert!(out.join("frame_000002.png").exists(), "frames before the failure are kept");
+    // The final diagnostic snapshot: the error as data, each grid's
+    // diagnostics, and a .vti of the state the check saw.
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("unstable.json")).expect("unstable.json written"))
+            .expect("unstable.json is JSON");
+    println!("{j:#}");
+    let step = j["error"]["step"].as_u64().expect("error.step");
+    assert!(step > 0 && step.is_multiple_of(5), "the check runs every 5 steps, fired at {step}");
+    assert_eq!(j["error"]["grid"], "coarse grid");
+    assert_eq!(j["grids"][0]["dims"], serde_json::json!([12, 10, 10]));
+    // The force drives |u| past the limit, so the snapshot's max Mach shows it.
+    assert!(j["grids"][0]["max_mach"].as_f64().unwrap() > 0.5, "{}", j["grids"][0]);
+    let vti = out.join(format!("coarse_unstable_{step:06}.vti"));
+    let text = std::fs::read_to_string(&vti).unwrap_or_else(|e| panic!("{}: {e}", vti.display()));
+    assert!(text.contains("Name=\"velocity\"") && text.trim_end().ends_with("</VTKFile>"));
+}
+
+/// Mean absolute channel difference of two PNGs, as a fraction of 255.
+fn png_diff(a: &std::path::Path, b: &std::path::Path) -> (f64, u8) {
+    let (a, b) = (image::open(a).unwrap().to_rgb8(), image::open(b).unwrap().to_rgb8());
+    assert_eq!(a.dimensions(), b.dimensions());
+    let d: Vec<u8> = a.as_raw().iter().zip(b.as_raw()).map(|(x, y)| x.abs_diff(*y)).collect();
+    (d.iter().map(|&v| v as f64).sum::<f64>() / d.len() as f64 / 255.0, d.iter().copied().max().unwrap_or(0))
+}
+
+#[test]
+fn gpu_run_renders_the_same_frames_as_the_cpu() {
+    // The whole pipeline on each backend: lattice, patch, smoke and
+    // rendering on the GPU (no velocity read-back) against the CPU path.
+    let d = tmp("gpu-frames");
+    let f = d.join("smoke.toml");
+    let scene = r#"
+steps = 30
+[domain]
+size = [24, 14, 14]
+[fluid]
+viscosity = 0.03
+[boundaries]
+x_min = { type = "inlet", velocity = [0.06, 0.0, 0.0] }
+x_max = { type = "pressure_outlet" }
+[[obstacles]]
+shape = "sphere"
+center = [9.0, 6.5, 6.5]
+radius = 2.5
+[[patches]]
+dims = [21, 17, 17]
+origin = [4.0, 2.5, 2.5]
+[smoke]
+sources = [{ shape = "box", min = [0.0, 4.0, 4.0], max = [1.0, 9.0, 9.0] }]
+[output]
+png = { every = 15, width = 160, height = 128 }
+"#;
+    std::fs::write(&f, scene).unwrap();
+    let run = |backend: &str| {
+        let out = d.join(backend);
+        let o = lbm().arg("run").arg(&f).arg("--backend").arg(backend).arg("--out").arg(&out).output().unwrap();
+        println!("--backend {backend}:\n{}", String::from_utf8_lossy(&o.stderr));
+        (o.status.success(), out)
+    };
+    let (ok, gpu) = run("gpu");
+    if !ok {
+        assert!(
+            std::env::var("LBM_REQUIRE_GPU").map_or(true, |v| v != "1"),
+            "LBM_REQUIRE_GPU=1 but --backend gpu failed"
+        );
+        println!("skipping: no GPU adapter");
+        return;
+    }
+    let (ok, cpu) = run("cpu");
+    assert!(ok);
+    for frame in ["frame_000015.png", "frame_000030.png"] {
+        let (mean, max) = png_diff(&gpu.join(frame), &cpu.join(frame));
+        // The issue's bound: under 1 % mean absolute pixel difference. The
+        // backends differ by f32 rounding in every stage (3e-8 per lattice
+        // step), which moves a channel by a level of 255 here and there.
+        println!("{frame}: GPU vs CPU mean |diff| {:.4} %, max {max}/255", 100.0 * mean);
+        assert!(mean < 0.01);
+        // Not a trivial match of two empty frames: smoke and sphere cover part of it.
+        let img = image::open(gpu.join(frame)).unwrap().to_rgb8();
+        let bg = *img.get_pixel(0, 0);
+        let lit = img.pixels().filter(|p| (0..3).any(|c| p[c].abs_diff(bg[c]) > 20)).count();
+        println!("  {lit} of {} pixels differ from the background", img.width() * img.height());
+        assert!(lit * 50 > (img.width() * img.height()) as usize);
+    }
 }

@@ -18,6 +18,7 @@
 //! ```
 #![warn(missing_docs)]
 
+mod fields;
 mod file;
 pub mod output;
 mod pipeline;
@@ -380,14 +381,14 @@ impl SceneFile {
                 p.push(problem(format!("{key}.stop"), stop, format!("must come after start = {}", pd.start)));
                 continue;
             }
-            if let Some(k) = pd.follow {
-                if obstacles[k].max_axis_speed() > 1.0 {
-                    p.push(problem(
-                        format!("{key}.follow"),
-                        k,
-                        "the followed obstacle moves faster than one cell per step",
-                    ));
-                }
+            if let Some(k) = pd.follow
+                && obstacles[k].max_axis_speed() > 1.0
+            {
+                p.push(problem(
+                    format!("{key}.follow"),
+                    k,
+                    "the followed obstacle moves faster than one cell per step",
+                ));
             }
             patches.push(PatchPlan {
                 spec,
@@ -434,25 +435,36 @@ impl SceneFile {
         let domain_center = [(size[0] as f64 - 1.0) / 2.0, (size[1] as f64 - 1.0) / 2.0, (size[2] as f64 - 1.0) / 2.0];
         let png = out.png.as_ref().map(|g| {
             every_ok(&mut p, "output.png.every", g.every);
-            let ext = size.iter().cloned().fold(0, usize::max) as f64;
             let cam = g.camera.clone().unwrap_or_default();
-            let target = cam.target.unwrap_or(domain_center);
-            let eye = cam.eye.unwrap_or([target[0] - 0.2 * ext, target[1] + 0.6 * ext, target[2] + 2.2 * ext]);
             let (w, h) = (g.width.unwrap_or(512), g.height.unwrap_or(512));
             if w == 0 || h == 0 || w > 8192 || h > 8192 {
                 p.push(problem("output.png.width/height", format!("{w}x{h}"), "must be 1..=8192"));
             }
-            let mut camera = Camera::looking_at(eye, target);
-            camera.width = w.clamp(1, 8192);
-            camera.height = h.clamp(1, 8192);
+            let fov = cam.fov.unwrap_or(40.0);
+            if !(fov > 1.0 && fov < 170.0) {
+                p.push(problem("output.png.camera.fov", fov, "degrees, between 1 and 170"));
+            }
+            let (w, h) = (w.clamp(1, 8192), h.clamp(1, 8192));
+            let mut camera = match cam.eye {
+                Some(eye) => Camera::looking_at(eye, cam.target.unwrap_or(domain_center)),
+                None => {
+                    // From the front, above and a little upstream, as close as
+                    // the whole domain box (walls at -1/2 and n - 1/2) allows.
+                    let lo = [-0.5; 3];
+                    let hi = size.map(|n| n as f64 - 0.5);
+                    let mut c = Camera::framing(lo, hi, [0.2, -0.6, -2.2], fov.clamp(1.0, 170.0), w, h, 0.92);
+                    if let Some(t) = cam.target {
+                        c.eye = std::array::from_fn(|a| c.eye[a] + t[a] - c.target[a]);
+                        c.target = t;
+                    }
+                    c
+                }
+            };
+            camera.width = w;
+            camera.height = h;
+            camera.fov_deg = fov.clamp(1.0, 170.0);
             if let Some(up) = cam.up {
                 camera.up = up;
-            }
-            if let Some(fov) = cam.fov {
-                if !(fov > 1.0 && fov < 170.0) {
-                    p.push(problem("output.png.camera.fov", fov, "degrees, between 1 and 170"));
-                }
-                camera.fov_deg = fov;
             }
             let lt = g.light.clone().unwrap_or_default();
             let mut light = Light::default();

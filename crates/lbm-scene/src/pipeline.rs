@@ -9,12 +9,12 @@ use lbm_core::geometry::Shape;
 use lbm_core::grid::GridSpec;
 use lbm_core::lattice::D3Q19;
 use lbm_core::refine::{PatchId, RefineBackend, Refined};
-use lbm_core::render::render;
-use lbm_core::smoke::{ScalarGrid, Smoke, SmokeParams};
+use lbm_core::smoke::{ScalarGrid, Smoke};
 use lbm_core::solver::{RunParams, Simulation};
 use lbm_core::vorticity::confinement_force;
 
 use crate::Scene;
+use crate::fields::{Renderer, SmokeStage};
 use crate::output::{CsvTable, VtkArray, pvd, vti, write_atomic, write_png};
 
 /// A stage of the pipeline.
@@ -135,11 +135,15 @@ struct VtkSeries {
 /// The scene's stages on backend `B`. Stages the scene does not use hold
 /// nothing: no smoke field without sources, no force field without
 /// vorticity confinement, no CSV buffer without that output.
-pub struct Pipeline<B: RefineBackend<Lattice = D3Q19, Real = f32>> {
+pub struct Pipeline<B: RefineBackend<Lattice = D3Q19, Real = f32> + 'static>
+where
+    B::Grid: 'static,
+{
     scene: Scene,
     sim: Refined<B>,
     patch_ids: Vec<PatchId>,
-    smoke: Option<Smoke>,
+    smoke: Option<SmokeStage>,
+    renderer: Option<Renderer>,
     forces: Option<CsvTable>,
     probes: Option<CsvTable>,
     vtk: Option<VtkSeries>,
@@ -156,7 +160,10 @@ pub struct Pipeline<B: RefineBackend<Lattice = D3Q19, Real = f32>> {
     wall: Duration,
 }
 
-impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
+impl<B: RefineBackend<Lattice = D3Q19, Real = f32> + 'static> Pipeline<B>
+where
+    B::Grid: 'static,
+{
     /// Builds the grids and stages on `backend`. Writes no file.
     pub fn new(backend: B, scene: Scene) -> Result<Self> {
         let params = RunParams { check_every: scene.check_every, ..RunParams::default() };
@@ -167,11 +174,16 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         for p in &scene.patches {
             patch_ids.push(sim.add_patch(p.spec, p.follow, p.schedule)?);
         }
-        let smoke = (!scene.smoke.is_empty()).then(|| {
-            let mut s = Smoke::new(&scene.coarse, scene.smoke.clone(), SmokeParams { blend_width: scene.smoke_blend });
-            s.apply_sources();
-            s
-        });
+        // Smoke and rendering run where the lattice runs (no per-step
+        // velocity read-back on the GPU).
+        let smoke = match scene.smoke.is_empty() {
+            true => None,
+            false => Some(SmokeStage::new(sim.backend(), &scene)?),
+        };
+        let renderer = match scene.png {
+            Some(_) => Some(Renderer::new(sim.backend())?),
+            None => None,
+        };
         let dir = &scene.out_dir;
         let forces = scene.forces_every.map(|_| CsvTable::new(dir.join("forces.csv"), "step,obstacle,grid,fx,fy,fz"));
         let probes =
@@ -182,6 +194,7 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             sim,
             patch_ids,
             smoke,
+            renderer,
             forces,
             probes,
             vtk,
@@ -205,9 +218,13 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
     pub fn simulation(&self) -> &Refined<B> {
         &self.sim
     }
-    /// The smoke stage, if the scene has one.
+    /// Whether the scene has a smoke stage (on either backend).
+    pub fn has_smoke(&self) -> bool {
+        self.smoke.is_some()
+    }
+    /// The host smoke stage, if the scene has smoke and it runs on the CPU.
     pub fn smoke(&self) -> Option<&Smoke> {
-        self.smoke.as_ref()
+        self.smoke.as_ref().and_then(SmokeStage::cpu)
     }
     /// Stage times so far.
     pub fn times(&self) -> &StageTimes {
@@ -299,11 +316,7 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         self.cell_updates += self.cells_per_step();
         if let Some(smoke) = self.smoke.as_mut() {
             let t = Instant::now();
-            let specs: Vec<Option<GridSpec>> =
-                self.patch_ids.iter().map(|id| self.sim.patch_spec(*id).cloned()).collect();
-            let sampler = self.sim.sampler()?;
-            smoke.sync_patches(&specs);
-            smoke.advect(|p| sampler.sample(p).1, 1.0);
+            smoke.step(&self.sim, &self.patch_ids)?;
             self.times.smoke += t.elapsed();
         }
         self.outputs(false)?;
@@ -409,13 +422,11 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             .map(|(i, _)| self.scene.patches[i].spec.ratio)
             .max()
             .unwrap_or(1);
-        let vol = match &self.smoke {
-            Some(s) => s.resample(1.0 / ratio as f64),
-            None => ScalarGrid::on_grid(&self.scene.coarse, false),
-        };
-        self.render_bytes = 2 * vol.bytes() as u128;
         let shapes: Vec<Shape> = self.scene.obstacles.iter().map(|o| o.shape_at(now as f64)).collect();
-        let img = render(&vol, &shapes, &png.camera, &png.light, &png.params);
+        let renderer = self.renderer.as_mut().expect("png stage");
+        let (img, bytes) =
+            renderer.frame(self.sim.backend(), self.smoke.as_ref(), &self.scene, 1.0 / ratio as f64, &shapes, &png)?;
+        self.render_bytes = bytes as u128;
         let path = self.scene.out_dir.join(format!("frame_{now:06}.png"));
         write_png(&path, &img).map_err(|e| self.io("a frame", e))?;
         self.files.push(path);
@@ -442,15 +453,16 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
     /// density, velocity, a solid mask and the smoke density where there is
     /// smoke. Returns `(part, grid, file name)`; part 0 is the coarse grid.
     fn grid_vtis(&self, stem: &str) -> Result<Vec<(usize, GridId, String)>> {
-        let mut grids: Vec<(GridId, GridSpec, lbm_core::backend::MacroFields<f32>, Vec<f32>, Option<&ScalarGrid>)> =
-            Vec::new();
+        /// One grid's dump: id, spec, fields, solid mask, smoke density.
+        type Dump = (GridId, GridSpec, lbm_core::backend::MacroFields<f32>, Vec<f32>, Option<ScalarGrid>);
+        let mut grids: Vec<Dump> = Vec::new();
         let mask = |g: &lbm_core::geometry::Geometry| -> Vec<f32> {
             (0..g.kind.len()).map(|i| if g.kind_at(i).is_solid() { 1.0 } else { 0.0 }).collect()
         };
         let coarse = self.sim.coarse();
         grids.push((GridId::Coarse, self.scene.coarse.clone(), coarse.fields()?, mask(coarse.geometry()), None));
         if let Some(sm) = &self.smoke {
-            grids[0].4 = Some(sm.coarse());
+            grids[0].4 = Some(sm.coarse()?);
         }
         for (i, id) in self.patch_ids.iter().enumerate() {
             let (Some(spec), Some(grid), Some(geom)) =
@@ -458,7 +470,10 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             else {
                 continue;
             };
-            let smoke = self.smoke.as_ref().and_then(|s| s.fine(i)).filter(|g| g.dims == spec.dims);
+            let smoke = match &self.smoke {
+                Some(s) => s.fine(i)?.filter(|g| g.dims == spec.dims),
+                None => None,
+            };
             grids.push((GridId::Patch(i), spec.clone(), self.sim.backend().macroscopic(grid)?, mask(geom), smoke));
         }
         let mut out = Vec::new();
@@ -468,7 +483,7 @@ impl<B: RefineBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
                 VtkArray::Vector("velocity", &f.u),
                 VtkArray::Scalar("solid", &solid),
             ];
-            if let Some(g) = smoke {
+            if let Some(g) = &smoke {
                 arrays.push(VtkArray::Scalar("smoke", &g.data));
             }
             let text = vti(spec.dims.arr(), spec.origin, spec.spacing, &arrays);

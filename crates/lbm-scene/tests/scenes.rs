@@ -121,7 +121,7 @@ fn pipeline_holds_only_the_stages_it_needs() {
     let s = Scene::from_toml(BASE).unwrap();
     assert_eq!(s.stages(), vec![Stage::Lbm]);
     let p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), s).unwrap();
-    assert!(p.smoke().is_none(), "no smoke source, yet a density field");
+    assert!(!p.has_smoke(), "no smoke source, yet a density field");
     let b = p.bytes();
     println!("{b:?}");
     assert_eq!(b.len(), 1, "only the coarse populations: {b:?}");
@@ -141,7 +141,7 @@ fn pipeline_holds_only_the_stages_it_needs() {
         assert!(st.contains(&want), "{want:?} missing");
     }
     let p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), s).unwrap();
-    assert!(p.smoke().is_some());
+    assert!(p.has_smoke());
 }
 
 #[test]
