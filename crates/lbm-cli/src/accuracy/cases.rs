@@ -1,0 +1,569 @@
+//! The reference cases of `lbm accuracy`: their set-ups in coarse lattice
+//! units, one run of a case at one resolution and layout on any backend,
+//! and the error measures.
+//!
+//! Every case is D3Q19 BGK. A resolution `res` is the number of coarse cells
+//! across the case's reference length (the wavelength, the channel width,
+//! the sphere diameter). The fine grids (uniform fine, patch) have ratio
+//! [`RATIO`] and follow the paper's acoustic scaling: `tau_f = n (tau_c - 1/2)
+//! + 1/2` (eq. 3), `n` fine steps per coarse step, force `F/n`, so lattice
+//! velocities are the same on every grid and the runs cover the same
+//! physical time.
+
+use std::f64::consts::PI;
+use std::time::Instant;
+
+use lbm_core::prelude::*;
+use lbm_core::refine::{
+    FieldSampler, InterpMode, PatchSchedule, PatchSpec, RefineBackend, Refined, StageTimes, tau_fine,
+};
+
+/// Refinement ratio of the uniform fine grid and of the patches.
+pub const RATIO: usize = 2;
+
+/// Shear wave: tau (nu = 1/15). Away from tau = 1/2 + sqrt(1/12), where
+/// BGK's leading dispersion error of a shear mode cancels.
+const SW_TAU: f64 = 0.7;
+/// Shear wave amplitude (lattice units; a shear wave has no convective term).
+const SW_U0: f64 = 0.01;
+/// Shear wave extent in y and z, coarse cells (the wave depends on x only).
+const SW_THICK: usize = 4;
+
+/// Taylor-Green: tau (nu = 1/10).
+const TG_TAU: f64 = 0.8;
+/// Taylor-Green: `u0 N` held fixed (diffusive scaling: Mach ~ 1/N, Re = u0 N / nu = 6.4).
+const TG_U0_N: f64 = 0.64;
+/// Taylor-Green extent in z, coarse cells.
+const TG_THICK: usize = 4;
+
+/// Channel: tau (nu = 1/10).
+const CH_TAU: f64 = 0.8;
+/// Channel: centreline velocity of the parabola.
+const CH_UMAX: f64 = 0.02;
+/// Channel: length (periodic x) and depth (periodic z), coarse cells.
+const CH_LEN: usize = 8;
+const CH_DEPTH: usize = 2;
+/// Channel: coarse steps = CH_DIFFUSIVE_TIMES h^2 / nu. The run starts from
+/// the analytic parabola, so what it must shed is the difference between that
+/// and the discrete steady state (the error being measured) and the start-up
+/// of the non-equilibrium part; the slowest mode decays as exp(-pi^2 nu t / h^2),
+/// to 0.7 % of its start after 0.5 h^2/nu.
+const CH_DIFFUSIVE_TIMES: f64 = 0.5;
+
+/// Sphere: inlet velocity.
+pub const SP_U: f64 = 0.05;
+/// Sphere: Reynolds number `U D / nu` held fixed (acoustic scaling: tau_c = 1/2 + 3 U D / Re).
+pub const SP_RE: f64 = 15.0;
+/// Sphere: coarse steps per coarse cell of diameter (1.5 channel lengths at U).
+pub const SP_STEPS_PER_D: u64 = 250;
+/// Sphere: the same with `--quick`.
+pub const SP_STEPS_PER_D_QUICK: u64 = 50;
+/// Sphere: channel length, width and height in diameters; the sphere sits at
+/// (2, 2, 2) diameters, on the channel's axis.
+pub const SP_BOX: [usize; 3] = [8, 4, 4];
+const SP_CENTRE: f64 = 2.0;
+
+/// A reference case.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, clap::ValueEnum)]
+pub enum Case {
+    /// Decaying shear wave u_y = u0 sin(k x), periodic box.
+    ShearWave,
+    /// Extruded Taylor-Green vortex, periodic box.
+    TaylorGreen,
+    /// Force-driven channel between half-way bounce-back walls (Poiseuille).
+    Channel,
+    /// Flow past a sphere in a walled channel (inlet, fixed-density outlet).
+    Sphere,
+}
+
+impl Case {
+    /// Every case, in the order they run and are reported.
+    pub const ALL: [Case; 4] = [Case::ShearWave, Case::TaylorGreen, Case::Channel, Case::Sphere];
+    /// Name in text.
+    pub fn name(self) -> &'static str {
+        match self {
+            Case::ShearWave => "shear wave",
+            Case::TaylorGreen => "Taylor-Green vortex",
+            Case::Channel => "force-driven channel",
+            Case::Sphere => "flow past a sphere",
+        }
+    }
+    /// Name in the CSV and on the command line.
+    pub fn key(self) -> &'static str {
+        match self {
+            Case::ShearWave => "shear-wave",
+            Case::TaylorGreen => "taylor-green",
+            Case::Channel => "channel",
+            Case::Sphere => "sphere",
+        }
+    }
+    /// What `res` counts.
+    pub fn res_name(self) -> &'static str {
+        match self {
+            Case::ShearWave | Case::TaylorGreen => "N (cells per wavelength)",
+            Case::Channel => "h (cells across the channel)",
+            Case::Sphere => "D (cells per sphere diameter)",
+        }
+    }
+    /// Short symbol of `res`.
+    pub fn res_symbol(self) -> &'static str {
+        match self {
+            Case::ShearWave | Case::TaylorGreen => "N",
+            Case::Channel => "h",
+            Case::Sphere => "D",
+        }
+    }
+}
+
+/// Which grids a run uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Layout {
+    /// The coarse grid alone.
+    Coarse,
+    /// One grid at `RATIO` times the coarse resolution over the whole domain.
+    Fine,
+    /// The coarse grid and a patch, interpolating raw populations (the paper).
+    PatchPopulations,
+    /// The coarse grid and a patch, interpolating moments (rho, u, f_neq).
+    PatchMoments,
+}
+
+impl Layout {
+    /// Every layout.
+    pub const ALL: [Layout; 4] = [Layout::Coarse, Layout::Fine, Layout::PatchPopulations, Layout::PatchMoments];
+    /// Name in text.
+    pub fn name(self) -> &'static str {
+        match self {
+            Layout::Coarse => "uniform coarse",
+            Layout::Fine => "uniform fine (n = 2)",
+            Layout::PatchPopulations => "coarse + patch, paper (populations)",
+            Layout::PatchMoments => "coarse + patch, moments",
+        }
+    }
+    /// Short name (plot legend).
+    pub fn short(self) -> &'static str {
+        match self {
+            Layout::Coarse => "uniform coarse",
+            Layout::Fine => "uniform fine",
+            Layout::PatchPopulations => "patch, paper",
+            Layout::PatchMoments => "patch, moments",
+        }
+    }
+    /// Name in the CSV.
+    pub fn key(self) -> &'static str {
+        match self {
+            Layout::Coarse => "coarse",
+            Layout::Fine => "fine",
+            Layout::PatchPopulations => "patch-populations",
+            Layout::PatchMoments => "patch-moments",
+        }
+    }
+    /// Ratio of the finest grid.
+    pub fn finest_ratio(self) -> usize {
+        if self == Layout::Coarse { 1 } else { RATIO }
+    }
+    fn mode(self) -> Option<InterpMode> {
+        match self {
+            Layout::PatchPopulations => Some(InterpMode::Populations),
+            Layout::PatchMoments => Some(InterpMode::Moments),
+            _ => None,
+        }
+    }
+}
+
+/// One case at one resolution, in coarse lattice units.
+#[derive(Clone, Debug)]
+pub struct Setup {
+    /// The case.
+    pub case: Case,
+    /// Coarse cells across the reference length.
+    pub res: usize,
+    /// The coarse grid.
+    pub coarse: GridSpec,
+    /// Obstacles (the sphere).
+    pub obstacles: Vec<Obstacle>,
+    /// Coarse steps to run.
+    pub steps: u64,
+    /// The patch of the refined layouts (its mode is set per layout). Its box
+    /// is also the region where the analytic cases measure the error.
+    pub patch: PatchSpec,
+    /// Wave number (shear wave, Taylor-Green), coarse units.
+    k: f64,
+    /// Amplitude (shear wave, Taylor-Green).
+    u0: f64,
+}
+
+impl Setup {
+    /// The set-up of `case` at resolution `res`; `quick` shortens the sphere run.
+    pub fn new(case: Case, res: usize, quick: bool) -> Setup {
+        let n = RATIO;
+        let nf = n as f64;
+        let k = 2.0 * PI / res as f64;
+        match case {
+            Case::ShearWave => {
+                let coarse = GridSpec::new(Dims::new(res, SW_THICK, SW_THICK), SW_TAU, Boundaries::periodic());
+                let nu = coarse.viscosity();
+                // Until the amplitude has fallen to 1/e: nu k^2 t = 1.
+                let steps = (1.0 / (nu * k * k)).round() as u64;
+                // x in [N/4, 3N/4] (coarse nodes), spanning the periodic y and z.
+                let lo = (res / 4) as f64;
+                let span = res / 2;
+                let patch = PatchSpec::new([lo, 0.0, 0.0], Dims::new(span * n + 1, SW_THICK * n, SW_THICK * n), n);
+                Setup { case, res, coarse, obstacles: vec![], steps, patch, k, u0: SW_U0 }
+            }
+            Case::TaylorGreen => {
+                let coarse = GridSpec::new(Dims::new(res, res, TG_THICK), TG_TAU, Boundaries::periodic());
+                let nu = coarse.viscosity();
+                // Until the amplitude has fallen to 1/e: 2 nu k^2 t = 1.
+                let steps = (1.0 / (2.0 * nu * k * k)).round() as u64;
+                let lo = (res / 4) as f64;
+                let span = res / 2;
+                let patch = PatchSpec::new([lo, lo, 0.0], Dims::new(span * n + 1, span * n + 1, TG_THICK * n), n);
+                Setup { case, res, coarse, obstacles: vec![], steps, patch, k, u0: TG_U0_N / res as f64 }
+            }
+            Case::Channel => {
+                let h = res;
+                let nu = (CH_TAU - 0.5) / 3.0;
+                let force = 8.0 * nu * CH_UMAX / (h * h) as f64;
+                let coarse = GridSpec::new(
+                    Dims::new(CH_LEN, h, CH_DEPTH),
+                    CH_TAU,
+                    Boundaries::periodic().with(Face::YMin, FaceBc::WALL).with(Face::YMax, FaceBc::WALL),
+                )
+                .with_force([force, 0.0, 0.0]);
+                let steps = (CH_DIFFUSIVE_TIMES * (h * h) as f64 / nu).ceil() as u64;
+                // x in [2, 6], the whole cross-section: first node half a fine cell inside the wall.
+                let wall = -0.5 + 0.5 / nf;
+                let patch = PatchSpec::new([2.0, wall, 0.0], Dims::new((CH_LEN / 2) * n + 1, h * n, CH_DEPTH * n), n);
+                Setup { case, res, coarse, obstacles: vec![], steps, patch, k: 0.0, u0: CH_UMAX }
+            }
+            Case::Sphere => {
+                let d = res;
+                let df = d as f64;
+                let tau = 0.5 + 3.0 * SP_U * df / SP_RE;
+                let coarse = GridSpec::new(
+                    Dims::new(SP_BOX[0] * d, SP_BOX[1] * d, SP_BOX[2] * d),
+                    tau,
+                    Boundaries::closed()
+                        .with(Face::XMin, FaceBc::Inlet { velocity: [SP_U, 0.0, 0.0] })
+                        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
+                );
+                let c = sphere_centre(d);
+                let obstacles = vec![Obstacle::fixed(Shape::Sphere { center: c, radius: df / 2.0 })];
+                let per_d = if quick { SP_STEPS_PER_D_QUICK } else { SP_STEPS_PER_D };
+                // [c - D, c + 2.5 D] x [c - D, c + D]^2: the sphere, half a
+                // diameter of fluid around it and 2 diameters of wake.
+                let patch = PatchSpec::new(
+                    [c[0] - df, c[1] - df, c[2] - df],
+                    Dims::new(7 * d * n / 2 + 1, 2 * d * n + 1, 2 * d * n + 1),
+                    n,
+                );
+                Setup { case, res, coarse, obstacles, steps: per_d * d as u64, patch, k: 0.0, u0: SP_U }
+            }
+        }
+    }
+
+    /// The grid of a uniform layout (`Coarse` or `Fine`), or the coarse grid of a patch layout.
+    pub fn grid(&self, layout: Layout) -> GridSpec {
+        if layout != Layout::Fine {
+            return self.coarse.clone();
+        }
+        let n = RATIO;
+        let nf = n as f64;
+        let c = &self.coarse;
+        let d = c.dims.arr();
+        GridSpec {
+            dims: Dims::new(d[0] * n, d[1] * n, d[2] * n),
+            // On a non-periodic axis the first node sits half a fine cell
+            // inside the half-way wall, so both grids put the wall at -1/2.
+            origin: std::array::from_fn(|a| if c.boundaries.periodic_axis(a) { 0.0 } else { -0.5 + 0.5 / nf }),
+            spacing: 1.0 / nf,
+            tau: tau_fine(c.tau, n),
+            force: c.force.map(|f| f / nf),
+            boundaries: c.boundaries,
+            collision: c.collision,
+        }
+    }
+
+    /// Steps of the layout's first grid over the run (fine steps for `Fine`).
+    pub fn grid_steps(&self, layout: Layout) -> u64 {
+        if layout == Layout::Fine { self.steps * RATIO as u64 } else { self.steps }
+    }
+
+    /// Cells and cell updates of a run of this layout (known before it runs).
+    pub fn size(&self, layout: Layout) -> (usize, u64) {
+        let g = self.grid(layout).dims.cells();
+        match layout {
+            Layout::Coarse | Layout::Fine => (g, g as u64 * self.grid_steps(layout)),
+            Layout::PatchPopulations | Layout::PatchMoments => {
+                let p = self.patch.dims.cells();
+                (g + p, (g + RATIO * p) as u64 * self.steps)
+            }
+        }
+    }
+
+    /// Finest spacing of the layout, in reference lengths.
+    pub fn h(&self, layout: Layout) -> f64 {
+        1.0 / (self.res * layout.finest_ratio()) as f64
+    }
+
+    /// Initial density and velocity at domain point `p` (coarse units).
+    fn initial(&self, p: [f64; 3]) -> (f64, [f64; 3]) {
+        match self.case {
+            Case::ShearWave => (1.0, [0.0, self.u0 * (self.k * p[0]).sin(), 0.0]),
+            Case::TaylorGreen => {
+                let (k, u0) = (self.k, self.u0);
+                let (x, y) = (k * p[0], k * p[1]);
+                // Pressure of the vortex, p = -rho u0^2 / 4 (cos 2kx + cos 2ky), as density (c_s^2 = 1/3).
+                let rho = 1.0 - 0.75 * u0 * u0 * ((2.0 * x).cos() + (2.0 * y).cos());
+                (rho, [-u0 * x.cos() * y.sin(), u0 * x.sin() * y.cos(), 0.0])
+            }
+            Case::Channel => (1.0, self.exact(p, 0.0)),
+            Case::Sphere => (1.0, [SP_U, 0.0, 0.0]),
+        }
+    }
+
+    /// The analytic velocity at domain point `p` after `t` coarse steps.
+    pub fn exact(&self, p: [f64; 3], t: f64) -> [f64; 3] {
+        let nu = self.coarse.viscosity();
+        match self.case {
+            Case::ShearWave => {
+                let a = self.u0 * (-nu * self.k * self.k * t).exp();
+                [0.0, a * (self.k * p[0]).sin(), 0.0]
+            }
+            Case::TaylorGreen => {
+                let a = self.u0 * (-2.0 * nu * self.k * self.k * t).exp();
+                let (x, y) = (self.k * p[0], self.k * p[1]);
+                [-a * x.cos() * y.sin(), a * x.sin() * y.cos(), 0.0]
+            }
+            Case::Channel => {
+                // Walls at y = -1/2 and h - 1/2.
+                let h = self.res as f64;
+                let fx = self.coarse.force[0];
+                [fx / (2.0 * nu) * (p[1] + 0.5) * (h - 0.5 - p[1]), 0.0, 0.0]
+            }
+            Case::Sphere => [f64::NAN; 3],
+        }
+    }
+
+    /// Sphere: the domain point (coarse units) of a point given in diameters,
+    /// measured from the inlet corner where the walls meet (at -1/2).
+    pub fn from_diameters(&self, p: [f64; 3]) -> [f64; 3] {
+        p.map(|v| v * self.res as f64 - 0.5)
+    }
+}
+
+fn sphere_centre(d: usize) -> [f64; 3] {
+    [SP_CENTRE * d as f64 - 0.5; 3]
+}
+
+/// The Schiller-Naumann correlation for an unbounded sphere, `24/Re (1 + 0.15 Re^0.687)`.
+pub fn schiller_naumann(re: f64) -> f64 {
+    24.0 / re * (1.0 + 0.15 * re.powf(0.687))
+}
+
+/// Points near the sphere where its velocity error is measured, in
+/// diameters: a lattice of spacing D/12 in the box [c - D, c + 2D] x
+/// [c - D, c + D]^2 around the centre c, outside the radius D/2 + D/12.
+pub fn sphere_probes() -> Vec<[f64; 3]> {
+    let s = 1.0 / 12.0;
+    let c = SP_CENTRE;
+    let mut v = Vec::new();
+    for i in 0..=36 {
+        for j in 0..=24 {
+            for k in 0..=24 {
+                let p = [c - 1.0 + s * i as f64, c - 1.0 + s * j as f64, c - 1.0 + s * k as f64];
+                let r2 = (0..3).map(|a| (p[a] - c).powi(2)).sum::<f64>();
+                if r2 > (0.5 + s).powi(2) {
+                    v.push(p);
+                }
+            }
+        }
+    }
+    v
+}
+
+/// What one run hands back.
+pub struct RunOut {
+    /// Density and velocity per grid, finest first (as the field sampler wants them).
+    pub grids: Vec<(GridSpec, MacroFields<f64>)>,
+    /// Sphere: drag coefficient at 90 % of the run and at its end.
+    pub drag: Option<[f64; 2]>,
+    /// Bytes of population storage, all grids.
+    pub bytes: u128,
+    /// Wall seconds creating the grids and the initial state.
+    pub setup_s: f64,
+    /// Wall seconds stepping (including a final sync).
+    pub step_s: f64,
+    /// Wall seconds downloading the fields.
+    pub download_s: f64,
+    /// The driver's per-stage times.
+    pub stages: StageTimes,
+}
+
+/// Runs `s` in `layout` on `backend`.
+pub fn run<B: RefineBackend<Lattice = D3Q19>>(backend: B, s: &Setup, layout: Layout) -> Result<RunOut> {
+    let t0 = Instant::now();
+    let spec = s.grid(layout);
+    let mut sim = Simulation::new(backend, spec.clone(), s.obstacles.clone(), RunParams::default())?;
+    sim.set_equilibrium(|c| s.initial(std::array::from_fn(|a| spec.origin[a] + spec.spacing * c[a] as f64)))?;
+    let mut r = Refined::new(sim);
+    let patch = match layout.mode() {
+        Some(mode) => Some(r.add_patch(s.patch.with_mode(mode), None, PatchSchedule::ALWAYS)?),
+        None => None,
+    };
+    r.backend().sync()?;
+    let setup_s = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let steps = s.grid_steps(layout);
+    let drag = if s.case == Case::Sphere {
+        let first = steps * 9 / 10;
+        r.run(first)?;
+        let a = drag_coefficient(&r, s, patch)?;
+        r.run(steps - first)?;
+        Some([a, drag_coefficient(&r, s, patch)?])
+    } else {
+        r.run(steps)?;
+        None
+    };
+    r.backend().sync()?;
+    let step_s = t1.elapsed().as_secs_f64();
+    let stages = r.stage_times();
+
+    let t2 = Instant::now();
+    let mut grids = Vec::new();
+    if let Some(id) = patch {
+        let f = r.patch_fields(id)?.expect("the patch is active for the whole run");
+        grids.push((r.patch_spec(id).expect("active").clone(), to_f64(f)));
+    }
+    grids.push((r.coarse().spec().clone(), to_f64(r.coarse().fields()?)));
+    let download_s = t2.elapsed().as_secs_f64();
+    let bytes = r.grid_bytes().iter().map(|g| g.1).sum();
+    Ok(RunOut { grids, drag, bytes, setup_s, step_s, download_s, stages })
+}
+
+/// C_d = 2 F_x / (rho U^2 pi r^2) from momentum exchange on the finest grid
+/// holding the sphere, its force brought to coarse units (`F_c = F_f / n^2`
+/// under acoustic scaling, i.e. times the spacing squared).
+fn drag_coefficient<B: RefineBackend>(
+    r: &Refined<B>,
+    s: &Setup,
+    patch: Option<lbm_core::refine::PatchId>,
+) -> Result<f64> {
+    let (fx, spacing) = match patch {
+        Some(id) => {
+            let g = r.patch_grid(id).expect("active");
+            (r.backend().obstacle_forces(g, 1)?[0][0], r.patch_spec(id).expect("active").spacing)
+        }
+        None => (r.coarse().obstacle_forces()?[0][0], r.coarse().spec().spacing),
+    };
+    let radius = s.res as f64 / 2.0;
+    Ok(2.0 * fx * spacing * spacing / (SP_U * SP_U * PI * radius * radius))
+}
+
+fn to_f64<R: Real>(m: MacroFields<R>) -> MacroFields<f64> {
+    MacroFields { rho: m.rho.iter().map(|v| v.to_f64()).collect(), u: m.u.iter().map(|v| v.map(R::to_f64)).collect() }
+}
+
+/// Relative L2 error of the velocity against the analytic solution, over the
+/// nodes of the finest grid (`grids[0]`) inside the patch box:
+/// `sqrt(sum |u - u_exact|^2 / sum |u_exact|^2)`.
+pub fn analytic_error(s: &Setup, grids: &[(GridSpec, MacroFields<f64>)]) -> f64 {
+    let (spec, m) = &grids[0];
+    let (lo, hi) = (s.patch.origin, s.patch.max_corner());
+    let eps = 1e-9;
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..spec.dims.cells() {
+        let c = spec.dims.coords(i);
+        let p: [f64; 3] = std::array::from_fn(|a| spec.origin[a] + spec.spacing * c[a] as f64);
+        if (0..3).any(|a| p[a] < lo[a] - eps || p[a] > hi[a] + eps) {
+            continue;
+        }
+        let e = s.exact(p, s.steps as f64);
+        for a in 0..3 {
+            num += (m.u[i][a] - e[a]).powi(2);
+            den += e[a] * e[a];
+        }
+    }
+    (num / den).sqrt()
+}
+
+/// The velocity at each probe (diameters), trilinear on the finest grid there.
+pub fn sample_probes(s: &Setup, grids: &[(GridSpec, MacroFields<f64>)], probes: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    let sampler = FieldSampler::new(grids.to_vec());
+    probes.iter().map(|&p| sampler.sample(s.from_diameters(p)).1).collect()
+}
+
+/// Relative L2 difference of two velocity samples: `sqrt(sum |u - r|^2 / sum |r|^2)`.
+pub fn relative_l2(u: &[[f64; 3]], reference: &[[f64; 3]]) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for (a, b) in u.iter().zip(reference) {
+        for k in 0..3 {
+            num += (a[k] - b[k]).powi(2);
+            den += b[k] * b[k];
+        }
+    }
+    (num / den).sqrt()
+}
+
+/// The set-up of `case` in words, for the document.
+pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
+    let list = res.iter().map(|r| r.to_string()).collect::<Vec<_>>().join(", ");
+    let nu = |tau: f64| (tau - 0.5) / 3.0;
+    match case {
+        Case::ShearWave => format!(
+            "Periodic box N x {SW_THICK} x {SW_THICK} coarse cells, N = {list}; u_y = u0 sin(2 pi x / N), u0 = {SW_U0}, \
+             rho = 1, started at equilibrium; tau_c = {SW_TAU} (nu = {:.4}); run until nu k^2 t = 1 (amplitude \
+             1/e), round(N^2 / (4 pi^2 nu)) coarse steps. Patch: x in [N/4, 3N/4], spanning y and z (periodic \
+             on the patch). Error: relative L2 norm of the velocity against u0 exp(-nu k^2 t) sin(k x) over \
+             the nodes of the finest grid in the patch box.",
+            nu(SW_TAU)
+        ),
+        Case::TaylorGreen => format!(
+            "Periodic box N x N x {TG_THICK} coarse cells (the 2-D vortex extruded along z), N = {list}; \
+             u = u0 (-cos kx sin ky, sin kx cos ky, 0) with the vortex's pressure as density, u0 N = {TG_U0_N} \
+             (diffusive scaling: the Mach number falls as 1/N, Re = u0 N / nu = {:.1}); tau_c = {TG_TAU} \
+             (nu = {:.4}); run until 2 nu k^2 t = 1, round(N^2 / (8 pi^2 nu)) coarse steps. Patch: \
+             [N/4, 3N/4]^2, spanning z. Error: relative L2 norm of the velocity against u0 exp(-2 nu k^2 t) \
+             (-cos kx sin ky, sin kx cos ky, 0) over the nodes of the finest grid in the patch box.",
+            TG_U0_N / nu(TG_TAU),
+            nu(TG_TAU)
+        ),
+        Case::Channel => format!(
+            "Channel {CH_LEN} x h x {CH_DEPTH} coarse cells, h = {list}: half-way bounce-back walls at y = -1/2 and \
+             h - 1/2, periodic x and z, driven by a uniform force F = 8 nu u_max / h^2 (Guo), u_max = {CH_UMAX}; \
+             tau_c = {CH_TAU} (nu = {:.4}); started from the parabola (at equilibrium) and run {CH_DIFFUSIVE_TIMES} h^2 / nu \
+             coarse steps, so that the difference between the parabola and the discrete steady state, and the \
+             start-up of the non-equilibrium part, decay to 0.7 % of their start (the slowest mode goes as \
+             exp(-pi^2 nu t / h^2)). Patch: x in [2, 6], the \
+             whole cross-section (its first and last nodes half a fine cell inside the walls), spanning z. \
+             Error: relative L2 norm of the velocity against the parabola F/(2 nu) (y + 1/2)(h - 1/2 - y) over \
+             the nodes of the finest grid in the patch box.",
+            nu(CH_TAU)
+        ),
+        Case::Sphere => format!(
+            "Channel {} x {} x {} sphere diameters, D = {list} coarse cells per diameter: velocity inlet U = {SP_U} \
+             at x_min (the fluid starts at U everywhere), fixed-density outlet at x_max, half-way bounce-back \
+             walls on the four sides; a voxelised sphere of diameter D at ({SP_CENTRE}, {SP_CENTRE}, {SP_CENTRE}) \
+             diameters, on the channel's axis (blockage: sphere area / channel section = pi/64 = {:.1} %, \
+             D / width = 1/4). Re = U D / nu = {SP_RE} at every resolution (acoustic scaling: tau_c = 1/2 + 3 U D / \
+             Re, from {:.3} to {:.3}); {} coarse steps per cell of diameter ({} channel lengths at U){}. Patch: \
+             [c - D, c + 2.5 D] x [c - D, c + D]^2 around the centre c. Velocity error: relative L2 norm of the \
+             velocity difference against the reference run over {} probe points, a lattice of spacing D/12 in \
+             [c - D, c + 2D] x [c - D, c + D]^2 outside the radius D/2 + D/12, every run sampled (trilinear) on \
+             its finest grid there. Drag: C_d = 2 F_x / (rho U^2 pi D^2 / 4), F_x by momentum exchange on the \
+             finest grid holding the sphere (brought to coarse units: F_c = F_f / n^2).",
+            SP_BOX[0],
+            SP_BOX[1],
+            SP_BOX[2],
+            100.0 * PI / 64.0,
+            0.5 + 3.0 * SP_U * res[0] as f64 / SP_RE,
+            0.5 + 3.0 * SP_U * *res.last().unwrap_or(&1) as f64 / SP_RE,
+            if quick { SP_STEPS_PER_D_QUICK } else { SP_STEPS_PER_D },
+            if quick { SP_STEPS_PER_D_QUICK } else { SP_STEPS_PER_D } as f64 * SP_U / SP_BOX[0] as f64,
+            if quick { " (--quick: far from steady)" } else { "" },
+            sphere_probes().len(),
+        ),
+    }
+}

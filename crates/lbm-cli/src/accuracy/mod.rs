@@ -1,0 +1,419 @@
+//! `lbm accuracy`: error against wall time on a fixed set of reference cases
+//! (shear wave, Taylor-Green vortex, force-driven channel, flow past a
+//! sphere), each at several resolutions, in every configuration: uniform
+//! coarse, uniform fine, coarse + patch (paper's and moment interpolation),
+//! on CPU f32, CPU f64 and GPU f32. Fits the convergence order per case and
+//! configuration, prints where the time went, and writes `accuracy.md`,
+//! `accuracy.csv` and `img/accuracy.png` under `--out`, all at the end and
+//! each through a temporary name.
+
+mod cases;
+mod figure;
+mod report;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use lbm_core::cpu::CpuBackend;
+use lbm_core::error::Result;
+use lbm_core::lattice::D3Q19;
+use lbm_core::refine::StageTimes;
+
+pub use cases::{Case, Layout, Setup};
+
+/// Arguments of `lbm accuracy`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Output folder: writes accuracy.md, accuracy.csv and img/accuracy.png there.
+    #[arg(long, default_value = "docs")]
+    out: PathBuf,
+    /// Small resolutions and short runs (seconds; for tests). The numbers are not converged.
+    #[arg(long)]
+    quick: bool,
+    /// Skip the GPU configurations.
+    #[arg(long)]
+    no_gpu: bool,
+    /// Only these cases (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    cases: Vec<Case>,
+}
+
+/// Where a run executes, and in which precision.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Device {
+    /// The rayon backend in f32.
+    CpuF32,
+    /// The rayon backend in f64.
+    CpuF64,
+    /// The wgpu backend (f32).
+    GpuF32,
+}
+
+impl Device {
+    /// Every device.
+    pub const ALL: [Device; 3] = [Device::CpuF32, Device::CpuF64, Device::GpuF32];
+    /// Name in text.
+    pub fn name(self) -> &'static str {
+        match self {
+            Device::CpuF32 => "CPU f32",
+            Device::CpuF64 => "CPU f64",
+            Device::GpuF32 => "GPU f32",
+        }
+    }
+    /// Name in the CSV.
+    pub fn key(self) -> &'static str {
+        match self {
+            Device::CpuF32 => "cpu-f32",
+            Device::CpuF64 => "cpu-f64",
+            Device::GpuF32 => "gpu-f32",
+        }
+    }
+}
+
+/// Resolutions per case (coarse cells across the reference length).
+fn resolutions(case: Case, quick: bool) -> &'static [usize] {
+    match (case, quick) {
+        (Case::ShearWave, false) => &[8, 16, 32, 64],
+        (Case::TaylorGreen, false) => &[16, 32, 64],
+        (Case::Channel, false) => &[8, 16, 32],
+        (Case::Sphere, false) => &[4, 6, 8],
+        (Case::ShearWave, true) => &[8, 16, 32],
+        (Case::TaylorGreen, true) => &[8, 16],
+        (Case::Channel, true) => &[4, 8],
+        (Case::Sphere, true) => &[2, 3],
+    }
+}
+
+/// Largest run (cell updates) per device; larger ones are skipped, and the
+/// document says so. Lavapipe, the only adapter here, does about 2 MLUPS.
+fn update_cap(device: Device, quick: bool) -> u64 {
+    match (device, quick) {
+        (Device::CpuF32, _) => u64::MAX,
+        (Device::CpuF64, false) => 400_000_000,
+        (Device::CpuF64, true) => 20_000_000,
+        (Device::GpuF32, false) => 40_000_000,
+        (Device::GpuF32, true) => 1_000_000,
+    }
+}
+
+/// The configuration a curve belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Config {
+    /// Which grids.
+    pub layout: Layout,
+    /// Which backend and precision.
+    pub device: Device,
+}
+
+impl Config {
+    /// Name in text.
+    pub fn name(&self) -> String {
+        format!("{}, {}", self.layout.name(), self.device.name())
+    }
+}
+
+/// One run, measured.
+#[derive(Clone, Debug)]
+pub struct Row {
+    /// The case.
+    pub case: Case,
+    /// The configuration.
+    pub config: Config,
+    /// Coarse cells across the reference length.
+    pub res: usize,
+    /// Finest spacing, in reference lengths.
+    pub h: f64,
+    /// Cells, all grids.
+    pub cells: usize,
+    /// Cell updates over the run, all grids.
+    pub updates: u64,
+    /// Coarse steps.
+    pub steps: u64,
+    /// Bytes of population storage.
+    pub bytes: u128,
+    /// Set-up wall seconds (grids, initial state, patch).
+    pub setup_s: f64,
+    /// Stepping wall seconds.
+    pub step_s: f64,
+    /// Evaluation wall seconds (download, sampling, error).
+    pub eval_s: f64,
+    /// The driver's per-stage times.
+    pub stages: StageTimes,
+    /// The error (see the case for its norm); 0 for the sphere's reference run.
+    pub error: f64,
+    /// This run is the sphere's reference.
+    pub reference: bool,
+    /// The sphere's reference grid run on another device: its error is the
+    /// precision or backend difference alone, not a point of a curve.
+    pub same_grid_as_reference: bool,
+    /// Sphere: C_d at 90 % of the run and at the end.
+    pub drag: Option<[f64; 2]>,
+}
+
+impl Row {
+    /// Wall seconds of the run: set-up + stepping + evaluation.
+    pub fn wall_s(&self) -> f64 {
+        self.setup_s + self.step_s + self.eval_s
+    }
+    /// Whether the run is a point of its configuration's curve (fit and figure).
+    pub fn on_curve(&self) -> bool {
+        !self.reference && !self.same_grid_as_reference && self.error > 0.0 && self.error.is_finite()
+    }
+}
+
+/// What the GPU configurations ran on, or why they did not run.
+#[derive(Clone, Debug)]
+pub enum GpuStatus {
+    /// Ran on this adapter.
+    Used(String),
+    /// `--no-gpu`.
+    Skipped,
+    /// No adapter opened.
+    Unavailable(String),
+}
+
+/// Everything the report needs.
+pub struct Outcome {
+    /// The command line.
+    pub command: String,
+    /// `--quick`.
+    pub quick: bool,
+    /// Cases run.
+    pub cases: Vec<Case>,
+    /// Every run.
+    pub rows: Vec<Row>,
+    /// Runs left out by the per-device caps: (case, config, res, cell updates).
+    pub skipped: Vec<(Case, Config, usize, u64)>,
+    /// GPU status.
+    pub gpu: GpuStatus,
+    /// CPU threads.
+    pub threads: usize,
+    /// Wall seconds of the whole command up to the report.
+    pub total_s: f64,
+    /// Wall seconds outside the runs (probe set-up, reference sampling).
+    pub other_s: f64,
+}
+
+/// Runs `lbm accuracy`.
+pub fn run(args: Args) -> ExitCode {
+    let t_start = Instant::now();
+    if let Err(e) = check_out_dir(&args.out) {
+        eprintln!("error: --out = {}: {e}", args.out.display());
+        return ExitCode::from(2);
+    }
+    let mut cases: Vec<Case> = if args.cases.is_empty() { Case::ALL.to_vec() } else { args.cases.clone() };
+    cases.sort();
+    cases.dedup();
+    let require_gpu = std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1");
+    let (gpu, gpu_status) = if args.no_gpu {
+        (None, GpuStatus::Skipped)
+    } else {
+        match crate::open_gpu() {
+            Ok(g) => {
+                let name = lbm_core::backend::Backend::name(&g);
+                eprintln!("GPU: {name}");
+                (Some(g), GpuStatus::Used(name))
+            }
+            Err(e) if require_gpu => {
+                eprintln!("error: LBM_REQUIRE_GPU=1 but no GPU adapter opened: {e}");
+                return ExitCode::from(2);
+            }
+            Err(e) => {
+                eprintln!("GPU configurations skipped: no GPU adapter opened ({e})");
+                (None, GpuStatus::Unavailable(e))
+            }
+        }
+    };
+    let command = std::iter::once("lbm".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
+    let threads = rayon::current_num_threads();
+    eprintln!(
+        "lbm accuracy{}: cases {}; CPU {threads} threads",
+        if args.quick { " --quick" } else { "" },
+        cases.iter().map(|c| c.key()).collect::<Vec<_>>().join(", ")
+    );
+
+    let mut rows = Vec::new();
+    let mut skipped = Vec::new();
+    let mut other = Duration::ZERO;
+    for &case in &cases {
+        if let Err(e) = run_case(case, args.quick, gpu.as_ref(), &mut rows, &mut skipped, &mut other) {
+            eprintln!("error: {} failed: {e}", case.name());
+            return ExitCode::from(1);
+        }
+    }
+    let outcome = Outcome {
+        command,
+        quick: args.quick,
+        cases,
+        rows,
+        skipped,
+        gpu: gpu_status,
+        threads,
+        total_s: t_start.elapsed().as_secs_f64(),
+        other_s: other.as_secs_f64(),
+    };
+    let t_report = Instant::now();
+    let fits = report::fits(&outcome.rows);
+    report::print_orders(&fits);
+    let csv = report::csv(&outcome.rows);
+    let png = match figure::draw(&outcome, &fits) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: drawing the figure: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let draw_s = t_report.elapsed().as_secs_f64();
+    report::print_times(&outcome, draw_s);
+    let md = report::markdown(&outcome, &fits, draw_s);
+    match write_outputs(&args.out, &md, &csv, png) {
+        Ok(paths) => {
+            for p in paths {
+                eprintln!("wrote {}", p.display());
+            }
+            eprintln!("total {:.1} s", t_start.elapsed().as_secs_f64());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// Runs every configuration of `case` at its resolutions.
+fn run_case(
+    case: Case,
+    quick: bool,
+    gpu: Option<&crate::Gpu>,
+    rows: &mut Vec<Row>,
+    skipped: &mut Vec<(Case, Config, usize, u64)>,
+    other: &mut Duration,
+) -> Result<()> {
+    let res = resolutions(case, quick);
+    eprintln!("{}: {} = {:?}", case.name(), case.res_name(), res);
+    // The sphere's reference: the CPU f32 uniform fine run at the largest resolution.
+    let top = *res.last().expect("at least one resolution");
+    let reference = Config { layout: Layout::Fine, device: Device::CpuF32 };
+    let mut probes = Vec::new();
+    let mut ref_u = Vec::new();
+    let mut order: Vec<(Config, usize)> = Vec::new();
+    if case == Case::Sphere {
+        order.push((reference, top));
+    }
+    for device in Device::ALL {
+        for layout in Layout::ALL {
+            for &r in res {
+                let c = Config { layout, device };
+                if !(case == Case::Sphere && c == reference && r == top) {
+                    order.push((c, r));
+                }
+            }
+        }
+    }
+    for (config, r) in order {
+        if config.device == Device::GpuF32 && gpu.is_none() {
+            continue;
+        }
+        let setup = Setup::new(case, r, quick);
+        let (cells, updates) = setup.size(config.layout);
+        let is_ref = case == Case::Sphere && config == reference && r == top;
+        if !is_ref && updates > update_cap(config.device, quick) {
+            skipped.push((case, config, r, updates));
+            continue;
+        }
+        let out = match config.device {
+            Device::CpuF32 => cases::run(CpuBackend::<D3Q19, f32>::new(), &setup, config.layout)?,
+            Device::CpuF64 => cases::run(CpuBackend::<D3Q19, f64>::new(), &setup, config.layout)?,
+            Device::GpuF32 => cases::run(gpu.expect("checked").clone(), &setup, config.layout)?,
+        };
+        let t = Instant::now();
+        let error = if case == Case::Sphere {
+            if is_ref {
+                let t0 = Instant::now();
+                probes = cases::sphere_probes();
+                ref_u = cases::sample_probes(&setup, &out.grids, &probes);
+                *other += t0.elapsed();
+                0.0
+            } else {
+                let u = cases::sample_probes(&setup, &out.grids, &probes);
+                cases::relative_l2(&u, &ref_u)
+            }
+        } else {
+            cases::analytic_error(&setup, &out.grids)
+        };
+        let eval_s = if is_ref { out.download_s } else { out.download_s + t.elapsed().as_secs_f64() };
+        let row = Row {
+            case,
+            config,
+            res: r,
+            h: setup.h(config.layout),
+            cells,
+            updates,
+            steps: setup.steps,
+            bytes: out.bytes,
+            setup_s: out.setup_s,
+            step_s: out.step_s,
+            eval_s,
+            stages: out.stages,
+            error,
+            reference: is_ref,
+            same_grid_as_reference: case == Case::Sphere && config.layout == Layout::Fine && r == top && !is_ref,
+            drag: out.drag,
+        };
+        eprintln!(
+            "  {:<48} {} = {:>3}: {:>9} cells, {:>6} steps, {:>8.2} s ({:>6.1} MLUPS), error {}{}",
+            config.name(),
+            case.res_symbol(),
+            r,
+            cells,
+            setup.steps,
+            row.wall_s(),
+            updates as f64 / row.step_s / 1e6,
+            if is_ref { "reference".to_string() } else { format!("{error:.3e}") },
+            row.drag.map_or(String::new(), |d| format!(", C_d {:.3}", d[1])),
+        );
+        rows.push(row);
+    }
+    Ok(())
+}
+
+/// `--out` must be a folder or not exist yet, below a folder.
+fn check_out_dir(out: &Path) -> std::result::Result<(), String> {
+    if out.exists() {
+        return if out.is_dir() { Ok(()) } else { Err("exists and is not a folder".into()) };
+    }
+    let mut up = out.parent();
+    while let Some(p) = up {
+        if p.as_os_str().is_empty() || p.is_dir() {
+            return Ok(());
+        }
+        if p.exists() {
+            return Err(format!("{} is not a folder", p.display()));
+        }
+        up = p.parent();
+    }
+    Ok(())
+}
+
+/// Writes the three files, each through a temporary name, once everything is computed.
+fn write_outputs(
+    out: &Path,
+    md: &str,
+    csv: &str,
+    png: (u32, u32, Vec<u8>),
+) -> std::result::Result<Vec<PathBuf>, String> {
+    let img = out.join("img");
+    std::fs::create_dir_all(&img).map_err(|e| format!("{}: {e}", img.display()))?;
+    let write = |path: &Path, text: &str| -> std::result::Result<(), String> {
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
+        std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+    };
+    let (md_p, csv_p, png_p) = (out.join("accuracy.md"), out.join("accuracy.csv"), img.join("accuracy.png"));
+    write(&csv_p, csv)?;
+    crate::plot::save_png(&png_p, png.0, png.1, png.2)?;
+    write(&md_p, md)?;
+    Ok(vec![md_p, csv_p, png_p])
+}

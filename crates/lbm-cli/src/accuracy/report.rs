@@ -1,0 +1,521 @@
+//! Convergence orders, the CSV, the printed time breakdown and the document.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::time::Duration;
+
+use super::cases::{self, Case, Layout, SP_RE};
+use super::{Config, Device, GpuStatus, Outcome, Row};
+
+/// A least-squares fit of `log(error) = p log(h) + c` over one curve.
+#[derive(Clone, Debug)]
+pub struct Fit {
+    /// The case.
+    pub case: Case,
+    /// The configuration.
+    pub config: Config,
+    /// Fitted order `p`; `None` with fewer than two points.
+    pub order: Option<f64>,
+    /// Points used (the sphere's reference run is not one).
+    pub points: usize,
+    /// Order from the two finest points alone (the local slope there).
+    pub last_order: Option<f64>,
+}
+
+/// The points of a curve, coarsest first.
+pub fn curve<'a>(rows: &'a [Row], case: Case, config: Config) -> Vec<&'a Row> {
+    let mut v: Vec<&Row> = rows.iter().filter(|r| r.case == case && r.config == config && r.on_curve()).collect();
+    v.sort_by_key(|r| r.res);
+    v
+}
+
+/// Fits every curve that has points.
+pub fn fits(rows: &[Row]) -> Vec<Fit> {
+    let mut keys: Vec<(Case, Config)> = rows.iter().map(|r| (r.case, r.config)).collect();
+    keys.sort();
+    keys.dedup();
+    keys.into_iter()
+        .map(|(case, config)| {
+            let pts = curve(rows, case, config);
+            let xy: Vec<(f64, f64)> = pts.iter().map(|r| (r.h.ln(), r.error.ln())).collect();
+            let last_order = (xy.len() >= 2).then(|| {
+                let (a, b) = (xy[xy.len() - 2], xy[xy.len() - 1]);
+                (a.1 - b.1) / (a.0 - b.0)
+            });
+            Fit { case, config, order: slope(&xy), points: xy.len(), last_order }
+        })
+        .collect()
+}
+
+/// Least-squares slope of y on x.
+fn slope(xy: &[(f64, f64)]) -> Option<f64> {
+    if xy.len() < 2 {
+        return None;
+    }
+    let n = xy.len() as f64;
+    let (mx, my) = (xy.iter().map(|p| p.0).sum::<f64>() / n, xy.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxy: f64 = xy.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = xy.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+fn find(fits: &[Fit], case: Case, config: Config) -> Option<&Fit> {
+    fits.iter().find(|f| f.case == case && f.config == config)
+}
+
+fn fmt_order(f: Option<&Fit>) -> String {
+    match f {
+        Some(Fit { order: Some(p), points, last_order, .. }) => {
+            format!("{p:.2} ({points} pts; last pair {:.2})", last_order.unwrap_or(f64::NAN))
+        }
+        Some(Fit { points, .. }) => format!("- ({points} pt)"),
+        None => "-".into(),
+    }
+}
+
+/// Prints the fitted orders.
+pub fn print_orders(fits: &[Fit]) {
+    eprintln!("convergence orders (least squares of log error on log h):");
+    for f in fits {
+        eprintln!("  {:<22} {:<48} {}", f.case.name(), f.config.name(), fmt_order(Some(f)));
+    }
+}
+
+/// The error norm of a case, as the CSV names it.
+fn norm_key(case: Case) -> &'static str {
+    match case {
+        Case::Sphere => "rel_l2_velocity_vs_reference",
+        _ => "rel_l2_velocity_vs_analytic",
+    }
+}
+
+/// One line per run.
+pub fn csv(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "case,layout,device,resolution,h,cells,cell_updates,coarse_steps,bytes,setup_s,step_s,eval_s,wall_s,\
+         error,error_norm,reference,cd_at_90pct,cd,cd_schiller_naumann\n",
+    );
+    for r in rows {
+        let (cd90, cd, sn) = match r.drag {
+            Some(d) => {
+                (format!("{:.5}", d[0]), format!("{:.5}", d[1]), format!("{:.5}", cases::schiller_naumann(SP_RE)))
+            }
+            None => (String::new(), String::new(), String::new()),
+        };
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{:.6e},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.6e},{},{},{cd90},{cd},{sn}",
+            r.case.key(),
+            r.config.layout.key(),
+            r.config.device.key(),
+            r.res,
+            r.h,
+            r.cells,
+            r.updates,
+            r.steps,
+            r.bytes,
+            r.setup_s,
+            r.step_s,
+            r.eval_s,
+            r.wall_s(),
+            r.error,
+            norm_key(r.case),
+            r.reference,
+        );
+    }
+    s
+}
+
+/// Seconds per part of the runs of one group.
+#[derive(Clone, Copy, Default)]
+struct Parts {
+    runs: usize,
+    setup: f64,
+    coarse: f64,
+    spatial: f64,
+    temporal: f64,
+    fine: f64,
+    lifecycle: f64,
+    step_other: f64,
+    eval: f64,
+}
+
+impl Parts {
+    fn add(&mut self, r: &Row) {
+        let s = |d: Duration| d.as_secs_f64();
+        let st = &r.stages;
+        let staged = s(st.coarse) + s(st.spatial) + s(st.temporal_rescale) + s(st.fine) + s(st.lifecycle);
+        self.runs += 1;
+        self.setup += r.setup_s;
+        self.coarse += s(st.coarse);
+        self.spatial += s(st.spatial);
+        self.temporal += s(st.temporal_rescale);
+        self.fine += s(st.fine);
+        self.lifecycle += s(st.lifecycle);
+        self.step_other += (r.step_s - staged).max(0.0);
+        self.eval += r.eval_s;
+    }
+    fn total(&self) -> f64 {
+        self.setup
+            + self.coarse
+            + self.spatial
+            + self.temporal
+            + self.fine
+            + self.lifecycle
+            + self.step_other
+            + self.eval
+    }
+    fn cells(&self) -> [f64; 9] {
+        [
+            self.total(),
+            self.setup,
+            self.coarse,
+            self.spatial,
+            self.temporal,
+            self.fine,
+            self.lifecycle,
+            self.step_other,
+            self.eval,
+        ]
+    }
+}
+
+const PART_NAMES: [&str; 9] = [
+    "total",
+    "set-up",
+    "coarse step",
+    "spatial interp",
+    "temporal + rescale",
+    "fine steps",
+    "patch start",
+    "sync + checks",
+    "evaluation",
+];
+
+fn groups(rows: &[Row]) -> (BTreeMap<(Case, Config), Parts>, BTreeMap<Device, Parts>, Parts) {
+    let mut by = BTreeMap::new();
+    let mut dev = BTreeMap::new();
+    let mut all = Parts::default();
+    for r in rows {
+        by.entry((r.case, r.config)).or_insert_with(Parts::default).add(r);
+        dev.entry(r.config.device).or_insert_with(Parts::default).add(r);
+        all.add(r);
+    }
+    (by, dev, all)
+}
+
+/// Prints where the time went.
+pub fn print_times(o: &Outcome, draw_s: f64) {
+    let (by, dev, all) = groups(&o.rows);
+    eprintln!("where the time went (wall seconds, single measurements):");
+    let head: String = PART_NAMES.iter().map(|n| format!("{n:>12} ")).collect();
+    eprintln!("  {:<70} {:>4} {head}", "case / configuration", "runs");
+    let line = |name: &str, p: &Parts| {
+        let cells: String = p.cells().iter().map(|v| format!("{v:>12.2} ")).collect();
+        eprintln!("  {name:<70} {:>4} {cells}", p.runs);
+    };
+    for ((case, config), p) in &by {
+        line(&format!("{} / {}", case.name(), config.name()), p);
+    }
+    for (d, p) in &dev {
+        line(&format!("all cases on {}", d.name()), p);
+    }
+    line("all runs", &all);
+    eprintln!(
+        "  outside the runs: probes and reference sampling {:.2} s; fits, CSV and figure {:.2} s; command total {:.1} s",
+        o.other_s,
+        draw_s,
+        o.total_s + draw_s
+    );
+    if matches!(o.gpu, GpuStatus::Used(_)) {
+        eprintln!(
+            "  (GPU: the stage timers measure submission; the queue is drained at the checks every 50 steps and \
+             at the end, counted in 'sync + checks')"
+        );
+    }
+}
+
+fn sci(v: f64) -> String {
+    if v == 0.0 { "0".into() } else { format!("{v:.3e}") }
+}
+
+/// The document.
+pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
+    let mut s = String::new();
+    let w = &mut s;
+    let _ = writeln!(w, "# Accuracy against run time\n");
+    let _ = writeln!(
+        w,
+        "Produced by `{}` (this file, `accuracy.csv` and `img/accuracy.png` are written by it; every number \
+         below is from that run{}). Machine: 2-core AMD EPYC (AVX2 + FMA), CPU backend on {} rayon threads; \
+         GPU: {}. Wall times are single measurements, not benchmarks (see `docs/performance.md` and `cargo \
+         bench` for those); the command took {:.0} s in all.\n",
+        o.command,
+        if o.quick { "; `--quick`: tiny resolutions and short runs, not converged" } else { "" },
+        o.threads,
+        match &o.gpu {
+            GpuStatus::Used(n) => format!(
+                "{n} (Mesa's lavapipe, a software Vulkan driver on the same 2 cores: a correctness target, \
+                 20x slower than the CPU backend, not a GPU)"
+            ),
+            GpuStatus::Skipped => "not run (`--no-gpu`)".into(),
+            GpuStatus::Unavailable(e) => format!("not run: no adapter opened ({e})"),
+        },
+        o.total_s + draw_s
+    );
+    let _ = writeln!(w, "![error against wall time, one panel per case](img/accuracy.png)\n");
+    let _ = writeln!(w, "## What runs\n");
+    let _ = writeln!(
+        w,
+        "All cases are D3Q19 BGK with Guo forcing. Every case runs at several resolutions in each \
+         configuration: a layout\n\n\
+         - **uniform coarse**: the coarse grid alone;\n\
+         - **uniform fine (n = 2)**: one grid at twice the resolution over the whole domain, with the patch's \
+         parameters (acoustic scaling: tau_f = 2 (tau_c - 1/2) + 1/2, two steps per coarse step, force F/2), \
+         so it is what the patch would be if it covered everything;\n\
+         - **coarse + patch, paper**: the coarse grid and one patch of ratio 2, interface values by trilinear \
+         interpolation of raw populations, linear in time, rescaled (eq. 1, 2, 4; one-way coupling);\n\
+         - **coarse + patch, moments**: the same patch, interpolating rho, u and f_neq instead \
+         (Palabos/OpenLB);\n\n\
+         on a device: CPU f32, CPU f64, GPU f32 (the GPU backend has f32 only). \"Resolution\" is the number of \
+         coarse cells across the case's reference length; h is the finest spacing (1/res, or 1/(2 res) with a \
+         fine grid) in reference lengths. The convergence order is the least-squares slope of log(error) on \
+         log(h) over a curve's points; \"last pair\" is the slope between its two finest points.\n"
+    );
+    let _ = writeln!(w, "## Convergence orders\n");
+    let _ = writeln!(w, "| case | layout | CPU f32 | CPU f64 | GPU f32 |");
+    let _ = writeln!(w, "|---|---|---|---|---|");
+    for &case in &o.cases {
+        for layout in Layout::ALL {
+            let cell = |d: Device| fmt_order(find(fits, case, Config { layout, device: d }));
+            let _ = writeln!(
+                w,
+                "| {} | {} | {} | {} | {} |",
+                case.name(),
+                layout.name(),
+                cell(Device::CpuF32),
+                cell(Device::CpuF64),
+                cell(Device::GpuF32)
+            );
+        }
+    }
+    let _ = writeln!(w);
+    reading(w, o);
+    for &case in &o.cases {
+        case_section(w, o, case);
+    }
+    if !o.skipped.is_empty() {
+        let _ = writeln!(w, "## Runs left out\n");
+        let _ = writeln!(
+            w,
+            "Runs over a device's budget of cell updates ({} CPU f64, {} GPU f32 on lavapipe) were not run, so \
+             that the command finishes in minutes:\n",
+            cap_text(Device::CpuF64, o.quick),
+            cap_text(Device::GpuF32, o.quick)
+        );
+        for (case, config, res, updates) in &o.skipped {
+            let _ = writeln!(
+                w,
+                "- {}, {}, {} = {res}: {:.0} M cell updates",
+                case.name(),
+                config.name(),
+                case.res_symbol(),
+                *updates as f64 / 1e6
+            );
+        }
+        let _ = writeln!(w);
+    }
+    times_section(w, o, draw_s);
+    s
+}
+
+fn cap_text(d: Device, quick: bool) -> String {
+    format!("{:.0} M", super::update_cap(d, quick) as f64 / 1e6)
+}
+
+/// Numbers that compare configurations, from this run.
+fn reading(w: &mut String, o: &Outcome) {
+    let _ = writeln!(w, "## Reading\n");
+    let get = |case: Case, layout: Layout, device: Device, res: usize| {
+        o.rows.iter().find(|r| r.case == case && r.config == Config { layout, device } && r.res == res)
+    };
+    for &case in &o.cases {
+        // The finest resolution at which all four CPU f64 layouts ran (else CPU f32).
+        let pick = |device: Device| {
+            let mut res: Vec<usize> = o.rows.iter().filter(|r| r.case == case).map(|r| r.res).collect();
+            res.sort();
+            res.dedup();
+            res.into_iter().rev().find(|&r| Layout::ALL.iter().all(|&l| get(case, l, device, r).is_some()))
+        };
+        let (device, res) = match (pick(Device::CpuF64), pick(Device::CpuF32)) {
+            (Some(r), _) => (Device::CpuF64, r),
+            (None, Some(r)) => (Device::CpuF32, r),
+            _ => continue,
+        };
+        let coarse = get(case, Layout::Coarse, device, res).expect("picked");
+        let parts: Vec<String> = Layout::ALL[1..]
+            .iter()
+            .filter_map(|&l| get(case, l, device, res))
+            .map(|r| {
+                let e = if r.reference {
+                    "reference".to_string()
+                } else {
+                    format!("{:.2}x the error", r.error / coarse.error)
+                };
+                format!("{} {e} in {:.1}x the time", r.config.layout.short(), r.wall_s() / coarse.wall_s())
+            })
+            .collect();
+        let _ = writeln!(
+            w,
+            "- {}, {} = {res}, {}: against uniform coarse (error {}, {:.2} s): {}.",
+            case.name(),
+            case.res_symbol(),
+            device.name(),
+            sci(coarse.error),
+            coarse.wall_s(),
+            parts.join("; ")
+        );
+    }
+    for (a, b) in [(Device::CpuF32, Device::CpuF64), (Device::GpuF32, Device::CpuF32)] {
+        let mut worst: Option<(f64, &Row)> = None;
+        let mut n = 0;
+        for r in o.rows.iter().filter(|r| r.config.device == a && r.on_curve()) {
+            if let Some(q) = get(r.case, r.config.layout, b, r.res).filter(|q| q.error > 0.0) {
+                n += 1;
+                let d = (r.error / q.error - 1.0).abs();
+                if worst.is_none_or(|(x, _)| d > x) {
+                    worst = Some((d, r));
+                }
+            }
+        }
+        if let Some((d, r)) = worst {
+            let _ = writeln!(
+                w,
+                "- {} against {}, same runs ({n} pairs): the errors differ by at most {:.2e} (relative), at {}, {}, \
+                 {} = {}.",
+                a.name(),
+                b.name(),
+                d,
+                r.case.name(),
+                r.config.layout.name(),
+                r.case.res_symbol(),
+                r.res
+            );
+        }
+    }
+    let _ = writeln!(
+        w,
+        "- One-way coupling: the coarse grid never reads the patch, so the patch receives the coarse solution's \
+         error through its interface every substep and cannot remove it (docs/numerics.md); in a periodic or \
+         fully developed flow the patch error therefore tracks the coarse error rather than the uniform fine \
+         one. Two-way coupling is the paper's future work and ours.\n"
+    );
+}
+
+fn case_section(w: &mut String, o: &Outcome, case: Case) {
+    let rows: Vec<&Row> = o.rows.iter().filter(|r| r.case == case).collect();
+    if rows.is_empty() {
+        return;
+    }
+    let mut res: Vec<usize> = rows.iter().map(|r| r.res).collect();
+    res.sort();
+    res.dedup();
+    let _ = writeln!(w, "## {}\n", capitalise(case.name()));
+    let _ = writeln!(w, "{}\n", cases::describe(case, &res, o.quick));
+    let sphere = case == Case::Sphere;
+    if sphere {
+        let sn = cases::schiller_naumann(SP_RE);
+        let _ = writeln!(
+            w,
+            "The reference is the CPU f32 uniform fine run at the largest D (its own error is 0 by definition \
+             and it is not a point of any fit). Schiller-Naumann, C_d = 24/Re (1 + 0.15 Re^0.687) = {sn:.3} at \
+             Re = {SP_RE}, is for an unbounded sphere in uniform flow; this sphere is confined (D / width = 1/4) \
+             and meets the flow between no-slip walls, which raises the drag: the C_d / C_d,SN column is that \
+             deviation, reported as measured, not corrected. (For scale only: the creeping-flow wall factor of \
+             a sphere on the axis of a circular tube of the same diameter ratio is about 2, Haberman and Sayre \
+             1958; a square duct at Re = {SP_RE} is neither.) \"C_d change\" is C_d at the end against C_d at 90 % \
+             of the run: how far from steady the drag still is.\n"
+        );
+    }
+    let _ = write!(w, "| configuration | {} | cells | cell updates | wall s | step s | error |", case.res_symbol());
+    if sphere {
+        let _ = write!(w, " C_d | C_d / C_d,SN | C_d change, last 10 % |");
+    }
+    let _ = writeln!(w);
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|{}", if sphere { "---|---|---|" } else { "" });
+    let mut sorted = rows.clone();
+    sorted.sort_by_key(|r| (r.config.device, r.config.layout, r.res));
+    for r in sorted {
+        let _ = write!(
+            w,
+            "| {} | {} | {} | {} | {:.2} | {:.2} | {} |",
+            r.config.name(),
+            r.res,
+            r.cells,
+            r.updates,
+            r.wall_s(),
+            r.step_s,
+            if r.reference {
+                "reference".into()
+            } else if r.same_grid_as_reference {
+                format!("{} (the reference's grid: {} against CPU f32)", sci(r.error), r.config.device.name())
+            } else {
+                sci(r.error)
+            }
+        );
+        if let Some(d) = r.drag {
+            let sn = cases::schiller_naumann(SP_RE);
+            let _ = write!(w, " {:.3} | {:.2} | {:+.2e} |", d[1], d[1] / sn, d[1] / d[0] - 1.0);
+        }
+        let _ = writeln!(w);
+    }
+    let _ = writeln!(w);
+}
+
+fn times_section(w: &mut String, o: &Outcome, draw_s: f64) {
+    let (by, dev, all) = groups(&o.rows);
+    let _ = writeln!(w, "## Where the time went\n");
+    let _ = writeln!(
+        w,
+        "Wall seconds per group of runs, summed over resolutions, split by the refinement driver's stage timers \
+         (`Refined::stage_times`): set-up (grids, initial state), coarse stream-collide, spatial interpolation \
+         onto the face buffers, temporal interpolation + rescaling, fine stream-collide, patch start (filling \
+         it from the coarse grid at step 0), the rest of stepping (instability checks every 50 steps, final \
+         sync), and evaluation (download of the fields, the error). On the GPU the stage timers measure \
+         submission; the queue drains at the checks and at the end, which lands in \"sync + checks\". A uniform \
+         fine run counts its steps as \"coarse step\" (it is the driver's only grid).\n"
+    );
+    let _ = write!(w, "| group | runs |");
+    for n in PART_NAMES {
+        let _ = write!(w, " {n} |");
+    }
+    let _ = writeln!(w);
+    let _ = writeln!(w, "|---|---|{}", "---|".repeat(PART_NAMES.len()));
+    let mut line = |name: String, p: &Parts| {
+        let _ = write!(w, "| {name} | {} |", p.runs);
+        for v in p.cells() {
+            let _ = write!(w, " {v:.2} |");
+        }
+        let _ = writeln!(w);
+    };
+    for ((case, config), p) in &by {
+        line(format!("{} / {}", case.name(), config.name()), p);
+    }
+    for (d, p) in &dev {
+        line(format!("**all cases, {}**", d.name()), p);
+    }
+    line("**all runs**".into(), &all);
+    let _ = writeln!(
+        w,
+        "\nOutside the runs: probe set-up and sampling of the sphere's reference {:.2} s; fits, CSV and figure \
+         {:.2} s; the whole command {:.1} s.",
+        o.other_s,
+        draw_s,
+        o.total_s + draw_s
+    );
+}
+
+fn capitalise(s: &str) -> String {
+    let mut c = s.chars();
+    c.next().map_or(String::new(), |f| f.to_uppercase().chain(c).collect())
+}
