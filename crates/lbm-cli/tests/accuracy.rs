@@ -164,7 +164,8 @@ fn quick_run_writes_outputs_with_second_order_convergence() {
             panic!("no order for {case} / {layout} in the document");
         });
         let o64 = o64.expect("a CPU f64 order");
-        println!("{case}, {layout}: order CPU f64 {o64:.3}, CPU f32 {:?} (window [1.5, 2.5])", o32);
+        let o32 = o32.map_or("-".to_string(), |v| format!("{v:.2}"));
+        println!("{case}, {layout}: order CPU f64 {o64:.2}, CPU f32 {o32} (window [1.5, 2.5])");
         assert!(window.contains(&o64), "{case} {layout}: order {o64} outside [1.5, 2.5]");
         // The document's fit is the fit of the CSV's points (to its 2 printed decimals).
         let pts: Vec<(f64, f64)> = rows

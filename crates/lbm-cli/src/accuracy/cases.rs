@@ -5,9 +5,9 @@
 //! Every case is D3Q19 BGK. A resolution `res` is the number of coarse cells
 //! across the case's reference length (the wavelength, the channel width,
 //! the sphere diameter). The fine grids (uniform fine, patch) have ratio
-//! [`RATIO`] and follow the paper's acoustic scaling: `tau_f = n (tau_c - 1/2)
-//! + 1/2` (eq. 3), `n` fine steps per coarse step, force `F/n`, so lattice
-//! velocities are the same on every grid and the runs cover the same
+//! [`RATIO`] and follow the paper's acoustic scaling (`tau_f = n (tau_c -
+//! 1/2) + 1/2`, eq. 3; `n` fine steps per coarse step; force `F/n`), so
+//! lattice velocities are the same on every grid and the runs cover the same
 //! physical time.
 
 use std::f64::consts::PI;
@@ -348,7 +348,7 @@ impl Setup {
 
     /// Sphere: the domain point (coarse units) of a point given in diameters,
     /// measured from the inlet corner where the walls meet (at -1/2).
-    pub fn from_diameters(&self, p: [f64; 3]) -> [f64; 3] {
+    pub fn domain_point(&self, p: [f64; 3]) -> [f64; 3] {
         p.map(|v| v * self.res as f64 - 0.5)
     }
 }
@@ -492,7 +492,7 @@ pub fn analytic_error(s: &Setup, grids: &[(GridSpec, MacroFields<f64>)]) -> f64 
 /// The velocity at each probe (diameters), trilinear on the finest grid there.
 pub fn sample_probes(s: &Setup, grids: &[(GridSpec, MacroFields<f64>)], probes: &[[f64; 3]]) -> Vec<[f64; 3]> {
     let sampler = FieldSampler::new(grids.to_vec());
-    probes.iter().map(|&p| sampler.sample(s.from_diameters(p)).1).collect()
+    probes.iter().map(|&p| sampler.sample(s.domain_point(p)).1).collect()
 }
 
 /// Relative L2 difference of two velocity samples: `sqrt(sum |u - r|^2 / sum |r|^2)`.

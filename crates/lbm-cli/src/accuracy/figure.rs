@@ -12,7 +12,7 @@ use crate::plot;
 const PANEL_W: u32 = 760;
 const PANEL_H: u32 = 560;
 const TITLE_H: u32 = 50;
-const LEGEND_H: u32 = 96;
+const LEGEND_H: u32 = 124;
 
 fn colour(l: Layout) -> RGBColor {
     match l {
@@ -36,7 +36,8 @@ pub fn draw(o: &Outcome, fits: &[Fit]) -> Result<(u32, u32, Vec<u8>), String> {
     let n = o.cases.len().max(1);
     let cols = n.min(2);
     let rows = n.div_ceil(2);
-    let (w, h) = (cols as u32 * PANEL_W, TITLE_H + rows as u32 * PANEL_H + LEGEND_H);
+    // Two panels wide whatever the number of cases, so the legend fits.
+    let (w, h) = (2 * PANEL_W, TITLE_H + rows as u32 * PANEL_H + LEGEND_H);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
@@ -64,14 +65,23 @@ pub fn draw(o: &Outcome, fits: &[Fit]) -> Result<(u32, u32, Vec<u8>), String> {
     Ok((w, h, buf))
 }
 
-/// Range of positive values, widened to whole decades around them.
-fn decades(v: impl Iterator<Item = f64>) -> (f64, f64) {
+/// Range of positive values with a margin of a factor 1.6, at least a decade wide.
+fn log_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = v.filter(|x| *x > 0.0 && x.is_finite()).fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
     if lo > hi {
         return (1e-3, 1.0);
     }
-    let (a, b) = (lo.log10().floor(), hi.log10().ceil());
-    (10f64.powf(a), 10f64.powf(if b > a { b } else { a + 1.0 }))
+    let (lo, hi) = (lo / 1.6, hi * 1.6);
+    if hi / lo < 10.0 {
+        let g = (hi * lo).sqrt();
+        return (g / 10f64.sqrt(), g * 10f64.sqrt());
+    }
+    (lo, hi)
+}
+
+/// Axis numbers: plain for seconds, 1e-3 style for errors.
+fn plain(v: &f64) -> String {
+    if *v >= 1.0 { format!("{v:.0}") } else { format!("{}", (v * 1e6).round() / 1e6) }
 }
 
 fn panel<DB: DrawingBackend>(
@@ -85,8 +95,8 @@ where
 {
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     let rows: Vec<_> = o.rows.iter().filter(|r| r.case == case && r.on_curve()).collect();
-    let (x0, x1) = decades(rows.iter().map(|r| r.wall_s()));
-    let (y0, y1) = decades(rows.iter().map(|r| r.error));
+    let (x0, x1) = log_range(rows.iter().map(|r| r.wall_s()));
+    let (y0, y1) = log_range(rows.iter().map(|r| r.error));
     // Orders of the CPU f64 curves (CPU f32 where f64 has none), under the title.
     let orders: Vec<String> = Layout::ALL
         .iter()
@@ -113,7 +123,9 @@ where
         .configure_mesh()
         .x_desc("wall seconds (set-up + stepping + evaluation)")
         .y_desc("error")
-        .x_label_formatter(&|v| format!("{v:.0e}"))
+        .x_labels(8)
+        .y_labels(8)
+        .x_label_formatter(&plain)
         .y_label_formatter(&|v| format!("{v:.0e}"))
         .label_style((plot::FONT, 15))
         .axis_desc_style((plot::FONT, 16))
@@ -160,7 +172,7 @@ fn draw_legend<DB: DrawingBackend>(
     o: &Outcome,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let text = TextStyle::from((plot::FONT, 17).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
-    let (y1, y2, y3) = (18, 50, 80);
+    let (y1, y2, y3, y4) = (18, 48, 78, 106);
     let mut x = 30;
     area.draw_text("colour:", &text, (x, y1))?;
     x += 80;
@@ -171,10 +183,9 @@ fn draw_legend<DB: DrawingBackend>(
         x += 36 + 9 * l.name().len() as i32 + 30;
     }
     let grey = RGBColor(60, 60, 60);
-    let mut x = 30;
-    area.draw_text("line:", &text, (x, y2))?;
-    x += 80;
-    for d in Device::ALL {
+    area.draw_text("line:", &text, (30, y2))?;
+    for (i, d) in Device::ALL.into_iter().enumerate() {
+        let x = 110 + 170 * i as i32;
         let seg = vec![(x, y2), (x + 50, y2)];
         match d {
             Device::CpuF32 => {
@@ -195,18 +206,18 @@ fn draw_legend<DB: DrawingBackend>(
             }
         }
         area.draw_text(d.name(), &text, (x + 60, y2))?;
-        x += 60 + 110;
     }
     let note = match &o.gpu {
         super::GpuStatus::Used(n) => format!("GPU = {n}: a software Vulkan on the same 2 CPU cores, not a GPU"),
-        super::GpuStatus::Skipped => "GPU configurations not run (--no-gpu)".to_string(),
+        super::GpuStatus::Skipped => "GPU configurations not run (not asked for)".to_string(),
         super::GpuStatus::Unavailable(_) => "GPU configurations not run: no adapter".to_string(),
     };
-    area.draw_text(&note, &text, (x + 20, y2))?;
+    area.draw_text(&note, &text, (30, y3))?;
     area.draw_text(
-        "x: wall time of one run (single measurement, 2-core AMD EPYC); the sphere's reference run is not a point",
+        "x: wall time of one run (single measurement, 2-core AMD EPYC); points: resolutions; the sphere's reference \
+         run is not a point",
         &text,
-        (30, y3),
+        (30, y4),
     )?;
     Ok(())
 }

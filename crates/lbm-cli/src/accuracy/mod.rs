@@ -34,13 +34,16 @@ pub struct Args {
     /// Skip the GPU configurations.
     #[arg(long)]
     no_gpu: bool,
-    /// Only these cases (comma-separated).
+    /// Only these cases (comma-separated) [default: all].
     #[arg(long, value_enum, value_delimiter = ',')]
     cases: Vec<Case>,
+    /// Only these devices (comma-separated) [default: all].
+    #[arg(long, value_enum, value_delimiter = ',')]
+    devices: Vec<Device>,
 }
 
 /// Where a run executes, and in which precision.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, clap::ValueEnum)]
 pub enum Device {
     /// The rayon backend in f32.
     CpuF32,
@@ -77,7 +80,7 @@ fn resolutions(case: Case, quick: bool) -> &'static [usize] {
         (Case::ShearWave, false) => &[8, 16, 32, 64],
         (Case::TaylorGreen, false) => &[16, 32, 64],
         (Case::Channel, false) => &[8, 16, 32],
-        (Case::Sphere, false) => &[4, 6, 8],
+        (Case::Sphere, false) => &[3, 5, 7],
         (Case::ShearWave, true) => &[8, 16, 32],
         (Case::TaylorGreen, true) => &[8, 16],
         (Case::Channel, true) => &[4, 8],
@@ -85,16 +88,36 @@ fn resolutions(case: Case, quick: bool) -> &'static [usize] {
     }
 }
 
-/// Largest run (cell updates) per device; larger ones are skipped, and the
-/// document says so. Lavapipe, the only adapter here, does about 2 MLUPS.
-fn update_cap(device: Device, quick: bool) -> u64 {
+/// Largest run (cell updates) per device; larger ones are left out, and the
+/// document lists them. Lavapipe, the only adapter here, does 0.2-2 MLUPS
+/// and about 1-2 ms per dispatch.
+pub fn update_cap(device: Device, quick: bool) -> u64 {
     match (device, quick) {
         (Device::CpuF32, _) => u64::MAX,
-        (Device::CpuF64, false) => 400_000_000,
+        (Device::CpuF64, false) => 250_000_000,
         (Device::CpuF64, true) => 20_000_000,
-        (Device::GpuF32, false) => 40_000_000,
+        (Device::GpuF32, false) => 10_000_000,
         (Device::GpuF32, true) => 1_000_000,
     }
+}
+
+/// The GPU runs the smallest resolutions only (on lavapipe even those take seconds).
+pub const GPU_RESOLUTIONS: usize = 2;
+
+/// Why a run is left out, if it is: `index` is the resolution's place in the case's list.
+fn left_out(device: Device, index: usize, updates: u64, quick: bool) -> Option<String> {
+    if device == Device::GpuF32 && index >= GPU_RESOLUTIONS {
+        return Some(format!("the GPU runs the {GPU_RESOLUTIONS} smallest resolutions only"));
+    }
+    let cap = update_cap(device, quick);
+    (updates > cap).then(|| {
+        format!(
+            "{:.1} M cell updates, over the {} budget of {:.0} M",
+            updates as f64 / 1e6,
+            device.name(),
+            cap as f64 / 1e6
+        )
+    })
 }
 
 /// The configuration a curve belongs to.
@@ -184,7 +207,7 @@ pub struct Outcome {
     /// Every run.
     pub rows: Vec<Row>,
     /// Runs left out by the per-device caps: (case, config, res, cell updates).
-    pub skipped: Vec<(Case, Config, usize, u64)>,
+    pub skipped: Vec<(Case, Config, usize, String)>,
     /// GPU status.
     pub gpu: GpuStatus,
     /// CPU threads.
@@ -193,6 +216,10 @@ pub struct Outcome {
     pub total_s: f64,
     /// Wall seconds outside the runs (probe set-up, reference sampling).
     pub other_s: f64,
+    /// Wall seconds of the GPU warm-up (pipelines compiled on tiny untimed runs).
+    pub warmup_s: f64,
+    /// The CPU, from /proc/cpuinfo: model, logical processors, vector extensions.
+    pub cpu: String,
 }
 
 /// Runs `lbm accuracy`.
@@ -205,8 +232,14 @@ pub fn run(args: Args) -> ExitCode {
     let mut cases: Vec<Case> = if args.cases.is_empty() { Case::ALL.to_vec() } else { args.cases.clone() };
     cases.sort();
     cases.dedup();
+    let mut devices: Vec<Device> = if args.devices.is_empty() { Device::ALL.to_vec() } else { args.devices.clone() };
+    if args.no_gpu {
+        devices.retain(|&d| d != Device::GpuF32);
+    }
+    devices.sort();
+    devices.dedup();
     let require_gpu = std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1");
-    let (gpu, gpu_status) = if args.no_gpu {
+    let (gpu, gpu_status) = if !devices.contains(&Device::GpuF32) {
         (None, GpuStatus::Skipped)
     } else {
         match crate::open_gpu() {
@@ -233,11 +266,31 @@ pub fn run(args: Args) -> ExitCode {
         cases.iter().map(|c| c.key()).collect::<Vec<_>>().join(", ")
     );
 
+    // The GPU compiles a pipeline on its first use (20-40 ms each on lavapipe):
+    // do that on tiny runs of every case and layout first, so the timed runs
+    // measure the kernels, not the compiler.
+    let mut warmup_s = 0.0;
+    if let Some(g) = &gpu {
+        let t = Instant::now();
+        for &case in &cases {
+            let mut s = Setup::new(case, resolutions(case, args.quick)[0], args.quick);
+            s.steps = 2;
+            for layout in Layout::ALL {
+                if let Err(e) = cases::run(g.clone(), &s, layout) {
+                    eprintln!("error: GPU warm-up, {}, {}: {e}", case.name(), layout.name());
+                    return ExitCode::from(1);
+                }
+            }
+        }
+        warmup_s = t.elapsed().as_secs_f64();
+        eprintln!("GPU warm-up (pipeline compilation on 2-step runs): {warmup_s:.2} s");
+    }
+
     let mut rows = Vec::new();
     let mut skipped = Vec::new();
     let mut other = Duration::ZERO;
     for &case in &cases {
-        if let Err(e) = run_case(case, args.quick, gpu.as_ref(), &mut rows, &mut skipped, &mut other) {
+        if let Err(e) = run_case(case, args.quick, &devices, gpu.as_ref(), &mut rows, &mut skipped, &mut other) {
             eprintln!("error: {} failed: {e}", case.name());
             return ExitCode::from(1);
         }
@@ -252,6 +305,8 @@ pub fn run(args: Args) -> ExitCode {
         threads,
         total_s: t_start.elapsed().as_secs_f64(),
         other_s: other.as_secs_f64(),
+        warmup_s,
+        cpu: cpu_description(),
     };
     let t_report = Instant::now();
     let fits = report::fits(&outcome.rows);
@@ -286,9 +341,10 @@ pub fn run(args: Args) -> ExitCode {
 fn run_case(
     case: Case,
     quick: bool,
+    devices: &[Device],
     gpu: Option<&crate::Gpu>,
     rows: &mut Vec<Row>,
-    skipped: &mut Vec<(Case, Config, usize, u64)>,
+    skipped: &mut Vec<(Case, Config, usize, String)>,
     other: &mut Duration,
 ) -> Result<()> {
     let res = resolutions(case, quick);
@@ -300,9 +356,10 @@ fn run_case(
     let mut ref_u = Vec::new();
     let mut order: Vec<(Config, usize)> = Vec::new();
     if case == Case::Sphere {
+        // Needed by every other sphere run, whichever devices were asked for.
         order.push((reference, top));
     }
-    for device in Device::ALL {
+    for &device in devices {
         for layout in Layout::ALL {
             for &r in res {
                 let c = Config { layout, device };
@@ -319,8 +376,9 @@ fn run_case(
         let setup = Setup::new(case, r, quick);
         let (cells, updates) = setup.size(config.layout);
         let is_ref = case == Case::Sphere && config == reference && r == top;
-        if !is_ref && updates > update_cap(config.device, quick) {
-            skipped.push((case, config, r, updates));
+        let index = res.iter().position(|&x| x == r).expect("a listed resolution");
+        if let Some(why) = left_out(config.device, index, updates, quick).filter(|_| !is_ref) {
+            skipped.push((case, config, r, why));
             continue;
         }
         let out = match config.device {
@@ -377,6 +435,29 @@ fn run_case(
         rows.push(row);
     }
     Ok(())
+}
+
+/// "AMD EPYC, 2 logical CPUs, AVX2 + FMA" from /proc/cpuinfo (Linux), or what is known.
+fn cpu_description() -> String {
+    let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") else {
+        return format!("{} logical CPUs", std::thread::available_parallelism().map_or(0, |n| n.get()));
+    };
+    let field = |name: &str| {
+        info.lines().find(|l| l.starts_with(name)).and_then(|l| l.split(':').nth(1)).map(|v| v.trim().to_string())
+    };
+    let model = field("model name").unwrap_or_else(|| "unknown CPU".into());
+    let count = info.lines().filter(|l| l.starts_with("processor")).count();
+    let flags = field("flags").unwrap_or_default();
+    let has = |f: &str| flags.split_whitespace().any(|x| x == f);
+    let ext: Vec<&str> = [("avx512f", "AVX-512"), ("avx2", "AVX2"), ("fma", "FMA")]
+        .iter()
+        .filter(|(f, _)| has(f))
+        .map(|(_, n)| *n)
+        .collect();
+    format!(
+        "{model}, {count} logical CPUs{}",
+        if ext.is_empty() { String::new() } else { format!(", {}", ext.join(" + ")) }
+    )
 }
 
 /// `--out` must be a folder or not exist yet, below a folder.

@@ -23,7 +23,7 @@ pub struct Fit {
 }
 
 /// The points of a curve, coarsest first.
-pub fn curve<'a>(rows: &'a [Row], case: Case, config: Config) -> Vec<&'a Row> {
+pub fn curve(rows: &[Row], case: Case, config: Config) -> Vec<&Row> {
     let mut v: Vec<&Row> = rows.iter().filter(|r| r.case == case && r.config == config && r.on_curve()).collect();
     v.sort_by_key(|r| r.res);
     v
@@ -192,7 +192,10 @@ const PART_NAMES: [&str; 9] = [
     "evaluation",
 ];
 
-fn groups(rows: &[Row]) -> (BTreeMap<(Case, Config), Parts>, BTreeMap<Device, Parts>, Parts) {
+/// Time parts per (case, configuration), per device, and over all runs.
+type Groups = (BTreeMap<(Case, Config), Parts>, BTreeMap<Device, Parts>, Parts);
+
+fn groups(rows: &[Row]) -> Groups {
     let mut by = BTreeMap::new();
     let mut dev = BTreeMap::new();
     let mut all = Parts::default();
@@ -222,7 +225,9 @@ pub fn print_times(o: &Outcome, draw_s: f64) {
     }
     line("all runs", &all);
     eprintln!(
-        "  outside the runs: probes and reference sampling {:.2} s; fits, CSV and figure {:.2} s; command total {:.1} s",
+        "  outside the runs: GPU warm-up {:.2} s; probes and reference sampling {:.2} s; fits, CSV and figure {:.2} s; \
+         command total {:.1} s",
+        o.warmup_s,
         o.other_s,
         draw_s,
         o.total_s + draw_s
@@ -247,18 +252,19 @@ pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
     let _ = writeln!(
         w,
         "Produced by `{}` (this file, `accuracy.csv` and `img/accuracy.png` are written by it; every number \
-         below is from that run{}). Machine: 2-core AMD EPYC (AVX2 + FMA), CPU backend on {} rayon threads; \
-         GPU: {}. Wall times are single measurements, not benchmarks (see `docs/performance.md` and `cargo \
-         bench` for those); the command took {:.0} s in all.\n",
+         below is from that run{}). Machine: {} (the project's 2-core machine, shared with other work), CPU \
+         backend on {} rayon threads; GPU: {}. Wall times are single measurements, not benchmarks (see \
+         `docs/performance.md` and `cargo bench` for those); the command took {:.0} s in all.\n",
         o.command,
         if o.quick { "; `--quick`: tiny resolutions and short runs, not converged" } else { "" },
+        o.cpu,
         o.threads,
         match &o.gpu {
             GpuStatus::Used(n) => format!(
-                "{n} (Mesa's lavapipe, a software Vulkan driver on the same 2 cores: a correctness target, \
-                 20x slower than the CPU backend, not a GPU)"
+                "{n}, i.e. Mesa's lavapipe (llvmpipe), a software Vulkan driver running the shaders on the same \
+                 2 CPU cores: a correctness target, not a speed target, and no GPU"
             ),
-            GpuStatus::Skipped => "not run (`--no-gpu`)".into(),
+            GpuStatus::Skipped => "not run (`--no-gpu` or `--devices` without gpu-f32)".into(),
             GpuStatus::Unavailable(e) => format!("not run: no adapter opened ({e})"),
         },
         o.total_s + draw_s
@@ -308,20 +314,15 @@ pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
         let _ = writeln!(w, "## Runs left out\n");
         let _ = writeln!(
             w,
-            "Runs over a device's budget of cell updates ({} CPU f64, {} GPU f32 on lavapipe) were not run, so \
-             that the command finishes in minutes:\n",
+            "So that the command finishes in minutes, CPU f64 runs over {} cell updates, and GPU runs beyond the \
+             {} smallest resolutions of a case or over {} cell updates, were not run (lavapipe does 0.2-2 MLUPS \
+             here and 1-2 ms per dispatch):\n",
             cap_text(Device::CpuF64, o.quick),
+            super::GPU_RESOLUTIONS,
             cap_text(Device::GpuF32, o.quick)
         );
-        for (case, config, res, updates) in &o.skipped {
-            let _ = writeln!(
-                w,
-                "- {}, {}, {} = {res}: {:.0} M cell updates",
-                case.name(),
-                config.name(),
-                case.res_symbol(),
-                *updates as f64 / 1e6
-            );
+        for (case, config, res, why) in &o.skipped {
+            let _ = writeln!(w, "- {}, {}, {} = {res}: {why}", case.name(), config.name(), case.res_symbol());
         }
         let _ = writeln!(w);
     }
@@ -340,12 +341,13 @@ fn reading(w: &mut String, o: &Outcome) {
         o.rows.iter().find(|r| r.case == case && r.config == Config { layout, device } && r.res == res)
     };
     for &case in &o.cases {
-        // The finest resolution at which all four CPU f64 layouts ran (else CPU f32).
+        // The finest resolution at which the coarse and both patch layouts ran on CPU f64 (else CPU f32).
+        let need = [Layout::Coarse, Layout::PatchPopulations, Layout::PatchMoments];
         let pick = |device: Device| {
             let mut res: Vec<usize> = o.rows.iter().filter(|r| r.case == case).map(|r| r.res).collect();
             res.sort();
             res.dedup();
-            res.into_iter().rev().find(|&r| Layout::ALL.iter().all(|&l| get(case, l, device, r).is_some()))
+            res.into_iter().rev().find(|&r| need.iter().all(|&l| get(case, l, device, r).is_some_and(|x| x.on_curve())))
         };
         let (device, res) = match (pick(Device::CpuF64), pick(Device::CpuF32)) {
             (Some(r), _) => (Device::CpuF64, r),
@@ -355,61 +357,87 @@ fn reading(w: &mut String, o: &Outcome) {
         let coarse = get(case, Layout::Coarse, device, res).expect("picked");
         let parts: Vec<String> = Layout::ALL[1..]
             .iter()
-            .filter_map(|&l| get(case, l, device, res))
-            .map(|r| {
-                let e = if r.reference {
-                    "reference".to_string()
-                } else {
-                    format!("{:.2}x the error", r.error / coarse.error)
-                };
-                format!("{} {e} in {:.1}x the time", r.config.layout.short(), r.wall_s() / coarse.wall_s())
+            .map(|&l| match get(case, l, device, res) {
+                Some(r) if r.on_curve() => format!(
+                    "{} {:.2}x the error in {:.1}x the time",
+                    l.short(),
+                    r.error / coarse.error,
+                    r.wall_s() / coarse.wall_s()
+                ),
+                Some(_) => format!("{} is the reference's grid here", l.short()),
+                None => format!("{} not run", l.short()),
             })
             .collect();
         let _ = writeln!(
             w,
-            "- {}, {} = {res}, {}: against uniform coarse (error {}, {:.2} s): {}.",
+            "- {}, {} = {res}, {}: against uniform coarse (error {}, {} s): {}.",
             case.name(),
             case.res_symbol(),
             device.name(),
             sci(coarse.error),
-            coarse.wall_s(),
+            secs(coarse.wall_s()),
             parts.join("; ")
         );
     }
     for (a, b) in [(Device::CpuF32, Device::CpuF64), (Device::GpuF32, Device::CpuF32)] {
-        let mut worst: Option<(f64, &Row)> = None;
-        let mut n = 0;
+        let mut pairs: Vec<(f64, &Row)> = Vec::new();
         for r in o.rows.iter().filter(|r| r.config.device == a && r.on_curve()) {
-            if let Some(q) = get(r.case, r.config.layout, b, r.res).filter(|q| q.error > 0.0) {
-                n += 1;
-                let d = (r.error / q.error - 1.0).abs();
-                if worst.is_none_or(|(x, _)| d > x) {
-                    worst = Some((d, r));
-                }
+            if let Some(q) = get(r.case, r.config.layout, b, r.res).filter(|q| q.on_curve()) {
+                pairs.push(((r.error / q.error - 1.0).abs(), r));
             }
         }
-        if let Some((d, r)) = worst {
-            let _ = writeln!(
-                w,
-                "- {} against {}, same runs ({n} pairs): the errors differ by at most {:.2e} (relative), at {}, {}, \
-                 {} = {}.",
-                a.name(),
-                b.name(),
-                d,
-                r.case.name(),
-                r.config.layout.name(),
-                r.case.res_symbol(),
-                r.res
-            );
-        }
+        let Some(&(worst, at)) = pairs.iter().max_by(|x, y| x.0.total_cmp(&y.0)) else { continue };
+        let big: Vec<String> = pairs
+            .iter()
+            .filter(|(d, _)| *d > 0.01)
+            .map(|(d, r)| {
+                format!(
+                    "{} {} {} = {} ({:+.0} %)",
+                    r.case.name(),
+                    r.config.layout.short(),
+                    r.case.res_symbol(),
+                    r.res,
+                    100.0 * d
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            w,
+            "- {} against {}, the same runs ({} pairs): the errors differ by at most {:.2e} (relative), at {}, {}, \
+             {} = {}{}.",
+            a.name(),
+            b.name(),
+            pairs.len(),
+            worst,
+            at.case.name(),
+            at.config.layout.name(),
+            at.case.res_symbol(),
+            at.res,
+            if big.is_empty() {
+                "; no pair differs by more than 1 %".to_string()
+            } else {
+                format!("; by more than 1 %: {}", big.join(", "))
+            }
+        );
     }
     let _ = writeln!(
         w,
         "- One-way coupling: the coarse grid never reads the patch, so the patch receives the coarse solution's \
-         error through its interface every substep and cannot remove it (docs/numerics.md); in a periodic or \
-         fully developed flow the patch error therefore tracks the coarse error rather than the uniform fine \
-         one. Two-way coupling is the paper's future work and ours.\n"
+         error through its interface every substep and cannot remove it (docs/numerics.md); the patch error \
+         therefore follows the coarse error, plus what the interpolation adds at the interface, rather than the \
+         uniform fine one. Two-way coupling is the paper's future work and ours.\n"
     );
+}
+
+/// Seconds with three significant digits or so.
+fn secs(v: f64) -> String {
+    if v < 0.1 {
+        format!("{v:.4}")
+    } else if v < 10.0 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.1}")
+    }
 }
 
 fn case_section(w: &mut String, o: &Outcome, case: Case) {
@@ -434,27 +462,39 @@ fn case_section(w: &mut String, o: &Outcome, case: Case) {
              deviation, reported as measured, not corrected. (For scale only: the creeping-flow wall factor of \
              a sphere on the axis of a circular tube of the same diameter ratio is about 2, Haberman and Sayre \
              1958; a square duct at Re = {SP_RE} is neither.) \"C_d change\" is C_d at the end against C_d at 90 % \
-             of the run: how far from steady the drag still is.\n"
+             of the run: how far from steady the drag still is. It is not steady: the fluid starts at U \
+             everywhere, and the layers on the channel walls grow on their diffusion time W^2 / nu = {wall:.0} D \
+             coarse steps (W = 4 D), {ratio:.0} times the run; the comparisons are at the same physical time in \
+             every run, which the velocity error and C_d against the reference need, and the correlation does \
+             not.\n",
+            wall = 16.0 * SP_RE / cases::SP_U,
+            ratio = 16.0 * SP_RE / cases::SP_U / steps_per_d(o.quick) as f64,
         );
     }
-    let _ = write!(w, "| configuration | {} | cells | cell updates | wall s | step s | error |", case.res_symbol());
+    let _ = write!(
+        w,
+        "| configuration | {} | cells | coarse steps | cell updates | wall s | step s | MLUPS | error |",
+        case.res_symbol()
+    );
     if sphere {
         let _ = write!(w, " C_d | C_d / C_d,SN | C_d change, last 10 % |");
     }
     let _ = writeln!(w);
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|{}", if sphere { "---|---|---|" } else { "" });
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|{}", if sphere { "---|---|---|" } else { "" });
     let mut sorted = rows.clone();
     sorted.sort_by_key(|r| (r.config.device, r.config.layout, r.res));
     for r in sorted {
         let _ = write!(
             w,
-            "| {} | {} | {} | {} | {:.2} | {:.2} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.1} | {} |",
             r.config.name(),
             r.res,
             r.cells,
+            r.steps,
             r.updates,
-            r.wall_s(),
-            r.step_s,
+            secs(r.wall_s()),
+            secs(r.step_s),
+            r.updates as f64 / r.step_s / 1e6,
             if r.reference {
                 "reference".into()
             } else if r.same_grid_as_reference {
@@ -507,12 +547,18 @@ fn times_section(w: &mut String, o: &Outcome, draw_s: f64) {
     line("**all runs**".into(), &all);
     let _ = writeln!(
         w,
-        "\nOutside the runs: probe set-up and sampling of the sphere's reference {:.2} s; fits, CSV and figure \
-         {:.2} s; the whole command {:.1} s.",
+        "\nOutside the runs: GPU warm-up (every case and layout for 2 steps, so that pipeline compilation is \
+         not in the timed runs) {:.2} s; probe set-up and sampling of the sphere's reference {:.2} s; fits, CSV \
+         and figure {:.2} s; the whole command {:.1} s.",
+        o.warmup_s,
         o.other_s,
         draw_s,
         o.total_s + draw_s
     );
+}
+
+fn steps_per_d(quick: bool) -> u64 {
+    if quick { cases::SP_STEPS_PER_D_QUICK } else { cases::SP_STEPS_PER_D }
 }
 
 fn capitalise(s: &str) -> String {
