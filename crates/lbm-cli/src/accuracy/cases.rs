@@ -549,7 +549,8 @@ pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
              diameters, on the channel's axis (blockage: sphere area / channel section = pi/64 = {:.1} %, \
              D / width = 1/4). Re = U D / nu = {SP_RE} at every resolution (acoustic scaling: tau_c = 1/2 + 3 U D / \
              Re, from {:.3} to {:.3}); {} coarse steps per cell of diameter ({} channel lengths at U){}. Patch: \
-             [c - D, c + 2.5 D] x [c - D, c + D]^2 around the centre c. Velocity error: relative L2 norm of the \
+             [c - D, c + 2.5 D] x [c - D, c + D]^2 around the centre c, which leaves D/2 of fluid between the \
+             sphere and the patch's faces upstream and to the sides ({} coarse cells at D = {}). Velocity error: relative L2 norm of the \
              velocity difference against the reference run over {} probe points, a lattice of spacing D/12 in \
              [c - D, c + 2D] x [c - D, c + D]^2 outside the radius D/2 + D/12, every run sampled (trilinear) on \
              its finest grid there. Drag: C_d = 2 F_x / (rho U^2 pi D^2 / 4), F_x by momentum exchange on the \
@@ -563,6 +564,8 @@ pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
             if quick { SP_STEPS_PER_D_QUICK } else { SP_STEPS_PER_D },
             if quick { SP_STEPS_PER_D_QUICK } else { SP_STEPS_PER_D } as f64 * SP_U / SP_BOX[0] as f64,
             if quick { " (--quick: far from steady)" } else { "" },
+            res[0] as f64 / 2.0,
+            res[0],
             sphere_probes().len(),
         ),
     }

@@ -102,8 +102,10 @@ where
         .iter()
         .filter_map(|&l| {
             let f = |d: Device| fits.iter().find(|f| f.case == case && f.config == Config { layout: l, device: d });
-            let fit = f(Device::CpuF64).filter(|f| f.order.is_some()).or_else(|| f(Device::CpuF32))?;
-            Some(format!("{} {:.2}", l.short(), fit.order?))
+            match f(Device::CpuF64).and_then(|f| f.order) {
+                Some(p) => Some(format!("{} {p:.2}", l.short())),
+                None => Some(format!("{} {:.2} (f32)", l.short(), f(Device::CpuF32)?.order?)),
+            }
         })
         .collect();
     let area = area.margin(8, 8, 12, 16);

@@ -105,18 +105,19 @@ pub fn update_cap(device: Device, quick: bool) -> u64 {
 pub const GPU_RESOLUTIONS: usize = 2;
 
 /// Why a run is left out, if it is: `index` is the resolution's place in the case's list.
-fn left_out(device: Device, index: usize, updates: u64, quick: bool) -> Option<String> {
+fn left_out(device: Device, index: usize, updates: u64, quick: bool) -> Option<(bool, String)> {
     if device == Device::GpuF32 && index >= GPU_RESOLUTIONS {
-        return Some(format!("the GPU runs the {GPU_RESOLUTIONS} smallest resolutions only"));
+        return Some((false, format!("the GPU runs the {GPU_RESOLUTIONS} smallest resolutions only")));
     }
     let cap = update_cap(device, quick);
     (updates > cap).then(|| {
-        format!(
+        let why = format!(
             "{:.1} M cell updates, over the {} budget of {:.0} M",
             updates as f64 / 1e6,
             device.name(),
             cap as f64 / 1e6
-        )
+        );
+        (true, why)
     })
 }
 
@@ -185,6 +186,21 @@ impl Row {
     }
 }
 
+/// A run left out.
+#[derive(Clone, Debug)]
+pub struct Skip {
+    /// The case.
+    pub case: Case,
+    /// The configuration.
+    pub config: Config,
+    /// The resolution.
+    pub res: usize,
+    /// Over a device's cell-update budget (else: beyond the GPU's resolutions).
+    pub over_budget: bool,
+    /// Why, in words.
+    pub why: String,
+}
+
 /// What the GPU configurations ran on, or why they did not run.
 #[derive(Clone, Debug)]
 pub enum GpuStatus {
@@ -206,8 +222,8 @@ pub struct Outcome {
     pub cases: Vec<Case>,
     /// Every run.
     pub rows: Vec<Row>,
-    /// Runs left out by the per-device caps: (case, config, res, cell updates).
-    pub skipped: Vec<(Case, Config, usize, String)>,
+    /// Runs left out.
+    pub skipped: Vec<Skip>,
     /// GPU status.
     pub gpu: GpuStatus,
     /// CPU threads.
@@ -344,7 +360,7 @@ fn run_case(
     devices: &[Device],
     gpu: Option<&crate::Gpu>,
     rows: &mut Vec<Row>,
-    skipped: &mut Vec<(Case, Config, usize, String)>,
+    skipped: &mut Vec<Skip>,
     other: &mut Duration,
 ) -> Result<()> {
     let res = resolutions(case, quick);
@@ -377,8 +393,8 @@ fn run_case(
         let (cells, updates) = setup.size(config.layout);
         let is_ref = case == Case::Sphere && config == reference && r == top;
         let index = res.iter().position(|&x| x == r).expect("a listed resolution");
-        if let Some(why) = left_out(config.device, index, updates, quick).filter(|_| !is_ref) {
-            skipped.push((case, config, r, why));
+        if let Some((over_budget, why)) = left_out(config.device, index, updates, quick).filter(|_| !is_ref) {
+            skipped.push(Skip { case, config, res: r, over_budget, why });
             continue;
         }
         let out = match config.device {

@@ -251,8 +251,9 @@ pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
     let _ = writeln!(w, "# Accuracy against run time\n");
     let _ = writeln!(
         w,
-        "Produced by `{}` (this file, `accuracy.csv` and `img/accuracy.png` are written by it; every number \
-         below is from that run{}). Machine: {} (the project's 2-core machine, shared with other work), CPU \
+        "Produced by `{}` (the `lbm` binary of `cargo build --release -p lbm-cli`, run from the repository root; \
+         this file, `accuracy.csv` and `img/accuracy.png` are written by it, and every number below is from that \
+         run{}). Machine: {} (the project's 2-core machine, shared with other work), CPU \
          backend on {} rayon threads; GPU: {}. Wall times are single measurements, not benchmarks (see \
          `docs/performance.md` and `cargo bench` for those); the command took {:.0} s in all.\n",
         o.command,
@@ -312,17 +313,37 @@ pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
     }
     if !o.skipped.is_empty() {
         let _ = writeln!(w, "## Runs left out\n");
+        let gpu_res: Vec<String> = o
+            .cases
+            .iter()
+            .filter_map(|&c| {
+                let mut r: Vec<usize> =
+                    o.rows.iter().filter(|r| r.case == c && r.config.device == Device::GpuF32).map(|r| r.res).collect();
+                r.sort();
+                r.dedup();
+                (!r.is_empty()).then(|| {
+                    format!(
+                        "{} {} = {}",
+                        c.name(),
+                        c.res_symbol(),
+                        r.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ")
+                    )
+                })
+            })
+            .collect();
         let _ = writeln!(
             w,
-            "So that the command finishes in minutes, CPU f64 runs over {} cell updates, and GPU runs beyond the \
-             {} smallest resolutions of a case or over {} cell updates, were not run (lavapipe does 0.2-2 MLUPS \
-             here and 1-2 ms per dispatch):\n",
-            cap_text(Device::CpuF64, o.quick),
+            "So that the command finishes in minutes: the GPU runs only the {} smallest resolutions of a case ({}), \
+             and no run over {} cell updates (lavapipe does 0.2-2 MLUPS here and 1-2 ms per dispatch); CPU f64 \
+             runs over {} cell updates are left out. Left out by those budgets:\n",
             super::GPU_RESOLUTIONS,
-            cap_text(Device::GpuF32, o.quick)
+            if gpu_res.is_empty() { "none ran".to_string() } else { gpu_res.join("; ") },
+            cap_text(Device::GpuF32, o.quick),
+            cap_text(Device::CpuF64, o.quick)
         );
-        for (case, config, res, why) in &o.skipped {
-            let _ = writeln!(w, "- {}, {}, {} = {res}: {why}", case.name(), config.name(), case.res_symbol());
+        for k in o.skipped.iter().filter(|k| k.over_budget) {
+            let _ =
+                writeln!(w, "- {}, {}, {} = {}: {}", k.case.name(), k.config.name(), k.case.res_symbol(), k.res, k.why);
         }
         let _ = writeln!(w);
     }
@@ -383,13 +404,13 @@ fn reading(w: &mut String, o: &Outcome) {
         let mut pairs: Vec<(f64, &Row)> = Vec::new();
         for r in o.rows.iter().filter(|r| r.config.device == a && r.on_curve()) {
             if let Some(q) = get(r.case, r.config.layout, b, r.res).filter(|q| q.on_curve()) {
-                pairs.push(((r.error / q.error - 1.0).abs(), r));
+                pairs.push((r.error / q.error - 1.0, r));
             }
         }
-        let Some(&(worst, at)) = pairs.iter().max_by(|x, y| x.0.total_cmp(&y.0)) else { continue };
+        let Some(&(worst, at)) = pairs.iter().max_by(|x, y| x.0.abs().total_cmp(&y.0.abs())) else { continue };
         let big: Vec<String> = pairs
             .iter()
-            .filter(|(d, _)| *d > 0.01)
+            .filter(|(d, _)| d.abs() > 0.01)
             .map(|(d, r)| {
                 format!(
                     "{} {} {} = {} ({:+.0} %)",
@@ -403,12 +424,15 @@ fn reading(w: &mut String, o: &Outcome) {
             .collect();
         let _ = writeln!(
             w,
-            "- {} against {}, the same runs ({} pairs): the errors differ by at most {:.2e} (relative), at {}, {}, \
-             {} = {}{}.",
+            "- {} against {}, the same runs ({} pairs): the errors differ by at most {:.2e} (relative, {} minus {} \
+             over {}), at {}, {}, {} = {}{}.",
             a.name(),
             b.name(),
             pairs.len(),
-            worst,
+            worst.abs(),
+            a.name(),
+            b.name(),
+            b.name(),
             at.case.name(),
             at.config.layout.name(),
             at.case.res_symbol(),
@@ -419,13 +443,25 @@ fn reading(w: &mut String, o: &Outcome) {
                 format!("; by more than 1 %: {}", big.join(", "))
             }
         );
+        if a == Device::CpuF32 && !pairs.iter().all(|(d, _)| d.abs() <= 0.01) {
+            let _ = writeln!(
+                w,
+                "  These are f32 round-off, not discretisation: they grow with the number of steps and as the error \
+                 itself gets small (a steady or slowly changing state rounds the same way every step, so the \
+                 round-off adds up instead of averaging out). Where they reach tens of percent the f32 points leave \
+                 the f64 line, and the f32 fitted order of that curve is not the scheme's."
+            );
+        }
     }
     let _ = writeln!(
         w,
         "- One-way coupling: the coarse grid never reads the patch, so the patch receives the coarse solution's \
-         error through its interface every substep and cannot remove it (docs/numerics.md); the patch error \
-         therefore follows the coarse error, plus what the interpolation adds at the interface, rather than the \
-         uniform fine one. Two-way coupling is the paper's future work and ours.\n"
+         error through its interface every substep and cannot remove it (docs/numerics.md). In the analytic \
+         cases the error is spread over the whole domain and arrives through the interface, so the patch error \
+         follows the coarse error, plus what the interpolation adds at the interface (patch nodes between coarse \
+         nodes), rather than the uniform fine one; near the sphere part of the error is made at the obstacle, \
+         inside the patch, and that part the patch resolves. Two-way coupling is the paper's future work and \
+         ours.\n"
     );
 }
 
