@@ -31,7 +31,7 @@ pub struct Args {
     /// Small resolutions and short runs (seconds; for tests). The numbers are not converged.
     #[arg(long)]
     quick: bool,
-    /// Skip the GPU configurations.
+    /// Skip the GPU configurations (the same as leaving gpu-f32 out of --devices).
     #[arg(long)]
     no_gpu: bool,
     /// Only these cases (comma-separated) [default: all].
@@ -206,7 +206,7 @@ pub struct Skip {
 pub enum GpuStatus {
     /// Ran on this adapter.
     Used(String),
-    /// `--no-gpu`.
+    /// Not asked for (`--no-gpu`, or `--devices` without gpu-f32).
     Skipped,
     /// No adapter opened.
     Unavailable(String),
@@ -236,11 +236,14 @@ pub struct Outcome {
     pub warmup_s: f64,
     /// The CPU, from /proc/cpuinfo: model, logical processors, vector extensions.
     pub cpu: String,
+    /// One-minute load average (/proc/loadavg) at the start and at the end of the runs.
+    pub load: Option<[f64; 2]>,
 }
 
 /// Runs `lbm accuracy`.
 pub fn run(args: Args) -> ExitCode {
     let t_start = Instant::now();
+    let load_start = load_average();
     if let Err(e) = check_out_dir(&args.out) {
         eprintln!("error: --out = {}: {e}", args.out.display());
         return ExitCode::from(2);
@@ -323,6 +326,7 @@ pub fn run(args: Args) -> ExitCode {
         other_s: other.as_secs_f64(),
         warmup_s,
         cpu: cpu_description(),
+        load: load_start.zip(load_average()).map(|(a, b)| [a, b]),
     };
     let t_report = Instant::now();
     let fits = report::fits(&outcome.rows);
@@ -451,6 +455,11 @@ fn run_case(
         rows.push(row);
     }
     Ok(())
+}
+
+/// The one-minute load average (Linux): how busy the machine was besides this command.
+fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg").ok()?.split_whitespace().next()?.parse().ok()
 }
 
 /// "AMD EPYC, 2 logical CPUs, AVX2 + FMA" from /proc/cpuinfo (Linux), or what is known.

@@ -253,12 +253,20 @@ pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
         w,
         "Produced by `{}` (the `lbm` binary of `cargo build --release -p lbm-cli`, run from the repository root; \
          this file, `accuracy.csv` and `img/accuracy.png` are written by it, and every number below is from that \
-         run{}). Machine: {} (the project's 2-core machine, shared with other work), CPU \
-         backend on {} rayon threads; GPU: {}. Wall times are single measurements, not benchmarks (see \
-         `docs/performance.md` and `cargo bench` for those); the command took {:.0} s in all.\n",
+         run{}). Machine: {} (the project's 2-core machine{}), CPU backend on {} rayon threads; GPU: {}. Wall \
+         times are single measurements, not benchmarks (see `docs/performance.md` and `cargo bench` for those); \
+         the command took {:.0} s in all.\n",
         o.command,
         if o.quick { "; `--quick`: tiny resolutions and short runs, not converged" } else { "" },
         o.cpu,
+        match o.load {
+            Some([a, b]) => format!(
+                "; one-minute load average {a:.1} at the start and {b:.1} at the end of the runs, so other work \
+                 shared the cores{}",
+                if a.max(b) > 2.5 { " and the wall times are inflated and noisy" } else { "" }
+            ),
+            None => String::new(),
+        },
         o.threads,
         match &o.gpu {
             GpuStatus::Used(n) => format!(
