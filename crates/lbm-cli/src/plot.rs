@@ -23,7 +23,8 @@ pub fn register_fonts() {
 /// Writes an RGB8 buffer (`w * h * 3` bytes, rows top to bottom) as a PNG,
 /// to a temporary name first and then renamed, so no half file is left.
 pub fn save_png(path: &Path, w: u32, h: u32, rgb: Vec<u8>) -> Result<(), String> {
-    let img = image::RgbImage::from_raw(w, h, rgb).ok_or_else(|| format!("{}: buffer size mismatch", path.display()))?;
+    let img =
+        image::RgbImage::from_raw(w, h, rgb).ok_or_else(|| format!("{}: buffer size mismatch", path.display()))?;
     let tmp = path.with_extension("png.tmp");
     img.save_with_format(&tmp, image::ImageFormat::Png).map_err(|e| format!("{}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
