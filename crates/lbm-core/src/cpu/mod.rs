@@ -4,6 +4,7 @@
 //! (`stream_collide.rs` <-> `shaders/stream_collide.wgsl`, ...).
 
 mod boundaries;
+mod d3q19;
 mod diagnostics;
 mod macroscopic;
 mod refine;

@@ -7,12 +7,14 @@
 //! operations are then redone one by one from a small gathered block. A row
 //! with many such cells (a wall plane, a patch face) is gathered whole
 //! instead. Rows are independent, so the result does not depend on the
-//! number of threads.
+//! number of threads. D3Q19 BGK plain rows run the hand-specialised kernel
+//! of [`super::d3q19`] instead, ends included.
 
 use rayon::prelude::*;
 
 use super::CpuGrid;
 use super::boundaries::{Link, Special, SpecialOp};
+use super::d3q19;
 use crate::backend::{StepParams, feq_shifted};
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
@@ -31,7 +33,7 @@ pub(crate) struct InterfaceIn<'a, R> {
 }
 
 #[derive(Clone, Copy)]
-struct OutPtr<R>(*mut R);
+pub(super) struct OutPtr<R>(*mut R);
 // SAFETY: every row writes a disjoint set of indices of the output buffer.
 unsafe impl<R> Send for OutPtr<R> {}
 unsafe impl<R> Sync for OutPtr<R> {}
@@ -41,7 +43,7 @@ impl<R> OutPtr<R> {
     /// # Safety
     /// `i + m` is inside the buffer and no other thread writes that run.
     #[inline(always)]
-    unsafe fn run_mut<'a>(&self, i: usize, m: usize) -> &'a mut [R] {
+    pub(super) unsafe fn run_mut<'a>(&self, i: usize, m: usize) -> &'a mut [R] {
         // SAFETY: guaranteed by the caller.
         unsafe { std::slice::from_raw_parts_mut(self.0.add(i), m) }
     }
@@ -68,21 +70,21 @@ macro_rules! unroll_q {
 const W: usize = 8;
 
 /// What every chunk of a step shares.
-struct Ctx<'a, R> {
-    n: usize,
-    nx: usize,
-    src: &'a [R],
-    out: OutPtr<R>,
-    field: Option<&'a [R]>,
-    relax: Relax<R>,
-    p: &'a StepParams<R>,
-    per_x: bool,
+pub(super) struct Ctx<'a, R> {
+    pub n: usize,
+    pub nx: usize,
+    pub src: &'a [R],
+    pub out: OutPtr<R>,
+    pub field: Option<&'a [R]>,
+    pub relax: Relax<R>,
+    pub p: &'a StepParams<R>,
+    pub per_x: bool,
 }
 
 /// The rows of one boundary-table row.
-struct RowTables<'a, R> {
-    base: usize,
-    srow: [usize; MAX_Q],
+pub(super) struct RowTables<'a, R> {
+    pub base: usize,
+    pub srow: [usize; MAX_Q],
     links: &'a [Link<R>],
     specials: &'a [Special<R>],
     ifc: &'a [(u32, u32)],
@@ -109,6 +111,8 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, p: &StepParams<R>,
         p,
         per_x: per[0],
     };
+    // D3Q19 BGK plain rows take the specialised kernel.
+    let fast = std::any::TypeId::of::<L>() == std::any::TypeId::of::<crate::lattice::D3Q19>() && ctx.relax.model == BGK;
     let scratch = || (Vec::<u32>::new(), vec![R::zero(); L::Q * nx]);
     (0..ny * nz).into_par_iter().with_min_len(2).for_each_init(scratch, |(rest, rows), row| {
         let (y, z) = (row % ny, row / ny);
@@ -138,10 +142,21 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, p: &StepParams<R>,
             return;
         } else {
             // Interior chunks read the source rows in place (x - e_x stays inside
-            // the row); the row ends and the few cells with links, interface
-            // values or special ops are then gathered lane by lane and redone.
-            direct_row::<L, R>(&ctx, &t);
-            rest.extend([0, nx as u32 - 1]);
+            // the row); the row ends (generic kernel) and the few cells with links,
+            // interface values or special ops are then gathered lane by lane and redone.
+            let v = d3q19::lanes::<R>();
+            if fast && nx >= v {
+                // One cache line per direction per chunk, ends included (wrapped or clamped source).
+                match (v, ctx.relax.force) {
+                    (16, false) => d3q19::direct_row::<R, 16, false>(&ctx, &t),
+                    (16, true) => d3q19::direct_row::<R, 16, true>(&ctx, &t),
+                    (_, false) => d3q19::direct_row::<R, 8, false>(&ctx, &t),
+                    (_, true) => d3q19::direct_row::<R, 8, true>(&ctx, &t),
+                }
+            } else {
+                direct_row::<L, R>(&ctx, &t);
+                rest.extend([0, nx as u32 - 1]);
+            }
             rest.extend(t.links.iter().map(|l| l.x));
             rest.extend(t.specials.iter().map(|sp| sp.x));
             rest.extend(t.ifc.iter().map(|e| e.0));
@@ -579,7 +594,7 @@ fn edot<R: Real>(e: [i32; 3], v: [R; 3]) -> R {
 }
 
 #[inline(always)]
-fn wrap(v: i64, n: usize, periodic: bool) -> usize {
+pub(super) fn wrap(v: i64, n: usize, periodic: bool) -> usize {
     // Sources are at most one cell outside: no division needed.
     let n = n as i64;
     (if v < 0 {

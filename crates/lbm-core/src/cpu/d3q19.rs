@@ -1,0 +1,262 @@
+//! The D3Q19 BGK fast path of [`super::stream_collide`]: plain rows (no
+//! links, specials or interface nodes, which the caller redoes afterwards)
+//! collided in one pass per chunk with the lattice folded into the code.
+//!
+//! Each direction pairs with its opposite: the moments take the pair's sum
+//! and difference, and the equilibrium and Guo's source split into a part
+//! even in `e` (shared by the pair) and one odd in `e` (added to one,
+//! subtracted from the other), so a pair costs about what one direction of
+//! the generic kernel does. The chunk is one cache line per direction (16
+//! f32 or 8 f64 cells) and covers the whole row, the two end cells reading
+//! their wrapped or clamped source in place of the one outside the row.
+
+use super::stream_collide::{Ctx, RowTables, wrap};
+use crate::real::Real;
+
+/// Cells per chunk for scalar `R`: one 64-byte line per direction.
+pub(super) const fn lanes<R>() -> usize {
+    64 / std::mem::size_of::<R>()
+}
+
+/// Runs the row `t` of `ctx` (`nx >= V`), BGK, with or without a force.
+#[inline(never)]
+pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>) {
+    let nx = ctx.nx;
+    // The source row of each direction, exact length: f_q(x) = rows[q][x - e_x].
+    let mut rows: [&[R]; 19] = [&[]; 19];
+    for q in 0..19 {
+        rows[q] = &ctx.src[t.srow[q]..t.srow[q] + nx];
+    }
+    // The two sources outside the row, wrapped (periodic) or clamped.
+    let lo = wrap(-1, nx, ctx.per_x);
+    let hi = wrap(nx as i64, nx, ctx.per_x);
+    let k = Coeffs::new(ctx.p.omega);
+    let mut x0 = 0;
+    loop {
+        let x = x0.min(nx - V);
+        let f: [[R; V]; 19] = [
+            run::<R, V, 0>(rows[0], x, lo, hi),
+            run::<R, V, 1>(rows[1], x, lo, hi),
+            run::<R, V, -1>(rows[2], x, lo, hi),
+            run::<R, V, 0>(rows[3], x, lo, hi),
+            run::<R, V, 0>(rows[4], x, lo, hi),
+            run::<R, V, 0>(rows[5], x, lo, hi),
+            run::<R, V, 0>(rows[6], x, lo, hi),
+            run::<R, V, 1>(rows[7], x, lo, hi),
+            run::<R, V, -1>(rows[8], x, lo, hi),
+            run::<R, V, 1>(rows[9], x, lo, hi),
+            run::<R, V, -1>(rows[10], x, lo, hi),
+            run::<R, V, 1>(rows[11], x, lo, hi),
+            run::<R, V, -1>(rows[12], x, lo, hi),
+            run::<R, V, 1>(rows[13], x, lo, hi),
+            run::<R, V, -1>(rows[14], x, lo, hi),
+            run::<R, V, 0>(rows[15], x, lo, hi),
+            run::<R, V, 0>(rows[16], x, lo, hi),
+            run::<R, V, 0>(rows[17], x, lo, hi),
+            run::<R, V, 0>(rows[18], x, lo, hi),
+        ];
+        let mut force = [[R::zero(); V]; 3];
+        if FORCE {
+            for a in 0..3 {
+                for j in 0..V {
+                    force[a][j] = ctx.p.force[a] + ctx.field.map_or(R::zero(), |ff| ff[a * ctx.n + t.base + x + j]);
+                }
+            }
+        }
+        collide::<R, V, FORCE>(&f, &force, &k, |q, o| {
+            // SAFETY: this thread owns the row; x + V <= nx.
+            unsafe { ctx.out.run_mut(q * ctx.n + t.base + x, V) }.copy_from_slice(o);
+        });
+        if x + V == nx {
+            break;
+        }
+        x0 += V;
+    }
+}
+
+/// The `V` pre-collision values from `x` of a direction with `x` component
+/// `EX`, read from its source row `r` (`f(x) = r[x - EX]`); `lo` and `hi` are
+/// the sources of the cells whose `x - EX` falls outside the row.
+#[inline(always)]
+fn run<R: Real, const V: usize, const EX: i32>(r: &[R], x: usize, lo: usize, hi: usize) -> [R; V] {
+    let nx = r.len();
+    if EX == 1 && x == 0 {
+        let mut o = [r[lo]; V];
+        o[1..].copy_from_slice(&r[..V - 1]);
+        o
+    } else if EX == -1 && x + V == nx {
+        let mut o = [r[hi]; V];
+        o[..V - 1].copy_from_slice(&r[nx - V + 1..]);
+        o
+    } else {
+        let start = (x as isize - EX as isize) as usize;
+        *r[start..].first_chunk::<V>().expect("inside the row")
+    }
+}
+
+/// Per-step constants of the BGK update, by weight class (axis `w = 1/18`,
+/// edge `w = 1/36`, rest `w = 1/3`).
+struct Coeffs<R> {
+    /// `1 - omega`: what is kept of each population.
+    keep: R,
+    /// `omega w` for rest, axis, edge.
+    ow: [R; 3],
+    /// Guo's prefactor `1 - omega / 2` times `w` for rest, axis, edge.
+    gw: [R; 3],
+    /// `3 omega w` for rest, axis, edge.
+    ow3: [R; 3],
+    /// `4.5 omega w` for rest, axis, edge.
+    ow45: [R; 3],
+}
+
+impl<R: Real> Coeffs<R> {
+    fn new(omega: R) -> Self {
+        let c = R::from_f64;
+        let w = [c(1.0 / 3.0), c(1.0 / 18.0), c(1.0 / 36.0)];
+        let guo = R::one() - c(0.5) * omega;
+        let ow = w.map(|w| omega * w);
+        Self {
+            keep: R::one() - omega,
+            ow,
+            gw: w.map(|w| guo * w),
+            ow3: ow.map(|v| c(3.0) * v),
+            ow45: ow.map(|v| c(4.5) * v),
+        }
+    }
+}
+
+/// `[op(0), ..., op(V - 1)]`, as a loop the compiler vectorises.
+#[inline(always)]
+fn lane<R: Real, const V: usize>(op: impl Fn(usize) -> R) -> [R; V] {
+    let mut o = [R::zero(); V];
+    for j in 0..V {
+        o[j] = op(j);
+    }
+    o
+}
+
+/// `e_p . v` for the pair `p` (its first direction, `2 p + 1`): 0 x, 1 y, 2 z,
+/// 3 (1,1,0), 4 (1,-1,0), 5 (1,0,1), 6 (1,0,-1), 7 (0,1,1), 8 (0,1,-1).
+#[inline(always)]
+fn proj<R: Real, const P: usize>(v: [R; 3]) -> R {
+    match P {
+        0 => v[0],
+        1 => v[1],
+        2 => v[2],
+        3 => v[0] + v[1],
+        4 => v[0] - v[1],
+        5 => v[0] + v[2],
+        6 => v[0] - v[2],
+        7 => v[1] + v[2],
+        _ => v[1] - v[2],
+    }
+}
+
+/// Per-lane quantities every pair of one chunk uses.
+struct Cell<R, const V: usize> {
+    u: [[R; V]; 3],
+    /// Even part of the equilibrium (and source) without `(e.u)^2`, per class (axis, edge).
+    even: [[R; V]; 2],
+    /// `omega w 3 rho`, per class: the odd part is `odd (e.u)`.
+    odd: [[R; V]; 2],
+    /// `omega w 4.5 rho`, per class.
+    quad: [[R; V]; 2],
+}
+
+/// The pair `P` (directions `2 P + 1` and `2 P + 2`, class `C`) of a chunk.
+#[inline(always)]
+fn pair<R: Real, const V: usize, const FORCE: bool, const P: usize, const C: usize>(
+    f: &[[R; V]; 19],
+    force: &[[R; V]; 3],
+    k: &Coeffs<R>,
+    cell: &Cell<R, V>,
+    store: &mut impl FnMut(usize, &[R; V]),
+) {
+    let (qa, qb) = (2 * P + 1, 2 * P + 2);
+    let (g9, g3) = (R::from_f64(9.0) * k.gw[C + 1], R::from_f64(3.0) * k.gw[C + 1]);
+    let mut oa = [R::zero(); V];
+    let mut ob = [R::zero(); V];
+    for j in 0..V {
+        let eu = proj::<R, P>([cell.u[0][j], cell.u[1][j], cell.u[2][j]]);
+        let mut sym = cell.even[C][j] + cell.quad[C][j] * eu * eu;
+        let mut asym = cell.odd[C][j] * eu;
+        if FORCE {
+            let ef = proj::<R, P>([force[0][j], force[1][j], force[2][j]]);
+            sym += g9 * eu * ef;
+            asym += g3 * ef;
+        }
+        oa[j] = k.keep * f[qa][j] + (sym + asym);
+        ob[j] = k.keep * f[qb][j] + (sym - asym);
+    }
+    store(qa, &oa);
+    store(qb, &ob);
+}
+
+/// Moments and BGK (+ Guo) update of `V` cells of shifted populations `f`;
+/// hands each direction's post-collision values to `store`.
+///
+/// With `A = rho_dev - 1.5 rho u.u`, the shifted equilibrium of direction
+/// `e` is `w (A + 4.5 rho (e.u)^2) + w 3 rho (e.u)`: even part, odd part.
+/// Guo's source `w [3 (e - u) + 9 (e.u) e] . F` splits the same way into
+/// `w (9 (e.u)(e.F) - 3 u.F)` and `w 3 e.F`.
+#[inline(always)]
+fn collide<R: Real, const V: usize, const FORCE: bool>(
+    f: &[[R; V]; 19],
+    force: &[[R; V]; 3],
+    k: &Coeffs<R>,
+    mut store: impl FnMut(usize, &[R; V]),
+) {
+    let c = R::from_f64;
+    // Pair sums and differences, pair p = directions (2 p + 1, 2 p + 2).
+    let mut s = [[R::zero(); V]; 9];
+    let mut d = [[R::zero(); V]; 9];
+    for p in 0..9 {
+        for j in 0..V {
+            s[p][j] = f[2 * p + 1][j] + f[2 * p + 2][j];
+            d[p][j] = f[2 * p + 1][j] - f[2 * p + 2][j];
+        }
+    }
+    let rho_dev: [R; V] = lane(|j| {
+        f[0][j]
+            + (((s[0][j] + s[1][j]) + (s[2][j] + s[3][j])) + ((s[4][j] + s[5][j]) + ((s[6][j] + s[7][j]) + s[8][j])))
+    });
+    let jx: [R; V] = lane(|j| (d[0][j] + d[3][j]) + (d[4][j] + (d[5][j] + d[6][j])));
+    let jy: [R; V] = lane(|j| (d[1][j] + d[3][j]) - (d[4][j] - (d[7][j] + d[8][j])));
+    let jz: [R; V] = lane(|j| (d[2][j] + d[5][j]) - (d[6][j] - (d[7][j] - d[8][j])));
+    let half = c(0.5);
+    let rho: [R; V] = lane(|j| R::one() + rho_dev[j]);
+    let inv: [R; V] = lane(|j| R::one() / rho[j]);
+    let u = if FORCE {
+        [
+            lane(|j| (jx[j] + half * force[0][j]) * inv[j]),
+            lane(|j| (jy[j] + half * force[1][j]) * inv[j]),
+            lane(|j| (jz[j] + half * force[2][j]) * inv[j]),
+        ]
+    } else {
+        [lane(|j| jx[j] * inv[j]), lane(|j| jy[j] * inv[j]), lane(|j| jz[j] * inv[j])]
+    };
+    let usq: [R; V] = lane(|j| u[0][j] * u[0][j] + u[1][j] * u[1][j] + u[2][j] * u[2][j]);
+    let a: [R; V] = lane(|j| rho_dev[j] - c(1.5) * rho[j] * usq[j]);
+    let uf: [R; V] =
+        lane(|j| if FORCE { u[0][j] * force[0][j] + u[1][j] * force[1][j] + u[2][j] * force[2][j] } else { R::zero() });
+    // Even part without (e.u)^2 (the source's -3 w u.F included), odd and quadratic coefficients.
+    let even = |w: usize| lane(|j| if FORCE { k.ow[w] * a[j] - c(3.0) * k.gw[w] * uf[j] } else { k.ow[w] * a[j] });
+    let e0 = even(0);
+    store(0, &lane(|j| k.keep * f[0][j] + e0[j]));
+    let cell = Cell {
+        u,
+        even: [even(1), even(2)],
+        odd: [lane(|j| k.ow3[1] * rho[j]), lane(|j| k.ow3[2] * rho[j])],
+        quad: [lane(|j| k.ow45[1] * rho[j]), lane(|j| k.ow45[2] * rho[j])],
+    };
+    let st = &mut store;
+    pair::<R, V, FORCE, 0, 0>(f, force, k, &cell, st);
+    pair::<R, V, FORCE, 1, 0>(f, force, k, &cell, st);
+    pair::<R, V, FORCE, 2, 0>(f, force, k, &cell, st);
+    pair::<R, V, FORCE, 3, 1>(f, force, k, &cell, st);
+    pair::<R, V, FORCE, 4, 1>(f, force, k, &cell, st);
+    pair::<R, V, FORCE, 5, 1>(f, force, k, &cell, st);
+    pair::<R, V, FORCE, 6, 1>(f, force, k, &cell, st);
+    pair::<R, V, FORCE, 7, 1>(f, force, k, &cell, st);
+    pair::<R, V, FORCE, 8, 1>(f, force, k, &cell, st);
+}
