@@ -1,6 +1,6 @@
-//! Shared plumbing for the charts the `accuracy` and `stability` commands
-//! draw in-process with plotters: an embedded font (no system fonts needed)
-//! and an atomic PNG write.
+//! Shared plumbing of the `accuracy` and `stability` commands: the charts
+//! they draw in-process with plotters (an embedded font, no system fonts
+//! needed; an atomic PNG write) and the check of their output folder.
 
 use std::path::Path;
 use std::sync::Once;
@@ -28,4 +28,22 @@ pub fn save_png(path: &Path, w: u32, h: u32, rgb: Vec<u8>) -> Result<(), String>
     let tmp = path.with_extension("png.tmp");
     img.save_with_format(&tmp, image::ImageFormat::Png).map_err(|e| format!("{}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// `--out` must be a folder or not exist yet, below a folder.
+pub fn check_out_dir(out: &Path) -> Result<(), String> {
+    if out.exists() {
+        return if out.is_dir() { Ok(()) } else { Err("exists and is not a folder".into()) };
+    }
+    let mut up = out.parent();
+    while let Some(p) = up {
+        if p.as_os_str().is_empty() || p.is_dir() {
+            return Ok(());
+        }
+        if p.exists() {
+            return Err(format!("{} is not a folder", p.display()));
+        }
+        up = p.parent();
+    }
+    Ok(())
 }

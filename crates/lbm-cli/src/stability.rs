@@ -247,7 +247,7 @@ pub fn run(args: Args) -> ExitCode {
         eprintln!("error: --jobs = 0: must be at least 1");
         return ExitCode::from(2);
     }
-    if let Err(e) = check_out_dir(&args.out) {
+    if let Err(e) = crate::plot::check_out_dir(&args.out) {
         eprintln!("error: --out = {}: {e}", args.out.display());
         return ExitCode::from(2);
     }
@@ -310,24 +310,6 @@ pub fn run(args: Args) -> ExitCode {
             ExitCode::from(1)
         }
     }
-}
-
-/// `--out` must be a folder or not exist yet, below a folder.
-fn check_out_dir(out: &Path) -> Result<(), String> {
-    if out.exists() {
-        return if out.is_dir() { Ok(()) } else { Err("exists and is not a folder".into()) };
-    }
-    let mut up = out.parent();
-    while let Some(p) = up {
-        if p.as_os_str().is_empty() || p.is_dir() {
-            return Ok(());
-        }
-        if p.exists() {
-            return Err(format!("{} is not a folder", p.display()));
-        }
-        up = p.parent();
-    }
-    Ok(())
 }
 
 /// Wall time and how the cases were spread over threads.

@@ -244,7 +244,7 @@ pub struct Outcome {
 pub fn run(args: Args) -> ExitCode {
     let t_start = Instant::now();
     let load_start = load_average();
-    if let Err(e) = check_out_dir(&args.out) {
+    if let Err(e) = crate::plot::check_out_dir(&args.out) {
         eprintln!("error: --out = {}: {e}", args.out.display());
         return ExitCode::from(2);
     }
@@ -483,24 +483,6 @@ fn cpu_description() -> String {
         "{model}, {count} logical CPUs{}",
         if ext.is_empty() { String::new() } else { format!(", {}", ext.join(" + ")) }
     )
-}
-
-/// `--out` must be a folder or not exist yet, below a folder.
-fn check_out_dir(out: &Path) -> std::result::Result<(), String> {
-    if out.exists() {
-        return if out.is_dir() { Ok(()) } else { Err("exists and is not a folder".into()) };
-    }
-    let mut up = out.parent();
-    while let Some(p) = up {
-        if p.as_os_str().is_empty() || p.is_dir() {
-            return Ok(());
-        }
-        if p.exists() {
-            return Err(format!("{} is not a folder", p.display()));
-        }
-        up = p.parent();
-    }
-    Ok(())
 }
 
 /// Writes the three files, each through a temporary name, once everything is computed.
