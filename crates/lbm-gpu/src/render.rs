@@ -22,7 +22,7 @@ use bytemuck::{Pod, Zeroable};
 use lbm_core::error::{LbmError, Result};
 use lbm_core::geometry::Shape;
 use lbm_core::grid::Dims;
-use lbm_core::render::{Camera, Image, Light, RenderParams};
+use lbm_core::render::{Camera, Image, Light, RenderParams, cross, dot, normalize, sub};
 use lbm_core::smoke::ScalarGrid;
 
 use crate::backend::GpuBackend;
@@ -184,19 +184,6 @@ impl GpuVolume {
     }
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-fn normalize(a: [f64; 3]) -> [f64; 3] {
-    let l = dot(a, a).sqrt();
-    if l > 0.0 { a.map(|v| v / l) } else { a }
-}
 fn v4(a: [f64; 3], w: f64) -> [f32; 4] {
     [a[0] as f32, a[1] as f32, a[2] as f32, w as f32]
 }
