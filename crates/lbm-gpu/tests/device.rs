@@ -3,24 +3,11 @@
 //! Without an adapter these tests print why and pass, unless
 //! `LBM_REQUIRE_GPU=1`, where they fail.
 
-use std::sync::OnceLock;
-
 use lbm_core::prelude::*;
 use lbm_gpu::{GpuBackend, GpuOptions};
 
-fn gpu() -> Option<&'static GpuBackend> {
-    static B: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
-    match B.get_or_init(|| GpuBackend::new().map_err(|e| e.to_string())) {
-        Ok(b) => Some(b),
-        Err(e) if std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
-            panic!("LBM_REQUIRE_GPU=1 but the GPU backend is unavailable: {e}")
-        }
-        Err(e) => {
-            println!("skipping GPU test: {e}");
-            None
-        }
-    }
-}
+mod common;
+use common::gpu;
 
 #[test]
 fn unknown_adapter_name_is_a_backend_error() {

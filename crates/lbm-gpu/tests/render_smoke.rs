@@ -17,7 +17,6 @@
 //! `LBM_REQUIRE_GPU=1` (CI on lavapipe), where they fail. Image size: see
 //! [`image_size`].
 
-use std::sync::OnceLock;
 use std::time::Instant;
 
 use lbm_core::prelude::*;
@@ -26,19 +25,8 @@ use lbm_core::render::{Camera, Image, Light, RenderParams, light_volume, render}
 use lbm_core::smoke::{ScalarGrid, Smoke, SmokeParams, SmokeSource};
 use lbm_gpu::{GpuBackend, GpuOptions, GpuRenderer, GpuSmoke, GpuVolume, naga, shader};
 
-fn gpu() -> Option<&'static GpuBackend> {
-    static B: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
-    match B.get_or_init(|| GpuBackend::new().map_err(|e| e.to_string())) {
-        Ok(b) => Some(b),
-        Err(e) if std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
-            panic!("LBM_REQUIRE_GPU=1 but the GPU backend is unavailable: {e}")
-        }
-        Err(e) => {
-            println!("skipping GPU test: {e}");
-            None
-        }
-    }
-}
+mod common;
+use common::gpu;
 
 /// Image size of the render comparisons: 192x160 by default, `LBM_RENDER_PX=WxH`
 /// to change it. The per-pixel work is the same at any size (one ray, the
