@@ -2,12 +2,14 @@
 // obstacle forces by momentum exchange and the refill of uncovered cells.
 //
 // obstacle_forces: group 0 grid, group 1 `src` (read; the PREVIOUS
-//   populations), group 2 binding 0 force partials. Launched as
+//   populations), group 2 binding 0 force partials, binding 2 the boxes of
+//   cells whose links are left out. Launched as
 //   (workgroups, obstacles): workgroup (g, k) sums obstacle k's links over a
 //   strided share of the cells into partial (k * workgroups + g).
 //   Populations are stored shifted, f = g + w, so dP = e (2 g + add) + e 2 w:
 //   the first part is summed in f32, the second exactly as integers
-//   (36 w = W_NUM), and the host adds both in f64.
+//   (36 w = W_NUM), and the host adds both in f64 (or only the first: the
+//   gauge form of obstacle_forces_excluding).
 // refill: group 0 grid, group 2 binding 1 the cell list, group 3 `pop`
 //   (read_write; the current populations).
 
@@ -20,6 +22,29 @@ struct ForcePartial {
 }
 
 @group(2) @binding(0) var<storage, read_write> force_partials: array<ForcePartial>;
+
+// Mirrors `ForceExclude` in lbm-gpu/src/uniforms.rs, then `count` boxes as
+// (lo, hi) pairs: a box holds the cells with lo <= p < hi on every axis.
+struct ForceExclude {
+    count: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+    boxes: array<vec4<u32>>,
+}
+
+@group(2) @binding(2) var<storage, read> force_exclude: ForceExclude;
+
+fn force_excluded(p: vec3<u32>) -> bool {
+    for (var b = 0u; b < force_exclude.count; b++) {
+        let lo = force_exclude.boxes[2u * b].xyz;
+        let hi = force_exclude.boxes[2u * b + 1u].xyz;
+        if (all(p >= lo) && all(p < hi)) {
+            return true;
+        }
+    }
+    return false;
+}
 
 // Mirrors `RefillCell` in lbm-gpu/src/uniforms.rs.
 struct RefillCell {
@@ -62,6 +87,9 @@ fn obstacle_forces(
             continue;
         }
         let p = cell_coords(c);
+        if (force_excluded(p)) {
+            continue;
+        }
         // @unroll
         for (var q = 1u; q < Q; q++) {
             let s = pull_source(q, p);

@@ -4,17 +4,17 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use lbm_core::backend::{Backend, Diagnostics, MacroFields, StepParams};
+use lbm_core::backend::{Backend, CellBox, Diagnostics, MacroFields, StepParams};
 use lbm_core::error::{LbmError, Result, invalid};
 use lbm_core::geometry::Geometry;
 use lbm_core::grid::GridSpec;
 use lbm_core::lattice::{D3Q19, Lattice};
 
 use crate::context::{Context, GpuOptions};
-use crate::grid::{GpuGrid, check_geom};
+use crate::grid::{ForceScratch, GpuGrid, check_geom};
 use crate::kernels::{FaceLayouts, Kernel, Kernels};
 use crate::shader::{MACRO_OUT, SRC, W_DEN};
-use crate::uniforms::{DiagPartial, ForcePartial, RefillCell, RefillHeader};
+use crate::uniforms::{DiagPartial, ForceExclude, ForcePartial, RefillCell, RefillHeader};
 
 /// Workgroup size of the per-cell kernels (`WG_STREAM`, `WG_MACRO`).
 const WG_CELLS: u32 = 64;
@@ -197,6 +197,75 @@ impl GpuBackend {
         }
         Ok(out)
     }
+
+    /// Momentum exchange over the bounce-back links of obstacles `1..=n`
+    /// whose fluid cell lies outside every box of `exclude`; with `gauge`,
+    /// without the rest state's part `e 2 w` (the summed integers).
+    fn link_forces(&self, grid: &GpuGrid, n: usize, exclude: &[CellBox], gauge: bool) -> Result<Vec<[f64; 3]>> {
+        if n == 0 {
+            return Ok(vec![]);
+        }
+        let max = self.ctx.limits.max_compute_workgroups_per_dimension as usize;
+        if n > max {
+            return Err(LbmError::Backend(format!(
+                "limit exceeded: {n} obstacles, one workgroup row each, {max} allowed"
+            )));
+        }
+        let pipeline = grid.kernels.get(&self.ctx, Kernel::ObstacleForces)?;
+        let groups = reduce_groups(grid.cells());
+        let part_bytes = std::mem::size_of::<ForcePartial>() as u64;
+        let parts: Vec<ForcePartial> = self.ctx.checked("obstacle_forces", || {
+            let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
+            let need = groups as u64 * n as u64;
+            let boxes = exclude.len().max(1);
+            if s.forces.as_ref().is_none_or(|f| f.parts_cap < need || f.boxes_cap < boxes) {
+                let cap = boxes.next_power_of_two();
+                let partials = self.ctx.storage("force partials", part_bytes * need);
+                let exclude = self.ctx.storage("force excluded boxes", 16 * (1 + 2 * cap) as u64);
+                let bg = self.ctx.bind_group_at(
+                    "obstacle forces",
+                    &grid.kernels.layouts.forces,
+                    &[(0, &partials), (2, &exclude)],
+                );
+                s.forces = Some(ForceScratch { partials, parts_cap: need, exclude, boxes_cap: cap, bg });
+            }
+            let f = s.forces.as_ref().expect("allocated above");
+            let header = ForceExclude { count: exclude.len() as u32, pad: [0; 3] };
+            self.ctx.write(&f.exclude, 0, bytemuck::bytes_of(&header));
+            if !exclude.is_empty() {
+                let boxes: Vec<[u32; 4]> = exclude
+                    .iter()
+                    .flat_map(|b| [[b.lo[0], b.lo[1], b.lo[2], 0], [b.hi[0], b.hi[1], b.hi[2], 0]])
+                    .collect();
+                self.ctx.write(&f.exclude, 16, bytemuck::cast_slice(&boxes));
+            }
+            let (buf, bg) = (&f.partials, &f.bg);
+            // Momentum exchange uses the populations the last step read.
+            self.ctx.dispatch(
+                "obstacle_forces",
+                &pipeline,
+                &[Some(&grid.grid_bg), Some(&grid.read_bg[1 - grid.cur]), Some(bg)],
+                [groups, n as u32],
+            );
+            let raw = self.ctx.read(buf, 0, part_bytes * need)?;
+            Ok(bytemuck::pod_collect_to_vec(&raw))
+        })?;
+        Ok((0..n)
+            .map(|k| {
+                let mut dev = [0.0f64; 3];
+                let mut rest = [0i64; 3];
+                for p in &parts[k * groups as usize..(k + 1) * groups as usize] {
+                    for a in 0..3 {
+                        dev[a] += p.dev[a] as f64;
+                        rest[a] += p.rest[a] as i64;
+                    }
+                }
+                // dP = e (2 g + add) + e 2 w, with 2 w = 2 W_NUM / W_DEN; the
+                // gauge form leaves the rest part out.
+                std::array::from_fn(|a| if gauge { dev[a] } else { dev[a] + 2.0 * rest[a] as f64 / W_DEN as f64 })
+            })
+            .collect())
+    }
 }
 
 /// Adds `sign * w_q` to planes `first..` of `f` (`n` cells each): -1 shifts
@@ -377,51 +446,11 @@ impl Backend for GpuBackend {
     }
 
     fn obstacle_forces(&self, grid: &GpuGrid, n: usize) -> Result<Vec<[f64; 3]>> {
-        if n == 0 {
-            return Ok(vec![]);
-        }
-        let max = self.ctx.limits.max_compute_workgroups_per_dimension as usize;
-        if n > max {
-            return Err(LbmError::Backend(format!(
-                "limit exceeded: {n} obstacles, one workgroup row each, {max} allowed"
-            )));
-        }
-        let pipeline = grid.kernels.get(&self.ctx, Kernel::ObstacleForces)?;
-        let groups = reduce_groups(grid.cells());
-        let part_bytes = std::mem::size_of::<ForcePartial>() as u64;
-        let parts: Vec<ForcePartial> = self.ctx.checked("obstacle_forces", || {
-            let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
-            let need = groups as u64 * n as u64;
-            if s.forces.as_ref().is_none_or(|f| f.2 < need) {
-                let buf = self.ctx.storage("force partials", part_bytes * need);
-                let bg = self.ctx.bind_group("obstacle forces", &grid.kernels.layouts.partials, 0, &[&buf]);
-                s.forces = Some((buf, bg, need));
-            }
-            let (buf, bg, _) = s.forces.as_ref().expect("allocated above");
-            // Momentum exchange uses the populations the last step read.
-            self.ctx.dispatch(
-                "obstacle_forces",
-                &pipeline,
-                &[Some(&grid.grid_bg), Some(&grid.read_bg[1 - grid.cur]), Some(bg)],
-                [groups, n as u32],
-            );
-            let raw = self.ctx.read(buf, 0, part_bytes * need)?;
-            Ok(bytemuck::pod_collect_to_vec(&raw))
-        })?;
-        Ok((0..n)
-            .map(|k| {
-                let mut dev = [0.0f64; 3];
-                let mut rest = [0i64; 3];
-                for p in &parts[k * groups as usize..(k + 1) * groups as usize] {
-                    for a in 0..3 {
-                        dev[a] += p.dev[a] as f64;
-                        rest[a] += p.rest[a] as i64;
-                    }
-                }
-                // dP = e (2 g + add) + e 2 w, with 2 w = 2 W_NUM / W_DEN.
-                std::array::from_fn(|a| dev[a] + 2.0 * rest[a] as f64 / W_DEN as f64)
-            })
-            .collect())
+        self.link_forces(grid, n, &[], false)
+    }
+
+    fn obstacle_forces_excluding(&self, grid: &GpuGrid, n: usize, exclude: &[CellBox]) -> Result<Vec<[f64; 3]>> {
+        self.link_forces(grid, n, exclude, true)
     }
 
     fn refill(&self, grid: &mut GpuGrid, cells: &[(u32, [f64; 3])]) -> Result<()> {

@@ -178,11 +178,16 @@ impl Context {
     /// A bind group layout with one compute-visible buffer per entry,
     /// bindings `first..first + entries.len()`.
     pub(crate) fn layout(&self, label: &str, first: u32, entries: &[Access]) -> wgpu::BindGroupLayout {
+        let at: Vec<(u32, Access)> = entries.iter().enumerate().map(|(i, &a)| (first + i as u32, a)).collect();
+        self.layout_at(label, &at)
+    }
+
+    /// A bind group layout with one compute-visible buffer per `(binding, access)`.
+    pub(crate) fn layout_at(&self, label: &str, entries: &[(u32, Access)]) -> wgpu::BindGroupLayout {
         let e: Vec<wgpu::BindGroupLayoutEntry> = entries
             .iter()
-            .enumerate()
-            .map(|(i, a)| wgpu::BindGroupLayoutEntry {
-                binding: first + i as u32,
+            .map(|&(binding, a)| wgpu::BindGroupLayoutEntry {
+                binding,
                 visibility: wgpu::ShaderStages::COMPUTE,
                 ty: wgpu::BindingType::Buffer {
                     ty: match a {
@@ -207,10 +212,20 @@ impl Context {
         first: u32,
         buffers: &[&wgpu::Buffer],
     ) -> wgpu::BindGroup {
+        let at: Vec<(u32, &wgpu::Buffer)> = buffers.iter().enumerate().map(|(i, &b)| (first + i as u32, b)).collect();
+        self.bind_group_at(label, layout, &at)
+    }
+
+    /// A bind group binding whole buffers at the given bindings.
+    pub(crate) fn bind_group_at(
+        &self,
+        label: &str,
+        layout: &wgpu::BindGroupLayout,
+        buffers: &[(u32, &wgpu::Buffer)],
+    ) -> wgpu::BindGroup {
         let e: Vec<wgpu::BindGroupEntry> = buffers
             .iter()
-            .enumerate()
-            .map(|(i, b)| wgpu::BindGroupEntry { binding: first + i as u32, resource: b.as_entire_binding() })
+            .map(|&(binding, b)| wgpu::BindGroupEntry { binding, resource: b.as_entire_binding() })
             .collect();
         self.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &e })
     }

@@ -27,13 +27,27 @@ pub(crate) struct Scratch {
     pub macro_out: Option<(Vec<wgpu::Buffer>, wgpu::BindGroup)>,
     /// Diagnostics partials, bind group, number of workgroups.
     pub diag: Option<(wgpu::Buffer, wgpu::BindGroup, u32)>,
-    /// Obstacle force partials, bind group, capacity in partials.
-    pub forces: Option<(wgpu::Buffer, wgpu::BindGroup, u64)>,
+    /// Obstacle forces: partials and excluded boxes.
+    pub forces: Option<ForceScratch>,
     /// Refill list, bind group, capacity in cells.
     pub refill: Option<(wgpu::Buffer, wgpu::BindGroup, usize)>,
     /// Patch shifts: a copy of one population buffer with its read bind
     /// group, the offset uniform and its bind group.
     pub shift: Option<ShiftScratch>,
+}
+
+/// What `obstacle_forces` needs beside the grid.
+pub(crate) struct ForceScratch {
+    /// Per obstacle and workgroup, its share of the force.
+    pub partials: wgpu::Buffer,
+    /// Capacity of `partials`, in partials.
+    pub parts_cap: u64,
+    /// The cell boxes whose links are left out (header, then lo/hi pairs).
+    pub exclude: wgpu::Buffer,
+    /// Capacity of `exclude`, in boxes.
+    pub boxes_cap: usize,
+    /// Both as group 2.
+    pub bg: wgpu::BindGroup,
 }
 
 /// What `shift_patch` needs beside the grid: the data before the move.
@@ -114,7 +128,7 @@ impl GpuGrid {
             b += v.iter().map(wgpu::Buffer::size).sum::<u64>();
         }
         b += s.diag.as_ref().map_or(0, |d| d.0.size());
-        b += s.forces.as_ref().map_or(0, |d| d.0.size());
+        b += s.forces.as_ref().map_or(0, |d| d.partials.size() + d.exclude.size());
         b += s.refill.as_ref().map_or(0, |d| d.0.size());
         if let Some(sh) = &s.shift {
             b += sh.copy.iter().map(wgpu::Buffer::size).sum::<u64>() + sh.params.size();

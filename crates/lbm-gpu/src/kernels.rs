@@ -100,6 +100,9 @@ pub(crate) struct Layouts {
     pub macro_out: wgpu::BindGroupLayout,
     /// One read-write buffer at binding 0 (reduction partials).
     pub partials: wgpu::BindGroupLayout,
+    /// Obstacle forces: the partials at binding 0, the excluded boxes
+    /// (read-only) at binding 2.
+    pub forces: wgpu::BindGroupLayout,
     /// One read-only buffer at binding 1 (refill list).
     pub list: wgpu::BindGroupLayout,
     /// Face buffers (shared by every split).
@@ -152,6 +155,7 @@ impl Kernels {
             pop_rw: ctx.layout("populations (read-write)", 0, &rep(Access::ReadWrite, pops)),
             macro_out: ctx.layout("macroscopic out", 0, &rep(Access::ReadWrite, MACRO_OUT.buffers(per))),
             partials: ctx.layout("partials", 0, &[Access::ReadWrite]),
+            forces: ctx.layout_at("obstacle forces", &[(0, Access::ReadWrite), (2, Access::Read)]),
             list: ctx.layout("refill list", 1, &[Access::Read]),
             face: face.clone(),
         };
@@ -167,7 +171,8 @@ impl Kernels {
         match k {
             Kernel::StreamCollide | Kernel::RefineShift => grid + 2 * pops,
             Kernel::Macroscopic => grid + pops + MACRO_OUT.buffers(self.per),
-            Kernel::Diagnostics | Kernel::ObstacleForces | Kernel::Refill => grid + pops + 1,
+            Kernel::Diagnostics | Kernel::Refill => grid + pops + 1,
+            Kernel::ObstacleForces => grid + pops + 2,
             Kernel::StreamCollidePatch | Kernel::RefineSpatial | Kernel::RefineFill => grid + pops + face,
             Kernel::RefineTemporal => 2 + face,
             Kernel::RefineRescale => face,
@@ -185,9 +190,8 @@ impl Kernels {
         let groups: Vec<Option<&wgpu::BindGroupLayout>> = match k {
             Kernel::StreamCollide => vec![Some(&l.grid), Some(&l.pop_read), Some(&l.pop_rw)],
             Kernel::Macroscopic => vec![Some(&l.grid), Some(&l.pop_read), Some(&l.macro_out)],
-            Kernel::Diagnostics | Kernel::ObstacleForces => {
-                vec![Some(&l.grid), Some(&l.pop_read), Some(&l.partials)]
-            }
+            Kernel::Diagnostics => vec![Some(&l.grid), Some(&l.pop_read), Some(&l.partials)],
+            Kernel::ObstacleForces => vec![Some(&l.grid), Some(&l.pop_read), Some(&l.forces)],
             Kernel::Refill => vec![Some(&l.grid), None, Some(&l.list), Some(&l.pop_rw)],
             Kernel::StreamCollidePatch | Kernel::RefineFill => {
                 vec![Some(&l.grid), None, Some(&l.pop_rw), Some(&l.face.rw)]

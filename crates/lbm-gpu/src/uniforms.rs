@@ -161,6 +161,17 @@ pub struct ForcePartial {
     pub rest: [i32; 4],
 }
 
+/// Header of the cell boxes `obstacle_forces` leaves out (`ForceExclude`
+/// in `shaders/boundaries.wgsl`); `count` (lo, hi) pairs of `[u32; 4]` follow.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ForceExclude {
+    /// Number of boxes.
+    pub count: u32,
+    /// Padding.
+    pub pad: [u32; 3],
+}
+
 /// The uniform of a face buffer (`RefineParams` in `shaders/shared/refine.wgsl`);
 /// each refinement stage reads the fields it needs.
 #[repr(C)]
