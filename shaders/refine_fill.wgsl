@@ -1,11 +1,12 @@
-// Filling a patch (twin of fill_patch in lbm-core's cpu/refine.rs): the
-// pre-collision values of a face buffer collided once (the fine grid's
-// operator with Guo's forcing, uniform force, no special cells: collide in
-// stream_collide.wgsl)
-// and written at the layout's fine cells. The host runs it once per
-// population buffer, so both hold the filled values.
+// Filling a patch, and the last stage of the fine-to-coarse restriction
+// (twin of write_collided in lbm-core's cpu/refine.rs): the pre-collision
+// values of a face buffer collided once (the target grid's operator with
+// Guo's forcing, uniform force, no special cells: collide in
+// stream_collide.wgsl) and written at the layout's cells of the target
+// grid. For fill_patch the host runs it once per population buffer, so both
+// hold the filled values; for restrict once, into the current buffer.
 //
-// Bindings: group 0 the fine grid, group 2 `dst` (one population buffer),
+// Bindings: group 0 the target grid, group 2 `dst` (one population buffer),
 // group 3 the face buffer with omega, operator, omega- and force in its uniform
 // (shared/refine.wgsl). One invocation per node.
 

@@ -1,8 +1,10 @@
 // Spatial interpolation (paper eq. 2; twin of spatial_interp in lbm-core's
-// cpu/refine.rs): the pre-collision coarse populations at a time level,
-// trilinearly interpolated at every node of a face buffer.
+// cpu/refine.rs): the pre-collision populations of a source grid at a time
+// level, trilinearly interpolated at every node of a face buffer. The
+// source is the coarse grid (filling a patch's interface), or a patch (a
+// nested patch, or the fine-to-coarse restriction).
 //
-// Bindings: group 0 the coarse grid, group 1 `src` (its previous or current
+// Bindings: group 0 the source grid, group 1 `src` (its previous or current
 // buffer: their pulls are the pre-collision states of T and T + 1), group 3
 // the face buffer (shared/refine.wgsl) with the stencils. One invocation
 // per node.
@@ -10,17 +12,73 @@
 // Each stencil cell's populations come from the same pull rule as the step
 // (pull_source in shared/common.wgsl: wrap, clamp, bounce-back with Ladd's
 // term). Mode 0 sums w f; mode 1 (moments) interpolates rho - 1, u =
-// (sum f e + F/2) / rho with the coarse uniform force, and f - f^eq, then
-// rebuilds f^eq(rho, u) + f_neq. A node with no fluid stencil cell has all
+// (sum f e + F/2) / rho with the source grid's uniform force, and f - f^eq,
+// then rebuilds f^eq(rho, u) + f_neq. Mode 2 (filtered moments) is mode 1
+// with each stencil cell's f - f^eq replaced by its mean over the cell and
+// every neighbour c + e_q (q = 1..Q-1) inside the grid (no wrap) that is not
+// solid (lbm_core::refine::filter_cells), summed in that order and scaled
+// by 1 / count, as the CPU does. A node with no fluid stencil cell has all
 // weights 0 and gets the rest state (0, shifted).
 
-// Pre-collision population q of the fluid coarse cell c at p.
+// Pre-collision population q of the fluid source cell c at p.
 fn pre_collision(q: u32, c: u32, p: vec3<u32>) -> f32 {
     let s = pull_source(q, p);
     if (s.y == 1u) {
         return src_load(OPP[q], c) + wall_add(s.x, q);
     }
     return src_load(q, s.x);
+}
+
+// The pre-collision populations of cell c at p, their density deviation
+// (returned in w) and velocity (xyz, with the force's F/2), and their
+// non-equilibrium part f - f^eq in `neq`. Same operation order as the
+// CPU's `moments` and cell moments.
+fn cell_moments(c: u32, p: vec3<u32>, force: vec3<f32>, neq: ptr<function, array<f32, Q>>) -> vec4<f32> {
+    var f: array<f32, Q>;
+    var crd = 0.0;
+    var j = vec3<f32>(0.0);
+    // @unroll
+    for (var q = 0u; q < Q; q++) {
+        f[q] = pre_collision(q, c, p);
+        crd += f[q];
+        j += vec3<f32>(E[q]) * f[q];
+    }
+    let cu = (j + 0.5 * force) / (1.0 + crd);
+    // @unroll
+    for (var q = 0u; q < Q; q++) {
+        (*neq)[q] = f[q] - feq_shifted(q, crd, cu);
+    }
+    return vec4<f32>(cu, crd);
+}
+
+// Mode 2: the mean of f - f^eq over cell c (whose own part is `own`) and
+// its in-grid, non-solid lattice neighbours, into `own`.
+fn filter_neq(p: vec3<u32>, force: vec3<f32>, own: ptr<function, array<f32, Q>>) {
+    let n = vec3<i32>(i32(params.nx), i32(params.ny), i32(params.nz));
+    var count = 1u;
+    for (var d = 1u; d < Q; d++) {
+        let s = vec3<i32>(p) + E[d];
+        if (any(s < vec3<i32>(0)) || any(s >= n)) {
+            continue;
+        }
+        let sp = vec3<u32>(s);
+        let sc = cell_at(sp);
+        if (is_solid(cell_kind(sc))) {
+            continue;
+        }
+        var neq: array<f32, Q>;
+        _ = cell_moments(sc, sp, force, &neq);
+        // @unroll
+        for (var q = 0u; q < Q; q++) {
+            (*own)[q] += neq[q];
+        }
+        count += 1u;
+    }
+    let inv = 1.0 / f32(count);
+    // @unroll
+    for (var q = 0u; q < Q; q++) {
+        (*own)[q] *= inv;
+    }
 }
 
 @compute @workgroup_size(64)
@@ -34,7 +92,8 @@ fn refine_spatial(
     if (k >= m) {
         return;
     }
-    let moments = face_params.mode == 1u;
+    let moments = face_params.mode != 0u;
+    let filtered = face_params.mode == 2u;
     let force = params.spec_force.xyz;
     var out: array<f32, Q>;
     var rd = 0.0;
@@ -46,30 +105,22 @@ fn refine_spatial(
         }
         let c = st.cell;
         let p = cell_coords(c);
-        var f: array<f32, Q>;
-        // @unroll
-        for (var q = 0u; q < Q; q++) {
-            f[q] = pre_collision(q, c, p);
-        }
         if (moments) {
-            var crd = 0.0;
-            var j = vec3<f32>(0.0);
-            // @unroll
-            for (var q = 0u; q < Q; q++) {
-                crd += f[q];
-                j += vec3<f32>(E[q]) * f[q];
+            var neq: array<f32, Q>;
+            let cm = cell_moments(c, p, force, &neq);
+            if (filtered) {
+                filter_neq(p, force, &neq);
             }
-            let cu = (j + 0.5 * force) / (1.0 + crd);
-            rd += st.w * crd;
-            u += st.w * cu;
+            rd += st.w * cm.w;
+            u += st.w * cm.xyz;
             // @unroll
             for (var q = 0u; q < Q; q++) {
-                out[q] += st.w * (f[q] - feq_shifted(q, crd, cu));
+                out[q] += st.w * neq[q];
             }
         } else {
             // @unroll
             for (var q = 0u; q < Q; q++) {
-                out[q] += st.w * f[q];
+                out[q] += st.w * pre_collision(q, c, p);
             }
         }
     }

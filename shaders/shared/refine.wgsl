@@ -12,7 +12,8 @@
 struct RefineParams {
     // Nodes in the layout.
     m: u32,
-    // Spatial: 0 raw populations, 1 moments.
+    // Spatial: 0 raw populations, 1 moments, 2 filtered moments
+    // (lbm_core::refine::InterpMode::code).
     mode: u32,
     // Temporal: weight w of the second buffer.
     weight: f32,

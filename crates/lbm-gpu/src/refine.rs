@@ -1,12 +1,15 @@
 //! [`RefineBackend`] for [`GpuBackend`]: face buffers on the device and the
 //! refinement stages (twins of lbm-core's `cpu/refine.rs`, one WGSL file each:
 //! `refine_spatial`, `refine_temporal`, `refine_rescale`, `refine_fill`,
-//! `refine_shift`, and `stream_collide_patch`).
+//! `refine_shift`, and `stream_collide_patch`); the fine-to-coarse
+//! restriction chains the spatial (fine grid as source), rescale and fill
+//! kernels.
 //!
 //! Stencils (eq. 2) are computed on the host with
 //! [`lbm_core::refine::fluid_stencil`], the same function the CPU uses, and
-//! uploaded once per face buffer and coarse geometry; the kernels do the
-//! pulls and weighted sums.
+//! uploaded once per face buffer and source geometry; the kernels do the
+//! pulls and weighted sums. The neighbours of filtered moments are found in
+//! the kernel from the source grid's cell flags.
 
 use lbm_core::backend::{Backend, StepParams};
 use lbm_core::error::{LbmError, Result};
@@ -118,6 +121,48 @@ impl GpuBackend {
         face.stencils_for = Some(key);
     }
 
+    /// The nodes of `face`'s layout collided once (`p`, the grid's operator
+    /// and omega-) and written at its cells of `grid`: into the current
+    /// population buffer, and into the previous one too when `both`.
+    fn write_collided(
+        &self,
+        what: &str,
+        grid: &GpuGrid,
+        face: &GpuFace,
+        p: &StepParams<f32>,
+        both: bool,
+    ) -> Result<()> {
+        let m = face.layout.len();
+        if m == 0 {
+            return Ok(());
+        }
+        let pipeline = grid.kernels.get(&self.ctx, Kernel::RefineFill)?;
+        let launch = self.node_launch(m)?;
+        self.ctx.checked(what, || {
+            self.write_face_params(
+                face,
+                RefineParams {
+                    omega: p.omega,
+                    model: collision_code(&grid.spec.collision),
+                    omega_minus: grid.spec.collision.omega_minus(p.omega as f64) as f32,
+                    has_force: p.force.iter().any(|&v| v != 0.0) as u32,
+                    force: [p.force[0], p.force[1], p.force[2], 0.0],
+                    ..Default::default()
+                },
+            );
+            let bufs: &[usize] = if both { &[0, 1] } else { std::slice::from_ref(&grid.cur) };
+            for &b in bufs {
+                self.ctx.dispatch(
+                    "refine_fill",
+                    &pipeline,
+                    &[Some(&grid.grid_bg), None, Some(&grid.rw_bg[b]), Some(&face.rw_bg)],
+                    launch,
+                );
+            }
+            Ok(())
+        })
+    }
+
     /// The shift scratch of `grid`, allocated on first use.
     fn shift_scratch<'a>(&self, grid: &GpuGrid, s: &'a mut Option<ShiftScratch>) -> &'a ShiftScratch {
         s.get_or_insert_with(|| {
@@ -200,11 +245,9 @@ impl RefineBackend for GpuBackend {
         let launch = self.node_launch(m)?;
         self.ctx.checked("spatial_interp", || {
             self.ensure_stencils(coarse, face);
-            let mode = match mode {
-                InterpMode::Populations => 0,
-                InterpMode::Moments => 1,
-            };
-            self.write_face_params(face, RefineParams { mode, ..Default::default() });
+            // The filter's neighbour cells are found in the kernel (the
+            // source grid's flags), so the stencils serve every mode.
+            self.write_face_params(face, RefineParams { mode: mode.code(), ..Default::default() });
             let buf = match level {
                 TimeLevel::Current => coarse.cur,
                 TimeLevel::Previous => 1 - coarse.cur,
@@ -295,42 +338,46 @@ impl RefineBackend for GpuBackend {
 
     fn fill_patch(&self, fine: &mut GpuGrid, face: &GpuFace, p: &StepParams<f32>) -> Result<()> {
         check_layout(face, fine, "fill_patch")?;
-        let m = face.layout.len();
-        if m == 0 {
+        // Both population buffers hold the filled values, as on the CPU.
+        self.write_collided("fill_patch", fine, face, p, true)
+    }
+
+    fn restrict(
+        &self,
+        fine: &GpuGrid,
+        mode: InterpMode,
+        r: &Rescale,
+        coarse: &mut GpuGrid,
+        target: &mut GpuFace,
+        p: &StepParams<f32>,
+    ) -> Result<()> {
+        if target.layout.dims != coarse.spec.dims {
+            return Err(LbmError::Backend("restrict: the target layout does not match the coarse grid".into()));
+        }
+        if target.layout.is_empty() {
             return Ok(());
         }
-        let pipeline = fine.kernels.get(&self.ctx, Kernel::RefineFill)?;
-        let launch = self.node_launch(m)?;
-        self.ctx.checked("fill_patch", || {
-            self.write_face_params(
-                face,
-                RefineParams {
-                    omega: p.omega,
-                    // The fine grid's operator, omega- as in its step.
-                    model: collision_code(&fine.spec.collision),
-                    omega_minus: fine.spec.collision.omega_minus(p.omega as f64) as f32,
-                    has_force: p.force.iter().any(|&v| v != 0.0) as u32,
-                    force: [p.force[0], p.force[1], p.force[2], 0.0],
-                    ..Default::default()
-                },
-            );
-            // Both population buffers hold the filled values, as on the CPU.
-            for rw in &fine.rw_bg {
-                self.ctx.dispatch(
-                    "refine_fill",
-                    &pipeline,
-                    &[Some(&fine.grid_bg), None, Some(rw), Some(&face.rw_bg)],
-                    launch,
-                );
-            }
-            Ok(())
-        })
+        // The fine grid as the source (its stencils come from its own spec
+        // origin and spacing), its pre-collision state of the current time.
+        self.spatial_interp(fine, TimeLevel::Previous, mode, target)?;
+        self.rescale(target, r)?;
+        // The coarse grid's previous buffer keeps the step before.
+        self.write_collided("restrict", coarse, target, p, false)
     }
 
     fn shift_patch(&self, fine: &mut GpuGrid, by: [i32; 3]) -> Result<()> {
         if by == [0; 3] {
             return Ok(());
         }
+        // The grid sits where it moved to: stencils that read it (a nested
+        // patch, the restriction) map domain points through this origin.
+        // Face buffers key their stencils on (id, geom_gen), and the origin
+        // can move without a new geometry: a new generation makes them
+        // recompute.
+        for a in 0..3 {
+            fine.spec.origin[a] += by[a] as f64 * fine.spec.spacing;
+        }
+        fine.geom_gen += 1;
         let pipeline = fine.kernels.get(&self.ctx, Kernel::RefineShift)?;
         let launch = self.cell_launch(fine.cells())?;
         self.ctx.checked("shift_patch", || {

@@ -179,7 +179,8 @@ pub struct ForceExclude {
 pub struct RefineParams {
     /// Nodes in the layout.
     pub m: u32,
-    /// Spatial interpolation: 0 raw populations, 1 moments.
+    /// Spatial interpolation: 0 raw populations, 1 moments, 2 filtered
+    /// moments (`InterpMode::code`).
     pub mode: u32,
     /// Temporal interpolation: weight of the second buffer.
     pub weight: f32,
