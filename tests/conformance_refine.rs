@@ -6,10 +6,11 @@
 //! on both and compares what they return, printing the max abs and rel
 //! differences. Against itself the CPU must agree exactly.
 //!
-//! Part 1: one application of each stage (`spatial_interp` in both modes at
-//! both time levels, `temporal_interp`, `rescale` with a force,
-//! `stream_collide_patch`, `fill_patch`, `shift_patch`; the rescaling, the
-//! patch step and the fill also with TRT at Lambda 1/4 and 3/16 and with
+//! Part 1: one application of each stage (`spatial_interp` in all three
+//! modes at both time levels, `temporal_interp`, `rescale` with a force,
+//! `stream_collide_patch`, `fill_patch`, `shift_patch`, the fine-to-coarse
+//! `restrict` in both moment modes; the rescaling, the patch step, the fill
+//! and the restriction also with TRT at Lambda 1/4 and 3/16 and with
 //! regularised BGK) on an odd coarse grid
 //! (17x12x9, inlet, pressure outlet, walls, a sphere) with patches of ratio
 //! 2, 3 and 4 whose origins lie off the coarse nodes. Part 2: whole runs of
@@ -201,7 +202,7 @@ fn spatial_interp_matches<B: Rb>(b: &B) {
         let p = patch_for(n);
         let (g, r) = (grids(b, &p), grids(&cpu, &p));
         assert!(!g.layout.is_empty());
-        for mode in [InterpMode::Populations, InterpMode::Moments] {
+        for mode in [InterpMode::Populations, InterpMode::Moments, InterpMode::FilteredMoments] {
             for level in [TimeLevel::Previous, TimeLevel::Current] {
                 let mut fg = b.create_face_buffer(&g.layout).unwrap();
                 let mut fr = cpu.create_face_buffer(&r.layout).unwrap();
@@ -233,6 +234,19 @@ fn spatial_interp_matches<B: Rb>(b: &B) {
         let d = a.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
         println!("n={n}: previous vs current differ by up to {d:.3e}");
         assert!(d > 1e-4, "the two time levels must differ");
+        // The filter changes the random non-equilibrium part (the test sees
+        // the mode), and one face buffer can switch between the two modes.
+        let mut face = b.create_face_buffer(&g.layout).unwrap();
+        let mut on = |mode| {
+            b.spatial_interp(&g.coarse, TimeLevel::Current, mode, &mut face).unwrap();
+            b.download_face(&face).unwrap()
+        };
+        let (plain, filtered, again) =
+            (on(InterpMode::Moments), on(InterpMode::FilteredMoments), on(InterpMode::Moments));
+        let d = plain.iter().zip(&filtered).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        println!("n={n}: filtered vs plain moments differ by up to {d:.3e}");
+        assert!(d > 1e-5, "the filter must change the non-equilibrium part");
+        compare(&format!("spatial n={n} Moments after FilteredMoments, same buffer"), &again, &plain, EXACT);
     }
 }
 
@@ -395,19 +409,13 @@ fn stream_collide_patch_with<B: Rb>(b: &B, c: Collision) {
 /// What the previous (non-current) population buffer of `grid` holds, as
 /// far as anything can see it: its pull at every cell, read through
 /// `spatial_interp` at `TimeLevel::Previous` with a probe layout whose
-/// positions are the grid's own nodes (stencil weight 1 on that node).
+/// positions are the grid's own nodes (stencil weight 1 on that node, up to
+/// weights of about 1e-16 on a neighbour where the position's round trip
+/// through the origin and spacing is inexact: below an f32 ulp). `spec` is
+/// the grid's spec with its current origin (stencils map domain points
+/// through it; `shift_patch` moves it).
 fn previous_buffer<B: Rb>(b: &B, grid: &B::Grid, spec: &GridSpec) -> Vec<f32> {
-    let d = spec.dims;
-    let mut probe = FaceLayout { dims: d, cells: vec![], positions: vec![], row_start: vec![0] };
-    for z in 0..d.nz {
-        for y in 0..d.ny {
-            for x in 0..d.nx {
-                probe.cells.push(d.idx(x, y, z) as u32);
-                probe.positions.push([x as f64, y as f64, z as f64]);
-            }
-            probe.row_start.push(probe.cells.len() as u32);
-        }
-    }
+    let probe = FaceLayout::from_cells(spec, |_| true);
     let mut face = b.create_face_buffer(&probe).unwrap();
     b.spatial_interp(grid, TimeLevel::Previous, InterpMode::Populations, &mut face).unwrap();
     b.download_face(&face).unwrap()
@@ -468,9 +476,18 @@ fn shift_patch_matches<B: Rb>(b: &B) {
     let (g, r) = (grids(b, &p), grids(&cpu, &p));
     // The uploaded state is the same on both: its shifts must agree exactly.
     let (mut fine_g, mut fine_r) = (fine_grid(b, &g, 37), fine_grid(&cpu, &r, 37));
+    // The grids' origins move with them (as shift_patch does it).
+    let mut spec = g.fine_spec.clone();
+    let mut moved = |by: [i32; 3]| {
+        for a in 0..3 {
+            spec.origin[a] += by[a] as f64 * spec.spacing;
+        }
+        spec.clone()
+    };
     b.shift_patch(&mut fine_g, [2, -1, 1]).unwrap();
     cpu.shift_patch(&mut fine_r, [2, -1, 1]).unwrap();
-    compare_both_buffers("shift_patch of an uploaded state", b, &fine_g, &fine_r, &g.fine_spec, tol_for::<B>(EXACT));
+    let at = moved([2, -1, 1]);
+    compare_both_buffers("shift_patch of an uploaded state", b, &fine_g, &fine_r, &at, tol_for::<B>(EXACT));
     // After a step the buffers differ from each other (and between backends
     // by one update's round-off): shifts in several directions move both.
     let params = StepParams::from_spec(&g.fine_spec);
@@ -479,14 +496,121 @@ fn shift_patch_matches<B: Rb>(b: &B) {
     for by in [[1, 0, 0], [-2, 1, 0], [0, -1, 3], [0, 0, 0]] {
         b.shift_patch(&mut fine_g, by).unwrap();
         cpu.shift_patch(&mut fine_r, by).unwrap();
-        compare_both_buffers(
-            &format!("shift_patch by {by:?}"),
-            b,
-            &fine_g,
-            &fine_r,
-            &g.fine_spec,
-            tol_for::<B>(TRANSFORM),
-        );
+        let at = moved(by);
+        compare_both_buffers(&format!("shift_patch by {by:?}"), b, &fine_g, &fine_r, &at, tol_for::<B>(TRANSFORM));
+    }
+}
+
+/// The restriction: three chained f32 transforms (spatial interpolation from
+/// the fine grid, the fine-to-coarse rescaling, one collision). The
+/// rescaling multiplies the non-equilibrium part by n tau_c / tau_f (at most
+/// 2.8 / 1.3 = 2.2 here, n = 4 and tau_c = 0.7), the collision by
+/// |1 - omega| < 1, so the bound is a few transform bounds.
+const RESTRICT: Tol = Tol {
+    abs: 4e-6,
+    rel: 4e-6,
+    why: "spatial + rescale (factor n tau_c / tau_f <= 2.2) + collision: a few transform bounds",
+};
+
+/// The coarse nodes a restriction overwrites in these tests: those at least
+/// one coarse cell inside the patch's box.
+fn restrict_layout(coarse: &GridSpec, p: &PatchSpec) -> FaceLayout {
+    let hi = p.max_corner();
+    FaceLayout::from_cells(coarse, |c| (0..3).all(|a| c[a] as f64 >= p.origin[a] + 1.0 && c[a] as f64 <= hi[a] - 1.0))
+}
+
+/// One restriction on `b`: the coarse grid of [`grids_with`] (previous and
+/// current buffers differ), a fine grid holding a random state in its
+/// previous buffer and one step of it in its current one (so reading the
+/// wrong level shows), restricted with `mode` and the fine-to-coarse
+/// rescaling of operator `c`. When `by` is not zero, the fine grid is first
+/// restricted once (so the target buffer holds stencils), then moved by `by`
+/// and given its geometry again, as the driver does, and restricted from
+/// where it is now. Checks on `b` that the coarse nodes outside the target
+/// and the whole previous buffer are bit-equal to before and that the target
+/// nodes changed; returns the coarse current buffer and the target's size.
+fn restricted<B: Rb>(b: &B, patch: &PatchSpec, c: Collision, mode: InterpMode, by: [i32; 3]) -> (Vec<f32>, usize) {
+    let mut g = grids_with(b, patch, c);
+    let mut fine = fine_grid(b, &g, 41);
+    b.stream_collide(&mut fine, &StepParams::from_spec(&g.fine_spec)).unwrap();
+    let layout = restrict_layout(&g.coarse_spec, patch);
+    assert!(!layout.is_empty());
+    let mut target = b.create_face_buffer(&layout).unwrap();
+    let cs = g.coarse_spec.clone();
+    let r = Rescale::fine_to_coarse(&c, cs.tau, patch.ratio, cs.force);
+    assert!(r.factor > 1.0, "fine to coarse scales the non-equilibrium part up");
+    let params = StepParams::from_spec(&cs);
+    if by != [0; 3] {
+        b.restrict(&fine, mode, &r, &mut g.coarse, &mut target, &params).unwrap();
+        b.shift_patch(&mut fine, by).unwrap();
+        b.set_geometry(&mut fine, &g.fine_geom).unwrap();
+    }
+    let before = b.download_populations(&g.coarse).unwrap();
+    let before_prev = previous_buffer(b, &g.coarse, &cs);
+    b.restrict(&fine, mode, &r, &mut g.coarse, &mut target, &params).unwrap();
+    let after = b.download_populations(&g.coarse).unwrap();
+    let n = cs.dims.cells();
+    let mut in_target = vec![false; n];
+    for &k in &layout.cells {
+        in_target[k as usize] = true;
+    }
+    let pick = |v: &[f32], inside: bool| -> Vec<f32> {
+        (0..19 * n).filter(|i| in_target[i % n] == inside).map(|i| v[i]).collect()
+    };
+    let what = format!("restrict {c:?} {mode:?} n={} by {by:?}", patch.ratio);
+    compare(
+        &format!("{what}: coarse nodes outside the target untouched"),
+        &pick(&after, false),
+        &pick(&before, false),
+        EXACT,
+    );
+    compare(
+        &format!("{what}: coarse previous buffer untouched"),
+        &previous_buffer(b, &g.coarse, &cs),
+        &before_prev,
+        EXACT,
+    );
+    let d = pick(&after, true).iter().zip(&pick(&before, true)).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(d > 1e-4, "{what}: the target nodes must take the fine state (changed by {d:e})");
+    (after, layout.len())
+}
+
+fn restrict_matches<B: Rb>(b: &B) {
+    restrict_with(b, Collision::Bgk);
+    // A layout over other dims is refused; an empty layout changes nothing.
+    let p = patch_for(2);
+    let mut g = grids(b, &p);
+    let fine = fine_grid(b, &g, 43);
+    let r = Rescale::fine_to_coarse(&Collision::Bgk, 0.7, 2, FORCE);
+    let params = StepParams::from_spec(&g.coarse_spec);
+    let before = b.download_populations(&g.coarse).unwrap();
+    let mut wrong = b.create_face_buffer(&FaceLayout::from_cells(&g.fine_spec, |c| c[0] == 3)).unwrap();
+    let res = b.restrict(&fine, InterpMode::Moments, &r, &mut g.coarse, &mut wrong, &params);
+    assert!(matches!(res, Err(LbmError::Backend(_))), "a layout over the fine grid is refused: {res:?}");
+    let mut empty = b.create_face_buffer(&FaceLayout::from_cells(&g.coarse_spec, |_| false)).unwrap();
+    b.restrict(&fine, InterpMode::Moments, &r, &mut g.coarse, &mut empty, &params).unwrap();
+    compare("restrict with an empty layout", &b.download_populations(&g.coarse).unwrap(), &before, EXACT);
+}
+
+fn restrict_other_models<B: Rb>(b: &B) {
+    for c in OTHER_MODELS {
+        restrict_with(b, c);
+    }
+}
+
+/// [`restricted`] on `b` and on the reference, for every ratio, both
+/// moment modes, in place and after a move of the patch.
+fn restrict_with<B: Rb>(b: &B, c: Collision) {
+    let cpu = reference();
+    for n in RATIOS {
+        let p = patch_for(n);
+        for mode in [InterpMode::Moments, InterpMode::FilteredMoments] {
+            for by in [[0, 0, 0], [1, 0, -1]] {
+                let ((got, m), (want, _)) = (restricted(b, &p, c, mode, by), restricted(&cpu, &p, c, mode, by));
+                let what = format!("restrict {c:?} {mode:?} n={n} by {by:?} ({m} coarse nodes)");
+                compare(&what, &got, &want, tol_for::<B>(RESTRICT));
+            }
+        }
     }
 }
 
@@ -628,7 +752,8 @@ macro_rules! refine_suite {
             coarse_state_matches, spatial_interp_matches, spatial_interp_after_geometry_change,
             face_round_trip, temporal_interp_matches, rescale_matches, rescale_other_models_match,
             stream_collide_patch_matches, stream_collide_patch_other_models, fill_patch_matches,
-            fill_patch_other_models, shift_patch_matches, static_patch_30_steps,
+            fill_patch_other_models, shift_patch_matches, restrict_matches, restrict_other_models,
+            static_patch_30_steps,
             static_patch_30_steps_other_models, moving_patch_follows_sphere,
             patches_started_and_stopped,
         );
