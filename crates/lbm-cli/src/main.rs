@@ -93,13 +93,19 @@ fn print_plan(s: &Scene) {
     for (i, p) in s.patches.iter().enumerate() {
         let f = p.spec.dims;
         eprintln!(
-            "  patch {i}: {}x{}x{} fine nodes, ratio {}, origin {:?}, tau_f = {:.4}{}{}",
+            "  patch {i}: {}x{}x{} fine nodes, ratio {}, origin {:?}, tau_f = {:.4}, {}{}{}{}{}",
             f.nx,
             f.ny,
             f.nz,
             p.spec.ratio,
             p.spec.origin,
-            lbm_core::refine::tau_fine(s.tau, p.spec.ratio),
+            lbm_core::refine::tau_fine(s.tau, s.total_ratio(i)),
+            p.spec.coupling.name(),
+            if p.spec.filter { " (filtered)" } else { "" },
+            match p.parent {
+                None => String::new(),
+                Some(k) => format!(", inside patch {k} (depth {}, spacing 1/{})", s.depth(i), s.total_ratio(i)),
+            },
             p.follow.map_or(String::new(), |k| format!(", follows obstacle {k}")),
             match (p.schedule.start, p.schedule.stop) {
                 (0, None) => String::new(),
@@ -291,6 +297,24 @@ fn print_summary(s: &RunSummary) {
     eprintln!("  active stages: {}", s.stages.join(", "));
     for (k, b) in &s.bytes {
         eprintln!("  {k}: {b} bytes ({:.2} MiB)", *b as f64 / (1u64 << 20) as f64);
+    }
+    for p in &s.patches {
+        eprintln!(
+            "  patch {}: depth {}, parent {}, {}{}, ratio {} (1/{} of a coarse cell), {}, {:.2} MiB",
+            p.index,
+            p.depth,
+            p.parent.map_or("coarse grid".to_string(), |k| format!("patch {k}")),
+            p.coupling,
+            if p.filter { " filtered" } else { "" },
+            p.ratio,
+            p.total_ratio,
+            if p.active { "active at the end" } else { "inactive at the end" },
+            p.bytes as f64 / (1u64 << 20) as f64
+        );
+    }
+    if !s.patches.is_empty() {
+        let ms: Vec<String> = s.refine_ms.iter().map(|(k, v)| format!("{k} {v:.2}")).collect();
+        eprintln!("  refinement ms per step: {}", ms.join(", "));
     }
     eprintln!("  mass drift {:.3e}, max Mach {:.3}", s.mass_drift, s.max_mach);
     for (i, f) in s.forces.iter().enumerate() {

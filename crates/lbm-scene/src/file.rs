@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use crate::{Problem, problem};
 use lbm_core::geometry::Shape;
 use lbm_core::grid::FaceBc;
+use lbm_core::refine::Coupling;
 
 /// Top level of a scene file.
 #[derive(Clone, Debug, Deserialize)]
@@ -270,6 +271,31 @@ pub struct PatchDef {
     pub start: u64,
     /// Coarse step at which it is dropped (default never).
     pub stop: Option<u64>,
+    /// `"one-way"` (the paper: the parent drives the patch and never reads
+    /// it) or `"two-way"` (the parent also takes the fine solution inside
+    /// the patch after each of its steps). Default two-way.
+    pub coupling: Option<String>,
+    /// Two-way only: Lagrava's filtered restriction (default false).
+    #[serde(default)]
+    pub filter: bool,
+    /// Nest the patch in this earlier patch (its index in `patches`): the
+    /// ratio is then relative to that patch, the origin (still in coarse
+    /// units) must be the parent's origin plus a multiple of `1/(2n)` parent
+    /// cells, and the box must stay one parent cell inside the parent's
+    /// interface. Default: on the coarse grid.
+    pub parent: Option<usize>,
+}
+
+impl PatchDef {
+    /// The coupling named by `coupling` (two-way when absent), or the
+    /// reason the value is rejected.
+    pub fn coupling(&self) -> Result<Coupling, String> {
+        match self.coupling.as_deref() {
+            None | Some("two-way") => Ok(Coupling::TwoWay),
+            Some("one-way") => Ok(Coupling::OneWay),
+            Some(_) => Err("must be \"one-way\" or \"two-way\"".to_string()),
+        }
+    }
 }
 
 impl ObstacleDef {

@@ -24,11 +24,11 @@ pub mod output;
 mod pipeline;
 
 pub use file::*;
-pub use pipeline::{Pipeline, RunSummary, Stage, StageTimes};
+pub use pipeline::{PatchReport, Pipeline, RunSummary, Stage, StageTimes};
 
 use lbm_core::geometry::{Obstacle, Shape, Waypoint, validate_obstacles};
 use lbm_core::grid::{Boundaries, Dims, Face, FaceBc, GridSpec};
-use lbm_core::refine::{PatchSchedule, PatchSpec, check_overlap, fine_spec};
+use lbm_core::refine::{Coupling, MAX_DEPTH, PatchSchedule, PatchSpec, check_overlap, fine_spec};
 use lbm_core::render::{Camera, Light, RenderParams};
 use lbm_core::smoke::SmokeSource;
 use std::fmt;
@@ -85,6 +85,9 @@ pub struct PatchPlan {
     pub follow: Option<usize>,
     /// When it exists.
     pub schedule: PatchSchedule,
+    /// The patch it is nested in (an earlier index; `None`: the coarse
+    /// grid). Its `spec.ratio` is relative to that patch.
+    pub parent: Option<usize>,
 }
 
 /// PNG frame output, resolved.
@@ -151,6 +154,20 @@ impl Scene {
         let text = std::fs::read_to_string(path)
             .map_err(|e| SceneError { problems: vec![problem("scene", path.display(), e.to_string())] })?;
         Self::from_toml(&text)
+    }
+
+    /// Nesting depth of patch `i`: 1 on the coarse grid, 2 inside such a patch, ...
+    pub fn depth(&self, i: usize) -> usize {
+        match self.patches[i].parent {
+            None => 1,
+            Some(k) => 1 + self.depth(k),
+        }
+    }
+
+    /// Ratio of the coarse spacing to patch `i`'s (the product of the ratios up its parents).
+    pub fn total_ratio(&self, i: usize) -> usize {
+        let q = &self.patches[i];
+        q.spec.ratio * q.parent.map_or(1, |k| self.total_ratio(k))
     }
 
     /// The names of the stages this scene needs, in pipeline order.
@@ -323,83 +340,8 @@ impl SceneFile {
             }
         }
 
-        // Patches.
-        let mut patches = Vec::new();
-        for (i, pd) in self.patches.iter().enumerate() {
-            let key = format!("patches[{i}]");
-            if pd.ratio < 2 {
-                p.push(problem(format!("{key}.ratio"), pd.ratio, "a refinement ratio must be at least 2"));
-                continue;
-            }
-            let origin = match (&pd.origin, pd.follow, pd.offset) {
-                (Some(o), None, None) => *o,
-                (None, Some(k), off) => match obstacles.get(k) {
-                    Some(ob) => {
-                        // Centre the box on the obstacle (plus offset), snapped to the fine lattice.
-                        let c = ob.shape.center();
-                        let n = pd.ratio as f64;
-                        let off = off.unwrap_or([0.0; 3]);
-                        std::array::from_fn(|a| {
-                            let half = (pd.dims[a] as f64 - 1.0) / (2.0 * n);
-                            ((c[a] + off[a] - half) * n).round() / n
-                        })
-                    }
-                    None => {
-                        p.push(problem(format!("{key}.follow"), k, "no obstacle with this index"));
-                        continue;
-                    }
-                },
-                (Some(_), Some(_), _) => {
-                    p.push(problem(
-                        key,
-                        "origin and follow",
-                        "give an explicit origin or follow an obstacle, not both",
-                    ));
-                    continue;
-                }
-                (Some(_), None, Some(_)) => {
-                    p.push(problem(
-                        format!("{key}.offset"),
-                        "set",
-                        "offset applies to a patch that follows an obstacle",
-                    ));
-                    continue;
-                }
-                (None, None, _) => {
-                    p.push(problem(key, "(no placement)", "needs origin = [x, y, z] or follow = <obstacle index>"));
-                    continue;
-                }
-            };
-            let spec = PatchSpec::new(origin, Dims::new(pd.dims[0], pd.dims[1], pd.dims[2]), pd.ratio);
-            if let Err(e) = fine_spec(&coarse, &spec) {
-                p.push(problem(key.clone(), format!("origin {origin:?}, dims {:?}", pd.dims), e.to_string()));
-                continue;
-            }
-            if let Some(stop) = pd.stop
-                && stop <= pd.start
-            {
-                p.push(problem(format!("{key}.stop"), stop, format!("must come after start = {}", pd.start)));
-                continue;
-            }
-            if let Some(k) = pd.follow
-                && obstacles[k].max_axis_speed() > 1.0
-            {
-                p.push(problem(
-                    format!("{key}.follow"),
-                    k,
-                    "the followed obstacle moves faster than one cell per step",
-                ));
-            }
-            patches.push(PatchPlan {
-                spec,
-                follow: pd.follow,
-                schedule: PatchSchedule { start: pd.start, stop: pd.stop },
-            });
-        }
-        let specs: Vec<PatchSpec> = patches.iter().map(|q| q.spec).collect();
-        if let Err(e) = check_overlap(&specs) {
-            p.push(problem("patches", format!("{} patches", specs.len()), e.to_string()));
-        }
+        // Patches: each checked against its parent grid, then siblings for overlap.
+        let patches = self.check_patches(&coarse, &obstacles, &mut p);
 
         // Smoke.
         let mut smoke = Vec::new();
@@ -534,5 +476,230 @@ impl SceneFile {
             probes,
             warnings,
         })
+    }
+}
+
+/// A patch that passed its own checks: its plan and its fine grid at the
+/// initial placement (the parent grid of its children).
+type CheckedPatch = (PatchPlan, GridSpec);
+
+impl SceneFile {
+    /// The `[[patches]]`: every patch checked against its parent grid (the
+    /// coarse grid, or the fine grid of the patch named by `parent`), its
+    /// schedule against its parent's, and siblings (same parent) against
+    /// overlap. Problems go to `p`; the plans come back in file order (all
+    /// of them when `p` stays empty).
+    fn check_patches(&self, coarse: &GridSpec, obstacles: &[Obstacle], p: &mut Vec<Problem>) -> Vec<PatchPlan> {
+        let mut done: Vec<Option<CheckedPatch>> = Vec::with_capacity(self.patches.len());
+        for (i, pd) in self.patches.iter().enumerate() {
+            let checked = self.check_patch(i, pd, coarse, obstacles, &done, p);
+            done.push(checked);
+        }
+        // Overlap among siblings only: a nested patch lies inside its parent by design.
+        let mut groups: Vec<Option<usize>> = done.iter().flatten().map(|(q, _)| q.parent).collect();
+        groups.sort();
+        groups.dedup();
+        for g in groups {
+            let members: Vec<(usize, PatchSpec)> = done
+                .iter()
+                .enumerate()
+                .filter_map(|(i, d)| d.as_ref().filter(|(q, _)| q.parent == g).map(|(q, _)| (i, q.spec)))
+                .collect();
+            let within = match g {
+                None => "on the coarse grid".to_string(),
+                Some(k) => format!("inside patches[{k}]"),
+            };
+            for a in 0..members.len() {
+                for b in a + 1..members.len() {
+                    if check_overlap(&[members[a].1, members[b].1]).is_err() {
+                        p.push(problem(
+                            "patches",
+                            format!("{} patches {within}", members.len()),
+                            format!(
+                                "the boxes of patches[{}] and patches[{}] overlap (patches with the same parent must not)",
+                                members[a].0, members[b].0
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+        done.into_iter().flatten().map(|(q, _)| q).collect()
+    }
+
+    /// One patch: placement, parent, coupling, schedule. `done` holds the
+    /// earlier patches (`None` for one with a problem, already reported).
+    fn check_patch(
+        &self,
+        i: usize,
+        pd: &PatchDef,
+        coarse: &GridSpec,
+        obstacles: &[Obstacle],
+        done: &[Option<CheckedPatch>],
+        p: &mut Vec<Problem>,
+    ) -> Option<CheckedPatch> {
+        let key = format!("patches[{i}]");
+        // Problems that leave the placement usable are collected in `p` and
+        // the check goes on; `bad` says whether any was found.
+        let mut bad = false;
+        let coupling = match pd.coupling() {
+            Ok(c) => c,
+            Err(reason) => {
+                p.push(problem(
+                    format!("{key}.coupling"),
+                    format!("{:?}", pd.coupling.as_deref().unwrap_or("")),
+                    reason,
+                ));
+                bad = true;
+                Coupling::TwoWay
+            }
+        };
+        if pd.filter && coupling == Coupling::OneWay {
+            p.push(problem(
+                format!("{key}.filter"),
+                true,
+                "the filter acts on the fine-to-coarse restriction, which only a two-way patch has (coupling = \"two-way\")",
+            ));
+            bad = true;
+        }
+        if pd.ratio < 2 {
+            p.push(problem(format!("{key}.ratio"), pd.ratio, "a refinement ratio must be at least 2"));
+            return None;
+        }
+        // The parent grid: the coarse grid, or an earlier patch's fine grid.
+        let (parent_grid, parent_plan) = match pd.parent {
+            None => (coarse.clone(), None),
+            Some(k) if k == i => {
+                p.push(problem(format!("{key}.parent"), k, "a patch cannot be its own parent"));
+                return None;
+            }
+            Some(k) if k >= self.patches.len() => {
+                p.push(problem(
+                    format!("{key}.parent"),
+                    k,
+                    format!("no patch with this index (the scene has {} patches)", self.patches.len()),
+                ));
+                return None;
+            }
+            Some(k) if k > i => {
+                p.push(problem(
+                    format!("{key}.parent"),
+                    k,
+                    format!("must name an earlier patch (an index below {i}): a parent comes before its children"),
+                ));
+                return None;
+            }
+            // The parent has a problem of its own, reported there.
+            Some(k) => match &done[k] {
+                Some((plan, grid)) => (grid.clone(), Some((k, plan))),
+                None => return None,
+            },
+        };
+        let depth = 1 + parent_plan.map_or(0, |(k, _)| depth_of(done, k));
+        if depth > MAX_DEPTH {
+            p.push(problem(
+                format!("{key}.parent"),
+                pd.parent.unwrap_or_default(),
+                format!("patches nest at most {MAX_DEPTH} deep; this one would be at depth {depth}"),
+            ));
+            return None;
+        }
+        let n = pd.ratio as f64;
+        let origin = match (&pd.origin, pd.follow, pd.offset) {
+            (Some(o), None, None) => *o,
+            (None, Some(k), off) => match obstacles.get(k) {
+                Some(ob) => {
+                    // Centre the box on the obstacle (plus offset), snapped to
+                    // the patch's lattice: the parent's origin plus a multiple
+                    // of the fine spacing (parent spacing / n).
+                    let c = ob.shape.center();
+                    let off = off.unwrap_or([0.0; 3]);
+                    let (po, h) = (parent_grid.origin, parent_grid.spacing);
+                    std::array::from_fn(|a| {
+                        let half = (pd.dims[a] as f64 - 1.0) / (2.0 * n);
+                        // In parent cells from the parent's node 0.
+                        let rel = (c[a] + off[a] - po[a]) / h - half;
+                        po[a] + (rel * n).round() / n * h
+                    })
+                }
+                None => {
+                    p.push(problem(format!("{key}.follow"), k, "no obstacle with this index"));
+                    return None;
+                }
+            },
+            (Some(_), Some(_), _) => {
+                p.push(problem(key, "origin and follow", "give an explicit origin or follow an obstacle, not both"));
+                return None;
+            }
+            (Some(_), None, Some(_)) => {
+                p.push(problem(format!("{key}.offset"), "set", "offset applies to a patch that follows an obstacle"));
+                return None;
+            }
+            (None, None, _) => {
+                p.push(problem(key, "(no placement)", "needs origin = [x, y, z] or follow = <obstacle index>"));
+                return None;
+            }
+        };
+        let spec = PatchSpec::new(origin, Dims::new(pd.dims[0], pd.dims[1], pd.dims[2]), pd.ratio)
+            .with_coupling(coupling)
+            .with_filter(pd.filter && coupling == Coupling::TwoWay);
+        let grid = match fine_spec(&parent_grid, &spec) {
+            Ok(g) => g,
+            Err(e) => {
+                let inside = parent_plan.map_or(String::new(), |(k, _)| format!(" inside patches[{k}]"));
+                p.push(problem(key, format!("origin {origin:?}, dims {:?}{inside}", pd.dims), e.to_string()));
+                return None;
+            }
+        };
+        if let Some(stop) = pd.stop
+            && stop <= pd.start
+        {
+            p.push(problem(format!("{key}.stop"), stop, format!("must come after start = {}", pd.start)));
+            return None;
+        }
+        if let Some((k, pp)) = parent_plan {
+            if pd.start < pp.schedule.start {
+                p.push(problem(
+                    format!("{key}.start"),
+                    pd.start,
+                    format!(
+                        "a nested patch cannot start before its parent (patches[{k}] starts at {})",
+                        pp.schedule.start
+                    ),
+                ));
+                bad = true;
+            }
+            if let Some(ps) = pp.schedule.stop
+                && pd.stop.is_none_or(|s| s > ps)
+            {
+                p.push(problem(
+                    format!("{key}.stop"),
+                    pd.stop.map_or("(never)".to_string(), |s| s.to_string()),
+                    format!("a nested patch cannot outlive its parent (patches[{k}] stops at {ps})"),
+                ));
+                bad = true;
+            }
+        }
+        if let Some(k) = pd.follow
+            && obstacles[k].max_axis_speed() > 1.0
+        {
+            p.push(problem(format!("{key}.follow"), k, "the followed obstacle moves faster than one cell per step"));
+            bad = true;
+        }
+        let plan = PatchPlan {
+            spec,
+            follow: pd.follow,
+            schedule: PatchSchedule { start: pd.start, stop: pd.stop },
+            parent: pd.parent,
+        };
+        (!bad).then_some((plan, grid))
+    }
+}
+
+/// Nesting depth of checked patch `k` (1 on the coarse grid).
+fn depth_of(done: &[Option<CheckedPatch>], k: usize) -> usize {
+    match done[k].as_ref().and_then(|(q, _)| q.parent) {
+        None => 1,
+        Some(j) => 1 + depth_of(done, j),
     }
 }

@@ -89,10 +89,15 @@ pub struct RunSummary {
     pub mass_drift: f64,
     /// Largest Mach number seen (sampled at frames and at the end), any grid.
     pub max_mach: f64,
-    /// Force on each obstacle at the end, coarse lattice units, finest grid covering it.
+    /// Force on each obstacle at the end, coarse lattice units, composite
+    /// over the grids (each link on the finest grid owning it).
     pub forces: Vec<[f64; 3]>,
     /// Bytes per grid and buffer.
     pub bytes: Vec<(String, u128)>,
+    /// Each patch: nesting, coupling, bytes.
+    pub patches: Vec<PatchReport>,
+    /// The refinement driver's stage times, ms per coarse step (see [`Pipeline::refine_ms`]).
+    pub refine_ms: Vec<(String, f64)>,
     /// Active stages.
     pub stages: Vec<&'static str>,
     /// Backend and device.
@@ -110,6 +115,9 @@ impl RunSummary {
             self.stage_ms.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect();
         let bytes: serde_json::Map<String, serde_json::Value> =
             self.bytes.iter().map(|(k, v)| (k.clone(), serde_json::json!(*v as u64))).collect();
+        let refine_ms: serde_json::Map<String, serde_json::Value> =
+            self.refine_ms.iter().map(|(k, v)| (k.clone(), serde_json::json!(v))).collect();
+        let patches: Vec<serde_json::Value> = self.patches.iter().map(PatchReport::to_json).collect();
         serde_json::json!({
             "steps": self.steps,
             "wall_seconds": self.wall_s,
@@ -119,10 +127,55 @@ impl RunSummary {
             "max_mach": self.max_mach,
             "obstacle_forces": self.forces,
             "bytes": bytes,
+            "patches": patches,
+            "refine_ms_per_step": refine_ms,
             "active_stages": self.stages,
             "backend": self.backend,
             "files": self.files.len(),
             "interrupted": self.interrupted,
+        })
+    }
+}
+
+/// One patch in the run summary.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PatchReport {
+    /// Index in the scene's `patches`.
+    pub index: usize,
+    /// 1 on the coarse grid, 2 inside such a patch, ...
+    pub depth: usize,
+    /// The patch it is nested in (`None`: the coarse grid).
+    pub parent: Option<usize>,
+    /// `"one-way"` or `"two-way"`.
+    pub coupling: &'static str,
+    /// Lagrava's filtered restriction (two-way only).
+    pub filter: bool,
+    /// Ratio to its parent.
+    pub ratio: usize,
+    /// Ratio to the coarse grid.
+    pub total_ratio: usize,
+    /// Fine nodes per axis.
+    pub dims: [usize; 3],
+    /// Whether it held a fine grid at the end.
+    pub active: bool,
+    /// Bytes of its populations, face buffers and restriction buffer (0 if inactive).
+    pub bytes: u128,
+}
+
+impl PatchReport {
+    /// As a JSON value.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "index": self.index,
+            "depth": self.depth,
+            "parent": self.parent,
+            "coupling": self.coupling,
+            "filter": self.filter,
+            "ratio": self.ratio,
+            "total_ratio": self.total_ratio,
+            "dims": self.dims,
+            "active": self.active,
+            "bytes": self.bytes as u64,
         })
     }
 }
@@ -142,6 +195,8 @@ where
     scene: Scene,
     sim: Refined<B>,
     patch_ids: Vec<PatchId>,
+    /// Patch index of each smoke slot: deepest patches first.
+    smoke_order: Vec<usize>,
     smoke: Option<SmokeStage>,
     renderer: Option<Renderer>,
     forces: Option<CsvTable>,
@@ -171,9 +226,14 @@ where
         let mass0 = coarse.diagnostics()?.mass;
         let mut sim = Refined::new(coarse);
         let mut patch_ids = Vec::new();
+        // Parents come before their children, so the ids are the file indices.
         for p in &scene.patches {
-            patch_ids.push(sim.add_patch(p.spec, p.follow, p.schedule)?);
+            patch_ids.push(sim.add_nested(p.parent.map(PatchId), p.spec, p.follow, p.schedule)?);
         }
+        // Smoke slots deepest first: both smoke stages take a point's
+        // velocity and density from the first field whose box holds it.
+        let mut smoke_order: Vec<usize> = (0..scene.patches.len()).collect();
+        smoke_order.sort_by_key(|&i| std::cmp::Reverse(scene.depth(i)));
         // Smoke and rendering run where the lattice runs (no per-step
         // velocity read-back on the GPU).
         let smoke = match scene.smoke.is_empty() {
@@ -193,6 +253,7 @@ where
             scene,
             sim,
             patch_ids,
+            smoke_order,
             smoke,
             renderer,
             forces,
@@ -238,15 +299,67 @@ where
     pub fn stages(&self) -> Vec<Stage> {
         self.scene.stages()
     }
-    /// Cell updates of the last step (coarse cells plus `n` times each active patch's cells).
+    /// Cell updates of the last step: coarse cells plus each active patch's
+    /// cells times its substeps per coarse step (its total ratio).
     pub fn cells_per_step(&self) -> u128 {
         let mut c = self.scene.coarse.dims.cells() as u128;
-        for (i, id) in self.patch_ids.iter().enumerate() {
+        for id in &self.patch_ids {
             if let Some(s) = self.sim.patch_spec(*id) {
-                c += s.dims.cells() as u128 * self.scene.patches[i].spec.ratio as u128;
+                c += s.dims.cells() as u128 * self.sim.total_ratio(*id) as u128;
             }
         }
         c
+    }
+
+    /// The smoke slot of patch `i`.
+    fn smoke_slot(&self, i: usize) -> usize {
+        self.smoke_order.iter().position(|&k| k == i).expect("every patch has a slot")
+    }
+
+    /// Each patch's nesting, coupling and bytes, in patch order.
+    pub fn patch_reports(&self) -> Vec<PatchReport> {
+        let bytes = self.sim.grid_bytes();
+        self.patch_ids
+            .iter()
+            .enumerate()
+            .map(|(i, id)| {
+                let s = self.sim.patch_setup(*id);
+                PatchReport {
+                    index: i,
+                    depth: self.sim.depth(*id),
+                    parent: self.sim.parent(*id).map(|p| p.0),
+                    coupling: s.coupling.name(),
+                    filter: s.filter,
+                    ratio: s.ratio,
+                    total_ratio: self.sim.total_ratio(*id),
+                    dims: s.dims.arr(),
+                    active: self.sim.is_active(*id),
+                    bytes: bytes.iter().find(|(g, _)| *g == GridId::Patch(i)).map_or(0, |b| b.1),
+                }
+            })
+            .collect()
+    }
+
+    /// The refinement driver's stage times, ms per coarse step: coarse,
+    /// spatial, temporal + rescale, fine (all levels), fine per nesting
+    /// level (`fine_level_1` for patches on the coarse grid, ...),
+    /// restriction (two-way), lifecycle.
+    pub fn refine_ms(&self) -> Vec<(String, f64)> {
+        let t = self.sim.stage_times();
+        let per = |d: Duration| if t.steps == 0 { 0.0 } else { d.as_secs_f64() * 1e3 / t.steps as f64 };
+        let mut v = vec![
+            ("coarse".to_string(), per(t.coarse)),
+            ("spatial".to_string(), per(t.spatial)),
+            ("temporal_rescale".to_string(), per(t.temporal_rescale)),
+            ("fine".to_string(), per(t.fine)),
+        ];
+        let levels = (0..self.scene.patches.len()).map(|i| self.scene.depth(i)).max().unwrap_or(0);
+        for (l, d) in t.fine_levels.iter().enumerate().take(levels) {
+            v.push((format!("fine_level_{}", l + 1), per(*d)));
+        }
+        v.push(("restrict".to_string(), per(t.restrict)));
+        v.push(("lifecycle".to_string(), per(t.lifecycle)));
+        v
     }
 
     /// Bytes held per grid and buffer.
@@ -265,9 +378,17 @@ where
             }
         }
         if let Some(s) = &self.smoke {
-            for (i, b) in s.bytes().into_iter().enumerate() {
-                let name =
-                    if i == 0 { "smoke coarse density".to_string() } else { format!("smoke fine density {}", i - 1) };
+            // Coarse first, then the active fine fields in slot order.
+            let active: Vec<usize> =
+                self.smoke_order.iter().copied().filter(|&i| self.sim.is_active(self.patch_ids[i])).collect();
+            let b = s.bytes();
+            let by_patch = b.len() == active.len() + 1;
+            for (k, b) in b.into_iter().enumerate() {
+                let name = match k {
+                    0 => "smoke coarse density".to_string(),
+                    k if by_patch => format!("smoke fine density, patch {}", active[k - 1]),
+                    k => format!("smoke fine density {}", k - 1),
+                };
                 v.push((name, b as u128));
             }
         }
@@ -316,7 +437,8 @@ where
         self.cell_updates += self.cells_per_step();
         if let Some(smoke) = self.smoke.as_mut() {
             let t = Instant::now();
-            smoke.step(&self.sim, &self.patch_ids)?;
+            let ids: Vec<PatchId> = self.smoke_order.iter().map(|&i| self.patch_ids[i]).collect();
+            smoke.step(&self.sim, &ids)?;
             self.times.smoke += t.elapsed();
         }
         self.outputs(false)?;
@@ -386,28 +508,12 @@ where
         Ok(())
     }
 
-    /// Force on each obstacle from the finest grid covering its centre, in
-    /// coarse lattice units (a patch's momentum exchange per fine step,
-    /// `F_f`, is `n^2 F_c`: mass per fine cell `1/n^3`, `n` substeps).
+    /// Force on each obstacle, composite over the grids in coarse lattice
+    /// units (the driver counts each bounce-back link on the finest active
+    /// grid owning it, see [`Refined::obstacle_forces`]), labelled
+    /// `composite` for the CSV's grid column.
     pub fn obstacle_forces(&self) -> Result<Vec<(String, [f64; 3])>> {
-        let n_obs = self.scene.obstacles.len();
-        let coarse = self.sim.coarse().obstacle_forces()?;
-        let mut out: Vec<(String, [f64; 3])> = coarse.into_iter().map(|f| ("coarse".to_string(), f)).collect();
-        let t = self.sim.time() as f64;
-        for (i, id) in self.patch_ids.iter().enumerate() {
-            let (Some(spec), Some(grid)) = (self.sim.patch_spec(*id), self.sim.patch_grid(*id)) else { continue };
-            let n = self.scene.patches[i].spec.ratio as f64;
-            let f = self.sim.backend().obstacle_forces(grid, n_obs)?;
-            for (k, o) in self.scene.obstacles.iter().enumerate() {
-                let c = o.shape_at(t).center();
-                let hi: [f64; 3] =
-                    std::array::from_fn(|a| spec.origin[a] + spec.spacing * (spec.dims.arr()[a] - 1) as f64);
-                if (0..3).all(|a| c[a] >= spec.origin[a] && c[a] <= hi[a]) {
-                    out[k] = (format!("patch {i}"), f[k].map(|v| v / (n * n)));
-                }
-            }
-        }
-        Ok(out)
+        Ok(self.sim.obstacle_forces()?.into_iter().map(|f| ("composite".to_string(), f)).collect())
     }
 
     fn frame(&mut self) -> Result<()> {
@@ -419,7 +525,7 @@ where
             .iter()
             .enumerate()
             .filter(|(_, id)| self.sim.is_active(**id))
-            .map(|(i, _)| self.scene.patches[i].spec.ratio)
+            .map(|(_, id)| self.sim.total_ratio(*id))
             .max()
             .unwrap_or(1);
         let shapes: Vec<Shape> = self.scene.obstacles.iter().map(|o| o.shape_at(now as f64)).collect();
@@ -471,7 +577,7 @@ where
                 continue;
             };
             let smoke = match &self.smoke {
-                Some(s) => s.fine(i)?.filter(|g| g.dims == spec.dims),
+                Some(s) => s.fine(self.smoke_slot(i))?.filter(|g| g.dims == spec.dims),
                 None => None,
             };
             grids.push((GridId::Patch(i), spec.clone(), self.sim.backend().macroscopic(grid)?, mask(geom), smoke));
@@ -611,6 +717,8 @@ where
             max_mach: self.max_mach,
             forces: self.obstacle_forces()?.into_iter().map(|(_, f)| f).collect(),
             bytes: self.bytes(),
+            patches: self.patch_reports(),
+            refine_ms: self.refine_ms(),
             stages: stages.iter().map(|s| s.name()).collect(),
             backend: self.sim.backend().name(),
             files: self.files.clone(),

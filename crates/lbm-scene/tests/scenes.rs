@@ -3,6 +3,7 @@
 
 use lbm_core::cpu::CpuBackend;
 use lbm_core::lattice::D3Q19;
+use lbm_core::refine::{Coupling, PatchId};
 use lbm_scene::{Pipeline, Scene, Stage};
 use std::path::Path;
 
@@ -48,7 +49,159 @@ fn shipped_scenes_check() {
             n += 1;
         }
     }
-    assert!(n >= 6, "expected the three figures with and without patches, found {n}");
+    assert!(
+        n >= 10,
+        "expected the three figures with and without patches, their two-way variants and fig5_two_level, found {n}"
+    );
+}
+
+/// A patch around the sphere of `BASE` (x 4..9, y and z 3.5..8.5, spacing 1/2).
+const OUTER: &str = "[[patches]]\ndims = [11, 11, 11]\norigin = [4.0, 3.5, 3.5]\n";
+/// A patch nested in `OUTER` (spacing 1/4, x 5..8, y and z 4.5..7.5).
+const INNER: &str = "[[patches]]\nparent = 0\ndims = [13, 13, 13]\norigin = [5.0, 4.5, 4.5]\n";
+
+fn load_shipped(name: &str) -> Scene {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes").join(name);
+    Scene::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn coupling_filter_and_parent_parse() {
+    // Default two-way, no filter, on the coarse grid.
+    let s = Scene::from_toml(&format!("{BASE}{OUTER}")).unwrap();
+    let q = &s.patches[0];
+    assert_eq!((q.spec.coupling, q.spec.filter, q.parent), (Coupling::TwoWay, false, None));
+    let s = Scene::from_toml(&format!("{BASE}{OUTER}coupling = \"one-way\"\n")).unwrap();
+    assert_eq!(s.patches[0].spec.coupling, Coupling::OneWay);
+    let s = Scene::from_toml(&format!("{BASE}{OUTER}coupling = \"two-way\"\nfilter = true\n")).unwrap();
+    assert_eq!((s.patches[0].spec.coupling, s.patches[0].spec.filter), (Coupling::TwoWay, true));
+    // A nested patch: its ratio is relative to its parent, and it may lie
+    // inside its parent's box (overlap is checked among siblings only).
+    let s = Scene::from_toml(&format!("{BASE}{OUTER}{INNER}coupling = \"one-way\"\n")).unwrap();
+    assert_eq!(s.patches[1].parent, Some(0));
+    assert_eq!(s.patches[1].spec.coupling, Coupling::OneWay);
+    assert_eq!((s.depth(0), s.depth(1), s.total_ratio(1)), (1, 2, 4));
+}
+
+#[test]
+fn bad_coupling_filter_and_parent_are_named() {
+    expect_one(&format!("{OUTER}coupling = \"both\"\n"), "patches[0].coupling", "both");
+    expect_one(&format!("{OUTER}coupling = \"one-way\"\nfilter = true\n"), "patches[0].filter", "true");
+    // Parent 5 with two patches; a patch as its own parent; a later patch as parent.
+    expect_one(&format!("{OUTER}{}", INNER.replace("parent = 0", "parent = 5")), "patches[1].parent", "5");
+    let own = problems(&format!("{BASE}{OUTER}{}", INNER.replace("parent = 0", "parent = 1")));
+    assert!(own.len() == 1 && own[0].contains("patches[1].parent = 1") && own[0].contains("own parent"), "{own:?}");
+    let later = format!("{BASE}{}{OUTER}", INNER.replace("parent = 0", "parent = 1"));
+    let p = problems(&later);
+    assert!(p.len() == 1 && p[0].contains("patches[0].parent = 1") && p[0].contains("earlier"), "{p:?}");
+    // A child that starts before its parent, or outlives it.
+    expect_one(&format!("{OUTER}start = 5\n{INNER}start = 2\n"), "patches[1].start", "2");
+    expect_one(&format!("{OUTER}stop = 5\n{INNER}"), "patches[1].stop", "never");
+    expect_one(&format!("{OUTER}stop = 5\n{INNER}stop = 8\n"), "patches[1].stop", "8");
+    // A child reaching into its parent's interface layer (x up to 9 > 8.5).
+    expect_one(&format!("{OUTER}{}", INNER.replace("[13, 13, 13]", "[17, 13, 13]")), "patches[1]", "inside patches[0]");
+    // A child off its parent's lattice: 1/(2n) = 1/4 parent cells = 1/8 coarse.
+    expect_one(&format!("{OUTER}{}", INNER.replace("[5.0, 4.5, 4.5]", "[5.1, 4.5, 4.5]")), "patches[1]", "5.1");
+    // Siblings overlap; parent and child do not count.
+    let twins = format!("{OUTER}{INNER}{}", INNER.replace("[5.0, 4.5, 4.5]", "[5.5, 4.5, 4.5]"));
+    expect_one(&twins, "patches", "inside patches[0]");
+}
+
+#[test]
+fn a_nested_follow_snaps_onto_its_parents_lattice() {
+    // The parent half a fine cell off its own lattice (allowed), the child
+    // at ratio 3 following the sphere: its origin is the parent's origin
+    // plus whole child cells (1/6 coarse cells).
+    let moving = BASE.replace("radius = 2.0", "radius = 2.0\nvelocity = [0.01, 0.0, 0.0]");
+    let text = format!(
+        "{moving}[[patches]]\ndims = [13, 11, 11]\norigin = [3.25, 3.25, 3.25]\n\
+         [[patches]]\nparent = 0\nratio = 3\ndims = [13, 13, 13]\nfollow = 0\noffset = [0.1, 0.05, 0.0]\n"
+    );
+    let s = Scene::from_toml(&text).unwrap_or_else(|e| panic!("{e}"));
+    let (po, co) = (s.patches[0].spec.origin, s.patches[1].spec.origin);
+    for a in 0..3 {
+        let k = (co[a] - po[a]) * 6.0;
+        assert!((k - k.round()).abs() < 1e-9, "axis {a}: {co:?} is not on the child lattice from {po:?}");
+        // Centred on the obstacle (plus offset) within half a child cell.
+        let centre = co[a] + 12.0 / 6.0 / 2.0;
+        let want = [7.1, 6.05, 6.0][a];
+        assert!((centre - want).abs() <= 1.0 / 12.0 + 1e-9, "axis {a}: centre {centre}, want {want}");
+    }
+    assert_eq!(s.total_ratio(1), 6);
+}
+
+#[test]
+fn shipped_paper_scenes_are_one_way_and_their_variants_two_way() {
+    for name in ["fig5.toml", "fig6.toml", "fig7.toml"] {
+        let s = load_shipped(name);
+        assert!(!s.patches.is_empty(), "{name}");
+        assert!(s.patches.iter().all(|q| q.spec.coupling == Coupling::OneWay), "{name}: the paper's scheme is one-way");
+        let v = load_shipped(&name.replace(".toml", "_two_way.toml"));
+        assert_eq!(v.patches.len(), s.patches.len());
+        for (a, b) in s.patches.iter().zip(&v.patches) {
+            assert_eq!(b.spec.coupling, Coupling::TwoWay, "{name} two-way variant");
+            assert_eq!((a.spec.origin, a.spec.dims, a.spec.ratio), (b.spec.origin, b.spec.dims, b.spec.ratio));
+            assert_eq!((a.follow, a.schedule), (b.follow, b.schedule));
+        }
+        assert_eq!((s.coarse.clone(), s.steps, &s.obstacles), (v.coarse.clone(), v.steps, &v.obstacles), "{name}");
+    }
+    // Built into the driver as written.
+    let p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), load_shipped("fig5.toml")).unwrap();
+    assert_eq!(p.simulation().patch_setup(PatchId(0)).coupling, Coupling::OneWay);
+    let p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), load_shipped("fig5_two_way.toml")).unwrap();
+    assert_eq!(p.simulation().patch_setup(PatchId(0)).coupling, Coupling::TwoWay);
+}
+
+#[test]
+fn fig5_two_level_builds_two_nested_patches() {
+    let s = load_shipped("fig5_two_level.toml");
+    assert_eq!(s.patches.len(), 2);
+    let p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), s).unwrap();
+    let sim = p.simulation();
+    assert_eq!(sim.patch_count(), 2);
+    assert_eq!((sim.depth(PatchId(0)), sim.parent(PatchId(0))), (1, None));
+    assert_eq!((sim.depth(PatchId(1)), sim.parent(PatchId(1))), (2, Some(PatchId(0))));
+    assert_eq!(sim.total_ratio(PatchId(1)), 4);
+    for i in 0..2 {
+        assert_eq!(sim.patch_setup(PatchId(i)).coupling, Coupling::TwoWay);
+    }
+    // The sphere (centre 20, radius 4) lies inside the inner patch.
+    let inner = sim.patch_setup(PatchId(1));
+    assert!(inner.contains([15.5, 15.5, 15.5]) && inner.contains([24.5, 24.5, 24.5]), "{inner:?}");
+}
+
+#[test]
+fn a_nested_run_reports_levels_coupling_and_memory() {
+    let mut s = Scene::from_toml(&format!("{BASE}{OUTER}coupling = \"one-way\"\n{INNER}filter = true\n")).unwrap();
+    s.out_dir = std::env::temp_dir().join(format!("lbm-scene-nested-{}", std::process::id()));
+    let mut p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), s).unwrap();
+    for _ in 0..3 {
+        p.step().unwrap();
+    }
+    // Coarse cells + 2 x outer + 4 x inner per coarse step.
+    assert_eq!(p.cells_per_step(), (16 * 12 * 12 + 2 * 11 * 11 * 11 + 4 * 13 * 13 * 13) as u128);
+    let sum = p.finish(false).unwrap();
+    let j = sum.to_json();
+    println!("{j:#}");
+    let ps = j["patches"].as_array().expect("patches");
+    assert_eq!(ps.len(), 2);
+    assert_eq!((ps[0]["depth"].as_u64(), ps[0]["coupling"].as_str()), (Some(1), Some("one-way")));
+    assert!(ps[0]["parent"].is_null());
+    assert_eq!((ps[1]["depth"].as_u64(), ps[1]["parent"].as_u64()), (Some(2), Some(0)));
+    assert_eq!((ps[1]["coupling"].as_str(), ps[1]["filter"].as_bool()), (Some("two-way"), Some(true)));
+    assert!(ps.iter().all(|q| q["bytes"].as_u64().unwrap() > 0 && q["active"] == true));
+    let r = &j["refine_ms_per_step"];
+    for k in ["coarse", "fine", "fine_level_1", "fine_level_2", "restrict"] {
+        assert!(r[k].as_f64().is_some(), "{k} missing: {r}");
+    }
+    assert!(r["fine_level_3"].is_null(), "only the levels the scene has");
+    // Only the inner patch is two-way: its restriction ran.
+    assert!(r["restrict"].as_f64().unwrap() > 0.0);
+    // The existing fields are still there.
+    for k in ["steps", "mlups", "ms_per_step", "bytes", "obstacle_forces", "active_stages"] {
+        assert!(!j[k].is_null(), "{k} missing");
+    }
+    assert!(sum.forces[0].iter().all(|v| v.is_finite()), "{:?}", sum.forces[0]);
 }
 
 #[test]
@@ -184,7 +337,7 @@ fn a_small_run_writes_its_outputs_atomically() {
     );
     let forces = std::fs::read_to_string(dir.join("forces.csv")).unwrap();
     assert_eq!(forces.lines().count(), 1 + 3, "header + steps 2, 4, 6: {forces}");
-    assert!(forces.contains("patch 0"), "the sphere lies in the patch: force from the fine grid");
+    assert!(forces.contains(",composite,"), "the force is the composite over the grids: {forces}");
     assert!(sum.stages.contains(&"smoke") && sum.steps == 6 && sum.mlups > 0.0);
     let _ = std::fs::remove_dir_all(&dir);
 }
