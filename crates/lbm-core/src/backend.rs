@@ -66,6 +66,22 @@ impl Diagnostics {
     }
 }
 
+/// A box of cells of one grid: `lo[a] <= x[a] < hi[a]` on every axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct CellBox {
+    /// First cell per axis.
+    pub lo: [u32; 3],
+    /// One past the last cell per axis.
+    pub hi: [u32; 3],
+}
+
+impl CellBox {
+    /// Whether cell `p` lies inside.
+    pub fn contains(&self, p: [usize; 3]) -> bool {
+        (0..3).all(|a| p[a] >= self.lo[a] as usize && p[a] < self.hi[a] as usize)
+    }
+}
+
 /// A compute device that holds grids and runs the kernels on them.
 pub trait Backend: Send + Sync {
     /// Scalar type of the populations.
@@ -107,6 +123,17 @@ pub trait Backend: Send + Sync {
     /// Force on each obstacle `0..n` by momentum exchange over its bounce-back
     /// links in the last step (this grid's lattice units).
     fn obstacle_forces(&self, grid: &Self::Grid, n: usize) -> Result<Vec<[f64; 3]>>;
+
+    /// The composite force's share of one grid: as
+    /// [`Backend::obstacle_forces`], counting only the links whose fluid
+    /// cell lies outside every box of `exclude` (the regions finer grids
+    /// own), and in gauge form: each link's momentum exchange less that of
+    /// the rest state, `e_i 2 w_i`. Over a closed surface on one grid the
+    /// rest part sums to zero, so this is the same force (to round-off); a
+    /// surface split between grids of different spacing is not closed on
+    /// either, and the rest part would add `p_0` times the mismatch of their
+    /// voxel cross-sections. Required of every backend.
+    fn obstacle_forces_excluding(&self, grid: &Self::Grid, n: usize, exclude: &[CellBox]) -> Result<Vec<[f64; 3]>>;
 
     /// Refills cells that a moving obstacle uncovered: equilibrium at the mean
     /// density of their fluid neighbours and the given wall velocity. `cells`

@@ -116,6 +116,10 @@ impl<B: Backend> Simulation<B> {
     pub fn parts_mut(&mut self) -> (&B, &mut B::Grid, &GridSpec) {
         (&self.backend, &mut self.grid, &self.spec)
     }
+    /// As [`Simulation::parts_mut`], with the geometry.
+    pub fn grid_parts_mut(&mut self) -> (&B, &mut B::Grid, &GridSpec, &Geometry) {
+        (&self.backend, &mut self.grid, &self.spec, &self.geom)
+    }
     /// The grid description.
     pub fn spec(&self) -> &GridSpec {
         &self.spec

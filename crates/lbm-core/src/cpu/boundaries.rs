@@ -127,6 +127,29 @@ fn face_of(spec: &GridSpec, c: [usize; 3]) -> impl Iterator<Item = Face> + '_ {
 /// population `f*_i` sent into the wall and the one returned both carry
 /// momentum, `dP = e_i (2 f*_i + add)` with `i = opp(q)`.
 pub(crate) fn obstacle_forces<L: Lattice, R: Real>(grid: &CpuGrid<R>, n: usize) -> Vec<[f64; 3]> {
+    link_forces::<L, R>(grid, n, &[], 1.0)
+}
+
+/// As [`obstacle_forces`] in gauge form (the rest state's share `2 w_i e_i`
+/// left out, see [`crate::backend::Backend::obstacle_forces_excluding`]),
+/// leaving out the links whose fluid cell lies in one of the `exclude`
+/// boxes (cell ranges `[lo, hi)` per axis).
+pub(crate) fn obstacle_forces_excluding<L: Lattice, R: Real>(
+    grid: &CpuGrid<R>,
+    n: usize,
+    exclude: &[crate::backend::CellBox],
+) -> Vec<[f64; 3]> {
+    link_forces::<L, R>(grid, n, exclude, 0.0)
+}
+
+/// Momentum exchange over the links outside `exclude`, with `rest` times
+/// the rest state's part `2 w_i`.
+fn link_forces<L: Lattice, R: Real>(
+    grid: &CpuGrid<R>,
+    n: usize,
+    exclude: &[crate::backend::CellBox],
+    rest: f64,
+) -> Vec<[f64; 3]> {
     let d = grid.spec.dims;
     let cells = d.cells();
     let prev = &grid.f[1 - grid.cur];
@@ -139,9 +162,15 @@ pub(crate) fn obstacle_forces<L: Lattice, R: Real>(grid: &CpuGrid<R>, n: usize) 
                 continue;
             }
             let c = r * d.nx + l.x as usize;
+            if !exclude.is_empty() {
+                let p = [l.x as usize, r % d.ny, r / d.ny];
+                if exclude.iter().any(|b| b.contains(p)) {
+                    continue;
+                }
+            }
             let i = L::OPP[l.q as usize];
             // Stored values are shifted by w_i: add it back.
-            let dp = 2.0 * (prev[i * cells + c].to_f64() + L::W[i]) + l.add.to_f64();
+            let dp = 2.0 * (prev[i * cells + c].to_f64() + rest * L::W[i]) + l.add.to_f64();
             let e = L::E[i];
             let o = &mut out[l.obstacle as usize - 1];
             for a in 0..3 {

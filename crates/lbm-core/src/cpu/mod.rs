@@ -194,6 +194,15 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
         Ok(boundaries::obstacle_forces::<L, R>(grid, n))
     }
 
+    fn obstacle_forces_excluding(
+        &self,
+        grid: &CpuGrid<R>,
+        n: usize,
+        exclude: &[crate::backend::CellBox],
+    ) -> Result<Vec<[f64; 3]>> {
+        Ok(boundaries::obstacle_forces_excluding::<L, R>(grid, n, exclude))
+    }
+
     fn supports_collision(&self, _: &crate::grid::Collision) -> bool {
         true
     }

@@ -12,7 +12,8 @@ use crate::geometry::{Source, pull_source};
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 use crate::refine::{
-    FaceLayout, InterpMode, RefineBackend, Rescale, TimeLevel, fluid_stencil, rescale, shift_of, temporal_interp,
+    FaceLayout, InterpMode, RefineBackend, Rescale, TimeLevel, filter_cells, fluid_stencil, rescale, shift_of,
+    temporal_interp,
 };
 
 /// A face buffer in host memory: pre-collision populations over a layout,
@@ -30,24 +31,43 @@ pub struct CpuFace<R> {
 /// builds it once).
 #[derive(Clone, Debug)]
 struct SpatialCache<R> {
-    /// [`CpuGrid::geom_key`] of the coarse grid it was built for.
-    key: u64,
+    /// [`CpuGrid::geom_key`] of the coarse grid it was built for, and
+    /// whether it holds the filter's neighbour lists.
+    key: (u64, bool),
     /// Per node: up to 8 (index into `cells`, weight); `None`: no fluid neighbour.
     stencils: Vec<Option<[(u32, R); 8]>>,
     /// Per cell and direction: the pre-collision value is `buf[offset] + add`
     /// (a plain pull, or a bounce-back with Ladd's term).
     pulls: Vec<[(u32, R); MAX_Q]>,
+    /// Filtered moments: per gathered cell, the cells (indices into the
+    /// gathered list) whose non-equilibrium parts it averages; empty for
+    /// cells that are only neighbours.
+    filter: Vec<Vec<u32>>,
 }
 
 impl<R: Real> SpatialCache<R> {
-    fn build<L: Lattice>(coarse: &CpuGrid<R>, layout: &FaceLayout) -> Self {
+    fn build<L: Lattice>(coarse: &CpuGrid<R>, layout: &FaceLayout, filtered: bool) -> Self {
         let n = coarse.spec.dims.cells();
         let st: Vec<Option<[(usize, f64); 8]>> =
             layout.positions.par_iter().map(|&p| fluid_stencil(&coarse.spec, &coarse.geom, p)).collect();
-        let mut cells: Vec<usize> =
+        let mut centres: Vec<usize> =
             st.iter().flatten().flat_map(|s| s.iter().filter(|e| e.1 != 0.0).map(|e| e.0)).collect();
+        centres.sort_unstable();
+        centres.dedup();
+        let lists: Vec<Vec<usize>> = if filtered {
+            centres.par_iter().map(|&c| filter_cells::<L>(&coarse.spec, &coarse.geom, c)).collect()
+        } else {
+            vec![]
+        };
+        let mut cells: Vec<usize> = centres.clone();
+        cells.extend(lists.iter().flatten());
         cells.sort_unstable();
         cells.dedup();
+        let index = |c: usize| cells.binary_search(&c).expect("gathered") as u32;
+        let mut filter = vec![vec![]; cells.len()];
+        for (c, l) in centres.iter().zip(&lists) {
+            filter[index(*c) as usize] = l.iter().map(|&x| index(x)).collect();
+        }
         let stencils = st
             .iter()
             .map(|s| {
@@ -81,7 +101,7 @@ impl<R: Real> SpatialCache<R> {
                 })
             })
             .collect();
-        Self { key: coarse.geom_key, stencils, pulls }
+        Self { key: (coarse.geom_key, filtered), stencils, pulls, filter }
     }
 }
 
@@ -129,8 +149,9 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         };
         let half = R::from_f64(0.5);
         let force = coarse.spec.force.map(R::from_f64);
-        if face.cache.as_ref().is_none_or(|c| c.key != coarse.geom_key) {
-            face.cache = Some(self.run(|| SpatialCache::build::<L>(coarse, &face.layout)));
+        let filtered = mode == InterpMode::FilteredMoments;
+        if face.cache.as_ref().is_none_or(|c| c.key != (coarse.geom_key, filtered)) {
+            face.cache = Some(self.run(|| SpatialCache::build::<L>(coarse, &face.layout, filtered)));
         }
         let cache = face.cache.as_ref().expect("built above");
         let nodes: Vec<[R; MAX_Q]> = self.run(|| {
@@ -141,6 +162,43 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
                 .par_iter()
                 .map(|p| std::array::from_fn(|q| if q < L::Q { buf[p[q].0 as usize] + p[q].1 } else { R::zero() }))
                 .collect();
+            // Moment modes: each cell's rho - 1, u and f - f^eq, once.
+            let cell_moments: Vec<(R, [R; 3], [R; MAX_Q])> = if mode == InterpMode::Populations {
+                vec![]
+            } else {
+                pre.par_iter()
+                    .map(|f| {
+                        let (rd, u) = moments::<L, R>(f, force, half);
+                        let neq = std::array::from_fn(|q| if q < L::Q { f[q] - feq_shifted::<L, R>(q, rd, u) } else { R::zero() });
+                        (rd, u, neq)
+                    })
+                    .collect()
+            };
+            // Filtered moments: the non-equilibrium part averaged over each
+            // stencil cell and its fluid neighbours.
+            let filtered_neq: Vec<[R; MAX_Q]> = if filtered {
+                cache
+                    .filter
+                    .par_iter()
+                    .map(|l| {
+                        let mut out = [R::zero(); MAX_Q];
+                        if l.is_empty() {
+                            return out;
+                        }
+                        for &j in l {
+                            let neq = &cell_moments[j as usize].2;
+                            for q in 0..L::Q {
+                                out[q] += neq[q];
+                            }
+                        }
+                        let inv = R::one() / R::from_f64(l.len() as f64);
+                        out.iter_mut().for_each(|v| *v *= inv);
+                        out
+                    })
+                    .collect()
+            } else {
+                vec![]
+            };
             cache
                 .stencils
                 .par_iter()
@@ -157,19 +215,19 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
                                 }
                             }
                         }
-                        InterpMode::Moments => {
+                        InterpMode::Moments | InterpMode::FilteredMoments => {
                             // Interpolate rho, u and f_neq; rebuild f = f^eq(rho, u) + f_neq.
                             let (mut rd, mut u) = (R::zero(), [R::zero(); 3]);
                             let mut neq = [R::zero(); MAX_Q];
                             for &(c, w) in st.iter().filter(|e| e.1 != R::zero()) {
-                                let f = &pre[c as usize];
-                                let (crd, cu) = moments::<L, R>(f, force, half);
-                                rd += w * crd;
+                                let (crd, cu, cneq) = &cell_moments[c as usize];
+                                let cneq = if filtered { &filtered_neq[c as usize] } else { cneq };
+                                rd += w * *crd;
                                 for a in 0..3 {
                                     u[a] += w * cu[a];
                                 }
                                 for q in 0..L::Q {
-                                    neq[q] += w * (f[q] - feq_shifted::<L, R>(q, crd, cu));
+                                    neq[q] += w * cneq[q];
                                 }
                             }
                             for q in 0..L::Q {
@@ -243,24 +301,37 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
     }
 
     fn fill_patch(&self, fine: &mut CpuGrid<R>, face: &CpuFace<R>, p: &StepParams<R>) -> Result<()> {
-        let n = fine.spec.dims.cells();
-        let cells = &face.layout.cells;
-        let cur = fine.cur;
-        stream_collide::collide_soa::<L, R>(
-            &fine.spec.collision.clone(),
-            p,
-            &face.data,
-            face.layout.len(),
-            |k, q, v| {
-                let c = cells[k] as usize;
-                fine.f[cur][q * n + c] = v;
-                fine.f[1 - cur][q * n + c] = v;
-            },
-        );
+        write_collided::<L, R>(fine, face, p, true);
+        Ok(())
+    }
+
+    fn restrict(
+        &self,
+        fine: &CpuGrid<R>,
+        mode: InterpMode,
+        r: &Rescale,
+        coarse: &mut CpuGrid<R>,
+        target: &mut CpuFace<R>,
+        p: &StepParams<R>,
+    ) -> Result<()> {
+        if target.layout.dims != coarse.spec.dims {
+            return Err(LbmError::Backend("restrict: the target layout does not match the coarse grid".into()));
+        }
+        if target.layout.is_empty() {
+            return Ok(());
+        }
+        self.spatial_interp(fine, TimeLevel::Previous, mode, target)?;
+        self.rescale(target, r)?;
+        write_collided::<L, R>(coarse, target, p, false);
         Ok(())
     }
 
     fn shift_patch(&self, fine: &mut CpuGrid<R>, by: [i32; 3]) -> Result<()> {
+        for a in 0..3 {
+            fine.spec.origin[a] += by[a] as f64 * fine.spec.spacing;
+        }
+        // Stencils read through the origin: caches built on the old one are stale.
+        fine.geom_key = super::next_key();
         let d = fine.spec.dims;
         let n = d.cells();
         let dn = d.arr();
@@ -282,6 +353,22 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         }
         Ok(())
     }
+}
+
+/// The layout's pre-collision values collided once (the grid's operator,
+/// `p`'s uniform force) and written at its cells: into the current buffer,
+/// and into the previous one too when `both`.
+fn write_collided<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, face: &CpuFace<R>, p: &StepParams<R>, both: bool) {
+    let n = grid.spec.dims.cells();
+    let cells = &face.layout.cells;
+    let cur = grid.cur;
+    stream_collide::collide_soa::<L, R>(&grid.spec.collision.clone(), p, &face.data, face.layout.len(), |k, q, v| {
+        let c = cells[k] as usize;
+        grid.f[cur][q * n + c] = v;
+        if both {
+            grid.f[1 - cur][q * n + c] = v;
+        }
+    });
 }
 
 /// Density deviation and velocity of shifted pre-collision populations.

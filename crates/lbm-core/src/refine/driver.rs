@@ -1,12 +1,15 @@
 //! The refinement driver: a coarse [`Simulation`] plus patches that start,
-//! stop and follow obstacles, stepped in the paper's order. Written once
-//! against [`RefineBackend`], so the CPU and GPU backends share it.
+//! stop and follow obstacles, nested to any depth, one-way (the paper) or
+//! two-way coupled, stepped by recursive sub-cycling. Written once against
+//! [`RefineBackend`], so the CPU and GPU backends share it.
 
-use super::{FaceLayout, PatchSpec, RefineBackend, Rescale, TimeLevel, check_overlap, fine_spec, fluid_stencil};
+use super::{
+    Coupling, FaceLayout, PatchSpec, RefineBackend, Rescale, TimeLevel, check_overlap, fine_spec, fluid_stencil,
+};
 use crate::backend::{Diagnostics, MacroFields, StepParams};
 use crate::error::{GridId, Result, invalid};
 use crate::geometry::{Geometry, Obstacle};
-use crate::grid::{CellKind, GridSpec};
+use crate::grid::{CellKind, FaceBc, GridSpec};
 use crate::lattice::Lattice;
 use crate::solver::{CheckState, Simulation, check_diagnostics, uncovered_cells};
 use std::time::{Duration, Instant};
@@ -44,9 +47,17 @@ pub struct StageTimes {
     pub fine: Duration,
     /// Starting, moving and re-voxelising patches.
     pub lifecycle: Duration,
+    /// Fine-to-coarse restriction (two-way patches), layouts included.
+    pub restrict: Duration,
+    /// Fine stream-collide time per nesting level (`[0]`: patches on the
+    /// coarse grid, `[1]`: patches inside those, ...).
+    pub fine_levels: [Duration; MAX_DEPTH],
     /// Coarse steps counted.
     pub steps: u64,
 }
+
+/// Deepest nesting the driver accepts (a patch on the coarse grid is depth 1).
+pub const MAX_DEPTH: usize = 6;
 
 /// Handle of a patch in a [`Refined`] driver.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -64,11 +75,23 @@ struct Live<B: RefineBackend> {
     fresh: bool,
     fine_time: f64,
     check: CheckState,
+    /// Two-way: the parent nodes this patch overwrites, as a face buffer
+    /// over the parent grid (rebuilt when a geometry moves).
+    restrict: Option<B::FaceBuffer>,
+    /// Nodes in `restrict` (for the memory report).
+    restrict_nodes: usize,
+    /// Coarse to fine (eq. 4) and fine to coarse rescalings for the parent's operator.
+    down: Rescale,
+    up: Rescale,
 }
 
 struct Patch<B: RefineBackend> {
     /// Placement with the followed obstacle at its time-0 position.
     spec: PatchSpec,
+    /// The patch it is nested in (`None`: the coarse grid).
+    parent: Option<usize>,
+    /// 1 on the coarse grid, 2 inside such a patch, ...
+    depth: usize,
     follow: Option<usize>,
     schedule: PatchSchedule,
     /// Fine cells the patch has moved from `spec.origin`.
@@ -76,11 +99,18 @@ struct Patch<B: RefineBackend> {
     live: Option<Live<B>>,
 }
 
-/// A coarse grid with superposed fine grids, one-way coupled.
+/// A coarse grid with superposed fine grids (patches, nested to any depth),
+/// each coupled to its parent one way or both ways.
 pub struct Refined<B: RefineBackend> {
     coarse: Simulation<B>,
     patches: Vec<Patch<B>>,
     times: StageTimes,
+}
+
+/// The grid a patch is driven by, as the transforms need it.
+struct ParentView<'a> {
+    spec: &'a GridSpec,
+    geom: &'a Geometry,
 }
 
 impl<B: RefineBackend> Refined<B> {
@@ -89,11 +119,59 @@ impl<B: RefineBackend> Refined<B> {
         Self { coarse, patches: vec![], times: StageTimes::default() }
     }
 
-    /// Adds a patch. `follow` makes it move with that obstacle, by whole fine
-    /// cells; `spec.origin` is its placement while the obstacle is at its
-    /// time-0 position. Rejected if outside the domain or overlapping another patch.
+    /// Adds a patch on the coarse grid. `follow` makes it move with that
+    /// obstacle, by whole fine cells; `spec.origin` is its placement while
+    /// the obstacle is at its time-0 position. Rejected if outside the
+    /// domain or overlapping another patch on the coarse grid.
     pub fn add_patch(&mut self, spec: PatchSpec, follow: Option<usize>, schedule: PatchSchedule) -> Result<PatchId> {
-        fine_spec(self.coarse.spec(), &spec)?;
+        self.add_nested(None, spec, follow, schedule)
+    }
+
+    /// Adds a patch inside `parent` (or on the coarse grid for `None`), its
+    /// ratio relative to the parent. A nested patch must lie inside its
+    /// parent (one parent cell clear of the parent's interface), exist only
+    /// while the parent does, and not overlap its siblings.
+    pub fn add_nested(
+        &mut self,
+        parent: Option<PatchId>,
+        spec: PatchSpec,
+        follow: Option<usize>,
+        schedule: PatchSchedule,
+    ) -> Result<PatchId> {
+        let depth = match parent {
+            None => 1,
+            Some(PatchId(p)) => {
+                let pp = self
+                    .patches
+                    .get(p)
+                    .ok_or_else(|| invalid("patch.parent", p, "no patch with this index (a parent comes before its children)"))?;
+                if pp.schedule.start > schedule.start {
+                    return Err(invalid(
+                        "patch.start",
+                        schedule.start,
+                        format!("a nested patch cannot start before its parent (patch {p} starts at {})", pp.schedule.start),
+                    ));
+                }
+                if let Some(ps) = pp.schedule.stop
+                    && schedule.stop.is_none_or(|s| s > ps)
+                {
+                    return Err(invalid(
+                        "patch.stop",
+                        schedule.stop.map_or("never".to_string(), |s| s.to_string()),
+                        format!("a nested patch cannot outlive its parent (patch {p} stops at {ps})"),
+                    ));
+                }
+                pp.depth + 1
+            }
+        };
+        if depth > MAX_DEPTH {
+            return Err(invalid("patch.parent", depth, format!("patches nest at most {MAX_DEPTH} deep")));
+        }
+        let parent_spec = self.initial_spec_of(parent.map(|p| p.0))?;
+        fine_spec(&parent_spec, &spec).map_err(|e| match parent {
+            Some(PatchId(p)) => invalid("patch", format!("nested in patch {p}"), format!("does not fit its parent: {e}")),
+            None => e,
+        })?;
         if let Some(k) = follow {
             let o = self
                 .coarse
@@ -116,11 +194,39 @@ impl<B: RefineBackend> Refined<B> {
         {
             return Err(invalid("patch.stop", stop, format!("must come after start = {}", schedule.start)));
         }
-        let mut all: Vec<PatchSpec> = self.patches.iter().map(|p| p.spec).collect();
-        all.push(spec);
-        check_overlap(&all)?;
-        self.patches.push(Patch { spec, follow, schedule, offset: [0; 3], live: None });
+        let parent = parent.map(|p| p.0);
+        let mut siblings: Vec<PatchSpec> =
+            self.patches.iter().filter(|p| p.parent == parent).map(|p| p.spec).collect();
+        siblings.push(spec);
+        check_overlap(&siblings)?;
+        self.patches.push(Patch { spec, parent, depth, follow, schedule, offset: [0; 3], live: None });
         Ok(PatchId(self.patches.len() - 1))
+    }
+
+    /// The grid spec of patch `i` at its initial placement (the coarse spec for `None`).
+    fn initial_spec_of(&self, i: Option<usize>) -> Result<GridSpec> {
+        match i {
+            None => Ok(self.coarse.spec().clone()),
+            Some(i) => fine_spec(&self.initial_spec_of(self.patches[i].parent)?, &self.patches[i].spec),
+        }
+    }
+
+    /// The parent of a patch (`None`: the coarse grid).
+    pub fn parent(&self, id: PatchId) -> Option<PatchId> {
+        self.patches[id.0].parent.map(PatchId)
+    }
+    /// Nesting depth: 1 for a patch on the coarse grid.
+    pub fn depth(&self, id: PatchId) -> usize {
+        self.patches[id.0].depth
+    }
+    /// The patch's placement and options as added.
+    pub fn patch_setup(&self, id: PatchId) -> &PatchSpec {
+        &self.patches[id.0].spec
+    }
+    /// Ratio of the coarse spacing to this patch's spacing (product over its ancestors).
+    pub fn total_ratio(&self, id: PatchId) -> usize {
+        let p = &self.patches[id.0];
+        p.spec.ratio * p.parent.map_or(1, |q| self.total_ratio(PatchId(q)))
     }
 
     /// Time spent per stage so far.
@@ -189,7 +295,8 @@ impl<B: RefineBackend> Refined<B> {
         Ok(())
     }
 
-    /// Bytes of population storage per grid: coarse first, then each active patch.
+    /// Bytes of population storage per grid: coarse first, then each active
+    /// patch (its populations, face buffers and restriction buffer).
     pub fn grid_bytes(&self) -> Vec<(GridId, u128)> {
         let q = <B::Lattice as Lattice>::Q;
         let r = std::mem::size_of::<B::Real>();
@@ -197,10 +304,16 @@ impl<B: RefineBackend> Refined<B> {
         for (i, p) in self.patches.iter().enumerate() {
             if let Some(l) = &p.live {
                 let faces = 3 * q * l.layout.len() * r;
-                v.push((GridId::Patch(i), l.fine.bytes(q, r) + faces as u128));
+                let restrict = l.restrict_nodes * q * r;
+                v.push((GridId::Patch(i), l.fine.bytes(q, r) + (faces + restrict) as u128));
             }
         }
         v
+    }
+
+    /// The spec and geometry of patch `i`'s parent (it must be live).
+    fn parent_view(&self, i: usize) -> ParentView<'_> {
+        parent_view(&self.coarse, &self.patches, self.patches[i].parent)
     }
 
     /// Where the patch sits at coarse time `t`, and its fine-cell offset.
@@ -208,7 +321,7 @@ impl<B: RefineBackend> Refined<B> {
         let p = &self.patches[i];
         let Some(k) = p.follow else { return (p.spec, [0; 3]) };
         let o = &self.coarse.obstacles()[k];
-        let n = p.spec.ratio as f64;
+        let n = self.total_ratio(PatchId(i)) as f64;
         let off: [i64; 3] = std::array::from_fn(|a| (o.offset_at(t as f64)[a] * n).round() as i64);
         let mut s = p.spec;
         for a in 0..3 {
@@ -217,46 +330,31 @@ impl<B: RefineBackend> Refined<B> {
         (s, off)
     }
 
-    /// The fine geometry at fine time `t` (coarse units): obstacles voxelised
-    /// at fine resolution, and interface nodes without a fluid coarse
-    /// neighbour made solid.
-    fn fine_geometry(&self, fine: &GridSpec, layout: &FaceLayout, t: f64) -> Geometry {
-        let mut g = Geometry::voxelise(fine, self.coarse.obstacles(), t);
-        let (cs, cg) = (self.coarse.spec(), self.coarse.geometry());
-        for (k, &c) in layout.cells.iter().enumerate() {
-            if !g.kind_at(c as usize).is_solid() && fluid_stencil(cs, cg, layout.positions[k]).is_none() {
-                g.kind[c as usize] = CellKind::Wall as u8;
-            }
-        }
-        g
-    }
-
-    /// Fills the given fine nodes from the coarse state of time `T`
+    /// Fills the given fine nodes from the parent's state of time `T`
     /// (interpolate, rescale, collide once with the fine parameters).
-    fn fill(
-        &self,
-        live: &mut Live<B>,
-        pick: impl Fn([usize; 3]) -> bool,
-        mode: super::InterpMode,
-        n: usize,
-    ) -> Result<()> {
+    fn fill(&self, i: usize, live: &mut Live<B>, pick: impl Fn([usize; 3]) -> bool) -> Result<()> {
         let layout = FaceLayout::from_cells(&live.fine, pick);
         if layout.is_empty() {
             return Ok(());
         }
         let b = self.backend();
         let mut face = b.create_face_buffer(&layout)?;
-        b.spatial_interp(self.coarse.grid(), TimeLevel::Previous, mode, &mut face)?;
-        let c = self.coarse.spec();
-        b.rescale(&mut face, &Rescale::for_collision(&c.collision, c.tau, n, c.force))?;
+        let parent = match self.patches[i].parent {
+            None => self.coarse.grid(),
+            Some(p) => &self.patches[p].live.as_ref().expect("a live patch has a live parent").grid,
+        };
+        b.spatial_interp(parent, TimeLevel::Previous, self.patches[i].spec.mode, &mut face)?;
+        b.rescale(&mut face, &live.down)?;
         b.fill_patch(&mut live.grid, &face, &StepParams::from_spec(&live.fine))
     }
 
     fn start(&mut self, i: usize, t: u64) -> Result<()> {
         let (spec, off) = self.placement(i, t);
-        let fine = fine_spec(self.coarse.spec(), &spec)?;
+        let pv = self.parent_view(i);
+        let fine = fine_spec(pv.spec, &spec)?;
         let layout = FaceLayout::interface(&fine);
-        let geom = self.fine_geometry(&fine, &layout, t as f64);
+        let geom = fine_geometry(self.coarse.obstacles(), &pv, &fine, &layout, t as f64);
+        let (down, up) = rescales(pv.spec, spec.ratio);
         let b = self.backend();
         let mut live = Live {
             grid: b.create_grid(&fine, &geom)?,
@@ -269,8 +367,12 @@ impl<B: RefineBackend> Refined<B> {
             fresh: true,
             fine_time: t as f64,
             check: CheckState::default(),
+            restrict: None,
+            restrict_nodes: 0,
+            down,
+            up,
         };
-        self.fill(&mut live, |_| true, spec.mode, spec.ratio)?;
+        self.fill(i, &mut live, |_| true)?;
         let p = &mut self.patches[i];
         p.offset = off;
         p.live = Some(live);
@@ -278,7 +380,7 @@ impl<B: RefineBackend> Refined<B> {
     }
 
     /// Moves a following patch to its placement at `t`: shift the data, fill
-    /// the uncovered slab from the coarse grid, rebuild layout and geometry.
+    /// the uncovered slab from the parent, rebuild layout and geometry.
     fn follow(&mut self, i: usize, t: u64) -> Result<()> {
         let (spec, off) = self.placement(i, t);
         let p = &self.patches[i];
@@ -286,25 +388,32 @@ impl<B: RefineBackend> Refined<B> {
         if by == [0; 3] {
             return Ok(());
         }
-        let fine = fine_spec(self.coarse.spec(), &spec).map_err(|e| {
-            invalid("patch", format!("{i} following obstacle"), format!("would leave the domain at step {t}: {e}"))
+        let pv = self.parent_view(i);
+        let fine = fine_spec(pv.spec, &spec).map_err(|e| {
+            let what = match self.patches[i].parent {
+                None => "the domain".to_string(),
+                Some(q) => format!("its parent patch {q}"),
+            };
+            invalid("patch", format!("{i} following obstacle"), format!("would leave {what} at step {t}: {e}"))
         })?;
+        let layout = FaceLayout::interface(&fine);
+        let geom = fine_geometry(self.coarse.obstacles(), &pv, &fine, &layout, t as f64);
         let mut live = self.patches[i].live.take().expect("following patch is live");
         let b = self.backend();
         b.shift_patch(&mut live.grid, by.map(|v| v as i32))?;
-        live.layout = FaceLayout::interface(&fine);
+        live.layout = layout;
         live.fine = fine;
-        let geom = self.fine_geometry(&live.fine, &live.layout, t as f64);
         b.set_geometry(&mut live.grid, &geom)?;
         live.geom = geom;
         for f in [&mut live.face_prev, &mut live.face_next, &mut live.face_tmp] {
             *f = b.create_face_buffer(&live.layout)?;
         }
+        live.restrict = None;
         let dims = live.fine.dims.arr();
         // Node x now holds old node x + by: nodes whose source fell outside are new.
         let uncovered =
             move |c: [usize; 3]| (0..3).any(|a| c[a] as i64 + by[a] < 0 || c[a] as i64 + by[a] >= dims[a] as i64);
-        self.fill(&mut live, uncovered, spec.mode, spec.ratio)?;
+        self.fill(i, &mut live, uncovered)?;
         live.fresh = true;
         let p = &mut self.patches[i];
         p.offset = off;
@@ -312,13 +421,17 @@ impl<B: RefineBackend> Refined<B> {
         Ok(())
     }
 
-    /// One coarse step and `n` fine substeps on every active patch, in the
-    /// paper's order (see the module docs of [`crate::refine`]).
+    /// One coarse step and, recursively, `n` substeps of every active patch
+    /// per step of its parent: each parent step is followed by its
+    /// children's substeps, driven through the three transforms from the
+    /// parent, and (two-way) each child's restriction into the parent
+    /// (see the module docs of [`crate::refine`]).
     pub fn step(&mut self) -> Result<()> {
         let t = self.coarse.time();
         let clock = Instant::now();
         self.coarse.prepare()?;
-        let mut spatial = Duration::ZERO;
+        // Parents come before their children, so a child starts, stops and
+        // moves after its parent has.
         for i in 0..self.patches.len() {
             let active = self.patches[i].schedule.active_at(t);
             match (active, self.patches[i].live.is_some()) {
@@ -327,57 +440,37 @@ impl<B: RefineBackend> Refined<B> {
                 (true, true) if self.patches[i].follow.is_some() => self.follow(i, t)?,
                 _ => {}
             }
-            let s0 = Instant::now();
-            let mode = self.patches[i].spec.mode;
-            let Some(mut live) = self.patches[i].live.take() else { continue };
-            let b = self.coarse.backend();
-            // (1) spatial interpolation onto the face buffers at T and T+1.
-            if live.fresh {
-                b.spatial_interp(self.coarse.grid(), TimeLevel::Previous, mode, &mut live.face_prev)?;
-                live.fresh = false;
-            } else {
-                std::mem::swap(&mut live.face_prev, &mut live.face_next);
-            }
-            b.spatial_interp(self.coarse.grid(), TimeLevel::Current, mode, &mut live.face_next)?;
-            self.patches[i].live = Some(live);
-            spatial += s0.elapsed();
         }
-        self.times.spatial += spatial;
-        self.times.lifecycle += clock.elapsed() - spatial;
-        let clock = Instant::now();
-        self.coarse.advance()?;
-        self.times.coarse += clock.elapsed();
+        self.times.lifecycle += clock.elapsed();
         let moving = self.coarse.obstacles().iter().any(Obstacle::is_moving);
-        let (tau_c, force_c, collision) =
-            (self.coarse.spec().tau, self.coarse.spec().force, self.coarse.spec().collision);
-        for i in 0..self.patches.len() {
-            let Some(mut live) = self.patches[i].live.take() else { continue };
-            let n = self.patches[i].spec.ratio;
-            let params = StepParams::from_spec(&live.fine);
-            for k in 1..=n {
-                let clock = Instant::now();
-                if moving {
-                    let g = self.fine_geometry(&live.fine, &live.layout, live.fine_time);
-                    if g.kind != live.geom.kind || g.velocity != live.geom.velocity {
-                        let b = self.backend();
-                        b.set_geometry(&mut live.grid, &g)?;
-                        b.refill(&mut live.grid, &uncovered_cells(&live.geom, &g))?;
-                        live.geom = g;
-                    }
-                }
-                let b = self.backend();
-                let c1 = Instant::now();
-                // (2) temporal interpolation at T + k/n, (3) rescaling, then the fine step.
-                b.temporal_interp(&live.face_prev, &live.face_next, k as f64 / n as f64, &mut live.face_tmp)?;
-                b.rescale(&mut live.face_tmp, &Rescale::for_collision(&collision, tau_c, n, force_c))?;
-                let c2 = Instant::now();
-                b.stream_collide_patch(&mut live.grid, &live.face_tmp, &params)?;
-                self.times.lifecycle += c1 - clock;
-                self.times.temporal_rescale += c2 - c1;
-                self.times.fine += c2.elapsed();
-                live.fine_time = t as f64 + k as f64 / n as f64;
+        let Self { coarse, patches, times } = self;
+        let top: Vec<usize> = (0..patches.len()).filter(|&i| patches[i].parent.is_none()).collect();
+        let s0 = Instant::now();
+        for &i in &top {
+            let mode = patches[i].spec.mode;
+            if let Some(live) = patches[i].live.as_mut() {
+                prepare_faces(coarse.backend(), live, coarse.grid(), mode)?;
             }
-            self.patches[i].live = Some(live);
+        }
+        times.spatial += s0.elapsed();
+        let clock = Instant::now();
+        coarse.advance()?;
+        times.coarse += clock.elapsed();
+        for &i in &top {
+            let Some(mut live) = patches[i].live.take() else { continue };
+            let res = (|| {
+                let pv = ParentView { spec: coarse.spec(), geom: coarse.geometry() };
+                substeps(coarse.backend(), coarse.obstacles(), moving, patches, times, i, &mut live, &pv, t as f64)?;
+                if patches[i].spec.coupling == Coupling::TwoWay {
+                    let c0 = Instant::now();
+                    let (b, grid, spec, geom) = coarse.grid_parts_mut();
+                    restrict_into(b, &patches[i].spec, &mut live, &ParentView { spec, geom }, grid, moving)?;
+                    times.restrict += c0.elapsed();
+                }
+                Ok(())
+            })();
+            patches[i].live = Some(live);
+            res?;
         }
         self.times.steps += 1;
         let every = self.coarse.params().check_every;
@@ -409,15 +502,260 @@ impl<B: RefineBackend> Refined<B> {
         Ok(())
     }
 
+    /// Force on each obstacle from the last step, composite over the grids
+    /// in coarse lattice units: every bounce-back link is counted on the
+    /// finest active grid that owns its fluid node (a patch owns the cells of
+    /// its nodes, `[origin - h/2, max_corner + h/2)`, less what its children
+    /// own), and a grid of spacing `h` contributes `h^2` times its own
+    /// momentum exchange (mass `h^3` per cell over a step of `h`).
+    pub fn obstacle_forces(&self) -> Result<Vec<[f64; 3]>> {
+        let n = self.coarse.obstacles().len();
+        let b = self.backend();
+        let mut total = vec![[0.0f64; 3]; n];
+        let mut add = |f: Vec<[f64; 3]>, h: f64| {
+            for (t, v) in total.iter_mut().zip(f) {
+                for a in 0..3 {
+                    t[a] += v[a] * h * h;
+                }
+            }
+        };
+        let cs = self.coarse.spec();
+        add(b.obstacle_forces_excluding(self.coarse.grid(), n, &self.owned_boxes(None, cs))?, cs.spacing);
+        for (i, p) in self.patches.iter().enumerate() {
+            if let Some(l) = &p.live {
+                add(b.obstacle_forces_excluding(&l.grid, n, &self.owned_boxes(Some(i), &l.fine))?, l.fine.spacing);
+            }
+        }
+        Ok(total)
+    }
+
+    /// The boxes of `grid`'s cells owned by its active children.
+    fn owned_boxes(&self, parent: Option<usize>, grid: &GridSpec) -> Vec<crate::backend::CellBox> {
+        let d = grid.dims.arr();
+        self.patches
+            .iter()
+            .filter(|p| p.parent == parent)
+            .filter_map(|p| p.live.as_ref())
+            .map(|l| {
+                let lo_pos: [f64; 3] = std::array::from_fn(|a| l.fine.origin[a] - 0.5 * l.fine.spacing);
+                let hi_pos: [f64; 3] = std::array::from_fn(|a| {
+                    l.fine.origin[a] + (l.fine.dims.arr()[a] as f64 - 0.5) * l.fine.spacing
+                });
+                let (lo, hi) = (super::to_lattice(grid, lo_pos), super::to_lattice(grid, hi_pos));
+                let cell = |x: f64, a: usize| ((x - 1e-9).ceil().max(0.0) as u32).min(d[a] as u32);
+                crate::backend::CellBox {
+                    lo: std::array::from_fn(|a| cell(lo[a], a)),
+                    hi: std::array::from_fn(|a| cell(hi[a], a)),
+                }
+            })
+            .collect()
+    }
+
     /// A sampler over the current fields, finest grid first.
     pub fn sampler(&self) -> Result<super::FieldSampler> {
         let mut grids = Vec::new();
-        for p in &self.patches {
-            if let Some(l) = &p.live {
+        let mut order: Vec<usize> = (0..self.patches.len()).collect();
+        // Deepest first: the finest grid covering a point answers for it.
+        order.sort_by_key(|&i| std::cmp::Reverse(self.patches[i].depth));
+        for i in order {
+            if let Some(l) = &self.patches[i].live {
                 grids.push((l.fine.clone(), self.backend().macroscopic(&l.grid)?));
             }
         }
         grids.push((self.coarse.spec().clone(), self.coarse.fields()?));
         Ok(super::FieldSampler::new(grids))
     }
+}
+
+fn parent_view<'a, B: RefineBackend>(
+    coarse: &'a Simulation<B>,
+    patches: &'a [Patch<B>],
+    parent: Option<usize>,
+) -> ParentView<'a> {
+    match parent {
+        None => ParentView { spec: coarse.spec(), geom: coarse.geometry() },
+        Some(p) => {
+            let l = patches[p].live.as_ref().expect("a live patch has a live parent");
+            ParentView { spec: &l.fine, geom: &l.geom }
+        }
+    }
+}
+
+/// Coarse-to-fine (eq. 4) and fine-to-coarse rescalings of a patch of ratio
+/// `n` on a parent grid `parent` (its tau, uniform force and operator).
+fn rescales(parent: &GridSpec, n: usize) -> (Rescale, Rescale) {
+    (
+        Rescale::for_collision(&parent.collision, parent.tau, n, parent.force),
+        Rescale::fine_to_coarse(&parent.collision, parent.tau, n, parent.force),
+    )
+}
+
+/// The fine geometry at fine time `t` (coarse units): obstacles voxelised
+/// at fine resolution, and interface nodes without a fluid parent
+/// neighbour made solid.
+fn fine_geometry(
+    obstacles: &[Obstacle],
+    parent: &ParentView<'_>,
+    fine: &GridSpec,
+    layout: &FaceLayout,
+    t: f64,
+) -> Geometry {
+    let mut g = Geometry::voxelise(fine, obstacles, t);
+    for (k, &c) in layout.cells.iter().enumerate() {
+        if !g.kind_at(c as usize).is_solid() && fluid_stencil(parent.spec, parent.geom, layout.positions[k]).is_none()
+        {
+            g.kind[c as usize] = CellKind::Wall as u8;
+        }
+    }
+    g
+}
+
+/// Spatial interpolation (eq. 2) onto a patch's face buffers from its
+/// parent, before the parent's step: the buffer at `T` (reused from the last
+/// step's `T + 1` unless the patch is new or moved) and at `T + 1`.
+fn prepare_faces<B: RefineBackend>(
+    b: &B,
+    live: &mut Live<B>,
+    parent: &B::Grid,
+    mode: super::InterpMode,
+) -> Result<()> {
+    if live.fresh {
+        b.spatial_interp(parent, TimeLevel::Previous, mode, &mut live.face_prev)?;
+        live.fresh = false;
+    } else {
+        std::mem::swap(&mut live.face_prev, &mut live.face_next);
+    }
+    b.spatial_interp(parent, TimeLevel::Current, mode, &mut live.face_next)
+}
+
+/// The `n` substeps of patch `i` that follow one step of its parent (which
+/// has already run, with this patch's face buffers prepared from its state
+/// before that step). Each substep: re-voxelise if obstacles move, prepare
+/// the children's faces, temporal interpolation and rescaling, the patch's
+/// own step, then the children's substeps and their restrictions.
+fn substeps<B: RefineBackend>(
+    b: &B,
+    obstacles: &[Obstacle],
+    moving: bool,
+    patches: &mut [Patch<B>],
+    times: &mut StageTimes,
+    i: usize,
+    live: &mut Live<B>,
+    parent: &ParentView<'_>,
+    t0: f64,
+) -> Result<()> {
+    let n = patches[i].spec.ratio;
+    let depth = patches[i].depth;
+    let children: Vec<usize> = (0..patches.len()).filter(|&c| patches[c].parent == Some(i)).collect();
+    let params = StepParams::from_spec(&live.fine);
+    let span = step_span(patches, i);
+    for k in 1..=n {
+        let clock = Instant::now();
+        if moving {
+            let g = fine_geometry(obstacles, parent, &live.fine, &live.layout, live.fine_time);
+            if g.kind != live.geom.kind || g.velocity != live.geom.velocity {
+                b.set_geometry(&mut live.grid, &g)?;
+                b.refill(&mut live.grid, &uncovered_cells(&live.geom, &g))?;
+                live.geom = g;
+            }
+        }
+        times.lifecycle += clock.elapsed();
+        let s0 = Instant::now();
+        for &c in &children {
+            let mode = patches[c].spec.mode;
+            if let Some(cl) = patches[c].live.as_mut() {
+                prepare_faces(b, cl, &live.grid, mode)?;
+            }
+        }
+        times.spatial += s0.elapsed();
+        let c1 = Instant::now();
+        // (2) temporal interpolation at T + k/n, (3) rescaling, then the fine step.
+        b.temporal_interp(&live.face_prev, &live.face_next, k as f64 / n as f64, &mut live.face_tmp)?;
+        b.rescale(&mut live.face_tmp, &live.down)?;
+        let c2 = Instant::now();
+        b.stream_collide_patch(&mut live.grid, &live.face_tmp, &params)?;
+        times.temporal_rescale += c2 - c1;
+        let fine = c2.elapsed();
+        times.fine += fine;
+        times.fine_levels[depth - 1] += fine;
+        let tk = t0 + (k - 1) as f64 * span / n as f64;
+        live.fine_time = t0 + k as f64 * span / n as f64;
+        for &c in &children {
+            let Some(mut cl) = patches[c].live.take() else { continue };
+            let res = (|| {
+                let pv = ParentView { spec: &live.fine, geom: &live.geom };
+                substeps(b, obstacles, moving, patches, times, c, &mut cl, &pv, tk)?;
+                if patches[c].spec.coupling == Coupling::TwoWay {
+                    let r0 = Instant::now();
+                    restrict_into(b, &patches[c].spec, &mut cl, &pv, &mut live.grid, moving)?;
+                    times.restrict += r0.elapsed();
+                }
+                Ok(())
+            })();
+            patches[c].live = Some(cl);
+            res?;
+        }
+    }
+    Ok(())
+}
+
+/// Duration of one step of patch `i`'s parent, in coarse steps.
+fn step_span<B: RefineBackend>(patches: &[Patch<B>], i: usize) -> f64 {
+    match patches[i].parent {
+        None => 1.0,
+        Some(p) => step_span(patches, p) / patches[p].spec.ratio as f64,
+    }
+}
+
+/// Two-way coupling: the parent nodes inside the patch, one parent cell in
+/// from each of its interface faces (all the way to a face the patch shares
+/// with the domain), that are fluid on the parent and have a fluid fine
+/// stencil, take their state from the fine solution
+/// ([`RefineBackend::restrict`]). The node list is built once, and again
+/// every step while obstacles move.
+fn restrict_into<B: RefineBackend>(
+    b: &B,
+    setup: &PatchSpec,
+    live: &mut Live<B>,
+    parent: &ParentView<'_>,
+    parent_grid: &mut B::Grid,
+    moving: bool,
+) -> Result<()> {
+    if live.restrict.is_none() || moving {
+        let layout = restrict_layout(parent.spec, parent.geom, &live.fine, &live.geom);
+        live.restrict_nodes = layout.len();
+        live.restrict = Some(b.create_face_buffer(&layout)?);
+    }
+    let target = live.restrict.as_mut().expect("built above");
+    let p = StepParams::from_spec(parent.spec);
+    b.restrict(&live.grid, setup.restrict_mode(), &live.up, parent_grid, target, &p)
+}
+
+/// The parent nodes a patch restricts into under two-way coupling: inside
+/// the patch's box, at least one parent cell in from each of its interface
+/// faces (up to a face it shares with the domain), fluid on the parent, and
+/// with a fluid fine stencil. A layout over the parent grid, for
+/// [`RefineBackend::restrict`].
+pub fn restrict_layout(parent: &GridSpec, parent_geom: &Geometry, fine: &GridSpec, fine_geom: &Geometry) -> FaceLayout {
+    let lo = super::to_lattice(parent, fine.origin);
+    let d = fine.dims.arr();
+    let n = parent.spacing / fine.spacing;
+    let eps = 1e-9;
+    let nc = parent.dims.arr();
+    // Per axis, the parent index range [first, last] of the restricted box.
+    let range: [(i64, i64); 3] = std::array::from_fn(|a| {
+        let hi = lo[a] + (d[a] as f64 - 1.0) / n;
+        let margin = |f: usize| if fine.boundaries.faces[f] == FaceBc::Interface { 1.0 } else { 0.0 };
+        let first = ((lo[a] + margin(2 * a) - eps).ceil() as i64).max(0);
+        let last = ((hi - margin(2 * a + 1) + eps).floor() as i64).min(nc[a] as i64 - 1);
+        (first, last)
+    });
+    FaceLayout::from_cells(parent, |c| {
+        (0..3).all(|a| (c[a] as i64) >= range[a].0 && (c[a] as i64) <= range[a].1)
+            && !parent_geom.kind_at(parent.dims.idx(c[0], c[1], c[2])).is_solid()
+            && {
+                let x: [f64; 3] = std::array::from_fn(|a| parent.origin[a] + parent.spacing * c[a] as f64);
+                fluid_stencil(fine, fine_geom, x).is_some()
+            }
+    })
 }

@@ -16,7 +16,7 @@
 mod driver;
 mod sampling;
 
-pub use driver::{PatchId, PatchSchedule, Refined, StageTimes};
+pub use driver::{MAX_DEPTH, PatchId, PatchSchedule, Refined, StageTimes, restrict_layout};
 pub use sampling::FieldSampler;
 
 use crate::backend::{Backend, StepParams, feq};
@@ -36,6 +36,46 @@ pub enum InterpMode {
     /// part, then rebuild `f = f^eq(rho, u) + f^neq`. Reproduces linear
     /// velocity fields exactly (raw populations are quadratic in `u`).
     Moments,
+    /// As [`InterpMode::Moments`], but the non-equilibrium part of each
+    /// stencil cell is first replaced by its mean over the cell and its fluid
+    /// lattice neighbours inside the source grid (the cell and up to `q - 1`
+    /// others): the filter Lagrava et al. (2012) apply in the fine-to-coarse
+    /// restriction to keep high Reynolds numbers stable.
+    FilteredMoments,
+}
+
+impl InterpMode {
+    /// Spatial shader code: 0 populations, 1 moments, 2 filtered moments.
+    pub fn code(self) -> u32 {
+        match self {
+            InterpMode::Populations => 0,
+            InterpMode::Moments => 1,
+            InterpMode::FilteredMoments => 2,
+        }
+    }
+}
+
+/// Which way a patch and its parent grid exchange information.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Coupling {
+    /// The paper's scheme: the parent drives the patch's interface and never
+    /// reads the patch (the parent's solution is the same with or without it).
+    OneWay,
+    /// As one-way, and after each of the parent's steps the parent nodes
+    /// inside the patch (one parent cell in from its interface) take their
+    /// state from the fine solution ([`RefineBackend::restrict`]).
+    #[default]
+    TwoWay,
+}
+
+impl Coupling {
+    /// The scene-file spelling (`"one-way"`, `"two-way"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Coupling::OneWay => "one-way",
+            Coupling::TwoWay => "two-way",
+        }
+    }
 }
 
 /// Which stored state of the coarse grid a transform reads.
@@ -62,17 +102,37 @@ pub struct PatchSpec {
     pub ratio: usize,
     /// Interpolation mode (default: the paper's).
     pub mode: InterpMode,
+    /// One-way (the paper) or two-way (default) coupling with the parent grid.
+    pub coupling: Coupling,
+    /// Two-way only: filter the non-equilibrium part before restricting it
+    /// (Lagrava et al. 2012; [`InterpMode::FilteredMoments`]). Default off.
+    pub filter: bool,
 }
 
 impl PatchSpec {
     /// A patch of `dims` fine nodes with node 0 at `origin`, ratio `n`.
     pub fn new(origin: [f64; 3], dims: Dims, ratio: usize) -> Self {
-        Self { origin, dims, ratio, mode: InterpMode::Populations }
+        Self { origin, dims, ratio, mode: InterpMode::Populations, coupling: Coupling::TwoWay, filter: false }
     }
     /// Builder: interpolation mode.
     pub fn with_mode(mut self, mode: InterpMode) -> Self {
         self.mode = mode;
         self
+    }
+    /// Builder: coupling with the parent grid.
+    pub fn with_coupling(mut self, coupling: Coupling) -> Self {
+        self.coupling = coupling;
+        self
+    }
+    /// Builder: Lagrava's filter in the restriction (two-way only).
+    pub fn with_filter(mut self, filter: bool) -> Self {
+        self.filter = filter;
+        self
+    }
+    /// The interpolation mode of the fine-to-coarse restriction: moments
+    /// (exact for linear fields), filtered if asked.
+    pub fn restrict_mode(&self) -> InterpMode {
+        if self.filter { InterpMode::FilteredMoments } else { InterpMode::Moments }
     }
     /// Upper corner (last fine node) in coarse units.
     pub fn max_corner(&self) -> [f64; 3] {
@@ -96,11 +156,14 @@ pub fn rescale_factor(tau_c: f64, n: usize) -> f64 {
     tau_fine(tau_c, n) / (n as f64 * tau_c)
 }
 
-/// Checks a patch against the coarse grid; returns the fine grid's spec:
-/// spacing `1/n`, `tau_f` (eq. 3), force `F/n`, and per face either the
-/// domain's condition (a face that meets a non-periodic domain face, with its
-/// first node half a fine cell inside the wall; or a periodic axis the patch
-/// spans whole) or [`FaceBc::Interface`].
+/// Checks a patch against its parent grid (the coarse grid, or the patch it
+/// is nested in); returns the fine grid's spec: spacing `h_parent / n`,
+/// `tau_f` (eq. 3), force `F/n`, and per face either the parent's condition
+/// (a face that meets a non-periodic domain face, with its first node half a
+/// fine cell inside the wall; or a periodic axis the patch spans whole) or
+/// [`FaceBc::Interface`]. Positions are checked in the parent's lattice
+/// units (the domain's for the coarse grid). A patch nested in another must
+/// keep one parent cell away from the parent's interface faces.
 pub fn fine_spec(coarse: &GridSpec, p: &PatchSpec) -> Result<GridSpec> {
     let n = p.ratio;
     if n < 2 {
@@ -118,8 +181,10 @@ pub fn fine_spec(coarse: &GridSpec, p: &PatchSpec) -> Result<GridSpec> {
         ));
     }
     let nc = coarse.dims.arr();
-    let hi = p.max_corner();
     let nf = n as f64;
+    // The patch in the parent's lattice units (identical numbers on the coarse grid).
+    let origin = to_lattice(coarse, p.origin);
+    let hi: [f64; 3] = std::array::from_fn(|a| origin[a] + (d[a] as f64 - 1.0) / nf);
     let wall = -0.5 + 0.5 / nf;
     let eps = 1e-9;
     let mut faces = [FaceBc::Interface; 6];
@@ -127,12 +192,12 @@ pub fn fine_spec(coarse: &GridSpec, p: &PatchSpec) -> Result<GridSpec> {
         invalid("patch", format!("origin {:?}, dims {d:?}, ratio {n}", p.origin), format!("axis {a}: {why}"))
     };
     for a in 0..3 {
-        let k = p.origin[a] * 2.0 * nf;
+        let k = origin[a] * 2.0 * nf;
         if !p.origin[a].is_finite() || (k - k.round()).abs() > eps {
             return Err(invalid(
                 "patch.origin",
                 format!("{:?}", p.origin),
-                format!("axis {a}: must be a multiple of 1/(2n) = {} coarse cells", 0.5 / nf),
+                format!("axis {a}: must be a multiple of 1/(2n) = {} parent cells", 0.5 / nf),
             ));
         }
         let top = nc[a] as f64 - 1.0;
@@ -140,17 +205,35 @@ pub fn fine_spec(coarse: &GridSpec, p: &PatchSpec) -> Result<GridSpec> {
             if d[a] == n * nc[a] {
                 faces[2 * a] = FaceBc::Periodic;
                 faces[2 * a + 1] = FaceBc::Periodic;
-            } else if p.origin[a] < -eps || hi[a] > top + 1.0 - 1.0 / nf + eps {
+            } else if origin[a] < -eps || hi[a] > top + 1.0 - 1.0 / nf + eps {
                 return Err(out_of(
                     a,
-                    format!("nodes span [{}, {}] outside the periodic domain [0, {}]", p.origin[a], hi[a], top + 1.0),
+                    format!("nodes span [{}, {}] outside the periodic domain [0, {}]", origin[a], hi[a], top + 1.0),
                 ));
             }
             continue;
         }
         for (s, (pos, wall_pos, inside)) in
-            [(p.origin[a], wall, p.origin[a] >= -eps), (hi[a], top - wall, hi[a] <= top + eps)].into_iter().enumerate()
+            [(origin[a], wall, origin[a] >= -eps), (hi[a], top - wall, hi[a] <= top + eps)].into_iter().enumerate()
         {
+            let parent_face = coarse.boundaries.faces[2 * a + s];
+            if parent_face == FaceBc::Interface {
+                // Nested: the child's interface stencils must not lean on the
+                // parent's own interface layer.
+                let (lo_ok, hi_ok) = (origin[a] >= 1.0 - eps, hi[a] <= top - 1.0 + eps);
+                if (s == 0 && !lo_ok) || (s == 1 && !hi_ok) {
+                    return Err(out_of(
+                        a,
+                        format!(
+                            "nodes span [{}, {}] in parent cells; a nested patch must stay at least one parent cell inside the parent's interface [1, {}]",
+                            origin[a],
+                            hi[a],
+                            top - 1.0
+                        ),
+                    ));
+                }
+                continue;
+            }
             if inside {
                 continue;
             }
@@ -158,17 +241,17 @@ pub fn fine_spec(coarse: &GridSpec, p: &PatchSpec) -> Result<GridSpec> {
                 return Err(out_of(
                     a,
                     format!(
-                        "node at {pos} lies outside the coarse nodes [0, {top}]; a patch meeting the domain face puts its node at {wall_pos}"
+                        "node at {pos} lies outside the parent nodes [0, {top}]; a patch meeting the domain face puts its node at {wall_pos}"
                     ),
                 ));
             }
-            faces[2 * a + s] = coarse.boundaries.faces[2 * a + s];
+            faces[2 * a + s] = parent_face;
         }
     }
     Ok(GridSpec {
         dims: p.dims,
         origin: p.origin,
-        spacing: 1.0 / nf,
+        spacing: coarse.spacing / nf,
         tau: tau_fine(coarse.tau, n),
         force: coarse.force.map(|f| f / nf),
         boundaries: Boundaries { faces },
@@ -251,11 +334,23 @@ impl FaceLayout {
     }
 }
 
-/// Trilinear stencil of a domain point on the coarse grid: 8 cell indices and
-/// weights (eq. 2). Periodic axes wrap; elsewhere a point outside the node
-/// range extrapolates linearly from the two boundary nodes.
-pub fn stencil(coarse: &GridSpec, p: [f64; 3]) -> [(usize, f64); 8] {
-    let n = coarse.dims.arr();
+/// Trilinear stencil of a domain point on a grid (the coarse grid, or a
+/// patch as the source of a nested patch or of a restriction): 8 cell indices
+/// and weights (eq. 2). The point is mapped to the grid's lattice by its
+/// origin and spacing (exactly the point itself on the coarse grid). Periodic
+/// axes wrap; elsewhere a point outside the node range extrapolates linearly
+/// from the two boundary nodes.
+pub fn stencil(grid: &GridSpec, p: [f64; 3]) -> [(usize, f64); 8] {
+    lattice_stencil(grid, to_lattice(grid, p))
+}
+
+/// Domain point `p` in the lattice coordinates of `grid` (node `i` at `i`).
+pub fn to_lattice(grid: &GridSpec, p: [f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|a| (p[a] - grid.origin[a]) / grid.spacing)
+}
+
+fn lattice_stencil(grid: &GridSpec, p: [f64; 3]) -> [(usize, f64); 8] {
+    let n = grid.dims.arr();
     let mut idx = [[0usize; 2]; 3];
     let mut t = [0.0f64; 3];
     for a in 0..3 {
@@ -264,7 +359,7 @@ pub fn stencil(coarse: &GridSpec, p: [f64; 3]) -> [(usize, f64); 8] {
             t[a] = 0.0;
             continue;
         }
-        if coarse.boundaries.periodic_axis(a) {
+        if grid.boundaries.periodic_axis(a) {
             let f = p[a].floor();
             let i0 = (f as i64).rem_euclid(n[a] as i64) as usize;
             idx[a] = [i0, (i0 + 1) % n[a]];
@@ -280,23 +375,24 @@ pub fn stencil(coarse: &GridSpec, p: [f64; 3]) -> [(usize, f64); 8] {
         let w = (if bx == 1 { t[0] } else { 1.0 - t[0] })
             * (if by == 1 { t[1] } else { 1.0 - t[1] })
             * (if bz == 1 { t[2] } else { 1.0 - t[2] });
-        (coarse.dims.idx(idx[0][bx], idx[1][by], idx[2][bz]), w)
+        (grid.dims.idx(idx[0][bx], idx[1][by], idx[2][bz]), w)
     })
 }
 
 /// Drops solid stencil nodes and renormalises the remaining weights; where
 /// a point extrapolates and a node is solid, falls back to clamped weights.
 /// Returns `None` when no fluid node is left (the fine node is then solid).
-pub fn fluid_stencil(coarse: &GridSpec, geom: &Geometry, p: [f64; 3]) -> Option<[(usize, f64); 8]> {
-    let mut s = stencil(coarse, p);
+pub fn fluid_stencil(grid: &GridSpec, geom: &Geometry, p: [f64; 3]) -> Option<[(usize, f64); 8]> {
+    let x = to_lattice(grid, p);
+    let mut s = lattice_stencil(grid, x);
     let solid = |c: usize| geom.kind_at(c).is_solid();
     if s.iter().all(|&(c, _)| !solid(c)) {
         return Some(s);
     }
     if s.iter().any(|&(_, w)| w < 0.0) {
-        let n = coarse.dims.arr();
-        let q: [f64; 3] = std::array::from_fn(|a| p[a].clamp(0.0, n[a] as f64 - 1.0));
-        s = stencil(coarse, q);
+        let n = grid.dims.arr();
+        let q: [f64; 3] = std::array::from_fn(|a| x[a].clamp(0.0, n[a] as f64 - 1.0));
+        s = lattice_stencil(grid, q);
     }
     let sum: f64 = s.iter().filter(|&&(c, _)| !solid(c)).map(|&(_, w)| w).sum();
     if sum <= 1e-12 {
@@ -306,6 +402,27 @@ pub fn fluid_stencil(coarse: &GridSpec, geom: &Geometry, p: [f64; 3]) -> Option<
         e.1 = if solid(e.0) { 0.0 } else { e.1 / sum };
     }
     Some(s)
+}
+
+/// The cells whose non-equilibrium parts [`InterpMode::FilteredMoments`]
+/// averages for stencil cell `c`: `c` itself, then each neighbour `c + e_q`
+/// (`q = 1..Q`) that lies inside the grid (no wrapping) and is not solid.
+pub fn filter_cells<L: Lattice>(grid: &GridSpec, geom: &Geometry, c: usize) -> Vec<usize> {
+    let d = grid.dims;
+    let p = d.coords(c);
+    let n = d.arr();
+    let mut out = vec![c];
+    for q in 1..L::Q {
+        let e = L::E[q];
+        let s: [i64; 3] = std::array::from_fn(|a| p[a] as i64 + e[a] as i64);
+        if (0..3).all(|a| s[a] >= 0 && s[a] < n[a] as i64) {
+            let nc = d.idx(s[0] as usize, s[1] as usize, s[2] as usize);
+            if !geom.kind_at(nc).is_solid() {
+                out.push(nc);
+            }
+        }
+    }
+    out
 }
 
 /// Temporal interpolation (eq. 1): `out = (1 - w) a + w b`, with `w = k/n`
@@ -389,10 +506,45 @@ impl Rescale {
         match self.trt {
             Some(t) => (t.factor_minus, t.coarse_force, t.fine_force),
             None => {
-                let a = self.force_coef / (1.0 - self.factor).max(f64::MIN_POSITIVE);
+                // factor = 1 (no change) leaves the force weight irrelevant.
+                let d = 1.0 - self.factor;
+                let a = if d.abs() > 1e-300 { self.force_coef / d } else { 0.0 };
                 (self.factor, [a; 2], [a; 2])
             }
         }
+    }
+
+    /// Fine to coarse (the restriction of two-way coupling): the inverse of
+    /// [`Rescale::for_collision`] for a patch of ratio `n` on a parent with
+    /// `tau_c`, operator `c` and uniform force `force_c`. It acts on the
+    /// fine grid's pre-collision populations, so its force is the fine one,
+    /// `F_f = F_c / n` (the `F/2` in `u` and the Guo parts use it); the
+    /// non-equilibrium factor is `n tau_c / tau_f`; the Guo part
+    /// `(tau_f - 1/2) S_i(F_f) = (tau_c - 1/2) S_i(F_c)` is kept unscaled
+    /// (docs/numerics.md, "Two-way coupling").
+    pub fn fine_to_coarse(c: &crate::grid::Collision, tau_c: f64, n: usize, force_c: [f64; 3]) -> Self {
+        use crate::grid::Collision;
+        let nf = n as f64;
+        let tau_f = tau_fine(tau_c, n);
+        let factor = nf * tau_c / tau_f;
+        let force = force_c.map(|v| v / nf);
+        let mut r = Self { factor, force, force_coef: (1.0 - factor) * (tau_f - 0.5), trt: None, regularize: false };
+        match *c {
+            Collision::Bgk => {}
+            Collision::Regularized => r.regularize = true,
+            Collision::Trt { .. } => {
+                let minus = |tau: f64| 1.0 / c.omega_minus(1.0 / tau);
+                let (mc, mf) = (minus(tau_c), minus(tau_f));
+                r.trt = Some(TrtRescale {
+                    factor_minus: nf * mc / mf,
+                    // Taken out with the fine weights, put back with the
+                    // coarse ones in units of S(F_f) = S(F_c)/n.
+                    coarse_force: [tau_f - 0.5, mf - 0.5],
+                    fine_force: [nf * (tau_c - 0.5), nf * (mc - 0.5)],
+                });
+            }
+        }
+        r
     }
 
     /// A bare factor, no force (tests, inverse transforms).
@@ -572,9 +724,31 @@ pub trait RefineBackend: Backend {
     fn fill_patch(&self, fine: &mut Self::Grid, face: &Self::FaceBuffer, p: &StepParams<Self::Real>) -> Result<()>;
 
     /// Moves the fine grid's data by `by` cells: afterwards node `x` holds
-    /// what node `x + by` held (the patch moved by `+by` fine cells). Nodes
-    /// with no source keep stale values and must be filled.
+    /// what node `x + by` held (the patch moved by `+by` fine cells), and the
+    /// grid's origin has moved by `by` times its spacing (so stencils of a
+    /// nested patch or a restriction that read this grid see it where it is).
+    /// Nodes with no source keep stale values and must be filled.
     fn shift_patch(&self, fine: &mut Self::Grid, by: [i32; 3]) -> Result<()>;
+
+    /// Fine-to-coarse restriction (two-way coupling). `target`'s layout is
+    /// over the coarse (parent) grid: its cells are the coarse nodes to
+    /// overwrite, its positions their domain positions. For each node:
+    /// the fine grid's pre-collision populations of its current time (the
+    /// pull of its previous buffer, [`TimeLevel::Previous`]) interpolated at
+    /// the node with `mode` (moments, or filtered moments: the spatial
+    /// transform with the fine grid as source), rescaled with `r`
+    /// ([`Rescale::fine_to_coarse`]), collided once with `p` and the coarse
+    /// grid's operator, and written into the coarse grid's current buffer
+    /// only (its previous buffer keeps the state of the step before).
+    fn restrict(
+        &self,
+        fine: &Self::Grid,
+        mode: InterpMode,
+        r: &Rescale,
+        coarse: &mut Self::Grid,
+        target: &mut Self::FaceBuffer,
+        p: &StepParams<Self::Real>,
+    ) -> Result<()>;
 }
 
 /// Per-direction values to add to stored populations to get plain ones.
