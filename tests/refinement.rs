@@ -3,7 +3,7 @@
 //! coupling (coarse bit-identical), dynamic and moving patches.
 
 use lbm::core::prelude::*;
-use lbm::core::refine::{InterpMode, PatchId, PatchSchedule, PatchSpec, Refined};
+use lbm::core::refine::{Coupling, InterpMode, PatchId, PatchSchedule, PatchSpec, Refined};
 use std::f64::consts::PI;
 
 type B = CpuBackend<D3Q19, f64>;
@@ -60,11 +60,19 @@ fn uniform_flow_through_a_patch_stays_uniform() {
 /// Channel between walls at y = -1/2 and y = h - 1/2 (coarse units), periodic
 /// in x and z; a patch meeting both walls covers the middle of x and all of z.
 /// Returns (coarse rel L2, fine rel L2, max interface jump / umax).
-fn channel(n: usize, mode: InterpMode, lid: f64, force: f64, steps: u64) -> (f64, f64, f64) {
-    channel_with(n, mode, Collision::Bgk, lid, force, steps)
+fn channel(n: usize, mode: InterpMode, coupling: Coupling, lid: f64, force: f64, steps: u64) -> (f64, f64, f64) {
+    channel_with(n, mode, coupling, Collision::Bgk, lid, force, steps)
 }
 
-fn channel_with(n: usize, mode: InterpMode, collision: Collision, lid: f64, force: f64, steps: u64) -> (f64, f64, f64) {
+fn channel_with(
+    n: usize,
+    mode: InterpMode,
+    coupling: Coupling,
+    collision: Collision,
+    lid: f64,
+    force: f64,
+    steps: u64,
+) -> (f64, f64, f64) {
     let h = 12usize;
     let tau = 0.8;
     let nu = (tau - 0.5) / 3.0;
@@ -82,7 +90,9 @@ fn channel_with(n: usize, mode: InterpMode, collision: Collision, lid: f64, forc
     let nf = n as f64;
     let origin = [8.0, -0.5 + 0.5 / nf, 0.0];
     let dims = Dims::new(8 * n + 1, h * n, 4 * n);
-    let id = r.add_patch(PatchSpec::new(origin, dims, n).with_mode(mode), None, PatchSchedule::ALWAYS).unwrap();
+    let id = r
+        .add_patch(PatchSpec::new(origin, dims, n).with_mode(mode).with_coupling(coupling), None, PatchSchedule::ALWAYS)
+        .unwrap();
     r.run(steps).unwrap();
     let cf = r.coarse().fields().unwrap();
     let ff = r.patch_fields(id).unwrap().unwrap();
@@ -116,12 +126,12 @@ fn channel_with(n: usize, mode: InterpMode, collision: Collision, lid: f64, forc
 }
 
 #[test]
-fn couette_and_poiseuille_crossing_a_patch() {
+fn couette_and_poiseuille_crossing_a_one_way_patch() {
     for n in [2usize, 3] {
         for mode in [InterpMode::Populations, InterpMode::Moments] {
-            let (ce, fe, jump) = channel(n, mode, 0.02, 0.0, 2500);
+            let (ce, fe, jump) = channel(n, mode, Coupling::OneWay, 0.02, 0.0, 2500);
             println!(
-                "Couette n = {n} {mode:?}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max"
+                "one-way Couette n = {n} {mode:?}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max"
             );
             // Half-way bounce-back is exact for a linear profile on both grids
             // (1e-6: what is left of the start-up after 2500 steps).
@@ -132,9 +142,9 @@ fn couette_and_poiseuille_crossing_a_patch() {
             // in a whole run are terms the rescaling does not carry, of order
             // u^2 grad u.)
             assert!(jump < 1e-4, "jump {jump}");
-            let (ce, fe, jump) = channel(n, mode, 0.0, 2e-5, 2500);
+            let (ce, fe, jump) = channel(n, mode, Coupling::OneWay, 0.0, 2e-5, 2500);
             println!(
-                "Poiseuille n = {n} {mode:?}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max"
+                "one-way Poiseuille n = {n} {mode:?}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max"
             );
             // Against the parabola at the same points, the fine solution must do
             // at least as well as the coarse one; the interface jump stays below
@@ -146,18 +156,50 @@ fn couette_and_poiseuille_crossing_a_patch() {
 }
 
 #[test]
+fn couette_and_poiseuille_crossing_a_two_way_patch() {
+    // Two-way patches interpolate moments (tri-quadratic): with the paper's
+    // trilinear populations the interface falls short of a parabola by
+    // u'' h^2 / 8 and two-way coupling feeds that back into the coarse grid
+    // every step (docs/numerics.md, measured there).
+    for n in [2usize, 3] {
+        for mode in [InterpMode::Moments] {
+            let (ce, fe, jump) = channel(n, mode, Coupling::TwoWay, 0.02, 0.0, 2500);
+            println!(
+                "two-way Couette n = {n} {mode:?}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max"
+            );
+            // The restriction is exact for a linear profile (tests/two_way.rs),
+            // so what the coarse grid gets from the patch is the seam the
+            // one-way test bounds: within 1e-4 of u_max everywhere.
+            assert!(ce < 1e-4 && fe < 1e-4 && jump < 1e-4, "{ce} {fe} {jump}");
+            let (ce1, fe1, _) = channel(n, mode, Coupling::OneWay, 0.0, 2e-5, 2500);
+            let (ce, fe, jump) = channel(n, mode, Coupling::TwoWay, 0.0, 2e-5, 2500);
+            println!(
+                "two-way Poiseuille n = {n} {mode:?}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max (one-way: coarse {ce1:.2e}, fine {fe1:.2e})"
+            );
+            // The fine solution no longer inherits the coarse flow-rate deficit
+            // (docs/numerics.md): it must beat the one-way patch.
+            assert!(fe < fe1, "two-way fine error {fe} not below one-way {fe1}");
+            assert!(jump < 0.02);
+        }
+    }
+}
+
+#[test]
 fn poiseuille_crossing_a_patch_with_trt_and_regularised() {
     // Patches inherit the collision operator; the rescaling follows it
     // (docs/numerics.md). Same expectation as for BGK: against the parabola
-    // at the same points the fine solution is no worse than the coarse one.
+    // at the same points the fine solution is no worse than the coarse one,
+    // and two-way beats one-way on the patch.
     for c in [Collision::Trt { magic: 3.0 / 16.0 }, Collision::Regularized] {
-        let (ce, fe, jump) = channel_with(2, InterpMode::Populations, c, 0.0, 2e-5, 2500);
+        let (ce, fe, jump) = channel_with(2, InterpMode::Populations, Coupling::OneWay, c, 0.0, 2e-5, 2500);
+        let (ce2, fe2, jump2) = channel_with(2, InterpMode::Moments, Coupling::TwoWay, c, 0.0, 2e-5, 2500);
         println!(
-            "Poiseuille n = 2 {}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max",
+            "Poiseuille n = 2 {}: one-way coarse L2 {ce:.2e}, fine L2 {fe:.2e}, jump {jump:.2e}; two-way coarse {ce2:.2e}, fine {fe2:.2e}, jump {jump2:.2e} of u_max",
             c.name()
         );
         assert!(fe <= ce, "fine error {fe} above coarse {ce}");
-        assert!(jump < 0.02);
+        assert!(fe2 < fe, "two-way fine error {fe2} not below one-way {fe}");
+        assert!(jump < 0.02 && jump2 < 0.02);
     }
 }
 
@@ -228,14 +270,14 @@ fn coarse_is_bit_identical_with_and_without_patches() {
     let mut r = refined(spec, vec![sph]);
     let a = r
         .add_patch(
-            PatchSpec::new([5.0, 3.5, 3.0], Dims::new(21, 18, 19), 2),
+            PatchSpec::new([5.0, 3.5, 3.0], Dims::new(21, 18, 19), 2).with_coupling(Coupling::OneWay),
             None,
             PatchSchedule { start: 5, stop: Some(15) },
         )
         .unwrap();
     let b = r
         .add_patch(
-            PatchSpec::new([17.0, 4.0, 4.0], Dims::new(13, 13, 13), 3),
+            PatchSpec::new([17.0, 4.0, 4.0], Dims::new(13, 13, 13), 3).with_coupling(Coupling::OneWay),
             None,
             PatchSchedule { start: 0, stop: None },
         )

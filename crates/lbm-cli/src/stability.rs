@@ -385,8 +385,7 @@ fn run_all(cases: &[Case], steps: u64, jobs: usize) -> Result<Vec<CaseResult>, S
 fn patch_spec(n: usize) -> PatchSpec {
     // The map's patch rows are the paper's one-way scheme (the coarse grid
     // is the uniform run's, which the stability test relies on).
-    PatchSpec::new(PATCH_LO, Dims::new(PATCH_SPAN[0] * n + 1, PATCH_SPAN[1] * n + 1, PATCH_SPAN[2] * n + 1), n)
-        .with_coupling(lbm_core::refine::Coupling::OneWay)
+    PatchSpec::paper(PATCH_LO, Dims::new(PATCH_SPAN[0] * n + 1, PATCH_SPAN[1] * n + 1, PATCH_SPAN[2] * n + 1), n)
 }
 
 /// The channel: velocity inlet at x = 0, pressure outlet at x = max,

@@ -640,9 +640,13 @@ impl SceneFile {
                 return None;
             }
         };
-        let spec = PatchSpec::new(origin, Dims::new(pd.dims[0], pd.dims[1], pd.dims[2]), pd.ratio)
-            .with_coupling(coupling)
-            .with_filter(pd.filter && coupling == Coupling::TwoWay);
+        // One-way is the paper's scheme (trilinear populations); two-way
+        // interpolates moments tri-quadratically (docs/numerics.md).
+        let dims = Dims::new(pd.dims[0], pd.dims[1], pd.dims[2]);
+        let spec = match coupling {
+            Coupling::OneWay => PatchSpec::paper(origin, dims, pd.ratio),
+            Coupling::TwoWay => PatchSpec::new(origin, dims, pd.ratio).with_filter(pd.filter),
+        };
         let grid = match fine_spec(&parent_grid, &spec) {
             Ok(g) => g,
             Err(e) => {

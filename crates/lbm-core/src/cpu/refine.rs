@@ -12,8 +12,8 @@ use crate::geometry::{Source, pull_source};
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 use crate::refine::{
-    FaceLayout, InterpMode, RefineBackend, Rescale, TimeLevel, filter_cells, fluid_stencil, rescale, shift_of,
-    temporal_interp,
+    FaceLayout, InterpMode, RefineBackend, Rescale, STENCIL_LEN, Stencil, TimeLevel, filter_cells, mode_stencil, rescale,
+    shift_of, temporal_interp,
 };
 
 /// A face buffer in host memory: pre-collision populations over a layout,
@@ -31,11 +31,11 @@ pub struct CpuFace<R> {
 /// builds it once).
 #[derive(Clone, Debug)]
 struct SpatialCache<R> {
-    /// [`CpuGrid::geom_key`] of the coarse grid it was built for, and
-    /// whether it holds the filter's neighbour lists.
-    key: (u64, bool),
-    /// Per node: up to 8 (index into `cells`, weight); `None`: no fluid neighbour.
-    stencils: Vec<Option<[(u32, R); 8]>>,
+    /// [`CpuGrid::geom_key`] of the coarse grid it was built for, and the
+    /// mode (stencil order, the filter's neighbour lists).
+    key: (u64, InterpMode),
+    /// Per node: up to [`STENCIL_LEN`] (index into `cells`, weight); `None`: no fluid neighbour.
+    stencils: Vec<Option<[(u32, R); STENCIL_LEN]>>,
     /// Per cell and direction: the pre-collision value is `buf[offset] + add`
     /// (a plain pull, or a bounce-back with Ladd's term).
     pulls: Vec<[(u32, R); MAX_Q]>,
@@ -46,10 +46,11 @@ struct SpatialCache<R> {
 }
 
 impl<R: Real> SpatialCache<R> {
-    fn build<L: Lattice>(coarse: &CpuGrid<R>, layout: &FaceLayout, filtered: bool) -> Self {
+    fn build<L: Lattice>(coarse: &CpuGrid<R>, layout: &FaceLayout, mode: InterpMode) -> Self {
         let n = coarse.spec.dims.cells();
-        let st: Vec<Option<[(usize, f64); 8]>> =
-            layout.positions.par_iter().map(|&p| fluid_stencil(&coarse.spec, &coarse.geom, p)).collect();
+        let filtered = mode == InterpMode::FilteredMoments;
+        let st: Vec<Option<Stencil>> =
+            layout.positions.par_iter().map(|&p| mode_stencil(mode, &coarse.spec, &coarse.geom, p)).collect();
         let mut centres: Vec<usize> =
             st.iter().flatten().flat_map(|s| s.iter().filter(|e| e.1 != 0.0).map(|e| e.0)).collect();
         centres.sort_unstable();
@@ -101,7 +102,7 @@ impl<R: Real> SpatialCache<R> {
                 })
             })
             .collect();
-        Self { key: (coarse.geom_key, filtered), stencils, pulls, filter }
+        Self { key: (coarse.geom_key, mode), stencils, pulls, filter }
     }
 }
 
@@ -150,8 +151,8 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         let half = R::from_f64(0.5);
         let force = coarse.spec.force.map(R::from_f64);
         let filtered = mode == InterpMode::FilteredMoments;
-        if face.cache.as_ref().is_none_or(|c| c.key != (coarse.geom_key, filtered)) {
-            face.cache = Some(self.run(|| SpatialCache::build::<L>(coarse, &face.layout, filtered)));
+        if face.cache.as_ref().is_none_or(|c| c.key != (coarse.geom_key, mode)) {
+            face.cache = Some(self.run(|| SpatialCache::build::<L>(coarse, &face.layout, mode)));
         }
         let cache = face.cache.as_ref().expect("built above");
         let nodes: Vec<[R; MAX_Q]> = self.run(|| {

@@ -403,7 +403,12 @@ impl<B: RefineBackend> Refined<B> {
         b.shift_patch(&mut live.grid, by.map(|v| v as i32))?;
         live.layout = layout;
         live.fine = fine;
+        // Cells the obstacle left since the last substep's geometry (seen at
+        // their shifted place) are refilled as in a substep; the uncovered
+        // slab is filled from the parent below.
+        let before = shifted_geometry(&live.geom, by);
         b.set_geometry(&mut live.grid, &geom)?;
+        b.refill(&mut live.grid, &uncovered_cells(&before, &geom))?;
         live.geom = geom;
         for f in [&mut live.face_prev, &mut live.face_next, &mut live.face_tmp] {
             *f = b.create_face_buffer(&live.layout)?;
@@ -745,7 +750,8 @@ pub fn restrict_layout(parent: &GridSpec, parent_geom: &Geometry, fine: &GridSpe
     // Per axis, the parent index range [first, last] of the restricted box.
     let range: [(i64, i64); 3] = std::array::from_fn(|a| {
         let hi = lo[a] + (d[a] as f64 - 1.0) / n;
-        let margin = |f: usize| if fine.boundaries.faces[f] == FaceBc::Interface { 1.0 } else { 0.0 };
+        let mm: f64 = std::env::var("LBM_MARGIN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
+        let margin = |f: usize| if fine.boundaries.faces[f] == FaceBc::Interface { mm } else { 0.0 };
         let first = ((lo[a] + margin(2 * a) - eps).ceil() as i64).max(0);
         let last = ((hi - margin(2 * a + 1) + eps).floor() as i64).min(nc[a] as i64 - 1);
         (first, last)
@@ -758,4 +764,22 @@ pub fn restrict_layout(parent: &GridSpec, parent_geom: &Geometry, fine: &GridSpe
                 fluid_stencil(fine, fine_geom, x).is_some()
             }
     })
+}
+
+/// `g` with its cells moved as `shift_patch` moves the data: cell `x` takes
+/// what cell `x + by` held; cells with no source are fluid.
+fn shifted_geometry(g: &Geometry, by: [i64; 3]) -> Geometry {
+    let d = g.dims;
+    let n = d.arr();
+    let mut out = Geometry { dims: d, kind: vec![0; d.cells()], solid_id: vec![0; d.cells()], velocity: g.velocity.clone() };
+    for c in 0..d.cells() {
+        let x = d.coords(c);
+        let s: [i64; 3] = std::array::from_fn(|a| x[a] as i64 + by[a]);
+        if (0..3).all(|a| s[a] >= 0 && s[a] < n[a] as i64) {
+            let src = d.idx(s[0] as usize, s[1] as usize, s[2] as usize);
+            out.kind[c] = g.kind[src];
+            out.solid_id[c] = g.solid_id[src];
+        }
+    }
+    out
 }

@@ -100,7 +100,7 @@ pub struct PatchSpec {
     pub dims: Dims,
     /// Refinement ratio `n = dx_c / dx_f >= 2`.
     pub ratio: usize,
-    /// Interpolation mode (default: the paper's).
+    /// Interpolation mode (default: moments; the paper's is [`InterpMode::Populations`]).
     pub mode: InterpMode,
     /// One-way (the paper) or two-way (default) coupling with the parent grid.
     pub coupling: Coupling,
@@ -110,9 +110,16 @@ pub struct PatchSpec {
 }
 
 impl PatchSpec {
-    /// A patch of `dims` fine nodes with node 0 at `origin`, ratio `n`.
+    /// A patch of `dims` fine nodes with node 0 at `origin`, ratio `n`, in
+    /// the project's normal mode: two-way coupled, moments interpolated
+    /// (tri-quadratic, [`mode_stencil`]), no filter.
     pub fn new(origin: [f64; 3], dims: Dims, ratio: usize) -> Self {
-        Self { origin, dims, ratio, mode: InterpMode::Populations, coupling: Coupling::TwoWay, filter: false }
+        Self { origin, dims, ratio, mode: InterpMode::Moments, coupling: Coupling::TwoWay, filter: false }
+    }
+    /// The paper's scheme: one-way coupled, trilinear interpolation of the
+    /// raw populations (eq. 2).
+    pub fn paper(origin: [f64; 3], dims: Dims, ratio: usize) -> Self {
+        Self { mode: InterpMode::Populations, coupling: Coupling::OneWay, ..Self::new(origin, dims, ratio) }
     }
     /// Builder: interpolation mode.
     pub fn with_mode(mut self, mode: InterpMode) -> Self {
@@ -402,6 +409,63 @@ pub fn fluid_stencil(grid: &GridSpec, geom: &Geometry, p: [f64; 3]) -> Option<[(
         e.1 = if solid(e.0) { 0.0 } else { e.1 / sum };
     }
     Some(s)
+}
+
+/// Entries of a [`mode_stencil`]: 27 for tri-quadratic interpolation (a
+/// trilinear stencil fills the first 8, the rest have weight 0).
+pub const STENCIL_LEN: usize = 27;
+
+/// Cell indices and weights of one interpolated point; weight 0 = unused.
+pub type Stencil = [(usize, f64); STENCIL_LEN];
+
+/// The stencil that `mode` interpolates with at domain point `p` of `grid`:
+/// trilinear for the paper's [`InterpMode::Populations`] (eq. 2), and for
+/// the moment modes tri-quadratic Lagrange interpolation over the 3x3x3
+/// nodes around the nearest node (exact for quadratic fields: trilinear
+/// interpolation of a parabolic profile falls short by `u'' h^2 / 8`, and
+/// under two-way coupling that shortfall is fed back into the parent every
+/// step). Where any of the 27 nodes is solid, or an axis has fewer than 3
+/// nodes, the moment modes fall back to [`fluid_stencil`]. `None` when no
+/// fluid node is left.
+pub fn mode_stencil(mode: InterpMode, grid: &GridSpec, geom: &Geometry, p: [f64; 3]) -> Option<Stencil> {
+    let pad = |s: [(usize, f64); 8]| -> Stencil { std::array::from_fn(|k| if k < 8 { s[k] } else { (0, 0.0) }) };
+    if mode == InterpMode::Populations {
+        return fluid_stencil(grid, geom, p).map(pad);
+    }
+    match quadratic_stencil(grid, to_lattice(grid, p)) {
+        Some(q) if q.iter().all(|&(c, w)| w == 0.0 || !geom.kind_at(c).is_solid()) => Some(q),
+        _ => fluid_stencil(grid, geom, p).map(pad),
+    }
+}
+
+/// Tri-quadratic Lagrange weights at lattice point `x` over the nodes
+/// `c - 1, c, c + 1` per axis, `c` the nearest node (moved inward at a
+/// non-periodic edge, where the weights extrapolate); `None` if an axis has
+/// fewer than 3 nodes.
+fn quadratic_stencil(grid: &GridSpec, x: [f64; 3]) -> Option<Stencil> {
+    let n = grid.dims.arr();
+    let mut idx = [[0usize; 3]; 3];
+    let mut w = [[0.0f64; 3]; 3];
+    for a in 0..3 {
+        if n[a] < 3 {
+            return None;
+        }
+        let c = x[a].round();
+        let (centre, s) = if grid.boundaries.periodic_axis(a) {
+            (c as i64, x[a] - c)
+        } else {
+            let cc = c.clamp(1.0, n[a] as f64 - 2.0);
+            (cc as i64, x[a] - cc)
+        };
+        for (k, d) in [-1i64, 0, 1].into_iter().enumerate() {
+            idx[a][k] = (centre + d).rem_euclid(n[a] as i64) as usize;
+        }
+        w[a] = [0.5 * s * (s - 1.0), 1.0 - s * s, 0.5 * s * (s + 1.0)];
+    }
+    Some(std::array::from_fn(|k| {
+        let (i, j, l) = (k % 3, (k / 3) % 3, k / 9);
+        (grid.dims.idx(idx[0][i], idx[1][j], idx[2][l]), w[0][i] * w[1][j] * w[2][l])
+    }))
 }
 
 /// The cells whose non-equilibrium parts [`InterpMode::FilteredMoments`]
