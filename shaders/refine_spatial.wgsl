@@ -1,13 +1,16 @@
 // Spatial interpolation (paper eq. 2; twin of spatial_interp in lbm-core's
 // cpu/refine.rs): the pre-collision populations of a source grid at a time
-// level, trilinearly interpolated at every node of a face buffer. The
+// level, interpolated at every node of a face buffer. The
 // source is the coarse grid (filling a patch's interface), or a patch (a
 // nested patch, or the fine-to-coarse restriction).
 //
 // Bindings: group 0 the source grid, group 1 `src` (its previous or current
 // buffer: their pulls are the pre-collision states of T and T + 1), group 3
-// the face buffer (shared/refine.wgsl) with the stencils. One invocation
-// per node.
+// the face buffer (shared/refine.wgsl) with the stencils: 27 entries per
+// node from lbm_core::refine::mode_stencil (mode 0 trilinear, eq. 2, in the
+// first 8 entries; modes 1 and 2 tri-quadratic, or trilinear near solids),
+// summed in stencil order with weight-0 entries skipped, as the CPU does.
+// One invocation per node.
 //
 // Each stencil cell's populations come from the same pull rule as the step
 // (pull_source in shared/common.wgsl: wrap, clamp, bounce-back with Ladd's
@@ -98,8 +101,8 @@ fn refine_spatial(
     var out: array<f32, Q>;
     var rd = 0.0;
     var u = vec3<f32>(0.0);
-    for (var s = 0u; s < 8u; s++) {
-        let st = stencils[8u * k + s];
+    for (var s = 0u; s < STENCIL_LEN; s++) {
+        let st = stencils[STENCIL_LEN * k + s];
         if (st.w == 0.0) {
             continue;
         }

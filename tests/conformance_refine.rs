@@ -29,7 +29,7 @@ use std::any::TypeId;
 use lbm::core::prelude::*;
 use lbm::core::refine::{
     FaceLayout, InterpMode, PatchId, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, TimeLevel, fine_spec,
-    fluid_stencil,
+    fluid_stencil, mode_stencil,
 };
 
 /// The backends under test (`Clone`: the driver owns its backend).
@@ -45,7 +45,7 @@ fn reference() -> Cpu {
 // ---------------------------------------------------------------- tolerances
 
 /// One transform in f32 on values of size <= 1: at most a few dozen
-/// roundings of about 6e-8 each (a stencil of 8 pulls times weights, or the
+/// roundings of about 6e-8 each (a stencil of up to 27 pulls times weights, or the
 /// moments, f^eq and a BGK update of 19 values), and the GPU compiler may
 /// contract a * b + c into an FMA, which rounds differently.
 const TRANSFORM: Tol =
@@ -202,6 +202,21 @@ fn spatial_interp_matches<B: Rb>(b: &B) {
         let p = patch_for(n);
         let (g, r) = (grids(b, &p), grids(&cpu, &p));
         assert!(!g.layout.is_empty());
+        // The moment modes interpolate tri-quadratically (27 nodes) away
+        // from the sphere and trilinearly (8) next to it: both occur here.
+        let cg = Geometry::voxelise(&g.coarse_spec, &coarse_obstacles(), 0.0);
+        let wide = |mode| {
+            g.layout
+                .positions
+                .iter()
+                .filter_map(|&x| mode_stencil(mode, &g.coarse_spec, &cg, x))
+                .filter(|s| s.iter().filter(|e| e.1 != 0.0).count() > 8)
+                .count()
+        };
+        let quad = wide(InterpMode::Moments);
+        println!("n={n}: {quad} of {} nodes interpolate moments over more than 8 nodes", g.layout.len());
+        assert!(quad > 0 && quad < g.layout.len(), "both stencil kinds must be exercised");
+        assert_eq!(wide(InterpMode::Populations), 0, "raw populations stay trilinear");
         for mode in [InterpMode::Populations, InterpMode::Moments, InterpMode::FilteredMoments] {
             for level in [TimeLevel::Previous, TimeLevel::Current] {
                 let mut fg = b.create_face_buffer(&g.layout).unwrap();
@@ -235,7 +250,10 @@ fn spatial_interp_matches<B: Rb>(b: &B) {
         println!("n={n}: previous vs current differ by up to {d:.3e}");
         assert!(d > 1e-4, "the two time levels must differ");
         // The filter changes the random non-equilibrium part (the test sees
-        // the mode), and one face buffer can switch between the two modes.
+        // the mode), and one face buffer can switch between the modes: the
+        // stencils depend on the mode (trilinear for raw populations,
+        // tri-quadratic for the moment modes), so a buffer that held one
+        // mode's stencils must not reuse them for another.
         let mut face = b.create_face_buffer(&g.layout).unwrap();
         let mut on = |mode| {
             b.spatial_interp(&g.coarse, TimeLevel::Current, mode, &mut face).unwrap();
@@ -243,10 +261,20 @@ fn spatial_interp_matches<B: Rb>(b: &B) {
         };
         let (plain, filtered, again) =
             (on(InterpMode::Moments), on(InterpMode::FilteredMoments), on(InterpMode::Moments));
+        let (pops, moments_after_pops) = (on(InterpMode::Populations), on(InterpMode::Moments));
         let d = plain.iter().zip(&filtered).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
         println!("n={n}: filtered vs plain moments differ by up to {d:.3e}");
         assert!(d > 1e-5, "the filter must change the non-equilibrium part");
         compare(&format!("spatial n={n} Moments after FilteredMoments, same buffer"), &again, &plain, EXACT);
+        let mut fresh = b.create_face_buffer(&g.layout).unwrap();
+        b.spatial_interp(&g.coarse, TimeLevel::Current, InterpMode::Populations, &mut fresh).unwrap();
+        compare(
+            &format!("spatial n={n} Populations after Moments, same buffer"),
+            &pops,
+            &b.download_face(&fresh).unwrap(),
+            EXACT,
+        );
+        compare(&format!("spatial n={n} Moments after Populations, same buffer"), &moments_after_pops, &plain, EXACT);
     }
 }
 

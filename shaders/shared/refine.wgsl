@@ -3,9 +3,11 @@
 //
 // A face buffer holds pre-collision populations of the m nodes of a
 // FaceLayout, SoA `q * m + k`, shifted by w_q like the grids. Beside it:
-// the fine cell of each node and, for spatial interpolation, 8 coarse
+// the fine cell of each node and, for spatial interpolation, 27 source
 // stencil cells with their weights per node (computed on the host with
-// lbm_core::refine::fluid_stencil; weight 0 = left out).
+// lbm_core::refine::mode_stencil for the interpolation mode: trilinear in
+// the first 8 entries for raw populations, tri-quadratic over 3x3x3 nodes
+// for the moment modes; weight 0 = left out).
 
 // Mirrors `RefineParams` in lbm-gpu/src/uniforms.rs. One uniform per face
 // buffer; each stage reads the fields it needs.
@@ -49,6 +51,9 @@ struct StencilEntry {
 }
 
 const WG_FACE: u32 = 64u;
+
+// Stencil entries per node (lbm_core::refine::STENCIL_LEN).
+const STENCIL_LEN: u32 = 27u;
 
 @group(3) @binding(0) var<uniform> face_params: RefineParams;
 @group(3) @binding(1) var<storage, read_write> face: array<f32>;

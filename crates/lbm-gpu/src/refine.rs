@@ -5,16 +5,18 @@
 //! restriction chains the spatial (fine grid as source), rescale and fill
 //! kernels.
 //!
-//! Stencils (eq. 2) are computed on the host with
-//! [`lbm_core::refine::fluid_stencil`], the same function the CPU uses, and
-//! uploaded once per face buffer and source geometry; the kernels do the
-//! pulls and weighted sums. The neighbours of filtered moments are found in
-//! the kernel from the source grid's cell flags.
+//! Stencils are computed on the host with [`lbm_core::refine::mode_stencil`],
+//! the same function the CPU uses ([`STENCIL_LEN`] entries per node:
+//! trilinear, eq. 2, padded with weight-0 entries for raw populations,
+//! tri-quadratic for the moment modes), and uploaded once per face buffer,
+//! source geometry and mode; the kernels do the pulls and weighted sums.
+//! The neighbours of filtered moments are found in the kernel from the
+//! source grid's cell flags.
 
 use lbm_core::backend::{Backend, StepParams};
 use lbm_core::error::{LbmError, Result};
 use lbm_core::lattice::{D3Q19, Lattice};
-use lbm_core::refine::{FaceLayout, InterpMode, RefineBackend, Rescale, TimeLevel, fluid_stencil};
+use lbm_core::refine::{FaceLayout, InterpMode, RefineBackend, Rescale, STENCIL_LEN, TimeLevel, mode_stencil};
 
 use crate::backend::{GpuBackend, shift};
 use crate::grid::{GpuGrid, ShiftScratch};
@@ -28,15 +30,17 @@ const WG_FACE: u32 = 64;
 /// A face buffer on the device: pre-collision populations over a
 /// [`FaceLayout`], SoA `q * m + k`, stored shifted by `w_q` like the grids,
 /// with the fine cell of every node and (after the first spatial
-/// interpolation) the 8 stencil cells and weights of every node.
+/// interpolation) the [`STENCIL_LEN`] stencil cells and weights of every
+/// node for the mode it was last interpolated with.
 pub struct GpuFace {
     layout: FaceLayout,
     params: wgpu::Buffer,
     data: wgpu::Buffer,
     cells: wgpu::Buffer,
     stencils: wgpu::Buffer,
-    /// `(grid id, geometry generation)` of the coarse grid the stencils were made for.
-    stencils_for: Option<(u64, u64)>,
+    /// `(grid id, geometry generation, mode code)` of the source grid and
+    /// the [`InterpMode`] the stencils were made for.
+    stencils_for: Option<(u64, u64, u32)>,
     /// Group 3 of the stages: uniform, values, cells, stencils.
     rw_bg: wgpu::BindGroup,
     /// The values alone, read-only (temporal inputs).
@@ -93,10 +97,10 @@ impl GpuBackend {
         self.kernels(SRC.planes)?.get(&self.ctx, k)
     }
 
-    /// Computes and uploads the stencils of `face` on `coarse`, unless they
-    /// are already there for this grid and geometry.
-    fn ensure_stencils(&self, coarse: &GpuGrid, face: &mut GpuFace) {
-        let key = (coarse.id, coarse.geom_gen);
+    /// Computes and uploads the stencils of `face` on `coarse` for `mode`,
+    /// unless they are already there for this grid, geometry and mode.
+    fn ensure_stencils(&self, coarse: &GpuGrid, mode: InterpMode, face: &mut GpuFace) {
+        let key = (coarse.id, coarse.geom_gen, mode.code());
         if face.stencils_for == Some(key) {
             return;
         }
@@ -107,12 +111,12 @@ impl GpuBackend {
             .iter()
             .flat_map(|&p| {
                 // No fluid coarse neighbour: all weights 0, the rest state.
-                let st = fluid_stencil(&coarse.spec, &coarse.geom, p);
-                let st = st.unwrap_or([(0, 0.0); 8]);
+                let st = mode_stencil(mode, &coarse.spec, &coarse.geom, p);
+                let st = st.unwrap_or([(0, 0.0); STENCIL_LEN]);
                 st.map(|(c, w)| StencilEntry { cell: c as u32, w: w as f32 })
             })
             .collect();
-        let bytes = (8 * m * std::mem::size_of::<StencilEntry>()) as u64;
+        let bytes = (STENCIL_LEN * m * std::mem::size_of::<StencilEntry>()) as u64;
         if face.stencils.size() < bytes {
             face.stencils = self.ctx.storage("face stencils", bytes);
             face.rw_bg = self.face_bind_group(face);
@@ -244,9 +248,10 @@ impl RefineBackend for GpuBackend {
         let pipeline = coarse.kernels.get(&self.ctx, Kernel::RefineSpatial)?;
         let launch = self.node_launch(m)?;
         self.ctx.checked("spatial_interp", || {
-            self.ensure_stencils(coarse, face);
-            // The filter's neighbour cells are found in the kernel (the
-            // source grid's flags), so the stencils serve every mode.
+            // The stencils depend on the mode (trilinear or tri-quadratic);
+            // the filter's neighbour cells are found in the kernel (the
+            // source grid's flags).
+            self.ensure_stencils(coarse, mode, face);
             self.write_face_params(face, RefineParams { mode: mode.code(), ..Default::default() });
             let buf = match level {
                 TimeLevel::Current => coarse.cur,
@@ -371,7 +376,7 @@ impl RefineBackend for GpuBackend {
         }
         // The grid sits where it moved to: stencils that read it (a nested
         // patch, the restriction) map domain points through this origin.
-        // Face buffers key their stencils on (id, geom_gen), and the origin
+        // Face buffers key their stencils on (id, geom_gen, mode), and the origin
         // can move without a new geometry: a new generation makes them
         // recompute.
         for a in 0..3 {

@@ -115,7 +115,8 @@ pub const STREAM_COLLIDE_PATCH: ShaderFile = ShaderFile {
     fields: &[],
     deps: &[REFINE_SHARED, STREAM_COLLIDE],
 };
-/// `shaders/refine_spatial.wgsl`: trilinear interpolation of pulled coarse populations (eq. 2).
+/// `shaders/refine_spatial.wgsl`: interpolation of pulled source populations
+/// over the host's `mode_stencil` stencils (trilinear, eq. 2, or tri-quadratic).
 pub const REFINE_SPATIAL: ShaderFile = ShaderFile {
     path: "shaders/refine_spatial.wgsl",
     text: include_str!("../../../shaders/refine_spatial.wgsl"),
@@ -402,6 +403,14 @@ mod tests {
             let back = (1.0 + m as f64 / (1u64 << 24) as f64) * 2f64.powi(e);
             assert_eq!((if neg { -back } else { back }) as f32, v, "{s}");
         }
+    }
+
+    #[test]
+    fn stencil_len_matches_lbm_core() {
+        // refine_spatial indexes `stencils[STENCIL_LEN * k + s]`; the host
+        // uploads lbm_core::refine::STENCIL_LEN entries per node.
+        let want = format!("const STENCIL_LEN: u32 = {}u;", lbm_core::refine::STENCIL_LEN);
+        assert!(REFINE_SHARED.text.contains(&want), "shared/refine.wgsl must declare `{want}`");
     }
 
     #[test]

@@ -212,8 +212,9 @@ pub struct RefineParams {
     pub split_force: [f32; 4],
 }
 
-/// One of the 8 trilinear stencil entries of a face node (`StencilEntry`
-/// in `shaders/shared/refine.wgsl`).
+/// One of the `STENCIL_LEN` (27) stencil entries of a face node
+/// (`lbm_core::refine::mode_stencil`: trilinear padded with weight-0
+/// entries, or tri-quadratic; `StencilEntry` in `shaders/shared/refine.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct StencilEntry {
