@@ -750,8 +750,7 @@ pub fn restrict_layout(parent: &GridSpec, parent_geom: &Geometry, fine: &GridSpe
     // Per axis, the parent index range [first, last] of the restricted box.
     let range: [(i64, i64); 3] = std::array::from_fn(|a| {
         let hi = lo[a] + (d[a] as f64 - 1.0) / n;
-        let mm: f64 = std::env::var("LBM_MARGIN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
-        let margin = |f: usize| if fine.boundaries.faces[f] == FaceBc::Interface { mm } else { 0.0 };
+        let margin = |f: usize| if fine.boundaries.faces[f] == FaceBc::Interface { 1.0 } else { 0.0 };
         let first = ((lo[a] + margin(2 * a) - eps).ceil() as i64).max(0);
         let last = ((hi - margin(2 * a + 1) + eps).floor() as i64).min(nc[a] as i64 - 1);
         (first, last)
