@@ -5,8 +5,8 @@
 
 use lbm::core::prelude::*;
 use lbm::core::refine::{
-    FaceLayout, InterpMode, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, fine_spec,
-    restrict_layout, rescale,
+    FaceLayout, InterpMode, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, fine_spec, rescale,
+    restrict_layout,
 };
 
 type B = CpuBackend<D3Q19, f64>;
@@ -110,7 +110,8 @@ fn restriction_undoes_interpolation_and_rescaling() {
         (models[1], 2, [1e-5, 0.0, 0.0]),
         (models[2], 4, [0.0, 2e-5, 0.0]),
     ] {
-        let coarse = GridSpec::new(Dims::new(10, 9, 8), 0.62, Boundaries::periodic()).with_collision(c).with_force(force);
+        let coarse =
+            GridSpec::new(Dims::new(10, 9, 8), 0.62, Boundaries::periodic()).with_collision(c).with_force(force);
         let p = PatchSpec::new([2.0, 2.0, 1.0], Dims::new(5 * n + 1, 4 * n + 1, 5 * n + 1), n);
         let fine = fine_spec(&coarse, &p).unwrap();
         let mut r = rng(11 + n as u64);
@@ -192,9 +193,8 @@ fn uniform_nested_run<Bk: RefineBackend>(b: Bk, inner_ratio: usize) -> (f64, usi
     let mut coarse = Simulation::new(b, spec, vec![sphere], RunParams::default()).unwrap();
     coarse.set_equilibrium(|_| (1.0, u0)).unwrap();
     let mut r = Refined::new(coarse);
-    let outer = r
-        .add_patch(PatchSpec::new([5.5, 2.5, 3.0], Dims::new(17, 17, 15), 2), Some(0), PatchSchedule::ALWAYS)
-        .unwrap();
+    let outer =
+        r.add_patch(PatchSpec::new([5.5, 2.5, 3.0], Dims::new(17, 17, 15), 2), Some(0), PatchSchedule::ALWAYS).unwrap();
     let m = inner_ratio;
     // 3 coarse cells wide, half a parent cell plus 1/(2m) parent cells off the parent's lattice in x.
     let o = [7.75 + 0.5 / m as f64, 5.0, 5.5];
@@ -207,7 +207,11 @@ fn uniform_nested_run<Bk: RefineBackend>(b: Bk, inner_ratio: usize) -> (f64, usi
         )
         .unwrap();
     let late = r
-        .add_patch(PatchSpec::new([19.5, 3.0, 3.5], Dims::new(9, 11, 11), 2), None, PatchSchedule { start: 6, stop: None })
+        .add_patch(
+            PatchSpec::new([19.5, 3.0, 3.5], Dims::new(9, 11, 11), 2),
+            None,
+            PatchSchedule { start: 6, stop: None },
+        )
         .unwrap();
     assert_eq!(r.depth(inner), 2);
     let mut seen = 0;
@@ -237,7 +241,11 @@ fn nested_patches_must_fit_and_live_within_their_parent() {
     let spec = GridSpec::new(Dims::new(20, 14, 14), 0.6, Boundaries::periodic());
     let mut r = Refined::new(Simulation::new(B::new(), spec, vec![], RunParams::default()).unwrap());
     let outer = r
-        .add_patch(PatchSpec::new([4.0, 3.0, 3.0], Dims::new(17, 17, 17), 2), None, PatchSchedule { start: 5, stop: Some(30) })
+        .add_patch(
+            PatchSpec::new([4.0, 3.0, 3.0], Dims::new(17, 17, 17), 2),
+            None,
+            PatchSchedule { start: 5, stop: Some(30) },
+        )
         .unwrap();
     let inner = PatchSpec::new([7.0, 6.0, 6.0], Dims::new(9, 9, 9), 2);
     let cases: [(PatchSpec, PatchSchedule, &str); 4] = [
@@ -265,7 +273,8 @@ fn composite_force_counts_each_link_once_on_a_sphere_cut_by_a_patch() {
     coarse.set_equilibrium(|_| (1.0, [0.0; 3])).unwrap();
     let mut r = Refined::new(coarse);
     // The patch's x-range [9, 15] cuts the sphere [6.3, 12.9] in two.
-    let id = r.add_patch(PatchSpec::new([9.0, 2.0, 2.0], Dims::new(13, 23, 23), 2), None, PatchSchedule::ALWAYS).unwrap();
+    let id =
+        r.add_patch(PatchSpec::new([9.0, 2.0, 2.0], Dims::new(13, 23, 23), 2), None, PatchSchedule::ALWAYS).unwrap();
     r.run(2).unwrap();
     let total = r.obstacle_forces().unwrap()[0];
     let part = r.backend().obstacle_forces(r.patch_grid(id).unwrap(), 1).unwrap()[0];
