@@ -12,8 +12,8 @@ use crate::geometry::{Source, pull_source};
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 use crate::refine::{
-    FaceLayout, InterpMode, RefineBackend, Rescale, STENCIL_LEN, Stencil, TimeLevel, filter_cells, mode_stencil, rescale,
-    shift_of, temporal_interp,
+    FaceLayout, InterpMode, RefineBackend, Rescale, STENCIL_LEN, Stencil, TimeLevel, filter_cells, mode_stencil,
+    rescale, shift_of, temporal_interp,
 };
 
 /// A face buffer in host memory: pre-collision populations over a layout,
@@ -170,7 +170,9 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
                 pre.par_iter()
                     .map(|f| {
                         let (rd, u) = moments::<L, R>(f, force, half);
-                        let neq = std::array::from_fn(|q| if q < L::Q { f[q] - feq_shifted::<L, R>(q, rd, u) } else { R::zero() });
+                        let neq = std::array::from_fn(|q| {
+                            if q < L::Q { f[q] - feq_shifted::<L, R>(q, rd, u) } else { R::zero() }
+                        });
                         (rd, u, neq)
                     })
                     .collect()

@@ -141,15 +141,17 @@ impl<B: RefineBackend> Refined<B> {
         let depth = match parent {
             None => 1,
             Some(PatchId(p)) => {
-                let pp = self
-                    .patches
-                    .get(p)
-                    .ok_or_else(|| invalid("patch.parent", p, "no patch with this index (a parent comes before its children)"))?;
+                let pp = self.patches.get(p).ok_or_else(|| {
+                    invalid("patch.parent", p, "no patch with this index (a parent comes before its children)")
+                })?;
                 if pp.schedule.start > schedule.start {
                     return Err(invalid(
                         "patch.start",
                         schedule.start,
-                        format!("a nested patch cannot start before its parent (patch {p} starts at {})", pp.schedule.start),
+                        format!(
+                            "a nested patch cannot start before its parent (patch {p} starts at {})",
+                            pp.schedule.start
+                        ),
                     ));
                 }
                 if let Some(ps) = pp.schedule.stop
@@ -169,7 +171,9 @@ impl<B: RefineBackend> Refined<B> {
         }
         let parent_spec = self.initial_spec_of(parent.map(|p| p.0))?;
         fine_spec(&parent_spec, &spec).map_err(|e| match parent {
-            Some(PatchId(p)) => invalid("patch", format!("nested in patch {p}"), format!("does not fit its parent: {e}")),
+            Some(PatchId(p)) => {
+                invalid("patch", format!("nested in patch {p}"), format!("does not fit its parent: {e}"))
+            }
             None => e,
         })?;
         if let Some(k) = follow {
@@ -195,8 +199,7 @@ impl<B: RefineBackend> Refined<B> {
             return Err(invalid("patch.stop", stop, format!("must come after start = {}", schedule.start)));
         }
         let parent = parent.map(|p| p.0);
-        let mut siblings: Vec<PatchSpec> =
-            self.patches.iter().filter(|p| p.parent == parent).map(|p| p.spec).collect();
+        let mut siblings: Vec<PatchSpec> = self.patches.iter().filter(|p| p.parent == parent).map(|p| p.spec).collect();
         siblings.push(spec);
         check_overlap(&siblings)?;
         self.patches.push(Patch { spec, parent, depth, follow, schedule, offset: [0; 3], live: None });
@@ -543,9 +546,8 @@ impl<B: RefineBackend> Refined<B> {
             .filter_map(|p| p.live.as_ref())
             .map(|l| {
                 let lo_pos: [f64; 3] = std::array::from_fn(|a| l.fine.origin[a] - 0.5 * l.fine.spacing);
-                let hi_pos: [f64; 3] = std::array::from_fn(|a| {
-                    l.fine.origin[a] + (l.fine.dims.arr()[a] as f64 - 0.5) * l.fine.spacing
-                });
+                let hi_pos: [f64; 3] =
+                    std::array::from_fn(|a| l.fine.origin[a] + (l.fine.dims.arr()[a] as f64 - 0.5) * l.fine.spacing);
                 let (lo, hi) = (super::to_lattice(grid, lo_pos), super::to_lattice(grid, hi_pos));
                 let cell = |x: f64, a: usize| ((x - 1e-9).ceil().max(0.0) as u32).min(d[a] as u32);
                 crate::backend::CellBox {
@@ -607,8 +609,7 @@ fn fine_geometry(
 ) -> Geometry {
     let mut g = Geometry::voxelise(fine, obstacles, t);
     for (k, &c) in layout.cells.iter().enumerate() {
-        if !g.kind_at(c as usize).is_solid() && fluid_stencil(parent.spec, parent.geom, layout.positions[k]).is_none()
-        {
+        if !g.kind_at(c as usize).is_solid() && fluid_stencil(parent.spec, parent.geom, layout.positions[k]).is_none() {
             g.kind[c as usize] = CellKind::Wall as u8;
         }
     }
@@ -618,12 +619,7 @@ fn fine_geometry(
 /// Spatial interpolation (eq. 2) onto a patch's face buffers from its
 /// parent, before the parent's step: the buffer at `T` (reused from the last
 /// step's `T + 1` unless the patch is new or moved) and at `T + 1`.
-fn prepare_faces<B: RefineBackend>(
-    b: &B,
-    live: &mut Live<B>,
-    parent: &B::Grid,
-    mode: super::InterpMode,
-) -> Result<()> {
+fn prepare_faces<B: RefineBackend>(b: &B, live: &mut Live<B>, parent: &B::Grid, mode: super::InterpMode) -> Result<()> {
     if live.fresh {
         b.spatial_interp(parent, TimeLevel::Previous, mode, &mut live.face_prev)?;
         live.fresh = false;
@@ -770,7 +766,8 @@ pub fn restrict_layout(parent: &GridSpec, parent_geom: &Geometry, fine: &GridSpe
 fn shifted_geometry(g: &Geometry, by: [i64; 3]) -> Geometry {
     let d = g.dims;
     let n = d.arr();
-    let mut out = Geometry { dims: d, kind: vec![0; d.cells()], solid_id: vec![0; d.cells()], velocity: g.velocity.clone() };
+    let mut out =
+        Geometry { dims: d, kind: vec![0; d.cells()], solid_id: vec![0; d.cells()], velocity: g.velocity.clone() };
     for c in 0..d.cells() {
         let x = d.coords(c);
         let s: [i64; 3] = std::array::from_fn(|a| x[a] as i64 + by[a]);
