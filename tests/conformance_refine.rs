@@ -14,8 +14,15 @@
 //! regularised BGK) on an odd coarse grid
 //! (17x12x9, inlet, pressure outlet, walls, a sphere) with patches of ratio
 //! 2, 3 and 4 whose origins lie off the coarse nodes. Part 2: whole runs of
-//! the driver (`Refined`): a static patch (with each operator), a patch following a moving
-//! sphere, patches started and stopped mid-run.
+//! the driver (`Refined`), each in the default two-way scheme
+//! (`PatchSpec::new`) and in the paper's one-way scheme (`PatchSpec::paper`):
+//! a static patch (with each operator), a patch following a moving sphere,
+//! patches started and stopped mid-run. Part 3: nested levels, two-way: a
+//! static ratio-2 patch with a ratio-2 child, with a ratio-3 child, with
+//! Lagrava's filter in both restrictions, and both levels following a moving
+//! sphere with the child started after and stopped before its parent. The
+//! whole runs compare every grid's populations and fields and the composite
+//! obstacle forces (`Refined::obstacle_forces`).
 //!
 //! Without an adapter the GPU tests print why and pass, unless
 //! `LBM_REQUIRE_GPU=1`, where they fail.
@@ -28,8 +35,8 @@ use std::any::TypeId;
 
 use lbm::core::prelude::*;
 use lbm::core::refine::{
-    FaceLayout, InterpMode, PatchId, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, TimeLevel, fine_spec,
-    fluid_stencil, mode_stencil,
+    Coupling, FaceLayout, InterpMode, PatchId, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, TimeLevel,
+    fine_spec, fluid_stencil, mode_stencil,
 };
 
 /// The backends under test (`Clone`: the driver owns its backend).
@@ -53,19 +60,6 @@ const TRANSFORM: Tol =
 
 /// Pure data movement (shift): no arithmetic at all.
 const EXACT: Tol = Tol { abs: 0.0, rel: 0.0, why: "copies only" };
-
-/// A whole refined run of `steps` coarse steps with ratio `n`. Per coarse
-/// step the coarse grid takes one update (the one-step bound) and the patch
-/// `n` substeps, each of which applies temporal interpolation, rescaling and
-/// an update at the interface after a spatial interpolation per coarse step:
-/// at most `1 + 4 n` transform bounds per coarse step. Round-off is not
-/// amplified in a stable low-Mach run (the linearised update has spectral
-/// radius <= 1, and the rescaling factor tau_f / (n tau_c) is below 1), so
-/// the difference grows at most linearly in the number of steps.
-fn run_tol(steps: u64, n: usize) -> Tol {
-    let k = (steps * (1 + 4 * n as u64)) as f64;
-    Tol { abs: 1e-6 * k, rel: 1e-6 * k, why: "steps x (1 + 4 n) transform bounds (no amplification)" }
-}
 
 /// The tolerance for `B` against the reference: exact for the reference itself.
 fn tol_for<B: Rb>(t: Tol) -> Tol {
@@ -646,6 +640,46 @@ fn restrict_with<B: Rb>(b: &B, c: Collision) {
 
 const U_IN: f64 = 0.05;
 
+/// How a whole run builds its patches: [`PatchSpec::new`] (the project's
+/// default: two-way coupled, moments interpolated tri-quadratically) or
+/// [`PatchSpec::paper`] (the paper's scheme: one-way, trilinear raw
+/// populations).
+type Scheme = fn([f64; 3], Dims, usize) -> PatchSpec;
+const TWO_WAY: Scheme = PatchSpec::new;
+const ONE_WAY: Scheme = PatchSpec::paper;
+
+/// A whole refined run of `steps` coarse steps whose levels have the ratios
+/// `ratios` (`[n]`: patches of ratio n on the coarse grid; `[n1, n2]`: a
+/// patch of ratio n2 nested in one of ratio n1), coupled `coupling`. Per
+/// coarse step the coarse grid takes one update (the one-step bound); level
+/// d takes `N_d = n1 ... nd` substeps, each applying temporal interpolation,
+/// rescaling and an update at the interface after a spatial interpolation
+/// per parent step (4 transform bounds); two-way, level d also restricts
+/// into its parent after each of the parent's `N_(d-1)` steps (spatial,
+/// rescale, collision: [`RESTRICT`], 4 transform bounds). Round-off is not
+/// amplified in a stable low-Mach run (one-way: the linearised update has
+/// spectral radius <= 1 and the rescaling factor tau_f / (n tau_c) is below
+/// 1; two-way: the restriction's factor n tau_c / tau_f acts on the
+/// non-equilibrium part only, which the parent's collision damps next), so
+/// the difference grows at most linearly in the number of steps. (Measured:
+/// a few f32 ulp of the populations, far inside this bound.)
+fn run_tol(steps: u64, ratios: &[usize], coupling: Coupling) -> Tol {
+    let (mut k, mut substeps) = (1u64, 1u64);
+    for &n in ratios {
+        if coupling == Coupling::TwoWay {
+            k += 4 * substeps;
+        }
+        substeps *= n as u64;
+        k += 4 * substeps;
+    }
+    let k = (steps * k) as f64;
+    let why = match coupling {
+        Coupling::OneWay => "steps x (1 + 4 N_d per level) transform bounds (no amplification)",
+        Coupling::TwoWay => "steps x (1 + 4 N_d + 4 N_(d-1) per level, restriction included) transform bounds",
+    };
+    Tol { abs: 1e-6 * k, rel: 1e-6 * k, why }
+}
+
 /// A channel of `dims` with the Fig. 5 boundaries (inlet at x_min, pressure
 /// outlet at x_max, walls elsewhere), started at the inlet's uniform flow.
 fn channel_sim<B: Rb>(b: &B, dims: Dims, tau: f64, obstacles: Vec<Obstacle>) -> Simulation<B> {
@@ -667,11 +701,34 @@ fn channel_sim_with<B: Rb>(b: &B, dims: Dims, tau: f64, obstacles: Vec<Obstacle>
     s
 }
 
-/// Compares the coarse grid and every active patch of two drivers.
-fn compare_runs<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, tol: Tol) {
+/// Largest `|f_q - w_q|` over the moving directions (q >= 1) of SoA populations `f`.
+fn max_deviation(f: &[f32]) -> f64 {
+    let m = f.len() / 19;
+    (1..19).flat_map(|q| f[q * m..(q + 1) * m].iter().map(move |&v| (v as f64 - D3Q19::W[q]).abs())).fold(0.0, f64::max)
+}
+
+/// What [`compare_runs`] measured over all grids.
+struct RunDiff {
+    /// Largest population difference between the backends.
+    delta: f64,
+    /// Largest `|f_q - w_q|`, q >= 1, of the reference.
+    deviation: f64,
+}
+
+/// Largest `|x - y|`.
+fn max_abs_diff(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(&x, &y)| (x as f64 - y as f64).abs()).fold(0.0, f64::max)
+}
+
+/// Compares the coarse grid and every patch of two drivers, nested ones
+/// included (the same patches active, at the same placement, with the same
+/// parents); returns the largest population difference and deviation from
+/// rest over all grids.
+fn compare_runs<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, tol: Tol) -> RunDiff {
     assert_eq!(got.time(), want.time());
     let (cg, cw) = (got.coarse().populations().unwrap(), want.coarse().populations().unwrap());
     compare(&format!("{what}: coarse populations"), &cg, &cw, tol);
+    let mut d = RunDiff { delta: max_abs_diff(&cg, &cw), deviation: max_deviation(&cw) };
     let (mg, mw) = (got.coarse().fields().unwrap(), want.coarse().fields().unwrap());
     compare(&format!("{what}: coarse rho"), &mg.rho, &mw.rho, tol);
     let flat = |u: &[[f32; 3]]| u.iter().flatten().copied().collect::<Vec<f32>>();
@@ -679,55 +736,171 @@ fn compare_runs<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, tol: T
     assert_eq!(got.patch_count(), want.patch_count());
     for i in 0..got.patch_count() {
         let id = PatchId(i);
+        assert_eq!(got.parent(id), want.parent(id), "{what}: patch {i} parent");
         assert_eq!(got.is_active(id), want.is_active(id), "{what}: patch {i} active on one backend only");
         if !got.is_active(id) {
             continue;
         }
         assert_eq!(got.patch_spec(id), want.patch_spec(id), "{what}: patch {i} placement");
+        let level = format!("patch {i} (depth {}, ratio {} to coarse)", want.depth(id), want.total_ratio(id));
         let fg = got.backend().download_populations(got.patch_grid(id).unwrap()).unwrap();
         let fw = want.backend().download_populations(want.patch_grid(id).unwrap()).unwrap();
-        compare(&format!("{what}: patch {i} populations"), &fg, &fw, tol);
+        compare(&format!("{what}: {level} populations"), &fg, &fw, tol);
+        d.delta = d.delta.max(max_abs_diff(&fg, &fw));
+        d.deviation = d.deviation.max(max_deviation(&fw));
         let (pg, pw) = (got.patch_fields(id).unwrap().unwrap(), want.patch_fields(id).unwrap().unwrap());
-        compare(&format!("{what}: patch {i} rho"), &pg.rho, &pw.rho, tol);
-        compare(&format!("{what}: patch {i} u"), &flat(&pg.u), &flat(&pw.u), tol);
+        compare(&format!("{what}: {level} rho"), &pg.rho, &pw.rho, tol);
+        compare(&format!("{what}: {level} u"), &flat(&pg.u), &flat(&pw.u), tol);
     }
+    d
+}
+
+/// Bounce-back links of grid geometry `g` onto obstacle cells (from a
+/// non-solid cell to a neighbour with a solid id).
+fn obstacle_links(g: &Geometry) -> usize {
+    let d = g.dims;
+    let n = d.arr();
+    let mut links = 0;
+    for c in 0..d.cells() {
+        if g.kind_at(c).is_solid() {
+            continue;
+        }
+        let x = d.coords(c);
+        for e in &D3Q19::E[1..] {
+            let s: [i64; 3] = std::array::from_fn(|a| x[a] as i64 - e[a] as i64);
+            if (0..3).all(|a| s[a] >= 0 && s[a] < n[a] as i64)
+                && g.solid_id[d.idx(s[0] as usize, s[1] as usize, s[2] as usize)] > 0
+            {
+                links += 1;
+            }
+        }
+    }
+    links
+}
+
+/// Largest `|2 g + add|` of one link in these runs: `g = f_i - w_i` of a
+/// link direction (`w_i <= 1/18`) is at most `w_i (|rho - 1| + 3 |e.u| +
+/// 4.5 (e.u)^2)` < 0.018 at |rho - 1| <= 0.02, |u| <= 0.1 (checked on the
+/// populations: [`RunDiff::deviation`]), and the moving-wall term
+/// `6 w_i rho e.u_w` is below [`WALL_TERM`].
+const LINK_MAX: f64 = 0.06;
+
+/// `6 w_i rho |e.u_w|` at w_i <= 1/18, rho <= 1.02, |u_w| <= 0.06 along x.
+const WALL_TERM: f64 = 0.021;
+
+/// Roundings an f32 link term sees on the GPU: forming `2 g + add` (1),
+/// its thread's sum over the links of its one cell (at most 18: grids up to
+/// 256 x 1024 cells give each thread one cell), the workgroup's tree
+/// reduction over 256 threads (8); the host adds the partials in f64 and the
+/// CPU sums in f64 (its terms are exact in f64).
+const SUM_DEPTH: f64 = 27.0;
+const SUM_DEPTH_CELLS: usize = 256 * 1024;
+
+/// The composite obstacle forces (`Refined::obstacle_forces`, coarse units)
+/// of two drivers. Each grid of spacing `h` contributes `h^2` times a sum
+/// over its `L` links of `e (2 g + add)`: between backends each term differs
+/// by at most `2 delta` (`delta`: the largest population difference of the
+/// run, [`RunDiff::delta`]; floored at one f32 ulp of 1/3 so the bound is
+/// never zero), and the GPU sums the terms in f32, `SUM_DEPTH` roundings of
+/// at most `eps/2` relative (`eps/2 * LINK_MAX` absolute) per term. So
+/// `|dF| <= sum over grids of h^2 L (2 delta + SUM_DEPTH eps/2 LINK_MAX)`,
+/// with `L` every obstacle link of the grid (an upper bound on those it owns).
+fn compare_forces<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, run: &RunDiff) {
+    let delta = run.delta;
+    assert!(2.0 * run.deviation + WALL_TERM <= LINK_MAX, "{what}: |f - w| up to {:e} breaks LINK_MAX", run.deviation);
+    let (fg, fw) = (got.obstacle_forces().unwrap(), want.obstacle_forces().unwrap());
+    assert_eq!(fg.len(), fw.len());
+    let h2 = |s: &GridSpec| s.spacing * s.spacing;
+    let mut grids = vec![(want.coarse().spec(), want.coarse().geometry())];
+    for i in 0..want.patch_count() {
+        if let (Some(s), Some(g)) = (want.patch_spec(PatchId(i)), want.patch_geometry(PatchId(i))) {
+            grids.push((s, g));
+        }
+    }
+    assert!(grids.iter().all(|(s, _)| s.dims.cells() <= SUM_DEPTH_CELLS), "SUM_DEPTH holds for one cell per thread");
+    let weighted: f64 = grids.iter().map(|(s, g)| obstacle_links(g) as f64 * h2(s)).sum();
+    let per_link = 2.0 * delta.max(f32::EPSILON as f64 / 3.0) + SUM_DEPTH * 0.5 * f32::EPSILON as f64 * LINK_MAX;
+    let tol = if TypeId::of::<B>() == TypeId::of::<Cpu>() { 0.0 } else { weighted * per_link };
+    let mut worst = 0.0f64;
+    for (k, (g, w)) in fg.iter().zip(&fw).enumerate() {
+        let d = (0..3).map(|a| (g[a] - w[a]).abs()).fold(0.0, f64::max);
+        let v3 = |v: &[f64; 3]| format!("[{:.6e}, {:.6e}, {:.6e}]", v[0], v[1], v[2]);
+        let (g3, w3) = (v3(g), v3(w));
+        println!(
+            "{what}: composite force on obstacle {k}: got {g3}, want {w3}, max diff {d:.3e}; \
+             tolerance {tol:.2e} (sum h^2 L = {weighted:.0} weighted links x (2 x {delta:.2e} + f32 summation); \
+             |f - w| <= {:.2e})",
+            run.deviation
+        );
+        assert!(d <= tol, "{what}: obstacle {k}: force differs by {d:e}, tolerance {tol:e}");
+        worst = worst.max(w.iter().map(|v| v.abs()).fold(0.0, f64::max));
+    }
+    assert!(fw.is_empty() || worst > 1e-3, "{what}: the forces must not vanish for the comparison to mean anything");
+}
+
+/// Compares the grids and the composite forces of two drivers.
+fn compare_all<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, tol: Tol) {
+    let run = compare_runs(what, got, want, tol);
+    compare_forces(what, got, want, &run);
 }
 
 fn static_patch_30_steps<B: Rb>(b: &B) {
-    static_patch_run(b, Collision::Bgk);
+    static_patch_run(b, Collision::Bgk, TWO_WAY);
 }
 
-/// The same run bound as BGK: both operators are linearly stable here
-/// (tau 0.6 coarse, 0.7 fine, Mach 0.09), so round-off is not amplified.
+/// The paper's scheme (one-way, raw populations) on the same run.
+fn static_patch_30_steps_one_way<B: Rb>(b: &B) {
+    static_patch_run(b, Collision::Bgk, ONE_WAY);
+}
+
+/// The same run bound as BGK, both couplings: both operators are linearly
+/// stable here (tau 0.6 coarse, 0.7 fine, Mach 0.09), so round-off is not
+/// amplified.
 fn static_patch_30_steps_other_models<B: Rb>(b: &B) {
     for c in OTHER_MODELS {
-        static_patch_run(b, c);
+        for scheme in [TWO_WAY, ONE_WAY] {
+            static_patch_run(b, c, scheme);
+        }
     }
 }
 
-fn static_patch_run<B: Rb>(b: &B, c: Collision) {
+/// The sphere of the static runs, inside their n = 2 patch.
+fn channel_sphere() -> Vec<Obstacle> {
+    vec![Obstacle::fixed(Shape::Sphere { center: [10.0, 8.0, 7.0], radius: 2.5 })]
+}
+
+fn static_patch_run<B: Rb>(b: &B, c: Collision, scheme: Scheme) {
     // A small version of the paper's Fig. 5 set-up.
-    let sphere = || vec![Obstacle::fixed(Shape::Sphere { center: [10.0, 8.0, 7.0], radius: 2.5 })];
     let dims = Dims::new(25, 17, 15);
-    let mut got = Refined::new(channel_sim_with(b, dims, 0.6, sphere(), c));
-    let mut want = Refined::new(channel_sim_with(&reference(), dims, 0.6, sphere(), c));
-    let spec = PatchSpec::new([5.5, 3.5, 3.0], Dims::new(21, 19, 17), 2);
+    let mut got = Refined::new(channel_sim_with(b, dims, 0.6, channel_sphere(), c));
+    let mut want = Refined::new(channel_sim_with(&reference(), dims, 0.6, channel_sphere(), c));
+    let spec = scheme([5.5, 3.5, 3.0], Dims::new(21, 19, 17), 2);
     for r in [&mut got as &mut dyn AddPatch, &mut want] {
         r.add(spec, None, PatchSchedule::ALWAYS);
     }
     got.run(30).unwrap();
     want.run(30).unwrap();
-    compare_runs(&format!("static patch n=2 {c:?}, 30 coarse steps"), &got, &want, tol_for::<B>(run_tol(30, 2)));
+    let what = format!("static patch n=2 {} {c:?}, 30 coarse steps", spec.coupling.name());
+    compare_all(&what, &got, &want, tol_for::<B>(run_tol(30, &[2], spec.coupling)));
 }
 
 fn moving_patch_follows_sphere<B: Rb>(b: &B) {
+    moving_patch_run(b, TWO_WAY);
+}
+
+/// The paper's moving patch (one-way, raw populations).
+fn moving_patch_follows_sphere_one_way<B: Rb>(b: &B) {
+    moving_patch_run(b, ONE_WAY);
+}
+
+fn moving_patch_run<B: Rb>(b: &B, scheme: Scheme) {
     // The sphere moves 0.04 coarse cells per step: the n = 3 patch following
     // it shifts by a fine cell about every 8 steps, and both grids re-voxelise.
     let sphere = || vec![Obstacle::moving(Shape::Sphere { center: [8.0, 8.0, 7.0], radius: 2.2 }, [0.04, 0.0, 0.0])];
     let mut got = Refined::new(channel_sim(b, Dims::new(27, 17, 15), 0.65, sphere()));
     let mut want = Refined::new(channel_sim(&reference(), Dims::new(27, 17, 15), 0.65, sphere()));
     let n = 3;
-    let spec = PatchSpec::new([4.0 + 1.0 / 3.0, 4.0, 3.0 + 2.0 / 3.0], Dims::new(25, 25, 20), n);
+    let spec = scheme([4.0 + 1.0 / 3.0, 4.0, 3.0 + 2.0 / 3.0], Dims::new(25, 25, 20), n);
     for r in [&mut got as &mut dyn AddPatch, &mut want] {
         r.add(spec, Some(0), PatchSchedule::ALWAYS);
     }
@@ -737,27 +910,134 @@ fn moving_patch_follows_sphere<B: Rb>(b: &B) {
     let moved = got.patch_spec(PatchId(0)).unwrap().origin[0] - spec.origin[0];
     println!("the patch moved by {moved:.4} coarse cells");
     assert!(moved > 0.9, "the patch must have moved");
-    compare_runs("patch following a moving sphere, n=3", &got, &want, tol_for::<B>(run_tol(steps, n)));
+    let what = format!("patch following a moving sphere, n=3 {}", spec.coupling.name());
+    compare_all(&what, &got, &want, tol_for::<B>(run_tol(steps, &[n], spec.coupling)));
 }
 
 fn patches_started_and_stopped<B: Rb>(b: &B) {
+    started_stopped_run(b, TWO_WAY);
+}
+
+/// The paper's scheme for the first patch, one-way moments for the second.
+fn patches_started_and_stopped_one_way<B: Rb>(b: &B) {
+    started_stopped_run(b, ONE_WAY);
+}
+
+fn started_stopped_run<B: Rb>(b: &B, scheme: Scheme) {
     let sphere = || vec![Obstacle::fixed(Shape::Sphere { center: [9.0, 8.0, 7.0], radius: 2.0 })];
     let mut got = Refined::new(channel_sim(b, Dims::new(25, 17, 15), 0.7, sphere()));
     let mut want = Refined::new(channel_sim(&reference(), Dims::new(25, 17, 15), 0.7, sphere()));
-    let a = PatchSpec::new([5.5, 4.5, 3.5], Dims::new(15, 15, 15), 2);
-    let c = PatchSpec::new([15.25, 3.0, 3.0], Dims::new(25, 29, 25), 4).with_mode(InterpMode::Moments);
+    let a = scheme([5.5, 4.5, 3.5], Dims::new(15, 15, 15), 2);
+    // The second patch interpolates moments in either scheme.
+    let c = scheme([15.25, 3.0, 3.0], Dims::new(25, 29, 25), 4).with_mode(InterpMode::Moments);
     for r in [&mut got as &mut dyn AddPatch, &mut want] {
         r.add(a, None, PatchSchedule { start: 4, stop: Some(16) });
         r.add(c, None, PatchSchedule { start: 9, stop: None });
     }
+    let cp = a.coupling.name();
     got.run(12).unwrap();
     want.run(12).unwrap();
     assert!(got.is_active(PatchId(0)) && got.is_active(PatchId(1)));
-    compare_runs("started patches, step 12", &got, &want, tol_for::<B>(run_tol(12, 4)));
+    compare_all(&format!("started patches {cp}, step 12"), &got, &want, tol_for::<B>(run_tol(12, &[4], a.coupling)));
     got.run(10).unwrap();
     want.run(10).unwrap();
     assert!(!got.is_active(PatchId(0)) && got.is_active(PatchId(1)));
-    compare_runs("one patch stopped, step 22", &got, &want, tol_for::<B>(run_tol(22, 4)));
+    // The sphere's patch is gone: its links are counted on the coarse grid again.
+    let what = format!("one patch stopped {cp}, step 22");
+    compare_all(&what, &got, &want, tol_for::<B>(run_tol(22, &[4], a.coupling)));
+}
+
+// ---------------------------------------------------------------- nested levels
+
+/// The sphere of the nested runs, radius 2 at `center`, fixed for a zero
+/// `velocity`: inside the child patches, clear of their interfaces by at
+/// least 0.75 coarse cells.
+fn nested_sphere(center: [f64; 3], velocity: [f64; 3]) -> Vec<Obstacle> {
+    let s = Shape::Sphere { center, radius: 2.0 };
+    vec![if velocity == [0.0; 3] { Obstacle::fixed(s) } else { Obstacle::moving(s, velocity) }]
+}
+
+/// Two static two-way levels in the channel of [`static_patch_run`]: its
+/// n = 2 patch (box [5.5, 15.5] x [3.5, 12.5] x [3, 11]) and, nested in it,
+/// a patch of ratio `m` relative to it over [7 + 1/(4m), 13 + 1/(4m)] x
+/// [5 + 1/(2m), 11 + 1/(2m)] x [4.25, 9.75]: in parent cells from a parent
+/// node, x is half a child cell off, y on the child lattice one child cell
+/// off, z half a parent cell off (on the child lattice for m = 2, half a
+/// child cell off for m = 3). `filter`: both levels restrict with Lagrava's
+/// filter. The fixed sphere ([8, 12] x [6, 10] x [5, 9]) lies inside the
+/// child, so the composite force is the child's links alone.
+fn two_level_static<B: Rb>(b: &B, m: usize, filter: bool) -> Refined<B> {
+    let f = m as f64;
+    let sphere = nested_sphere([10.0, 8.0, 7.0], [0.0; 3]);
+    let mut r = Refined::new(channel_sim(b, Dims::new(25, 17, 15), 0.6, sphere));
+    let outer = PatchSpec::new([5.5, 3.5, 3.0], Dims::new(21, 19, 17), 2).with_filter(filter);
+    let origin = [7.0 + 0.25 / f, 5.0 + 0.5 / f, 4.25];
+    let inner = PatchSpec::new(origin, Dims::new(12 * m + 1, 12 * m + 1, 11 * m + 1), m).with_filter(filter);
+    let p = r.add_patch(outer, None, PatchSchedule::ALWAYS).expect("outer patch");
+    let c = r.add_nested(Some(p), inner, None, PatchSchedule::ALWAYS).expect("nested patch");
+    assert_eq!((r.depth(c), r.total_ratio(c)), (2, 2 * m));
+    r
+}
+
+fn nested_static_run<B: Rb>(b: &B, m: usize, filter: bool) {
+    let (mut got, mut want) = (two_level_static(b, m, filter), two_level_static(&reference(), m, filter));
+    let steps = 20;
+    got.run(steps).unwrap();
+    want.run(steps).unwrap();
+    let what = format!("static two-way n=2 patch with an m={m} child (filter {filter}), {steps} coarse steps");
+    compare_all(&what, &got, &want, tol_for::<B>(run_tol(steps, &[2, m], Coupling::TwoWay)));
+}
+
+fn nested_two_level_static<B: Rb>(b: &B) {
+    nested_static_run(b, 2, false);
+}
+
+fn nested_ratio_3_in_ratio_2<B: Rb>(b: &B) {
+    nested_static_run(b, 3, false);
+}
+
+/// Lagrava's filter in the restriction of both levels.
+fn nested_two_level_filtered<B: Rb>(b: &B) {
+    nested_static_run(b, 2, true);
+}
+
+/// Both two-way levels following a sphere ([6, 10] x [6, 10] x [5, 9] at
+/// time 0) moving at 0.06 coarse cells per step in a 27x17x15 channel: the
+/// n = 2 parent ([4, 14] x [3.5, 12.5] x [3, 11] at time 0) shifts by a
+/// parent cell at steps 5 and 13; its n = 2 child ([5.125, 11.625] x [5, 11]
+/// x [4.25, 9.75] at time 0, half a child cell off the parent lattice in x)
+/// lives from step 4 to 16 and shifts at 4 (its start), 7, 11 and 15, so it
+/// also moves relative to its parent. The sphere stays well inside the
+/// child while the child lives, and inside the parent always: a moving body
+/// crossing a moving interface is not what this tests.
+fn two_level_moving<B: Rb>(b: &B) -> Refined<B> {
+    let sphere = nested_sphere([8.0, 8.0, 7.0], [0.06, 0.0, 0.0]);
+    let mut r = Refined::new(channel_sim(b, Dims::new(27, 17, 15), 0.6, sphere));
+    let outer = PatchSpec::new([4.0, 3.5, 3.0], Dims::new(21, 19, 17), 2);
+    let inner = PatchSpec::new([5.125, 5.0, 4.25], Dims::new(27, 25, 23), 2);
+    let p = r.add_patch(outer, Some(0), PatchSchedule::ALWAYS).expect("outer patch");
+    r.add_nested(Some(p), inner, Some(0), PatchSchedule { start: 4, stop: Some(16) }).expect("nested patch");
+    r
+}
+
+fn nested_levels_follow_moving_sphere<B: Rb>(b: &B) {
+    let (mut got, mut want) = (two_level_moving(b), two_level_moving(&reference()));
+    let (parent, child) = (PatchId(0), PatchId(1));
+    let moved = |r: &Refined<B>, id: PatchId| r.patch_spec(id).unwrap().origin[0] - r.patch_setup(id).origin[0];
+    got.run(12).unwrap();
+    want.run(12).unwrap();
+    assert!(got.is_active(child), "the child lives from step 4 to 16");
+    let (mp, mc) = (moved(&got, parent), moved(&got, child));
+    println!("step 12: the parent moved by {mp:.4}, the child by {mc:.4} coarse cells");
+    assert!(mp > 0.4 && mc > 0.7 && mc != mp, "both levels must have moved, the child relative to its parent");
+    let tol = |steps| tol_for::<B>(run_tol(steps, &[2, 2], Coupling::TwoWay));
+    compare_all("moving parent and child, step 12", &got, &want, tol(12));
+    got.run(8).unwrap();
+    want.run(8).unwrap();
+    assert!(!got.is_active(child) && got.is_active(parent), "the child stopped at 16, the parent lives on");
+    println!("step 20: the parent moved by {:.4} coarse cells", moved(&got, parent));
+    // The child is gone: the sphere's links are counted on the parent again.
+    compare_all("moving parent, child stopped, step 20", &got, &want, tol(20));
 }
 
 /// `add_patch` on a driver of either backend (so one loop sets up both).
@@ -781,9 +1061,10 @@ macro_rules! refine_suite {
             face_round_trip, temporal_interp_matches, rescale_matches, rescale_other_models_match,
             stream_collide_patch_matches, stream_collide_patch_other_models, fill_patch_matches,
             fill_patch_other_models, shift_patch_matches, restrict_matches, restrict_other_models,
-            static_patch_30_steps,
-            static_patch_30_steps_other_models, moving_patch_follows_sphere,
-            patches_started_and_stopped,
+            static_patch_30_steps, static_patch_30_steps_one_way, static_patch_30_steps_other_models,
+            moving_patch_follows_sphere, moving_patch_follows_sphere_one_way, patches_started_and_stopped,
+            patches_started_and_stopped_one_way, nested_two_level_static, nested_ratio_3_in_ratio_2,
+            nested_two_level_filtered, nested_levels_follow_moving_sphere,
         );
     };
     (@tests $backend:expr; $($name:ident),* $(,)?) => {
