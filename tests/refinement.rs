@@ -161,26 +161,28 @@ fn couette_and_poiseuille_crossing_a_two_way_patch() {
     // trilinear populations the interface falls short of a parabola by
     // u'' h^2 / 8 and two-way coupling feeds that back into the coarse grid
     // every step (docs/numerics.md, measured there).
+    let mode = InterpMode::Moments;
     for n in [2usize, 3] {
-        for mode in [InterpMode::Moments] {
-            let (ce, fe, jump) = channel(n, mode, Coupling::TwoWay, 0.02, 0.0, 2500);
-            println!(
-                "two-way Couette n = {n} {mode:?}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max"
-            );
-            // The restriction is exact for a linear profile (tests/two_way.rs),
-            // so what the coarse grid gets from the patch is the seam the
-            // one-way test bounds: within 1e-4 of u_max everywhere.
-            assert!(ce < 1e-4 && fe < 1e-4 && jump < 1e-4, "{ce} {fe} {jump}");
-            let (ce1, fe1, _) = channel(n, mode, Coupling::OneWay, 0.0, 2e-5, 2500);
-            let (ce, fe, jump) = channel(n, mode, Coupling::TwoWay, 0.0, 2e-5, 2500);
-            println!(
-                "two-way Poiseuille n = {n} {mode:?}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max (one-way: coarse {ce1:.2e}, fine {fe1:.2e})"
-            );
-            // The fine solution no longer inherits the coarse flow-rate deficit
-            // (docs/numerics.md): it must beat the one-way patch.
-            assert!(fe < fe1, "two-way fine error {fe} not below one-way {fe1}");
-            assert!(jump < 0.02);
-        }
+        let (ce, fe, jump) = channel(n, mode, Coupling::TwoWay, 0.02, 0.0, 2500);
+        println!(
+            "two-way Couette n = {n} {mode:?}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max"
+        );
+        // The restriction is exact for a linear profile (tests/two_way.rs),
+        // so what the coarse grid gets from the patch is the seam the
+        // one-way test bounds: within 1e-4 of u_max everywhere.
+        assert!(ce < 1e-4 && fe < 1e-4 && jump < 1e-4, "{ce} {fe} {jump}");
+        let (ce1, fe1, _) = channel(n, mode, Coupling::OneWay, 0.0, 2e-5, 2500);
+        let (ce, fe, jump) = channel(n, mode, Coupling::TwoWay, 0.0, 2e-5, 2500);
+        println!(
+            "two-way Poiseuille n = {n} {mode:?}: coarse L2 {ce:.2e}, fine L2 {fe:.2e}, interface jump {jump:.2e} of u_max (one-way: coarse {ce1:.2e}, fine {fe1:.2e})"
+        );
+        // The fine solution no longer inherits the coarse flow-rate deficit
+        // (docs/numerics.md): it must beat the one-way patch.
+        assert!(fe < fe1, "two-way fine error {fe} not below one-way {fe1}");
+        // The goal on analytic cases: no worse than the uniform coarse
+        // grid (the one-way coarse grid is the uniform run, bit for bit).
+        assert!(ce <= ce1 && fe <= ce1, "two-way errors {ce}, {fe} above the uniform coarse {ce1}");
+        assert!(jump < 0.02);
     }
 }
 

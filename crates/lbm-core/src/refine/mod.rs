@@ -194,6 +194,8 @@ pub fn fine_spec(coarse: &GridSpec, p: &PatchSpec) -> Result<GridSpec> {
     let hi: [f64; 3] = std::array::from_fn(|a| origin[a] + (d[a] as f64 - 1.0) / nf);
     let wall = -0.5 + 0.5 / nf;
     let eps = 1e-9;
+    // The coarse grid is the only one at origin 0 with spacing 1.
+    let parent = if coarse.spacing == 1.0 && coarse.origin == [0.0; 3] { "coarse" } else { "parent" };
     let mut faces = [FaceBc::Interface; 6];
     let out_of = |a: usize, why: String| {
         invalid("patch", format!("origin {:?}, dims {d:?}, ratio {n}", p.origin), format!("axis {a}: {why}"))
@@ -204,7 +206,7 @@ pub fn fine_spec(coarse: &GridSpec, p: &PatchSpec) -> Result<GridSpec> {
             return Err(invalid(
                 "patch.origin",
                 format!("{:?}", p.origin),
-                format!("axis {a}: must be a multiple of 1/(2n) = {} parent cells", 0.5 / nf),
+                format!("axis {a}: must be a multiple of 1/(2n) = {} {parent} cells", 0.5 / nf),
             ));
         }
         let top = nc[a] as f64 - 1.0;
@@ -248,7 +250,7 @@ pub fn fine_spec(coarse: &GridSpec, p: &PatchSpec) -> Result<GridSpec> {
                 return Err(out_of(
                     a,
                     format!(
-                        "node at {pos} lies outside the parent nodes [0, {top}]; a patch meeting the domain face puts its node at {wall_pos}"
+                        "node at {pos} lies outside the {parent} nodes [0, {top}]; a patch meeting the domain face puts its node at {wall_pos}"
                     ),
                 ));
             }
