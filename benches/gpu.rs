@@ -80,17 +80,32 @@ fn uniform(c: &mut Criterion, b: &GpuBackend) {
 }
 
 fn refined(c: &mut Criterion, b: &GpuBackend) {
-    let mut r = common::fig5_refined(b.clone());
+    let mut two_way = common::fig5_refined(b.clone());
+    let mut paper = common::fig5_paper(b.clone());
+    let mut two_level = common::fig5_two_level(b.clone());
     // Compiles every pipeline and fills the face buffers' stencils.
-    r.run(2).unwrap();
+    for r in [&mut two_way, &mut paper, &mut two_level] {
+        r.run(2).unwrap();
+    }
     b.sync().unwrap();
-    let cells = common::FIG5_CELL_UPDATES;
     let mut g = c.benchmark_group("gpu_fig5");
     g.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(5));
-    g.throughput(Throughput::Elements(cells));
-    g.bench_function("refined_41_patch_35x33x33_n2_coarse_step", |bch| {
+    g.throughput(Throughput::Elements(common::FIG5_CELL_UPDATES));
+    for (name, r) in [
+        ("refined_41_patch_35x33x33_n2_two_way_coarse_step", &mut two_way),
+        ("refined_41_patch_35x33x33_n2_one_way_coarse_step", &mut paper),
+    ] {
+        g.bench_function(name, |bch| {
+            bch.iter(|| {
+                r.step().unwrap();
+                b.sync().unwrap();
+            })
+        });
+    }
+    g.throughput(Throughput::Elements(common::FIG5_TWO_LEVEL_CELL_UPDATES));
+    g.bench_function("refined_41_two_levels_n2_in_n2_coarse_step", |bch| {
         bch.iter(|| {
-            r.step().unwrap();
+            two_level.step().unwrap();
             b.sync().unwrap();
         })
     });
