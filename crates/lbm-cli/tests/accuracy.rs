@@ -21,7 +21,8 @@ fn tmp(name: &str) -> PathBuf {
 /// The `--quick` resolutions (`resolutions` in `src/accuracy/mod.rs`).
 const QUICK: [(&str, &[usize]); 4] =
     [("shear-wave", &[8, 16, 32]), ("taylor-green", &[8, 16]), ("channel", &[4, 8]), ("sphere", &[2, 3])];
-const LAYOUTS: [&str; 4] = ["coarse", "fine", "patch-populations", "patch-moments"];
+const LAYOUTS: [&str; 6] =
+    ["coarse", "fine", "patch-populations", "patch-moments", "patch-two-way", "two-level-two-way"];
 
 struct Row {
     case: String,
@@ -32,6 +33,7 @@ struct Row {
     error: f64,
     reference: bool,
     cd: Option<f64>,
+    error_outside: Option<f64>,
 }
 
 fn read_csv(path: &Path) -> Vec<Row> {
@@ -39,7 +41,7 @@ fn read_csv(path: &Path) -> Vec<Row> {
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().expect("a header").split(',').collect();
     let col = |name: &str| head.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
-    let (c, l, d, r, h, e, rf, cd) = (
+    let (c, l, d, r, h, e, rf, cd, eo) = (
         col("case"),
         col("layout"),
         col("device"),
@@ -48,6 +50,7 @@ fn read_csv(path: &Path) -> Vec<Row> {
         col("error"),
         col("reference"),
         col("cd"),
+        col("error_outside_patch"),
     );
     lines
         .map(|line| {
@@ -62,6 +65,7 @@ fn read_csv(path: &Path) -> Vec<Row> {
                 error: v[e].parse().unwrap(),
                 reference: v[rf] == "true",
                 cd: v[cd].parse().ok(),
+                error_outside: v[eo].parse().ok(),
             }
         })
         .collect()
@@ -134,8 +138,20 @@ fn quick_run_writes_outputs_with_second_order_convergence() {
     for r in &rows {
         assert!(r.error.is_finite() && r.error >= 0.0, "{} {} {}: error {}", r.case, r.layout, r.res, r.error);
         assert!(r.reference || r.error > 0.0, "{} {} {}: zero error off the reference", r.case, r.layout, r.res);
-        // The sphere has a drag coefficient, nothing else has.
+        // The sphere has a drag coefficient, nothing else has; the analytic
+        // cases have an error outside the patch box, the sphere has not.
         assert_eq!(r.cd.is_some(), r.case == "sphere");
+        assert_eq!(r.error_outside.is_some(), r.case != "sphere");
+        if let Some(e) = r.error_outside {
+            assert!(e.is_finite() && e > 0.0, "{} {} {}: error outside the patch {e}", r.case, r.layout, r.res);
+        }
+        // h is the finest spacing: 1/res, 1/(2 res) with a ratio-2 grid, 1/(4 res) with two levels.
+        let ratio = match r.layout.as_str() {
+            "coarse" => 1.0,
+            "two-level-two-way" => 4.0,
+            _ => 2.0,
+        };
+        assert!((r.h * ratio * r.res as f64 - 1.0).abs() < 1e-6, "{} {} {}: h {}", r.case, r.layout, r.res, r.h);
         if let Some(cd) = r.cd {
             // Order of magnitude only: --quick sphere runs are 2-3 cells across and far from steady.
             assert!(cd > 0.5 && cd < 50.0, "sphere C_d {cd}");
@@ -195,6 +211,21 @@ fn quick_run_writes_outputs_with_second_order_convergence() {
             e("fine")
         );
         assert!(e("patch-populations") <= e("coarse") && e("fine") < e("coarse"));
+    }
+
+    // The two-way rows: the goal check is in the document, each of its
+    // comparisons with a verdict, and every two-way and two-level error and
+    // drag finite (checked above); the uniform flow a two-way patch must not
+    // disturb is not these cases, so no bound on their size here.
+    let goal = md.split("## Goal check").nth(1).expect("a goal-check section");
+    let goal = goal.split("\n## ").next().unwrap();
+    for what in ["velocity error near the sphere", "| C_d |", "| wall time |", "shear wave", "force-driven channel"] {
+        assert!(goal.contains(what), "goal check lacks {what}:\n{goal}");
+    }
+    let verdicts = goal.matches("**met**").count() + goal.matches("**missed**").count();
+    assert!(verdicts >= 6, "goal check: {verdicts} verdicts:\n{goal}");
+    for layout in ["coarse + patch, two-way", "coarse + two levels, two-way"] {
+        assert!(fit.keys().any(|(_, l)| l == layout), "no order for {layout}");
     }
 
     // GPU rows, when the GPU ran: the same errors as the CPU in f32. At these

@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use lbm_core::prelude::*;
 use lbm_core::refine::{
-    FieldSampler, InterpMode, PatchSchedule, PatchSpec, RefineBackend, Refined, StageTimes, tau_fine,
+    Coupling, FieldSampler, InterpMode, PatchSchedule, PatchSpec, RefineBackend, Refined, StageTimes, tau_fine,
 };
 
 /// Refinement ratio of the uniform fine grid and of the patches.
@@ -122,15 +122,28 @@ pub enum Layout {
     Coarse,
     /// One grid at `RATIO` times the coarse resolution over the whole domain.
     Fine,
-    /// The coarse grid and a patch, interpolating raw populations (the paper).
+    /// The coarse grid and a one-way patch, interpolating raw populations (the paper).
     PatchPopulations,
-    /// The coarse grid and a patch, interpolating moments (rho, u, f_neq).
+    /// The coarse grid and a one-way patch, interpolating moments (rho, u, f_neq).
     PatchMoments,
+    /// The coarse grid and a two-way patch (moments; the fine solution
+    /// restricted back onto the coarse nodes it covers).
+    PatchTwoWay,
+    /// The two-way patch with a two-way patch of ratio `RATIO` nested in it
+    /// ([`Setup::child`]): finest spacing `1 / RATIO^2` coarse cells.
+    TwoLevel,
 }
 
 impl Layout {
     /// Every layout.
-    pub const ALL: [Layout; 4] = [Layout::Coarse, Layout::Fine, Layout::PatchPopulations, Layout::PatchMoments];
+    pub const ALL: [Layout; 6] = [
+        Layout::Coarse,
+        Layout::Fine,
+        Layout::PatchPopulations,
+        Layout::PatchMoments,
+        Layout::PatchTwoWay,
+        Layout::TwoLevel,
+    ];
     /// Name in text.
     pub fn name(self) -> &'static str {
         match self {
@@ -138,6 +151,8 @@ impl Layout {
             Layout::Fine => "uniform fine (n = 2)",
             Layout::PatchPopulations => "coarse + patch, paper (populations)",
             Layout::PatchMoments => "coarse + patch, moments",
+            Layout::PatchTwoWay => "coarse + patch, two-way",
+            Layout::TwoLevel => "coarse + two levels, two-way",
         }
     }
     /// Short name (plot legend).
@@ -147,6 +162,8 @@ impl Layout {
             Layout::Fine => "uniform fine",
             Layout::PatchPopulations => "patch, paper",
             Layout::PatchMoments => "patch, moments",
+            Layout::PatchTwoWay => "patch, two-way",
+            Layout::TwoLevel => "two levels, two-way",
         }
     }
     /// Name in the CSV.
@@ -156,17 +173,34 @@ impl Layout {
             Layout::Fine => "fine",
             Layout::PatchPopulations => "patch-populations",
             Layout::PatchMoments => "patch-moments",
+            Layout::PatchTwoWay => "patch-two-way",
+            Layout::TwoLevel => "two-level-two-way",
         }
     }
-    /// Ratio of the finest grid.
+    /// Ratio of the finest grid to the coarse grid.
     pub fn finest_ratio(self) -> usize {
-        if self == Layout::Coarse { 1 } else { RATIO }
-    }
-    fn mode(self) -> Option<InterpMode> {
         match self {
-            Layout::PatchPopulations => Some(InterpMode::Populations),
-            Layout::PatchMoments => Some(InterpMode::Moments),
-            _ => None,
+            Layout::Coarse => 1,
+            Layout::TwoLevel => RATIO * RATIO,
+            _ => RATIO,
+        }
+    }
+    /// The patch of this layout on the coarse grid, from the set-up's box
+    /// (`None`: a uniform layout). The one-way layouts are the paper's
+    /// coupling whatever `PatchSpec::new` defaults to.
+    fn patch(self, s: &Setup) -> Option<PatchSpec> {
+        let p = s.patch;
+        match self {
+            Layout::Coarse | Layout::Fine => None,
+            Layout::PatchPopulations => {
+                Some(p.with_mode(InterpMode::Populations).with_coupling(Coupling::OneWay).with_filter(false))
+            }
+            Layout::PatchMoments => {
+                Some(p.with_mode(InterpMode::Moments).with_coupling(Coupling::OneWay).with_filter(false))
+            }
+            Layout::PatchTwoWay | Layout::TwoLevel => {
+                Some(p.with_mode(InterpMode::Moments).with_coupling(Coupling::TwoWay).with_filter(false))
+            }
         }
     }
 }
@@ -184,9 +218,14 @@ pub struct Setup {
     pub obstacles: Vec<Obstacle>,
     /// Coarse steps to run.
     pub steps: u64,
-    /// The patch of the refined layouts (its mode is set per layout). Its box
-    /// is also the region where the analytic cases measure the error.
+    /// The patch of the refined layouts (its mode and coupling are set per
+    /// layout). Its box is also the region where the analytic cases measure
+    /// the error.
     pub patch: PatchSpec,
+    /// The two-level layout's inner patch, nested in `patch` (ratio `RATIO`
+    /// relative to it; origin in coarse units): the middle half of the patch
+    /// along the axes it does not span whole, or the near field of the sphere.
+    pub child: PatchSpec,
     /// Wave number (shear wave, Taylor-Green), coarse units.
     k: f64,
     /// Amplitude (shear wave, Taylor-Green).
@@ -209,7 +248,10 @@ impl Setup {
                 let lo = (res / 4) as f64;
                 let span = res / 2;
                 let patch = PatchSpec::new([lo, 0.0, 0.0], Dims::new(span * n + 1, SW_THICK * n, SW_THICK * n), n);
-                Setup { case, res, coarse, obstacles: vec![], steps, patch, k, u0: SW_U0 }
+                let (clo, cspan) = middle_half(res / 4, span);
+                let m = n * n;
+                let child = PatchSpec::new([clo, 0.0, 0.0], Dims::new(cspan * m + 1, SW_THICK * m, SW_THICK * m), n);
+                Setup { case, res, coarse, obstacles: vec![], steps, patch, child, k, u0: SW_U0 }
             }
             Case::TaylorGreen => {
                 let coarse = GridSpec::new(Dims::new(res, res, TG_THICK), TG_TAU, Boundaries::periodic());
@@ -219,7 +261,10 @@ impl Setup {
                 let lo = (res / 4) as f64;
                 let span = res / 2;
                 let patch = PatchSpec::new([lo, lo, 0.0], Dims::new(span * n + 1, span * n + 1, TG_THICK * n), n);
-                Setup { case, res, coarse, obstacles: vec![], steps, patch, k, u0: TG_U0_N / res as f64 }
+                let (clo, cspan) = middle_half(res / 4, span);
+                let m = n * n;
+                let child = PatchSpec::new([clo, clo, 0.0], Dims::new(cspan * m + 1, cspan * m + 1, TG_THICK * m), n);
+                Setup { case, res, coarse, obstacles: vec![], steps, patch, child, k, u0: TG_U0_N / res as f64 }
             }
             Case::Channel => {
                 let h = res;
@@ -235,7 +280,13 @@ impl Setup {
                 // x in [2, 6], the whole cross-section: first node half a fine cell inside the wall.
                 let wall = -0.5 + 0.5 / nf;
                 let patch = PatchSpec::new([2.0, wall, 0.0], Dims::new((CH_LEN / 2) * n + 1, h * n, CH_DEPTH * n), n);
-                Setup { case, res, coarse, obstacles: vec![], steps, patch, k: 0.0, u0: CH_UMAX }
+                // x in [3, 5], the whole cross-section again: it meets the
+                // walls the patch meets, half a finest cell inside them.
+                let (clo, cspan) = middle_half(2, CH_LEN / 2);
+                let m = n * n;
+                let child =
+                    PatchSpec::new([clo, -0.5 + 0.5 / m as f64, 0.0], Dims::new(cspan * m + 1, h * m, CH_DEPTH * m), n);
+                Setup { case, res, coarse, obstacles: vec![], steps, patch, child, k: 0.0, u0: CH_UMAX }
             }
             Case::Sphere => {
                 let d = res;
@@ -258,7 +309,16 @@ impl Setup {
                     Dims::new(7 * d * n / 2 + 1, 2 * d * n + 1, 2 * d * n + 1),
                     n,
                 );
-                Setup { case, res, coarse, obstacles, steps: per_d * d as u64, patch, k: 0.0, u0: SP_U }
+                // [c - 3D/4, c + 3D/2] x [c - 3D/4, c + 3D/4]^2: the sphere with
+                // D/4 of fluid around it and one diameter of wake, D/4 (at least
+                // one patch cell) inside the patch's interface.
+                let m = n * n;
+                let child = PatchSpec::new(
+                    [c[0] - 0.75 * df, c[1] - 0.75 * df, c[2] - 0.75 * df],
+                    Dims::new(9 * d * m / 4 + 1, 3 * d * m / 2 + 1, 3 * d * m / 2 + 1),
+                    n,
+                );
+                Setup { case, res, coarse, obstacles, steps: per_d * d as u64, patch, child, k: 0.0, u0: SP_U }
             }
         }
     }
@@ -293,11 +353,15 @@ impl Setup {
     /// Cells and cell updates of a run of this layout (known before it runs).
     pub fn size(&self, layout: Layout) -> (usize, u64) {
         let g = self.grid(layout).dims.cells();
+        let p = self.patch.dims.cells();
         match layout {
             Layout::Coarse | Layout::Fine => (g, g as u64 * self.grid_steps(layout)),
-            Layout::PatchPopulations | Layout::PatchMoments => {
-                let p = self.patch.dims.cells();
+            Layout::PatchPopulations | Layout::PatchMoments | Layout::PatchTwoWay => {
                 (g + p, (g + RATIO * p) as u64 * self.steps)
+            }
+            Layout::TwoLevel => {
+                let c = self.child.dims.cells();
+                (g + p + c, (g + RATIO * p + RATIO * RATIO * c) as u64 * self.steps)
             }
         }
     }
@@ -351,6 +415,13 @@ impl Setup {
     pub fn domain_point(&self, p: [f64; 3]) -> [f64; 3] {
         p.map(|v| v * self.res as f64 - 0.5)
     }
+}
+
+/// The middle half of `span` coarse cells from `lo`: its first coarse node
+/// and its cells (whole numbers, so both sit on the coarse lattice).
+fn middle_half(lo: usize, span: usize) -> (f64, usize) {
+    let inner = span / 2;
+    ((lo + (span - inner) / 2) as f64, inner)
 }
 
 fn sphere_centre(d: usize) -> [f64; 3] {
@@ -408,10 +479,15 @@ pub fn run<B: RefineBackend<Lattice = D3Q19>>(backend: B, s: &Setup, layout: Lay
     let mut sim = Simulation::new(backend, spec.clone(), s.obstacles.clone(), RunParams::default())?;
     sim.set_equilibrium(|c| s.initial(std::array::from_fn(|a| spec.origin[a] + spec.spacing * c[a] as f64)))?;
     let mut r = Refined::new(sim);
-    let patch = match layout.mode() {
-        Some(mode) => Some(r.add_patch(s.patch.with_mode(mode), None, PatchSchedule::ALWAYS)?),
-        None => None,
-    };
+    let mut patches = Vec::new();
+    if let Some(p) = layout.patch(s) {
+        let outer = r.add_patch(p, None, PatchSchedule::ALWAYS)?;
+        if layout == Layout::TwoLevel {
+            let child = s.child.with_mode(InterpMode::Moments).with_coupling(Coupling::TwoWay).with_filter(false);
+            patches.push(r.add_nested(Some(outer), child, None, PatchSchedule::ALWAYS)?);
+        }
+        patches.push(outer);
+    }
     r.backend().sync()?;
     let setup_s = t0.elapsed().as_secs_f64();
 
@@ -420,9 +496,9 @@ pub fn run<B: RefineBackend<Lattice = D3Q19>>(backend: B, s: &Setup, layout: Lay
     let drag = if s.case == Case::Sphere {
         let first = steps * 9 / 10;
         r.run(first)?;
-        let a = drag_coefficient(&r, s, patch)?;
+        let a = drag_coefficient(&r, s)?;
         r.run(steps - first)?;
-        Some([a, drag_coefficient(&r, s, patch)?])
+        Some([a, drag_coefficient(&r, s)?])
     } else {
         r.run(steps)?;
         None
@@ -432,9 +508,10 @@ pub fn run<B: RefineBackend<Lattice = D3Q19>>(backend: B, s: &Setup, layout: Lay
     let stages = r.stage_times();
 
     let t2 = Instant::now();
+    // Finest first (the nested patch, then its parent), as the sampler wants.
     let mut grids = Vec::new();
-    if let Some(id) = patch {
-        let f = r.patch_fields(id)?.expect("the patch is active for the whole run");
+    for &id in &patches {
+        let f = r.patch_fields(id)?.expect("the patches are active for the whole run");
         grids.push((r.patch_spec(id).expect("active").clone(), to_f64(f)));
     }
     grids.push((r.coarse().spec().clone(), to_f64(r.coarse().fields()?)));
@@ -443,41 +520,70 @@ pub fn run<B: RefineBackend<Lattice = D3Q19>>(backend: B, s: &Setup, layout: Lay
     Ok(RunOut { grids, drag, bytes, setup_s, step_s, download_s, stages })
 }
 
-/// C_d = 2 F_x / (rho U^2 pi r^2) from momentum exchange on the finest grid
-/// holding the sphere, its force brought to coarse units (`F_c = F_f / n^2`
-/// under acoustic scaling, i.e. times the spacing squared).
-fn drag_coefficient<B: RefineBackend>(
-    r: &Refined<B>,
-    s: &Setup,
-    patch: Option<lbm_core::refine::PatchId>,
-) -> Result<f64> {
-    let (fx, spacing) = match patch {
-        Some(id) => {
-            let g = r.patch_grid(id).expect("active");
-            (r.backend().obstacle_forces(g, 1)?[0][0], r.patch_spec(id).expect("active").spacing)
-        }
-        None => (r.coarse().obstacle_forces()?[0][0], r.coarse().spec().spacing),
-    };
+/// C_d = 2 F_x / (rho U^2 pi r^2) from the driver's composite momentum
+/// exchange (`Refined::obstacle_forces`): each bounce-back link counted on the
+/// finest grid that owns its fluid node, already in coarse units (a grid of
+/// spacing h contributes h^2 times its own force). The same call for every
+/// layout; a uniform fine run is a driver whose only grid has h = 1/2.
+fn drag_coefficient<B: RefineBackend>(r: &Refined<B>, s: &Setup) -> Result<f64> {
+    let fx = r.obstacle_forces()?[0][0];
     let radius = s.res as f64 / 2.0;
-    Ok(2.0 * fx * spacing * spacing / (SP_U * SP_U * PI * radius * radius))
+    Ok(2.0 * fx / (SP_U * SP_U * PI * radius * radius))
 }
 
 fn to_f64<R: Real>(m: MacroFields<R>) -> MacroFields<f64> {
     MacroFields { rho: m.rho.iter().map(|v| v.to_f64()).collect(), u: m.u.iter().map(|v| v.map(R::to_f64)).collect() }
 }
 
-/// Relative L2 error of the velocity against the analytic solution, over the
-/// nodes of the finest grid (`grids[0]`) inside the patch box:
-/// `sqrt(sum |u - u_exact|^2 / sum |u_exact|^2)`.
+/// Relative L2 error of the velocity against the analytic solution over the
+/// patch box, each part of it on the finest grid covering it:
+/// `sqrt(sum h^3 |u - u_exact|^2 / sum h^3 |u_exact|^2)` over the nodes of
+/// each grid (`grids`, finest first) inside the patch box and outside the
+/// boxes of the finer grids before it, `h` that grid's spacing (the volume a
+/// node stands for). With one grid in the box (uniform layouts, one patch)
+/// `h^3` cancels and this is the plain node sum over that grid.
 pub fn analytic_error(s: &Setup, grids: &[(GridSpec, MacroFields<f64>)]) -> f64 {
-    let (spec, m) = &grids[0];
-    let (lo, hi) = (s.patch.origin, s.patch.max_corner());
     let eps = 1e-9;
+    let inside = |p: [f64; 3], lo: [f64; 3], hi: [f64; 3]| (0..3).all(|a| p[a] >= lo[a] - eps && p[a] <= hi[a] + eps);
+    let box_of = |g: &GridSpec| {
+        let d = g.dims.arr();
+        (g.origin, std::array::from_fn::<f64, 3, _>(|a| g.origin[a] + g.spacing * (d[a] - 1) as f64))
+    };
+    let (lo, hi) = (s.patch.origin, s.patch.max_corner());
+    let (mut num, mut den) = (0.0, 0.0);
+    for (k, (spec, m)) in grids.iter().enumerate() {
+        let finer: Vec<([f64; 3], [f64; 3])> = grids[..k].iter().map(|g| box_of(&g.0)).collect();
+        let vol = spec.spacing.powi(3);
+        for i in 0..spec.dims.cells() {
+            let c = spec.dims.coords(i);
+            let p: [f64; 3] = std::array::from_fn(|a| spec.origin[a] + spec.spacing * c[a] as f64);
+            if !inside(p, lo, hi) || finer.iter().any(|&(a, b)| inside(p, a, b)) {
+                continue;
+            }
+            let e = s.exact(p, s.steps as f64);
+            for a in 0..3 {
+                num += vol * (m.u[i][a] - e[a]).powi(2);
+                den += vol * e[a] * e[a];
+            }
+        }
+    }
+    (num / den).sqrt()
+}
+
+/// Relative L2 error of the velocity against the analytic solution over the
+/// nodes of the last grid in `grids` (the coarse grid, or the uniform one)
+/// outside the patch box: the part of the domain that no patch covers, where
+/// two-way coupling is to carry the patch's solution and one-way coupling
+/// leaves the coarse grid's own.
+pub fn analytic_error_outside(s: &Setup, grids: &[(GridSpec, MacroFields<f64>)]) -> f64 {
+    let eps = 1e-9;
+    let (spec, m) = grids.last().expect("at least one grid");
+    let (lo, hi) = (s.patch.origin, s.patch.max_corner());
     let (mut num, mut den) = (0.0, 0.0);
     for i in 0..spec.dims.cells() {
         let c = spec.dims.coords(i);
         let p: [f64; 3] = std::array::from_fn(|a| spec.origin[a] + spec.spacing * c[a] as f64);
-        if (0..3).any(|a| p[a] < lo[a] - eps || p[a] > hi[a] + eps) {
+        if (0..3).all(|a| p[a] >= lo[a] - eps && p[a] <= hi[a] + eps) {
             continue;
         }
         let e = s.exact(p, s.steps as f64);
@@ -507,6 +613,12 @@ pub fn relative_l2(u: &[[f64; 3]], reference: &[[f64; 3]]) -> f64 {
     (num / den).sqrt()
 }
 
+/// How the analytic cases' error covers the patch box, in words.
+const ERROR_REGION: &str = "every node on the finest grid covering it, weighted by the volume it stands for (h^3; \
+     with one grid in the box, as in every layout but the two-level one, the plain node sum); \"error outside the \
+     patch box\": the same norm over the nodes of the coarse grid (of the uniform grid in the uniform layouts) \
+     outside the box, the part no patch covers";
+
 /// The set-up of `case` in words, for the document.
 pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
     let list = res.iter().map(|r| r.to_string()).collect::<Vec<_>>().join(", ");
@@ -516,8 +628,8 @@ pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
             "Periodic box N x {SW_THICK} x {SW_THICK} coarse cells, N = {list}; u_y = u0 sin(2 pi x / N), u0 = {SW_U0}, \
              rho = 1, started at equilibrium; tau_c = {SW_TAU} (nu = {:.4}); run until nu k^2 t = 1 (amplitude \
              1/e), round(N^2 / (4 pi^2 nu)) coarse steps. Patch: x in [N/4, 3N/4], spanning y and z (periodic \
-             on the patch). Error: relative L2 norm of the velocity against u0 exp(-nu k^2 t) sin(k x) over \
-             the nodes of the finest grid in the patch box.",
+             on the patch); the two-level layout's inner patch: x in [3N/8, 5N/8], spanning y and z. Error: \
+             relative L2 norm of the velocity against u0 exp(-nu k^2 t) sin(k x) over the patch box, {ERROR_REGION}.",
             nu(SW_TAU)
         ),
         Case::TaylorGreen => format!(
@@ -525,8 +637,9 @@ pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
              u = u0 (-cos kx sin ky, sin kx cos ky, 0) with the vortex's pressure as density, u0 N = {TG_U0_N} \
              (diffusive scaling: the Mach number falls as 1/N, Re = u0 N / nu = {:.1}); tau_c = {TG_TAU} \
              (nu = {:.4}); run until 2 nu k^2 t = 1, round(N^2 / (8 pi^2 nu)) coarse steps. Patch: \
-             [N/4, 3N/4]^2, spanning z. Error: relative L2 norm of the velocity against u0 exp(-2 nu k^2 t) \
-             (-cos kx sin ky, sin kx cos ky, 0) over the nodes of the finest grid in the patch box.",
+             [N/4, 3N/4]^2, spanning z; inner patch of the two-level layout: [3N/8, 5N/8]^2, spanning z. Error: \
+             relative L2 norm of the velocity against u0 exp(-2 nu k^2 t) (-cos kx sin ky, sin kx cos ky, 0) \
+             over the patch box, {ERROR_REGION}.",
             TG_U0_N / nu(TG_TAU),
             nu(TG_TAU)
         ),
@@ -537,9 +650,10 @@ pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
              coarse steps, so that the difference between the parabola and the discrete steady state, and the \
              start-up of the non-equilibrium part, decay to 0.7 % of their start (the slowest mode goes as \
              exp(-pi^2 nu t / h^2)). Patch: x in [2, 6], the \
-             whole cross-section (its first and last nodes half a fine cell inside the walls), spanning z. \
-             Error: relative L2 norm of the velocity against the parabola F/(2 nu) (y + 1/2)(h - 1/2 - y) over \
-             the nodes of the finest grid in the patch box.",
+             whole cross-section (its first and last nodes half a fine cell inside the walls), spanning z; \
+             inner patch of the two-level layout: x in [3, 5], the whole cross-section again (half a finest \
+             cell inside the walls), spanning z. Error: relative L2 norm of the velocity against the parabola \
+             F/(2 nu) (y + 1/2)(h - 1/2 - y) over the patch box, {ERROR_REGION}.",
             nu(CH_TAU)
         ),
         Case::Sphere => format!(
@@ -550,11 +664,15 @@ pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
              D / width = 1/4). Re = U D / nu = {SP_RE} at every resolution (acoustic scaling: tau_c = 1/2 + 3 U D / \
              Re, from {:.3} to {:.3}); {} coarse steps per cell of diameter ({} channel lengths at U){}. Patch: \
              [c - D, c + 2.5 D] x [c - D, c + D]^2 around the centre c, which leaves D/2 of fluid between the \
-             sphere and the patch's faces upstream and to the sides ({} coarse cells at D = {}). Velocity error: relative L2 norm of the \
-             velocity difference against the reference run over {} probe points, a lattice of spacing D/12 in \
-             [c - D, c + 2D] x [c - D, c + D]^2 outside the radius D/2 + D/12, every run sampled (trilinear) on \
-             its finest grid there. Drag: C_d = 2 F_x / (rho U^2 pi D^2 / 4), F_x by momentum exchange on the \
-             finest grid holding the sphere (brought to coarse units: F_c = F_f / n^2).",
+             sphere and the patch's faces upstream and to the sides ({} coarse cells at D = {}). The two-level \
+             layout's inner patch: [c - 3D/4, c + 3D/2] x [c - 3D/4, c + 3D/4]^2, D/4 of fluid around the \
+             sphere and one diameter of wake, D/4 inside the outer patch's interface. Velocity error: relative \
+             L2 norm of the velocity difference against the reference run over {} probe points, a lattice of \
+             spacing D/12 in [c - D, c + 2D] x [c - D, c + D]^2 outside the radius D/2 + D/12, every run \
+             sampled (trilinear) on its finest grid there. Drag: C_d = 2 F_x / (rho U^2 pi D^2 / 4), F_x by \
+             momentum exchange composed over the grids (`Refined::obstacle_forces`: each bounce-back link \
+             counted on the finest grid that owns its fluid node, a grid of spacing h contributing h^2 times \
+             its own momentum exchange, so in coarse units), the same call in every layout.",
             SP_BOX[0],
             SP_BOX[1],
             SP_BOX[2],

@@ -12,7 +12,7 @@ use crate::plot;
 const PANEL_W: u32 = 760;
 const PANEL_H: u32 = 560;
 const TITLE_H: u32 = 50;
-const LEGEND_H: u32 = 124;
+const LEGEND_H: u32 = 154;
 
 fn colour(l: Layout) -> RGBColor {
     match l {
@@ -20,6 +20,8 @@ fn colour(l: Layout) -> RGBColor {
         Layout::Fine => RGBColor(44, 160, 44),
         Layout::PatchPopulations => RGBColor(214, 39, 40),
         Layout::PatchMoments => RGBColor(148, 103, 189),
+        Layout::PatchTwoWay => RGBColor(255, 127, 14),
+        Layout::TwoLevel => RGBColor(23, 190, 207),
     }
 }
 
@@ -109,13 +111,18 @@ where
         })
         .collect();
     let area = area.margin(8, 8, 12, 16);
-    let (head, body) = area.split_vertically(56);
+    let (head, body) = area.split_vertically(74);
     let bold =
         TextStyle::from((plot::FONT, 20).into_font().style(FontStyle::Bold)).pos(Pos::new(HPos::Center, VPos::Top));
     let small = TextStyle::from((plot::FONT, 15).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
     let mid = head.dim_in_pixel().0 as i32 / 2;
     head.draw_text(&format!("{}: {}", case.name(), what(case)), &bold, (mid, 4)).map_err(e)?;
-    head.draw_text(&format!("fitted order (CPU f64): {}", orders.join(", ")), &small, (mid, 30)).map_err(e)?;
+    // Two lines of orders, so that six layouts fit the panel's width.
+    let half = orders.len().div_ceil(2);
+    head.draw_text(&format!("fitted order (CPU f64): {}", orders[..half].join(", ")), &small, (mid, 30)).map_err(e)?;
+    if half < orders.len() {
+        head.draw_text(&orders[half..].join(", "), &small, (mid, 50)).map_err(e)?;
+    }
     let mut chart = ChartBuilder::on(&body)
         .x_label_area_size(48)
         .y_label_area_size(78)
@@ -174,15 +181,21 @@ fn draw_legend<DB: DrawingBackend>(
     o: &Outcome,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let text = TextStyle::from((plot::FONT, 17).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
-    let (y1, y2, y3, y4) = (18, 48, 78, 106);
-    let mut x = 30;
-    area.draw_text("colour:", &text, (x, y1))?;
+    let (y1, y2, y3, y4) = (18, 78, 108, 136);
+    let width = area.dim_in_pixel().0 as i32;
+    let (mut x, mut y) = (30, y1);
+    area.draw_text("colour:", &text, (x, y))?;
     x += 80;
+    // The layouts' swatches, wrapped onto a second line where they run out of width.
     for l in Layout::ALL {
         let c = colour(l);
-        area.draw(&Rectangle::new([(x, y1 - 8), (x + 28, y1 + 8)], c.filled()))?;
-        area.draw_text(l.name(), &text, (x + 36, y1))?;
-        x += 36 + 9 * l.name().len() as i32 + 30;
+        let (tw, _) = area.estimate_text_size(l.name(), &text)?;
+        if x + 36 + tw as i32 > width - 20 {
+            (x, y) = (110, y + 30);
+        }
+        area.draw(&Rectangle::new([(x, y - 8), (x + 28, y + 8)], c.filled()))?;
+        area.draw_text(l.name(), &text, (x + 36, y))?;
+        x += 36 + tw as i32 + 30;
     }
     let grey = RGBColor(60, 60, 60);
     area.draw_text("line:", &text, (30, y2))?;

@@ -1,8 +1,9 @@
 //! `lbm accuracy`: error against wall time on a fixed set of reference cases
 //! (shear wave, Taylor-Green vortex, force-driven channel, flow past a
 //! sphere), each at several resolutions, in every configuration: uniform
-//! coarse, uniform fine, coarse + patch (paper's and moment interpolation),
-//! on CPU f32, CPU f64 and GPU f32. Fits the convergence order per case and
+//! coarse, uniform fine, coarse + patch (one-way: paper's and moment
+//! interpolation; two-way), coarse + two nested two-way patches, on CPU f32,
+//! CPU f64 and GPU f32. Fits the convergence order per case and
 //! configuration, prints where the time went, and writes `accuracy.md`,
 //! `accuracy.csv` and `img/accuracy.png` under `--out`, all at the end and
 //! each through a temporary name.
@@ -166,6 +167,8 @@ pub struct Row {
     pub stages: StageTimes,
     /// The error (see the case for its norm); 0 for the sphere's reference run.
     pub error: f64,
+    /// Analytic cases: the error over the part of the domain outside the patch box.
+    pub error_outside: Option<f64>,
     /// This run is the sphere's reference.
     pub reference: bool,
     /// The sphere's reference grid run on another device: its error is the
@@ -407,6 +410,7 @@ fn run_case(
             Device::GpuF32 => cases::run(gpu.expect("checked").clone(), &setup, config.layout)?,
         };
         let t = Instant::now();
+        let error_outside = (case != Case::Sphere).then(|| cases::analytic_error_outside(&setup, &out.grids));
         let error = if case == Case::Sphere {
             if is_ref {
                 let t0 = Instant::now();
@@ -436,6 +440,7 @@ fn run_case(
             eval_s,
             stages: out.stages,
             error,
+            error_outside,
             reference: is_ref,
             same_grid_as_reference: case == Case::Sphere && config.layout == Layout::Fine && r == top && !is_ref,
             drag: out.drag,

@@ -93,7 +93,7 @@ fn norm_key(case: Case) -> &'static str {
 pub fn csv(rows: &[Row]) -> String {
     let mut s = String::from(
         "case,layout,device,resolution,h,cells,cell_updates,coarse_steps,bytes,setup_s,step_s,eval_s,wall_s,\
-         error,error_norm,reference,cd_at_90pct,cd,cd_schiller_naumann\n",
+         error,error_norm,error_outside_patch,reference,cd_at_90pct,cd,cd_schiller_naumann\n",
     );
     for r in rows {
         let (cd90, cd, sn) = match r.drag {
@@ -104,7 +104,7 @@ pub fn csv(rows: &[Row]) -> String {
         };
         let _ = writeln!(
             s,
-            "{},{},{},{},{:.6e},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.6e},{},{},{cd90},{cd},{sn}",
+            "{},{},{},{},{:.6e},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.6e},{},{},{},{cd90},{cd},{sn}",
             r.case.key(),
             r.config.layout.key(),
             r.config.device.key(),
@@ -120,6 +120,7 @@ pub fn csv(rows: &[Row]) -> String {
             r.wall_s(),
             r.error,
             norm_key(r.case),
+            r.error_outside.map_or(String::new(), |e| format!("{e:.6e}")),
             r.reference,
         );
     }
@@ -136,6 +137,7 @@ struct Parts {
     temporal: f64,
     fine: f64,
     lifecycle: f64,
+    restrict: f64,
     step_other: f64,
     eval: f64,
 }
@@ -144,7 +146,8 @@ impl Parts {
     fn add(&mut self, r: &Row) {
         let s = |d: Duration| d.as_secs_f64();
         let st = &r.stages;
-        let staged = s(st.coarse) + s(st.spatial) + s(st.temporal_rescale) + s(st.fine) + s(st.lifecycle);
+        let staged =
+            s(st.coarse) + s(st.spatial) + s(st.temporal_rescale) + s(st.fine) + s(st.lifecycle) + s(st.restrict);
         self.runs += 1;
         self.setup += r.setup_s;
         self.coarse += s(st.coarse);
@@ -152,6 +155,7 @@ impl Parts {
         self.temporal += s(st.temporal_rescale);
         self.fine += s(st.fine);
         self.lifecycle += s(st.lifecycle);
+        self.restrict += s(st.restrict);
         self.step_other += (r.step_s - staged).max(0.0);
         self.eval += r.eval_s;
     }
@@ -162,10 +166,11 @@ impl Parts {
             + self.temporal
             + self.fine
             + self.lifecycle
+            + self.restrict
             + self.step_other
             + self.eval
     }
-    fn cells(&self) -> [f64; 9] {
+    fn cells(&self) -> [f64; 10] {
         [
             self.total(),
             self.setup,
@@ -174,13 +179,14 @@ impl Parts {
             self.temporal,
             self.fine,
             self.lifecycle,
+            self.restrict,
             self.step_other,
             self.eval,
         ]
     }
 }
 
-const PART_NAMES: [&str; 9] = [
+const PART_NAMES: [&str; 10] = [
     "total",
     "set-up",
     "coarse step",
@@ -188,6 +194,7 @@ const PART_NAMES: [&str; 9] = [
     "temporal + rescale",
     "fine steps",
     "patch start",
+    "restriction",
     "sync + checks",
     "evaluation",
 ];
@@ -291,10 +298,22 @@ pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
          - **coarse + patch, paper**: the coarse grid and one patch of ratio 2, interface values by trilinear \
          interpolation of raw populations, linear in time, rescaled (eq. 1, 2, 4; one-way coupling);\n\
          - **coarse + patch, moments**: the same patch, interpolating rho, u and f_neq instead \
-         (Palabos/OpenLB);\n\n\
+         (Palabos/OpenLB), tri-quadratically in space; one-way coupling;\n\
+         - **coarse + patch, two-way**: the same patch box, moments interpolated as above, and two-way coupled: \
+         after every coarse step the coarse nodes inside the patch (one coarse cell in from its interface) take \
+         their state from the fine solution (moments interpolated from the fine grid, the non-equilibrium part \
+         rescaled by n tau_c / tau_f, collided once on the coarse grid; no filter), so the coarse grid around \
+         the patch sees the fine solution instead of its own;\n\
+         - **coarse + two levels, two-way**: that two-way patch with a second two-way patch of ratio 2 nested in \
+         it (ratio 4 to the coarse grid: tau 4 (tau_c - 1/2) + 1/2, four steps per coarse step), over the box \
+         each case names below; its h is 1/(4 res). No uniform grid at ratio 4 runs beside it: that costs 16 \
+         times the uniform fine run (8 times the cells, twice the steps), about 1000 s for the sphere at D = 7 \
+         on this machine, more than all the other runs together; so the two-level curve is compared with the \
+         others at its own h, and on the sphere with the reference (a ratio-2 grid, coarser than its finest \
+         level);\n\n\
          on a device: CPU f32, CPU f64, GPU f32 (the GPU backend has f32 only). \"Resolution\" is the number of \
-         coarse cells across the case's reference length; h is the finest spacing (1/res, or 1/(2 res) with a \
-         fine grid) in reference lengths. The convergence order is the least-squares slope of log(error) on \
+         coarse cells across the case's reference length; h is the finest spacing (1/res, 1/(2 res) with a \
+         ratio-2 grid, 1/(4 res) with two levels) in reference lengths. The convergence order is the least-squares slope of log(error) on \
          log(h) over a curve's points; \"last pair\" is the slope between its two finest points.\n"
     );
     let _ = writeln!(w, "## Convergence orders\n");
@@ -315,6 +334,7 @@ pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
         }
     }
     let _ = writeln!(w);
+    goal_check(w, o);
     reading(w, o);
     for &case in &o.cases {
         case_section(w, o, case);
@@ -370,8 +390,8 @@ fn reading(w: &mut String, o: &Outcome) {
         o.rows.iter().find(|r| r.case == case && r.config == Config { layout, device } && r.res == res)
     };
     for &case in &o.cases {
-        // The finest resolution at which the coarse and both patch layouts ran on CPU f64 (else CPU f32).
-        let need = [Layout::Coarse, Layout::PatchPopulations, Layout::PatchMoments];
+        // The finest resolution at which the coarse and the one-level patch layouts ran on CPU f64 (else CPU f32).
+        let need = [Layout::Coarse, Layout::PatchPopulations, Layout::PatchMoments, Layout::PatchTwoWay];
         let pick = |device: Device| {
             let mut res: Vec<usize> = o.rows.iter().filter(|r| r.case == case).map(|r| r.res).collect();
             res.sort();
@@ -463,14 +483,158 @@ fn reading(w: &mut String, o: &Outcome) {
     }
     let _ = writeln!(
         w,
-        "- One-way coupling: the coarse grid never reads the patch, so the patch receives the coarse solution's \
-         error through its interface every substep and cannot remove it (docs/numerics.md). In the analytic \
-         cases the error is spread over the whole domain and arrives through the interface, so the patch error \
-         follows the coarse error, plus what the interpolation adds at the interface (patch nodes between coarse \
-         nodes), rather than the uniform fine one; near the sphere part of the error is made at the obstacle, \
-         inside the patch, and that part the patch resolves. Two-way coupling is the paper's future work and \
-         ours.\n"
+        "- One-way coupling (paper, moments): the coarse grid never reads the patch, so the patch receives the \
+         coarse solution's error through its interface every substep and cannot remove it (docs/numerics.md). \
+         In the analytic cases the error is spread over the whole domain and arrives through the interface, so \
+         the patch error follows the coarse error, plus what the interpolation adds at the interface (patch \
+         nodes between coarse nodes), rather than the uniform fine one; near the sphere part of the error is \
+         made at the obstacle, inside the patch, and that part the patch resolves. Two-way coupling writes the \
+         fine solution back onto the coarse nodes under the patch after every coarse step, so the coarse grid \
+         outside carries the patch's solution away instead of its own; what still reaches the patch through \
+         its interface is the error the coarse grid makes outside the patch box, which in the periodic analytic \
+         cases is half the domain or more.\n"
     );
+}
+
+/// Whether `value` meets `goal` (at most), and by how much it misses, in words.
+fn verdict(value: f64, goal: f64, what: &str) -> String {
+    if value <= goal { "**met**".to_string() } else { format!("**missed**, {what} {:.2}x the goal", value / goal) }
+}
+
+/// The accuracy goal of the two-way patch, checked on this run's numbers.
+fn goal_check(w: &mut String, o: &Outcome) {
+    let get = |case: Case, layout: Layout, device: Device, res: usize| {
+        o.rows.iter().find(|r| r.case == case && r.config == Config { layout, device } && r.res == res)
+    };
+    let resolutions = |case: Case| {
+        let mut v: Vec<usize> = o.rows.iter().filter(|r| r.case == case).map(|r| r.res).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let _ = writeln!(w, "## Goal check\n");
+    let _ = writeln!(
+        w,
+        "The goal of the two-way patch: on flow past a sphere, its velocity error near the sphere at most 1.5 \
+         times and its C_d within 1 % of the uniform fine grid at the same fine spacing, in at most 1/3 of its \
+         wall time; on the analytic cases, its error no larger than the uniform coarse error. Measured on this \
+         run, at the finest resolution where both runs of a comparison are points of their curves (CPU f64 \
+         where it has one, else CPU f32).\n"
+    );
+    let pick = |case: Case, a: Layout, b: Layout| {
+        let ok = |l: Layout, d: Device, r: usize| get(case, l, d, r).is_some_and(|x| x.on_curve());
+        let mut best: Option<(Device, usize)> = None;
+        for d in [Device::CpuF64, Device::CpuF32] {
+            if let Some(r) = resolutions(case).into_iter().rev().find(|&r| ok(a, d, r) && ok(b, d, r))
+                && best.is_none_or(|(_, br)| r > br)
+            {
+                best = Some((d, r));
+            }
+        }
+        best
+    };
+    if o.cases.contains(&Case::Sphere) {
+        let case = Case::Sphere;
+        match pick(case, Layout::PatchTwoWay, Layout::Fine) {
+            Some((d, res)) => {
+                let tw = get(case, Layout::PatchTwoWay, d, res).expect("picked");
+                let fine = get(case, Layout::Fine, d, res).expect("picked");
+                let ratio = tw.error / fine.error;
+                let (cd_t, cd_f) = (tw.drag.map_or(f64::NAN, |x| x[1]), fine.drag.map_or(f64::NAN, |x| x[1]));
+                let dcd = (cd_t / cd_f - 1.0).abs();
+                let time = tw.wall_s() / fine.wall_s();
+                let _ = writeln!(w, "Flow past a sphere, D = {res}, {}:\n", d.name());
+                let _ =
+                    writeln!(w, "| quantity | two-way patch | uniform fine | ratio or difference | goal | verdict |");
+                let _ = writeln!(w, "|---|---|---|---|---|---|");
+                let _ = writeln!(
+                    w,
+                    "| velocity error near the sphere | {} | {} | {ratio:.2}x | <= 1.5x | {} |",
+                    sci(tw.error),
+                    sci(fine.error),
+                    verdict(ratio, 1.5, "the error ratio is")
+                );
+                let _ = writeln!(
+                    w,
+                    "| C_d | {cd_t:.4} | {cd_f:.4} | {:.2} % | <= 1 % | {} |",
+                    100.0 * dcd,
+                    verdict(dcd, 0.01, "the C_d difference is")
+                );
+                let _ = writeln!(
+                    w,
+                    "| wall time | {} s | {} s | {time:.2}x | <= 0.33x | {} |",
+                    secs(tw.wall_s()),
+                    secs(fine.wall_s()),
+                    verdict(time, 1.0 / 3.0, "the time ratio is")
+                );
+                let _ = writeln!(w);
+                // The reference's own resolution: no error to compare, but C_d and time.
+                let top = *resolutions(case).last().expect("rows");
+                let r = o.rows.iter().find(|r| r.case == case && r.reference);
+                if let (Some(r), Some(t)) = (r, get(case, Layout::PatchTwoWay, Device::CpuF32, top))
+                    && top != res
+                {
+                    let (a, b) = (t.drag.map_or(f64::NAN, |x| x[1]), r.drag.map_or(f64::NAN, |x| x[1]));
+                    let _ = writeln!(
+                        w,
+                        "At D = {top} the uniform fine run is the reference itself (its error is 0 by definition), \
+                         so only C_d and time compare there: two-way patch C_d {a:.4} against {b:.4} ({:.2} %, goal \
+                         1 %), {} s against {} s ({:.2}x, goal 0.33x), CPU f32; its velocity error against the \
+                         reference is {}.\n",
+                        100.0 * (a / b - 1.0).abs(),
+                        secs(t.wall_s()),
+                        secs(r.wall_s()),
+                        t.wall_s() / r.wall_s(),
+                        sci(t.error)
+                    );
+                }
+            }
+            None => {
+                let _ = writeln!(
+                    w,
+                    "Flow past a sphere: no resolution where both the two-way patch and the uniform fine grid are points.\n"
+                );
+            }
+        }
+    }
+    let analytic: Vec<Case> = o.cases.iter().copied().filter(|&c| c != Case::Sphere).collect();
+    if !analytic.is_empty() {
+        let _ = writeln!(
+            w,
+            "Analytic cases, two-way patch error over uniform coarse error (goal <= 1), at the finest resolution \
+             and the largest ratio over all the resolutions run on that device:\n"
+        );
+        let _ =
+            writeln!(w, "| case | device | finest | two-way | uniform coarse | ratio | largest ratio (at) | verdict |");
+        let _ = writeln!(w, "|---|---|---|---|---|---|---|---|");
+        for case in analytic {
+            let Some((d, res)) = pick(case, Layout::PatchTwoWay, Layout::Coarse) else { continue };
+            let ratio_at = |r: usize| {
+                let a = get(case, Layout::PatchTwoWay, d, r).filter(|x| x.on_curve())?;
+                let b = get(case, Layout::Coarse, d, r).filter(|x| x.on_curve())?;
+                Some(a.error / b.error)
+            };
+            let tw = get(case, Layout::PatchTwoWay, d, res).expect("picked");
+            let co = get(case, Layout::Coarse, d, res).expect("picked");
+            let (worst, at) = resolutions(case)
+                .into_iter()
+                .filter_map(|r| ratio_at(r).map(|x| (x, r)))
+                .fold((0.0f64, res), |acc, x| if x.0 > acc.0 { x } else { acc });
+            let _ = writeln!(
+                w,
+                "| {} | {} | {} = {res} | {} | {} | {:.2} | {worst:.2} ({} = {at}) | {} |",
+                case.name(),
+                d.name(),
+                case.res_symbol(),
+                sci(tw.error),
+                sci(co.error),
+                tw.error / co.error,
+                case.res_symbol(),
+                verdict(worst, 1.0, "the largest ratio is")
+            );
+        }
+        let _ = writeln!(w);
+    }
 }
 
 /// Seconds with three significant digits or so.
@@ -522,9 +686,11 @@ fn case_section(w: &mut String, o: &Outcome, case: Case) {
     );
     if sphere {
         let _ = write!(w, " C_d | C_d / C_d,SN | C_d change, last 10 % |");
+    } else {
+        let _ = write!(w, " error outside the patch box |");
     }
     let _ = writeln!(w);
-    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|{}", if sphere { "---|---|---|" } else { "" });
+    let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|{}", if sphere { "---|---|---|" } else { "---|" });
     let mut sorted = rows.clone();
     sorted.sort_by_key(|r| (r.config.device, r.config.layout, r.res));
     for r in sorted {
@@ -551,6 +717,9 @@ fn case_section(w: &mut String, o: &Outcome, case: Case) {
             let sn = cases::schiller_naumann(SP_RE);
             let _ = write!(w, " {:.3} | {:.2} | {:+.2e} |", d[1], d[1] / sn, d[1] / d[0] - 1.0);
         }
+        if let Some(e) = r.error_outside {
+            let _ = write!(w, " {} |", sci(e));
+        }
         let _ = writeln!(w);
     }
     let _ = writeln!(w);
@@ -564,10 +733,11 @@ fn times_section(w: &mut String, o: &Outcome, draw_s: f64) {
         "Wall seconds per group of runs, summed over resolutions, split by the refinement driver's stage timers \
          (`Refined::stage_times`): set-up (grids, initial state), coarse stream-collide, spatial interpolation \
          onto the face buffers, temporal interpolation + rescaling, fine stream-collide, patch start (filling \
-         it from the coarse grid at step 0), the rest of stepping (instability checks every 50 steps, final \
-         sync), and evaluation (download of the fields, the error). On the GPU the stage timers measure \
+         it from the coarse grid at step 0), the fine-to-coarse restriction of the two-way layouts, the rest \
+         of stepping (instability checks every 50 steps, final sync), and evaluation (download of the fields, the error). On the GPU the stage timers measure \
          submission; the queue drains at the checks and at the end, which lands in \"sync + checks\". A uniform \
-         fine run counts its steps as \"coarse step\" (it is the driver's only grid).\n"
+         fine run counts its steps as \"coarse step\" (it is the driver's only grid); \"fine steps\" of the \
+         two-level layout is both levels together.\n"
     );
     let _ = write!(w, "| group | runs |");
     for n in PART_NAMES {
