@@ -1,6 +1,8 @@
 //! `lbm stability`: where flow past a sphere stays stable, over (tau, inlet
 //! velocity), for BGK, TRT and regularised BGK, on a uniform grid and with a
-//! patch of ratio 2 or 4 around the sphere. Each case runs a fixed number of
+//! patch of ratio 2 or 4 around the sphere: one-way (the paper's) and two-way
+//! on the whole map; two-way with Lagrava's filter and two nested two-way
+//! patches at the frontier of the two-way n = 2 map. Each case runs a fixed number of
 //! coarse steps under the solver's own instability checks (default
 //! [`RunParams`]); the first check that fires is what the map records.
 //! Writes `stability.md`, `stability.csv` and `img/stability.png` under
@@ -12,7 +14,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use lbm_core::prelude::*;
-use lbm_core::refine::{PatchId, PatchSchedule, PatchSpec, Refined, tau_fine};
+use lbm_core::refine::{Coupling, InterpMode, PatchId, PatchSchedule, PatchSpec, Refined, tau_fine};
 use lbm_core::solver::{CheckState, check_diagnostics};
 
 use crate::plot;
@@ -48,6 +50,12 @@ const PATCH_LO: [f64; 3] = [6.0, 3.5, 3.5];
 /// Coarse cells the patch spans per axis: [6, 14] x [3.5, 11.5]^2 holds the
 /// sphere ([7, 13] x [4.5, 10.5]^2) with a coarse cell to spare on every side.
 const PATCH_SPAN: [usize; 3] = [8, 8, 8];
+/// The nested configuration's inner patch: [6.5, 13.5] x [4, 11]^2 (coarse
+/// units), half a coarse cell (one cell of the outer patch, the least the
+/// nesting allows) inside the outer patch's interface and half a coarse cell
+/// around the sphere.
+const NESTED_LO: [f64; 3] = [6.5, 4.0, 4.0];
+const NESTED_SPAN: [usize; 3] = [7, 7, 7];
 /// TRT's magic parameter: 1/4, the usual stability choice.
 const TRT_MAGIC: f64 = 0.25;
 
@@ -82,6 +90,15 @@ impl Model {
             Model::Regularized => "regularised",
         }
     }
+    /// Relative cost per cell update (the regularised rescaling is per node
+    /// and several times the BGK one), for the order of the runs.
+    fn cost(self) -> usize {
+        match self {
+            Model::Bgk => 1,
+            Model::Trt => 2,
+            Model::Regularized => 4,
+        }
+    }
     fn csv(self) -> &'static str {
         match self {
             Model::Bgk => "bgk",
@@ -91,27 +108,94 @@ impl Model {
     }
 }
 
-/// Uniform: the coarse grid alone; otherwise the same grid with a patch of this ratio.
+/// The grids of a case: the coarse grid alone, or with patches around the sphere.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
-struct Config {
-    ratio: Option<usize>,
+enum Config {
+    /// The coarse grid alone.
+    Uniform,
+    /// The paper's patch of ratio n: one-way, populations interpolated.
+    OneWay(usize),
+    /// The project's normal patch of ratio n: two-way, moments interpolated
+    /// (tri-quadratic), no filter.
+    TwoWay(usize),
+    /// The two-way patch of ratio n with Lagrava's filter in the restriction.
+    Filtered(usize),
+    /// A two-way patch of ratio 2 with a two-way patch of ratio 2 nested in it
+    /// around the sphere (ratio 4 to the coarse grid there).
+    Nested,
 }
 
 impl Config {
-    const ALL: [Config; 3] = [Config { ratio: None }, Config { ratio: Some(2) }, Config { ratio: Some(4) }];
+    /// Every configuration, in the order of the tables and the figure's columns.
+    const ALL: [Config; 7] = [
+        Config::Uniform,
+        Config::OneWay(2),
+        Config::OneWay(4),
+        Config::TwoWay(2),
+        Config::TwoWay(4),
+        Config::Filtered(2),
+        Config::Nested,
+    ];
+    /// The configurations run on the whole map; the others run only at the
+    /// frontier of [`FRONTIER_BASE`] (see [`frontier`]), to keep the
+    /// command's time within 1.5x of the map without them.
+    fn full_map(self) -> bool {
+        matches!(self, Config::Uniform | Config::OneWay(_) | Config::TwoWay(_))
+    }
     fn name(self) -> String {
-        match self.ratio {
-            None => "uniform".into(),
-            Some(n) => format!("patch n = {n}"),
+        match self {
+            Config::Uniform => "uniform".into(),
+            Config::OneWay(n) => format!("patch n = {n}"),
+            Config::TwoWay(n) => format!("two-way n = {n}"),
+            Config::Filtered(n) => format!("two-way n = {n}, filtered"),
+            Config::Nested => "two-way nested n = 2 + 2".into(),
         }
     }
     fn csv(self) -> String {
-        match self.ratio {
-            None => "uniform".into(),
-            Some(n) => format!("n{n}"),
+        match self {
+            Config::Uniform => "uniform".into(),
+            Config::OneWay(n) => format!("n{n}"),
+            Config::TwoWay(n) => format!("n{n}-two-way"),
+            Config::Filtered(n) => format!("n{n}-two-way-filter"),
+            Config::Nested => "n2x2-two-way".into(),
         }
     }
+    /// Ratio of the finest grid to the coarse grid (`None`: uniform).
+    fn ratio(self) -> Option<usize> {
+        match self {
+            Config::Uniform => None,
+            Config::OneWay(n) | Config::TwoWay(n) | Config::Filtered(n) => Some(n),
+            Config::Nested => Some(4),
+        }
+    }
+    /// One-way: the coarse grid never reads a patch, so it runs as in the uniform case.
+    fn one_way(self) -> bool {
+        matches!(self, Config::OneWay(_))
+    }
+    /// The patches, parents first: (index of the parent in this list, spec,
+    /// ratio of this patch to the coarse grid).
+    fn patches(self) -> Vec<(Option<usize>, PatchSpec, usize)> {
+        let cube = |n: usize| Dims::new(PATCH_SPAN[0] * n + 1, PATCH_SPAN[1] * n + 1, PATCH_SPAN[2] * n + 1);
+        match self {
+            Config::Uniform => vec![],
+            Config::OneWay(n) => vec![(None, patch_spec(n), n)],
+            Config::TwoWay(n) => vec![(None, two_way_spec(n), n)],
+            Config::Filtered(n) => vec![(None, two_way_spec(n).with_filter(true), n)],
+            Config::Nested => {
+                let inner = Dims::new(NESTED_SPAN[0] * 4 + 1, NESTED_SPAN[1] * 4 + 1, NESTED_SPAN[2] * 4 + 1);
+                vec![(None, PatchSpec::new(PATCH_LO, cube(2), 2), 2), (Some(0), PatchSpec::new(NESTED_LO, inner, 2), 4)]
+            }
+        }
+    }
+    /// A rough cost per coarse step, for running the costly cases first.
+    fn cost(self) -> usize {
+        let coarse = DIMS.iter().product::<usize>();
+        coarse + self.patches().iter().map(|(_, p, n)| p.dims.cells() * n).sum::<usize>()
+    }
 }
+
+/// The configuration whose frontier the frontier rows run at.
+const FRONTIER_BASE: Config = Config::TwoWay(2);
 
 #[derive(Clone, Copy, Debug)]
 struct Case {
@@ -223,7 +307,12 @@ impl CaseResult {
         match &self.outcome {
             Outcome::Stable { .. } => "ok".into(),
             Outcome::Unstable { step, grid, kind, .. } => {
-                format!("{step} {}{}", kind.code(), if matches!(grid, GridId::Patch(_)) { "*" } else { "" })
+                let star = match grid {
+                    GridId::Coarse => "",
+                    GridId::Patch(0) => "*",
+                    GridId::Patch(_) => "**",
+                };
+                format!("{step} {}{star}", kind.code())
             }
         }
     }
@@ -257,11 +346,12 @@ pub fn run(args: Args) -> ExitCode {
         Plan { taus: TAUS.to_vec(), us: US.to_vec(), steps }
     };
     let command = std::iter::once("lbm".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
+    // Phase 1: the whole map for the full-map configurations.
     let cases: Vec<Case> = Model::ALL
         .iter()
         .flat_map(|&model| {
             let plan = &plan;
-            Config::ALL.iter().flat_map(move |&config| {
+            Config::ALL.iter().filter(|c| c.full_map()).flat_map(move |&config| {
                 plan.taus.iter().flat_map(move |&tau| plan.us.iter().map(move |&u| Case { model, config, tau, u }))
             })
         })
@@ -271,21 +361,51 @@ pub fn run(args: Args) -> ExitCode {
     } else {
         format!("{jobs} at a time, one thread each")
     };
+    let full: Vec<String> = Config::ALL.iter().filter(|c| c.full_map()).map(|c| c.name()).collect();
     eprintln!(
-        "lbm stability: {} cases ({} tau x {} u x 3 models x 3 grids), {} coarse steps each, {how}",
+        "lbm stability: {} cases ({} tau x {} u x 3 models x {} grids: {}), {} coarse steps each, {how}; then the \
+         frontier rows",
         cases.len(),
         plan.taus.len(),
         plan.us.len(),
+        full.len(),
+        full.join(", "),
         plan.steps,
     );
     let t0 = Instant::now();
-    let results = match run_all(&cases, plan.steps, jobs) {
+    let mut results = match run_all(&cases, plan.steps, jobs) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(1);
         }
     };
+    let phase1_s = t0.elapsed().as_secs_f64();
+    // Phase 2: the frontier configurations, at the frontier of the base row.
+    let cells = frontier(&plan, &results);
+    let second: Vec<Case> = Model::ALL
+        .iter()
+        .flat_map(|&model| {
+            let cells = &cells;
+            Config::ALL.iter().filter(|c| !c.full_map()).flat_map(move |&config| {
+                cells.iter().filter(move |c| c.0 == model).map(move |&(_, tau, u)| Case { model, config, tau, u })
+            })
+        })
+        .collect();
+    eprintln!(
+        "frontier rows: {} cases ({} cells of {} x 3 models x {} grids), after {phase1_s:.1} s",
+        second.len(),
+        cells.len(),
+        FRONTIER_BASE.name(),
+        Config::ALL.iter().filter(|c| !c.full_map()).count()
+    );
+    match run_all(&second, plan.steps, jobs) {
+        Ok(r) => results.extend(r),
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    }
     let total_s = t0.elapsed().as_secs_f64();
     let run = Run { total_s, how };
     eprintln!("all cases in {total_s:.1} s");
@@ -351,7 +471,7 @@ fn run_all(cases: &[Case], steps: u64, jobs: usize) -> Result<Vec<CaseResult>, S
     // (Not a rayon pool over the cases: a worker blocked in a case's own pool
     // would steal the next case onto its stack, and so on, until it overflows.)
     let mut order: Vec<usize> = (0..cases.len()).collect();
-    order.sort_by_key(|&i| std::cmp::Reverse(cases[i].config.ratio.unwrap_or(1)));
+    order.sort_by_key(|&i| std::cmp::Reverse(cases[i].config.cost() * cases[i].model.cost()));
     let next = AtomicUsize::new(0);
     let slots: Vec<Mutex<Option<Result<CaseResult, String>>>> = cases.iter().map(|_| Mutex::new(None)).collect();
     std::thread::scope(|sc| {
@@ -383,9 +503,57 @@ fn run_all(cases: &[Case], steps: u64, jobs: usize) -> Result<Vec<CaseResult>, S
 }
 
 fn patch_spec(n: usize) -> PatchSpec {
-    // The map's patch rows are the paper's one-way scheme (the coarse grid
-    // is the uniform run's, which the stability test relies on).
+    // The one-way rows are the paper's scheme (the coarse grid is the
+    // uniform run's, which the stability test relies on).
     PatchSpec::paper(PATCH_LO, Dims::new(PATCH_SPAN[0] * n + 1, PATCH_SPAN[1] * n + 1, PATCH_SPAN[2] * n + 1), n)
+}
+
+/// The same box as the project's normal patch: two-way, moments, no filter.
+fn two_way_spec(n: usize) -> PatchSpec {
+    PatchSpec::new(PATCH_LO, Dims::new(PATCH_SPAN[0] * n + 1, PATCH_SPAN[1] * n + 1, PATCH_SPAN[2] * n + 1), n)
+        .with_mode(InterpMode::Moments)
+        .with_coupling(Coupling::TwoWay)
+        .with_filter(false)
+}
+
+/// Reynolds number of the sphere, `u D / nu` with `nu = (tau - 1/2) / 3`.
+fn reynolds(tau: f64, u: f64) -> f64 {
+    u * 2.0 * RADIUS * 3.0 / (tau - 0.5)
+}
+
+/// The cells where the frontier rows run, per model: in every u column the
+/// base row's smallest stable tau (the largest Reynolds number it reaches
+/// there) and the next smaller tau of the map (the first it does not), or
+/// the largest tau where no tau is stable; and the base row's stable cell
+/// of largest Reynolds number, if not among them.
+fn frontier(plan: &Plan, results: &[CaseResult]) -> Vec<(Model, f64, f64)> {
+    let mut cells = Vec::new();
+    for m in Model::ALL {
+        let mut mine: Vec<(Model, f64, f64)> = Vec::new();
+        for &u in &plan.us {
+            match boundary(results, &plan.taus, m, FRONTIER_BASE, u) {
+                Some(b) => {
+                    let k = plan.taus.iter().position(|&t| t == b).expect("a map tau");
+                    mine.push((m, b, u));
+                    if k > 0 {
+                        mine.push((m, plan.taus[k - 1], u));
+                    }
+                }
+                None => mine.push((m, plan.taus[plan.taus.len() - 1], u)),
+            }
+        }
+        let top = results
+            .iter()
+            .filter(|r| r.case.model == m && r.case.config == FRONTIER_BASE && r.stable())
+            .max_by(|a, b| reynolds(a.case.tau, a.case.u).total_cmp(&reynolds(b.case.tau, b.case.u)));
+        if let Some(t) = top
+            && !mine.iter().any(|c| c.1 == t.case.tau && c.2 == t.case.u)
+        {
+            mine.push((m, t.case.tau, t.case.u));
+        }
+        cells.extend(mine);
+    }
+    cells
 }
 
 /// The channel: velocity inlet at x = 0, pressure outlet at x = max,
@@ -410,10 +578,10 @@ fn channel(backend: B, c: &Case) -> Result<(Simulation<B>, bool), LbmError> {
 fn run_case(backend: B, c: &Case, steps: u64) -> Result<CaseResult, LbmError> {
     let (sim, warned) = channel(backend, c)?;
     let mut r = Refined::new(sim);
-    let patch = match c.config.ratio {
-        Some(n) => Some(r.add_patch(patch_spec(n), None, PatchSchedule::ALWAYS)?),
-        None => None,
-    };
+    let mut ids: Vec<PatchId> = Vec::new();
+    for (parent, spec, _) in c.config.patches() {
+        ids.push(r.add_nested(parent.map(|k| ids[k]), spec, None, PatchSchedule::ALWAYS)?);
+    }
     let t0 = Instant::now();
     let mut outcome = None;
     for _ in 0..steps {
@@ -428,7 +596,7 @@ fn run_case(backend: B, c: &Case, steps: u64) -> Result<CaseResult, LbmError> {
     }
     let outcome = match outcome {
         Some(o) => o,
-        None => last_check(&r, patch)?,
+        None => last_check(&r, &ids)?,
     };
     Ok(CaseResult { case: *c, outcome, warned, wall_s: t0.elapsed().as_secs_f64() })
 }
@@ -436,14 +604,14 @@ fn run_case(backend: B, c: &Case, steps: u64) -> Result<CaseResult, LbmError> {
 /// The checks once more after the last step (a run whose length is not a
 /// multiple of `check_every` would otherwise end unchecked); fresh growth
 /// state, so only NaN, speed and negative populations can fire here.
-fn last_check(r: &Refined<B>, patch: Option<PatchId>) -> Result<Outcome, LbmError> {
+fn last_check(r: &Refined<B>, patches: &[PatchId]) -> Result<Outcome, LbmError> {
     let params = RunParams::default();
     let step = r.time();
     let mut grids = vec![(GridId::Coarse, r.coarse().spec().clone(), r.coarse().diagnostics()?)];
-    if let Some(id) = patch
-        && let (Some(spec), Some(d)) = (r.patch_spec(id), r.patch_diagnostics(id)?)
-    {
-        grids.push((GridId::Patch(id.0), spec.clone(), d));
+    for &id in patches {
+        if let (Some(spec), Some(d)) = (r.patch_spec(id), r.patch_diagnostics(id)?) {
+            grids.push((GridId::Patch(id.0), spec.clone(), d));
+        }
     }
     let mut max_mach: f64 = 0.0;
     for (g, spec, d) in &grids {
@@ -463,19 +631,27 @@ fn csv_field(s: &str) -> String {
 
 fn csv_text(results: &[CaseResult], steps: u64) -> String {
     let mut s = String::from(
-        "model,grid,ratio,tau,tau_fine,u,mach,steps_run,stable,stop_step,failed_grid,cell_x,cell_y,cell_z,\
-         check,quantity,value,max_mach,mach_warning,wall_s\n",
+        "model,grid,coupling,filter,levels,ratio,tau,tau_fine,u,mach,reynolds,steps_run,stable,stop_step,\
+         failed_grid,cell_x,cell_y,cell_z,check,quantity,value,max_mach,mach_warning,wall_s\n",
     );
     for r in results {
         let c = &r.case;
         let mut f: Vec<String> = vec![
             c.model.csv().into(),
             c.config.csv(),
-            c.config.ratio.unwrap_or(1).to_string(),
+            match c.config {
+                Config::Uniform => String::new(),
+                Config::OneWay(_) => "one-way".into(),
+                _ => "two-way".into(),
+            },
+            matches!(c.config, Config::Filtered(_)).to_string(),
+            c.config.patches().len().to_string(),
+            c.config.ratio().unwrap_or(1).to_string(),
             c.tau.to_string(),
-            c.config.ratio.map_or(String::new(), |n| round_sig(tau_fine(c.tau, n), 6).to_string()),
+            c.config.ratio().map_or(String::new(), |n| round_sig(tau_fine(c.tau, n), 6).to_string()),
             c.u.to_string(),
             format!("{:.4}", c.u / lbm_core::grid::CS),
+            format!("{:.0}", reynolds(c.tau, c.u)),
         ];
         match &r.outcome {
             Outcome::Stable { max_mach } => {
@@ -597,7 +773,7 @@ fn markdown(plan: &Plan, results: &[CaseResult], command: &str, run: &Run) -> St
         "- Refined: the same coarse grid with one patch, ratio n = 2 or 4, over [{}, {}] x [{}, {}] x [{}, {}] \
          (coarse units), which holds the sphere with a coarse cell to spare on every side \
          ({} and {} fine nodes). n fine substeps per coarse step. **tau is the coarse tau**; the patch runs at \
-         `tau_f = n (tau - 1/2) + 1/2` (eq. 3), the same viscosity.",
+         `tau_f = n (tau - 1/2) + 1/2` (eq. 3), the same viscosity. The patch comes in these configurations:",
         PATCH_LO[0],
         PATCH_LO[0] + PATCH_SPAN[0] as f64,
         PATCH_LO[1],
@@ -609,8 +785,50 @@ fn markdown(plan: &Plan, results: &[CaseResult], command: &str, run: &Run) -> St
     );
     let _ = writeln!(
         w,
+        "  - **patch n = 2, 4**: the paper's scheme, one-way coupled, trilinear interpolation of the populations \
+         (`PatchSpec::paper`);\n\
+         \x20 - **two-way n = 2, 4**: the project's normal patch (`PatchSpec::new`): moments interpolated \
+         tri-quadratically, and two-way coupled: after every coarse step the coarse nodes inside the patch, \
+         one coarse cell in from its interface, take their state from the fine solution (the restriction); no \
+         filter;\n\
+         \x20 - **two-way n = 2, filtered**: the same with Lagrava et al.'s filter in the restriction (each \
+         fine stencil cell's non-equilibrium part averaged over itself and its fluid lattice neighbours before \
+         it is interpolated and rescaled);\n\
+         \x20 - **two-way nested n = 2 + 2**: the two-way n = 2 patch with a second two-way patch of ratio 2 \
+         nested in it over [{}, {}] x [{}, {}] x [{}, {}] ({} nodes; ratio 4 to the coarse grid, tau_f = \
+         4 (tau - 1/2) + 1/2, four substeps per coarse step), one cell of the outer patch inside its interface \
+         and half a coarse cell around the sphere.",
+        NESTED_LO[0],
+        NESTED_LO[0] + NESTED_SPAN[0] as f64,
+        NESTED_LO[1],
+        NESTED_LO[1] + NESTED_SPAN[1] as f64,
+        NESTED_LO[2],
+        NESTED_LO[2] + NESTED_SPAN[2] as f64,
+        Config::Nested.patches()[1].1.dims.cells()
+    );
+    let full: Vec<String> = Config::ALL.iter().filter(|c| c.full_map()).map(|c| c.name()).collect();
+    let part: Vec<String> = Config::ALL.iter().filter(|c| !c.full_map()).map(|c| c.name()).collect();
+    let _ = writeln!(
+        w,
+        "- Where they run: {} on the whole map; {} (the *frontier rows*) only at the frontier of the {} map, \
+         {} cells per model here: in each u column its smallest stable tau (the largest Reynolds number \
+         `Re = u D / nu` it reaches there) and the next smaller tau of the map (the first it does not reach), \
+         or the largest tau where none is stable, and its stable cell of largest Re overall. The command is to \
+         stay within about 1.5x of the map without the two-way rows (1435 s); the whole map for the nested \
+         patch (ratio 4 near the sphere, about the cost of the ratio-4 rows) and the filter would go past \
+         that, and the frontier is where a configuration that moves the boundary shows it: Lagrava's filter \
+         on against off is compared exactly at the largest Re that the two-way patch reaches in each column, \
+         and at the first it does not.",
+        full.join(", "),
+        part.join(", "),
+        FRONTIER_BASE.name(),
+        frontier_counts(results)
+    );
+    let _ = writeln!(
+        w,
         "- Collision: BGK; TRT with Lambda = 1/4; regularised BGK (see `docs/numerics.md`). A patch uses the \
-         coarse grid's operator. CPU backend, f32, D3Q19, the paper's interpolation (populations)."
+         coarse grid's operator, and the rescalings (eq. 4 and its inverse in the restriction) are the \
+         operator's own (TRT: per eigenspace; regularised: on the Hermite projection). CPU backend, f32, D3Q19."
     );
     let _ = writeln!(
         w,
@@ -663,7 +881,7 @@ fn markdown(plan: &Plan, results: &[CaseResult], command: &str, run: &Run) -> St
     }
     let _ = writeln!(w);
     for m in Model::ALL {
-        for cfg in Config::ALL {
+        for cfg in Config::ALL.into_iter().filter(|c| c.full_map()) {
             let _ = write!(w, "| {} | {} |", m.name(), cfg.name());
             for &u in &plan.us {
                 let _ = write!(w, " {} |", fmt_tau(boundary(results, &plan.taus, m, cfg, u)));
@@ -672,6 +890,7 @@ fn markdown(plan: &Plan, results: &[CaseResult], command: &str, run: &Run) -> St
         }
     }
     let _ = writeln!(w);
+    frontier_table(w, plan, results);
 
     // Per-configuration tables.
     let _ = writeln!(w, "## Maps\n");
@@ -679,8 +898,9 @@ fn markdown(plan: &Plan, results: &[CaseResult], command: &str, run: &Run) -> St
         w,
         "One table per model and grid; rows tau (coarse), columns u_in. `ok`: stable for {} steps. Otherwise the \
          step at which a check stopped the run and which check: `p` {}; `g` {}; `u` {}; `n` {}. A `*` means it \
-         fired on the patch, none means on the coarse grid. Cases stable/total: counted over the {ncell} cells \
-         of each table.\n",
+         fired on the patch (`**`: on the nested inner patch), none means on the coarse grid; `·`: not run (a \
+         frontier row). Cases stable/run: counted over the cells of each table that ran ({ncell} on the whole \
+         map). tau_f is the finest grid's.\n",
         plan.steps,
         Kind::Negative.describe(),
         Kind::Growth.describe(),
@@ -690,9 +910,10 @@ fn markdown(plan: &Plan, results: &[CaseResult], command: &str, run: &Run) -> St
     for m in Model::ALL {
         for cfg in Config::ALL {
             let n_ok = results.iter().filter(|r| r.case.model == m && r.case.config == cfg && r.stable()).count();
+            let n_run = results.iter().filter(|r| r.case.model == m && r.case.config == cfg).count();
             let secs: f64 =
                 results.iter().filter(|r| r.case.model == m && r.case.config == cfg).map(|r| r.wall_s).sum();
-            let _ = writeln!(w, "### {}, {} ({n_ok}/{ncell} stable, {secs:.0} s)\n", m.name(), cfg.name());
+            let _ = writeln!(w, "### {}, {} ({n_ok}/{n_run} stable, {secs:.0} s)\n", m.name(), cfg.name());
             let _ = write!(w, "| tau \\ u |");
             for &u in &plan.us {
                 let dagger = if warned.contains(&format!("{u}")) { " †" } else { "" };
@@ -704,7 +925,7 @@ fn markdown(plan: &Plan, results: &[CaseResult], command: &str, run: &Run) -> St
             }
             let _ = writeln!(w);
             for &tau in &plan.taus {
-                match cfg.ratio {
+                match cfg.ratio() {
                     Some(n) => {
                         let _ = write!(w, "| {tau} (tau_f {}) |", round_sig(tau_fine(tau, n), 4));
                     }
@@ -713,7 +934,7 @@ fn markdown(plan: &Plan, results: &[CaseResult], command: &str, run: &Run) -> St
                     }
                 }
                 for &u in &plan.us {
-                    let sym = find(results, m, cfg, tau, u).map_or("-".into(), CaseResult::symbol);
+                    let sym = find(results, m, cfg, tau, u).map_or("·".into(), CaseResult::symbol);
                     let _ = write!(w, " {sym} |");
                 }
                 let _ = writeln!(w);
@@ -724,15 +945,64 @@ fn markdown(plan: &Plan, results: &[CaseResult], command: &str, run: &Run) -> St
     s
 }
 
+/// Cells run per model in the frontier rows, as text ("12 / 13 / 12").
+fn frontier_counts(results: &[CaseResult]) -> String {
+    let cfg = Config::ALL.into_iter().find(|c| !c.full_map()).expect("a frontier configuration");
+    Model::ALL
+        .iter()
+        .map(|&m| results.iter().filter(|r| r.case.model == m && r.case.config == cfg).count().to_string())
+        .collect::<Vec<_>>()
+        .join(" / ")
+}
+
+/// The frontier rows against their base row, cell by cell.
+fn frontier_table(w: &mut String, plan: &Plan, results: &[CaseResult]) {
+    let _ = writeln!(w, "## Frontier rows\n");
+    let _ = writeln!(
+        w,
+        "Per model and u column, the cells of the frontier of the {} map (its smallest stable tau, then the next \
+         smaller tau; see the set-up), each with its Reynolds number and the outcome of every configuration \
+         there, as in the maps below (`ok`, or stop step, check and `*`).\n",
+        FRONTIER_BASE.name()
+    );
+    let cfgs: Vec<Config> = std::iter::once(Config::Uniform)
+        .chain(Config::ALL.into_iter().filter(|c| c.one_way() || *c == FRONTIER_BASE || !c.full_map()))
+        .collect();
+    let _ = write!(w, "| model | u | tau | Re |");
+    for c in &cfgs {
+        let _ = write!(w, " {} |", c.name());
+    }
+    let _ = writeln!(w, "\n|---|---|---|---|{}", "---|".repeat(cfgs.len()));
+    let part = Config::ALL.into_iter().find(|c| !c.full_map()).expect("a frontier configuration");
+    for m in Model::ALL {
+        for &u in &plan.us {
+            for &tau in plan.taus.iter().rev() {
+                if find(results, m, part, tau, u).is_none() {
+                    continue;
+                }
+                let _ = write!(w, "| {} | {u} | {tau} | {:.0} |", m.name(), reynolds(tau, u));
+                for &c in &cfgs {
+                    let sym = find(results, m, c, tau, u).map_or("·".into(), CaseResult::symbol);
+                    let _ = write!(w, " {sym} |");
+                }
+                let _ = writeln!(w);
+            }
+        }
+    }
+    let _ = writeln!(w);
+}
+
 /// Where a failed run's check fired: position in coarse units, distance
 /// from the sphere's surface (coarse cells) and, on a patch, fine cells from
 /// its interface layer (0: on it).
 fn failure_site(r: &CaseResult) -> Option<([f64; 3], f64, Option<usize>)> {
     let Outcome::Unstable { grid, cell, .. } = &r.outcome else { return None };
-    let (pos, edge) = match (grid, r.case.config.ratio) {
-        (GridId::Patch(_), Some(n)) => {
-            let d = patch_spec(n).dims.arr();
-            let pos = std::array::from_fn(|a| PATCH_LO[a] + cell[a] as f64 / n as f64);
+    let patches = r.case.config.patches();
+    let (pos, edge) = match grid {
+        GridId::Patch(i) if *i < patches.len() => {
+            let (_, spec, n) = &patches[*i];
+            let d = spec.dims.arr();
+            let pos = std::array::from_fn(|a| spec.origin[a] + cell[a] as f64 / *n as f64);
             (pos, (0..3).map(|a| cell[a].min(d[a] - 1 - cell[a])).min())
         }
         _ => (cell.map(|c| c as f64), None),
@@ -757,21 +1027,21 @@ fn step_of(r: &CaseResult) -> Option<u64> {
 
 /// The short reading above the tables, from the numbers of this run.
 fn reading(w: &mut String, plan: &Plan, results: &[CaseResult]) {
-    let uni = Config { ratio: None };
+    let uni = Config::Uniform;
     let of = |m: Model, cfg: Config| results.iter().filter(move |r| r.case.model == m && r.case.config == cfg);
     let count = |m: Model, cfg: Config| of(m, cfg).filter(|r| r.stable()).count();
     let ncell = plan.taus.len() * plan.us.len();
+    let full: Vec<Config> = Config::ALL.into_iter().filter(|c| c.full_map()).collect();
     let _ = writeln!(
         w,
-        "- **Stable cases** out of {ncell}, uniform / n = 2 / n = 4: {}.",
+        "- **Stable cases** out of {ncell}, {}: {}.",
+        full.iter().map(|c| c.name()).collect::<Vec<_>>().join(" / "),
         Model::ALL
             .iter()
             .map(|&m| format!(
-                "{} {} / {} / {}",
+                "{} {}",
                 m.name(),
-                count(m, uni),
-                count(m, Config::ALL[1]),
-                count(m, Config::ALL[2])
+                full.iter().map(|&c| count(m, c).to_string()).collect::<Vec<_>>().join(" / ")
             ))
             .collect::<Vec<_>>()
             .join("; ")
@@ -832,7 +1102,7 @@ fn reading(w: &mut String, plan: &Plan, results: &[CaseResult]) {
     }
     let below: usize = Model::ALL
         .iter()
-        .flat_map(|&m| Config::ALL.iter().map(move |&c| (m, c)))
+        .flat_map(|&m| Config::ALL.iter().filter(|c| c.full_map()).map(move |&c| (m, c)))
         .map(|(m, cfg)| {
             plan.us
                 .iter()
@@ -846,7 +1116,8 @@ fn reading(w: &mut String, plan: &Plan, results: &[CaseResult]) {
     let _ = writeln!(
         w,
         "- Stable cells below a column's smallest stable tau (an island of stability under a failing cell), \
-         over all nine maps: {below}."
+         over all {} whole maps: {below}.",
+        3 * full.len()
     );
     // BGK against the other two.
     let rescued = |m: Model| {
@@ -880,12 +1151,12 @@ fn reading(w: &mut String, plan: &Plan, results: &[CaseResult]) {
             plan.taus[plan.taus.len() - 1]
         );
     }
-    // Refinement against uniform.
+    // One-way refinement against uniform.
     let mut same_coarse = 0usize;
     let mut coarse_fail = 0usize;
     let mut patch_first = Vec::new();
     let mut refined_gain = 0usize;
-    for r in results.iter().filter(|r| r.case.config.ratio.is_some()) {
+    for r in results.iter().filter(|r| r.case.config.one_way()) {
         let Some(u) = find(results, r.case.model, uni, r.case.tau, r.case.u) else { continue };
         if r.stable() && !u.stable() {
             refined_gain += 1;
@@ -931,7 +1202,7 @@ fn reading(w: &mut String, plan: &Plan, results: &[CaseResult]) {
             for n in [2usize, 4] {
                 let mut taus: Vec<f64> = patch_first
                     .iter()
-                    .filter(|(r, _)| r.case.model == m && r.case.config.ratio == Some(n))
+                    .filter(|(r, _)| r.case.model == m && r.case.config == Config::OneWay(n))
                     .map(|(r, _)| r.case.tau)
                     .collect();
                 let k = taus.len();
@@ -982,8 +1253,8 @@ fn reading(w: &mut String, plan: &Plan, results: &[CaseResult]) {
             );
         }
         let mut n4_first = (0usize, 0usize, 0usize);
-        for (r, _) in patch_first.iter().filter(|(r, _)| r.case.config.ratio == Some(2)) {
-            let four = find(results, r.case.model, Config::ALL[2], r.case.tau, r.case.u);
+        for (r, _) in patch_first.iter().filter(|(r, _)| r.case.config == Config::OneWay(2)) {
+            let four = find(results, r.case.model, Config::OneWay(4), r.case.tau, r.case.u);
             if let (Some(a), Some(b)) = (step_of(r), four.and_then(step_of)) {
                 match b.cmp(&a) {
                     std::cmp::Ordering::Less => n4_first.0 += 1,
@@ -1007,9 +1278,9 @@ fn reading(w: &mut String, plan: &Plan, results: &[CaseResult]) {
     // Boundary shifts.
     let mut shifts = Vec::new();
     for m in Model::ALL {
-        for cfg in &Config::ALL[1..] {
+        for cfg in Config::ALL.into_iter().filter(|c| c.one_way()) {
             for &u in &plan.us {
-                let (a, b) = (boundary(results, &plan.taus, m, uni, u), boundary(results, &plan.taus, m, *cfg, u));
+                let (a, b) = (boundary(results, &plan.taus, m, uni, u), boundary(results, &plan.taus, m, cfg, u));
                 if a != b {
                     shifts.push(format!("{} {} at u = {u}: {} -> {}", m.name(), cfg.name(), fmt_tau(a), fmt_tau(b)));
                 }
@@ -1017,11 +1288,136 @@ fn reading(w: &mut String, plan: &Plan, results: &[CaseResult]) {
         }
     }
     if shifts.is_empty() {
-        let _ = writeln!(w, "- The smallest stable tau is the same with and without a patch at every u.");
+        let _ = writeln!(w, "- The smallest stable tau is the same with and without a one-way patch at every u.");
     } else {
-        let _ = writeln!(w, "- **Smallest stable tau, uniform -> refined**, where it differs: {}.", shifts.join("; "));
+        let _ = writeln!(
+            w,
+            "- **Smallest stable tau, uniform -> one-way patch**, where it differs: {}.",
+            shifts.join("; ")
+        );
     }
+    two_way_reading(w, plan, results);
     let _ = writeln!(w);
+}
+
+/// The reading of the two-way rows: the whole-map two-way patch against the
+/// uniform and one-way runs, then the frontier rows against their base.
+fn two_way_reading(w: &mut String, plan: &Plan, results: &[CaseResult]) {
+    let base = FRONTIER_BASE;
+    let uni = Config::Uniform;
+    let of = |m: Model, cfg: Config| results.iter().filter(move |r| r.case.model == m && r.case.config == cfg);
+    for cfg in Config::ALL.into_iter().filter(|c| c.full_map() && matches!(c, Config::TwoWay(_))) {
+        let one_way = Config::OneWay(cfg.ratio().expect("a patch"));
+        let mut per_model = Vec::new();
+        let (mut on_patch, mut on_coarse, mut same_step) = (0usize, 0usize, 0usize);
+        for m in Model::ALL {
+            let (mut gain, mut loss) = (0usize, 0usize);
+            for r in of(m, cfg) {
+                let Some(u) = find(results, m, uni, r.case.tau, r.case.u) else { continue };
+                match (r.stable(), u.stable()) {
+                    (true, false) => gain += 1,
+                    (false, true) => loss += 1,
+                    _ => {}
+                }
+                match (&r.outcome, &u.outcome) {
+                    (Outcome::Unstable { grid: GridId::Patch(_), .. }, _) => on_patch += 1,
+                    (Outcome::Unstable { grid: GridId::Coarse, step: a, .. }, uo) => {
+                        on_coarse += 1;
+                        if matches!(uo, Outcome::Unstable { step: b, .. } if b == a) {
+                            same_step += 1;
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            per_model.push(format!(
+                "{} {} stable (uniform {}, {} {}; stable where the uniform run is not: {gain}, unstable where it is \
+                 stable: {loss})",
+                m.name(),
+                of(m, cfg).filter(|r| r.stable()).count(),
+                of(m, uni).filter(|r| r.stable()).count(),
+                one_way.name(),
+                of(m, one_way).filter(|r| r.stable()).count()
+            ));
+        }
+        let _ = writeln!(
+            w,
+            "- **{}** (whole map): {}. Its failures fired on the patch in {on_patch} runs and on the coarse grid in \
+             {on_coarse}, {same_step} of those at the uniform run's step. Unlike the one-way rows, its coarse grid \
+             reads the patch (the restriction), so it can end earlier or later than the uniform run, or not at all.",
+            cfg.name(),
+            per_model.join("; ")
+        );
+        let mut shifts = Vec::new();
+        for m in Model::ALL {
+            for &u in &plan.us {
+                let (a, b) = (boundary(results, &plan.taus, m, uni, u), boundary(results, &plan.taus, m, cfg, u));
+                if a != b {
+                    shifts.push(format!("{} at u = {u}: {} -> {}", m.name(), fmt_tau(a), fmt_tau(b)));
+                }
+            }
+        }
+        if shifts.is_empty() {
+            let _ = writeln!(w, "  Its smallest stable tau is the uniform run's at every u and for every model.");
+        } else {
+            let _ = writeln!(
+                w,
+                "  Smallest stable tau, uniform -> {}, where it differs: {}.",
+                cfg.name(),
+                shifts.join("; ")
+            );
+        }
+    }
+    // The frontier rows: at the base's stable frontier cells and just below them.
+    for cfg in Config::ALL.into_iter().filter(|c| !c.full_map()) {
+        let mut parts = Vec::new();
+        for m in Model::ALL {
+            let (mut kept, mut at, mut rescued, mut below) = (0usize, 0usize, 0usize, 0usize);
+            for r in of(m, cfg) {
+                let Some(b) = find(results, m, base, r.case.tau, r.case.u) else { continue };
+                if b.stable() {
+                    at += 1;
+                    kept += usize::from(r.stable());
+                } else {
+                    below += 1;
+                    rescued += usize::from(r.stable());
+                }
+            }
+            parts.push(format!("{} {kept}/{at} and {rescued}/{below}", m.name()));
+        }
+        let _ = writeln!(
+            w,
+            "- **{}** (frontier rows): stable where {} is stable / stable where it is not: {}.",
+            cfg.name(),
+            base.name(),
+            parts.join("; ")
+        );
+    }
+    // Lagrava's filter at the largest Re the base row reaches.
+    let filt = Config::Filtered(2);
+    let mut tops = Vec::new();
+    for m in Model::ALL {
+        let top = of(m, base)
+            .filter(|r| r.stable())
+            .max_by(|a, b| reynolds(a.case.tau, a.case.u).total_cmp(&reynolds(b.case.tau, b.case.u)));
+        let Some(t) = top else { continue };
+        let f = find(results, m, filt, t.case.tau, t.case.u).map_or("not run".into(), CaseResult::symbol);
+        tops.push(format!(
+            "{} Re = {:.0} (tau = {}, u = {}): filter off ok, on {f}",
+            m.name(),
+            reynolds(t.case.tau, t.case.u),
+            t.case.tau,
+            t.case.u
+        ));
+    }
+    if !tops.is_empty() {
+        let _ = writeln!(
+            w,
+            "- **Lagrava's filter on vs off** at the largest Reynolds number that {} reaches: {}.",
+            base.name(),
+            tops.join("; ")
+        );
+    }
 }
 
 /// Uniform cases where BGK is stable and model `m` is not.
@@ -1043,6 +1439,7 @@ const PANEL_BOTTOM: i32 = 52;
 const PANEL_MIN_W: i32 = 480;
 const TITLE_H: i32 = 70;
 const STABLE_RGB: (u8, u8, u8) = (120, 198, 121);
+const NOT_RUN_RGB: (u8, u8, u8) = (235, 235, 235);
 
 /// One panel per model (rows) and grid (columns), a cell per (tau, u):
 /// green if stable, else coloured by the check that fired, with its step.
@@ -1054,7 +1451,8 @@ fn draw_png(plan: &Plan, results: &[CaseResult]) -> Result<(u32, u32, Vec<u8>), 
     let pw = (PANEL_LEFT + nu * CELL_W + 20).max(PANEL_MIN_W);
     let ph = PANEL_TOP + nt * CELL_H + PANEL_BOTTOM;
     let legend_h = 100;
-    let (w, h) = (3 * pw, TITLE_H + 3 * ph + legend_h);
+    let ncol = Config::ALL.len() as i32;
+    let (w, h) = (ncol * pw, TITLE_H + 3 * ph + legend_h);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w as u32, h as u32)).into_drawing_area();
@@ -1089,14 +1487,14 @@ fn draw_png(plan: &Plan, results: &[CaseResult]) -> Result<(u32, u32, Vec<u8>), 
                 let x0 = col as i32 * pw + PANEL_LEFT;
                 let y0 = TITLE_H + row as i32 * ph + PANEL_TOP;
                 let xc = x0 + nu * CELL_W / 2;
-                let name = match cfg.ratio {
-                    None => format!("{}, uniform", m.name()),
-                    Some(n) => format!("{}, patch n = {n}", m.name()),
-                };
+                let name = format!("{}, {}", m.name(), cfg.name());
                 root.draw_text(&name, &head, (xc, y0 - 42)).map_err(e)?;
-                let note = match cfg.ratio {
-                    None => "the coarse grid alone".to_string(),
-                    Some(n) => format!("patch tau_f = {n} (tau - 1/2) + 1/2"),
+                let frontier = if cfg.full_map() { "" } else { "; frontier cells only" };
+                let note = match (cfg, cfg.ratio()) {
+                    (Config::Uniform, _) => "the coarse grid alone".to_string(),
+                    (Config::OneWay(_), Some(n)) => format!("one-way, tau_f = {n} (tau - 1/2) + 1/2"),
+                    (_, Some(n)) => format!("two-way, finest tau_f = {n} (tau - 1/2) + 1/2{frontier}"),
+                    (_, None) => String::new(),
                 };
                 root.draw_text(&note, &sub, (xc, y0 - 20)).map_err(e)?;
                 root.draw_text("tau", &right, (x0 - 8, y0 - 8)).map_err(e)?;
@@ -1107,7 +1505,11 @@ fn draw_png(plan: &Plan, results: &[CaseResult]) -> Result<(u32, u32, Vec<u8>), 
                     for (iu, &u) in plan.us.iter().enumerate() {
                         let cx = x0 + iu as i32 * CELL_W;
                         let rect = [(cx + 1, cy + 1), (cx + CELL_W - 1, cy + CELL_H - 1)];
-                        let Some(r) = find(results, *m, *cfg, tau, u) else { continue };
+                        let Some(r) = find(results, *m, *cfg, tau, u) else {
+                            let (gr, gg, gb) = NOT_RUN_RGB;
+                            root.draw(&Rectangle::new(rect, RGBColor(gr, gg, gb).filled())).map_err(e)?;
+                            continue;
+                        };
                         let (cr, cg, cb) = match &r.outcome {
                             Outcome::Stable { .. } => STABLE_RGB,
                             Outcome::Unstable { kind, .. } => kind.rgb(),
@@ -1122,7 +1524,12 @@ fn draw_png(plan: &Plan, results: &[CaseResult]) -> Result<(u32, u32, Vec<u8>), 
                             let dark = u32::from(cr) + u32::from(cg) + u32::from(cb) < 400;
                             let ink = if dark { WHITE } else { BLACK };
                             let st = TextStyle::from(small.clone()).pos(centre).color(&ink);
-                            let text = format!("{step}{}", if on_patch { "*" } else { "" });
+                            let star = match grid {
+                                GridId::Coarse => "",
+                                GridId::Patch(0) => "*",
+                                GridId::Patch(_) => "**",
+                            };
+                            let text = format!("{step}{star}");
                             root.draw_text(&text, &st, (cx + CELL_W / 2, cy + CELL_H / 2)).map_err(e)?;
                         }
                     }
@@ -1136,8 +1543,9 @@ fn draw_png(plan: &Plan, results: &[CaseResult]) -> Result<(u32, u32, Vec<u8>), 
             }
         }
         // Legend: swatches with their meaning, wrapped to the figure's width.
-        let items: [((u8, u8, u8), &str); 5] = [
+        let items: [((u8, u8, u8), &str); 6] = [
             (STABLE_RGB, "stable"),
+            (NOT_RUN_RGB, "not run (frontier rows)"),
             (Kind::Negative.rgb(), "a population below -0.05 (early warning)"),
             (Kind::Growth.rgb(), "max |u| grew over 4x in 50 steps (early warning)"),
             (Kind::Speed.rgb(), "max |u| above c_s"),
@@ -1154,7 +1562,8 @@ fn draw_png(plan: &Plan, results: &[CaseResult]) -> Result<(u32, u32, Vec<u8>), 
             lx += 36 + tw as i32 + 40;
         }
         let note = "Number in a cell: the coarse step at which a check stopped the run.  \
-                    * with a black frame: the check fired on the patch, not on the coarse grid.";
+                    * with a black frame: the check fired on the patch, not on the coarse grid (**: on the \
+                    nested inner patch).";
         root.draw_text(note, &left, (30, ly + 50)).map_err(e)?;
         root.present().map_err(e)?;
     }
