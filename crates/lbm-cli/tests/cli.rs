@@ -116,19 +116,36 @@ fn png_diff(a: &std::path::Path, b: &std::path::Path) -> (f64, u8) {
 
 #[test]
 fn gpu_run_renders_the_same_frames_as_the_cpu() {
-    // The whole pipeline on each backend: lattice, patch, smoke and
-    // rendering on the GPU (no velocity read-back) against the CPU path.
-    let d = tmp("gpu-frames");
+    // The whole pipeline on each backend: lattice, a two-way patch, smoke
+    // and rendering on the GPU (no velocity read-back) against the CPU path.
+    same_frames_on_both_backends("gpu-frames", "");
+}
+
+#[test]
+fn gpu_run_with_nested_levels_renders_the_same_frames_as_the_cpu() {
+    // Two nested two-way levels (spacing 1/2, then 1/4) around the sphere.
+    let child = r#"
+[[patches]]
+parent = 0
+dims = [29, 25, 25]
+origin = [5.5, 3.5, 3.5]
+"#;
+    same_frames_on_both_backends("gpu-frames-nested", child);
+}
+
+fn same_frames_on_both_backends(name: &str, extra_patches: &str) {
+    let d = tmp(name);
     let f = d.join("smoke.toml");
-    let scene = r#"
+    let scene = format!(
+        r#"
 steps = 30
 [domain]
 size = [24, 14, 14]
 [fluid]
 viscosity = 0.03
 [boundaries]
-x_min = { type = "inlet", velocity = [0.06, 0.0, 0.0] }
-x_max = { type = "pressure_outlet" }
+x_min = {{ type = "inlet", velocity = [0.06, 0.0, 0.0] }}
+x_max = {{ type = "pressure_outlet" }}
 [[obstacles]]
 shape = "sphere"
 center = [9.0, 6.5, 6.5]
@@ -136,11 +153,13 @@ radius = 2.5
 [[patches]]
 dims = [21, 17, 17]
 origin = [4.0, 2.5, 2.5]
+{extra_patches}
 [smoke]
-sources = [{ shape = "box", min = [0.0, 4.0, 4.0], max = [1.0, 9.0, 9.0] }]
+sources = [{{ shape = "box", min = [0.0, 4.0, 4.0], max = [1.0, 9.0, 9.0] }}]
 [output]
-png = { every = 15, width = 160, height = 128 }
-"#;
+png = {{ every = 15, width = 160, height = 128 }}
+"#
+    );
     std::fs::write(&f, scene).unwrap();
     let run = |backend: &str| {
         let out = d.join(backend);
