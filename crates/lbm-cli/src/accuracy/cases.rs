@@ -40,9 +40,15 @@ const TG_THICK: usize = 4;
 const CH_TAU: f64 = 0.8;
 /// Channel: centreline velocity of the parabola.
 const CH_UMAX: f64 = 0.02;
-/// Channel: length (periodic x) and depth (periodic z), coarse cells.
+/// Channel: length (periodic x) and depth (periodic z), coarse cells. The
+/// depth is 4, not the 2 it was: the moment modes' 3-node stencils wrap onto
+/// the same node on a periodic axis of 2 nodes, and there lbm-core's moment
+/// interpolation gives the paper's trilinear numbers (one-way) and a two-way
+/// patch settles with the whole channel about 10 % below the parabola at
+/// every h (8, 16, 32); from 3 cells on neither happens. The flow does not
+/// vary along z, so the depth changes nothing else.
 const CH_LEN: usize = 8;
-const CH_DEPTH: usize = 2;
+const CH_DEPTH: usize = 4;
 /// Channel: coarse steps = CH_DIFFUSIVE_TIMES h^2 / nu. The run starts from
 /// the analytic parabola, so what it must shed is the difference between that
 /// and the discrete steady state (the error being measured) and the start-up
@@ -645,7 +651,10 @@ pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
         ),
         Case::Channel => format!(
             "Channel {CH_LEN} x h x {CH_DEPTH} coarse cells, h = {list}: half-way bounce-back walls at y = -1/2 and \
-             h - 1/2, periodic x and z, driven by a uniform force F = 8 nu u_max / h^2 (Guo), u_max = {CH_UMAX}; \
+             h - 1/2, periodic x and z ({CH_DEPTH} cells deep: with 2, as in earlier versions of this document, \
+             the moment modes' 3-node stencils wrap onto one node along z, and lbm-core's moment interpolation \
+             then gave the paper's trilinear numbers one-way and a two-way flow 10 % below the parabola at every \
+             h, a defect reported with this document; the flow does not vary along z), driven by a uniform force F = 8 nu u_max / h^2 (Guo), u_max = {CH_UMAX}; \
              tau_c = {CH_TAU} (nu = {:.4}); started from the parabola (at equilibrium) and run {CH_DIFFUSIVE_TIMES} h^2 / nu \
              coarse steps, so that the difference between the parabola and the discrete steady state, and the \
              start-up of the non-equilibrium part, decay to 0.7 % of their start (the slowest mode goes as \

@@ -334,7 +334,7 @@ pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
         }
     }
     let _ = writeln!(w);
-    goal_check(w, o);
+    goal_check(w, o, fits);
     reading(w, o);
     for &case in &o.cases {
         case_section(w, o, case);
@@ -502,7 +502,7 @@ fn verdict(value: f64, goal: f64, what: &str) -> String {
 }
 
 /// The accuracy goal of the two-way patch, checked on this run's numbers.
-fn goal_check(w: &mut String, o: &Outcome) {
+fn goal_check(w: &mut String, o: &Outcome, fits: &[Fit]) {
     let get = |case: Case, layout: Layout, device: Device, res: usize| {
         o.rows.iter().find(|r| r.case == case && r.config == Config { layout, device } && r.res == res)
     };
@@ -568,6 +568,7 @@ fn goal_check(w: &mut String, o: &Outcome) {
                     verdict(time, 1.0 / 3.0, "the time ratio is")
                 );
                 let _ = writeln!(w);
+                sphere_why(w, o, d, res, (ratio, dcd, time));
                 // The reference's own resolution: no error to compare, but C_d and time.
                 let top = *resolutions(case).last().expect("rows");
                 let r = o.rows.iter().find(|r| r.case == case && r.reference);
@@ -607,6 +608,7 @@ fn goal_check(w: &mut String, o: &Outcome) {
         let _ =
             writeln!(w, "| case | device | finest | two-way | uniform coarse | ratio | largest ratio (at) | verdict |");
         let _ = writeln!(w, "|---|---|---|---|---|---|---|---|");
+        let mut missed = Vec::new();
         for case in analytic {
             let Some((d, res)) = pick(case, Layout::PatchTwoWay, Layout::Coarse) else { continue };
             let ratio_at = |r: usize| {
@@ -632,9 +634,152 @@ fn goal_check(w: &mut String, o: &Outcome) {
                 case.res_symbol(),
                 verdict(worst, 1.0, "the largest ratio is")
             );
+            if worst > 1.0 {
+                missed.push((case, d, res));
+            }
         }
         let _ = writeln!(w);
+        analytic_why(w, o, fits, &missed);
     }
+}
+
+/// Why the sphere's goals were missed, from the run's own numbers.
+fn sphere_why(w: &mut String, o: &Outcome, d: Device, res: usize, (ratio, dcd, time): (f64, f64, f64)) {
+    let get = |layout: Layout| {
+        o.rows.iter().find(|r| r.case == Case::Sphere && r.config == Config { layout, device: d } && r.res == res)
+    };
+    let cd = |l: Layout| get(l).and_then(|r| r.drag).map_or(f64::NAN, |x| x[1]);
+    let (Some(tw), Some(fine)) = (get(Layout::PatchTwoWay), get(Layout::Fine)) else { return };
+    if ratio > 1.5 {
+        let _ = writeln!(
+            w,
+            "- Velocity error: missed by {:.2}x; see the C_d item for where the two-way flow differs.",
+            ratio / 1.5
+        );
+    }
+    if dcd > 0.01 {
+        let (t, f, c) = (cd(Layout::PatchTwoWay), cd(Layout::Fine), cd(Layout::Coarse));
+        let share = (t - f) / (c - f);
+        let one_way: Vec<String> = [Layout::PatchPopulations, Layout::PatchMoments]
+            .iter()
+            .filter(|&&l| cd(l).is_finite())
+            .map(|&l| format!("{} {:.4} ({:+.2} %)", l.short(), cd(l), 100.0 * (cd(l) / f - 1.0)))
+            .collect();
+        let _ = writeln!(
+            w,
+            "- C_d: missed by {:.1}x. The two-way C_d {t:.4} lies {} the uniform fine grid's {f:.4} and the uniform \
+             coarse grid's {c:.4} ({:.0} % of the way to the coarse one), while the one-way patches on the same box \
+             have {}. The sphere lies wholly inside the patch, so its force is the patch's momentum exchange in every \
+             patch layout; what differs is the flow the patch sees. One-way, that is the coarse solution at the \
+             interface; two-way, the coarse grid around the patch carries the restricted fine flow and hands its own \
+             response back through the interface, D/2 from the sphere upstream and to the sides. The analytic cases \
+             below show the coupling making the coarse solution outside the patch worse, not better, and that error \
+             enters the patch there; the two-level layout, with two such couplings, has C_d {:.4} at this D. A \
+             wider patch would put the interface farther from the sphere; the coupling itself is lbm-core's.",
+            dcd / 0.01,
+            if (t - f) * (t - c) < 0.0 { "between" } else { "outside the range of" },
+            100.0 * share,
+            one_way.join(" and "),
+            cd(Layout::TwoLevel),
+        );
+    }
+    if time > 1.0 / 3.0 {
+        let st = &tw.stages;
+        let secs_of = |x: std::time::Duration| x.as_secs_f64();
+        let coupling = secs_of(st.spatial) + secs_of(st.temporal_rescale) + secs_of(st.restrict);
+        let _ = writeln!(
+            w,
+            "- Wall time: missed by {:.2}x. The two-way run does {:.2} of the uniform fine run's cell updates, so \
+             a patch costing only its cells would take about that share of the time; it took {time:.2}x. Of its \
+             {} s of stepping, {} s went to the coarse step, {} s to the fine steps and {} s to the coupling \
+             ({} s spatial interpolation: 27 coarse nodes per interface node for the tri-quadratic moments, and \
+             the interface is {:.0} % of the patch's nodes at this D; {} s temporal interpolation and rescaling; \
+             {} s restriction), {:.0} % of the stepping. The uniform fine grid runs at {:.1} MLUPS, the two-way \
+             run at {:.1}: the small fine grid and the per-node coupling work do not vectorise as the one big \
+             grid does. The ratio falls with D (the interface grows as D^2, the patch as D^3): see the line \
+             below for the largest D.",
+            time * 3.0,
+            tw.updates as f64 / fine.updates as f64,
+            secs(tw.step_s),
+            secs(secs_of(st.coarse)),
+            secs(secs_of(st.fine)),
+            secs(coupling),
+            secs(secs_of(st.spatial)),
+            100.0 * interface_share(res),
+            secs(secs_of(st.temporal_rescale)),
+            secs(secs_of(st.restrict)),
+            100.0 * coupling / tw.step_s,
+            fine.updates as f64 / fine.step_s / 1e6,
+            tw.updates as f64 / tw.step_s / 1e6,
+        );
+    }
+    let _ = writeln!(w);
+}
+
+/// The share of the sphere patch's nodes on its interface at resolution `res`.
+fn interface_share(res: usize) -> f64 {
+    let p = cases::Setup::new(Case::Sphere, res, false).patch;
+    let d = p.dims.arr();
+    let all = (d[0] * d[1] * d[2]) as f64;
+    let inner = ((d[0] - 2) * (d[1] - 2) * (d[2] - 2)) as f64;
+    (all - inner) / all
+}
+
+/// Why the analytic cases missed, from the run's own numbers.
+fn analytic_why(w: &mut String, o: &Outcome, fits: &[Fit], missed: &[(Case, Device, usize)]) {
+    if missed.is_empty() {
+        return;
+    }
+    let get = |case: Case, layout: Layout, device: Device, res: usize| {
+        o.rows.iter().find(|r| r.case == case && r.config == Config { layout, device } && r.res == res)
+    };
+    for &(case, d, res) in missed {
+        let (Some(tw), Some(co)) = (get(case, Layout::PatchTwoWay, d, res), get(case, Layout::Coarse, d, res)) else {
+            continue;
+        };
+        let order = |l: Layout| find(fits, case, Config { layout: l, device: d }).and_then(|f| f.order);
+        let one = get(case, Layout::PatchMoments, d, res).map_or(f64::NAN, |r| r.error / co.error);
+        let (ot, oc) = (tw.error_outside.unwrap_or(f64::NAN), co.error_outside.unwrap_or(f64::NAN));
+        let kind = match order(Layout::PatchTwoWay) {
+            Some(p) if p >= 1.5 => format!(
+                "its fitted order is {p:.2} (uniform coarse {:.2}), so the coupling adds a larger second-order error \
+                 constant, not a loss of order",
+                order(Layout::Coarse).unwrap_or(f64::NAN)
+            ),
+            Some(p) if p < 0.5 => format!(
+                "its fitted order is {p:.2}: the error does not fall with h, a defect rather than a discretisation \
+                 error"
+            ),
+            Some(p) => format!("its fitted order is {p:.2}"),
+            None => "no order (one point)".to_string(),
+        };
+        let _ = writeln!(
+            w,
+            "- {}, {} = {res}: missed by {:.2}x at this resolution. Outside the patch box, where no patch covers \
+             the domain, the two-way run's error is {} against the uniform coarse run's {} ({:.2}x): two-way \
+             coupling makes the coarse grid's own solution worse, and the patch, driven by it through its \
+             interface, follows; the one-way moment patch on the same box has {:.2}x the coarse error. {}.",
+            case.name(),
+            case.res_symbol(),
+            tw.error / co.error,
+            sci(ot),
+            sci(oc),
+            ot / oc,
+            one,
+            capitalise(&kind)
+        );
+    }
+    let _ = writeln!(
+        w,
+        "\nWhy the restriction adds error is not settled by these runs. It is exact for uniform states and for the \
+         equilibrium of a linear field, and coarse -> fine -> coarse returns a state to round-off (tests/two_way.rs), \
+         so what it adds comes from states that vary across the patch: the fine non-equilibrium part, rescaled by \
+         n tau_c / tau_f and written next to coarse nodes that computed their own, and the band between the \
+         interface and the restricted nodes, where coarse values of the coarse grid's own making meet restricted \
+         ones (docs/numerics.md). In the analytic cases the patch box is a quarter (Taylor-Green) or half (shear \
+         wave, channel) of the domain, so the error the coarse grid makes outside it reaches the patch from every side; the goal is \
+         lbm-core's to meet, and these rows are its measurement.\n"
+    );
 }
 
 /// Seconds with three significant digits or so.
