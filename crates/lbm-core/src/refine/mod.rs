@@ -426,31 +426,44 @@ pub type Stencil = [(usize, f64); STENCIL_LEN];
 /// nodes around the nearest node (exact for quadratic fields: trilinear
 /// interpolation of a parabolic profile falls short by `u'' h^2 / 8`, and
 /// under two-way coupling that shortfall is fed back into the parent every
-/// step). Where any of the 27 nodes is solid, or an axis has fewer than 3
-/// nodes, the moment modes fall back to [`fluid_stencil`]. `None` when no
-/// fluid node is left.
+/// step). Where any of the 27 nodes is solid the moment modes fall back to
+/// [`fluid_stencil`]. `None` when no fluid node is left.
 pub fn mode_stencil(mode: InterpMode, grid: &GridSpec, geom: &Geometry, p: [f64; 3]) -> Option<Stencil> {
     let pad = |s: [(usize, f64); 8]| -> Stencil { std::array::from_fn(|k| if k < 8 { s[k] } else { (0, 0.0) }) };
     if mode == InterpMode::Populations {
         return fluid_stencil(grid, geom, p).map(pad);
     }
-    match quadratic_stencil(grid, to_lattice(grid, p)) {
-        Some(q) if q.iter().all(|&(c, w)| w == 0.0 || !geom.kind_at(c).is_solid()) => Some(q),
-        _ => fluid_stencil(grid, geom, p).map(pad),
+    let q = quadratic_stencil(grid, to_lattice(grid, p));
+    if q.iter().all(|&(c, w)| w == 0.0 || !geom.kind_at(c).is_solid()) {
+        Some(q)
+    } else {
+        fluid_stencil(grid, geom, p).map(pad)
     }
 }
 
 /// Tri-quadratic Lagrange weights at lattice point `x` over the nodes
 /// `c - 1, c, c + 1` per axis, `c` the nearest node (moved inward at a
-/// non-periodic edge, where the weights extrapolate); `None` if an axis has
-/// fewer than 3 nodes.
-fn quadratic_stencil(grid: &GridSpec, x: [f64; 3]) -> Option<Stencil> {
+/// non-periodic edge, where the weights extrapolate); linear on an axis of 2
+/// nodes and constant on an axis of 1 (the other axes stay quadratic).
+fn quadratic_stencil(grid: &GridSpec, x: [f64; 3]) -> Stencil {
     let n = grid.dims.arr();
     let mut idx = [[0usize; 3]; 3];
     let mut w = [[0.0f64; 3]; 3];
     for a in 0..3 {
         if n[a] < 3 {
-            return None;
+            // Too few nodes for three: linear on this axis alone (one node:
+            // weight 1), quadratic on the others.
+            let (i0, t) = if n[a] == 1 {
+                (0, 0.0)
+            } else if grid.boundaries.periodic_axis(a) {
+                let f = x[a].floor();
+                ((f as i64).rem_euclid(2) as usize, x[a] - f)
+            } else {
+                (0, x[a])
+            };
+            idx[a] = [i0, (i0 + 1) % n[a], i0];
+            w[a] = [1.0 - t, t, 0.0];
+            continue;
         }
         let c = x[a].round();
         let (centre, s) = if grid.boundaries.periodic_axis(a) {
@@ -464,10 +477,10 @@ fn quadratic_stencil(grid: &GridSpec, x: [f64; 3]) -> Option<Stencil> {
         }
         w[a] = [0.5 * s * (s - 1.0), 1.0 - s * s, 0.5 * s * (s + 1.0)];
     }
-    Some(std::array::from_fn(|k| {
+    std::array::from_fn(|k| {
         let (i, j, l) = (k % 3, (k / 3) % 3, k / 9);
         (grid.dims.idx(idx[0][i], idx[1][j], idx[2][l]), w[0][i] * w[1][j] * w[2][l])
-    }))
+    })
 }
 
 /// The cells whose non-equilibrium parts [`InterpMode::FilteredMoments`]
