@@ -320,7 +320,8 @@ fn moment_stencils_are_exact_for_quadratic_fields_even_on_thin_axes() {
         let geom = Geometry::from_faces(&spec);
         let field = |p: [f64; 3]| {
             let z = if dims.nz == 2 { 0.0 } else { p[2] };
-            0.3 + 0.1 * p[0] - 0.05 * p[1] + 0.02 * p[0] * p[0] - 0.01 * p[1] * p[1] + 0.015 * p[0] * p[1]
+            0.3 + 0.1 * p[0] - 0.05 * p[1] + 0.02 * p[0] * p[0] - 0.01 * p[1] * p[1]
+                + 0.015 * p[0] * p[1]
                 + 0.04 * z
                 + if dims.nz > 2 { 0.01 * z * z } else { 0.0 }
         };
@@ -329,10 +330,13 @@ fn moment_stencils_are_exact_for_quadratic_fields_even_on_thin_axes() {
         for _ in 0..200 {
             let p = [1.0 + 6.0 * r(), 1.0 + 4.0 * r(), if dims.nz > 2 { 1.0 + 2.0 * r() } else { 0.0 }];
             let st = lbm::core::refine::mode_stencil(InterpMode::Moments, &spec, &geom, p).unwrap();
-            let v: f64 = st.iter().map(|&(c, w)| {
-                let x = dims.coords(c);
-                w * field([x[0] as f64, x[1] as f64, x[2] as f64])
-            }).sum();
+            let v: f64 = st
+                .iter()
+                .map(|&(c, w)| {
+                    let x = dims.coords(c);
+                    w * field([x[0] as f64, x[1] as f64, x[2] as f64])
+                })
+                .sum();
             err = err.max((v - field(p)).abs());
         }
         println!("dims {:?}: max |interpolated - exact| {err:.2e} (tolerance 1e-13)", dims.arr());
