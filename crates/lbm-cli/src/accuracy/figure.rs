@@ -229,8 +229,11 @@ fn draw_legend<DB: DrawingBackend>(
     };
     area.draw_text(&note, &text, (30, y3))?;
     area.draw_text(
-        "x: wall time of one run (single measurement, 2-core AMD EPYC); points: resolutions; the sphere's reference \
-         run is not a point",
+        &format!(
+            "x: wall time of one run (single measurement, {}); points: resolutions; the sphere's reference run is \
+             not a point",
+            o.cpu
+        ),
         &text,
         (30, y4),
     )?;
