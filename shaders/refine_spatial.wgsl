@@ -25,6 +25,10 @@
 
 // Pre-collision population q of the fluid source cell c at p.
 fn pre_collision(q: u32, c: u32, p: vec3<u32>) -> f32 {
+    // TimeLevel::Stored: the buffer as it is (a grid whose two buffers are equal).
+    if (face_params.stored != 0u) {
+        return src_load(q, c);
+    }
     let s = pull_source(q, p);
     if (s.y == 1u) {
         return src_load(OPP[q], c) + wall_add(s.x, q);

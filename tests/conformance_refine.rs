@@ -212,7 +212,7 @@ fn spatial_interp_matches<B: Rb>(b: &B) {
         assert!(quad > 0 && quad < g.layout.len(), "both stencil kinds must be exercised");
         assert_eq!(wide(InterpMode::Populations), 0, "raw populations stay trilinear");
         for mode in [InterpMode::Populations, InterpMode::Moments, InterpMode::FilteredMoments] {
-            for level in [TimeLevel::Previous, TimeLevel::Current] {
+            for level in [TimeLevel::Previous, TimeLevel::Current, TimeLevel::Stored] {
                 let mut fg = b.create_face_buffer(&g.layout).unwrap();
                 let mut fr = cpu.create_face_buffer(&r.layout).unwrap();
                 b.spatial_interp(&g.coarse, level, mode, &mut fg).unwrap();
@@ -243,6 +243,13 @@ fn spatial_interp_matches<B: Rb>(b: &B) {
         let d = a.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
         println!("n={n}: previous vs current differ by up to {d:.3e}");
         assert!(d > 1e-4, "the two time levels must differ");
+        // Stored reads the current buffer without pulling: not the same as Current.
+        let mut st = b.create_face_buffer(&g.layout).unwrap();
+        b.spatial_interp(&g.coarse, TimeLevel::Stored, InterpMode::Populations, &mut st).unwrap();
+        let st = b.download_face(&st).unwrap();
+        let d = st.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        println!("n={n}: stored vs current differ by up to {d:.3e}");
+        assert!(d > 1e-4, "stored and pulled values must differ");
         // The filter changes the random non-equilibrium part (the test sees
         // the mode), and one face buffer can switch between the modes: the
         // stencils depend on the mode (trilinear for raw populations,

@@ -38,7 +38,8 @@ struct RefineParams {
     omega_minus: f32,
     // Rescale (TRT / regularised form): 1 to project on the Hermite moments.
     regularize: u32,
-    pad1: u32,
+    // Spatial: 1 reads the source cells as stored (TimeLevel::Stored), not pulled.
+    stored: u32,
     // Rescale (TRT / regularised form): weights of the symmetric and
     // antisymmetric force parts, coarse (x, y) and fine (z, w).
     split_force: vec4<f32>,

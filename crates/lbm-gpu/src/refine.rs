@@ -252,9 +252,10 @@ impl RefineBackend for GpuBackend {
             // the filter's neighbour cells are found in the kernel (the
             // source grid's flags).
             self.ensure_stencils(coarse, mode, face);
-            self.write_face_params(face, RefineParams { mode: mode.code(), ..Default::default() });
+            let stored = (level == TimeLevel::Stored) as u32;
+            self.write_face_params(face, RefineParams { mode: mode.code(), stored, ..Default::default() });
             let buf = match level {
-                TimeLevel::Current => coarse.cur,
+                TimeLevel::Current | TimeLevel::Stored => coarse.cur,
                 TimeLevel::Previous => 1 - coarse.cur,
             };
             self.ctx.dispatch(

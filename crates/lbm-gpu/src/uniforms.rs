@@ -204,8 +204,9 @@ pub struct RefineParams {
     pub omega_minus: f32,
     /// Rescaling (TRT / regularised form): 1 to project on the Hermite moments first.
     pub regularize: u32,
-    /// Padding.
-    pub pad1: u32,
+    /// Spatial interpolation: 1 to read the source cells as stored
+    /// (`TimeLevel::Stored`) instead of pulling them.
+    pub stored: u32,
     /// Rescaling (TRT / regularised form): weights of the symmetric and
     /// antisymmetric force parts taken out (coarse, x y) and put back
     /// (fine, z w).

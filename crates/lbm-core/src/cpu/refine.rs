@@ -31,9 +31,10 @@ pub struct CpuFace<R> {
 /// builds it once).
 #[derive(Clone, Debug)]
 struct SpatialCache<R> {
-    /// [`CpuGrid::geom_key`] of the coarse grid it was built for, and the
-    /// mode (stencil order, the filter's neighbour lists).
-    key: (u64, InterpMode),
+    /// [`CpuGrid::geom_key`] of the coarse grid it was built for, the mode
+    /// (stencil order, the filter's neighbour lists), and whether the cells
+    /// are read as stored ([`TimeLevel::Stored`]) rather than pulled.
+    key: (u64, InterpMode, bool),
     /// Per node: up to [`STENCIL_LEN`] (index into `cells`, weight); `None`: no fluid neighbour.
     stencils: Vec<Option<[(u32, R); STENCIL_LEN]>>,
     /// Per cell and direction: the pre-collision value is `buf[offset] + add`
@@ -46,7 +47,7 @@ struct SpatialCache<R> {
 }
 
 impl<R: Real> SpatialCache<R> {
-    fn build<L: Lattice>(coarse: &CpuGrid<R>, layout: &FaceLayout, mode: InterpMode) -> Self {
+    fn build<L: Lattice>(coarse: &CpuGrid<R>, layout: &FaceLayout, mode: InterpMode, stored: bool) -> Self {
         let n = coarse.spec.dims.cells();
         let filtered = mode == InterpMode::FilteredMoments;
         let st: Vec<Option<Stencil>> =
@@ -91,6 +92,9 @@ impl<R: Real> SpatialCache<R> {
                     if q >= L::Q {
                         return (0, R::zero());
                     }
+                    if stored {
+                        return ((q * n + c) as u32, R::zero());
+                    }
                     match pull_source(&coarse.geom, faces, coarse.spec.dims.coords(c), L::E[q]) {
                         Source::Cell(s) => ((q * n + s) as u32, R::zero()),
                         Source::BounceBack { velocity, .. } => {
@@ -102,7 +106,7 @@ impl<R: Real> SpatialCache<R> {
                 })
             })
             .collect();
-        Self { key: (coarse.geom_key, mode), stencils, pulls, filter }
+        Self { key: (coarse.geom_key, mode, stored), stencils, pulls, filter }
     }
 }
 
@@ -145,14 +149,15 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         face: &mut CpuFace<R>,
     ) -> Result<()> {
         let buf = match level {
-            TimeLevel::Current => &coarse.f[coarse.cur],
+            TimeLevel::Current | TimeLevel::Stored => &coarse.f[coarse.cur],
             TimeLevel::Previous => &coarse.f[1 - coarse.cur],
         };
+        let stored = level == TimeLevel::Stored;
         let half = R::from_f64(0.5);
         let force = coarse.spec.force.map(R::from_f64);
         let filtered = mode == InterpMode::FilteredMoments;
-        if face.cache.as_ref().is_none_or(|c| c.key != (coarse.geom_key, mode)) {
-            face.cache = Some(self.run(|| SpatialCache::build::<L>(coarse, &face.layout, mode)));
+        if face.cache.as_ref().is_none_or(|c| c.key != (coarse.geom_key, mode, stored)) {
+            face.cache = Some(self.run(|| SpatialCache::build::<L>(coarse, &face.layout, mode, stored)));
         }
         let cache = face.cache.as_ref().expect("built above");
         let nodes: Vec<[R; MAX_Q]> = self.run(|| {

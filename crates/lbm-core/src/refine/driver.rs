@@ -73,6 +73,9 @@ struct Live<B: RefineBackend> {
     face_tmp: B::FaceBuffer,
     /// `face_prev` must be recomputed (just started or moved).
     fresh: bool,
+    /// Just filled: both population buffers hold the state of now, so a
+    /// child reads it as stored ([`TimeLevel::Stored`]) until the first substep.
+    filled_now: bool,
     fine_time: f64,
     check: CheckState,
     /// Two-way: the parent nodes this patch overwrites, as a face buffer
@@ -333,6 +336,18 @@ impl<B: RefineBackend> Refined<B> {
         (s, off)
     }
 
+    /// Where the parent of patch `i` keeps its state of now for the
+    /// transforms: the pull of its previous buffer, or, where that buffer
+    /// holds no earlier step (the coarse grid at step 0, a parent filled in
+    /// this step), its stored state.
+    fn parent_level(&self, i: usize) -> TimeLevel {
+        match self.patches[i].parent {
+            None if self.coarse.time() == 0 => TimeLevel::Stored,
+            Some(p) if self.patches[p].live.as_ref().is_some_and(|l| l.filled_now) => TimeLevel::Stored,
+            _ => TimeLevel::Previous,
+        }
+    }
+
     /// Fills the given fine nodes from the parent's state of time `T`
     /// (interpolate, rescale, collide once with the fine parameters).
     fn fill(&self, i: usize, live: &mut Live<B>, pick: impl Fn([usize; 3]) -> bool) -> Result<()> {
@@ -346,7 +361,7 @@ impl<B: RefineBackend> Refined<B> {
             None => self.coarse.grid(),
             Some(p) => &self.patches[p].live.as_ref().expect("a live patch has a live parent").grid,
         };
-        b.spatial_interp(parent, TimeLevel::Previous, self.patches[i].spec.mode, &mut face)?;
+        b.spatial_interp(parent, self.parent_level(i), self.patches[i].spec.mode, &mut face)?;
         b.rescale(&mut face, &live.down)?;
         b.fill_patch(&mut live.grid, &face, &StepParams::from_spec(&live.fine))
     }
@@ -368,6 +383,7 @@ impl<B: RefineBackend> Refined<B> {
             geom,
             layout,
             fresh: true,
+            filled_now: true,
             fine_time: t as f64,
             check: CheckState::default(),
             restrict: None,
@@ -456,8 +472,9 @@ impl<B: RefineBackend> Refined<B> {
         let s0 = Instant::now();
         for &i in &top {
             let mode = patches[i].spec.mode;
+            let level = if t == 0 { TimeLevel::Stored } else { TimeLevel::Previous };
             if let Some(live) = patches[i].live.as_mut() {
-                prepare_faces(coarse.backend(), live, coarse.grid(), mode)?;
+                prepare_faces(coarse.backend(), live, coarse.grid(), level, mode)?;
             }
         }
         times.spatial += s0.elapsed();
@@ -619,9 +636,15 @@ fn fine_geometry(
 /// Spatial interpolation (eq. 2) onto a patch's face buffers from its
 /// parent, before the parent's step: the buffer at `T` (reused from the last
 /// step's `T + 1` unless the patch is new or moved) and at `T + 1`.
-fn prepare_faces<B: RefineBackend>(b: &B, live: &mut Live<B>, parent: &B::Grid, mode: super::InterpMode) -> Result<()> {
+fn prepare_faces<B: RefineBackend>(
+    b: &B,
+    live: &mut Live<B>,
+    parent: &B::Grid,
+    now: TimeLevel,
+    mode: super::InterpMode,
+) -> Result<()> {
     if live.fresh {
-        b.spatial_interp(parent, TimeLevel::Previous, mode, &mut live.face_prev)?;
+        b.spatial_interp(parent, now, mode, &mut live.face_prev)?;
         live.fresh = false;
     } else {
         std::mem::swap(&mut live.face_prev, &mut live.face_next);
@@ -664,8 +687,9 @@ fn substeps<B: RefineBackend>(
         let s0 = Instant::now();
         for &c in &children {
             let mode = patches[c].spec.mode;
+            let now = if live.filled_now { TimeLevel::Stored } else { TimeLevel::Previous };
             if let Some(cl) = patches[c].live.as_mut() {
-                prepare_faces(b, cl, &live.grid, mode)?;
+                prepare_faces(b, cl, &live.grid, now, mode)?;
             }
         }
         times.spatial += s0.elapsed();
@@ -675,6 +699,7 @@ fn substeps<B: RefineBackend>(
         b.rescale(&mut live.face_tmp, &live.down)?;
         let c2 = Instant::now();
         b.stream_collide_patch(&mut live.grid, &live.face_tmp, &params)?;
+        live.filled_now = false;
         times.temporal_rescale += c2 - c1;
         let fine = c2.elapsed();
         times.fine += fine;

@@ -85,6 +85,11 @@ pub enum TimeLevel {
     Previous,
     /// The current buffer: its pull gives the pre-collision state of `T + 1`.
     Current,
+    /// The current buffer as it is, not pulled: the state of `T` where the
+    /// previous buffer holds no earlier step (a grid at its initial state,
+    /// or a patch just filled, whose two buffers are equal; their pull is
+    /// already the state of `T + 1`).
+    Stored,
 }
 
 /// A fine grid superposed on the coarse grid.
