@@ -488,11 +488,45 @@ fn reading(w: &mut String, o: &Outcome) {
          In the analytic cases the error is spread over the whole domain and arrives through the interface, so \
          the patch error follows the coarse error, plus what the interpolation adds at the interface (patch \
          nodes between coarse nodes), rather than the uniform fine one; near the sphere part of the error is \
-         made at the obstacle, inside the patch, and that part the patch resolves. Two-way coupling writes the \
-         fine solution back onto the coarse nodes under the patch after every coarse step, so the coarse grid \
-         outside carries the patch's solution away instead of its own; what still reaches the patch through \
-         its interface is the error the coarse grid makes outside the patch box, which in the periodic analytic \
-         cases is half the domain or more.\n"
+         made at the obstacle, inside the patch, and that part the patch resolves."
+    );
+    // Two-way: inside and outside the patch box against the coarse grid alone.
+    let mut parts = Vec::new();
+    for &case in o.cases.iter().filter(|&&c| c != Case::Sphere) {
+        for d in [Device::CpuF64, Device::CpuF32] {
+            let top = o
+                .rows
+                .iter()
+                .filter(|r| r.case == case && r.config.device == d)
+                .map(|r| r.res)
+                .filter(|&r| {
+                    get(case, Layout::PatchTwoWay, d, r).is_some() && get(case, Layout::Coarse, d, r).is_some()
+                })
+                .max();
+            let Some(res) = top else { continue };
+            let (t, c) = (
+                get(case, Layout::PatchTwoWay, d, res).expect("found"),
+                get(case, Layout::Coarse, d, res).expect("found"),
+            );
+            let (to, co) = (t.error_outside.unwrap_or(f64::NAN), c.error_outside.unwrap_or(f64::NAN));
+            parts.push(format!(
+                "{} ({} = {res}, {}) {:.2}x inside, {:.2}x outside",
+                case.name(),
+                case.res_symbol(),
+                d.name(),
+                t.error / c.error,
+                to / co
+            ));
+            break;
+        }
+    }
+    let _ = writeln!(
+        w,
+        "- Two-way coupling writes the fine solution back onto the coarse nodes under the patch after every coarse \
+         step, so the coarse grid outside carries the patch's solution away instead of its own, and the patch is \
+         driven by that. Its error against the uniform coarse run's, inside the patch box and outside it (where \
+         no patch covers the domain): {}.\n",
+        if parts.is_empty() { "no analytic case ran".to_string() } else { parts.join("; ") }
     );
 }
 
@@ -665,21 +699,52 @@ fn sphere_why(w: &mut String, o: &Outcome, d: Device, res: usize, (ratio, dcd, t
             .filter(|&&l| cd(l).is_finite())
             .map(|&l| format!("{} {:.4} ({:+.2} %)", l.short(), cd(l), 100.0 * (cd(l) / f - 1.0)))
             .collect();
+        // The same gap at every D that both ran (the reference included: it has a C_d).
+        let at_d = |layout: Layout, r: usize| {
+            o.rows
+                .iter()
+                .find(|x| x.case == Case::Sphere && x.config == Config { layout, device: d } && x.res == r)
+                .and_then(|x| x.drag)
+                .map(|x| x[1])
+        };
+        let mut ds: Vec<usize> = o.rows.iter().filter(|x| x.case == Case::Sphere).map(|x| x.res).collect();
+        ds.sort();
+        ds.dedup();
+        let gaps: Vec<String> = ds
+            .iter()
+            .filter_map(|&r| {
+                let (a, b) = (at_d(Layout::PatchTwoWay, r)?, at_d(Layout::Fine, r)?);
+                Some(format!("D = {r}: {:+.2} %", 100.0 * (a / b - 1.0)))
+            })
+            .collect();
+        let analytic = match analytic_met(o) {
+            Some(true) => {
+                "The analytic cases, which have no obstacle, meet their goal, and there two-way coupling makes the \
+                 coarse grid's error outside the patch smaller (below); so the candidate is the coupling next to \
+                 the obstacle rather than the coupling as such: the coarse nodes under the patch take the fine \
+                 state right beside the coarse grid's own, coarser staircase of the sphere, and what the coarse \
+                 grid makes of that reaches the patch through its interface, D/2 from the sphere upstream and to \
+                 the sides. These runs do not settle it; a patch with more room around the sphere, or a \
+                 restriction that leaves out the coarse nodes next to the coarse obstacle, would."
+            }
+            _ => {
+                "The analytic cases miss their goal too (below): the coupling makes the coarse solution worse, \
+                 and that reaches the patch through its interface, D/2 from the sphere upstream and to the sides."
+            }
+        };
         let _ = writeln!(
             w,
             "- C_d: missed by {:.1}x. The two-way C_d {t:.4} lies {} the uniform fine grid's {f:.4} and the uniform \
              coarse grid's {c:.4} ({:.0} % of the way to the coarse one), while the one-way patches on the same box \
-             have {}. The sphere lies wholly inside the patch, so its force is the patch's momentum exchange in every \
-             patch layout; what differs is the flow the patch sees. One-way, that is the coarse solution at the \
-             interface; two-way, the coarse grid around the patch carries the restricted fine flow and hands its own \
-             response back through the interface, D/2 from the sphere upstream and to the sides. The analytic cases \
-             below show the coupling making the coarse solution outside the patch worse, not better, and that error \
-             enters the patch there; the two-level layout, with two such couplings, has C_d {:.4} at this D. A \
-             wider patch would put the interface farther from the sphere; the coupling itself is lbm-core's.",
+             have {}; two-way against uniform fine on {}: {}; the two-level layout, with two couplings, has \
+             C_d {:.4} at this D. The sphere lies wholly inside the patch, so in every patch layout its force is \
+             the patch's own momentum exchange; what two-way changes is the coarse grid the patch sits in. {analytic}",
             dcd / 0.01,
             if (t - f) * (t - c) < 0.0 { "between" } else { "outside the range of" },
             100.0 * share,
             one_way.join(" and "),
+            d.name(),
+            gaps.join(", "),
             cd(Layout::TwoLevel),
         );
     }
@@ -714,6 +779,33 @@ fn sphere_why(w: &mut String, o: &Outcome, d: Device, res: usize, (ratio, dcd, t
         );
     }
     let _ = writeln!(w);
+}
+
+/// Whether the two-way patch meets the analytic goal (error at most the
+/// uniform coarse one) at the finest resolution of every analytic case run.
+fn analytic_met(o: &Outcome) -> Option<bool> {
+    let mut all = None;
+    for &case in o.cases.iter().filter(|&&c| c != Case::Sphere) {
+        for d in [Device::CpuF64, Device::CpuF32] {
+            let find_at = |l: Layout, r: usize| {
+                o.rows.iter().find(|x| x.case == case && x.config == Config { layout: l, device: d } && x.res == r)
+            };
+            let top = o
+                .rows
+                .iter()
+                .filter(|x| x.case == case && x.config.device == d)
+                .map(|x| x.res)
+                .filter(|&r| find_at(Layout::PatchTwoWay, r).is_some() && find_at(Layout::Coarse, r).is_some())
+                .max();
+            if let Some(r) = top {
+                let ok = find_at(Layout::PatchTwoWay, r).expect("found").error
+                    <= find_at(Layout::Coarse, r).expect("found").error;
+                all = Some(all.unwrap_or(true) && ok);
+                break;
+            }
+        }
+    }
+    all
 }
 
 /// The share of the sphere patch's nodes on its interface at resolution `res`.
@@ -756,15 +848,20 @@ fn analytic_why(w: &mut String, o: &Outcome, fits: &[Fit], missed: &[(Case, Devi
         let _ = writeln!(
             w,
             "- {}, {} = {res}: missed by {:.2}x at this resolution. Outside the patch box, where no patch covers \
-             the domain, the two-way run's error is {} against the uniform coarse run's {} ({:.2}x): two-way \
-             coupling makes the coarse grid's own solution worse, and the patch, driven by it through its \
-             interface, follows; the one-way moment patch on the same box has {:.2}x the coarse error. {}.",
+             the domain, the two-way run's error is {} against the uniform coarse run's {} ({:.2}x){}; the \
+             one-way moment patch on the same box has {:.2}x the coarse error. {}.",
             case.name(),
             case.res_symbol(),
             tw.error / co.error,
             sci(ot),
             sci(oc),
             ot / oc,
+            if ot > oc {
+                ": two-way coupling makes the coarse grid's own solution worse, and the patch, driven by it through \
+                 its interface, follows"
+            } else {
+                ": the coarse grid outside is no worse than alone, so the excess is made inside the patch box"
+            },
             one,
             capitalise(&kind)
         );
