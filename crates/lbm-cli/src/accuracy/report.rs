@@ -719,8 +719,8 @@ fn sphere_why(w: &mut String, o: &Outcome, d: Device, res: usize, (ratio, dcd, t
             .collect();
         let analytic = match analytic_met(o) {
             Some(true) => {
-                "The analytic cases, which have no obstacle, meet their goal, and there two-way coupling makes the \
-                 coarse grid's error outside the patch smaller (below); so the candidate is the coupling next to \
+                "The analytic cases, which have no obstacle, meet their goal, and there two-way coupling leaves the \
+                 coarse grid's error outside the patch no larger than alone (see Reading); so the candidate is the coupling next to \
                  the obstacle rather than the coupling as such: the coarse nodes under the patch take the fine \
                  state right beside the coarse grid's own, coarser staircase of the sphere, and what the coarse \
                  grid makes of that reaches the patch through its interface, D/2 from the sphere upstream and to \
