@@ -2,6 +2,8 @@
 //! commutation of space and time interpolation, over random states, ratios
 //! 2-4 and patch positions (proptest). Written against `RefineBackend`.
 
+mod common;
+
 use lbm::core::prelude::*;
 use lbm::core::refine::{
     FaceLayout, InterpMode, PatchSpec, RefineBackend, Rescale, TimeLevel, fine_spec, rescale, rescale_factor, tau_fine,
@@ -26,15 +28,7 @@ fn patch(n: usize, o: [i64; 3], k: usize) -> (PatchSpec, GridSpec, FaceLayout) {
     (p, fine, layout)
 }
 
-fn rng(seed: u64) -> impl FnMut() -> f64 {
-    let mut s = seed | 1;
-    move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+use common::unit_rng as rng;
 
 fn coarse_with(f: &[f64]) -> (B, <B as Backend>::Grid) {
     let b = B::new();

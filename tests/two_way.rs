@@ -3,6 +3,8 @@
 //! round-off), uniform flow through two-way and nested patches that start,
 //! stop and move, and the composite obstacle force.
 
+mod common;
+
 use lbm::core::prelude::*;
 use lbm::core::refine::{
     FaceLayout, InterpMode, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, fine_spec, rescale,
@@ -11,15 +13,7 @@ use lbm::core::refine::{
 
 type B = CpuBackend<D3Q19, f64>;
 
-fn rng(seed: u64) -> impl FnMut() -> f64 {
-    let mut s = seed | 1;
-    move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+use common::unit_rng as rng;
 
 /// Linear density and velocity fields of a domain point.
 fn linear(p: [f64; 3]) -> (f64, [f64; 3]) {

@@ -9,6 +9,17 @@ pub mod gpu;
 
 use lbm::core::prelude::*;
 
+/// A seeded xorshift generator of uniform numbers in `[0, 1)`.
+pub fn unit_rng(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed | 1;
+    move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 /// Relative L2 error of `a` against `b`.
 pub fn rel_l2(a: &[f64], b: &[f64]) -> f64 {
     let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
