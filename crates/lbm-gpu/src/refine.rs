@@ -348,27 +348,10 @@ impl RefineBackend for GpuBackend {
         self.write_collided("fill_patch", fine, face, p, true)
     }
 
-    fn restrict(
-        &self,
-        fine: &GpuGrid,
-        mode: InterpMode,
-        r: &Rescale,
-        coarse: &mut GpuGrid,
-        target: &mut GpuFace,
-        p: &StepParams<f32>,
-    ) -> Result<()> {
-        if target.layout.dims != coarse.spec.dims {
-            return Err(LbmError::Backend("restrict: the target layout does not match the coarse grid".into()));
-        }
-        if target.layout.is_empty() {
-            return Ok(());
-        }
-        // The fine grid as the source (its stencils come from its own spec
-        // origin and spacing), its pre-collision state of the current time.
-        self.spatial_interp(fine, TimeLevel::Previous, mode, target)?;
-        self.rescale(target, r)?;
-        // The coarse grid's previous buffer keeps the step before.
-        self.write_collided("restrict", coarse, target, p, false)
+    fn fill_current(&self, grid: &mut GpuGrid, face: &GpuFace, p: &StepParams<f32>) -> Result<()> {
+        check_layout(face, grid, "fill_current")?;
+        // The previous buffer keeps the step before (the restriction's target).
+        self.write_collided("fill_current", grid, face, p, false)
     }
 
     fn shift_patch(&self, fine: &mut GpuGrid, by: [i32; 3]) -> Result<()> {

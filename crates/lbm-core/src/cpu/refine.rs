@@ -313,24 +313,11 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         Ok(())
     }
 
-    fn restrict(
-        &self,
-        fine: &CpuGrid<R>,
-        mode: InterpMode,
-        r: &Rescale,
-        coarse: &mut CpuGrid<R>,
-        target: &mut CpuFace<R>,
-        p: &StepParams<R>,
-    ) -> Result<()> {
-        if target.layout.dims != coarse.spec.dims {
-            return Err(LbmError::Backend("restrict: the target layout does not match the coarse grid".into()));
+    fn fill_current(&self, grid: &mut CpuGrid<R>, face: &CpuFace<R>, p: &StepParams<R>) -> Result<()> {
+        if face.layout.dims != grid.spec.dims {
+            return Err(LbmError::Backend("fill_current: the face layout does not match the grid".into()));
         }
-        if target.layout.is_empty() {
-            return Ok(());
-        }
-        self.spatial_interp(fine, TimeLevel::Previous, mode, target)?;
-        self.rescale(target, r)?;
-        write_collided::<L, R>(coarse, target, p, false);
+        write_collided::<L, R>(grid, face, p, false);
         Ok(())
     }
 

@@ -78,11 +78,9 @@ struct Live<B: RefineBackend> {
     filled_now: bool,
     fine_time: f64,
     check: CheckState,
-    /// Two-way: the parent nodes this patch overwrites, as a face buffer
-    /// over the parent grid (rebuilt when a geometry moves).
-    restrict: Option<B::FaceBuffer>,
-    /// Nodes in `restrict` (for the memory report).
-    restrict_nodes: usize,
+    /// Two-way: the parent nodes this patch overwrites, and a face buffer
+    /// over them (rebuilt when they change).
+    restrict: Option<(FaceLayout, B::FaceBuffer)>,
     /// Coarse to fine (eq. 4) and fine to coarse rescalings for the parent's operator.
     down: Rescale,
     up: Rescale,
@@ -310,7 +308,7 @@ impl<B: RefineBackend> Refined<B> {
         for (i, p) in self.patches.iter().enumerate() {
             if let Some(l) = &p.live {
                 let faces = 3 * q * l.layout.len() * r;
-                let restrict = l.restrict_nodes * q * r;
+                let restrict = l.restrict.as_ref().map_or(0, |(t, _)| t.len()) * q * r;
                 v.push((GridId::Patch(i), l.fine.bytes(q, r) + (faces + restrict) as u128));
             }
         }
@@ -341,11 +339,10 @@ impl<B: RefineBackend> Refined<B> {
     /// holds no earlier step (the coarse grid at step 0, a parent filled in
     /// this step), its stored state.
     fn parent_level(&self, i: usize) -> TimeLevel {
-        match self.patches[i].parent {
-            None if self.coarse.time() == 0 => TimeLevel::Stored,
-            Some(p) if self.patches[p].live.as_ref().is_some_and(|l| l.filled_now) => TimeLevel::Stored,
-            _ => TimeLevel::Previous,
-        }
+        now_level(match self.patches[i].parent {
+            None => self.coarse.time() == 0,
+            Some(p) => self.patches[p].live.as_ref().is_some_and(|l| l.filled_now),
+        })
     }
 
     /// Fills the given fine nodes from the parent's state of time `T`
@@ -387,7 +384,6 @@ impl<B: RefineBackend> Refined<B> {
             fine_time: t as f64,
             check: CheckState::default(),
             restrict: None,
-            restrict_nodes: 0,
             down,
             up,
         };
@@ -472,7 +468,7 @@ impl<B: RefineBackend> Refined<B> {
         let s0 = Instant::now();
         for &i in &top {
             let mode = patches[i].spec.mode;
-            let level = if t == 0 { TimeLevel::Stored } else { TimeLevel::Previous };
+            let level = now_level(t == 0);
             if let Some(live) = patches[i].live.as_mut() {
                 prepare_faces(coarse.backend(), live, coarse.grid(), level, mode)?;
             }
@@ -605,6 +601,13 @@ fn parent_view<'a, B: RefineBackend>(
     }
 }
 
+/// Where a parent grid keeps its state of now: the pull of its previous
+/// buffer, unless that buffer holds no earlier step (`no_previous`: a grid at
+/// step 0, or a patch filled in this step), then its stored state.
+fn now_level(no_previous: bool) -> TimeLevel {
+    if no_previous { TimeLevel::Stored } else { TimeLevel::Previous }
+}
+
 /// Coarse-to-fine (eq. 4) and fine-to-coarse rescalings of a patch of ratio
 /// `n` on a parent grid `parent` (its tau, uniform force and operator).
 fn rescales(parent: &GridSpec, n: usize) -> (Rescale, Rescale) {
@@ -687,7 +690,7 @@ fn substeps<B: RefineBackend>(
         let s0 = Instant::now();
         for &c in &children {
             let mode = patches[c].spec.mode;
-            let now = if live.filled_now { TimeLevel::Stored } else { TimeLevel::Previous };
+            let now = now_level(live.filled_now);
             if let Some(cl) = patches[c].live.as_mut() {
                 prepare_faces(b, cl, &live.grid, now, mode)?;
             }
@@ -737,8 +740,8 @@ fn step_span<B: RefineBackend>(patches: &[Patch<B>], i: usize) -> f64 {
 /// from each of its interface faces (all the way to a face the patch shares
 /// with the domain), that are fluid on the parent and have a fluid fine
 /// stencil, take their state from the fine solution
-/// ([`RefineBackend::restrict`]). The node list is built once, and again
-/// every step while obstacles move.
+/// ([`RefineBackend::restrict`]). The node list is built once, and checked
+/// again every step while obstacles move.
 fn restrict_into<B: RefineBackend>(
     b: &B,
     setup: &PatchSpec,
@@ -748,11 +751,15 @@ fn restrict_into<B: RefineBackend>(
     moving: bool,
 ) -> Result<()> {
     if live.restrict.is_none() || moving {
+        // While obstacles move the nodes may change; the buffer (and the
+        // stencils it holds) is only remade when they did.
         let layout = restrict_layout(parent.spec, parent.geom, &live.fine, &live.geom);
-        live.restrict_nodes = layout.len();
-        live.restrict = Some(b.create_face_buffer(&layout)?);
+        if live.restrict.as_ref().is_none_or(|(old, _)| *old != layout) {
+            let buffer = b.create_face_buffer(&layout)?;
+            live.restrict = Some((layout, buffer));
+        }
     }
-    let target = live.restrict.as_mut().expect("built above");
+    let (_, target) = live.restrict.as_mut().expect("built above");
     let p = StepParams::from_spec(parent.spec);
     b.restrict(&live.grid, setup.restrict_mode(), &live.up, parent_grid, target, &p)
 }

@@ -562,24 +562,7 @@ impl Rescale {
     }
     /// Coarse to fine for the coarse grid's collision operator.
     pub fn for_collision(c: &crate::grid::Collision, tau_c: f64, n: usize, force: [f64; 3]) -> Self {
-        use crate::grid::Collision;
-        let mut r = Self::new(tau_c, n, force);
-        match *c {
-            Collision::Bgk => {}
-            Collision::Regularized => r.regularize = true,
-            Collision::Trt { .. } => {
-                let tau_f = tau_fine(tau_c, n);
-                let minus = |tau: f64| 1.0 / c.omega_minus(1.0 / tau);
-                let (mc, mf) = (minus(tau_c), minus(tau_f));
-                let nf = n as f64;
-                r.trt = Some(TrtRescale {
-                    factor_minus: mf / (nf * mc),
-                    coarse_force: [tau_c - 0.5, mc - 0.5],
-                    fine_force: [(tau_f - 0.5) / nf, (mf - 0.5) / nf],
-                });
-            }
-        }
-        r
+        Self::between(c, tau_c, tau_fine(tau_c, n), (n as f64, 1.0), force)
     }
     /// The weights of the TRT / regularised rescaling: the antisymmetric
     /// factor, and the weights of the force parts `S+`, `S-` on the coarse
@@ -607,24 +590,32 @@ impl Rescale {
     /// `(tau_f - 1/2) S_i(F_f) = (tau_c - 1/2) S_i(F_c)` is kept unscaled
     /// (docs/numerics.md, "Two-way coupling").
     pub fn fine_to_coarse(c: &crate::grid::Collision, tau_c: f64, n: usize, force_c: [f64; 3]) -> Self {
-        use crate::grid::Collision;
         let nf = n as f64;
-        let tau_f = tau_fine(tau_c, n);
-        let factor = nf * tau_c / tau_f;
-        let force = force_c.map(|v| v / nf);
-        let mut r = Self { factor, force, force_coef: (1.0 - factor) * (tau_f - 0.5), trt: None, regularize: false };
+        Self::between(c, tau_fine(tau_c, n), tau_c, (1.0, nf), force_c.map(|v| v / nf))
+    }
+
+    /// From a grid with `tau_s` and uniform force `force_s` (the grid whose
+    /// populations are rescaled) to one with `tau_t`, the source's time step
+    /// being `num / den` times the target's (`n / 1` coarse to fine, `1 / n`
+    /// fine to coarse): the strain parts scale by `tau_t den / (num tau_s)`
+    /// (each TRT eigenspace by its own relaxation time), the force parts
+    /// `(tau_s - 1/2) S(F_s)` are taken out with the source's weights and put
+    /// back with the target's, `(tau_t - 1/2) den / num`, in units of `S(F_s)`.
+    fn between(c: &crate::grid::Collision, tau_s: f64, tau_t: f64, (num, den): (f64, f64), force_s: [f64; 3]) -> Self {
+        use crate::grid::Collision;
+        let factor = tau_t * den / (num * tau_s);
+        let mut r =
+            Self { factor, force: force_s, force_coef: (1.0 - factor) * (tau_s - 0.5), trt: None, regularize: false };
         match *c {
             Collision::Bgk => {}
             Collision::Regularized => r.regularize = true,
             Collision::Trt { .. } => {
                 let minus = |tau: f64| 1.0 / c.omega_minus(1.0 / tau);
-                let (mc, mf) = (minus(tau_c), minus(tau_f));
+                let (ms, mt) = (minus(tau_s), minus(tau_t));
                 r.trt = Some(TrtRescale {
-                    factor_minus: nf * mc / mf,
-                    // Taken out with the fine weights, put back with the
-                    // coarse ones in units of S(F_f) = S(F_c)/n.
-                    coarse_force: [tau_f - 0.5, mf - 0.5],
-                    fine_force: [nf * (tau_c - 0.5), nf * (mc - 0.5)],
+                    factor_minus: mt * den / (num * ms),
+                    coarse_force: [tau_s - 0.5, ms - 0.5],
+                    fine_force: [(tau_t - 0.5) * den / num, (mt - 0.5) * den / num],
                 });
             }
         }
@@ -814,6 +805,11 @@ pub trait RefineBackend: Backend {
     /// Nodes with no source keep stale values and must be filled.
     fn shift_patch(&self, fine: &mut Self::Grid, by: [i32; 3]) -> Result<()>;
 
+    /// As [`RefineBackend::fill_patch`], into the grid's current buffer
+    /// only (its previous buffer keeps the step before): the last stage of
+    /// the restriction. An error if `face`'s layout is not over `grid`.
+    fn fill_current(&self, grid: &mut Self::Grid, face: &Self::FaceBuffer, p: &StepParams<Self::Real>) -> Result<()>;
+
     /// Fine-to-coarse restriction (two-way coupling). `target`'s layout is
     /// over the coarse (parent) grid: its cells are the coarse nodes to
     /// overwrite, its positions their domain positions. For each node:
@@ -823,7 +819,7 @@ pub trait RefineBackend: Backend {
     /// transform with the fine grid as source), rescaled with `r`
     /// ([`Rescale::fine_to_coarse`]), collided once with `p` and the coarse
     /// grid's operator, and written into the coarse grid's current buffer
-    /// only (its previous buffer keeps the state of the step before).
+    /// only ([`RefineBackend::fill_current`]).
     fn restrict(
         &self,
         fine: &Self::Grid,
@@ -832,7 +828,11 @@ pub trait RefineBackend: Backend {
         coarse: &mut Self::Grid,
         target: &mut Self::FaceBuffer,
         p: &StepParams<Self::Real>,
-    ) -> Result<()>;
+    ) -> Result<()> {
+        self.spatial_interp(fine, TimeLevel::Previous, mode, target)?;
+        self.rescale(target, r)?;
+        self.fill_current(coarse, target, p)
+    }
 }
 
 /// Per-direction values to add to stored populations to get plain ones.
