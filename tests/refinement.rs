@@ -183,6 +183,14 @@ fn couette_and_poiseuille_crossing_a_two_way_patch() {
         // grid (the one-way coarse grid is the uniform run, bit for bit).
         assert!(ce <= ce1 && fe <= ce1, "two-way errors {ce}, {fe} above the uniform coarse {ce1}");
         assert!(jump < 0.02);
+        if n == 2 {
+            // Why two-way interpolates moments tri-quadratically: with the
+            // paper's trilinear populations the fed-back shortfall makes both
+            // grids worse than the one-way run.
+            let (cep, fep, _) = channel(n, InterpMode::Populations, Coupling::TwoWay, 0.0, 2e-5, 2500);
+            println!("two-way Poiseuille n = {n} with trilinear populations: coarse L2 {cep:.2e}, fine L2 {fep:.2e}");
+            assert!(cep > ce1 && fep > fe1, "trilinear two-way {cep}, {fep} not worse than one-way {ce1}, {fe1}");
+        }
     }
 }
 
