@@ -151,6 +151,74 @@ pub trait Backend: Send + Sync {
     fn sync(&self) -> Result<()> {
         Ok(())
     }
+
+    /// Hands the work recorded so far to the device as one submission,
+    /// without waiting for it (a backend that records commands may wait for
+    /// the submission before, so the host stays at most one step ahead).
+    /// The scene pipeline calls it once per coarse step. Backends that run
+    /// each call eagerly, as the CPU one, have nothing to do.
+    fn submit(&self) -> Result<()> {
+        Ok(())
+    }
+
+    /// Submissions and host<->device transfers since the backend was made,
+    /// by kind; `None` for a backend with no device of its own (the CPU).
+    fn counters(&self) -> Option<DeviceCounters> {
+        None
+    }
+}
+
+/// Count and bytes of one kind of transfer.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Transfer {
+    /// Transfers.
+    pub count: u64,
+    /// Bytes moved.
+    pub bytes: u64,
+}
+
+/// What a device backend counted: its queue submissions and the bytes it
+/// moved each way, keyed by what they carried (`"parameters"`,
+/// `"populations"`, `"diagnostics"`, `"image"`, ...).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct DeviceCounters {
+    /// `queue.submit` calls.
+    pub submissions: u64,
+    /// Host to device.
+    pub uploads: std::collections::BTreeMap<String, Transfer>,
+    /// Device to host.
+    pub downloads: std::collections::BTreeMap<String, Transfer>,
+}
+
+impl DeviceCounters {
+    /// What happened between `before` and `self` (a later snapshot).
+    pub fn since(&self, before: &DeviceCounters) -> DeviceCounters {
+        let diff = |now: &std::collections::BTreeMap<String, Transfer>,
+                    then: &std::collections::BTreeMap<String, Transfer>| {
+            now.iter()
+                .filter_map(|(k, v)| {
+                    let t = then.get(k).copied().unwrap_or_default();
+                    let d = Transfer { count: v.count - t.count, bytes: v.bytes - t.bytes };
+                    (d.count > 0).then(|| (k.clone(), d))
+                })
+                .collect()
+        };
+        DeviceCounters {
+            submissions: self.submissions - before.submissions,
+            uploads: diff(&self.uploads, &before.uploads),
+            downloads: diff(&self.downloads, &before.downloads),
+        }
+    }
+
+    /// Bytes moved host to device, all kinds.
+    pub fn upload_bytes(&self) -> u64 {
+        self.uploads.values().map(|t| t.bytes).sum()
+    }
+
+    /// Bytes moved device to host, all kinds.
+    pub fn download_bytes(&self) -> u64 {
+        self.downloads.values().map(|t| t.bytes).sum()
+    }
 }
 
 /// Equilibrium (eq. 8 with the D3Q19/D2Q9 coefficients) of direction `i`.

@@ -4,13 +4,13 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use lbm_core::backend::{Backend, CellBox, Diagnostics, MacroFields, StepParams};
+use lbm_core::backend::{Backend, CellBox, DeviceCounters, Diagnostics, MacroFields, StepParams};
 use lbm_core::error::{LbmError, Result, invalid};
 use lbm_core::geometry::Geometry;
 use lbm_core::grid::GridSpec;
 use lbm_core::lattice::{D3Q19, Lattice};
 
-use crate::context::{Context, GpuOptions};
+use crate::context::{Context, GpuOptions, kind};
 use crate::grid::{ForceScratch, GpuGrid, check_geom};
 use crate::kernels::{FaceLayouts, Kernel, Kernels};
 use crate::shader::{MACRO_OUT, SRC, W_DEN};
@@ -188,10 +188,10 @@ impl GpuBackend {
     }
 
     /// Reads the split `bufs` of `field` planes back into one SoA vector.
-    fn read_planes(&self, bufs: &[wgpu::Buffer], cells: usize) -> Result<Vec<f32>> {
+    fn read_planes(&self, what: &'static str, bufs: &[wgpu::Buffer], cells: usize) -> Result<Vec<f32>> {
         let mut out = Vec::new();
         for b in bufs {
-            let raw = self.ctx.read(b, 0, b.size())?;
+            let raw = self.ctx.read(what, b, 0, b.size())?;
             let vals: &[f32] = bytemuck::cast_slice(&raw);
             out.extend_from_slice(&vals[..(b.size() as usize / 4 / cells) * cells]);
         }
@@ -231,13 +231,13 @@ impl GpuBackend {
             }
             let f = s.forces.as_ref().expect("allocated above");
             let header = ForceExclude { count: exclude.len() as u32, pad: [0; 3] };
-            self.ctx.write(&f.exclude, 0, bytemuck::bytes_of(&header));
+            self.ctx.write(kind::LISTS, &f.exclude, 0, bytemuck::bytes_of(&header));
             if !exclude.is_empty() {
                 let boxes: Vec<[u32; 4]> = exclude
                     .iter()
                     .flat_map(|b| [[b.lo[0], b.lo[1], b.lo[2], 0], [b.hi[0], b.hi[1], b.hi[2], 0]])
                     .collect();
-                self.ctx.write(&f.exclude, 16, bytemuck::cast_slice(&boxes));
+                self.ctx.write(kind::LISTS, &f.exclude, 16, bytemuck::cast_slice(&boxes));
             }
             let (buf, bg) = (&f.partials, &f.bg);
             // Momentum exchange uses the populations the last step read.
@@ -247,7 +247,7 @@ impl GpuBackend {
                 &[Some(&grid.grid_bg), Some(&grid.read_bg[1 - grid.cur]), Some(bg)],
                 [groups, n as u32],
             );
-            let raw = self.ctx.read(buf, 0, part_bytes * need)?;
+            let raw = self.ctx.read(kind::FORCES, buf, 0, part_bytes * need)?;
             Ok(bytemuck::pod_collect_to_vec(&raw))
         })?;
         Ok((0..n)
@@ -307,10 +307,9 @@ impl Backend for GpuBackend {
 
     fn set_geometry(&self, grid: &mut GpuGrid, geom: &Geometry) -> Result<()> {
         check_geom(&grid.spec, geom)?;
-        self.ctx.checked("set_geometry", || {
-            grid.set_geometry(&self.ctx, geom);
-            Ok(())
-        })
+        // Recorded into the batch: a device error comes with its submission.
+        grid.set_geometry(&self.ctx, geom);
+        Ok(())
     }
 
     fn upload_populations(&self, grid: &mut GpuGrid, f: &[f32]) -> Result<()> {
@@ -326,7 +325,7 @@ impl Backend for GpuBackend {
                 let mut part = f[p.start as usize * n..p.end as usize * n].to_vec();
                 shift(&mut part, p.start as usize, n, -1.0);
                 for bufs in &grid.pops {
-                    self.ctx.write(&bufs[g as usize], 0, bytemuck::cast_slice(&part));
+                    self.ctx.write(kind::POPULATIONS, &bufs[g as usize], 0, bytemuck::cast_slice(&part));
                 }
             }
             Ok(())
@@ -334,8 +333,9 @@ impl Backend for GpuBackend {
     }
 
     fn download_populations(&self, grid: &GpuGrid) -> Result<Vec<f32>> {
-        let mut f =
-            self.ctx.checked("download_populations", || self.read_planes(&grid.pops[grid.cur], grid.cells()))?;
+        let mut f = self.ctx.checked("download_populations", || {
+            self.read_planes(kind::POPULATIONS, &grid.pops[grid.cur], grid.cells())
+        })?;
         shift(&mut f, 0, grid.cells(), 1.0);
         Ok(f)
     }
@@ -356,24 +356,28 @@ impl Backend for GpuBackend {
     fn stream_collide(&self, grid: &mut GpuGrid, p: &StepParams<f32>) -> Result<()> {
         let pipeline = grid.kernels.get(&self.ctx, Kernel::StreamCollide)?;
         let launch = self.cell_launch(grid.cells())?;
-        self.ctx.checked("stream_collide", || {
-            let prm = &mut grid.params;
-            prm.omega = p.omega;
-            // As the CPU's Relax::new: omega- from the step's omega, in f64.
-            prm.omega_minus = grid.spec.collision.omega_minus(p.omega as f64) as f32;
-            prm.step_force = [p.force[0], p.force[1], p.force[2], 0.0];
-            prm.has_force = (grid.has_field || p.force.iter().any(|&v| v != 0.0)) as u32;
-            self.ctx.write(&grid.params_buf, 0, bytemuck::bytes_of(prm));
-            let cur = grid.cur;
-            self.ctx.dispatch(
-                "stream_collide",
-                &pipeline,
-                &[Some(&grid.grid_bg), Some(&grid.read_bg[cur]), Some(&grid.rw_bg[1 - cur])],
-                launch,
-            );
-            grid.cur = 1 - cur;
-            Ok(())
-        })
+        // Recorded, not submitted: no error scope (a device error comes
+        // with the next submission).
+        let prm = &mut grid.params;
+        prm.omega = p.omega;
+        // As the CPU's Relax::new: omega- from the step's omega, in f64.
+        prm.omega_minus = grid.spec.collision.omega_minus(p.omega as f64) as f32;
+        prm.step_force = [p.force[0], p.force[1], p.force[2], 0.0];
+        prm.has_force = (grid.has_field || p.force.iter().any(|&v| v != 0.0)) as u32;
+        // Only when it changed: a steady run writes its uniform once.
+        if grid.params_written != Some(*prm) {
+            self.ctx.write(kind::PARAMS, &grid.params_buf, 0, bytemuck::bytes_of(prm));
+            grid.params_written = Some(*prm);
+        }
+        let cur = grid.cur;
+        self.ctx.dispatch(
+            "stream_collide",
+            &pipeline,
+            &[Some(&grid.grid_bg), Some(&grid.read_bg[cur]), Some(&grid.rw_bg[1 - cur])],
+            launch,
+        );
+        grid.cur = 1 - cur;
+        Ok(())
     }
 
     fn macroscopic(&self, grid: &GpuGrid) -> Result<MacroFields<f32>> {
@@ -382,7 +386,7 @@ impl Backend for GpuBackend {
             self.macroscopic_on_device(grid)?;
             let s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
             let (bufs, _) = s.macro_out.as_ref().expect("allocated by macroscopic_on_device");
-            self.read_planes(bufs, n)
+            self.read_planes(kind::MACRO, bufs, n)
         })?;
         let rho = planes[..n].to_vec();
         let u = (0..n).map(|c| [planes[n + c], planes[2 * n + c], planes[3 * n + c]]).collect();
@@ -407,7 +411,7 @@ impl Backend for GpuBackend {
                 [*groups, 1],
             );
             let size = *groups as u64 * std::mem::size_of::<DiagPartial>() as u64;
-            let raw = self.ctx.read(buf, 0, size)?;
+            let raw = self.ctx.read(kind::DIAGNOSTICS, buf, 0, size)?;
             Ok(bytemuck::pod_collect_to_vec(&raw))
         })?;
         let mut d = Diagnostics { min_population: f64::INFINITY, ..Default::default() };
@@ -462,31 +466,30 @@ impl Backend for GpuBackend {
             return Err(invalid("refill cell", c, format!("outside the grid of {n} cells")));
         }
         let pipeline = grid.kernels.get(&self.ctx, Kernel::Refill)?;
-        self.ctx.checked("refill", || {
-            let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
-            if s.refill.as_ref().is_none_or(|r| r.2 < cells.len()) {
-                let cap = cells.len().next_power_of_two();
-                let bytes = (16 + 16 * cap) as u64;
-                let buf = self.ctx.storage("refill list", bytes);
-                let bg = self.ctx.bind_group("refill list", &grid.kernels.layouts.list, 1, &[&buf]);
-                s.refill = Some((buf, bg, cap));
-            }
-            let (buf, bg, _) = s.refill.as_ref().expect("allocated above");
-            let header = RefillHeader { count: cells.len() as u32, pad: [0; 3] };
-            let items: Vec<RefillCell> = cells
-                .iter()
-                .map(|&(cell, u)| RefillCell { cell, ux: u[0] as f32, uy: u[1] as f32, uz: u[2] as f32 })
-                .collect();
-            self.ctx.write(buf, 0, bytemuck::bytes_of(&header));
-            self.ctx.write(buf, 16, bytemuck::cast_slice(&items));
-            self.ctx.dispatch(
-                "refill",
-                &pipeline,
-                &[Some(&grid.grid_bg), None, Some(bg), Some(&grid.rw_bg[grid.cur])],
-                [1, 1],
-            );
-            Ok(())
-        })
+        // Recorded into the batch: a device error comes with its submission.
+        let mut s = grid.scratch.lock().unwrap_or_else(|p| p.into_inner());
+        if s.refill.as_ref().is_none_or(|r| r.2 < cells.len()) {
+            let cap = cells.len().next_power_of_two();
+            let bytes = (16 + 16 * cap) as u64;
+            let buf = self.ctx.storage("refill list", bytes);
+            let bg = self.ctx.bind_group("refill list", &grid.kernels.layouts.list, 1, &[&buf]);
+            s.refill = Some((buf, bg, cap));
+        }
+        let (buf, bg, _) = s.refill.as_ref().expect("allocated above");
+        let header = RefillHeader { count: cells.len() as u32, pad: [0; 3] };
+        let items: Vec<RefillCell> = cells
+            .iter()
+            .map(|&(cell, u)| RefillCell { cell, ux: u[0] as f32, uy: u[1] as f32, uz: u[2] as f32 })
+            .collect();
+        self.ctx.write(kind::LISTS, buf, 0, bytemuck::bytes_of(&header));
+        self.ctx.write(kind::LISTS, buf, 16, bytemuck::cast_slice(&items));
+        self.ctx.dispatch(
+            "refill",
+            &pipeline,
+            &[Some(&grid.grid_bg), None, Some(bg), Some(&grid.rw_bg[grid.cur])],
+            [1, 1],
+        );
+        Ok(())
     }
 
     /// BGK, TRT and regularised BGK: every kernel that collides (the step,
@@ -497,5 +500,13 @@ impl Backend for GpuBackend {
 
     fn sync(&self) -> Result<()> {
         self.ctx.wait()
+    }
+
+    fn submit(&self) -> Result<()> {
+        self.ctx.submit()
+    }
+
+    fn counters(&self) -> Option<DeviceCounters> {
+        Some(self.ctx.counters())
     }
 }

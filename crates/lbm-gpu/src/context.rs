@@ -1,12 +1,81 @@
 //! The one module that talks to wgpu directly: adapter and device set-up,
-//! buffers, bind groups, pipelines, dispatches, readback, error scopes and
-//! timestamp queries. Every other module goes through [`Context`].
+//! buffers, bind groups, pipelines, dispatches, readback, error scopes,
+//! timestamp queries and the transfer counters. Every other module goes
+//! through [`Context`].
+//!
+//! # Recording
+//!
+//! Dispatches and buffer copies are *recorded* into one open command
+//! encoder (the batch) and reach the device together, in one
+//! `queue.submit`, when [`Context::flush`] runs: from
+//! [`lbm_core::backend::Backend::submit`] (the scene pipeline calls it once
+//! per coarse step), before every readback, in [`Context::wait`], and when
+//! the batch holds [`MAX_PASSES`] passes.
+//!
+//! Writes keep their place among the recorded commands. `queue.write_buffer`
+//! lands before the *next* submission, ahead of everything recorded in it,
+//! so two writes of one uniform inside a batch would both land before the
+//! first dispatch and every dispatch would see the last value. While a batch
+//! is open, [`Context::write`] therefore stages the bytes in a host arena
+//! and records a copy from the arena buffer to the target at that point of
+//! the command stream; the arena is uploaded once, just before the batch is
+//! submitted. With no batch open (nothing recorded yet) a write goes
+//! straight to the queue, which orders it before everything recorded later;
+//! a write too large for the arena ends the batch first.
 
 use std::borrow::Cow;
+use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use lbm_core::backend::{DeviceCounters, Transfer};
 use lbm_core::error::{LbmError, Result};
+
+/// Most passes in one submission: the batch is submitted when it has this
+/// many (each pass has its own pair of timestamp queries).
+pub(crate) const MAX_PASSES: u32 = 512;
+/// Bytes of the write arena of one batch; a write that does not fit ends the
+/// batch and goes straight to the queue.
+const ARENA_BYTES: u64 = 1 << 20;
+/// Writes larger than this go straight to the queue (after ending the
+/// batch) rather than through the arena.
+const ARENA_MAX_WRITE: usize = 64 << 10;
+
+/// What a transfer carries, for [`DeviceCounters`].
+pub(crate) mod kind {
+    /// Uniform parameters of a dispatch.
+    pub const PARAMS: &str = "parameters";
+    /// Populations (uploads, downloads).
+    pub const POPULATIONS: &str = "populations";
+    /// Cell flags and wall tables.
+    pub const GEOMETRY: &str = "geometry";
+    /// A force field set from the host.
+    pub const FORCE_FIELD: &str = "force field";
+    /// Interpolation stencils and face node cells.
+    pub const STENCILS: &str = "stencils";
+    /// Face buffer values.
+    pub const FACE: &str = "face buffer";
+    /// Cell lists (refill) and boxes (force exclusion).
+    pub const LISTS: &str = "cell lists";
+    /// Smoke densities, sources and field tables.
+    pub const SMOKE: &str = "smoke";
+    /// A density volume for the renderer.
+    pub const VOLUME: &str = "volume";
+    /// Obstacle shapes for the renderer.
+    pub const SHAPES: &str = "shapes";
+    /// Density and velocity planes.
+    pub const MACRO: &str = "macroscopic";
+    /// Instability-check reductions.
+    pub const DIAGNOSTICS: &str = "diagnostics";
+    /// Momentum-exchange partials.
+    pub const FORCES: &str = "obstacle forces";
+    /// A rendered image.
+    pub const IMAGE: &str = "image";
+    /// Timestamp queries.
+    pub const TIMESTAMPS: &str = "timestamps";
+    /// The bandwidth probe's buffers.
+    pub const PROBE: &str = "bandwidth probe";
+}
 
 /// How to pick the device.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -26,13 +95,37 @@ pub struct GpuOptions {
 /// next checked call reports them.
 type Uncaptured = Arc<Mutex<Option<String>>>;
 
-/// Begin/end timestamps of the last recorded pass.
+/// Begin/end timestamps of every pass of a batch (pair `k` for pass `k`),
+/// and the last pass's pair copied out at submission.
 struct Timer {
     set: wgpu::QuerySet,
     resolve: wgpu::Buffer,
     read: wgpu::Buffer,
     period_ns: f32,
     recorded: bool,
+}
+
+/// The open batch: the encoder commands are recorded into, the staged
+/// writes, and how many passes it holds.
+#[derive(Default)]
+struct Batch {
+    encoder: Option<wgpu::CommandEncoder>,
+    staged: Vec<u8>,
+    passes: u32,
+}
+
+/// Submissions and transfers so far.
+#[derive(Default)]
+struct Counts {
+    submissions: u64,
+    up: BTreeMap<&'static str, Transfer>,
+    down: BTreeMap<&'static str, Transfer>,
+}
+
+fn count(map: &mut BTreeMap<&'static str, Transfer>, kind: &'static str, bytes: u64) {
+    let t = map.entry(kind).or_default();
+    t.count += 1;
+    t.bytes += bytes;
 }
 
 /// A wgpu device with its queue, the limits it was opened with and the
@@ -44,6 +137,12 @@ pub(crate) struct Context {
     pub(crate) limits: wgpu::Limits,
     timer: Option<Mutex<Timer>>,
     uncaptured: Uncaptured,
+    batch: Mutex<Batch>,
+    /// Source of the staged writes (COPY_SRC | COPY_DST, [`ARENA_BYTES`]).
+    arena: wgpu::Buffer,
+    counts: Mutex<Counts>,
+    /// The submission before the last one (what [`Context::submit`] waits for).
+    in_flight: Mutex<Option<wgpu::SubmissionIndex>>,
 }
 
 fn backend_err(what: &str, e: impl std::fmt::Display) -> LbmError {
@@ -105,9 +204,9 @@ impl Context {
                 set: device.create_query_set(&wgpu::QuerySetDescriptor {
                     label: Some("pass timestamps"),
                     ty: wgpu::QueryType::Timestamp,
-                    count: 2,
+                    count: 2 * MAX_PASSES,
                 }),
-                resolve: buffer(&device, "timestamps", 16, usage),
+                resolve: buffer(&device, "timestamps", 16 * MAX_PASSES as u64, usage),
                 read: buffer(
                     &device,
                     "timestamps readback",
@@ -118,7 +217,20 @@ impl Context {
                 recorded: false,
             })
         });
-        Ok(Self { device, queue, info, limits, timer, uncaptured })
+        let arena =
+            buffer(&device, "write arena", ARENA_BYTES, wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST);
+        Ok(Self {
+            device,
+            queue,
+            info,
+            limits,
+            timer,
+            uncaptured,
+            batch: Mutex::default(),
+            arena,
+            counts: Mutex::default(),
+            in_flight: Mutex::default(),
+        })
     }
 
     /// Largest storage binding, in bytes.
@@ -170,9 +282,107 @@ impl Context {
         self.buffer(label, bytes, wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST)
     }
 
-    /// Queues a write of `data` at `offset`; it lands before the next submit.
-    pub(crate) fn write(&self, buf: &wgpu::Buffer, offset: u64, data: &[u8]) {
+    /// Writes `data` at `offset` of `buf`, in order with the recorded
+    /// commands (see the module docs), counted under `kind`. `offset` and
+    /// the length are multiples of 4, as every caller's data is.
+    pub(crate) fn write(&self, kind: &'static str, buf: &wgpu::Buffer, offset: u64, data: &[u8]) {
+        if data.is_empty() {
+            return;
+        }
+        count(&mut self.lock_counts().up, kind, data.len() as u64);
+        let mut guard = self.lock_batch();
+        let b = &mut *guard;
+        if let Some(enc) = b.encoder.as_mut() {
+            let at = b.staged.len().next_multiple_of(4);
+            if data.len() <= ARENA_MAX_WRITE && (at + data.len()) as u64 <= ARENA_BYTES {
+                enc.copy_buffer_to_buffer(&self.arena, at as u64, buf, offset, data.len() as u64);
+                b.staged.resize(at, 0);
+                b.staged.extend_from_slice(data);
+                return;
+            }
+            // Too large for the arena: what was recorded goes first.
+            self.submit_batch(b);
+        }
         self.queue.write_buffer(buf, offset, data);
+    }
+
+    fn lock_batch(&self) -> std::sync::MutexGuard<'_, Batch> {
+        self.batch.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn lock_counts(&self) -> std::sync::MutexGuard<'_, Counts> {
+        self.counts.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// The open encoder of `b`, opened now if there is none.
+    fn encoder<'a>(&self, b: &'a mut Batch) -> &'a mut wgpu::CommandEncoder {
+        b.encoder.get_or_insert_with(|| {
+            self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("batch") })
+        })
+    }
+
+    /// Submits the open batch, if any: the staged writes, then its commands,
+    /// then (with timestamps) the copy of the last pass's pair.
+    fn submit_batch(&self, b: &mut Batch) {
+        let Some(mut enc) = b.encoder.take() else {
+            return;
+        };
+        if let Some(t) = self.timer.as_ref()
+            && b.passes > 0
+        {
+            let mut t = t.lock().unwrap_or_else(|p| p.into_inner());
+            enc.resolve_query_set(&t.set, 0..2 * b.passes, &t.resolve, 0);
+            enc.copy_buffer_to_buffer(&t.resolve, 16 * (b.passes as u64 - 1), &t.read, 0, 16);
+            t.recorded = true;
+        }
+        if !b.staged.is_empty() {
+            self.queue.write_buffer(&self.arena, 0, &b.staged);
+            b.staged.clear();
+        }
+        b.passes = 0;
+        let index = self.queue.submit([enc.finish()]);
+        self.lock_counts().submissions += 1;
+        let mut f = self.in_flight.lock().unwrap_or_else(|p| p.into_inner());
+        *f = Some(index);
+    }
+
+    /// Submits what was recorded (nothing if nothing was) and reports an
+    /// error the device raised since the last check.
+    pub(crate) fn flush(&self) -> Result<()> {
+        {
+            let mut b = self.lock_batch();
+            self.submit_batch(&mut b);
+        }
+        self.take_uncaptured()
+    }
+
+    /// [`Context::flush`], then waits until the device has finished the
+    /// submission *before* this one: the host records the next step while
+    /// the device runs this one, and at most two steps are in flight.
+    pub(crate) fn submit(&self) -> Result<()> {
+        let before = self.in_flight.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        self.flush()?;
+        if let Some(index) = before {
+            self.device
+                .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
+                .map_err(|e| backend_err("waiting for the previous step", e))?;
+        }
+        self.take_uncaptured()
+    }
+
+    /// The first error no scope caught, as [`LbmError::Backend`].
+    fn take_uncaptured(&self) -> Result<()> {
+        match self.uncaptured.lock().unwrap_or_else(|p| p.into_inner()).take() {
+            Some(e) => Err(LbmError::Backend(format!("device error: {e}"))),
+            None => Ok(()),
+        }
+    }
+
+    /// Submissions and transfers since the device was opened.
+    pub(crate) fn counters(&self) -> DeviceCounters {
+        let c = self.lock_counts();
+        let own = |m: &BTreeMap<&'static str, Transfer>| m.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+        DeviceCounters { submissions: c.submissions, uploads: own(&c.up), downloads: own(&c.down) }
     }
 
     /// A bind group layout with one compute-visible buffer per entry,
@@ -314,18 +524,24 @@ impl Context {
     }
 
     /// Records several dispatches in one compute pass (timed as one when the
-    /// adapter can) and submits it. Each dispatch sees what the ones before
-    /// it wrote (WebGPU orders dispatches of a pass as separate usage scopes).
+    /// adapter can) into the open batch. Each dispatch sees what the ones
+    /// before it wrote (WebGPU orders dispatches of a pass as separate usage
+    /// scopes).
     pub(crate) fn dispatch_pass(&self, label: &str, steps: &[Dispatch<'_>]) {
-        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
-        let mut timer = self.timer.as_ref().map(|t| t.lock().unwrap_or_else(|p| p.into_inner()));
+        let mut b = self.lock_batch();
+        if b.passes >= MAX_PASSES {
+            self.submit_batch(&mut b);
+        }
+        let k = b.passes;
+        let timer = self.timer.as_ref().map(|t| t.lock().unwrap_or_else(|p| p.into_inner()));
+        let enc = self.encoder(&mut b);
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some(label),
                 timestamp_writes: timer.as_ref().map(|t| wgpu::ComputePassTimestampWrites {
                     query_set: &t.set,
-                    beginning_of_pass_write_index: Some(0),
-                    end_of_pass_write_index: Some(1),
+                    beginning_of_pass_write_index: Some(2 * k),
+                    end_of_pass_write_index: Some(2 * k + 1),
                 }),
             });
             for s in steps {
@@ -338,46 +554,52 @@ impl Context {
                 pass.dispatch_workgroups(s.workgroups[0], s.workgroups[1], 1);
             }
         }
-        if let Some(t) = timer.as_mut() {
-            enc.resolve_query_set(&t.set, 0..2, &t.resolve, 0);
-            enc.copy_buffer_to_buffer(&t.resolve, 0, &t.read, 0, 16);
-            t.recorded = true;
-        }
-        self.queue.submit([enc.finish()]);
+        drop(timer);
+        b.passes += 1;
     }
 
-    /// Copies `(src, src_offset, dst, dst_offset, bytes)` ranges in one submit.
+    /// Records copies of `(src, src_offset, dst, dst_offset, bytes)` ranges
+    /// into the open batch.
     pub(crate) fn copy_ranges(&self, ranges: &[(&wgpu::Buffer, u64, &wgpu::Buffer, u64, u64)]) {
-        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("copies") });
+        if ranges.iter().all(|r| r.4 == 0) {
+            return;
+        }
+        let mut b = self.lock_batch();
+        let enc = self.encoder(&mut b);
         for &(src, so, dst, d_o, bytes) in ranges {
             if bytes > 0 {
                 enc.copy_buffer_to_buffer(src, so, dst, d_o, bytes);
             }
         }
-        self.queue.submit([enc.finish()]);
     }
 
-    /// Copies `bytes` bytes from the start of `src` to the start of `dst` on the queue.
+    /// Records a copy of the first `bytes` bytes of `src` to the start of `dst`.
     pub(crate) fn copy(&self, src: &wgpu::Buffer, dst: &wgpu::Buffer, bytes: u64) {
-        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("copy") });
-        enc.copy_buffer_to_buffer(src, 0, dst, 0, bytes);
-        self.queue.submit([enc.finish()]);
+        self.copy_ranges(&[(src, 0, dst, 0, bytes)]);
     }
 
-    /// Waits for all submitted work.
+    /// Submits the open batch and waits for all submitted work.
     pub(crate) fn wait(&self) -> Result<()> {
+        self.flush()?;
+        self.drain()
+    }
+
+    /// Waits for everything submitted so far (submits nothing).
+    fn drain(&self) -> Result<()> {
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
             .map(|_| ())
             .map_err(|e| backend_err("waiting for the queue", e))
     }
 
-    /// Copies `bytes` bytes of `src` from `offset` into host memory.
-    pub(crate) fn read(&self, src: &wgpu::Buffer, offset: u64, bytes: u64) -> Result<Vec<u8>> {
+    /// Copies `bytes` bytes of `src` from `offset` into host memory (the
+    /// copy ends the open batch, which is submitted with it), counted
+    /// under `kind`.
+    pub(crate) fn read(&self, kind: &'static str, src: &wgpu::Buffer, offset: u64, bytes: u64) -> Result<Vec<u8>> {
         let staging = self.buffer("readback", bytes, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST);
-        let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
-        enc.copy_buffer_to_buffer(src, offset, &staging, 0, bytes);
-        self.queue.submit([enc.finish()]);
+        self.copy_ranges(&[(src, offset, &staging, 0, bytes)]);
+        count(&mut self.lock_counts().down, kind, bytes);
+        self.flush()?;
         map_read(self, &staging, bytes)
     }
 
@@ -387,10 +609,13 @@ impl Context {
         let Some(t) = &self.timer else {
             return Ok(None);
         };
+        // Passes still in the batch: their pair is copied out at submission.
+        self.flush()?;
         let t = t.lock().unwrap_or_else(|p| p.into_inner());
         if !t.recorded {
             return Ok(None);
         }
+        count(&mut self.lock_counts().down, kind::TIMESTAMPS, 16);
         let raw = map_read(self, &t.read, 16)?;
         let ticks: [u64; 2] = bytemuck::pod_read_unaligned(&raw);
         let ns = ticks[1].saturating_sub(ticks[0]) as f64 * t.period_ns as f64;
@@ -424,7 +649,7 @@ fn map_read(ctx: &Context, buf: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
     slice.map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
     });
-    ctx.wait()?;
+    ctx.drain()?;
     rx.recv()
         .map_err(|e| backend_err("readback callback", e))?
         .map_err(|e| backend_err("mapping a readback buffer", e))?;

@@ -10,7 +10,7 @@ use lbm_core::geometry::Geometry;
 use lbm_core::grid::{Dims, FaceBc, GridSpec};
 use lbm_core::lattice::{D3Q19, Lattice};
 
-use crate::context::Context;
+use crate::context::{Context, kind};
 use crate::kernels::Kernels;
 use crate::shader::{FORCE, SRC};
 use crate::uniforms::{GridParams, collision_code};
@@ -79,6 +79,9 @@ pub struct GpuGrid {
     pub(crate) kernels: Arc<Kernels>,
     pub(crate) params: GridParams,
     pub(crate) params_buf: wgpu::Buffer,
+    /// What `params_buf` holds, when the step last wrote it (other writes
+    /// of the uniform clear it).
+    pub(crate) params_written: Option<GridParams>,
     pub(crate) cells_buf: wgpu::Buffer,
     pub(crate) walls_buf: wgpu::Buffer,
     pub(crate) wall_slots: usize,
@@ -145,12 +148,12 @@ impl GpuGrid {
         params.collision = collision_code(&spec.collision);
         params.omega_minus = spec.collision.omega_minus(1.0 / spec.tau) as f32;
         let params_buf = ctx.uniform("grid params", std::mem::size_of::<GridParams>() as u64);
-        ctx.write(&params_buf, 0, bytemuck::bytes_of(&params));
+        ctx.write(kind::PARAMS, &params_buf, 0, bytemuck::bytes_of(&params));
         let cells_buf = ctx.storage("cells", 4 * n as u64);
         let (walls, wall_slots) = wall_table(spec, geom);
         let walls_buf = ctx.storage("walls", 4 * walls.len() as u64);
-        ctx.write(&cells_buf, 0, bytemuck::cast_slice(&cell_flags(geom)));
-        ctx.write(&walls_buf, 0, bytemuck::cast_slice(&walls));
+        ctx.write(kind::GEOMETRY, &cells_buf, 0, bytemuck::cast_slice(&cell_flags(geom)));
+        ctx.write(kind::GEOMETRY, &walls_buf, 0, bytemuck::cast_slice(&walls));
         let force = dummy_force(ctx, per);
         let make = |name: &str| -> Vec<wgpu::Buffer> {
             (0..SRC.buffers(per))
@@ -178,6 +181,7 @@ impl GpuGrid {
             kernels,
             params,
             params_buf,
+            params_written: Some(params),
             cells_buf,
             walls_buf,
             wall_slots,
@@ -200,14 +204,14 @@ impl GpuGrid {
 
     /// Uploads a new geometry (flags and wall table).
     pub(crate) fn set_geometry(&mut self, ctx: &Context, geom: &Geometry) {
-        ctx.write(&self.cells_buf, 0, bytemuck::cast_slice(&cell_flags(geom)));
+        ctx.write(kind::GEOMETRY, &self.cells_buf, 0, bytemuck::cast_slice(&cell_flags(geom)));
         let (walls, slots) = wall_table(&self.spec, geom);
         if slots > self.wall_slots {
             self.walls_buf = ctx.storage("walls", 4 * walls.len() as u64);
             self.wall_slots = slots;
             self.rebind_grid(ctx);
         }
-        ctx.write(&self.walls_buf, 0, bytemuck::cast_slice(&walls));
+        ctx.write(kind::GEOMETRY, &self.walls_buf, 0, bytemuck::cast_slice(&walls));
         self.geom = geom.clone();
         self.geom_gen += 1;
     }
@@ -226,7 +230,7 @@ impl GpuGrid {
                 for (g, buf) in self.force.iter().enumerate() {
                     let p = FORCE.planes_of(per, g as u32);
                     let part = &f[p.start as usize * n..p.end as usize * n];
-                    ctx.write(buf, 0, bytemuck::cast_slice(part));
+                    ctx.write(kind::FORCE_FIELD, buf, 0, bytemuck::cast_slice(part));
                 }
                 self.has_field = true;
             }
@@ -236,7 +240,8 @@ impl GpuGrid {
             }
         }
         self.params.has_field = self.has_field as u32;
-        ctx.write(&self.params_buf, 0, bytemuck::bytes_of(&self.params));
+        ctx.write(kind::PARAMS, &self.params_buf, 0, bytemuck::bytes_of(&self.params));
+        self.params_written = Some(self.params);
         self.rebind_grid(ctx);
     }
 }

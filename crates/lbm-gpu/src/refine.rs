@@ -19,6 +19,7 @@ use lbm_core::lattice::{D3Q19, Lattice};
 use lbm_core::refine::{FaceLayout, InterpMode, RefineBackend, Rescale, STENCIL_LEN, TimeLevel, mode_stencil};
 
 use crate::backend::{GpuBackend, shift};
+use crate::context::kind;
 use crate::grid::{GpuGrid, ShiftScratch};
 use crate::kernels::Kernel;
 use crate::shader::SRC;
@@ -84,7 +85,7 @@ impl GpuBackend {
     /// Writes a face buffer's uniform: `m` plus whatever the stage sets.
     fn write_face_params(&self, f: &GpuFace, p: RefineParams) {
         let p = RefineParams { m: f.layout.len() as u32, ..p };
-        self.ctx.write(&f.params, 0, bytemuck::bytes_of(&p));
+        self.ctx.write(kind::PARAMS, &f.params, 0, bytemuck::bytes_of(&p));
     }
 
     /// Launch of `count` invocations of a per-node kernel.
@@ -121,7 +122,7 @@ impl GpuBackend {
             face.stencils = self.ctx.storage("face stencils", bytes);
             face.rw_bg = self.face_bind_group(face);
         }
-        self.ctx.write(&face.stencils, 0, bytemuck::cast_slice(&entries));
+        self.ctx.write(kind::STENCILS, &face.stencils, 0, bytemuck::cast_slice(&entries));
         face.stencils_for = Some(key);
     }
 
@@ -142,29 +143,28 @@ impl GpuBackend {
         }
         let pipeline = grid.kernels.get(&self.ctx, Kernel::RefineFill)?;
         let launch = self.node_launch(m)?;
-        self.ctx.checked(what, || {
-            self.write_face_params(
-                face,
-                RefineParams {
-                    omega: p.omega,
-                    model: collision_code(&grid.spec.collision),
-                    omega_minus: grid.spec.collision.omega_minus(p.omega as f64) as f32,
-                    has_force: p.force.iter().any(|&v| v != 0.0) as u32,
-                    force: [p.force[0], p.force[1], p.force[2], 0.0],
-                    ..Default::default()
-                },
+        // Recorded into the batch: a device error comes with its submission.
+        self.write_face_params(
+            face,
+            RefineParams {
+                omega: p.omega,
+                model: collision_code(&grid.spec.collision),
+                omega_minus: grid.spec.collision.omega_minus(p.omega as f64) as f32,
+                has_force: p.force.iter().any(|&v| v != 0.0) as u32,
+                force: [p.force[0], p.force[1], p.force[2], 0.0],
+                ..Default::default()
+            },
+        );
+        let bufs: &[usize] = if both { &[0, 1] } else { std::slice::from_ref(&grid.cur) };
+        for &b in bufs {
+            self.ctx.dispatch(
+                what,
+                &pipeline,
+                &[Some(&grid.grid_bg), None, Some(&grid.rw_bg[b]), Some(&face.rw_bg)],
+                launch,
             );
-            let bufs: &[usize] = if both { &[0, 1] } else { std::slice::from_ref(&grid.cur) };
-            for &b in bufs {
-                self.ctx.dispatch(
-                    "refine_fill",
-                    &pipeline,
-                    &[Some(&grid.grid_bg), None, Some(&grid.rw_bg[b]), Some(&face.rw_bg)],
-                    launch,
-                );
-            }
-            Ok(())
-        })
+        }
+        Ok(())
     }
 
     /// The shift scratch of `grid`, allocated on first use.
@@ -206,7 +206,7 @@ impl RefineBackend for GpuBackend {
             // Zero-initialised: the rest state in shifted storage.
             let data = self.ctx.storage("face values", 4 * (D3Q19::Q * m) as u64);
             let cells = self.ctx.storage("face cells", 4 * m as u64);
-            self.ctx.write(&cells, 0, bytemuck::cast_slice(&layout.cells));
+            self.ctx.write(kind::STENCILS, &cells, 0, bytemuck::cast_slice(&layout.cells));
             // Stencils come with the first spatial interpolation.
             let stencils = self.ctx.storage("face stencils (none yet)", 4);
             let read_bg = self.ctx.bind_group("face values (read)", &self.face_layouts.read, 0, &[&data]);
@@ -224,7 +224,7 @@ impl RefineBackend for GpuBackend {
         let mut v = f.to_vec();
         shift(&mut v, 0, face.layout.len(), -1.0);
         self.ctx.checked("upload_face", || {
-            self.ctx.write(&face.data, 0, bytemuck::cast_slice(&v));
+            self.ctx.write(kind::FACE, &face.data, 0, bytemuck::cast_slice(&v));
             Ok(())
         })
     }
@@ -234,7 +234,7 @@ impl RefineBackend for GpuBackend {
         if n == 0 {
             return Ok(vec![]);
         }
-        let raw = self.ctx.checked("download_face", || self.ctx.read(&face.data, 0, 4 * n as u64))?;
+        let raw = self.ctx.checked("download_face", || self.ctx.read(kind::FACE, &face.data, 0, 4 * n as u64))?;
         let mut v: Vec<f32> = bytemuck::pod_collect_to_vec(&raw);
         shift(&mut v, 0, face.layout.len(), 1.0);
         Ok(v)
@@ -247,25 +247,24 @@ impl RefineBackend for GpuBackend {
         }
         let pipeline = coarse.kernels.get(&self.ctx, Kernel::RefineSpatial)?;
         let launch = self.node_launch(m)?;
-        self.ctx.checked("spatial_interp", || {
-            // The stencils depend on the mode (trilinear or tri-quadratic);
-            // the filter's neighbour cells are found in the kernel (the
-            // source grid's flags).
-            self.ensure_stencils(coarse, mode, face);
-            let stored = (level == TimeLevel::Stored) as u32;
-            self.write_face_params(face, RefineParams { mode: mode.code(), stored, ..Default::default() });
-            let buf = match level {
-                TimeLevel::Current | TimeLevel::Stored => coarse.cur,
-                TimeLevel::Previous => 1 - coarse.cur,
-            };
-            self.ctx.dispatch(
-                "refine_spatial",
-                &pipeline,
-                &[Some(&coarse.grid_bg), Some(&coarse.read_bg[buf]), None, Some(&face.rw_bg)],
-                launch,
-            );
-            Ok(())
-        })
+        // Recorded into the batch: a device error comes with its submission.
+        // The stencils depend on the mode (trilinear or tri-quadratic);
+        // the filter's neighbour cells are found in the kernel (the
+        // source grid's flags).
+        self.ensure_stencils(coarse, mode, face);
+        let stored = (level == TimeLevel::Stored) as u32;
+        self.write_face_params(face, RefineParams { mode: mode.code(), stored, ..Default::default() });
+        let buf = match level {
+            TimeLevel::Current | TimeLevel::Stored => coarse.cur,
+            TimeLevel::Previous => 1 - coarse.cur,
+        };
+        self.ctx.dispatch(
+            "refine_spatial",
+            &pipeline,
+            &[Some(&coarse.grid_bg), Some(&coarse.read_bg[buf]), None, Some(&face.rw_bg)],
+            launch,
+        );
+        Ok(())
     }
 
     fn temporal_interp(&self, a: &GpuFace, b: &GpuFace, w: f64, out: &mut GpuFace) -> Result<()> {
@@ -276,16 +275,15 @@ impl RefineBackend for GpuBackend {
         }
         let pipeline = self.face_kernel(Kernel::RefineTemporal)?;
         let launch = self.node_launch(out.values())?;
-        self.ctx.checked("temporal_interp", || {
-            self.write_face_params(out, RefineParams { weight: w as f32, ..Default::default() });
-            self.ctx.dispatch(
-                "refine_temporal",
-                &pipeline,
-                &[None, Some(&a.read_bg), Some(&b.read_bg), Some(&out.rw_bg)],
-                launch,
-            );
-            Ok(())
-        })
+        // Recorded into the batch: a device error comes with its submission.
+        self.write_face_params(out, RefineParams { weight: w as f32, ..Default::default() });
+        self.ctx.dispatch(
+            "refine_temporal",
+            &pipeline,
+            &[None, Some(&a.read_bg), Some(&b.read_bg), Some(&out.rw_bg)],
+            launch,
+        );
+        Ok(())
     }
 
     fn rescale(&self, face: &mut GpuFace, r: &Rescale) -> Result<()> {
@@ -300,24 +298,23 @@ impl RefineBackend for GpuBackend {
         let general = r.trt.is_some() || r.regularize;
         // The weights of rescale_general, from the same function (in f64).
         let (factor_minus, w_in, w_out) = r.general_weights();
-        self.ctx.checked("rescale", || {
-            self.write_face_params(
-                face,
-                RefineParams {
-                    factor: r.factor as f32,
-                    force_coef: r.force_coef as f32,
-                    has_force: has_force as u32,
-                    force: [r.force[0] as f32, r.force[1] as f32, r.force[2] as f32, 0.0],
-                    model: general as u32,
-                    factor_minus: factor_minus as f32,
-                    regularize: r.regularize as u32,
-                    split_force: [w_in[0] as f32, w_in[1] as f32, w_out[0] as f32, w_out[1] as f32],
-                    ..Default::default()
-                },
-            );
-            self.ctx.dispatch("refine_rescale", &pipeline, &[None, None, None, Some(&face.rw_bg)], launch);
-            Ok(())
-        })
+        // Recorded into the batch: a device error comes with its submission.
+        self.write_face_params(
+            face,
+            RefineParams {
+                factor: r.factor as f32,
+                force_coef: r.force_coef as f32,
+                has_force: has_force as u32,
+                force: [r.force[0] as f32, r.force[1] as f32, r.force[2] as f32, 0.0],
+                model: general as u32,
+                factor_minus: factor_minus as f32,
+                regularize: r.regularize as u32,
+                split_force: [w_in[0] as f32, w_in[1] as f32, w_out[0] as f32, w_out[1] as f32],
+                ..Default::default()
+            },
+        );
+        self.ctx.dispatch("refine_rescale", &pipeline, &[None, None, None, Some(&face.rw_bg)], launch);
+        Ok(())
     }
 
     fn stream_collide_patch(&self, fine: &mut GpuGrid, iface: &GpuFace, p: &StepParams<f32>) -> Result<()> {
@@ -331,15 +328,14 @@ impl RefineBackend for GpuBackend {
         }
         let pipeline = fine.kernels.get(&self.ctx, Kernel::StreamCollidePatch)?;
         let launch = self.node_launch(m)?;
-        self.ctx.checked("stream_collide_patch", || {
-            self.ctx.dispatch(
-                "stream_collide_patch",
-                &pipeline,
-                &[Some(&fine.grid_bg), None, Some(&fine.rw_bg[fine.cur]), Some(&iface.rw_bg)],
-                launch,
-            );
-            Ok(())
-        })
+        // Recorded into the batch: a device error comes with its submission.
+        self.ctx.dispatch(
+            "stream_collide_patch",
+            &pipeline,
+            &[Some(&fine.grid_bg), None, Some(&fine.rw_bg[fine.cur]), Some(&iface.rw_bg)],
+            launch,
+        );
+        Ok(())
     }
 
     fn fill_patch(&self, fine: &mut GpuGrid, face: &GpuFace, p: &StepParams<f32>) -> Result<()> {
@@ -369,23 +365,22 @@ impl RefineBackend for GpuBackend {
         fine.geom_gen += 1;
         let pipeline = fine.kernels.get(&self.ctx, Kernel::RefineShift)?;
         let launch = self.cell_launch(fine.cells())?;
-        self.ctx.checked("shift_patch", || {
-            let mut s = fine.scratch.lock().unwrap_or_else(|p| p.into_inner());
-            let sh = self.shift_scratch(fine, &mut s.shift);
-            self.ctx.write(&sh.params, 0, bytemuck::bytes_of(&ShiftParams { by: [by[0], by[1], by[2], 0] }));
-            for b in 0..2 {
-                // The kernel reads a copy, so no node sees an already moved value.
-                for (src, dst) in fine.pops[b].iter().zip(&sh.copy) {
-                    self.ctx.copy(src, dst, src.size());
-                }
-                self.ctx.dispatch(
-                    "refine_shift",
-                    &pipeline,
-                    &[Some(&fine.grid_bg), Some(&sh.copy_bg), Some(&fine.rw_bg[b]), Some(&sh.params_bg)],
-                    launch,
-                );
+        // Recorded into the batch: a device error comes with its submission.
+        let mut s = fine.scratch.lock().unwrap_or_else(|p| p.into_inner());
+        let sh = self.shift_scratch(fine, &mut s.shift);
+        self.ctx.write(kind::PARAMS, &sh.params, 0, bytemuck::bytes_of(&ShiftParams { by: [by[0], by[1], by[2], 0] }));
+        for b in 0..2 {
+            // The kernel reads a copy, so no node sees an already moved value.
+            for (src, dst) in fine.pops[b].iter().zip(&sh.copy) {
+                self.ctx.copy(src, dst, src.size());
             }
-            Ok(())
-        })
+            self.ctx.dispatch(
+                "refine_shift",
+                &pipeline,
+                &[Some(&fine.grid_bg), Some(&sh.copy_bg), Some(&fine.rw_bg[b]), Some(&sh.params_bg)],
+                launch,
+            );
+        }
+        Ok(())
     }
 }

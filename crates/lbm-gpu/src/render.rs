@@ -26,6 +26,7 @@ use lbm_core::render::{Camera, Image, Light, RenderParams, cross, dot, normalize
 use lbm_core::smoke::ScalarGrid;
 
 use crate::backend::GpuBackend;
+use crate::context::kind;
 use crate::context::{Access, Context, Dispatch};
 use crate::shader;
 
@@ -137,7 +138,7 @@ impl GpuVolume {
         backend.ctx.checked("uploading a volume", || {
             let mut v = Self::alloc(&backend.ctx, grid.dims, grid.origin, grid.spacing)?;
             v.periodic = grid.periodic;
-            v.ctx.write(&v.buf, 0, bytemuck::cast_slice(&grid.data));
+            v.ctx.write(kind::VOLUME, &v.buf, 0, bytemuck::cast_slice(&grid.data));
             Ok(v)
         })
     }
@@ -177,7 +178,9 @@ impl GpuVolume {
 
     /// Reads the values back into a [`ScalarGrid`].
     pub fn download(&self) -> Result<ScalarGrid> {
-        let raw = self.ctx.checked("downloading a volume", || self.ctx.read(&self.buf, 0, self.bytes() as u64))?;
+        let raw = self
+            .ctx
+            .checked("downloading a volume", || self.ctx.read(kind::VOLUME, &self.buf, 0, self.bytes() as u64))?;
         let mut g = ScalarGrid::new(self.dims, self.origin, self.spacing, self.periodic);
         g.data = bytemuck::pod_collect_to_vec(&raw);
         Ok(g)
@@ -317,10 +320,10 @@ impl GpuRenderer {
     ) -> Result<wgpu::Buffer> {
         let march = March::new(vol.dims, vol.spacing, light);
         let view = Self::view(vol, &march, obstacles.len(), cam, light, p);
-        self.ctx.write(&self.uniform, 0, bytemuck::bytes_of(&view));
+        self.ctx.write(kind::PARAMS, &self.uniform, 0, bytemuck::bytes_of(&view));
         let shapes: Vec<GpuShape> = obstacles.iter().map(|s| GpuShape::new(s, 0.0)).collect();
         let obs = self.ctx.storage("render obstacles", (std::mem::size_of::<GpuShape>() * shapes.len().max(1)) as u64);
-        self.ctx.write(&obs, 0, bytemuck::cast_slice(&shapes));
+        self.ctx.write(kind::SHAPES, &obs, 0, bytemuck::cast_slice(&shapes));
         let light_buf = Self::ensure(&self.ctx, &mut self.light, "light volume", vol.bytes() as u64);
         // One aligned uniform entry per slice, rewritten each frame (the order depends on the light).
         let stride = self.ctx.uniform_alignment();
@@ -343,7 +346,7 @@ impl GpuRenderer {
             let at = k * stride as usize;
             entries[at..at + std::mem::size_of::<LightSlice>()].copy_from_slice(bytemuck::bytes_of(&e));
         }
-        self.ctx.write(slice_buf, 0, &entries);
+        self.ctx.write(kind::PARAMS, slice_buf, 0, &entries);
         let light_bg = self.ctx.bind_group(
             "render light",
             &self.light_layout,
@@ -398,7 +401,7 @@ impl GpuRenderer {
         let ctx = self.ctx.clone();
         let packed = ctx.checked("render", || {
             let px = self.run(density, obstacles, cam, light, p, true)?;
-            ctx.read(&px, 0, 4 * (cam.width * cam.height) as u64)
+            ctx.read(kind::IMAGE, &px, 0, 4 * (cam.width * cam.height) as u64)
         })?;
         let words: Vec<u32> = bytemuck::pod_collect_to_vec(&packed);
         let rgb = words.iter().flat_map(|w| [*w as u8, (*w >> 8) as u8, (*w >> 16) as u8]).collect();
@@ -432,7 +435,7 @@ impl GpuRenderer {
         let ctx = self.ctx.clone();
         let raw = ctx.checked("light volume", || {
             let buf = self.run(density, obstacles, &cam, light, &p, false)?;
-            ctx.read(&buf, 0, density.bytes() as u64)
+            ctx.read(kind::VOLUME, &buf, 0, density.bytes() as u64)
         })?;
         let mut g = ScalarGrid::new(density.dims, density.origin, density.spacing, density.periodic);
         g.data = bytemuck::pod_collect_to_vec(&raw);

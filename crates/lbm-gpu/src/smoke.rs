@@ -24,6 +24,7 @@ use lbm_core::grid::{Dims, GridSpec};
 use lbm_core::smoke::{ScalarGrid, SmokeParams, SmokeSource};
 
 use crate::backend::GpuBackend;
+use crate::context::kind;
 use crate::context::{Access, Context};
 use crate::grid::GpuGrid;
 use crate::render::{GpuShape, GpuVolume};
@@ -207,7 +208,7 @@ impl GpuSmoke {
             let place = Place::on_grid(coarse, true);
             let shapes: Vec<GpuShape> = sources.iter().map(|s| GpuShape::new(&s.shape, s.density)).collect();
             let src_buf = ctx.storage("smoke sources", (std::mem::size_of::<GpuShape>() * shapes.len().max(1)) as u64);
-            ctx.write(&src_buf, 0, bytemuck::cast_slice(&shapes));
+            ctx.write(kind::SMOKE, &src_buf, 0, bytemuck::cast_slice(&shapes));
             let fields = Self::alloc_fields(&ctx, place, &[])?;
             Ok(Self {
                 uniform: ctx.uniform("smoke uniform", std::mem::size_of::<SmokeUniform>() as u64),
@@ -244,7 +245,7 @@ impl GpuSmoke {
             )));
         }
         let table_buf = ctx.storage("smoke fields", (std::mem::size_of::<SmokeField>() * table.len()) as u64);
-        ctx.write(&table_buf, 0, bytemuck::cast_slice(&table));
+        ctx.write(kind::SMOKE, &table_buf, 0, bytemuck::cast_slice(&table));
         let values = [ctx.storage("smoke density A", bytes), ctx.storage("smoke density B", bytes)];
         Ok(Fields { table, table_buf, values, cur: 0, total })
     }
@@ -281,7 +282,7 @@ impl GpuSmoke {
     fn resample_into(&self, place: &Place, out: &wgpu::Buffer, offset: usize) -> Result<()> {
         let f = place.field(offset);
         let u = SmokeUniform { target_size: f.size, target_place: f.place, ..self.base_uniform(0.0) };
-        self.ctx.write(&self.uniform, 0, bytemuck::bytes_of(&u));
+        self.ctx.write(kind::PARAMS, &self.uniform, 0, bytemuck::bytes_of(&u));
         let cur = &self.fields.values[self.fields.cur];
         let bg = self.bind(&self.fields, cur, out);
         let groups = (place.dims.cells() as u64).div_ceil(WG_SMOKE as u64) as u32;
@@ -325,28 +326,26 @@ impl GpuSmoke {
     /// slot, so a later slot sees the earlier ones filled, as on the CPU); a
     /// stopped one is dropped.
     pub fn sync_patches(&mut self, patches: &[Option<GridSpec>]) -> Result<()> {
-        let ctx = self.ctx.clone();
-        ctx.checked("smoke sync_patches", || {
-            if self.fine.len() != patches.len() {
+        // Recorded into the batch: a device error comes with its submission.
+        if self.fine.len() != patches.len() {
+            let mut fine = self.fine.clone();
+            fine.resize(patches.len(), None);
+            self.relayout(fine, None)?;
+        }
+        for (i, p) in patches.iter().enumerate() {
+            let want = p.as_ref().map(|s| Place::on_grid(s, false));
+            let same = match (&self.fine[i], &want) {
+                (None, None) => true,
+                (Some(g), Some(w)) => g.origin == w.origin && g.dims == w.dims,
+                _ => false,
+            };
+            if !same {
                 let mut fine = self.fine.clone();
-                fine.resize(patches.len(), None);
-                self.relayout(fine, None)?;
+                fine[i] = want;
+                self.relayout(fine, Some(i))?;
             }
-            for (i, p) in patches.iter().enumerate() {
-                let want = p.as_ref().map(|s| Place::on_grid(s, false));
-                let same = match (&self.fine[i], &want) {
-                    (None, None) => true,
-                    (Some(g), Some(w)) => g.origin == w.origin && g.dims == w.dims,
-                    _ => false,
-                };
-                if !same {
-                    let mut fine = self.fine.clone();
-                    fine[i] = want;
-                    self.relayout(fine, Some(i))?;
-                }
-            }
-            Ok(())
-        })
+        }
+        Ok(())
     }
 
     /// As [`lbm_core::smoke::Smoke::apply_sources`]: raises the nodes inside
@@ -355,15 +354,14 @@ impl GpuSmoke {
         if self.source_count == 0 {
             return Ok(());
         }
-        self.ctx.checked("smoke apply_sources", || {
-            self.ctx.write(&self.uniform, 0, bytemuck::bytes_of(&self.base_uniform(0.0)));
-            let f = &self.fields;
-            // In place on the current buffer; the other one is bound as the (unread) input.
-            let bg = self.bind(f, &f.values[1 - f.cur], &f.values[f.cur]);
-            let groups = (f.total as u64).div_ceil(WG_SMOKE as u64) as u32;
-            self.ctx.dispatch("smoke_sources", &self.kernels.sources, &[None, Some(&bg)], self.ctx.fold(groups)?);
-            Ok(())
-        })
+        // Recorded into the batch: a device error comes with its submission.
+        self.ctx.write(kind::PARAMS, &self.uniform, 0, bytemuck::bytes_of(&self.base_uniform(0.0)));
+        let f = &self.fields;
+        // In place on the current buffer; the other one is bound as the (unread) input.
+        let bg = self.bind(f, &f.values[1 - f.cur], &f.values[f.cur]);
+        let groups = (f.total as u64).div_ceil(WG_SMOKE as u64) as u32;
+        self.ctx.dispatch("smoke_sources", &self.kernels.sources, &[None, Some(&bg)], self.ctx.fold(groups)?);
+        Ok(())
     }
 
     /// Packs the velocity of `coarse` and `patches` (finest first) on the device.
@@ -413,7 +411,7 @@ impl GpuSmoke {
         }
         let v = self.velocity.as_mut().expect("allocated above");
         v.count = table.len() as u32;
-        self.ctx.write(&v.table_buf, 0, bytemuck::cast_slice(&table));
+        self.ctx.write(kind::PARAMS, &v.table_buf, 0, bytemuck::cast_slice(&table));
         for ((_, g), f) in grids.iter().zip(&table) {
             backend.macroscopic_on_device(g)?;
             let n = g.cells() as u64;
@@ -451,17 +449,15 @@ impl GpuSmoke {
         patches: &[(&GridSpec, &GpuGrid)],
         dt: f64,
     ) -> Result<()> {
-        let ctx = self.ctx.clone();
-        ctx.checked("smoke advect", || {
-            self.gather_velocity(backend, coarse, patches)?;
-            self.ctx.write(&self.uniform, 0, bytemuck::bytes_of(&self.base_uniform(dt)));
-            let f = &self.fields;
-            let bg = self.bind(f, &f.values[f.cur], &f.values[1 - f.cur]);
-            let groups = (f.total as u64).div_ceil(WG_SMOKE as u64) as u32;
-            self.ctx.dispatch("smoke_advect", &self.kernels.advect, &[None, Some(&bg)], self.ctx.fold(groups)?);
-            self.fields.cur = 1 - self.fields.cur;
-            Ok(())
-        })
+        // Recorded into the batch: a device error comes with its submission.
+        self.gather_velocity(backend, coarse, patches)?;
+        self.ctx.write(kind::PARAMS, &self.uniform, 0, bytemuck::bytes_of(&self.base_uniform(dt)));
+        let f = &self.fields;
+        let bg = self.bind(f, &f.values[f.cur], &f.values[1 - f.cur]);
+        let groups = (f.total as u64).div_ceil(WG_SMOKE as u64) as u32;
+        self.ctx.dispatch("smoke_advect", &self.kernels.advect, &[None, Some(&bg)], self.ctx.fold(groups)?);
+        self.fields.cur = 1 - self.fields.cur;
+        Ok(())
     }
 
     /// As [`lbm_core::smoke::Smoke::resample`]: the blended density on a
@@ -499,7 +495,12 @@ impl GpuSmoke {
             return Err(LbmError::LengthMismatch { what: "smoke density", expected: n, got: data.len() });
         }
         self.ctx.checked("smoke upload", || {
-            self.ctx.write(&self.fields.values[self.fields.cur], 4 * f.size[3] as u64, bytemuck::cast_slice(data));
+            self.ctx.write(
+                kind::SMOKE,
+                &self.fields.values[self.fields.cur],
+                4 * f.size[3] as u64,
+                bytemuck::cast_slice(data),
+            );
             Ok(())
         })
     }
@@ -514,7 +515,7 @@ impl GpuSmoke {
         let f = self.fields.table[k];
         let n = place.dims.cells();
         let raw = self.ctx.checked("smoke download", || {
-            self.ctx.read(&self.fields.values[self.fields.cur], 4 * f.size[3] as u64, 4 * n as u64)
+            self.ctx.read(kind::SMOKE, &self.fields.values[self.fields.cur], 4 * f.size[3] as u64, 4 * n as u64)
         })?;
         let mut g = place.grid();
         g.data = bytemuck::pod_collect_to_vec(&raw);
