@@ -33,6 +33,7 @@ use common::compare::{Rng, Tol, compare};
 
 use std::any::TypeId;
 
+use lbm::core::fields::FieldBackend;
 use lbm::core::prelude::*;
 use lbm::core::refine::{
     Coupling, FaceLayout, InterpMode, PatchId, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, TimeLevel,
@@ -785,12 +786,13 @@ fn obstacle_links(g: &Geometry) -> usize {
     links
 }
 
-/// Largest `|2 g + add|` of one link in these runs: `g = f_i - w_i` of a
-/// link direction (`w_i <= 1/18`) is at most `w_i (|rho - 1| + 3 |e.u| +
-/// 4.5 (e.u)^2)` < 0.018 at |rho - 1| <= 0.02, |u| <= 0.1 (checked on the
-/// populations: [`RunDiff::deviation`]), and the moving-wall term
-/// `6 w_i rho e.u_w` is below [`WALL_TERM`].
-const LINK_MAX: f64 = 0.06;
+/// Largest `|2 g + add|` of one link: `g = f_i - w_i` of a link direction
+/// is at most the run's largest deviation from rest ([`RunDiff::deviation`],
+/// measured on the reference's populations), and the moving-wall term
+/// `6 w_i rho e.u_w` is below [`WALL_TERM`]: `2 deviation + WALL_TERM`.
+fn link_max(run: &RunDiff) -> f64 {
+    2.0 * run.deviation + WALL_TERM
+}
 
 /// `6 w_i rho |e.u_w|` at w_i <= 1/18, rho <= 1.02, |u_w| <= 0.06 along x.
 const WALL_TERM: f64 = 0.021;
@@ -809,12 +811,11 @@ const SUM_DEPTH_CELLS: usize = 256 * 1024;
 /// by at most `2 delta` (`delta`: the largest population difference of the
 /// run, [`RunDiff::delta`]; floored at one f32 ulp of 1/3 so the bound is
 /// never zero), and the GPU sums the terms in f32, `SUM_DEPTH` roundings of
-/// at most `eps/2` relative (`eps/2 * LINK_MAX` absolute) per term. So
-/// `|dF| <= sum over grids of h^2 L (2 delta + SUM_DEPTH eps/2 LINK_MAX)`,
+/// at most `eps/2` relative (`eps/2 * link_max` absolute) per term. So
+/// `|dF| <= sum over grids of h^2 L (2 delta + SUM_DEPTH eps/2 link_max)`,
 /// with `L` every obstacle link of the grid (an upper bound on those it owns).
 fn compare_forces<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, run: &RunDiff) {
     let delta = run.delta;
-    assert!(2.0 * run.deviation + WALL_TERM <= LINK_MAX, "{what}: |f - w| up to {:e} breaks LINK_MAX", run.deviation);
     let (fg, fw) = (got.obstacle_forces().unwrap(), want.obstacle_forces().unwrap());
     assert_eq!(fg.len(), fw.len());
     let h2 = |s: &GridSpec| s.spacing * s.spacing;
@@ -826,7 +827,7 @@ fn compare_forces<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, run:
     }
     assert!(grids.iter().all(|(s, _)| s.dims.cells() <= SUM_DEPTH_CELLS), "SUM_DEPTH holds for one cell per thread");
     let weighted: f64 = grids.iter().map(|(s, g)| obstacle_links(g) as f64 * h2(s)).sum();
-    let per_link = 2.0 * delta.max(f32::EPSILON as f64 / 3.0) + SUM_DEPTH * 0.5 * f32::EPSILON as f64 * LINK_MAX;
+    let per_link = 2.0 * delta.max(f32::EPSILON as f64 / 3.0) + SUM_DEPTH * 0.5 * f32::EPSILON as f64 * link_max(run);
     let tol = if TypeId::of::<B>() == TypeId::of::<Cpu>() { 0.0 } else { weighted * per_link };
     let mut worst = 0.0f64;
     for (k, (g, w)) in fg.iter().zip(&fw).enumerate() {
@@ -1057,6 +1058,66 @@ impl<B: Rb> AddPatch for Refined<B> {
     }
 }
 
+// ---------------------------------------------------------------- the Fig. 5 scene
+
+/// The shipped Fig. 5 scene (41^3 channel past a sphere, a one-way ratio-2
+/// patch, smoke, vorticity confinement, forces every 10 steps) through the
+/// whole scene pipeline for 50 steps on `B` and on the CPU, frames every 25
+/// steps: the grids and the composite forces as the other whole runs
+/// ([`compare_all`]), and the frames within the renderers' bound.
+///
+/// Tolerance: [`run_tol`] for one ratio-2 one-way level, plus one more
+/// transform bound per grid per step for the confinement force (its
+/// difference between the backends is ~2e-9 per step in
+/// tests/conformance_fields.rs, far below 1e-6, and enters the update once).
+fn fig5_scene_50_steps<B: Rb + FieldBackend>(b: &B) {
+    let mut scene = lbm_scene::Scene::load(std::path::Path::new("scenes/fig5.toml")).expect("scenes/fig5.toml");
+    assert!(scene.vorticity > 0.0 && !scene.smoke.is_empty() && scene.patches.len() == 1);
+    scene.png.as_mut().expect("fig5 renders frames").every = 25;
+    // One folder per call: the CPU and GPU instances run in one process.
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let run = |scene: &lbm_scene::Scene, tag: &str| {
+        let mut s = scene.clone();
+        s.out_dir = std::env::temp_dir().join(format!("lbm-fig5-conformance-{tag}-{}-{call}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&s.out_dir);
+        s.prepare_output().unwrap();
+        s
+    };
+    let (sg, sw) = (run(&scene, "got"), run(&scene, "want"));
+    let mut got = lbm_scene::Pipeline::new(b.clone(), sg.clone()).unwrap();
+    let mut want = lbm_scene::Pipeline::new(reference(), sw.clone()).unwrap();
+    for _ in 0..50 {
+        got.step().unwrap();
+        want.step().unwrap();
+    }
+    let mut tol = run_tol(50, &[2], Coupling::OneWay);
+    let extra = 1e-6 * 50.0 * 2.0;
+    tol.abs += extra;
+    tol.rel += extra;
+    tol.why = "steps x (1 + 4 N_1) transform bounds + one per grid and step for the confinement force";
+    compare_all("Fig. 5 scene, 50 steps", got.simulation(), want.simulation(), tol_for::<B>(tol));
+    for frame in ["frame_000025.png", "frame_000050.png"] {
+        let img = |dir: &std::path::Path| image::open(dir.join(frame)).expect("frame written").to_rgb8();
+        let (a, w) = (img(&sg.out_dir), img(&sw.out_dir));
+        assert_eq!(a.dimensions(), w.dimensions());
+        let d: Vec<u8> = a.as_raw().iter().zip(w.as_raw()).map(|(x, y)| x.abs_diff(*y)).collect();
+        let mean = d.iter().map(|&v| v as f64).sum::<f64>() / d.len() as f64 / 255.0;
+        let max = d.iter().copied().max().unwrap_or(0);
+        // The renderers' bound (crates/lbm-cli/tests/cli.rs): under 1 % mean
+        // absolute channel difference; exact against itself.
+        println!("Fig. 5 scene {frame}: mean |diff| {:.4} %, max {max}/255", 100.0 * mean);
+        if TypeId::of::<B>() == TypeId::of::<Cpu>() {
+            assert_eq!(max, 0, "the CPU pipeline is deterministic");
+        } else {
+            assert!(mean < 0.01, "{frame}: mean difference {mean}");
+        }
+    }
+    for s in [sg, sw] {
+        let _ = std::fs::remove_dir_all(&s.out_dir);
+    }
+}
+
 // ---------------------------------------------------------------- instantiation
 
 /// Instantiates every test above for one backend expression of type
@@ -1071,7 +1132,7 @@ macro_rules! refine_suite {
             static_patch_30_steps, static_patch_30_steps_one_way, static_patch_30_steps_other_models,
             moving_patch_follows_sphere, moving_patch_follows_sphere_one_way, patches_started_and_stopped,
             patches_started_and_stopped_one_way, nested_two_level_static, nested_ratio_3_in_ratio_2,
-            nested_two_level_filtered, nested_levels_follow_moving_sphere,
+            nested_two_level_filtered, nested_levels_follow_moving_sphere, fig5_scene_50_steps,
         );
     };
     (@tests $backend:expr; $($name:ident),* $(,)?) => {

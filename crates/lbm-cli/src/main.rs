@@ -15,8 +15,8 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use lbm_core::backend::Backend;
 use lbm_core::cpu::CpuBackend;
+use lbm_core::fields::FieldBackend;
 use lbm_core::lattice::D3Q19;
-use lbm_core::refine::RefineBackend;
 use lbm_scene::{BackendChoice, Pipeline, RunSummary, Scene};
 
 /// Locally-refined lattice Boltzmann scenes (Zhao et al. 2007).
@@ -202,10 +202,7 @@ fn go_gpu(g: Gpu, scene: Scene, json: bool) -> ExitCode {
     go(g, scene, json)
 }
 
-fn go<B: RefineBackend<Lattice = D3Q19, Real = f32> + 'static>(backend: B, scene: Scene, json: bool) -> ExitCode
-where
-    B::Grid: 'static,
-{
+fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(backend: B, scene: Scene, json: bool) -> ExitCode {
     let name = backend.name();
     let steps = scene.steps;
     let mut pipe = match Pipeline::new(backend, scene) {
@@ -315,6 +312,22 @@ fn print_summary(s: &RunSummary) {
     if !s.patches.is_empty() {
         let ms: Vec<String> = s.refine_ms.iter().map(|(k, v)| format!("{k} {v:.2}")).collect();
         eprintln!("  refinement ms per step: {}", ms.join(", "));
+    }
+    if let Some(d) = &s.device {
+        let c = &d.counters;
+        let per = |v: u64| v as f64 / d.steps.max(1) as f64;
+        let down: Vec<String> = c.downloads.iter().map(|(k, t)| format!("{k} {} B", t.bytes)).collect();
+        eprintln!(
+            "  device: {} submissions ({:.2} per step), {:.0} B up and {:.0} B down per step; read back over {} \
+             frames and {} checks: {}",
+            c.submissions,
+            per(c.submissions),
+            per(c.upload_bytes()),
+            per(c.download_bytes()),
+            d.frames,
+            d.checks,
+            if down.is_empty() { "nothing".to_string() } else { down.join(", ") }
+        );
     }
     eprintln!("  mass drift {:.3e}, max Mach {:.3}", s.mass_drift, s.max_mach);
     for (i, f) in s.forces.iter().enumerate() {

@@ -111,6 +111,10 @@ pub trait Backend: Send + Sync {
     /// Sets (or clears) a per-cell body force field, structure of arrays `a * cells + i`.
     fn set_force_field(&self, grid: &mut Self::Grid, force: Option<&[Self::Real]>) -> Result<()>;
 
+    /// Downloads the per-cell body force field (same layout as
+    /// [`Backend::set_force_field`]), `None` when the grid has none.
+    fn download_force_field(&self, grid: &Self::Grid) -> Result<Option<Vec<Self::Real>>>;
+
     /// One fused pull stream-collide step with the grid's boundaries.
     fn stream_collide(&self, grid: &mut Self::Grid, p: &StepParams<Self::Real>) -> Result<()>;
 

@@ -9,6 +9,9 @@
 //! - [`backend`]: the [`Backend`] trait every device implements.
 //! - [`cpu`]: the rayon backend.
 //! - [`solver`]: the single-grid driver with the instability check.
+//! - [`refine`]: patches, their transforms and the refinement driver.
+//! - [`fields`]: vorticity confinement, smoke and rendering as backend
+//!   capabilities ([`fields::FieldBackend`]).
 //!
 //! ```
 //! use lbm_core::prelude::*;
@@ -23,6 +26,7 @@
 pub mod backend;
 pub mod cpu;
 pub mod error;
+pub mod fields;
 pub mod geometry;
 pub mod grid;
 pub mod lattice;

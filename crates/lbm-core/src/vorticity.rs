@@ -65,10 +65,29 @@ pub fn vorticity(dims: Dims, u: &[[f32; 3]], solid: &[bool], periodic: [bool; 3]
         .collect()
 }
 
+/// `grad |omega|` per cell from `mag = |omega|`, with the differences of
+/// [`vorticity`] (zero in solids).
+pub fn magnitude_gradient(dims: Dims, mag: &[f64], solid: &[bool], periodic: [bool; 3]) -> Vec<[f64; 3]> {
+    (0..dims.cells())
+        .into_par_iter()
+        .map(|i| {
+            if solid[i] {
+                return [0.0; 3];
+            }
+            let nb = neighbours(dims, solid, periodic, dims.coords(i), i);
+            std::array::from_fn(|a| diff(nb[a], i, |j| mag[j]))
+        })
+        .collect()
+}
+
+/// Below this `|grad|omega||` the direction `N` is round-off (flat
+/// `|omega|`) and the cell gets no force (the WGSL twin uses the same).
+pub const FLAT_GRADIENT: f64 = 1e-12;
+
 /// The confinement force `eps h (N x omega)` per cell, structure of arrays
 /// `a * cells + i` as [`crate::backend::Backend::set_force_field`] takes it,
 /// in the grid's lattice units (see the module docs for `h`). Solid cells and
-/// cells where `|grad|omega||` vanishes get no force.
+/// cells where `|grad|omega||` is below [`FLAT_GRADIENT`] get no force.
 pub fn confinement_force(
     dims: Dims,
     u: &[[f32; 3]],
@@ -80,17 +99,13 @@ pub fn confinement_force(
     let n = dims.cells();
     let w = vorticity(dims, u, solid, periodic);
     let mag: Vec<f64> = w.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).collect();
+    let grad = magnitude_gradient(dims, &mag, solid, periodic);
     let per_cell: Vec<[f32; 3]> = (0..n)
         .into_par_iter()
         .map(|i| {
-            if solid[i] {
-                return [0.0; 3];
-            }
-            let nb = neighbours(dims, solid, periodic, dims.coords(i), i);
-            let g: [f64; 3] = std::array::from_fn(|a| diff(nb[a], i, |j| mag[j]));
+            let g = grad[i];
             let gl = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-            // Below this the direction N is round-off (flat |omega|).
-            if gl < 1e-12 {
+            if solid[i] || gl < FLAT_GRADIENT {
                 return [0.0; 3];
             }
             let nn = g.map(|v| v / gl);

@@ -353,6 +353,16 @@ impl Backend for GpuBackend {
         })
     }
 
+    fn download_force_field(&self, grid: &GpuGrid) -> Result<Option<Vec<f32>>> {
+        if !grid.has_field {
+            return Ok(None);
+        }
+        let f = self
+            .ctx
+            .checked("download_force_field", || self.read_planes(kind::FORCE_FIELD, &grid.force, grid.cells()))?;
+        Ok(Some(f))
+    }
+
     fn stream_collide(&self, grid: &mut GpuGrid, p: &StepParams<f32>) -> Result<()> {
         let pipeline = grid.kernels.get(&self.ctx, Kernel::StreamCollide)?;
         let launch = self.cell_launch(grid.cells())?;

@@ -34,6 +34,24 @@ pub(crate) struct Scratch {
     /// Patch shifts: a copy of one population buffer with its read bind
     /// group, the offset uniform and its bind group.
     pub shift: Option<ShiftScratch>,
+    /// Vorticity confinement's planes and bind groups.
+    pub vort: Option<VortScratch>,
+}
+
+/// What vorticity confinement needs beside the grid.
+pub(crate) struct VortScratch {
+    /// omega and |omega|, split as [`crate::shader::OMEGA`].
+    pub omega: Vec<wgpu::Buffer>,
+    /// The force before the copy, split as the force field.
+    pub fout: Vec<wgpu::Buffer>,
+    /// `VortParams` (eps h).
+    pub uniform: wgpu::Buffer,
+    /// The macroscopic output as group 1 (`vel`).
+    pub vel_bg: wgpu::BindGroup,
+    /// `omega` as group 2.
+    pub omega_bg: wgpu::BindGroup,
+    /// `fout` and the uniform as group 3.
+    pub fout_bg: wgpu::BindGroup,
 }
 
 /// What `obstacle_forces` needs beside the grid.
@@ -136,6 +154,9 @@ impl GpuGrid {
         if let Some(sh) = &s.shift {
             b += sh.copy.iter().map(wgpu::Buffer::size).sum::<u64>() + sh.params.size();
         }
+        if let Some(v) = &s.vort {
+            b += v.omega.iter().chain(&v.fout).map(wgpu::Buffer::size).sum::<u64>() + v.uniform.size();
+        }
         b
     }
 
@@ -214,6 +235,24 @@ impl GpuGrid {
         ctx.write(kind::GEOMETRY, &self.walls_buf, 0, bytemuck::cast_slice(&walls));
         self.geom = geom.clone();
         self.geom_gen += 1;
+    }
+
+    /// A force field of zeros if the grid has none (the stages that write
+    /// it on the device need one to write into).
+    pub(crate) fn ensure_force_field(&mut self, ctx: &Context) {
+        if self.has_field {
+            return;
+        }
+        let (n, per) = (self.cells(), self.kernels.per);
+        // New buffers are zero-initialised.
+        self.force = (0..FORCE.buffers(per))
+            .map(|g| ctx.storage("force field", 4 * (FORCE.planes_of(per, g).len() * n) as u64))
+            .collect();
+        self.has_field = true;
+        self.params.has_field = 1;
+        ctx.write(kind::PARAMS, &self.params_buf, 0, bytemuck::bytes_of(&self.params));
+        self.params_written = Some(self.params);
+        self.rebind_grid(ctx);
     }
 
     /// Sets or clears the force field.

@@ -11,7 +11,7 @@ use std::sync::Mutex;
 use lbm_core::error::{LbmError, Result};
 
 use crate::context::{Access, Context};
-use crate::shader::{self, FORCE, MACRO_OUT, SRC, ShaderFile};
+use crate::shader::{self, FORCE, FOUT, MACRO_OUT, OMEGA, SRC, ShaderFile, VEL};
 
 /// Every kernel the backend runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -38,11 +38,15 @@ pub enum Kernel {
     RefineFill,
     /// `refine_shift.wgsl`: a patch's data moved by whole cells.
     RefineShift,
+    /// `vorticity.wgsl`, `vorticity_curl`: omega and |omega| per cell.
+    VorticityCurl,
+    /// `vorticity.wgsl`, `vorticity_force`: the confinement force.
+    VorticityForce,
 }
 
 impl Kernel {
     /// All kernels.
-    pub const ALL: [Kernel; 11] = [
+    pub const ALL: [Kernel; 13] = [
         Kernel::StreamCollide,
         Kernel::Macroscopic,
         Kernel::Diagnostics,
@@ -54,6 +58,8 @@ impl Kernel {
         Kernel::RefineRescale,
         Kernel::RefineFill,
         Kernel::RefineShift,
+        Kernel::VorticityCurl,
+        Kernel::VorticityForce,
     ];
     /// The file it is in.
     pub fn file(self) -> ShaderFile {
@@ -68,6 +74,7 @@ impl Kernel {
             Kernel::RefineRescale => shader::REFINE_RESCALE,
             Kernel::RefineFill => shader::REFINE_FILL,
             Kernel::RefineShift => shader::REFINE_SHIFT,
+            Kernel::VorticityCurl | Kernel::VorticityForce => shader::VORTICITY,
         }
     }
     /// Its entry point.
@@ -84,6 +91,8 @@ impl Kernel {
             Kernel::RefineRescale => "refine_rescale",
             Kernel::RefineFill => "refine_fill",
             Kernel::RefineShift => "refine_shift",
+            Kernel::VorticityCurl => "vorticity_curl",
+            Kernel::VorticityForce => "vorticity_force",
         }
     }
 }
@@ -105,6 +114,13 @@ pub(crate) struct Layouts {
     pub forces: wgpu::BindGroupLayout,
     /// One read-only buffer at binding 1 (refill list).
     pub list: wgpu::BindGroupLayout,
+    /// The macroscopic output planes, read-only (vorticity's `vel`).
+    pub vel_read: wgpu::BindGroupLayout,
+    /// Vorticity planes, read-write (`omega`).
+    pub omega: wgpu::BindGroupLayout,
+    /// The confinement force planes (`fout`, read-write) and the vorticity
+    /// uniform at binding 3.
+    pub fout: wgpu::BindGroupLayout,
     /// Face buffers (shared by every split).
     pub face: FaceLayouts,
 }
@@ -157,6 +173,13 @@ impl Kernels {
             partials: ctx.layout("partials", 0, &[Access::ReadWrite]),
             forces: ctx.layout_at("obstacle forces", &[(0, Access::ReadWrite), (2, Access::Read)]),
             list: ctx.layout("refill list", 1, &[Access::Read]),
+            vel_read: ctx.layout("velocity (read)", 0, &rep(Access::Read, VEL.buffers(per))),
+            omega: ctx.layout("vorticity", 0, &rep(Access::ReadWrite, OMEGA.buffers(per))),
+            fout: {
+                let mut at: Vec<(u32, Access)> = (0..FOUT.buffers(per)).map(|g| (g, Access::ReadWrite)).collect();
+                at.push((3, Access::Uniform));
+                ctx.layout_at("confinement force", &at)
+            },
             face: face.clone(),
         };
         Self { per, layouts, pipelines: Default::default() }
@@ -176,6 +199,8 @@ impl Kernels {
             Kernel::StreamCollidePatch | Kernel::RefineSpatial | Kernel::RefineFill => grid + pops + face,
             Kernel::RefineTemporal => 2 + face,
             Kernel::RefineRescale => face,
+            Kernel::VorticityCurl => grid + VEL.buffers(self.per) + OMEGA.buffers(self.per),
+            Kernel::VorticityForce => grid + OMEGA.buffers(self.per) + FOUT.buffers(self.per),
         }
     }
 
@@ -200,6 +225,8 @@ impl Kernels {
             Kernel::RefineTemporal => vec![None, Some(&l.face.read), Some(&l.face.read), Some(&l.face.rw)],
             Kernel::RefineRescale => vec![None, None, None, Some(&l.face.rw)],
             Kernel::RefineShift => vec![Some(&l.grid), Some(&l.pop_read), Some(&l.pop_rw), Some(&l.face.shift)],
+            Kernel::VorticityCurl => vec![Some(&l.grid), Some(&l.vel_read), Some(&l.omega)],
+            Kernel::VorticityForce => vec![Some(&l.grid), None, Some(&l.omega), Some(&l.fout)],
         };
         let file = k.file();
         let src = shader::source(&file, self.per);

@@ -16,6 +16,10 @@
 //!   [`lbm_core::refine::RefineBackend`] with one WGSL file per stage.
 //! - [`GpuSmoke`]: the smoke density advected on the device with the grids'
 //!   velocity (`shaders/smoke_advect.wgsl`), twin of `lbm_core::smoke::Smoke`.
+//! - Vorticity confinement: `shaders/vorticity.wgsl`, curl and force per
+//!   grid, written into the grid's force field on the device; with the
+//!   smoke and the renderer it makes `GpuBackend` a
+//!   [`lbm_core::fields::FieldBackend`].
 //! - [`GpuRenderer`]: the volume renderer of `lbm_core::render` on the device
 //!   (`shaders/render_light.wgsl`, `shaders/render_rays.wgsl`), reading a
 //!   [`GpuVolume`] (uploaded, or resampled from a `GpuSmoke`).
@@ -25,10 +29,15 @@
 //! three, branching uniformly per dispatch; the rescaling of face buffers
 //! takes the TRT / regularised form when the coarse grid's operator asks.
 //!
-//! Everything stays on the device during a run; the step's parameters go
-//! through `queue.write_buffer`, and only `download_populations`,
-//! `macroscopic`, `diagnostics` and `obstacle_forces` read back (and, of
-//! the smoke and render stages, the image and explicit downloads).
+//! Everything stays on the device during a run. Dispatches and copies are
+//! recorded into one command encoder and submitted together (at
+//! [`lbm_core::backend::Backend::submit`], once per coarse step in the
+//! scene pipeline, or before a readback); parameter writes keep their place
+//! among the recorded commands. Only `download_populations`, `macroscopic`,
+//! `diagnostics` and `obstacle_forces` read back (and, of the smoke and
+//! render stages, the image and explicit downloads);
+//! [`lbm_core::backend::Backend::counters`] counts submissions and bytes
+//! each way by kind.
 //!
 //! The adapter comes from the environment (`WGPU_ADAPTER_NAME`,
 //! `WGPU_BACKEND`); with none, [`GpuBackend::new`] returns
@@ -37,6 +46,7 @@
 
 mod backend;
 mod context;
+mod fields;
 mod grid;
 pub mod kernels;
 mod refine;

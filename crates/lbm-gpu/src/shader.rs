@@ -70,6 +70,14 @@ pub const POP_RW: SplitField = SplitField { name: "pop", group: 3, first_binding
 /// The per-cell body force, SoA `a * cells + i` (group 0, after the fixed bindings).
 pub const FORCE: SplitField = SplitField { name: "force", group: 0, first_binding: 3, planes: 3, writable: false };
 
+/// Velocity planes read by vorticity confinement: the `macroscopic` output
+/// (rho, ux, uy, uz; group 1).
+pub const VEL: SplitField = SplitField { name: "vel", group: 1, first_binding: 0, planes: 4, writable: false };
+/// Vorticity and its magnitude (wx, wy, wz, |omega|; group 2).
+pub const OMEGA: SplitField = SplitField { name: "omega", group: 2, first_binding: 0, planes: 4, writable: true };
+/// The confinement force before it is copied into the force field (group 3).
+pub const FOUT: SplitField = SplitField { name: "fout", group: 3, first_binding: 0, planes: 3, writable: true };
+
 /// `shaders/stream_collide.wgsl`.
 pub const STREAM_COLLIDE: ShaderFile = ShaderFile {
     path: "shaders/stream_collide.wgsl",
@@ -152,6 +160,14 @@ pub const REFINE_SHIFT: ShaderFile = ShaderFile {
     deps: &[],
 };
 
+/// `shaders/vorticity.wgsl`: vorticity confinement, curl and force.
+pub const VORTICITY: ShaderFile = ShaderFile {
+    path: "shaders/vorticity.wgsl",
+    text: include_str!("../../../shaders/vorticity.wgsl"),
+    fields: &[VEL, OMEGA, FOUT],
+    deps: &[],
+};
+
 /// `shaders/shared/shapes.wgsl`: obstacle and source shapes (`Shape`). Not a stage.
 pub const SHAPES_SHARED: ShaderFile = ShaderFile {
     path: "shaders/shared/shapes.wgsl",
@@ -190,7 +206,7 @@ pub const RENDER_RAYS: ShaderFile = ShaderFile {
 };
 
 /// Every stage file, for validation.
-pub const FILES: [ShaderFile; 13] = [
+pub const FILES: [ShaderFile; 14] = [
     STREAM_COLLIDE,
     MACROSCOPIC,
     DIAGNOSTICS,
@@ -201,6 +217,7 @@ pub const FILES: [ShaderFile; 13] = [
     REFINE_RESCALE,
     REFINE_FILL,
     REFINE_SHIFT,
+    VORTICITY,
     SMOKE_ADVECT,
     RENDER_LIGHT,
     RENDER_RAYS,

@@ -232,3 +232,13 @@ pub struct ShiftParams {
     /// Node `x` takes node `x + by` (w unused).
     pub by: [i32; 4],
 }
+
+/// The uniform of `vorticity_force` (`VortParams` in `shaders/vorticity.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct VortParams {
+    /// `eps h` of the grid.
+    pub eps_h: f32,
+    /// Padding to 16 bytes.
+    pub pad: [u32; 3],
+}

@@ -24,7 +24,7 @@ pub mod output;
 mod pipeline;
 
 pub use file::*;
-pub use pipeline::{PatchReport, Pipeline, RunSummary, Stage, StageTimes};
+pub use pipeline::{DeviceReport, PatchReport, Pipeline, RunSummary, Stage, StageTimes};
 
 use lbm_core::geometry::{Obstacle, Shape, Waypoint, validate_obstacles};
 use lbm_core::grid::{Boundaries, Dims, Face, FaceBc, GridSpec};

@@ -1,17 +1,19 @@
 //! A checked [`Scene`] as a pipeline of only the stages it uses, written
-//! once against [`RefineBackend`] so the CPU and GPU backends share it.
+//! once against [`FieldBackend`] so the CPU and GPU backends share it: the
+//! caller (the `lbm` command) picks the backend and hands it over.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use lbm_core::backend::DeviceCounters;
 use lbm_core::error::{GridId, LbmError, Result};
+use lbm_core::fields::FieldBackend;
 use lbm_core::geometry::Shape;
 use lbm_core::grid::GridSpec;
 use lbm_core::lattice::D3Q19;
-use lbm_core::refine::{PatchId, RefineBackend, Refined};
-use lbm_core::smoke::{ScalarGrid, Smoke};
+use lbm_core::refine::{PatchId, Refined};
+use lbm_core::smoke::ScalarGrid;
 use lbm_core::solver::{RunParams, Simulation};
-use lbm_core::vorticity::confinement_force;
 
 use crate::Scene;
 use crate::fields::{Renderer, SmokeStage};
@@ -60,12 +62,16 @@ impl Stage {
 /// Time spent per stage, summed over the run.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StageTimes {
-    /// Coarse and fine lattice Boltzmann steps (backend synced).
+    /// Coarse and fine lattice Boltzmann steps (on a device backend that
+    /// records commands, the recording; the device's share is in `device`).
     pub lbm: Duration,
-    /// Vorticity: read back velocity, compute and upload the force.
+    /// Vorticity confinement force fields (as `lbm`).
     pub vorticity: Duration,
-    /// Smoke: read back velocity (sampler) and advect.
+    /// Smoke advection (as `lbm`).
     pub smoke: Duration,
+    /// Handing the step to the device and waiting for the step before
+    /// ([`lbm_core::backend::Backend::submit`]; zero on the CPU).
+    pub device: Duration,
     /// Rendering: resample, light volume, rays, PNG encoding.
     pub render: Duration,
     /// CSV and VTK output.
@@ -106,6 +112,57 @@ pub struct RunSummary {
     pub files: Vec<PathBuf>,
     /// Whether the run was stopped early (Ctrl-C or error).
     pub interrupted: bool,
+    /// What a device backend counted over the steps (`None` on the CPU).
+    pub device: Option<DeviceReport>,
+}
+
+/// Submissions and transfers of a device backend over a run's steps
+/// (set-up excluded), with the outputs that explain the read-backs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DeviceReport {
+    /// Counted from the end of set-up to the end of the run.
+    pub counters: DeviceCounters,
+    /// Coarse steps over which they were counted.
+    pub steps: u64,
+    /// Frames rendered in that time.
+    pub frames: u64,
+    /// Instability checks in that time (every grid's reduction per check).
+    pub checks: u64,
+}
+
+impl DeviceReport {
+    /// As a JSON value: totals and per coarse step.
+    pub fn to_json(&self) -> serde_json::Value {
+        let per = |v: u64| if self.steps == 0 { 0.0 } else { v as f64 / self.steps as f64 };
+        let kinds = |m: &std::collections::BTreeMap<String, lbm_core::backend::Transfer>| {
+            let o: serde_json::Map<String, serde_json::Value> = m
+                .iter()
+                .map(|(k, t)| {
+                    (
+                        k.clone(),
+                        serde_json::json!({
+                            "count": t.count,
+                            "bytes": t.bytes,
+                            "bytes_per_step": per(t.bytes),
+                        }),
+                    )
+                })
+                .collect();
+            serde_json::Value::Object(o)
+        };
+        let c = &self.counters;
+        serde_json::json!({
+            "steps": self.steps,
+            "frames": self.frames,
+            "checks": self.checks,
+            "submissions": c.submissions,
+            "submissions_per_step": per(c.submissions),
+            "upload_bytes_per_step": per(c.upload_bytes()),
+            "download_bytes_per_step": per(c.download_bytes()),
+            "uploads": kinds(&c.uploads),
+            "downloads": kinds(&c.downloads),
+        })
+    }
 }
 
 impl RunSummary {
@@ -133,6 +190,7 @@ impl RunSummary {
             "backend": self.backend,
             "files": self.files.len(),
             "interrupted": self.interrupted,
+            "device": self.device.as_ref().map(DeviceReport::to_json),
         })
     }
 }
@@ -188,17 +246,14 @@ struct VtkSeries {
 /// The scene's stages on backend `B`. Stages the scene does not use hold
 /// nothing: no smoke field without sources, no force field without
 /// vorticity confinement, no CSV buffer without that output.
-pub struct Pipeline<B: RefineBackend<Lattice = D3Q19, Real = f32> + 'static>
-where
-    B::Grid: 'static,
-{
+pub struct Pipeline<B: FieldBackend<Lattice = D3Q19, Real = f32>> {
     scene: Scene,
     sim: Refined<B>,
     patch_ids: Vec<PatchId>,
     /// Patch index of each smoke slot: deepest patches first.
     smoke_order: Vec<usize>,
-    smoke: Option<SmokeStage>,
-    renderer: Option<Renderer>,
+    smoke: Option<SmokeStage<B>>,
+    renderer: Option<Renderer<B>>,
     forces: Option<CsvTable>,
     probes: Option<CsvTable>,
     vtk: Option<VtkSeries>,
@@ -213,12 +268,12 @@ where
     render_bytes: u128,
     files: Vec<PathBuf>,
     wall: Duration,
+    /// The device counters at the end of set-up, and the checks since.
+    counters0: Option<DeviceCounters>,
+    checks: u64,
 }
 
-impl<B: RefineBackend<Lattice = D3Q19, Real = f32> + 'static> Pipeline<B>
-where
-    B::Grid: 'static,
-{
+impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
     /// Builds the grids and stages on `backend`. Writes no file.
     pub fn new(backend: B, scene: Scene) -> Result<Self> {
         let params = RunParams { check_every: scene.check_every, ..RunParams::default() };
@@ -249,6 +304,10 @@ where
         let probes =
             scene.probes.as_ref().map(|_| CsvTable::new(dir.join("probes.csv"), "step,probe,x,y,z,rho,ux,uy,uz"));
         let vtk = scene.vtk_every.map(|_| VtkSeries { entries: vec![] });
+        // Set-up (grids, stencils, kernels) goes to the device now; the
+        // counters then hold only what the steps do.
+        sim.backend().submit()?;
+        let counters0 = sim.backend().counters();
         Ok(Self {
             scene,
             sim,
@@ -268,6 +327,8 @@ where
             render_bytes: 0,
             files: vec![],
             wall: Duration::ZERO,
+            counters0,
+            checks: 0,
         })
     }
 
@@ -283,9 +344,9 @@ where
     pub fn has_smoke(&self) -> bool {
         self.smoke.is_some()
     }
-    /// The host smoke stage, if the scene has smoke and it runs on the CPU.
-    pub fn smoke(&self) -> Option<&Smoke> {
-        self.smoke.as_ref().and_then(SmokeStage::cpu)
+    /// The coarse smoke density (downloaded from a device), if the scene has smoke.
+    pub fn smoke_coarse(&self) -> Result<Option<ScalarGrid>> {
+        self.smoke.as_ref().map(|s| s.coarse(self.sim.backend())).transpose()
     }
     /// Stage times so far.
     pub fn times(&self) -> &StageTimes {
@@ -381,7 +442,7 @@ where
             // Coarse first, then the active fine fields in slot order.
             let active: Vec<usize> =
                 self.smoke_order.iter().copied().filter(|&i| self.sim.is_active(self.patch_ids[i])).collect();
-            let b = s.bytes();
+            let b = s.bytes(self.sim.backend());
             let by_patch = b.len() == active.len() + 1;
             for (k, b) in b.into_iter().enumerate() {
                 let name = match k {
@@ -398,28 +459,11 @@ where
         v
     }
 
-    fn solid_masks(&self) -> Vec<Vec<bool>> {
-        let solid = |k: &[u8]| k.iter().map(|&c| lbm_core::grid::CellKind::from_u8(c).is_solid()).collect();
-        let mut m = vec![solid(&self.sim.coarse().geometry().kind)];
-        for id in &self.patch_ids {
-            if let Some(g) = self.sim.patch_geometry(*id) {
-                m.push(solid(&g.kind));
-            }
-        }
-        m
-    }
-
+    /// Each grid's confinement force from its current velocity, computed
+    /// where the grid lives (`h`: the grid's spacing in coarse units).
     fn apply_vorticity(&mut self) -> Result<()> {
         let eps = self.scene.vorticity;
-        let masks = self.solid_masks();
-        let mut k = 0;
-        self.sim.for_each_grid_mut(|b, _id, spec: &GridSpec, grid| {
-            let m = b.macroscopic(grid)?;
-            let periodic = std::array::from_fn(|a| spec.boundaries.periodic_axis(a));
-            let f = confinement_force(spec.dims, &m.u, &masks[k], periodic, eps, spec.spacing);
-            k += 1;
-            b.set_force_field(grid, Some(&f))
-        })
+        self.sim.for_each_grid_mut(|b, _id, spec: &GridSpec, grid| b.vorticity_confinement(grid, eps, spec.spacing))
     }
 
     /// One coarse step through every active stage, then the outputs due.
@@ -431,9 +475,12 @@ where
             self.times.vorticity += t.elapsed();
         }
         let t = Instant::now();
+        let before = self.sim.time();
         self.sim.step()?;
-        self.sim.backend().sync()?;
         self.times.lbm += t.elapsed();
+        if self.scene.check_every > 0 && before / self.scene.check_every != self.sim.time() / self.scene.check_every {
+            self.checks += 1;
+        }
         self.cell_updates += self.cells_per_step();
         if let Some(smoke) = self.smoke.as_mut() {
             let t = Instant::now();
@@ -441,6 +488,11 @@ where
             smoke.step(&self.sim, &ids)?;
             self.times.smoke += t.elapsed();
         }
+        // One submission per coarse step (the outputs below read back and
+        // submit what they record themselves).
+        let t = Instant::now();
+        self.sim.backend().submit()?;
+        self.times.device += t.elapsed();
         self.outputs(false)?;
         self.wall += start.elapsed();
         Ok(())
@@ -568,7 +620,7 @@ where
         let coarse = self.sim.coarse();
         grids.push((GridId::Coarse, self.scene.coarse.clone(), coarse.fields()?, mask(coarse.geometry()), None));
         if let Some(sm) = &self.smoke {
-            grids[0].4 = Some(sm.coarse()?);
+            grids[0].4 = Some(sm.coarse(self.sim.backend())?);
         }
         for (i, id) in self.patch_ids.iter().enumerate() {
             let (Some(spec), Some(grid), Some(geom)) =
@@ -577,7 +629,7 @@ where
                 continue;
             };
             let smoke = match &self.smoke {
-                Some(s) => s.fine(self.smoke_slot(i))?.filter(|g| g.dims == spec.dims),
+                Some(s) => s.fine(self.sim.backend(), self.smoke_slot(i))?.filter(|g| g.dims == spec.dims),
                 None => None,
             };
             grids.push((GridId::Patch(i), spec.clone(), self.sim.backend().macroscopic(grid)?, mask(geom), smoke));
@@ -705,6 +757,9 @@ where
             let f = self.times.frames.max(1) as f64;
             stage_ms.push(("render_per_frame", self.times.render.as_secs_f64() * 1e3 / f));
         }
+        if self.counters0.is_some() {
+            stage_ms.push(("device", per(self.times.device)));
+        }
         stage_ms.push(("output", per(self.times.output)));
         let mass = self.sim.coarse().diagnostics()?.mass;
         let wall = self.wall.as_secs_f64();
@@ -723,7 +778,16 @@ where
             backend: self.sim.backend().name(),
             files: self.files.clone(),
             interrupted,
+            device: self.device_report(),
         })
+    }
+
+    /// The device counters since set-up, with the steps, frames and checks
+    /// that explain them (`None` on a backend that does not count).
+    pub fn device_report(&self) -> Option<DeviceReport> {
+        let now = self.sim.backend().counters()?;
+        let counters = now.since(self.counters0.as_ref()?);
+        Some(DeviceReport { counters, steps: self.sim.time(), frames: self.times.frames, checks: self.checks })
     }
 
     /// Which grid an error names, for messages.

@@ -59,7 +59,8 @@ impl<L, R> CpuBackend<L, R> {
     pub fn threads(&self) -> usize {
         self.pool.as_ref().map_or_else(rayon::current_num_threads, |p| p.current_num_threads())
     }
-    fn run<T: Send>(&self, f: impl FnOnce() -> T + Send) -> T {
+    /// Runs `f` on the backend's pool.
+    pub(crate) fn run<T: Send>(&self, f: impl FnOnce() -> T + Send) -> T {
         match &self.pool {
             Some(p) => p.install(f),
             None => f(),
@@ -175,6 +176,10 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
         }
         grid.force_field = force.map(<[R]>::to_vec);
         Ok(())
+    }
+
+    fn download_force_field(&self, grid: &CpuGrid<R>) -> Result<Option<Vec<R>>> {
+        Ok(grid.force_field.clone())
     }
 
     fn stream_collide(&self, grid: &mut CpuGrid<R>, p: &StepParams<R>) -> Result<()> {

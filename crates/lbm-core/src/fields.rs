@@ -1,0 +1,195 @@
+//! The field stages beside the lattice as backend capabilities: vorticity
+//! confinement, smoke advection and volume rendering.
+//!
+//! [`FieldBackend`] extends [`RefineBackend`] the way `RefineBackend`
+//! extends [`crate::backend::Backend`]: its state (smoke densities, a
+//! resampled volume, the renderer's compiled kernels) lives where the grids
+//! live, and each stage reads the grids there. The scene pipeline is
+//! written once against this trait; with the wgpu backend nothing but the
+//! finished image (and what a caller downloads explicitly) leaves the
+//! device.
+//!
+//! The CPU implementation ([`CpuBackend`] with D3Q19 and f32 populations,
+//! the scene pipeline's configuration) is the reference:
+//! [`crate::vorticity::confinement_force`], [`crate::smoke::Smoke`] advected
+//! with a [`FieldSampler`] of the grids, and [`crate::render::render`].
+
+use crate::backend::Backend;
+use crate::cpu::{CpuBackend, CpuGrid};
+use crate::error::{LbmError, Result};
+use crate::geometry::Shape;
+use crate::grid::GridSpec;
+use crate::lattice::D3Q19;
+use crate::refine::{FieldSampler, RefineBackend};
+use crate::render::{Camera, Image, Light, RenderParams, render};
+use crate::smoke::{ScalarGrid, Smoke, SmokeParams, SmokeSource};
+use crate::vorticity::confinement_force;
+
+/// Vorticity confinement, smoke and rendering where the backend's grids live.
+pub trait FieldBackend: RefineBackend {
+    /// Smoke densities: a coarse field over the domain and one fine field
+    /// per active patch slot.
+    type Smoke: Send;
+    /// A density volume resampled on a regular grid, ready to render.
+    type Volume;
+    /// What rendering keeps between frames (compiled kernels, buffers).
+    type Renderer: Send;
+
+    /// Sets `grid`'s force field to the confinement force `eps h (N x omega)`
+    /// of its current velocity (the velocity with the field it holds now),
+    /// in the grid's lattice units, as [`crate::vorticity::confinement_force`]:
+    /// `h` is the grid's spacing in coarse units, solid cells and cells where
+    /// `|grad|omega||` vanishes get none.
+    fn vorticity_confinement(&self, grid: &mut Self::Grid, eps: f64, h: f64) -> Result<()>;
+
+    /// Zero density on the coarse grid `coarse` with its sources (not yet applied).
+    fn create_smoke(&self, coarse: &GridSpec, sources: Vec<SmokeSource>, params: SmokeParams) -> Result<Self::Smoke>;
+
+    /// Raises the nodes inside each source to its density, on every field.
+    fn smoke_apply_sources(&self, smoke: &mut Self::Smoke) -> Result<()>;
+
+    /// Slot `i` gets the fine field of `patches[i]` (`None`: inactive); a
+    /// new or moved patch is filled from the current blended density, a
+    /// stopped one dropped ([`crate::smoke::Smoke::sync_patches`]).
+    fn smoke_sync_patches(&self, smoke: &mut Self::Smoke, patches: &[Option<GridSpec>]) -> Result<()>;
+
+    /// One semi-Lagrangian step of `dt` coarse steps, then the sources: the
+    /// velocity at a point comes from the first of `patches` (current spec
+    /// and grid, in slot order, deepest first) whose box holds it, else from
+    /// `coarse`.
+    fn smoke_advect(
+        &self,
+        smoke: &mut Self::Smoke,
+        coarse: &Self::Grid,
+        patches: &[(&GridSpec, &Self::Grid)],
+        dt: f64,
+    ) -> Result<()>;
+
+    /// Bytes of density: the coarse field first, then each fine field.
+    fn smoke_bytes(&self, smoke: &Self::Smoke) -> Vec<usize>;
+
+    /// The coarse density (downloaded where it is on a device).
+    fn smoke_coarse(&self, smoke: &Self::Smoke) -> Result<ScalarGrid>;
+
+    /// The fine density of slot `slot`, if that patch is active.
+    fn smoke_fine(&self, smoke: &Self::Smoke, slot: usize) -> Result<Option<ScalarGrid>>;
+
+    /// The blended density on a regular grid over the domain at `spacing`.
+    fn smoke_resample(&self, smoke: &Self::Smoke, spacing: f64) -> Result<Self::Volume>;
+
+    /// A host density as a volume of this backend.
+    fn upload_volume(&self, grid: &ScalarGrid) -> Result<Self::Volume>;
+
+    /// Bytes of a volume's density.
+    fn volume_bytes(&self, volume: &Self::Volume) -> usize;
+
+    /// The renderer (kernels compiled now on a device).
+    fn create_renderer(&self) -> Result<Self::Renderer>;
+
+    /// Renders `volume` with `obstacles` ([`crate::render::render`]): light
+    /// volume, then one ray per pixel; returns the image on the host.
+    fn render(
+        &self,
+        renderer: &mut Self::Renderer,
+        volume: &Self::Volume,
+        obstacles: &[Shape],
+        camera: &Camera,
+        light: &Light,
+        params: &RenderParams,
+    ) -> Result<Image>;
+}
+
+/// The rayon reference (the scene pipeline's D3Q19 / f32 configuration).
+impl FieldBackend for CpuBackend<D3Q19, f32> {
+    type Smoke = Smoke;
+    type Volume = ScalarGrid;
+    type Renderer = ();
+
+    fn vorticity_confinement(&self, grid: &mut CpuGrid<f32>, eps: f64, h: f64) -> Result<()> {
+        let m = self.macroscopic(grid)?;
+        let spec = grid.spec();
+        let solid: Vec<bool> =
+            grid.geometry().kind.iter().map(|&k| crate::grid::CellKind::from_u8(k).is_solid()).collect();
+        let periodic = std::array::from_fn(|a| spec.boundaries.periodic_axis(a));
+        let f = self.run(|| confinement_force(spec.dims, &m.u, &solid, periodic, eps, h));
+        self.set_force_field(grid, Some(&f))
+    }
+
+    fn create_smoke(&self, coarse: &GridSpec, sources: Vec<SmokeSource>, params: SmokeParams) -> Result<Smoke> {
+        Ok(Smoke::new(coarse, sources, params))
+    }
+
+    fn smoke_apply_sources(&self, smoke: &mut Smoke) -> Result<()> {
+        self.run(|| smoke.apply_sources());
+        Ok(())
+    }
+
+    fn smoke_sync_patches(&self, smoke: &mut Smoke, patches: &[Option<GridSpec>]) -> Result<()> {
+        self.run(|| smoke.sync_patches(patches));
+        Ok(())
+    }
+
+    fn smoke_advect(
+        &self,
+        smoke: &mut Smoke,
+        coarse: &CpuGrid<f32>,
+        patches: &[(&GridSpec, &CpuGrid<f32>)],
+        dt: f64,
+    ) -> Result<()> {
+        let mut grids = Vec::with_capacity(patches.len() + 1);
+        for (spec, g) in patches {
+            if spec.dims != g.dims() {
+                return Err(LbmError::Backend(format!(
+                    "smoke advect: patch spec {:?} does not match its grid {:?}",
+                    spec.dims,
+                    g.dims()
+                )));
+            }
+            grids.push(((*spec).clone(), self.macroscopic(g)?));
+        }
+        grids.push((coarse.spec().clone(), self.macroscopic(coarse)?));
+        let sampler = FieldSampler::new(grids);
+        self.run(|| smoke.advect(|p| sampler.sample(p).1, dt));
+        Ok(())
+    }
+
+    fn smoke_bytes(&self, smoke: &Smoke) -> Vec<usize> {
+        smoke.bytes()
+    }
+
+    fn smoke_coarse(&self, smoke: &Smoke) -> Result<ScalarGrid> {
+        Ok(smoke.coarse().clone())
+    }
+
+    fn smoke_fine(&self, smoke: &Smoke, slot: usize) -> Result<Option<ScalarGrid>> {
+        Ok(smoke.fine(slot).cloned())
+    }
+
+    fn smoke_resample(&self, smoke: &Smoke, spacing: f64) -> Result<ScalarGrid> {
+        Ok(self.run(|| smoke.resample(spacing)))
+    }
+
+    fn upload_volume(&self, grid: &ScalarGrid) -> Result<ScalarGrid> {
+        Ok(grid.clone())
+    }
+
+    fn volume_bytes(&self, volume: &ScalarGrid) -> usize {
+        volume.bytes()
+    }
+
+    fn create_renderer(&self) -> Result<()> {
+        Ok(())
+    }
+
+    fn render(
+        &self,
+        _: &mut (),
+        volume: &ScalarGrid,
+        obstacles: &[Shape],
+        camera: &Camera,
+        light: &Light,
+        params: &RenderParams,
+    ) -> Result<Image> {
+        Ok(self.run(|| render(volume, obstacles, camera, light, params)))
+    }
+}
