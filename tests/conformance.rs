@@ -575,6 +575,41 @@ fn periodic_box_run<B: Lbm>(b: &B, c: Collision) {
     assert!((got.diag.mass - m0).abs() < 1e-6 * cells);
 }
 
+/// Steps whose parameters change from one step to the next, recorded
+/// without a read-back in between: on a backend that records commands and
+/// submits them together, each step must see its own uniform (a write
+/// between two recorded dispatches keeps its place), not the last one
+/// written before the submission. Five steps of different omega and force,
+/// then one read-back; the one-step bound per step.
+fn steps_with_changing_parameters<B: Lbm>(b: &B) {
+    let cpu = reference();
+    let setup = Setup { seed: 31, ..Setup::new(spec(channel(FaceBc::Outflow))) };
+    let mut g = setup.grid(b);
+    let mut r = setup.grid(&cpu);
+    let params = [
+        StepParams { omega: 1.25, force: [0.0; 3] },
+        StepParams { omega: 1.7, force: [2e-4, 0.0, 0.0] },
+        StepParams { omega: 0.9, force: [0.0, -3e-4, 1e-4] },
+        StepParams { omega: 1.7, force: [0.0; 3] },
+        StepParams { omega: 1.1, force: [1e-4, 1e-4, 0.0] },
+    ];
+    for p in &params {
+        b.stream_collide(&mut g, p).expect("stream_collide");
+        cpu.stream_collide(&mut r, p).expect("stream_collide (cpu)");
+    }
+    compare_reports("five steps, each with its own omega and force", &report(b, &g), &report(&cpu, &r), run_tol(5));
+    // The same steps with the last parameters throughout differ clearly, so
+    // a backend that applied only the last uniform would fail above.
+    let mut last = setup.grid(&cpu);
+    for _ in &params {
+        cpu.stream_collide(&mut last, &params[4]).expect("stream_collide (cpu)");
+    }
+    let (a, z) = (report(&cpu, &r).f, report(&cpu, &last).f);
+    let d = a.iter().zip(&z).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    println!("the same five steps at the last parameters differ by up to {d:.3e}");
+    assert!(d > 100.0 * run_tol(5).abs as f32);
+}
+
 fn periodic_box_100_steps<B: Lbm>(b: &B) {
     periodic_box_run(b, Collision::Bgk);
 }
@@ -681,7 +716,7 @@ macro_rules! conformance_suite {
             obstacle_forces_match,
             refill_uncovered_cells, refill_leaves_out_pending_neighbours, periodic_box_100_steps, periodic_box_100_steps_other_models,
             channel_sphere_200_steps, moving_sphere_run,
-            large_grid_split, rejects_bad_input,
+            large_grid_split, rejects_bad_input, steps_with_changing_parameters,
         );
     };
     (@tests $backend:expr; $($name:ident),* $(,)?) => {

@@ -2,6 +2,8 @@
 #![warn(missing_docs)]
 
 mod accuracy;
+#[cfg(feature = "gpu")]
+mod device_bench;
 mod plot;
 mod stability;
 
@@ -55,6 +57,10 @@ enum Cmd {
     Accuracy(accuracy::Args),
     /// Stability map over (tau, inlet velocity) for each collision model and refinement ratio.
     Stability(stability::Args),
+    /// One markdown table of the wgpu backend on this adapter: copy bandwidth,
+    /// uniform MLUPS, the Fig. 5 scene, CPU vs GPU (benches/device.sh runs it).
+    #[cfg(feature = "gpu")]
+    BenchDevice(device_bench::Args),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -84,6 +90,8 @@ fn main() -> ExitCode {
         Cmd::Run { scene, backend, out, steps, json } => run(scene, backend, out, steps, json),
         Cmd::Accuracy(a) => accuracy::run(a),
         Cmd::Stability(a) => stability::run(a),
+        #[cfg(feature = "gpu")]
+        Cmd::BenchDevice(a) => device_bench::run(a),
     }
 }
 

@@ -49,6 +49,7 @@ mod context;
 mod fields;
 mod grid;
 pub mod kernels;
+mod probe;
 mod refine;
 mod render;
 pub mod shader;
@@ -60,6 +61,7 @@ pub use context::GpuOptions;
 pub use grid::GpuGrid;
 /// naga, as used to validate the shaders (same version as wgpu's).
 pub use naga;
+pub use probe::{AdapterReport, CopyBandwidth};
 pub use refine::GpuFace;
 pub use render::{GpuRenderer, GpuShape, GpuVolume, LightSlice, RenderUniform};
 pub use smoke::{GpuSmoke, SmokeField, SmokeUniform};

@@ -168,6 +168,10 @@ pub const VORTICITY: ShaderFile = ShaderFile {
     deps: &[],
 };
 
+/// `shaders/copy.wgsl`: the device benchmark's bandwidth probe.
+pub const COPY: ShaderFile =
+    ShaderFile { path: "shaders/copy.wgsl", text: include_str!("../../../shaders/copy.wgsl"), fields: &[], deps: &[] };
+
 /// `shaders/shared/shapes.wgsl`: obstacle and source shapes (`Shape`). Not a stage.
 pub const SHAPES_SHARED: ShaderFile = ShaderFile {
     path: "shaders/shared/shapes.wgsl",
@@ -206,7 +210,7 @@ pub const RENDER_RAYS: ShaderFile = ShaderFile {
 };
 
 /// Every stage file, for validation.
-pub const FILES: [ShaderFile; 14] = [
+pub const FILES: [ShaderFile; 15] = [
     STREAM_COLLIDE,
     MACROSCOPIC,
     DIAGNOSTICS,
@@ -218,6 +222,7 @@ pub const FILES: [ShaderFile; 14] = [
     REFINE_FILL,
     REFINE_SHIFT,
     VORTICITY,
+    COPY,
     SMOKE_ADVECT,
     RENDER_LIGHT,
     RENDER_RAYS,
