@@ -70,8 +70,40 @@ enum BackendArg {
     Auto,
 }
 
+/// Mesa's Vulkan driver probes for a Wayland display when it loads, and
+/// libwayland prints `error: XDG_RUNTIME_DIR is invalid or not set` twice
+/// on every GPU or auto run of a headless machine although nothing failed.
+/// `lbm` opens no window: where the variable is unset or not a folder, it
+/// points it at a private folder in the temporary directory (returned, and
+/// removed when the command ends).
+fn quiet_display_probe() -> Option<PathBuf> {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| std::path::Path::new(&d).is_dir()) {
+        return None;
+    }
+    let dir = std::env::temp_dir().join(format!("lbm-runtime-{}", std::process::id()));
+    let made = {
+        use std::os::unix::fs::DirBuilderExt;
+        std::fs::DirBuilder::new().mode(0o700).recursive(true).create(&dir)
+    };
+    if made.is_ok() {
+        // SAFETY: called first thing in main, before any thread exists, so
+        // no other thread reads or writes the environment concurrently.
+        unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+        return Some(dir);
+    }
+    None
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let runtime = quiet_display_probe();
+    let code = command(Cli::parse());
+    if let Some(d) = runtime {
+        let _ = std::fs::remove_dir_all(d);
+    }
+    code
+}
+
+fn command(cli: Cli) -> ExitCode {
     match cli.cmd {
         Cmd::Check { scene } => match Scene::load(&scene) {
             Ok(s) => {
@@ -124,6 +156,16 @@ fn print_plan(s: &Scene) {
     }
     let stages: Vec<&str> = s.stages().iter().map(|x| x.name()).collect();
     eprintln!("  stages: {}", stages.join(", "));
+    let items = lbm_scene::budget::estimate(s);
+    let total: u128 = items.iter().map(|i| i.bytes).sum();
+    let limit = lbm_scene::budget::available().map_or("no limit known".to_string(), |(b, src)| {
+        format!("{:.2} GiB allowed, {src}", lbm_scene::budget::gib(b))
+    });
+    eprintln!(
+        "  memory: {:.1} MiB estimated ({limit}); largest: {}",
+        total as f64 / (1u64 << 20) as f64,
+        items.first().map_or(String::new(), |i| format!("{} {:.1} MiB", i.what, i.bytes as f64 / (1u64 << 20) as f64))
+    );
     for w in &s.warnings {
         eprintln!("  {w}");
     }
@@ -158,16 +200,16 @@ fn run(path: PathBuf, backend: Option<BackendArg>, out: Option<PathBuf>, steps: 
     eprintln!("{}", path.display());
     print_plan(&scene);
     match choice {
-        BackendChoice::Cpu => go(CpuBackend::<D3Q19, f32>::new(), scene, json),
+        BackendChoice::Cpu => go(CpuBackend::<D3Q19, f32>::new(), scene, json, &path),
         BackendChoice::Gpu => match open_gpu() {
-            Ok(g) => go_gpu(g, scene, json),
+            Ok(g) => go_gpu(g, scene, json, &path),
             Err(e) => {
                 eprintln!("error: backend = gpu: {e}");
                 ExitCode::from(2)
             }
         },
         BackendChoice::Auto => match open_gpu() {
-            Ok(g) if !is_software(&g) => go_gpu(g, scene, json),
+            Ok(g) if !is_software(&g) => go_gpu(g, scene, json, &path),
             Ok(g) => {
                 eprintln!(
                     "backend auto: the only adapter, {}, is a software rasteriser, slower than the CPU backend; \
@@ -175,11 +217,11 @@ fn run(path: PathBuf, backend: Option<BackendArg>, out: Option<PathBuf>, steps: 
                     g.name()
                 );
                 drop(g);
-                go(CpuBackend::<D3Q19, f32>::new(), scene, json)
+                go(CpuBackend::<D3Q19, f32>::new(), scene, json, &path)
             }
             Err(e) => {
                 eprintln!("backend auto: no GPU ({e}); using the CPU");
-                go(CpuBackend::<D3Q19, f32>::new(), scene, json)
+                go(CpuBackend::<D3Q19, f32>::new(), scene, json, &path)
             }
         },
     }
@@ -206,34 +248,73 @@ fn is_software(g: &Gpu) -> bool {
     ["llvmpipe", "lavapipe", "swiftshader", "softpipe"].iter().any(|s| n.contains(s))
 }
 
-fn go_gpu(g: Gpu, scene: Scene, json: bool) -> ExitCode {
-    go(g, scene, json)
+fn go_gpu(g: Gpu, scene: Scene, json: bool, path: &std::path::Path) -> ExitCode {
+    go(g, scene, json, path)
 }
 
-fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(backend: B, scene: Scene, json: bool) -> ExitCode {
+/// A failed run's exit: the message on stderr and, with `--json`, a JSON
+/// object on stdout (so a script reading stdout always gets one).
+fn failed(json: bool, code: u8, message: &str, steps: u64, files: usize) -> ExitCode {
+    eprintln!("error: {message}");
+    if json {
+        let v = serde_json::json!({ "ok": false, "exit_code": code, "error": message, "steps": steps, "files": files });
+        println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+    }
+    ExitCode::from(code)
+}
+
+fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(
+    backend: B,
+    scene: Scene,
+    json: bool,
+    path: &std::path::Path,
+) -> ExitCode {
     let name = backend.name();
     let steps = scene.steps;
     let mut pipe = match Pipeline::new(backend, scene) {
         Ok(p) => p,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return failed(json, 2, &e.to_string(), 0, 0),
     };
     // Only now, with every check passed, touch the output folder.
-    if let Err(e) = pipe.scene().prepare_output() {
-        for p in &e.problems {
-            eprintln!("error: {p}");
+    match pipe.scene().prepare_output() {
+        Ok(cleared) if !cleared.is_empty() => {
+            eprintln!(
+                "  cleared {} file(s) of the run before (listed in its {})",
+                cleared.len(),
+                lbm_scene::manifest::MANIFEST
+            )
         }
-        return ExitCode::from(2);
+        Ok(_) => {}
+        Err(e) => {
+            let msg: Vec<String> = e.problems.iter().map(|p| p.to_string()).collect();
+            return failed(json, 2, &msg.join("; "), 0, 0);
+        }
     }
+    let dir = pipe.scene().out_dir.clone();
+    let command: Vec<String> = std::env::args().collect();
+    let hash = pipe.scene().hash();
+    let manifest = |pipe: &Pipeline<B>, state: &str, files: &[PathBuf]| {
+        let m = lbm_scene::manifest::Manifest {
+            scene_hash: hash.clone(),
+            scene: path,
+            command: command.clone(),
+            steps: pipe.time(),
+            state,
+            files,
+        };
+        if let Err(e) = lbm_scene::manifest::write_manifest(&dir, &m) {
+            eprintln!("warning: cannot write {}: {e}", dir.join(lbm_scene::manifest::MANIFEST).display());
+        }
+    };
+    manifest(&pipe, "running", &[]);
     eprintln!("  backend: {name}");
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
-        // A second Ctrl-C while the first is being honoured is ignored; the step finishes.
+        // SIGINT, SIGTERM and SIGHUP: the current step finishes, the outputs
+        // are completed; a second signal while the first is honoured is ignored.
         if let Err(e) = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst)) {
-            eprintln!("warning: Ctrl-C handler not installed: {e}");
+            eprintln!("warning: signal handler not installed: {e}");
         }
     }
     let bar = ProgressBar::new(steps);
@@ -262,6 +343,13 @@ fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(backend: B, scene: Scene, js
         }
     }
     bar.finish_and_clear();
+    // The final state is checked whatever check_every is.
+    if error.is_none()
+        && !interrupted
+        && let Err(e) = pipe.check_final()
+    {
+        error = Some(e);
+    }
     if let Some(e @ lbm_core::error::LbmError::Unstable { .. }) = &error {
         match pipe.write_failure_snapshot(e) {
             Ok(paths) => {
@@ -272,16 +360,24 @@ fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(backend: B, scene: Scene, js
         }
     }
     if interrupted {
-        eprintln!("stopped by Ctrl-C after step {}; keeping the outputs written so far", pipe.time());
+        eprintln!(
+            "stopped by a signal (Ctrl-C, SIGTERM or SIGHUP) after step {}; keeping the outputs written so far",
+            pipe.time()
+        );
     }
     let summary = pipe.finish(interrupted || error.is_some());
+    let files = match &summary {
+        Ok(s) => s.files.clone(),
+        Err(_) => vec![],
+    };
     if let Some(e) = error {
-        eprintln!("error: {e}");
+        manifest(&pipe, "failed", &files);
         eprintln!("outputs written before the failure are kept in {}", pipe.scene().out_dir.display());
-        return ExitCode::from(1);
+        return failed(json, 1, &e.to_string(), pipe.time(), files.len());
     }
     match summary {
         Ok(s) => {
+            manifest(&pipe, if interrupted { "interrupted" } else { "complete" }, &s.files);
             print_summary(&s);
             if json {
                 println!("{}", serde_json::to_string_pretty(&s.to_json()).unwrap_or_default());
@@ -289,8 +385,8 @@ fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(backend: B, scene: Scene, js
             if interrupted { ExitCode::from(130) } else { ExitCode::SUCCESS }
         }
         Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(1)
+            manifest(&pipe, "failed", &files);
+            failed(json, 1, &e.to_string(), pipe.time(), 0)
         }
     }
 }

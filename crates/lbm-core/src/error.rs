@@ -79,6 +79,14 @@ pub enum LbmError {
         /// Actual length.
         got: usize,
     },
+    /// An output file could not be written (the path and the OS's reason).
+    #[error("cannot write {path}: {reason}")]
+    Output {
+        /// The file.
+        path: String,
+        /// What the OS said.
+        reason: String,
+    },
     /// A failure inside a device backend (adapter, shader, transfer).
     #[error("backend: {0}")]
     Backend(String),

@@ -175,7 +175,7 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
                 if !p.t.is_finite() || p.t < 0.0 || !p.offset.iter().all(|c| c.is_finite()) {
                     return Err(invalid(
                         "obstacle waypoints",
-                        format!("{p:?}"),
+                        format!("waypoint {j}: t = {}, offset {:?}", p.t, p.offset),
                         "times and offsets must be finite, t >= 0",
                     ));
                 }
@@ -196,7 +196,7 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
             Shape::Cuboid { min, max } => (0..3).all(|a| min[a] <= max[a]),
         };
         if !ok {
-            return Err(invalid("obstacle shape", format!("{:?}", o.shape), "radius must be positive, min <= max"));
+            return Err(invalid("obstacle shape", o.shape.to_string(), "radius must be positive, min <= max"));
         }
         // A path is checked at every waypoint (the domain is a box, so the
         // segments between stay inside too); a constant velocity at t = 0.
@@ -211,11 +211,22 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
                 lo[a] >= spec.origin[a] - 0.5 * spec.spacing && hi[a] <= top + 0.5 * spec.spacing
             });
             if !inside {
-                return Err(LbmError::ObstacleOutside { index: i, what: format!("{shape:?}"), dims: d });
+                return Err(LbmError::ObstacleOutside { index: i, what: shape.to_string(), dims: d });
             }
         }
     }
     Ok(())
+}
+
+impl std::fmt::Display for Shape {
+    /// `sphere at [x, y, z], radius r` or `box [x0, y0, z0] to [x1, y1, z1]`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = |p: [f64; 3]| format!("[{}, {}, {}]", p[0], p[1], p[2]);
+        match self {
+            Shape::Sphere { center, radius } => write!(f, "sphere at {}, radius {radius}", v(*center)),
+            Shape::Cuboid { min, max } => write!(f, "box {} to {}", v(*min), v(*max)),
+        }
+    }
 }
 
 /// Per-cell geometry of one grid: kinds, which obstacle a solid belongs to,

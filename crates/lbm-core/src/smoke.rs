@@ -20,7 +20,8 @@ use crate::grid::{Dims, GridSpec};
 /// (Fedkiw, Stam and Jensen 2001). Slopes are central differences, set to
 /// zero where they disagree in sign with `f[2] - f[1]` and limited to three
 /// times it (Fritsch-Carlson), which makes the cubic monotone on the
-/// interval: the result never leaves `[min(f1, f2), max(f1, f2)]`.
+/// interval: the result never leaves `[min(f1, f2), max(f1, f2)]`. NaN in
+/// (or infinite data that makes the cubic NaN) gives NaN out, never a panic.
 #[inline]
 pub fn mono_cubic(f: [f64; 4], t: f64) -> f64 {
     let delta = f[2] - f[1];
@@ -39,7 +40,12 @@ pub fn mono_cubic(f: [f64; 4], t: f64) -> f64 {
     let a2 = 3.0 * delta - 2.0 * d1 - d2;
     let v = f[1] + t * (d1 + t * (a2 + t * a3));
     // Exact arithmetic stays in range; clamp only the last-bit round-off.
+    // A non-finite input (a blown-up run) gives NaN, for the instability
+    // check to report, instead of a clamp with NaN bounds.
     let (lo, hi) = if f[1] <= f[2] { (f[1], f[2]) } else { (f[2], f[1]) };
+    if lo.is_nan() || hi.is_nan() || v.is_nan() {
+        return f64::NAN;
+    }
     v.clamp(lo, hi)
 }
 
@@ -345,5 +351,31 @@ impl Smoke {
             (0..dims.cells()).into_par_iter().map(|c| self.density_at(g.position(dims.coords(c))) as f32).collect();
         g.data = vals;
         g
+    }
+}
+
+#[cfg(test)]
+mod nan_tests {
+    use super::*;
+
+    /// A blown-up run's NaN and infinite densities pass through the smoke
+    /// stage as NaN (for the instability check to report) instead of
+    /// panicking in a clamp with NaN bounds (issue 14, defect 1).
+    #[test]
+    fn mono_cubic_passes_nan_through() {
+        for f in [
+            [f64::NAN, 0.0, 1.0, 2.0],
+            [0.0, f64::NAN, 1.0, 2.0],
+            [0.0, 1.0, f64::NAN, 2.0],
+            [0.0, f64::INFINITY, f64::NEG_INFINITY, 2.0],
+        ] {
+            let v = mono_cubic(f, 0.5);
+            println!("{f:?} -> {v}");
+            assert!(v.is_nan() || v.is_finite(), "{f:?}");
+        }
+        assert!(mono_cubic([0.0, 1.0, f64::NAN, 2.0], 0.5).is_nan());
+        assert!(mono_cubic([0.0, 1.0, 2.0, 3.0], f64::NAN).is_nan());
+        // Finite data is untouched by the guard.
+        assert_eq!(mono_cubic([0.0, 1.0, 2.0, 3.0], 0.5), 1.5);
     }
 }

@@ -129,6 +129,27 @@ pub struct FaceDef {
     pub rho: Option<f64>,
 }
 
+impl std::fmt::Display for FaceDef {
+    /// As the user writes it: `{ type = "inlet", velocity = [0.05, 0, 0] }`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let kind = match self.kind {
+            FaceKind::Periodic => "periodic",
+            FaceKind::Wall => "wall",
+            FaceKind::Inlet => "inlet",
+            FaceKind::Outflow => "outflow",
+            FaceKind::PressureOutlet => "pressure_outlet",
+        };
+        write!(f, "{{ type = \"{kind}\"")?;
+        if let Some(v) = self.velocity {
+            write!(f, ", velocity = [{}, {}, {}]", v[0], v[1], v[2])?;
+        }
+        if let Some(r) = self.rho {
+            write!(f, ", rho = {r}")?;
+        }
+        write!(f, " }}")
+    }
+}
+
 impl FaceDef {
     pub(crate) fn to_bc(&self) -> Result<FaceBc, String> {
         let no = |what: &str, set: bool| {
@@ -215,16 +236,6 @@ impl ShapeDef {
                 }
                 Ok(Shape::Cuboid { min, max })
             }
-        }
-    }
-    pub(crate) fn describe(&self) -> String {
-        match self.shape {
-            ShapeKind::Sphere => format!(
-                "sphere centre {:?} radius {:?}",
-                self.center.unwrap_or_default(),
-                self.radius.unwrap_or_default()
-            ),
-            ShapeKind::Box => format!("box {:?}..{:?}", self.min.unwrap_or_default(), self.max.unwrap_or_default()),
         }
     }
 }

@@ -23,6 +23,8 @@ mod file;
 pub mod output;
 mod pipeline;
 
+pub mod budget;
+pub mod manifest;
 pub use file::*;
 pub use pipeline::{DeviceReport, PatchReport, Pipeline, RunSummary, Stage, StageTimes};
 
@@ -74,6 +76,26 @@ impl std::error::Error for SceneError {}
 
 fn problem(key: impl Into<String>, value: impl fmt::Display, reason: impl Into<String>) -> Problem {
     Problem { key: key.into(), value: value.to_string(), reason: reason.into() }
+}
+
+/// Largest `vorticity.strength` a scene may ask for (see the check's reason).
+pub const MAX_VORTICITY: f64 = 0.5;
+
+/// `[x, y, z]` as the user writes it.
+fn format_vec(v: [f64; 3]) -> String {
+    format!("[{}, {}, {}]", v[0], v[1], v[2])
+}
+
+/// What a core error says is wrong, without its own field prefix (the
+/// scene's problem names the key the user wrote instead).
+fn reason_of(e: &lbm_core::error::LbmError) -> String {
+    match e {
+        lbm_core::error::LbmError::InvalidParameter { reason, .. } => reason.clone(),
+        lbm_core::error::LbmError::GridSize { bytes, gib, reason, .. } => {
+            format!("needs {bytes} bytes ({gib:.2} GiB): {reason}")
+        }
+        other => other.to_string(),
+    }
 }
 
 /// A patch as the driver takes it.
@@ -200,17 +222,28 @@ impl Scene {
         s
     }
 
-    /// Checks that the output folder can be written: creates it if missing
-    /// (parents included) and writes and removes a probe file. Call it only
-    /// once every other check passed, so a bad scene leaves nothing behind.
-    pub fn prepare_output(&self) -> Result<(), SceneError> {
-        let fail = |e: std::io::Error| SceneError {
-            problems: vec![problem("output.dir", self.out_dir.display(), format!("cannot write there: {e}"))],
-        };
-        std::fs::create_dir_all(&self.out_dir).map_err(fail)?;
+    /// Makes the output folder ready and checks it can be written: creates
+    /// it if missing (parents included), removes the files of the run before
+    /// (those its `lbm-run.json` lists; returned), refuses a folder holding
+    /// run outputs no manifest lists, and writes and removes a probe file.
+    /// Call it only once every other check passed, so a bad scene leaves
+    /// nothing behind.
+    pub fn prepare_output(&self) -> Result<Vec<PathBuf>, SceneError> {
+        let fail =
+            |reason: String| SceneError { problems: vec![problem("output.dir", self.out_dir.display(), reason)] };
+        let cleared = manifest::prepare_folder(&self.out_dir).map_err(fail)?;
         let probe = self.out_dir.join(".lbm-write-test");
-        std::fs::write(&probe, b"").map_err(fail)?;
-        std::fs::remove_file(&probe).map_err(fail)
+        let io = |e: std::io::Error| fail(format!("cannot write there: {e}"));
+        std::fs::write(&probe, b"").map_err(io)?;
+        std::fs::remove_file(&probe).map_err(io)?;
+        Ok(cleared)
+    }
+
+    /// Hash of the checked scene, for the run manifest: FNV-1a 64 of its
+    /// canonical form, output folder left out.
+    pub fn hash(&self) -> String {
+        let canon = Scene { out_dir: PathBuf::new(), ..self.clone() };
+        format!("{:016x}", manifest::fnv1a64(format!("{canon:?}").as_bytes()))
     }
 }
 
@@ -231,31 +264,60 @@ impl SceneFile {
         }
         let dims = Dims::new(size[0].max(3), size[1].max(3), size[2].max(3));
 
-        // Relaxation time.
+        // Relaxation time. Each problem names the key that produced it.
         let f = &self.fluid;
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        let mut tau_key = "fluid.viscosity";
         let (tau, tau_note) = match (f.viscosity, f.reynolds) {
             (Some(nu), None) => (3.0 * nu + 0.5, format!("tau = {:.4} from viscosity {nu}", 3.0 * nu + 0.5)),
-            (None, Some(re)) => match (f.length, f.velocity) {
-                (Some(l), Some(u)) if re > 0.0 => {
-                    let nu = u * l / re;
-                    (
-                        3.0 * nu + 0.5,
-                        format!("tau = {:.4} from Re = {re} (U = {u}, L = {l}: nu = {nu:.5})", 3.0 * nu + 0.5),
-                    )
+            (None, Some(re)) => {
+                tau_key = "fluid.reynolds";
+                let mut ok = true;
+                if !positive(re) {
+                    p.push(problem("fluid.reynolds", re, "must be positive and finite"));
+                    ok = false;
                 }
-                (Some(_), Some(_)) => {
-                    p.push(problem("fluid.reynolds", re, "must be positive"));
-                    (1.0, String::new())
+                if let Some(u) = f.velocity {
+                    if !positive(u) {
+                        p.push(problem("fluid.velocity", u, "a speed in lattice units: must be positive and finite"));
+                        ok = false;
+                    } else if u >= lbm_core::grid::CS {
+                        p.push(problem(
+                            "fluid.velocity",
+                            u,
+                            format!(
+                                "Mach {:.2}: at or above the lattice speed of sound (0.577); keep it below 0.1 (Mach 0.17)",
+                                u / lbm_core::grid::CS
+                            ),
+                        ));
+                        ok = false;
+                    }
                 }
-                _ => {
-                    p.push(problem(
-                        "fluid.reynolds",
-                        re,
-                        "needs fluid.length and fluid.velocity (lattice units) to give a viscosity",
-                    ));
-                    (1.0, String::new())
+                if let Some(l) = f.length
+                    && !positive(l)
+                {
+                    p.push(problem("fluid.length", l, "must be positive and finite (coarse cells)"));
+                    ok = false;
                 }
-            },
+                match (f.length, f.velocity) {
+                    (Some(l), Some(u)) if ok => {
+                        let nu = u * l / re;
+                        (
+                            3.0 * nu + 0.5,
+                            format!("tau = {:.4} from Re = {re} (U = {u}, L = {l}: nu = {nu:.5})", 3.0 * nu + 0.5),
+                        )
+                    }
+                    (Some(_), Some(_)) => (1.0, String::new()),
+                    _ => {
+                        p.push(problem(
+                            "fluid.reynolds",
+                            re,
+                            "needs fluid.length and fluid.velocity (lattice units) to give a viscosity",
+                        ));
+                        (1.0, String::new())
+                    }
+                }
+            }
             (Some(nu), Some(re)) => {
                 p.push(problem("fluid", format!("viscosity = {nu}, reynolds = {re}"), "give one of the two"));
                 (1.0, String::new())
@@ -266,10 +328,23 @@ impl SceneFile {
             }
         };
         if !(tau.is_finite() && tau > 0.5) {
+            let value = match tau_key {
+                "fluid.reynolds" => {
+                    format!("{} (viscosity {}, tau = {tau})", f.reynolds.unwrap_or(f64::NAN), (tau - 0.5) / 3.0)
+                }
+                _ => format!("{} (tau = {tau})", f.viscosity.unwrap_or(f64::NAN)),
+            };
+            p.push(problem(tau_key, value, "tau must be > 0.5: BGK needs a positive viscosity"));
+        } else if (tau as f32) <= 0.5 || 1.0 / (tau as f32) >= 2.0 {
+            // The kernels run in f32: a tau this close to 1/2 is 1/2 there.
+            let given = match tau_key {
+                "fluid.reynolds" => f.reynolds.unwrap_or(f64::NAN),
+                _ => f.viscosity.unwrap_or(f64::NAN),
+            };
             p.push(problem(
-                "fluid.viscosity",
-                format!("{} (tau = {tau})", (tau - 0.5) / 3.0),
-                "tau must be > 0.5: BGK needs a positive viscosity",
+                tau_key,
+                format!("{given} (tau = {tau})"),
+                "tau rounds to 0.5 in f32 (omega = 2): no viscosity is left; lower the Reynolds number or raise the viscosity",
             ));
         }
 
@@ -280,17 +355,40 @@ impl SceneFile {
             let Some(def) = def else { continue };
             let key = format!("boundaries.{}", face.name());
             match def.to_bc() {
-                Ok(bc) => faces[*face as usize] = bc,
-                Err(reason) => p.push(problem(key, format!("{def:?}"), reason)),
+                Ok(bc) => {
+                    if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity } = bc
+                        && let Err(e) = lbm_core::grid::check_velocity("velocity", velocity)
+                    {
+                        p.push(problem(format!("{key}.velocity"), format_vec(velocity), reason_of(&e)));
+                        continue;
+                    }
+                    if let FaceBc::PressureOutlet { rho } = bc
+                        && !positive(rho)
+                    {
+                        p.push(problem(format!("{key}.rho"), rho, "outlet density must be positive and finite"));
+                        continue;
+                    }
+                    faces[*face as usize] = bc;
+                }
+                Err(reason) => p.push(problem(key, def.to_string(), reason)),
             }
         }
         let boundaries = Boundaries { faces };
         let mut coarse = GridSpec::new(dims, tau.max(0.500001), boundaries);
         coarse.force = self.fluid.force.unwrap_or([0.0; 3]);
+        if let Some(force) = self.fluid.force
+            && !force.iter().all(|v| v.is_finite())
+        {
+            p.push(problem("fluid.force", format_vec(force), "must be finite"));
+        }
         if let Err(e) = coarse.validate(19, 4, 3) {
-            // tau was reported above.
-            if !matches!(&e, lbm_core::error::LbmError::InvalidParameter { field: "tau", .. }) {
-                p.push(problem("domain/boundaries", format!("{size:?}"), e.to_string()));
+            // tau was reported above; velocities and densities per face.
+            match &e {
+                lbm_core::error::LbmError::InvalidParameter { field: "tau", .. } => {}
+                lbm_core::error::LbmError::GridSize { .. } => {
+                    p.push(problem("domain.size", format!("{size:?}"), reason_of(&e)))
+                }
+                _ => p.push(problem("boundaries", "", reason_of(&e))),
             }
         }
         let mut warnings = Vec::new();
@@ -324,9 +422,11 @@ impl SceneFile {
                         }
                         (None, v) => Obstacle::moving(shape, v.unwrap_or([0.0; 3])),
                     };
-                    if let Err(e) = validate_obstacles(&coarse, std::slice::from_ref(&ob)) {
-                        let e = e.to_string().replacen("obstacle 0", &format!("obstacle {i}"), 1);
-                        p.push(problem(key.clone(), o.shape_def().describe(), e));
+                    if let Some(pr) = self.obstacle_leaves_domain(&coarse, &key, o, &ob) {
+                        p.push(pr);
+                    } else if let Err(e) = validate_obstacles(&coarse, std::slice::from_ref(&ob)) {
+                        let e = reason_of(&e).replacen("obstacle 0", &format!("obstacle {i}"), 1);
+                        p.push(problem(key.clone(), shape.to_string(), e));
                     }
                     for v in ob.segment_velocities() {
                         warnings.extend(lbm_core::grid::mach_warning(&format!("{key}.velocity"), v));
@@ -356,6 +456,19 @@ impl SceneFile {
                         if !(src.density.is_finite() && src.density > 0.0) {
                             p.push(problem(format!("{key}.density"), src.density, "must be positive"));
                         }
+                        let (lo, hi) = shape.bounds();
+                        if (0..3).any(|a| hi[a] < -0.5 || lo[a] > size[a] as f64 - 0.5) {
+                            p.push(problem(
+                                key.clone(),
+                                shape.to_string(),
+                                format!(
+                                    "lies entirely outside the domain (cells 0..{} x 0..{} x 0..{})",
+                                    size[0] - 1,
+                                    size[1] - 1,
+                                    size[2] - 1
+                                ),
+                            ));
+                        }
                         smoke.push(SmokeSource { shape, density: src.density as f32 });
                     }
                     Err(e) => p.push(e),
@@ -365,6 +478,16 @@ impl SceneFile {
         let vorticity = self.vorticity.as_ref().map_or(0.0, |v| v.strength);
         if !(vorticity.is_finite() && vorticity >= 0.0) {
             p.push(problem("vorticity.strength", vorticity, "must be zero or positive"));
+        } else if vorticity > MAX_VORTICITY {
+            p.push(problem(
+                "vorticity.strength",
+                vorticity,
+                format!(
+                    "above {MAX_VORTICITY}: the confinement force eps h |omega| (|omega| up to about 0.2 per step) \
+                     would add more than 0.1 lattice units of speed per step; 0.2 blew up a 24x14x14 channel past a sphere \
+                     within 150 steps; the shipped scenes use 0.005"
+                ),
+            ));
         }
 
         // Outputs.
@@ -457,7 +580,7 @@ impl SceneFile {
             return Err(SceneError { problems: p });
         }
         coarse.tau = tau;
-        Ok(Scene {
+        let scene = Scene {
             steps: self.steps,
             backend: self.backend,
             coarse,
@@ -475,7 +598,86 @@ impl SceneFile {
             forces_every: out.forces.map(|v| v.every),
             probes,
             warnings,
-        })
+        };
+        // One budget for every allocation the scene implies, before any is made.
+        if let Some((limit, source)) = budget::available() {
+            let items = budget::estimate(&scene);
+            let total: u128 = items.iter().map(|i| i.bytes).sum();
+            if total > limit {
+                let top: Vec<String> =
+                    items.iter().take(3).map(|i| format!("{} {:.2} GiB", i.what, budget::gib(i.bytes))).collect();
+                return Err(SceneError {
+                    problems: vec![problem(
+                        items[0].key.clone(),
+                        format!("{:.2} GiB in all", budget::gib(total)),
+                        format!(
+                            "the scene needs more memory than it may use ({:.2} GiB: {source}); largest: {}",
+                            budget::gib(limit),
+                            top.join(", ")
+                        ),
+                    )],
+                });
+            }
+        }
+        Ok(scene)
+    }
+}
+
+impl SceneFile {
+    /// Whether obstacle `o` (key `key`, built as `ob`) leaves the domain:
+    /// at a waypoint (naming it), or, moving at a constant velocity, before
+    /// the last step (naming the step). `None` when it stays inside.
+    fn obstacle_leaves_domain(&self, coarse: &GridSpec, key: &str, o: &ObstacleDef, ob: &Obstacle) -> Option<Problem> {
+        let d = coarse.dims.arr();
+        let inside = |sh: &Shape| {
+            let (lo, hi) = sh.bounds();
+            (0..3).all(|a| lo[a] >= -0.5 && hi[a] <= d[a] as f64 - 0.5)
+        };
+        let domain =
+            format!("the domain (cells 0..{} x 0..{} x 0..{}, walls half a cell out)", d[0] - 1, d[1] - 1, d[2] - 1);
+        if let Some(w) = &o.waypoints {
+            for (j, q) in w.iter().enumerate() {
+                let c = ob.shape.center();
+                let at = ob.shape.translated(std::array::from_fn(|a| q[a + 1] - c[a]));
+                if q.iter().all(|v| v.is_finite()) && !inside(&at) {
+                    return Some(problem(
+                        format!("{key}.waypoints[{j}]"),
+                        format!("[{}, {}, {}, {}]", q[0], q[1], q[2], q[3]),
+                        format!("puts the obstacle ({at}) outside {domain}"),
+                    ));
+                }
+            }
+            return None;
+        }
+        let v = o.velocity.unwrap_or([0.0; 3]);
+        if !inside(&ob.shape) {
+            return Some(problem(key, ob.shape.to_string(), format!("lies outside {domain}")));
+        }
+        if v.iter().all(|c| c.is_finite()) && v.iter().any(|&c| c != 0.0) {
+            let last = ob.shape.translated(v.map(|c| c * self.steps as f64));
+            if !inside(&last) {
+                // The first whole step at which it is out.
+                let (lo, hi) = ob.shape.bounds();
+                let mut t_out = f64::INFINITY;
+                for a in 0..3 {
+                    if v[a] > 0.0 {
+                        t_out = t_out.min((d[a] as f64 - 0.5 - hi[a]) / v[a]);
+                    } else if v[a] < 0.0 {
+                        t_out = t_out.min((-0.5 - lo[a]) / v[a]);
+                    }
+                }
+                return Some(problem(
+                    format!("{key}.velocity"),
+                    format_vec(v),
+                    format!(
+                        "moves the obstacle out of {domain} after step {} of the run's {} steps",
+                        t_out.floor().max(0.0) as u64,
+                        self.steps
+                    ),
+                ));
+            }
+        }
+        None
     }
 }
 

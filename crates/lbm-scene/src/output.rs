@@ -6,17 +6,24 @@ use std::path::{Path, PathBuf};
 
 use lbm_core::render::Image;
 
-/// Writes `bytes` to `path` via `path.tmp` and a rename.
+/// Writes `bytes` to `path` via `path.tmp` and a rename. On failure the
+/// temporary file is removed (a full disk leaves no truncated `.tmp`) and
+/// `path` keeps what it held before.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
     let tmp = PathBuf::from(tmp);
-    {
+    let write = || -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    };
+    let r = write();
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
     }
-    std::fs::rename(&tmp, path)
+    r
 }
 
 /// Encodes an RGB8 image as PNG and writes it atomically.
@@ -52,6 +59,10 @@ impl CsvTable {
         self.text.push_str(&line);
         self.text.push('\n');
         self.dirty = true;
+    }
+    /// The file it is written to.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
     /// Writes the file if rows were added since the last flush.
     pub fn flush(&mut self) -> std::io::Result<()> {
@@ -120,4 +131,23 @@ pub fn pvd(entries: &[(u64, usize, String)]) -> String {
     }
     s.push_str("</Collection>\n</VTKFile>\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A write that fails (here the rename, onto a folder) leaves no `.tmp`
+    /// behind and the target as it was (issue 14, defect 8).
+    #[test]
+    fn a_failed_write_leaves_no_temporary() {
+        let d = std::env::temp_dir().join(format!("lbm-output-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(d.join("frame.png")).unwrap();
+        let e = write_atomic(&d.join("frame.png"), b"data").unwrap_err();
+        println!("failed as expected: {e}");
+        assert!(!d.join("frame.png.tmp").exists(), "the temporary is removed");
+        assert!(d.join("frame.png").is_dir(), "the target is untouched");
+        let _ = std::fs::remove_dir_all(&d);
+    }
 }

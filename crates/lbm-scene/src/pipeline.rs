@@ -498,8 +498,9 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         Ok(())
     }
 
-    fn io(&self, what: &str, e: std::io::Error) -> LbmError {
-        LbmError::Backend(format!("writing {what} in {}: {e}", self.scene.out_dir.display()))
+    /// A failed write of `path` (`what` it held) as [`LbmError::Output`].
+    fn io(path: &std::path::Path, what: &str, e: std::io::Error) -> LbmError {
+        LbmError::Output { path: path.display().to_string(), reason: format!("{e} (writing {what})") }
     }
 
     fn outputs(&mut self, last: bool) -> Result<()> {
@@ -549,7 +550,7 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
     /// Flushes the CSV tables (atomic rewrite).
     pub fn flush(&mut self) -> Result<()> {
         for t in [self.forces.as_mut(), self.probes.as_mut()].into_iter().flatten() {
-            t.flush().map_err(|e| LbmError::Backend(format!("writing csv: {e}")))?;
+            t.flush().map_err(|e| Self::io(t.path(), "a CSV table", e))?;
         }
         for name in ["forces.csv", "probes.csv"] {
             let p = self.scene.out_dir.join(name);
@@ -582,11 +583,13 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             .unwrap_or(1);
         let shapes: Vec<Shape> = self.scene.obstacles.iter().map(|o| o.shape_at(now as f64)).collect();
         let renderer = self.renderer.as_mut().expect("png stage");
+        // The finest active spacing, capped so the volume stays within the budget.
+        let spacing = crate::budget::render_spacing(self.scene.coarse.dims, ratio);
         let (img, bytes) =
-            renderer.frame(self.sim.backend(), self.smoke.as_ref(), &self.scene, 1.0 / ratio as f64, &shapes, &png)?;
+            renderer.frame(self.sim.backend(), self.smoke.as_ref(), &self.scene, spacing, &shapes, &png)?;
         self.render_bytes = bytes as u128;
         let path = self.scene.out_dir.join(format!("frame_{now:06}.png"));
-        write_png(&path, &img).map_err(|e| self.io("a frame", e))?;
+        write_png(&path, &img).map_err(|e| Self::io(&path, "a frame", e))?;
         self.files.push(path);
         self.times.render += t0.elapsed();
         self.times.frames += 1;
@@ -651,7 +654,7 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             };
             let name = format!("{grid}_{stem}.vti");
             let path = self.scene.out_dir.join(&name);
-            write_atomic(&path, text.as_bytes()).map_err(|e| self.io("vti", e))?;
+            write_atomic(&path, text.as_bytes()).map_err(|e| Self::io(&path, "a VTK snapshot", e))?;
             out.push((part, id, name));
         }
         Ok(out)
@@ -672,7 +675,7 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         let all = series.entries.clone();
         for (file, list) in [("coarse.pvd", coarse), ("grids.pvd", all)] {
             let p = self.scene.out_dir.join(file);
-            write_atomic(&p, pvd(&list).as_bytes()).map_err(|e| self.io("pvd", e))?;
+            write_atomic(&p, pvd(&list).as_bytes()).map_err(|e| Self::io(&p, "a ParaView series", e))?;
             if !self.files.contains(&p) {
                 self.files.push(p);
             }
@@ -726,7 +729,7 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         });
         let p = self.scene.out_dir.join("unstable.json");
         let text = serde_json::to_string_pretty(&doc).unwrap_or_default();
-        write_atomic(&p, text.as_bytes()).map_err(|e| self.io("unstable.json", e))?;
+        write_atomic(&p, text.as_bytes()).map_err(|e| Self::io(&p, "the failure report", e))?;
         let mut paths: Vec<PathBuf> = written.iter().map(|w| self.scene.out_dir.join(&w.2)).collect();
         paths.push(p);
         self.files.extend(paths.iter().cloned());
@@ -788,6 +791,12 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         let now = self.sim.backend().counters()?;
         let counters = now.since(self.counters0.as_ref()?);
         Some(DeviceReport { counters, steps: self.sim.time(), frames: self.times.frames, checks: self.checks })
+    }
+
+    /// The instability check on every grid at the current step: a run that
+    /// ends blown up must fail like one that blows up at a check.
+    pub fn check_final(&mut self) -> Result<()> {
+        self.sim.check_all()
     }
 
     /// Which grid an error names, for messages.

@@ -509,6 +509,13 @@ impl<B: RefineBackend> Refined<B> {
         Ok(())
     }
 
+    /// The instability check on every grid now, the coarse grid first (a
+    /// run's final state, whatever `check_every` is).
+    pub fn check_all(&mut self) -> Result<()> {
+        self.coarse.check()?;
+        self.check_patches()
+    }
+
     /// The instability check on every active patch (the coarse grid checks itself).
     pub fn check_patches(&mut self) -> Result<()> {
         let params = *self.coarse.params();

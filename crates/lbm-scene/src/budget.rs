@@ -1,0 +1,201 @@
+//! One memory budget for everything a scene implies, counted before any
+//! grid is allocated and enforced against the machine's memory by
+//! [`crate::SceneFile::check`] (so `lbm check` and `lbm run` refuse the same
+//! scenes, and `run` allocates nothing for a scene that cannot fit).
+//!
+//! Each item is what the CPU reference allocates (the wgpu backend holds the
+//! same fields on the device and a copy of the geometry on the host), in
+//! f32 populations: per grid two population buffers and the geometry, each
+//! patch's face buffers (and, two-way, its restriction buffer), the
+//! vorticity force fields and the scratch of computing them, the smoke
+//! fields and the velocity the advection samples, the render volume (at
+//! the finest spacing, capped by [`MAX_RENDER_CELLS`]) with its light volume
+//! and the image. Each item names the scene key that sizes it, which is the
+//! key a refusal names.
+
+use lbm_core::grid::{Dims, GridSpec};
+use lbm_core::refine::Coupling;
+
+use crate::Scene;
+
+/// Most cells of the render volume (and of its light volume): 2^24 (256^3), 64 MiB
+/// of f32 each. A finer finest spacing is rendered at the finest spacing
+/// `1/k` (k <= the patches' ratio) whose volume fits; a 512x512 frame does
+/// not resolve more.
+pub const MAX_RENDER_CELLS: u128 = 1 << 24;
+
+/// Geometry per cell: the kind byte, the obstacle id (u16) and, on the GPU,
+/// the packed u32 flags.
+const GEOMETRY_BYTES: u128 = 7;
+/// Transient f64 fields of the CPU's vorticity confinement per cell of the
+/// largest grid: omega (24), |omega| (8), its gradient (24), the per-cell
+/// force (12), the SoA force (12) and the macroscopic fields (16).
+const VORTICITY_SCRATCH_BYTES: u128 = 96;
+/// The CPU smoke advection's sampler per cell of every grid: f64 density
+/// and velocity (32) from the f32 macroscopic fields (16).
+const SAMPLER_BYTES: u128 = 48;
+
+/// One line of the budget.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Item {
+    /// The scene key that sizes it (what a refusal names).
+    pub key: String,
+    /// What it is.
+    pub what: String,
+    /// Bytes.
+    pub bytes: u128,
+}
+
+/// Nodes on the surface of a box of `d` nodes (the interface layout of a
+/// patch: its outer layer).
+fn surface(d: Dims) -> u128 {
+    let (x, y, z) = (d.nx as u128, d.ny as u128, d.nz as u128);
+    let inner = |v: u128| v.saturating_sub(2);
+    x * y * z - inner(x) * inner(y) * inner(z)
+}
+
+/// The spacing the render volume is resampled at for a finest total ratio
+/// `ratio` over the coarse grid `coarse`: `1/ratio`, or the finest `1/k`
+/// whose volume has at most [`MAX_RENDER_CELLS`] cells.
+pub fn render_spacing(coarse: Dims, ratio: usize) -> f64 {
+    let mut k = ratio.max(1);
+    while k > 1 && render_cells(coarse, 1.0 / k as f64) > MAX_RENDER_CELLS {
+        k -= 1;
+    }
+    1.0 / k as f64
+}
+
+/// Cells of the volume resampled over `coarse` at `spacing` (as the smoke's `resample`).
+pub fn render_cells(coarse: Dims, spacing: f64) -> u128 {
+    coarse.arr().iter().map(|&n| if n == 1 { 1 } else { (((n - 1) as f64 / spacing).round() as u128) + 1 }).product()
+}
+
+/// The budget of `scene`, largest item first.
+pub fn estimate(scene: &Scene) -> Vec<Item> {
+    let q = 19u128;
+    let pops = |s: &GridSpec| s.dims.cells() as u128 * 2 * q * 4;
+    let mut items = Vec::new();
+    let coarse = &scene.coarse;
+    let n_coarse = coarse.dims.cells() as u128;
+    items.push(Item { key: "domain.size".into(), what: "coarse grid populations".into(), bytes: pops(coarse) });
+    items.push(Item {
+        key: "domain.size".into(),
+        what: "coarse grid geometry".into(),
+        bytes: n_coarse * GEOMETRY_BYTES,
+    });
+    let mut all_cells = n_coarse;
+    let mut largest = n_coarse;
+    let mut max_ratio = 1usize;
+    for (i, p) in scene.patches.iter().enumerate() {
+        let d = p.spec.dims;
+        let cells = d.cells() as u128;
+        all_cells += cells;
+        largest = largest.max(cells);
+        max_ratio = max_ratio.max(scene.total_ratio(i));
+        let key = format!("patches[{i}].dims");
+        items.push(Item { key: key.clone(), what: format!("patch {i} populations"), bytes: cells * 2 * q * 4 });
+        items.push(Item { key: key.clone(), what: format!("patch {i} geometry"), bytes: cells * GEOMETRY_BYTES });
+        let mut faces = 3 * surface(d) * q * 4;
+        if p.spec.coupling == Coupling::TwoWay {
+            let r = p.spec.ratio as u128;
+            faces += cells / (r * r * r).max(1) * q * 4;
+        }
+        items.push(Item { key, what: format!("patch {i} face and restriction buffers"), bytes: faces });
+    }
+    if scene.vorticity > 0.0 {
+        items.push(Item {
+            key: "vorticity.strength".into(),
+            what: "vorticity force fields (every grid)".into(),
+            bytes: all_cells * 12,
+        });
+        items.push(Item {
+            key: "vorticity.strength".into(),
+            what: "vorticity scratch (largest grid)".into(),
+            bytes: largest * VORTICITY_SCRATCH_BYTES,
+        });
+    }
+    if !scene.smoke.is_empty() {
+        items.push(Item {
+            key: "smoke.sources".into(),
+            what: "smoke densities and their advection copies (every grid)".into(),
+            bytes: all_cells * 8,
+        });
+        items.push(Item {
+            key: "smoke.sources".into(),
+            what: "smoke advection velocity sampler (every grid)".into(),
+            bytes: all_cells * SAMPLER_BYTES,
+        });
+    }
+    if let Some(png) = &scene.png {
+        let cells = render_cells(coarse.dims, render_spacing(coarse.dims, max_ratio));
+        items.push(Item {
+            key: "output.png".into(),
+            what: format!("render volume and light volume (spacing 1/{max_ratio} or the cap)"),
+            bytes: cells * 8,
+        });
+        let (w, h) = (png.camera.width as u128, png.camera.height as u128);
+        items.push(Item { key: "output.png.width/height".into(), what: "frame and its PNG".into(), bytes: w * h * 7 });
+    }
+    items.sort_by_key(|i| std::cmp::Reverse(i.bytes));
+    items
+}
+
+/// Bytes the scene may use: `LBM_MEMORY_LIMIT` (bytes, or with a K, M, G
+/// or T suffix: powers of 1024) if set, else 90 % of the machine's
+/// available memory (`MemAvailable` in /proc/meminfo); `None` where neither
+/// is known (then nothing is refused).
+pub fn available() -> Option<(u128, String)> {
+    if let Ok(v) = std::env::var("LBM_MEMORY_LIMIT") {
+        return parse_size(&v).map(|b| (b, format!("LBM_MEMORY_LIMIT = {v}")));
+    }
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u128 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some((kib * 1024 / 10 * 9, format!("90 % of the {:.1} GiB available", gib(kib * 1024))))
+}
+
+/// `123`, `64K`, `512M`, `24G`, `1T` (powers of 1024) as bytes.
+pub fn parse_size(s: &str) -> Option<u128> {
+    let s = s.trim();
+    let (num, mul) = match s.chars().last()? {
+        'K' | 'k' => (&s[..s.len() - 1], 1u128 << 10),
+        'M' | 'm' => (&s[..s.len() - 1], 1 << 20),
+        'G' | 'g' => (&s[..s.len() - 1], 1 << 30),
+        'T' | 't' => (&s[..s.len() - 1], 1 << 40),
+        _ => (s, 1),
+    };
+    num.trim().parse::<u128>().ok().and_then(|v| v.checked_mul(mul))
+}
+
+/// Bytes as GiB.
+pub fn gib(b: u128) -> f64 {
+    b as f64 / (1u128 << 30) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse() {
+        assert_eq!(parse_size("123"), Some(123));
+        assert_eq!(parse_size("2K"), Some(2048));
+        assert_eq!(parse_size("24G"), Some(24 << 30));
+        assert_eq!(parse_size("x"), None);
+        assert_eq!(parse_size(""), None);
+    }
+
+    #[test]
+    fn render_spacing_is_capped() {
+        let d = Dims::new(41, 41, 41);
+        // Fig. 5 at ratio 2 and 4: uncapped (81^3, 161^3 cells).
+        assert_eq!(render_spacing(d, 2), 0.5);
+        assert_eq!(render_spacing(d, 4), 0.25);
+        // Ratio 100 would be 4001^3 = 6.4e10 cells: capped to the largest 1/k that fits.
+        let s = render_spacing(d, 100);
+        let k = (1.0 / s).round() as usize;
+        println!("ratio 100 renders at 1/{k}: {} cells", render_cells(d, s));
+        assert!(render_cells(d, s) <= MAX_RENDER_CELLS);
+        assert!(render_cells(d, 1.0 / (k + 1) as f64) > MAX_RENDER_CELLS);
+    }
+}
