@@ -111,6 +111,16 @@ pub trait Backend: Send + Sync {
     /// Sets (or clears) a per-cell body force field, structure of arrays `a * cells + i`.
     fn set_force_field(&self, grid: &mut Self::Grid, force: Option<&[Self::Real]>) -> Result<()>;
 
+    /// The grid's whole state exactly as the backend stores it (both
+    /// population buffers in its own storage form, which buffer is current,
+    /// the force field), for checkpoints: [`Backend::load_state`] of it on a
+    /// grid made with the same spec and geometry continues bit for bit.
+    fn save_state(&self, grid: &Self::Grid) -> Result<GridState<Self::Real>>;
+
+    /// Restores what [`Backend::save_state`] returned (same spec and
+    /// geometry; lengths are checked).
+    fn load_state(&self, grid: &mut Self::Grid, state: &GridState<Self::Real>) -> Result<()>;
+
     /// Downloads the per-cell body force field (same layout as
     /// [`Backend::set_force_field`]), `None` when the grid has none.
     fn download_force_field(&self, grid: &Self::Grid) -> Result<Option<Vec<Self::Real>>>;
@@ -170,6 +180,18 @@ pub trait Backend: Send + Sync {
     fn counters(&self) -> Option<DeviceCounters> {
         None
     }
+}
+
+/// A grid's state as the backend stores it (see [`Backend::save_state`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct GridState<R> {
+    /// Both population buffers, SoA, in the backend's storage form (the
+    /// CPU and wgpu backends store `f_i - w_i`).
+    pub buffers: [Vec<R>; 2],
+    /// Which buffer holds the current post-collision state.
+    pub current: usize,
+    /// The force field, if one is set.
+    pub force: Option<Vec<R>>,
 }
 
 /// Count and bytes of one kind of transfer.

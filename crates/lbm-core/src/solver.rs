@@ -42,6 +42,22 @@ pub struct CheckState {
     pub last_max_speed: f64,
 }
 
+/// What a [`Simulation`] carries from one step to the next, for checkpoints
+/// ([`Simulation::save`], [`Simulation::restore`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimState<R> {
+    /// Steps done.
+    pub step: u64,
+    /// The geometry in use.
+    pub geom: Geometry,
+    /// The step the geometry was last voxelised for (moving obstacles).
+    pub geom_time: Option<u64>,
+    /// The instability check's memory.
+    pub check: CheckState,
+    /// The grid as the backend stores it.
+    pub grid: crate::backend::GridState<R>,
+}
+
 /// One grid with its obstacles, stepped on backend `B`.
 pub struct Simulation<B: Backend> {
     backend: B,
@@ -157,6 +173,36 @@ impl<B: Backend> Simulation<B> {
             self.geom = next;
         }
         self.geom_time = Some(self.step);
+        Ok(())
+    }
+
+    /// Everything the next step depends on (see [`SimState`]).
+    pub fn save(&self) -> Result<SimState<B::Real>> {
+        Ok(SimState {
+            step: self.step,
+            geom: self.geom.clone(),
+            geom_time: self.geom_time,
+            check: self.check_state,
+            grid: self.backend.save_state(&self.grid)?,
+        })
+    }
+
+    /// Continues from `s` (saved by a simulation of the same set-up): the
+    /// next step is the one the saved run would have taken, bit for bit.
+    pub fn restore(&mut self, s: &SimState<B::Real>) -> Result<()> {
+        if s.geom.dims != self.spec.dims {
+            return Err(crate::error::invalid(
+                "saved geometry",
+                format!("{:?}", s.geom.dims.arr()),
+                format!("the grid is {:?}", self.spec.dims.arr()),
+            ));
+        }
+        self.backend.set_geometry(&mut self.grid, &s.geom)?;
+        self.backend.load_state(&mut self.grid, &s.grid)?;
+        self.geom = s.geom.clone();
+        self.geom_time = s.geom_time;
+        self.check_state = s.check;
+        self.step = s.step;
         Ok(())
     }
 

@@ -353,6 +353,44 @@ impl Backend for GpuBackend {
         })
     }
 
+    fn save_state(&self, grid: &GpuGrid) -> Result<lbm_core::backend::GridState<f32>> {
+        let n = grid.cells();
+        let buffers = self.ctx.checked("save_state", || {
+            Ok([
+                self.read_planes(kind::POPULATIONS, &grid.pops[0], n)?,
+                self.read_planes(kind::POPULATIONS, &grid.pops[1], n)?,
+            ])
+        })?;
+        Ok(lbm_core::backend::GridState { buffers, current: grid.cur, force: self.download_force_field(grid)? })
+    }
+
+    fn load_state(&self, grid: &mut GpuGrid, s: &lbm_core::backend::GridState<f32>) -> Result<()> {
+        let n = grid.cells();
+        let want = D3Q19::Q * n;
+        for b in &s.buffers {
+            if b.len() != want {
+                return Err(LbmError::LengthMismatch { what: "saved populations", expected: want, got: b.len() });
+            }
+        }
+        if s.current > 1 {
+            return Err(invalid("saved current buffer", s.current, "must be 0 or 1"));
+        }
+        self.set_force_field(grid, s.force.as_deref())?;
+        let per = grid.kernels.per;
+        self.ctx.checked("load_state", || {
+            for (k, bufs) in grid.pops.iter().enumerate() {
+                for g in 0..SRC.buffers(per) {
+                    let p = SRC.planes_of(per, g);
+                    let part = &s.buffers[k][p.start as usize * n..p.end as usize * n];
+                    self.ctx.write(kind::POPULATIONS, &bufs[g as usize], 0, bytemuck::cast_slice(part));
+                }
+            }
+            Ok(())
+        })?;
+        grid.cur = s.current;
+        Ok(())
+    }
+
     fn download_force_field(&self, grid: &GpuGrid) -> Result<Option<Vec<f32>>> {
         if !grid.has_field {
             return Ok(None);

@@ -240,6 +240,23 @@ impl RefineBackend for GpuBackend {
         Ok(v)
     }
 
+    fn save_face(&self, face: &GpuFace) -> Result<Vec<f32>> {
+        let n = face.values();
+        if n == 0 {
+            return Ok(vec![]);
+        }
+        let raw = self.ctx.checked("save_face", || self.ctx.read(kind::FACE, &face.data, 0, 4 * n as u64))?;
+        Ok(bytemuck::pod_collect_to_vec(&raw))
+    }
+
+    fn load_face(&self, face: &mut GpuFace, raw: &[f32]) -> Result<()> {
+        check_len("saved face buffer", face.values(), raw.len())?;
+        self.ctx.checked("load_face", || {
+            self.ctx.write(kind::FACE, &face.data, 0, bytemuck::cast_slice(raw));
+            Ok(())
+        })
+    }
+
     fn spatial_interp(&self, coarse: &GpuGrid, level: TimeLevel, mode: InterpMode, face: &mut GpuFace) -> Result<()> {
         let m = face.layout.len();
         if m == 0 {

@@ -178,6 +178,26 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
         Ok(())
     }
 
+    fn save_state(&self, grid: &CpuGrid<R>) -> Result<crate::backend::GridState<R>> {
+        Ok(crate::backend::GridState { buffers: grid.f.clone(), current: grid.cur, force: grid.force_field.clone() })
+    }
+
+    fn load_state(&self, grid: &mut CpuGrid<R>, s: &crate::backend::GridState<R>) -> Result<()> {
+        let n = L::Q * grid.spec.dims.cells();
+        for b in &s.buffers {
+            if b.len() != n {
+                return Err(LbmError::LengthMismatch { what: "saved populations", expected: n, got: b.len() });
+            }
+        }
+        if s.current > 1 {
+            return Err(crate::error::invalid("saved current buffer", s.current, "must be 0 or 1"));
+        }
+        self.set_force_field(grid, s.force.as_deref())?;
+        grid.f = s.buffers.clone();
+        grid.cur = s.current;
+        Ok(())
+    }
+
     fn download_force_field(&self, grid: &CpuGrid<R>) -> Result<Option<Vec<R>>> {
         Ok(grid.force_field.clone())
     }

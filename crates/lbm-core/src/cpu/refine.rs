@@ -141,6 +141,22 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         Ok(super::unshift::<L, R>(&face.data, face.layout.len()))
     }
 
+    fn save_face(&self, face: &CpuFace<R>) -> Result<Vec<R>> {
+        Ok(face.data.clone())
+    }
+
+    fn load_face(&self, face: &mut CpuFace<R>, raw: &[R]) -> Result<()> {
+        if raw.len() != face.data.len() {
+            return Err(LbmError::LengthMismatch {
+                what: "saved face buffer",
+                expected: face.data.len(),
+                got: raw.len(),
+            });
+        }
+        face.data.copy_from_slice(raw);
+        Ok(())
+    }
+
     fn spatial_interp(
         &self,
         coarse: &CpuGrid<R>,

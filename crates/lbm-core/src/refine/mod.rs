@@ -16,7 +16,7 @@
 mod driver;
 mod sampling;
 
-pub use driver::{MAX_DEPTH, PatchId, PatchSchedule, Refined, StageTimes, restrict_layout};
+pub use driver::{LiveState, MAX_DEPTH, PatchId, PatchSchedule, Refined, RefinedState, StageTimes, restrict_layout};
 pub use sampling::FieldSampler;
 
 use crate::backend::{Backend, StepParams, feq};
@@ -756,6 +756,11 @@ pub trait RefineBackend: Backend {
     fn upload_face(&self, face: &mut Self::FaceBuffer, f: &[Self::Real]) -> Result<()>;
     /// Downloads plain populations.
     fn download_face(&self, face: &Self::FaceBuffer) -> Result<Vec<Self::Real>>;
+    /// The face buffer's values exactly as the backend stores them (for
+    /// checkpoints; [`RefineBackend::load_face`] restores them bit for bit).
+    fn save_face(&self, face: &Self::FaceBuffer) -> Result<Vec<Self::Real>>;
+    /// Restores what [`RefineBackend::save_face`] returned.
+    fn load_face(&self, face: &mut Self::FaceBuffer, raw: &[Self::Real]) -> Result<()>;
 
     /// Spatial interpolation (eq. 2): pre-collision coarse populations at
     /// `level`, trilinearly interpolated at every node of `face`'s layout
