@@ -59,7 +59,10 @@ fn build<B: Rb>(b: &B) -> Refined<B> {
 }
 
 /// Every grid's stored state, for a bit-for-bit comparison.
-fn states<B: Rb>(r: &mut Refined<B>) -> Vec<(GridId, Vec<B::Real>, Vec<B::Real>)> {
+/// A grid's id and its two stored population buffers.
+type Stored<R> = (GridId, Vec<R>, Vec<R>);
+
+fn states<B: Rb>(r: &mut Refined<B>) -> Vec<Stored<B::Real>> {
     let mut v = Vec::new();
     r.for_each_grid_mut(|b, id, _, g| {
         let s = b.save_state(g)?;

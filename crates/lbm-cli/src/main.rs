@@ -47,6 +47,19 @@ enum Cmd {
         /// Print a JSON summary on stdout at the end.
         #[arg(long)]
         json: bool,
+        /// Write a checkpoint (`checkpoint.lbmck` in the output folder,
+        /// atomically) every N coarse steps, for `lbm resume`.
+        #[arg(long, value_name = "N")]
+        checkpoint_every: Option<u64>,
+    },
+    /// Continue the run in DIR from its last checkpoint (same scene, steps
+    /// and backend as the run that wrote it; outputs as if it never stopped).
+    Resume {
+        /// The run's output folder.
+        dir: PathBuf,
+        /// Print a JSON summary on stdout at the end.
+        #[arg(long)]
+        json: bool,
     },
     /// Check a scene file and report every problem found.
     Check {
@@ -119,7 +132,23 @@ fn command(cli: Cli) -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Cmd::Run { scene, backend, out, steps, json } => run(scene, backend, out, steps, json),
+        Cmd::Run { scene, backend, out, steps, json, checkpoint_every } => {
+            if checkpoint_every == Some(0) {
+                eprintln!("error: --checkpoint-every = 0: must be at least 1");
+                return ExitCode::from(2);
+            }
+            let opts = RunOpts { json, path: scene.clone(), checkpoint_every, resume: false };
+            run(scene, backend, out, steps, opts)
+        }
+        Cmd::Resume { dir, json } => match lbm_scene::manifest::read_manifest(&dir) {
+            Ok(m) => {
+                let backend = if m.backend == "gpu" { BackendArg::Gpu } else { BackendArg::Cpu };
+                let opts =
+                    RunOpts { json, path: m.scene.clone(), checkpoint_every: Some(m.checkpoint_every), resume: true };
+                run(m.scene, Some(backend), Some(dir), Some(m.steps_total), opts)
+            }
+            Err(e) => failed(json, 2, &e, 0, 0),
+        },
         Cmd::Accuracy(a) => accuracy::run(a),
         Cmd::Stability(a) => stability::run(a),
         #[cfg(feature = "gpu")]
@@ -171,14 +200,29 @@ fn print_plan(s: &Scene) {
     }
 }
 
-fn run(path: PathBuf, backend: Option<BackendArg>, out: Option<PathBuf>, steps: Option<u64>, json: bool) -> ExitCode {
+/// How `go` runs a scene.
+struct RunOpts {
+    json: bool,
+    /// The scene file (for the manifest).
+    path: PathBuf,
+    checkpoint_every: Option<u64>,
+    /// Continue from the output folder's checkpoint instead of starting.
+    resume: bool,
+}
+
+fn run(
+    path: PathBuf,
+    backend: Option<BackendArg>,
+    out: Option<PathBuf>,
+    steps: Option<u64>,
+    opts: RunOpts,
+) -> ExitCode {
+    let json = opts.json;
     let mut scene = match Scene::load(&path) {
         Ok(s) => s,
         Err(e) => {
-            for p in &e.problems {
-                eprintln!("error: {p}");
-            }
-            return ExitCode::from(2);
+            let msg: Vec<String> = e.problems.iter().map(|p| p.to_string()).collect();
+            return failed(json, 2, &msg.join("\nerror: "), 0, 0);
         }
     };
     if let Some(o) = out {
@@ -186,8 +230,7 @@ fn run(path: PathBuf, backend: Option<BackendArg>, out: Option<PathBuf>, steps: 
     }
     if let Some(n) = steps {
         if n == 0 {
-            eprintln!("error: --steps = 0: must be at least 1");
-            return ExitCode::from(2);
+            return failed(json, 2, "--steps = 0: must be at least 1", 0, 0);
         }
         scene.steps = n;
     }
@@ -200,16 +243,13 @@ fn run(path: PathBuf, backend: Option<BackendArg>, out: Option<PathBuf>, steps: 
     eprintln!("{}", path.display());
     print_plan(&scene);
     match choice {
-        BackendChoice::Cpu => go(CpuBackend::<D3Q19, f32>::new(), scene, json, &path),
+        BackendChoice::Cpu => go(CpuBackend::<D3Q19, f32>::new(), scene, &opts),
         BackendChoice::Gpu => match open_gpu() {
-            Ok(g) => go_gpu(g, scene, json, &path),
-            Err(e) => {
-                eprintln!("error: backend = gpu: {e}");
-                ExitCode::from(2)
-            }
+            Ok(g) => go_gpu(g, scene, &opts),
+            Err(e) => failed(json, 2, &format!("backend = gpu: {e}"), 0, 0),
         },
         BackendChoice::Auto => match open_gpu() {
-            Ok(g) if !is_software(&g) => go_gpu(g, scene, json, &path),
+            Ok(g) if !is_software(&g) => go_gpu(g, scene, &opts),
             Ok(g) => {
                 eprintln!(
                     "backend auto: the only adapter, {}, is a software rasteriser, slower than the CPU backend; \
@@ -217,11 +257,11 @@ fn run(path: PathBuf, backend: Option<BackendArg>, out: Option<PathBuf>, steps: 
                     g.name()
                 );
                 drop(g);
-                go(CpuBackend::<D3Q19, f32>::new(), scene, json, &path)
+                go(CpuBackend::<D3Q19, f32>::new(), scene, &opts)
             }
             Err(e) => {
                 eprintln!("backend auto: no GPU ({e}); using the CPU");
-                go(CpuBackend::<D3Q19, f32>::new(), scene, json, &path)
+                go(CpuBackend::<D3Q19, f32>::new(), scene, &opts)
             }
         },
     }
@@ -248,8 +288,8 @@ fn is_software(g: &Gpu) -> bool {
     ["llvmpipe", "lavapipe", "swiftshader", "softpipe"].iter().any(|s| n.contains(s))
 }
 
-fn go_gpu(g: Gpu, scene: Scene, json: bool, path: &std::path::Path) -> ExitCode {
-    go(g, scene, json, path)
+fn go_gpu(g: Gpu, scene: Scene, opts: &RunOpts) -> ExitCode {
+    go(g, scene, opts)
 }
 
 /// A failed run's exit: the message on stderr and, with `--json`, a JSON
@@ -263,20 +303,30 @@ fn failed(json: bool, code: u8, message: &str, steps: u64, files: usize) -> Exit
     ExitCode::from(code)
 }
 
-fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(
-    backend: B,
-    scene: Scene,
-    json: bool,
-    path: &std::path::Path,
-) -> ExitCode {
+fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(backend: B, scene: Scene, opts: &RunOpts) -> ExitCode {
+    let (json, path) = (opts.json, opts.path.as_path());
     let name = backend.name();
+    let backend_kind = if backend.counters().is_some() { "gpu" } else { "cpu" };
     let steps = scene.steps;
     let mut pipe = match Pipeline::new(backend, scene) {
         Ok(p) => p,
         Err(e) => return failed(json, 2, &e.to_string(), 0, 0),
     };
+    let dir = pipe.scene().out_dir.clone();
+    let ck_path = dir.join(lbm_scene::manifest::CHECKPOINT);
+    if opts.resume {
+        // The folder is the run's: keep its files, continue from its checkpoint.
+        let bytes = match std::fs::read(&ck_path) {
+            Ok(b) => b,
+            Err(e) => return failed(json, 2, &format!("{}: {e}", ck_path.display()), 0, 0),
+        };
+        if let Err(e) = pipe.restore(&bytes) {
+            return failed(json, 2, &format!("{}: {e}", ck_path.display()), 0, 0);
+        }
+        eprintln!("  resuming at step {} of {steps} from {}", pipe.time(), ck_path.display());
+    }
     // Only now, with every check passed, touch the output folder.
-    match pipe.scene().prepare_output() {
+    match if opts.resume { Ok(vec![]) } else { pipe.scene().prepare_output() } {
         Ok(cleared) if !cleared.is_empty() => {
             eprintln!(
                 "  cleared {} file(s) of the run before (listed in its {})",
@@ -290,8 +340,10 @@ fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(
             return failed(json, 2, &msg.join("; "), 0, 0);
         }
     }
-    let dir = pipe.scene().out_dir.clone();
     let command: Vec<String> = std::env::args().collect();
+    // Absolute, so `lbm resume` finds the scene from any folder.
+    let scene_file = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    let path = scene_file.as_path();
     let hash = pipe.scene().hash();
     let manifest = |pipe: &Pipeline<B>, state: &str, files: &[PathBuf]| {
         let m = lbm_scene::manifest::Manifest {
@@ -299,6 +351,9 @@ fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(
             scene: path,
             command: command.clone(),
             steps: pipe.time(),
+            steps_total: steps,
+            backend: backend_kind,
+            checkpoint_every: opts.checkpoint_every,
             state,
             files,
         };
@@ -306,7 +361,7 @@ fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(
             eprintln!("warning: cannot write {}: {e}", dir.join(lbm_scene::manifest::MANIFEST).display());
         }
     };
-    manifest(&pipe, "running", &[]);
+    manifest(&pipe, "running", &pipe.files());
     eprintln!("  backend: {name}");
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -325,7 +380,8 @@ fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(
     let t0 = Instant::now();
     let mut error = None;
     let mut interrupted = false;
-    for _ in 0..steps {
+    bar.set_position(pipe.time());
+    for _ in pipe.time()..steps {
         if stop.load(Ordering::SeqCst) {
             interrupted = true;
             break;
@@ -333,6 +389,26 @@ fn go<B: FieldBackend<Lattice = D3Q19, Real = f32>>(
         if let Err(e) = pipe.step() {
             error = Some(e);
             break;
+        }
+        if let Some(k) = opts.checkpoint_every
+            && pipe.time().is_multiple_of(k)
+        {
+            let written = pipe.checkpoint().and_then(|b| {
+                lbm_scene::output::write_atomic(&ck_path, &b).map_err(|e| lbm_core::error::LbmError::Output {
+                    path: ck_path.display().to_string(),
+                    reason: e.to_string(),
+                })
+            });
+            if let Err(e) = written {
+                error = Some(e);
+                break;
+            }
+            // The CSV rows so far on disk too, and the manifest naming the checkpoint.
+            if let Err(e) = pipe.flush() {
+                error = Some(e);
+                break;
+            }
+            manifest(&pipe, "running", &pipe.files());
         }
         bar.inc(1);
         let n = pipe.time();

@@ -393,3 +393,126 @@ fn a_rerun_never_mixes_two_runs_files() {
     assert!(stderr(&o).contains("no lbm-run.json there lists"));
     assert_eq!(std::fs::read(other.join("frame_000001.png")).unwrap(), b"not ours");
 }
+
+// ------------------------------------------------ checkpoint and restart
+
+/// Every output file of `dir` but the manifest and the checkpoint, with its bytes.
+fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| (e.file_name().to_string_lossy().to_string(), e.path()))
+        .filter(|(n, _)| n != "lbm-run.json" && n != "checkpoint.lbmck")
+        .map(|(n, p)| (n, std::fs::read(p).unwrap()))
+        .collect();
+    v.sort();
+    v
+}
+
+/// A run stopped by SIGTERM after its checkpoint at step 20 and resumed
+/// with `lbm resume` writes the same files, byte for byte, as the run that
+/// never stopped (frames, forces), on `backend`.
+fn resume_reproduces(backend: &str) {
+    let d = tmp(&format!("resume-{backend}"));
+    let text = scene(&[("steps = 20", "steps = 40"), ("every = 10, width", "every = 10, width")]);
+    std::fs::write(d.join("scene.toml"), &text).unwrap();
+    let straight = d.join("straight");
+    let o = lbm()
+        .arg("run")
+        .arg(d.join("scene.toml"))
+        .args(["--backend", backend, "--out", straight.to_str().unwrap()])
+        .output()
+        .unwrap();
+    if backend == "gpu" && !o.status.success() {
+        assert!(
+            std::env::var("LBM_REQUIRE_GPU").map_or(true, |v| v != "1"),
+            "LBM_REQUIRE_GPU=1 but --backend gpu failed"
+        );
+        return;
+    }
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let cut = d.join("cut");
+    let mut child = lbm()
+        .arg("run")
+        .arg(d.join("scene.toml"))
+        .args(["--backend", backend, "--out", cut.to_str().unwrap(), "--checkpoint-every", "20"])
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while !cut.join("frame_000020.png").exists() && t0.elapsed().as_secs() < 300 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+    let status = child.wait().unwrap();
+    println!("{backend}: the cut run exited {status:?}");
+    complete_files(&cut);
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cut.join("lbm-run.json")).unwrap()).unwrap();
+    println!("{backend}: manifest after the cut: state {}, steps {}", m["state"], m["steps"]);
+
+    let o = lbm().arg("resume").arg(&cut).output().unwrap();
+    println!("{backend}: lbm resume: {:?}\n{}", o.status.code(), stderr(&o));
+    assert!(o.status.success());
+    let (a, b) = (outputs(&straight), outputs(&cut));
+    let names = |v: &[(String, Vec<u8>)]| v.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&a), names(&b), "{backend}: the same files");
+    for ((n, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{backend}: {n} differs between the straight and the resumed run");
+    }
+    println!("{backend}: {} files identical byte for byte", a.len());
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cut.join("lbm-run.json")).unwrap()).unwrap();
+    assert_eq!(m["state"], "complete");
+    assert_eq!(m["steps"], 40);
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_same_files_on_the_cpu() {
+    resume_reproduces("cpu");
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_same_files_on_the_gpu() {
+    resume_reproduces("gpu");
+}
+
+/// A checkpoint is refused when the scene changed, and when the file is
+/// damaged (a flipped byte, a truncation): exit 2, the reason named.
+#[test]
+fn resume_refuses_another_scene_and_a_damaged_checkpoint() {
+    let d = tmp("resume-bad");
+    let f = d.join("scene.toml");
+    std::fs::write(&f, scene(&[])).unwrap();
+    let out = d.join("out");
+    let o =
+        lbm().arg("run").arg(&f).args(["--out", out.to_str().unwrap(), "--checkpoint-every", "10"]).output().unwrap();
+    assert!(o.status.success());
+    let ck = out.join("checkpoint.lbmck");
+    let good = std::fs::read(&ck).unwrap();
+
+    std::fs::write(&f, scene(&[("viscosity = 0.03", "viscosity = 0.031")])).unwrap();
+    let o = lbm().arg("resume").arg(&out).output().unwrap();
+    println!("changed scene: {:?} {}", o.status.code(), stderr(&o));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("another scene"));
+    std::fs::write(&f, scene(&[])).unwrap();
+
+    let mut flipped = good.clone();
+    let at = flipped.len() / 2;
+    flipped[at] ^= 1;
+    std::fs::write(&ck, &flipped).unwrap();
+    let o = lbm().arg("resume").arg(&out).output().unwrap();
+    println!("flipped byte: {:?} {}", o.status.code(), stderr(&o));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("checksum"));
+
+    std::fs::write(&ck, &good[..good.len() - 100]).unwrap();
+    let o = lbm().arg("resume").arg(&out).output().unwrap();
+    println!("truncated: {:?} {}", o.status.code(), stderr(&o));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("checksum") || stderr(&o).contains("truncated"));
+
+    let o = lbm().arg("resume").arg(&d).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "a folder without a manifest");
+}

@@ -157,7 +157,7 @@ fn get_geom(r: &mut Reader<'_>) -> Result<Geometry> {
     let kind: Vec<u8> = r.pod()?;
     let solid_id: Vec<u16> = r.pod()?;
     let flat: Vec<f64> = r.pod()?;
-    if kind.len() != dims.cells() || solid_id.len() != dims.cells() || flat.len() % 3 != 0 {
+    if kind.len() != dims.cells() || solid_id.len() != dims.cells() || !flat.len().is_multiple_of(3) {
         return Err(bad("a geometry's arrays do not match its dimensions"));
     }
     let velocity = flat.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();

@@ -74,6 +74,11 @@ pub trait FieldBackend: RefineBackend {
     /// The fine density of slot `slot`, if that patch is active.
     fn smoke_fine(&self, smoke: &Self::Smoke, slot: usize) -> Result<Option<ScalarGrid>>;
 
+    /// Sets the coarse density (`slot` `None`) or the fine density of an
+    /// active slot to `data` (`dims.idx` order), exactly: a checkpoint's
+    /// restore.
+    fn smoke_set(&self, smoke: &mut Self::Smoke, slot: Option<usize>, data: &[f32]) -> Result<()>;
+
     /// The blended density on a regular grid over the domain at `spacing`.
     fn smoke_resample(&self, smoke: &Self::Smoke, spacing: f64) -> Result<Self::Volume>;
 
@@ -163,6 +168,20 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
 
     fn smoke_fine(&self, smoke: &Smoke, slot: usize) -> Result<Option<ScalarGrid>> {
         Ok(smoke.fine(slot).cloned())
+    }
+
+    fn smoke_set(&self, smoke: &mut Smoke, slot: Option<usize>, data: &[f32]) -> Result<()> {
+        let g = match slot {
+            None => smoke.coarse_mut(),
+            Some(i) => {
+                smoke.fine_mut(i).ok_or_else(|| LbmError::Backend(format!("smoke: patch slot {i} is inactive")))?
+            }
+        };
+        if g.data.len() != data.len() {
+            return Err(LbmError::LengthMismatch { what: "smoke density", expected: g.data.len(), got: data.len() });
+        }
+        g.data.copy_from_slice(data);
+        Ok(())
     }
 
     fn smoke_resample(&self, smoke: &Smoke, spacing: f64) -> Result<ScalarGrid> {

@@ -223,6 +223,10 @@ impl Smoke {
     pub fn fine(&self, i: usize) -> Option<&ScalarGrid> {
         self.fine.get(i).and_then(|f| f.as_ref())
     }
+    /// The fine density of patch slot `i`, mutably, if that patch is active.
+    pub fn fine_mut(&mut self, i: usize) -> Option<&mut ScalarGrid> {
+        self.fine.get_mut(i).and_then(|f| f.as_mut())
+    }
     /// Bytes held: coarse field first, then each fine field.
     pub fn bytes(&self) -> Vec<usize> {
         std::iter::once(self.coarse.bytes()).chain(self.fine.iter().flatten().map(ScalarGrid::bytes)).collect()

@@ -114,6 +114,13 @@ impl FieldBackend for GpuBackend {
         smoke.download_fine(slot)
     }
 
+    fn smoke_set(&self, smoke: &mut GpuSmoke, slot: Option<usize>, data: &[f32]) -> Result<()> {
+        match slot {
+            None => smoke.upload_coarse(data),
+            Some(i) => smoke.upload_fine(i, data),
+        }
+    }
+
     fn smoke_resample(&self, smoke: &GpuSmoke, spacing: f64) -> Result<GpuVolume> {
         smoke.resample(spacing)
     }

@@ -52,6 +52,16 @@ impl<B: FieldBackend> SmokeStage<B> {
     pub(crate) fn fine(&self, backend: &B, i: usize) -> Result<Option<ScalarGrid>> {
         backend.smoke_fine(&self.smoke, i)
     }
+
+    /// Matches the fine fields to `specs` (slot order) without advecting.
+    pub(crate) fn sync(&mut self, backend: &B, specs: &[Option<GridSpec>]) -> Result<()> {
+        backend.smoke_sync_patches(&mut self.smoke, specs)
+    }
+
+    /// Sets the coarse (`None`) or a slot's fine density exactly.
+    pub(crate) fn set(&mut self, backend: &B, slot: Option<usize>, data: &[f32]) -> Result<()> {
+        backend.smoke_set(&mut self.smoke, slot, data)
+    }
 }
 
 /// The volume renderer where the lattice runs.

@@ -10,13 +10,18 @@ use crate::output::write_atomic;
 
 /// File name of the manifest.
 pub const MANIFEST: &str = "lbm-run.json";
+/// File name of the run's checkpoint (`lbm run --checkpoint-every N`).
+pub const CHECKPOINT: &str = "checkpoint.lbmck";
 
 /// Whether `name` is one a run writes: frames, CSV tables, VTK files and
 /// series, the failure report, the manifest, or a temporary of one of them.
 pub fn is_run_output(name: &str) -> bool {
     let name = name.strip_suffix(".tmp").unwrap_or(name);
     (name.starts_with("frame_") && name.ends_with(".png"))
-        || matches!(name, "forces.csv" | "probes.csv" | "unstable.json" | "coarse.pvd" | "grids.pvd" | MANIFEST)
+        || matches!(
+            name,
+            "forces.csv" | "probes.csv" | "unstable.json" | "coarse.pvd" | "grids.pvd" | MANIFEST | CHECKPOINT
+        )
         || name.ends_with(".vti")
 }
 
@@ -84,6 +89,36 @@ pub fn prepare_folder(dir: &Path) -> Result<Vec<PathBuf>, String> {
     Ok(ours)
 }
 
+/// What [`read_manifest`] gives back for `lbm resume`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Resumable {
+    /// The scene file.
+    pub scene: PathBuf,
+    /// Coarse steps the run was asked for.
+    pub steps_total: u64,
+    /// `"cpu"` or `"gpu"`.
+    pub backend: String,
+    /// The checkpoint interval.
+    pub checkpoint_every: u64,
+}
+
+/// Reads the manifest of the run in `dir` for a resume.
+pub fn read_manifest(dir: &Path) -> Result<Resumable, String> {
+    let p = dir.join(MANIFEST);
+    let text = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e} (not a run folder?)", p.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{} is not a manifest lbm wrote: {e}", p.display()))?;
+    let field = |k: &str| v.get(k).ok_or_else(|| format!("{} has no {k:?}", p.display()));
+    let scene = PathBuf::from(field("scene")?.as_str().ok_or_else(|| format!("{}: scene is not a path", p.display()))?);
+    let steps_total =
+        field("steps_total")?.as_u64().ok_or_else(|| format!("{}: steps_total is not a count", p.display()))?;
+    let backend = field("backend")?.as_str().unwrap_or("cpu").to_string();
+    let checkpoint_every = field("checkpoint_every")?.as_u64().ok_or_else(|| {
+        format!("{}: the run was not started with --checkpoint-every, so there is nothing to resume", p.display())
+    })?;
+    Ok(Resumable { scene, steps_total, backend, checkpoint_every })
+}
+
 /// What the manifest records.
 pub struct Manifest<'a> {
     /// Hash of the checked scene (FNV-1a 64 of its canonical form).
@@ -94,6 +129,12 @@ pub struct Manifest<'a> {
     pub command: Vec<String>,
     /// Coarse steps done.
     pub steps: u64,
+    /// Coarse steps the run was asked for (the scene's, or `--steps`).
+    pub steps_total: u64,
+    /// The backend it ran on: `"cpu"` or `"gpu"`.
+    pub backend: &'a str,
+    /// `--checkpoint-every`, if given.
+    pub checkpoint_every: Option<u64>,
     /// `"running"`, `"complete"`, `"interrupted"` or `"failed"`.
     pub state: &'a str,
     /// Files written so far.
@@ -107,6 +148,7 @@ pub fn write_manifest(dir: &Path, m: &Manifest<'_>) -> std::io::Result<()> {
         .iter()
         .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().to_string()))
         .filter(|n| n != MANIFEST)
+        .chain(m.checkpoint_every.map(|_| CHECKPOINT.to_string()))
         .collect();
     let doc = serde_json::json!({
         "lbm_version": env!("CARGO_PKG_VERSION"),
@@ -114,6 +156,9 @@ pub fn write_manifest(dir: &Path, m: &Manifest<'_>) -> std::io::Result<()> {
         "scene_hash": m.scene_hash,
         "command": m.command,
         "steps": m.steps,
+        "steps_total": m.steps_total,
+        "backend": m.backend,
+        "checkpoint_every": m.checkpoint_every,
         "state": m.state,
         "files": names,
     });

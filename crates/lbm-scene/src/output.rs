@@ -60,6 +60,15 @@ impl CsvTable {
         self.text.push('\n');
         self.dirty = true;
     }
+    /// The rows so far, header first.
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+    /// Replaces the rows (a checkpoint's restore); the file is rewritten at the next flush.
+    pub fn set_text(&mut self, text: String) {
+        self.text = text;
+        self.dirty = true;
+    }
     /// The file it is written to.
     pub fn path(&self) -> &Path {
         &self.path

@@ -248,6 +248,12 @@ fn exercise(text: &str) -> Result<(), TestCaseError> {
     }
     let mut s = scene;
     s.steps = s.steps.min(4);
+    // Frames as small as the renderer allows: the stages all run, in a
+    // fraction of the time of a 512x512 frame.
+    if let Some(p) = s.png.as_mut() {
+        p.camera.width = p.camera.width.min(24);
+        p.camera.height = p.camera.height.min(16);
+    }
     s.out_dir = std::env::temp_dir().join(format!("lbm-fuzz-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&s.out_dir);
     if s.prepare_output().is_err() {
