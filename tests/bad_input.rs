@@ -86,7 +86,7 @@ fn empty_and_absurd_grids() {
 fn obstacle_outside_the_grid() {
     let o = Obstacle::fixed(Shape::Sphere { center: [12.0, 4.0, 4.0], radius: 2.0 });
     let m = err_text(try_new(box8(0.8), vec![o]));
-    assert!(m.contains("obstacle 0") && m.contains("12.0") && m.contains("outside"), "{m}");
+    assert!(m.contains("obstacle 0") && m.contains("sphere at [12, 4, 4]") && m.contains("outside"), "{m}");
     let b = Obstacle::fixed(Shape::Cuboid { min: [2.0, 2.0, 2.0], max: [1.0, 5.0, 5.0] });
     let m = err_text(try_new(box8(0.8), vec![b]));
     assert!(m.contains("obstacle shape"), "{m}");

@@ -409,12 +409,16 @@ fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
     v
 }
 
-/// A run stopped by SIGTERM after its checkpoint at step 20 and resumed
-/// with `lbm resume` writes the same files, byte for byte, as the run that
-/// never stopped (frames, forces), on `backend`.
-fn resume_reproduces(backend: &str) {
-    let d = tmp(&format!("resume-{backend}"));
-    let text = scene(&[("steps = 20", "steps = 40"), ("every = 10, width", "every = 10, width")]);
+/// A run with frames, forces and VTK output stopped by `signal` once its
+/// frame at step `after` exists and resumed with `lbm resume` from its last
+/// checkpoint (every `every` steps) writes the same files, byte for byte,
+/// as the run that never stopped, on `backend`.
+fn resume_reproduces(backend: &str, signal: &str, after: u64, every: u64) {
+    let d = tmp(&format!("resume-{backend}-{signal}-{after}"));
+    let text = scene(&[
+        ("steps = 20", "steps = 40"),
+        ("forces = { every = 5 }", "forces = { every = 5 }\nvtk = { every = 15 }"),
+    ]);
     std::fs::write(d.join("scene.toml"), &text).unwrap();
     let straight = d.join("straight");
     let o = lbm()
@@ -436,14 +440,14 @@ fn resume_reproduces(backend: &str) {
     let mut child = lbm()
         .arg("run")
         .arg(d.join("scene.toml"))
-        .args(["--backend", backend, "--out", cut.to_str().unwrap(), "--checkpoint-every", "20"])
+        .args(["--backend", backend, "--out", cut.to_str().unwrap(), "--checkpoint-every", &every.to_string()])
         .spawn()
         .unwrap();
     let t0 = std::time::Instant::now();
-    while !cut.join("frame_000020.png").exists() && t0.elapsed().as_secs() < 300 {
+    while !cut.join(format!("frame_{after:06}.png")).exists() && t0.elapsed().as_secs() < 300 {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+    let _ = Command::new("kill").args([&format!("-{signal}"), &child.id().to_string()]).status();
     let status = child.wait().unwrap();
     println!("{backend}: the cut run exited {status:?}");
     complete_files(&cut);
@@ -469,12 +473,14 @@ fn resume_reproduces(backend: &str) {
 
 #[test]
 fn a_killed_run_resumes_to_the_same_files_on_the_cpu() {
-    resume_reproduces("cpu");
+    resume_reproduces("cpu", "TERM", 20, 20);
+    resume_reproduces("cpu", "INT", 10, 10);
+    resume_reproduces("cpu", "TERM", 30, 10);
 }
 
 #[test]
 fn a_killed_run_resumes_to_the_same_files_on_the_gpu() {
-    resume_reproduces("gpu");
+    resume_reproduces("gpu", "TERM", 20, 20);
 }
 
 /// A checkpoint is refused when the scene changed, and when the file is
