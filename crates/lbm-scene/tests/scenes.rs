@@ -361,3 +361,26 @@ fn waypoints_move_an_obstacle_and_bad_paths_are_named() {
     let p = problems(&fast);
     assert!(p.len() == 1 && p[0].contains("obstacles[1]") && p[0].contains("Mach"), "{p:?}");
 }
+
+/// A write that fails mid-run (here forces.csv cannot be replaced: a
+/// folder of that name took its place, as a full disk would fail it) is an
+/// error naming the file, not `backend: writing csv: ...`, and leaves no
+/// temporary behind (issue 14, defect 7).
+#[test]
+fn a_failed_output_write_names_the_file() {
+    let dir = std::env::temp_dir().join(format!("lbm-scene-fail-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let text = format!("{BASE}[output]\nforces = {{ every = 1 }}\n");
+    let mut s = Scene::from_toml(&text).unwrap();
+    s.out_dir = dir.clone();
+    s.prepare_output().unwrap();
+    let mut p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), s).unwrap();
+    p.step().unwrap();
+    std::fs::create_dir_all(dir.join("forces.csv")).unwrap();
+    let e = p.flush().unwrap_err().to_string();
+    println!("{e}");
+    assert!(e.contains("cannot write") && e.contains("forces.csv"), "{e}");
+    assert!(!e.starts_with("backend"), "{e}");
+    assert!(!dir.join("forces.csv.tmp").exists(), "the temporary is removed");
+    let _ = std::fs::remove_dir_all(&dir);
+}
