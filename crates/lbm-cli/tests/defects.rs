@@ -120,13 +120,23 @@ fn a_blow_up_between_checks_fails_the_run_cleanly() {
 // ------------------------------------------------ 2., 3. memory
 
 /// `ratio = 100`: the final render resampled the whole domain at spacing
-/// 1/100 (a 55 GB allocation, abort, no forces.csv). Now the render volume
-/// is capped (`budget::MAX_RENDER_CELLS`) and the run completes.
+/// 1/100 (a 55 GB allocation, abort, no forces.csv). Now a ratio above 64
+/// is refused (a patch takes `ratio` substeps per parent step), and at 64
+/// the render volume is capped (`budget::MAX_RENDER_CELLS`): the run
+/// completes.
 #[test]
-fn ratio_100_renders_within_the_budget_and_writes_everything() {
-    let d = tmp("ratio100");
+fn ratio_100_is_refused_and_ratio_64_renders_within_the_budget() {
+    refused(
+        "ratio100",
+        &scene(&[(
+            "dims = [21, 17, 17]\norigin = [4.0, 2.5, 2.5]",
+            "dims = [9, 9, 9]\norigin = [5.0, 3.0, 3.0]\nratio = 100",
+        )]),
+        &["patches[0].ratio = 100", "above 64"],
+    );
+    let d = tmp("ratio64");
     let text = scene(&[
-        ("dims = [21, 17, 17]\norigin = [4.0, 2.5, 2.5]", "dims = [9, 9, 9]\norigin = [5.0, 3.0, 3.0]\nratio = 100"),
+        ("dims = [21, 17, 17]\norigin = [4.0, 2.5, 2.5]", "dims = [9, 9, 9]\norigin = [5.0, 3.0, 3.0]\nratio = 64"),
         ("steps = 20", "steps = 2"),
         ("every = 10, width", "every = 100, width"),
     ]);

@@ -58,16 +58,28 @@ fn surface(d: Dims) -> u128 {
 /// `ratio` over the coarse grid `coarse`: `1/ratio`, or the finest `1/k`
 /// whose volume has at most [`MAX_RENDER_CELLS`] cells.
 pub fn render_spacing(coarse: Dims, ratio: usize) -> f64 {
-    let mut k = ratio.max(1);
-    while k > 1 && render_cells(coarse, 1.0 / k as f64) > MAX_RENDER_CELLS {
-        k -= 1;
+    let fits = |k: usize| render_cells(coarse, 1.0 / k as f64) <= MAX_RENDER_CELLS;
+    let ratio = ratio.max(1);
+    if fits(ratio) {
+        return 1.0 / ratio as f64;
     }
-    1.0 / k as f64
+    // The cell count grows with k: bisect for the largest k that fits
+    // (k = 1 always does, or the coarse grid itself is the volume).
+    let (mut lo, mut hi) = (1usize, ratio);
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if fits(mid) { lo = mid } else { hi = mid }
+    }
+    1.0 / lo as f64
 }
 
 /// Cells of the volume resampled over `coarse` at `spacing` (as the smoke's `resample`).
 pub fn render_cells(coarse: Dims, spacing: f64) -> u128 {
-    coarse.arr().iter().map(|&n| if n == 1 { 1 } else { (((n - 1) as f64 / spacing).round() as u128) + 1 }).product()
+    coarse
+        .arr()
+        .iter()
+        .map(|&n| if n == 1 { 1 } else { (((n - 1) as f64 / spacing).round() as u128).saturating_add(1) })
+        .fold(1u128, u128::saturating_mul)
 }
 
 /// The budget of `scene`, largest item first.
@@ -197,5 +209,11 @@ mod tests {
         println!("ratio 100 renders at 1/{k}: {} cells", render_cells(d, s));
         assert!(render_cells(d, s) <= MAX_RENDER_CELLS);
         assert!(render_cells(d, 1.0 / (k + 1) as f64) > MAX_RENDER_CELLS);
+        // A ratio of 2^40 (found by the fuzzer: the old search stepped k down
+        // one at a time, for hours) is as quick, and its count saturates.
+        let t = std::time::Instant::now();
+        assert_eq!(render_spacing(d, 1 << 40), s);
+        assert!(t.elapsed().as_secs_f64() < 0.1);
+        assert_eq!(render_cells(d, 1e-30), u128::MAX);
     }
 }

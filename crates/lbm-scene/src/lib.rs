@@ -78,6 +78,9 @@ fn problem(key: impl Into<String>, value: impl fmt::Display, reason: impl Into<S
     Problem { key: key.into(), value: value.to_string(), reason: reason.into() }
 }
 
+/// Largest refinement ratio of one patch to its parent.
+pub const MAX_RATIO: usize = 64;
+
 /// Largest `vorticity.strength` a scene may ask for (see the check's reason).
 pub const MAX_VORTICITY: f64 = 0.5;
 
@@ -189,7 +192,7 @@ impl Scene {
     /// Ratio of the coarse spacing to patch `i`'s (the product of the ratios up its parents).
     pub fn total_ratio(&self, i: usize) -> usize {
         let q = &self.patches[i];
-        q.spec.ratio * q.parent.map_or(1, |k| self.total_ratio(k))
+        q.spec.ratio.saturating_mul(q.parent.map_or(1, |k| self.total_ratio(k)))
     }
 
     /// The names of the stages this scene needs, in pipeline order.
@@ -766,6 +769,17 @@ impl SceneFile {
         }
         if pd.ratio < 2 {
             p.push(problem(format!("{key}.ratio"), pd.ratio, "a refinement ratio must be at least 2"));
+            return None;
+        }
+        if pd.ratio > MAX_RATIO {
+            p.push(problem(
+                format!("{key}.ratio"),
+                pd.ratio,
+                format!(
+                    "above {MAX_RATIO}: the patch takes `ratio` substeps per step of its parent and its tau is \
+                     ratio (tau - 1/2) + 1/2; nest patches for finer spacings"
+                ),
+            ));
             return None;
         }
         // The parent grid: the coarse grid, or an earlier patch's fine grid.

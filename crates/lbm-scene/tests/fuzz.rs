@@ -226,7 +226,12 @@ fn tally(k: usize) {
 /// Checks the scene; if it checks and its budget is small, runs it on the
 /// CPU for at most 4 steps. `Err` is fine at either stage; a panic is not.
 fn exercise(text: &str) -> Result<(), TestCaseError> {
-    let scene = match Scene::from_toml(text) {
+    // A check that takes seconds is a defect too (the fuzzer found one that
+    // took hours: a 2^40 ratio's render spacing searched one step at a time).
+    let t = std::time::Instant::now();
+    let checked = Scene::from_toml(text);
+    prop_assert!(t.elapsed().as_secs_f64() < 2.0, "the check took {:?}", t.elapsed());
+    let scene = match checked {
         Ok(s) => s,
         Err(e) => {
             tally(0);
@@ -274,6 +279,7 @@ fn exercise(text: &str) -> Result<(), TestCaseError> {
         }
         failed |= p.finish(failed).is_err();
     }
+    prop_assert!(t.elapsed().as_secs_f64() < 60.0, "a 4-step run took {:?}", t.elapsed());
     tally(if failed { 3 } else { 2 });
     let _ = std::fs::remove_dir_all(&s.out_dir);
     Ok(())
