@@ -213,17 +213,6 @@ fn pipeline_and_frame_s<B: FieldBackend<Lattice = D3Q19, Real = f32> + Clone>(
     Ok((step, (framed - step).max(0.0)))
 }
 
-fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into())
-}
-
 fn goal(ok: bool) -> &'static str {
     if ok { "met" } else { "missed" }
 }
@@ -243,7 +232,7 @@ fn table(a: &Args) -> Result<String> {
          largest storage binding {} MiB; host {} with {} threads.",
         if a.tiny { " --tiny" } else { "" },
         env!("CARGO_PKG_VERSION"),
-        chrono_free_date(),
+        crate::stability::today(),
         r.name,
         r.device_type,
         r.api,
@@ -251,7 +240,7 @@ fn table(a: &Args) -> Result<String> {
         r.driver_info,
         if r.timestamps { "yes" } else { "no" },
         r.max_binding_bytes >> 20,
-        cpu_model(),
+        crate::accuracy::cpu_description(),
         rayon::current_num_threads()
     );
     let _ = writeln!(t);
@@ -374,20 +363,4 @@ fn table(a: &Args) -> Result<String> {
     }
     let _ = writeln!(t, "| Paper, Table 1, Fig. 5 (2007) | {PAPER_FIG5} | |");
     Ok(t)
-}
-
-/// Today's date (UTC) from the system clock, `YYYY-MM-DD`, without a date crate.
-fn chrono_free_date() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    // Days since 1970-01-01 to a civil date (Howard Hinnant's algorithm).
-    let z = (secs / 86_400) as i64 + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}-{m:02}-{d:02}")
 }

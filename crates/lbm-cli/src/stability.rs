@@ -714,7 +714,7 @@ fn machine() -> String {
 }
 
 /// Today's date (UTC), from the system clock.
-fn today() -> String {
+pub(crate) fn today() -> String {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
     // Days since 1970-01-01 to a civil date (the proleptic Gregorian calendar).
     let z = (secs / 86_400) as i64 + 719_468;

@@ -246,7 +246,7 @@ impl Scene {
     /// canonical form, output folder left out.
     pub fn hash(&self) -> String {
         let canon = Scene { out_dir: PathBuf::new(), ..self.clone() };
-        format!("{:016x}", manifest::fnv1a64(format!("{canon:?}").as_bytes()))
+        format!("{:016x}", lbm_core::checkpoint::fnv1a64(format!("{canon:?}").as_bytes()))
     }
 }
 

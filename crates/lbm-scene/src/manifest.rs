@@ -164,13 +164,3 @@ pub fn write_manifest(dir: &Path, m: &Manifest<'_>) -> std::io::Result<()> {
     });
     write_atomic(&dir.join(MANIFEST), serde_json::to_string_pretty(&doc).unwrap_or_default().as_bytes())
 }
-
-/// FNV-1a, 64 bits.
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}

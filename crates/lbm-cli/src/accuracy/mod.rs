@@ -468,7 +468,7 @@ fn load_average() -> Option<f64> {
 }
 
 /// "AMD EPYC, 2 logical CPUs, AVX2 + FMA" from /proc/cpuinfo (Linux), or what is known.
-fn cpu_description() -> String {
+pub(crate) fn cpu_description() -> String {
     let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") else {
         return format!("{} logical CPUs", std::thread::available_parallelism().map_or(0, |n| n.get()));
     };
