@@ -247,7 +247,10 @@ impl DeviceCounters {
     }
 }
 
-/// Equilibrium (eq. 8 with the D3Q19/D2Q9 coefficients) of direction `i`.
+/// Equilibrium (eq. 8 with the D3Q19/D2Q9 coefficients) of direction `i`:
+/// `w_i rho (1 + 3 e.u + 9/2 (e.u)^2 - 3/2 u.u)`. The reference: every other
+/// copy (the shifted form, the kernels' inlined and pair-folded forms, the
+/// WGSL functions) is tested against it on random `(rho, u)`.
 #[inline(always)]
 pub fn feq<L: Lattice, R: Real>(i: usize, rho: R, u: [R; 3]) -> R {
     let e = L::E[i];
@@ -255,6 +258,20 @@ pub fn feq<L: Lattice, R: Real>(i: usize, rho: R, u: [R; 3]) -> R {
     let usq = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
     let c = R::from_f64;
     c(L::W[i]) * rho * (R::one() + c(3.0) * eu + c(4.5) * eu * eu - c(1.5) * usq)
+}
+
+/// Guo's forcing term (Guo, Zheng and Shi 2002) of direction `i`,
+/// `S_i = w_i [3 (e_i - u) + 9 (e_i . u) e_i] . F`, without its
+/// `(1 - omega/2)` prefactor: the reference every kernel's copy is tested
+/// against, as [`feq`] is for the equilibrium.
+#[inline(always)]
+pub fn guo_source<L: Lattice, R: Real>(i: usize, u: [R; 3], force: [R; 3]) -> R {
+    let e = L::E[i].map(|v| R::from_f64(v as f64));
+    let eu = e[0] * u[0] + e[1] * u[1] + e[2] * u[2];
+    let ef = e[0] * force[0] + e[1] * force[1] + e[2] * force[2];
+    let uf = u[0] * force[0] + u[1] * force[1] + u[2] * force[2];
+    let c = R::from_f64;
+    c(L::W[i]) * (c(3.0) * (ef - uf) + c(9.0) * eu * ef)
 }
 
 /// Equilibrium minus its rest value, `f^eq_i - w_i`, from the density

@@ -8,6 +8,7 @@
 //! - [`geometry`]: obstacles, voxelisation, the pull rule at walls.
 //! - [`backend`]: the [`Backend`] trait every device implements.
 //! - [`cpu`]: the rayon backend.
+//! - [`reference`]: the plain f64 oracle every backend is tested against.
 //! - [`solver`]: the single-grid driver with the instability check.
 //! - [`refine`]: patches, their transforms and the refinement driver.
 //! - [`fields`]: vorticity confinement, smoke and rendering as backend
@@ -32,6 +33,7 @@ pub mod geometry;
 pub mod grid;
 pub mod lattice;
 pub mod real;
+pub mod reference;
 pub mod refine;
 pub mod render;
 pub mod smoke;

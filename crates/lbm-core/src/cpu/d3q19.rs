@@ -10,7 +10,7 @@
 //! f32 or 8 f64 cells) and covers the whole row, the two end cells reading
 //! their wrapped or clamped source in place of the one outside the row.
 
-use super::stream_collide::{Ctx, RowTables, wrap};
+use super::kernel::{Ctx, RowTables, wrap};
 use crate::real::Real;
 
 /// Cells per chunk for scalar `R`: one 64-byte line per direction.
@@ -96,7 +96,7 @@ fn run<R: Real, const V: usize, const EX: i32>(r: &[R], x: usize, lo: usize, hi:
 
 /// Per-step constants of the BGK update, by weight class (axis `w = 1/18`,
 /// edge `w = 1/36`, rest `w = 1/3`).
-struct Coeffs<R> {
+pub(super) struct Coeffs<R> {
     /// `1 - omega`: what is kept of each population.
     keep: R,
     /// `omega w` for rest, axis, edge.
@@ -110,7 +110,7 @@ struct Coeffs<R> {
 }
 
 impl<R: Real> Coeffs<R> {
-    fn new(omega: R) -> Self {
+    pub(super) fn new(omega: R) -> Self {
         let c = R::from_f64;
         let w = [c(1.0 / 3.0), c(1.0 / 18.0), c(1.0 / 36.0)];
         let guo = R::one() - c(0.5) * omega;
@@ -200,7 +200,7 @@ fn pair<R: Real, const V: usize, const FORCE: bool, const P: usize, const C: usi
 /// Guo's source `w [3 (e - u) + 9 (e.u) e] . F` splits the same way into
 /// `w (9 (e.u)(e.F) - 3 u.F)` and `w 3 e.F`.
 #[inline(always)]
-fn collide<R: Real, const V: usize, const FORCE: bool>(
+pub(super) fn collide<R: Real, const V: usize, const FORCE: bool>(
     f: &[[R; V]; 19],
     force: &[[R; V]; 3],
     k: &Coeffs<R>,

@@ -3,9 +3,12 @@
 //! One module per kernel stage, named as the WGSL file of the GPU backend
 //! (`stream_collide.rs` <-> `shaders/stream_collide.wgsl`, ...).
 
+#[cfg(test)]
+mod against_reference;
 mod boundaries;
 mod d3q19;
 mod diagnostics;
+mod kernel;
 mod macroscopic;
 mod refine;
 mod stream_collide;
@@ -27,12 +30,15 @@ pub use refine::CpuFace;
 #[derive(Clone)]
 pub struct CpuBackend<L, R> {
     pool: Option<Arc<rayon::ThreadPool>>,
+    /// Whether hand-specialised kernels ([`d3q19`]) may run where they apply.
+    fast_paths: bool,
     _m: PhantomData<(L, R)>,
 }
 
 impl<L, R> std::fmt::Debug for CpuBackend<L, R> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "CpuBackend({} threads)", self.threads())
+        let kernels = if self.fast_paths { "" } else { ", generic kernels" };
+        write!(f, "CpuBackend({} threads{kernels})", self.threads())
     }
 }
 
@@ -45,7 +51,18 @@ impl<L, R> Default for CpuBackend<L, R> {
 impl<L, R> CpuBackend<L, R> {
     /// Runs on rayon's global pool.
     pub fn new() -> Self {
-        Self { pool: None, _m: PhantomData }
+        Self { pool: None, fast_paths: true, _m: PhantomData }
+    }
+    /// The same backend with the hand-specialised kernels turned off: every
+    /// cell runs the generic kernel (for tests and benchmarks that compare
+    /// the two on the same state; the results agree to rounding).
+    pub fn generic_kernels(mut self) -> Self {
+        self.fast_paths = false;
+        self
+    }
+    /// Whether the hand-specialised kernels run where they apply.
+    pub fn fast_paths(&self) -> bool {
+        self.fast_paths
     }
     /// Runs on a private pool of `threads` threads (results are bit-identical for any count).
     pub fn with_threads(threads: usize) -> Result<Self> {
@@ -53,7 +70,7 @@ impl<L, R> CpuBackend<L, R> {
             .num_threads(threads)
             .build()
             .map_err(|e| LbmError::Backend(format!("rayon pool: {e}")))?;
-        Ok(Self { pool: Some(Arc::new(pool)), _m: PhantomData })
+        Ok(Self { pool: Some(Arc::new(pool)), fast_paths: true, _m: PhantomData })
     }
     /// Number of worker threads.
     pub fn threads(&self) -> usize {
@@ -117,7 +134,8 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     type Grid = CpuGrid<R>;
 
     fn name(&self) -> String {
-        format!("cpu (rayon, {} threads, {} {})", self.threads(), L::NAME, R::NAME)
+        let kernels = if self.fast_paths { "" } else { ", generic kernels" };
+        format!("cpu (rayon, {} threads, {} {}{kernels})", self.threads(), L::NAME, R::NAME)
     }
 
     fn create_grid(&self, spec: &GridSpec, geom: &Geometry) -> Result<CpuGrid<R>> {
@@ -203,7 +221,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     }
 
     fn stream_collide(&self, grid: &mut CpuGrid<R>, p: &StepParams<R>) -> Result<()> {
-        self.run(|| stream_collide::run::<L, R>(grid, p, None));
+        self.run(|| stream_collide::run::<L, R>(grid, p, None, self.fast_paths));
         Ok(())
     }
 

@@ -320,7 +320,7 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
             face: &iface.data,
             m: iface.layout.len(),
         };
-        self.run(|| stream_collide::run::<L, R>(fine, p, Some(&i)));
+        self.run(|| stream_collide::run::<L, R>(fine, p, Some(&i), self.fast_paths));
         Ok(())
     }
 

@@ -13,8 +13,9 @@
 use rayon::prelude::*;
 
 use super::CpuGrid;
-use super::boundaries::{Link, Special, SpecialOp};
+use super::boundaries::{Special, SpecialOp};
 use super::d3q19;
+use super::kernel::{BGK, Ctx, OutPtr, REG, Relax, RowTables, TRT, wrap};
 use crate::backend::{StepParams, feq_shifted};
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
@@ -32,22 +33,6 @@ pub(crate) struct InterfaceIn<'a, R> {
     pub m: usize,
 }
 
-#[derive(Clone, Copy)]
-pub(super) struct OutPtr<R>(*mut R);
-// SAFETY: every row writes a disjoint set of indices of the output buffer.
-unsafe impl<R> Send for OutPtr<R> {}
-unsafe impl<R> Sync for OutPtr<R> {}
-impl<R> OutPtr<R> {
-    /// The output run of `m` values from `i`.
-    ///
-    /// # Safety
-    /// `i + m` is inside the buffer and no other thread writes that run.
-    #[inline(always)]
-    pub(super) unsafe fn run_mut<'a>(&self, i: usize, m: usize) -> &'a mut [R] {
-        // SAFETY: guaranteed by the caller.
-        unsafe { std::slice::from_raw_parts_mut(self.0.add(i), m) }
-    }
-}
 
 /// Runs `$body` once per direction with `$q` a compile-time constant, so that
 /// lattice tables indexed by it fold into the code (no loop over a runtime
@@ -69,29 +54,15 @@ macro_rules! unroll_q {
 /// has a compile-time trip count and vectorises without scalar tails.
 const W: usize = 8;
 
-/// What every chunk of a step shares.
-pub(super) struct Ctx<'a, R> {
-    pub n: usize,
-    pub nx: usize,
-    pub src: &'a [R],
-    pub out: OutPtr<R>,
-    pub field: Option<&'a [R]>,
-    pub relax: Relax<R>,
-    pub p: &'a StepParams<R>,
-    pub per_x: bool,
-}
 
-/// The rows of one boundary-table row.
-pub(super) struct RowTables<'a, R> {
-    pub base: usize,
-    pub srow: [usize; MAX_Q],
-    links: &'a [Link<R>],
-    specials: &'a [Special<R>],
-    ifc: &'a [(u32, u32)],
-}
-
-/// One step: reads `f[cur]`, writes `f[1 - cur]`, then flips `cur`.
-pub(crate) fn run<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, p: &StepParams<R>, iface: Option<&InterfaceIn<'_, R>>) {
+/// One step: reads `f[cur]`, writes `f[1 - cur]`, then flips `cur`. With
+/// `fast_paths` off every row runs the generic kernel.
+pub(crate) fn run<L: Lattice, R: Real>(
+    grid: &mut CpuGrid<R>,
+    p: &StepParams<R>,
+    iface: Option<&InterfaceIn<'_, R>>,
+    fast_paths: bool,
+) {
     let d = grid.spec.dims;
     let (nx, ny, nz) = (d.nx, d.ny, d.nz);
     let n = d.cells();
@@ -112,7 +83,9 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, p: &StepParams<R>,
         per_x: per[0],
     };
     // D3Q19 BGK plain rows take the specialised kernel.
-    let fast = std::any::TypeId::of::<L>() == std::any::TypeId::of::<crate::lattice::D3Q19>() && ctx.relax.model == BGK;
+    let fast = fast_paths
+        && std::any::TypeId::of::<L>() == std::any::TypeId::of::<crate::lattice::D3Q19>()
+        && ctx.relax.model == BGK;
     let scratch = || (Vec::<u32>::new(), vec![R::zero(); L::Q * nx]);
     (0..ny * nz).into_par_iter().with_min_len(2).for_each_init(scratch, |(rest, rows), row| {
         let (y, z) = (row % ny, row / ny);
@@ -375,35 +348,6 @@ fn apply_special<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, sp: &Special<R>, cell: u
     }
 }
 
-/// The collision operator of a step, resolved once: which kernel instance
-/// runs, and TRT's `omega-`.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Relax<R> {
-    /// Any body force (uniform or field).
-    pub force: bool,
-    model: u8,
-    omega_minus: R,
-}
-
-const BGK: u8 = 0;
-const TRT: u8 = 1;
-const REG: u8 = 2;
-
-impl<R: Real> Relax<R> {
-    pub(crate) fn new(c: &crate::grid::Collision, p: &StepParams<R>, field: bool) -> Self {
-        use crate::grid::Collision;
-        let model = match c {
-            Collision::Bgk => BGK,
-            Collision::Trt { .. } => TRT,
-            Collision::Regularized => REG,
-        };
-        Self {
-            force: field || p.force.iter().any(|&v| v != R::zero()),
-            model,
-            omega_minus: R::from_f64(c.omega_minus(p.omega.to_f64())),
-        }
-    }
-}
 
 /// Moments, then the collision (BGK, TRT or regularised, with Guo's forcing)
 /// for `W` lanes of pre-collision populations `ins[q]` (stored shifted by
@@ -593,15 +537,3 @@ fn edot<R: Real>(e: [i32; 3], v: [R; 3]) -> R {
     s
 }
 
-#[inline(always)]
-pub(super) fn wrap(v: i64, n: usize, periodic: bool) -> usize {
-    // Sources are at most one cell outside: no division needed.
-    let n = n as i64;
-    (if v < 0 {
-        if periodic { v + n } else { 0 }
-    } else if v >= n {
-        if periodic { v - n } else { n - 1 }
-    } else {
-        v
-    }) as usize
-}
