@@ -11,14 +11,6 @@
 //
 // Bindings: group 3 the face buffer (shared/refine.wgsl). One invocation per node.
 
-// Plain equilibrium (backend.rs `feq`), same operation order.
-fn feq_plain(q: u32, rho: f32, u: vec3<f32>) -> f32 {
-    let e = vec3<f32>(E[q]);
-    let eu = e.x * u.x + e.y * u.y + e.z * u.z;
-    let usq = u.x * u.x + u.y * u.y + u.z * u.z;
-    return W[q] * rho * (1.0 + 3.0 * eu + 4.5 * eu * eu - 1.5 * usq);
-}
-
 @compute @workgroup_size(64)
 fn refine_rescale(
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -51,14 +43,10 @@ fn refine_rescale(
     let has_force = face_params.has_force != 0u;
     // @unroll
     for (var q = 0u; q < Q; q++) {
-        let fe = feq_plain(q, rho, u) - W[q];
+        let fe = feq(q, rho, u) - W[q];
         var o = fe + (g[q] - fe) * factor;
         if (has_force) {
-            let e = vec3<f32>(E[q]);
-            let eu = e.x * u.x + e.y * u.y + e.z * u.z;
-            let ef = e.x * force.x + e.y * force.y + e.z * force.z;
-            let uf = u.x * force.x + u.y * force.y + u.z * force.z;
-            o += coef * W[q] * (3.0 * (ef - uf) + 9.0 * eu * ef);
+            o += coef * guo_source(q, u, force);
         }
         face[q * m + k] = o;
     }
@@ -95,7 +83,7 @@ fn rescale_general(k: u32, m: u32) {
         let so = guo_source(OPP[q], u, force);
         s_plus[q] = 0.5 * (sq + so);
         s_minus[q] = 0.5 * (sq - so);
-        neq[q] = f[q] - feq_plain(q, rho, u) - w_in.x * s_plus[q] - w_in.y * s_minus[q];
+        neq[q] = f[q] - feq(q, rho, u) - w_in.x * s_plus[q] - w_in.y * s_minus[q];
     }
     if (face_params.regularize != 0u) {
         var mom = vec3<f32>(0.0);
@@ -128,7 +116,7 @@ fn rescale_general(k: u32, m: u32) {
         let o = OPP[q];
         let np = 0.5 * (neq[q] + neq[o]);
         let nm = 0.5 * (neq[q] - neq[o]);
-        let v = feq_plain(q, rho, u) + factor * np + factor_minus * nm + w_out.x * s_plus[q] + w_out.y * s_minus[q];
+        let v = feq(q, rho, u) + factor * np + factor_minus * nm + w_out.x * s_plus[q] + w_out.y * s_minus[q];
         face[q * m + k] = v - W[q];
     }
 }

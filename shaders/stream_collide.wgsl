@@ -125,19 +125,11 @@ fn collide(
 // BGK with Guo's forcing: f + om (f^eq - f) + (1 - om/2) S.
 fn bgk_guo(f: ptr<function, array<f32, Q>>, rd: f32, u: vec3<f32>, force: vec3<f32>, has_force: bool, om: f32) {
     let one_m_half_om = 1.0 - 0.5 * om;
-    let usq = u.x * u.x + u.y * u.y + u.z * u.z;
     // @unroll
     for (var q = 0u; q < Q; q++) {
-        let e = vec3<f32>(E[q]);
-        let w = W[q];
-        let eu = e.x * u.x + e.y * u.y + e.z * u.z;
-        let fe = w * (rd + (1.0 + rd) * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq));
-        var o = (*f)[q] + om * (fe - (*f)[q]);
+        var o = (*f)[q] + om * (feq_shifted(q, rd, u) - (*f)[q]);
         if (has_force) {
-            let ef = e.x * force.x + e.y * force.y + e.z * force.z;
-            let uf = u.x * force.x + u.y * force.y + u.z * force.z;
-            // Guo: w [3 (e - u) + 9 (e.u) e] . F, times (1 - omega/2)
-            o += one_m_half_om * w * (3.0 * (ef - uf) + 9.0 * eu * ef);
+            o += one_m_half_om * guo_source(q, u, force);
         }
         (*f)[q] = o;
     }

@@ -1,14 +1,17 @@
 //! Conformance suite: every test is written once, generic over a backend
 //! `B: Backend<Lattice = D3Q19, Real = f32>`, and instantiated by
-//! `conformance_suite!` for the CPU backend (`mod cpu`), the wgpu backend
+//! `conformance_suite!` for the CPU backend with its fast paths (`mod cpu`)
+//! and with the generic kernel only (`mod cpu_generic`), the wgpu backend
 //! (`mod gpu`) and the wgpu backend with populations split over many
 //! storage bindings (`mod gpu_split`, 3 planes per binding).
 //!
-//! Each test starts `B` and the CPU reference from the same host state
-//! (seeded random populations near equilibrium), runs the same operations
-//! on both and compares what they return, printing the max abs and rel
-//! differences. Against itself the CPU must agree exactly; the GPU within
-//! the stated tolerance `|x - y| <= max(rel * |x + y|, abs)`.
+//! Each test starts `B` and the oracle, the plain f64 reference backend
+//! (`lbm_core::reference`), from the same host state (seeded random
+//! populations near equilibrium), runs the same operations on both and
+//! compares what they return, printing the max abs and rel differences,
+//! within the stated tolerance `|x - y| <= max(rel * |x + y|, abs)`. The
+//! tolerances bound f32 rounding, so they hold for f32 against f64 as they
+//! held for two f32 backends.
 //!
 //! Without an adapter the GPU tests print why and pass, unless
 //! `LBM_REQUIRE_GPU=1` (CI on lavapipe), where they fail.
@@ -19,14 +22,16 @@ use common::compare::{Rng, Tol, compare_nan_equal};
 
 use lbm::core::geometry::{Source, pull_source};
 use lbm::core::prelude::*;
+use lbm::core::reference::ReferenceBackend;
 
 /// The backends under test.
 trait Lbm: Backend<Lattice = D3Q19, Real = f32> {}
 impl<T: Backend<Lattice = D3Q19, Real = f32>> Lbm for T {}
 
-/// The reference every backend is compared with.
-fn reference() -> CpuBackend<D3Q19, f32> {
-    CpuBackend::new()
+/// The oracle every backend is compared with: the plain f64 backend of
+/// `lbm_core::reference` (f32 at its interface).
+fn reference() -> ReferenceBackend<D3Q19, f32> {
+    ReferenceBackend::new()
 }
 
 // ---------------------------------------------------------------- tolerances
@@ -341,9 +346,12 @@ fn step_regularized<B: Lbm>(b: &B) {
     every_setup_with(b, OTHER_MODELS[2]);
 }
 
-fn pure_streaming_is_exact<B: Lbm>(b: &B) {
-    // omega = 0, no force: f + 0 (feq - f) = f, so a step only moves values
-    // (with the Ladd terms, computed in f64 on both sides): bit-identical.
+fn pure_streaming<B: Lbm>(b: &B) {
+    // omega = 0, no force: f + 0 (feq - f) = f, so a step only moves values,
+    // adding Ladd's moving-wall term at a bounce-back. The oracle adds it in
+    // f64; an f32 backend rounds the sum once per step (<= 2^-24 |f|), and
+    // its download rounds once more: over 3 steps at most 4 x 2^-24 |f|,
+    // that is 2^-23 |x + y| in the comparison's terms. Elsewhere exact.
     let bc = Boundaries::periodic()
         .with(Face::YMin, FaceBc::WALL)
         .with(Face::YMax, FaceBc::Wall { velocity: [0.07, 0.0, -0.02] })
@@ -353,7 +361,8 @@ fn pure_streaming_is_exact<B: Lbm>(b: &B) {
     s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.5, [0.02, 0.01, 0.0])];
     let p = StepParams { omega: 0.0, force: [0.0; 3] };
     let (got, want) = run_both(b, &s, 3, p);
-    compare_nan_equal("pure streaming populations", &got.f, &want.f, EXACT);
+    let moves = Tol { abs: 0.0, rel: 2f64.powi(-23), why: "3 f32 roundings of f + Ladd's term, one of the download" };
+    compare_nan_equal("pure streaming populations", &got.f, &want.f, moves);
 }
 
 fn macroscopic_with_forces<B: Lbm>(b: &B) {
@@ -711,7 +720,7 @@ macro_rules! conformance_suite {
             rest_state_and_round_trip, step_periodic, step_walls, step_moving_lid, step_mixed_walls,
             step_inlet_outflow, step_pressure_outlet, step_sphere, step_moving_obstacles,
             step_uniform_force, step_force_field, step_force_differs_from_spec, step_trt_quarter,
-            step_trt_three_sixteenths, step_regularized, pure_streaming_is_exact,
+            step_trt_three_sixteenths, step_regularized, pure_streaming,
             macroscopic_with_forces, diagnostics_match, diagnostics_non_finite, diagnostics_min_population_cell,
             obstacle_forces_match,
             refill_uncovered_cells, refill_leaves_out_pending_neighbours, periodic_box_100_steps, periodic_box_100_steps_other_models,
@@ -732,7 +741,12 @@ macro_rules! conformance_suite {
 }
 
 mod cpu {
-    conformance_suite!(Some(&super::reference()));
+    conformance_suite!(Some(&lbm::core::cpu::CpuBackend::<lbm::core::lattice::D3Q19, f32>::new()));
+}
+
+/// The CPU backend with its hand-specialised kernels off.
+mod cpu_generic {
+    conformance_suite!(Some(&lbm::core::cpu::CpuBackend::<lbm::core::lattice::D3Q19, f32>::new().generic_kernels()));
 }
 
 #[cfg(feature = "gpu")]
@@ -743,4 +757,122 @@ mod gpu {
 #[cfg(feature = "gpu")]
 mod gpu_split {
     conformance_suite!(crate::common::gpu::split());
+}
+
+/// The oracle is independent of the CPU backend: a CPU kernel that departs
+/// from it fails the suite. Each case wraps the CPU backend with one
+/// deliberate defect in its step, too small for anything but a comparison
+/// to notice (it stays stable and conserves mass), and expects the
+/// conformance test to fail. Compared with itself, as the suite once did,
+/// the defect would have appeared on both sides.
+mod oracle_catches {
+    use lbm::core::backend::{CellBox, GridState};
+    use lbm::core::cpu::CpuGrid;
+    use lbm::core::prelude::*;
+
+    /// The CPU backend with a defect in `stream_collide`.
+    struct Perturbed {
+        inner: CpuBackend<D3Q19, f32>,
+        defect: Defect,
+    }
+
+    #[derive(Clone, Copy)]
+    enum Defect {
+        /// The relaxation rate off by this relative amount.
+        Omega(f32),
+        /// One population of one cell off by this relative amount after each step.
+        OneCell(f32),
+    }
+
+    impl Backend for Perturbed {
+        type Real = f32;
+        type Lattice = D3Q19;
+        type Grid = CpuGrid<f32>;
+        fn name(&self) -> String {
+            format!("{} with a defect", self.inner.name())
+        }
+        fn create_grid(&self, spec: &GridSpec, geom: &Geometry) -> Result<Self::Grid> {
+            self.inner.create_grid(spec, geom)
+        }
+        fn set_geometry(&self, grid: &mut Self::Grid, geom: &Geometry) -> Result<()> {
+            self.inner.set_geometry(grid, geom)
+        }
+        fn upload_populations(&self, grid: &mut Self::Grid, f: &[f32]) -> Result<()> {
+            self.inner.upload_populations(grid, f)
+        }
+        fn download_populations(&self, grid: &Self::Grid) -> Result<Vec<f32>> {
+            self.inner.download_populations(grid)
+        }
+        fn set_force_field(&self, grid: &mut Self::Grid, force: Option<&[f32]>) -> Result<()> {
+            self.inner.set_force_field(grid, force)
+        }
+        fn save_state(&self, grid: &Self::Grid) -> Result<GridState<f32>> {
+            self.inner.save_state(grid)
+        }
+        fn load_state(&self, grid: &mut Self::Grid, state: &GridState<f32>) -> Result<()> {
+            self.inner.load_state(grid, state)
+        }
+        fn download_force_field(&self, grid: &Self::Grid) -> Result<Option<Vec<f32>>> {
+            self.inner.download_force_field(grid)
+        }
+        fn stream_collide(&self, grid: &mut Self::Grid, p: &StepParams<f32>) -> Result<()> {
+            match self.defect {
+                Defect::Omega(e) => self.inner.stream_collide(grid, &StepParams { omega: p.omega * (1.0 + e), ..*p }),
+                Defect::OneCell(e) => {
+                    self.inner.stream_collide(grid, p)?;
+                    // The saved state is the backend's storage, f - w: scale f there.
+                    let mut s = self.inner.save_state(grid)?;
+                    let n = grid.dims().cells();
+                    let v = &mut s.buffers[s.current][7 * n + n / 2];
+                    *v += e * (*v + D3Q19::W[7] as f32);
+                    self.inner.load_state(grid, &s)
+                }
+            }
+        }
+        fn macroscopic(&self, grid: &Self::Grid) -> Result<MacroFields<f32>> {
+            self.inner.macroscopic(grid)
+        }
+        fn diagnostics(&self, grid: &Self::Grid) -> Result<Diagnostics> {
+            self.inner.diagnostics(grid)
+        }
+        fn obstacle_forces(&self, grid: &Self::Grid, n: usize) -> Result<Vec<[f64; 3]>> {
+            self.inner.obstacle_forces(grid, n)
+        }
+        fn obstacle_forces_excluding(&self, grid: &Self::Grid, n: usize, exclude: &[CellBox]) -> Result<Vec<[f64; 3]>> {
+            self.inner.obstacle_forces_excluding(grid, n, exclude)
+        }
+        fn refill(&self, grid: &mut Self::Grid, cells: &[(u32, [f64; 3])]) -> Result<()> {
+            self.inner.refill(grid, cells)
+        }
+    }
+
+    /// Whether `test` fails (panics) on the CPU backend with `defect`.
+    fn fails(test: fn(&Perturbed), defect: Defect) -> bool {
+        let b = Perturbed { inner: CpuBackend::new(), defect };
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| test(&b))).is_err()
+    }
+
+    #[test]
+    fn the_unperturbed_wrapper_passes() {
+        // The wrapper itself changes nothing: with zero defects the tests pass,
+        // so the failures below come from the defects.
+        assert!(!fails(super::step_periodic, Defect::Omega(0.0)));
+        assert!(!fails(super::periodic_box_100_steps, Defect::OneCell(0.0)));
+    }
+
+    #[test]
+    fn a_relaxation_rate_off_by_one_percent_fails() {
+        // omega (1 + 1e-2) moves a population by 1e-2 omega |f - f^eq|: about
+        // 4e-5 on the rest population of the random state (|f - f^eq| ~ 0.01 w),
+        // 40 times the one-step bound of 1e-6. (The 100-step run alone would
+        // not catch it: the relaxing flow keeps the difference near 2e-5,
+        // under its looser bound of 1e-4; the one-step tests are the sharp ones.)
+        assert!(fails(super::step_periodic, Defect::Omega(1e-2)), "omega off by 1 % must fail the one-step test");
+    }
+
+    #[test]
+    fn one_population_off_by_1e_4_fails() {
+        // 1e-4 of an edge population (w = 1/36) is 3e-6, three times the bound.
+        assert!(fails(super::step_periodic, Defect::OneCell(1e-4)), "a 1e-4 error in one population must fail");
+    }
 }

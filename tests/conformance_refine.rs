@@ -1,10 +1,13 @@
 //! Conformance of the refinement stages: every test is written once, generic
 //! over `B: RefineBackend<Lattice = D3Q19, Real = f32>`, and instantiated
-//! for the CPU backend (`mod cpu`) and the wgpu backend (`mod gpu`, feature
-//! `gpu`). Each starts `B` and the CPU reference from the same host state
-//! (seeded random near-equilibrium populations), applies the same operation
-//! on both and compares what they return, printing the max abs and rel
-//! differences. Against itself the CPU must agree exactly.
+//! for the CPU backend (`mod cpu`), the CPU backend with its generic kernel
+//! only (`mod cpu_generic`) and the wgpu backend (`mod gpu`, feature
+//! `gpu`). Each starts `B` and the oracle, the plain f64 reference backend
+//! (`lbm_core::reference`), from the same host state (seeded random
+//! near-equilibrium populations), applies the same operation on both and
+//! compares what they return, printing the max abs and rel differences.
+//! The Fig. 5 scene test is the exception: the reference has no field
+//! stages, so the whole scene is compared with the CPU backend.
 //!
 //! Part 1: one application of each stage (`spatial_interp` in all three
 //! modes at both time levels, `temporal_interp`, `rescale` with a force,
@@ -31,10 +34,9 @@ mod common;
 
 use common::compare::{Rng, Tol, compare};
 
-use std::any::TypeId;
-
 use lbm::core::fields::FieldBackend;
 use lbm::core::prelude::*;
+use lbm::core::reference::ReferenceBackend;
 use lbm::core::refine::{
     Coupling, FaceLayout, InterpMode, PatchId, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, TimeLevel,
     fine_spec, fluid_stencil, mode_stencil,
@@ -44,10 +46,12 @@ use lbm::core::refine::{
 trait Rb: RefineBackend<Lattice = D3Q19, Real = f32> + Clone + 'static {}
 impl<T: RefineBackend<Lattice = D3Q19, Real = f32> + Clone + 'static> Rb for T {}
 
-type Cpu = CpuBackend<D3Q19, f32>;
+/// The oracle: the plain f64 backend of `lbm_core::reference`, never the
+/// backend under test.
+type Ref = ReferenceBackend<D3Q19, f32>;
 
-fn reference() -> Cpu {
-    Cpu::new()
+fn reference() -> Ref {
+    Ref::new()
 }
 
 // ---------------------------------------------------------------- tolerances
@@ -62,10 +66,6 @@ const TRANSFORM: Tol =
 /// Pure data movement (shift): no arithmetic at all.
 const EXACT: Tol = Tol { abs: 0.0, rel: 0.0, why: "copies only" };
 
-/// The tolerance for `B` against the reference: exact for the reference itself.
-fn tol_for<B: Rb>(t: Tol) -> Tol {
-    if TypeId::of::<B>() == TypeId::of::<Cpu>() { Tol { why: "the reference against itself", ..EXACT } } else { t }
-}
 
 /// `m` nodes of plain populations near equilibrium (SoA): rho = 1 +- 2 %,
 /// |u_a| <= 0.03, plus a non-equilibrium part of 1 % of w_q.
@@ -182,7 +182,7 @@ fn coarse_state_matches<B: Rb>(b: &B) {
     let cpu = reference();
     let p = patch_for(2);
     let (g, r) = (grids(b, &p), grids(&cpu, &p));
-    let tol = tol_for::<B>(TRANSFORM);
+    let tol = TRANSFORM;
     compare(
         "coarse current buffer",
         &b.download_populations(&g.coarse).unwrap(),
@@ -223,7 +223,7 @@ fn spatial_interp_matches<B: Rb>(b: &B) {
                     &format!("spatial n={n} {mode:?} {level:?} ({} nodes)", g.layout.len()),
                     &got,
                     &want,
-                    tol_for::<B>(TRANSFORM),
+                    TRANSFORM,
                 );
                 // A second call reuses the stencils: the same values again.
                 b.spatial_interp(&g.coarse, level, mode, &mut fg).unwrap();
@@ -298,7 +298,7 @@ fn spatial_interp_after_geometry_change<B: Rb>(b: &B) {
         "spatial after set_geometry",
         &b.download_face(&fg).unwrap(),
         &cpu.download_face(&fr).unwrap(),
-        tol_for::<B>(TRANSFORM),
+        TRANSFORM,
     );
 }
 
@@ -334,7 +334,7 @@ fn temporal_interp_matches<B: Rb>(b: &B) {
             let w = k as f64 / n as f64;
             let got = temporal_on(b, &g.layout, &fa, &fb, w);
             let want = temporal_on(&cpu, &g.layout, &fa, &fb, w);
-            compare(&format!("temporal n={n} w={k}/{n}"), &got, &want, tol_for::<B>(TRANSFORM));
+            compare(&format!("temporal n={n} w={k}/{n}"), &got, &want, TRANSFORM);
         }
     }
 }
@@ -357,7 +357,7 @@ fn rescale_matches<B: Rb>(b: &B) {
                 &format!("rescale n={n} {what}"),
                 &b.download_face(&fg).unwrap(),
                 &cpu.download_face(&fr).unwrap(),
-                tol_for::<B>(TRANSFORM),
+                TRANSFORM,
             );
         }
     }
@@ -380,7 +380,7 @@ fn rescale_other_models_match<B: Rb>(b: &B) {
                 b.rescale(&mut fg, &r).unwrap();
                 cpu.rescale(&mut fr, &r).unwrap();
                 let (got, want) = (b.download_face(&fg).unwrap(), cpu.download_face(&fr).unwrap());
-                compare(&format!("rescale n={n} {c:?} {what}"), &got, &want, tol_for::<B>(TRANSFORM));
+                compare(&format!("rescale n={n} {c:?} {what}"), &got, &want, TRANSFORM);
                 // And it is not the BGK form (the test sees the operator).
                 let mut fb = face_with(&cpu, &g.layout, &f);
                 cpu.rescale(&mut fb, &Rescale::new(0.7, n, force)).unwrap();
@@ -429,10 +429,10 @@ fn stream_collide_patch_with<B: Rb>(b: &B, c: Collision) {
             &what,
             &b.download_populations(&fine_g).unwrap(),
             &cpu.download_populations(&fine_r).unwrap(),
-            tol_for::<B>(TRANSFORM),
+            TRANSFORM,
         );
         let (mg, mr) = (b.macroscopic(&fine_g).unwrap(), cpu.macroscopic(&fine_r).unwrap());
-        compare(&format!("{what} rho"), &mg.rho, &mr.rho, tol_for::<B>(TRANSFORM));
+        compare(&format!("{what} rho"), &mg.rho, &mr.rho, TRANSFORM);
     }
 }
 
@@ -452,7 +452,7 @@ fn previous_buffer<B: Rb>(b: &B, grid: &B::Grid, spec: &GridSpec) -> Vec<f32> {
 }
 
 /// Compares both population buffers of a fine grid on `b` and on the reference.
-fn compare_both_buffers<B: Rb>(what: &str, b: &B, g: &B::Grid, r: &<Cpu as Backend>::Grid, spec: &GridSpec, tol: Tol) {
+fn compare_both_buffers<B: Rb>(what: &str, b: &B, g: &B::Grid, r: &<Ref as Backend>::Grid, spec: &GridSpec, tol: Tol) {
     let cpu = reference();
     compare(
         &format!("{what}, current buffer"),
@@ -495,7 +495,7 @@ fn fill_patch_with<B: Rb>(b: &B, c: Collision) {
             b.fill_patch(&mut fine_g, &face_with(b, &layout, &f), &params).unwrap();
             cpu.fill_patch(&mut fine_r, &face_with(&cpu, &layout, &f), &params).unwrap();
             let what = format!("fill_patch {c:?} n={n} {what} ({} nodes)", layout.len());
-            compare_both_buffers(&what, b, &fine_g, &fine_r, &g.fine_spec, tol_for::<B>(TRANSFORM));
+            compare_both_buffers(&what, b, &fine_g, &fine_r, &g.fine_spec, TRANSFORM);
         }
     }
 }
@@ -517,7 +517,7 @@ fn shift_patch_matches<B: Rb>(b: &B) {
     b.shift_patch(&mut fine_g, [2, -1, 1]).unwrap();
     cpu.shift_patch(&mut fine_r, [2, -1, 1]).unwrap();
     let at = moved([2, -1, 1]);
-    compare_both_buffers("shift_patch of an uploaded state", b, &fine_g, &fine_r, &at, tol_for::<B>(EXACT));
+    compare_both_buffers("shift_patch of an uploaded state", b, &fine_g, &fine_r, &at, EXACT);
     // After a step the buffers differ from each other (and between backends
     // by one update's round-off): shifts in several directions move both.
     let params = StepParams::from_spec(&g.fine_spec);
@@ -527,7 +527,7 @@ fn shift_patch_matches<B: Rb>(b: &B) {
         b.shift_patch(&mut fine_g, by).unwrap();
         cpu.shift_patch(&mut fine_r, by).unwrap();
         let at = moved(by);
-        compare_both_buffers(&format!("shift_patch by {by:?}"), b, &fine_g, &fine_r, &at, tol_for::<B>(TRANSFORM));
+        compare_both_buffers(&format!("shift_patch by {by:?}"), b, &fine_g, &fine_r, &at, TRANSFORM);
     }
 }
 
@@ -638,7 +638,7 @@ fn restrict_with<B: Rb>(b: &B, c: Collision) {
             for by in [[0, 0, 0], [1, 0, -1]] {
                 let ((got, m), (want, _)) = (restricted(b, &p, c, mode, by), restricted(&cpu, &p, c, mode, by));
                 let what = format!("restrict {c:?} {mode:?} n={n} by {by:?} ({m} coarse nodes)");
-                compare(&what, &got, &want, tol_for::<B>(RESTRICT));
+                compare(&what, &got, &want, RESTRICT);
             }
         }
     }
@@ -732,7 +732,7 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f64 {
 /// included (the same patches active, at the same placement, with the same
 /// parents); returns the largest population difference and deviation from
 /// rest over all grids.
-fn compare_runs<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, tol: Tol) -> RunDiff {
+fn compare_runs<B: Rb, W: Rb>(what: &str, got: &Refined<B>, want: &Refined<W>, tol: Tol) -> RunDiff {
     assert_eq!(got.time(), want.time());
     let (cg, cw) = (got.coarse().populations().unwrap(), want.coarse().populations().unwrap());
     compare(&format!("{what}: coarse populations"), &cg, &cw, tol);
@@ -814,7 +814,7 @@ const SUM_DEPTH_CELLS: usize = 256 * 1024;
 /// at most `eps/2` relative (`eps/2 * link_max` absolute) per term. So
 /// `|dF| <= sum over grids of h^2 L (2 delta + SUM_DEPTH eps/2 link_max)`,
 /// with `L` every obstacle link of the grid (an upper bound on those it owns).
-fn compare_forces<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, run: &RunDiff) {
+fn compare_forces<B: Rb, W: Rb>(what: &str, got: &Refined<B>, want: &Refined<W>, run: &RunDiff) {
     let delta = run.delta;
     let (fg, fw) = (got.obstacle_forces().unwrap(), want.obstacle_forces().unwrap());
     assert_eq!(fg.len(), fw.len());
@@ -828,7 +828,7 @@ fn compare_forces<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, run:
     assert!(grids.iter().all(|(s, _)| s.dims.cells() <= SUM_DEPTH_CELLS), "SUM_DEPTH holds for one cell per thread");
     let weighted: f64 = grids.iter().map(|(s, g)| obstacle_links(g) as f64 * h2(s)).sum();
     let per_link = 2.0 * delta.max(f32::EPSILON as f64 / 3.0) + SUM_DEPTH * 0.5 * f32::EPSILON as f64 * link_max(run);
-    let tol = if TypeId::of::<B>() == TypeId::of::<Cpu>() { 0.0 } else { weighted * per_link };
+    let tol = weighted * per_link;
     let mut worst = 0.0f64;
     for (k, (g, w)) in fg.iter().zip(&fw).enumerate() {
         let d = (0..3).map(|a| (g[a] - w[a]).abs()).fold(0.0, f64::max);
@@ -847,7 +847,7 @@ fn compare_forces<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, run:
 }
 
 /// Compares the grids and the composite forces of two drivers.
-fn compare_all<B: Rb>(what: &str, got: &Refined<B>, want: &Refined<Cpu>, tol: Tol) {
+fn compare_all<B: Rb, W: Rb>(what: &str, got: &Refined<B>, want: &Refined<W>, tol: Tol) {
     let run = compare_runs(what, got, want, tol);
     compare_forces(what, got, want, &run);
 }
@@ -889,7 +889,7 @@ fn static_patch_run<B: Rb>(b: &B, c: Collision, scheme: Scheme) {
     got.run(30).unwrap();
     want.run(30).unwrap();
     let what = format!("static patch n=2 {} {c:?}, 30 coarse steps", spec.coupling.name());
-    compare_all(&what, &got, &want, tol_for::<B>(run_tol(30, &[2], spec.coupling)));
+    compare_all(&what, &got, &want, run_tol(30, &[2], spec.coupling));
 }
 
 fn moving_patch_follows_sphere<B: Rb>(b: &B) {
@@ -919,7 +919,7 @@ fn moving_patch_run<B: Rb>(b: &B, scheme: Scheme) {
     println!("the patch moved by {moved:.4} coarse cells");
     assert!(moved > 0.9, "the patch must have moved");
     let what = format!("patch following a moving sphere, n=3 {}", spec.coupling.name());
-    compare_all(&what, &got, &want, tol_for::<B>(run_tol(steps, &[n], spec.coupling)));
+    compare_all(&what, &got, &want, run_tol(steps, &[n], spec.coupling));
 }
 
 fn patches_started_and_stopped<B: Rb>(b: &B) {
@@ -946,13 +946,13 @@ fn started_stopped_run<B: Rb>(b: &B, scheme: Scheme) {
     got.run(12).unwrap();
     want.run(12).unwrap();
     assert!(got.is_active(PatchId(0)) && got.is_active(PatchId(1)));
-    compare_all(&format!("started patches {cp}, step 12"), &got, &want, tol_for::<B>(run_tol(12, &[4], a.coupling)));
+    compare_all(&format!("started patches {cp}, step 12"), &got, &want, run_tol(12, &[4], a.coupling));
     got.run(10).unwrap();
     want.run(10).unwrap();
     assert!(!got.is_active(PatchId(0)) && got.is_active(PatchId(1)));
     // The sphere's patch is gone: its links are counted on the coarse grid again.
     let what = format!("one patch stopped {cp}, step 22");
-    compare_all(&what, &got, &want, tol_for::<B>(run_tol(22, &[4], a.coupling)));
+    compare_all(&what, &got, &want, run_tol(22, &[4], a.coupling));
 }
 
 // ---------------------------------------------------------------- nested levels
@@ -993,7 +993,7 @@ fn nested_static_run<B: Rb>(b: &B, m: usize, filter: bool) {
     got.run(steps).unwrap();
     want.run(steps).unwrap();
     let what = format!("static two-way n=2 patch with an m={m} child (filter {filter}), {steps} coarse steps");
-    compare_all(&what, &got, &want, tol_for::<B>(run_tol(steps, &[2, m], Coupling::TwoWay)));
+    compare_all(&what, &got, &want, run_tol(steps, &[2, m], Coupling::TwoWay));
 }
 
 fn nested_two_level_static<B: Rb>(b: &B) {
@@ -1038,7 +1038,7 @@ fn nested_levels_follow_moving_sphere<B: Rb>(b: &B) {
     let (mp, mc) = (moved(&got, parent), moved(&got, child));
     println!("step 12: the parent moved by {mp:.4}, the child by {mc:.4} coarse cells");
     assert!(mp > 0.4 && mc > 0.7 && mc != mp, "both levels must have moved, the child relative to its parent");
-    let tol = |steps| tol_for::<B>(run_tol(steps, &[2, 2], Coupling::TwoWay));
+    let tol = |steps| run_tol(steps, &[2, 2], Coupling::TwoWay);
     compare_all("moving parent and child, step 12", &got, &want, tol(12));
     got.run(8).unwrap();
     want.run(8).unwrap();
@@ -1086,7 +1086,11 @@ fn fig5_scene_50_steps<B: Rb + FieldBackend>(b: &B) {
     };
     let (sg, sw) = (run(&scene, "got"), run(&scene, "want"));
     let mut got = lbm_scene::Pipeline::new(b.clone(), sg.clone()).unwrap();
-    let mut want = lbm_scene::Pipeline::new(reference(), sw.clone()).unwrap();
+    // The reference backend has no field stages: the whole scene is compared
+    // with the CPU backend (the fields' own conformance is tests/conformance_fields.rs).
+    let cpu = CpuBackend::<D3Q19, f32>::new();
+    let deterministic = b.name() == cpu.name();
+    let mut want = lbm_scene::Pipeline::new(cpu, sw.clone()).unwrap();
     for _ in 0..50 {
         got.step().unwrap();
         want.step().unwrap();
@@ -1096,7 +1100,7 @@ fn fig5_scene_50_steps<B: Rb + FieldBackend>(b: &B) {
     tol.abs += extra;
     tol.rel += extra;
     tol.why = "steps x (1 + 4 N_1) transform bounds + one per grid and step for the confinement force";
-    compare_all("Fig. 5 scene, 50 steps", got.simulation(), want.simulation(), tol_for::<B>(tol));
+    compare_all("Fig. 5 scene, 50 steps", got.simulation(), want.simulation(), tol);
     for frame in ["frame_000025.png", "frame_000050.png"] {
         let img = |dir: &std::path::Path| image::open(dir.join(frame)).expect("frame written").to_rgb8();
         let (a, w) = (img(&sg.out_dir), img(&sw.out_dir));
@@ -1107,7 +1111,7 @@ fn fig5_scene_50_steps<B: Rb + FieldBackend>(b: &B) {
         // The renderers' bound (crates/lbm-cli/tests/cli.rs): under 1 % mean
         // absolute channel difference; exact against itself.
         println!("Fig. 5 scene {frame}: mean |diff| {:.4} %, max {max}/255", 100.0 * mean);
-        if TypeId::of::<B>() == TypeId::of::<Cpu>() {
+        if deterministic {
             assert_eq!(max, 0, "the CPU pipeline is deterministic");
         } else {
             assert!(mean < 0.01, "{frame}: mean difference {mean}");
@@ -1148,7 +1152,12 @@ macro_rules! refine_suite {
 }
 
 mod cpu {
-    refine_suite!(Some(&super::reference()));
+    refine_suite!(Some(&lbm::core::cpu::CpuBackend::<lbm::core::lattice::D3Q19, f32>::new()));
+}
+
+/// The CPU backend with its hand-specialised kernels off.
+mod cpu_generic {
+    refine_suite!(Some(&lbm::core::cpu::CpuBackend::<lbm::core::lattice::D3Q19, f32>::new().generic_kernels()));
 }
 
 #[cfg(feature = "gpu")]

@@ -111,6 +111,20 @@ fn slot_velocity(slot: u32) -> vec3<f32> {
     return vec3<f32>(walls[b], walls[b + 1u], walls[b + 2u]);
 }
 
+// The WGSL references of the equilibrium and Guo's source: every kernel
+// calls these three (no stage inlines its own copy), and the device test
+// tests/equilibrium_gpu.rs compares them with lbm_core::backend's `feq`,
+// `feq_shifted` and `guo_source` on random (rho, u, F).
+
+// Equilibrium (eq. 8): w_q rho (1 + 3 e.u + 4.5 (e.u)^2 - 1.5 u.u), same
+// operation order as backend.rs `feq`.
+fn feq(q: u32, rho: f32, u: vec3<f32>) -> f32 {
+    let e = vec3<f32>(E[q]);
+    let eu = e.x * u.x + e.y * u.y + e.z * u.z;
+    let usq = u.x * u.x + u.y * u.y + u.z * u.z;
+    return W[q] * rho * (1.0 + 3.0 * eu + 4.5 * eu * eu - 1.5 * usq);
+}
+
 // Shifted equilibrium f^eq_q - w_q (eq. 8) from rho_dev = rho - 1, same
 // operation order as backend.rs `feq_shifted`.
 fn feq_shifted(q: u32, rho_dev: f32, u: vec3<f32>) -> f32 {

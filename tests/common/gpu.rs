@@ -1,38 +1,6 @@
-//! The GPU backend shared by the test files: opened once per test binary
-//! and per option set. Without an adapter the caller gets `None` and skips,
-//! printing why, unless `LBM_REQUIRE_GPU=1` (CI on lavapipe), where a
-//! missing adapter fails the test.
+//! The GPU backend shared by the test files: `lbm_gpu::testing`, the one
+//! opener every test uses (skip without an adapter, fail under
+//! `LBM_REQUIRE_GPU=1`).
 
-use std::sync::OnceLock;
-
-use lbm::gpu::{GpuBackend, GpuOptions};
-
-/// The backend for `opts` held in `cell`, or `None` (skip) when no adapter opens.
-pub fn backend(cell: &'static OnceLock<Result<GpuBackend, String>>, opts: GpuOptions) -> Option<&'static GpuBackend> {
-    match cell.get_or_init(|| GpuBackend::with_options(opts).map_err(|e| e.to_string())) {
-        Ok(b) => {
-            println!("GPU: {}", lbm::core::backend::Backend::name(b));
-            Some(b)
-        }
-        Err(e) if std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1") => {
-            panic!("LBM_REQUIRE_GPU=1 but the GPU backend is unavailable: {e}")
-        }
-        Err(e) => {
-            println!("skipping GPU test: {e}");
-            None
-        }
-    }
-}
-
-/// The default wgpu backend.
-pub fn plain() -> Option<&'static GpuBackend> {
-    static B: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
-    backend(&B, GpuOptions::default())
-}
-
-/// The wgpu backend with 3 population planes per storage binding, so every
-/// grid takes the split-binding path (7 bindings per buffer).
-pub fn split() -> Option<&'static GpuBackend> {
-    static B: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
-    backend(&B, GpuOptions { planes_per_binding: Some(3), ..Default::default() })
-}
+#[allow(unused_imports)]
+pub use lbm::gpu::testing::{plain, split};

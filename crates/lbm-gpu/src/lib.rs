@@ -54,6 +54,7 @@ mod refine;
 mod render;
 pub mod shader;
 mod smoke;
+pub mod testing;
 pub mod uniforms;
 
 pub use backend::GpuBackend;

@@ -107,4 +107,39 @@ impl GpuBackend {
             kernel_bytes_per_s: kernel,
         })
     }
+
+    /// Evaluates the WGSL references `feq`, `feq_shifted` and `guo_source`
+    /// (`shaders/shared/common.wgsl`) on the device for each case
+    /// `[rho, u_x, u_y, u_z, F_x, F_y, F_z]`: per case, `Q` values of `feq`,
+    /// then `Q` of `feq_shifted(rho - 1)`, then `Q` of `guo_source`.
+    pub fn equilibrium_probe(&self, cases: &[[f32; 7]]) -> Result<Vec<f32>> {
+        let ctx = &self.ctx;
+        let q = 19u64;
+        if cases.is_empty() || cases.len() > u32::MAX as usize {
+            return Err(lbm_core::error::invalid("equilibrium probe cases", cases.len(), "needs 1 to 2^32 - 1 cases"));
+        }
+        let layout = ctx.layout("equilibrium probe", 0, &[Access::Read, Access::ReadWrite, Access::Uniform]);
+        let pipeline = ctx
+            .pipeline(
+                "equilibrium probe",
+                &shader::source(&shader::EQUILIBRIUM_PROBE, 19),
+                "equilibrium_probe",
+                &[None, Some(&layout)],
+            )
+            .map_err(|e| LbmError::Backend(format!("{} (equilibrium_probe): {e}", shader::EQUILIBRIUM_PROBE.path)))?;
+        let n = cases.len() as u64;
+        let out_bytes = 3 * q * n * 4;
+        let (input, output, params) = ctx.checked("equilibrium probe buffers", || {
+            let input = ctx.storage("probe input", 7 * 4 * n);
+            let output = ctx.storage("probe output", out_bytes);
+            let params = ctx.uniform("probe params", 16);
+            ctx.write(kind::PROBE, &input, 0, bytemuck::cast_slice(cases));
+            ctx.write(kind::PROBE, &params, 0, bytemuck::cast_slice(&[n as u32, 0, 0, 0]));
+            Ok((input, output, params))
+        })?;
+        let bg = ctx.bind_group("equilibrium probe", &layout, 0, &[&input, &output, &params]);
+        ctx.dispatch("equilibrium probe", &pipeline, &[None, Some(&bg)], ctx.fold(n.div_ceil(64) as u32)?);
+        let bytes = ctx.read(kind::PROBE, &output, 0, out_bytes)?;
+        Ok(bytemuck::cast_slice(&bytes).to_vec())
+    }
 }

@@ -172,6 +172,15 @@ pub const VORTICITY: ShaderFile = ShaderFile {
 pub const COPY: ShaderFile =
     ShaderFile { path: "shaders/copy.wgsl", text: include_str!("../../../shaders/copy.wgsl"), fields: &[], deps: &[] };
 
+/// `shaders/equilibrium_probe.wgsl`: the WGSL equilibrium and source
+/// references evaluated on given inputs, for the device test.
+pub const EQUILIBRIUM_PROBE: ShaderFile = ShaderFile {
+    path: "shaders/equilibrium_probe.wgsl",
+    text: include_str!("../../../shaders/equilibrium_probe.wgsl"),
+    fields: &[],
+    deps: &[],
+};
+
 /// `shaders/shared/shapes.wgsl`: obstacle and source shapes (`Shape`). Not a stage.
 pub const SHAPES_SHARED: ShaderFile = ShaderFile {
     path: "shaders/shared/shapes.wgsl",
@@ -210,7 +219,7 @@ pub const RENDER_RAYS: ShaderFile = ShaderFile {
 };
 
 /// Every stage file, for validation.
-pub const FILES: [ShaderFile; 15] = [
+pub const FILES: [ShaderFile; 16] = [
     STREAM_COLLIDE,
     MACROSCOPIC,
     DIAGNOSTICS,
@@ -223,6 +232,7 @@ pub const FILES: [ShaderFile; 15] = [
     REFINE_SHIFT,
     VORTICITY,
     COPY,
+    EQUILIBRIUM_PROBE,
     SMOKE_ADVECT,
     RENDER_LIGHT,
     RENDER_RAYS,
