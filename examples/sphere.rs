@@ -18,7 +18,7 @@ fn main() -> Result<()> {
     let radius = 6.0;
     let re = 60.0;
     let nu = u_in * 2.0 * radius / re;
-    let tau = 3.0 * nu + 0.5;
+    let tau = GridSpec::tau_from_viscosity(nu);
     let spec = GridSpec::new(
         Dims::new(nx, ny, nz),
         tau,

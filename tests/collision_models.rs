@@ -41,7 +41,7 @@ proptest! {
 #[test]
 fn shear_wave_decays_at_nu_for_every_operator() {
     let (n, tau, u0) = (32usize, 0.7, 0.01);
-    let nu = (tau - 0.5) / 3.0;
+    let nu = GridSpec::viscosity_from_tau(tau);
     let k = 2.0 * PI / n as f64;
     for c in
         [Collision::Bgk, Collision::Trt { magic: 0.25 }, Collision::Trt { magic: 3.0 / 16.0 }, Collision::Regularized]
@@ -66,7 +66,7 @@ fn shear_wave_decays_at_nu_for_every_operator() {
 
 fn poiseuille_error(c: Collision, tau: f64) -> f64 {
     let h = 16usize;
-    let nu = (tau - 0.5) / 3.0;
+    let nu = GridSpec::viscosity_from_tau(tau);
     let fx = 8.0 * nu * 0.02 / (h * h) as f64;
     let spec = GridSpec::new(
         Dims::new(2, h, 1),

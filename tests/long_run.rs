@@ -22,7 +22,7 @@ fn drift<R: Real>(steps: u64) -> (f64, f64) {
     )
     .unwrap();
     let k = 2.0 * PI / n as f64;
-    let nu = (0.6 - 0.5) / 3.0;
+    let nu = GridSpec::viscosity_from_tau(0.6);
     let f0 = 0.05 * nu * k * k;
     let cells = spec_cells(n);
     let mut force = vec![R::zero(); 3 * cells];

@@ -75,7 +75,7 @@ fn channel_with(
 ) -> (f64, f64, f64) {
     let h = 12usize;
     let tau = 0.8;
-    let nu = (tau - 0.5) / 3.0;
+    let nu = GridSpec::viscosity_from_tau(tau);
     let spec = GridSpec::new(
         Dims::new(24, h, 4),
         tau,
@@ -217,7 +217,7 @@ fn poiseuille_crossing_a_patch_with_trt_and_regularised() {
 fn taylor_green_decay_inside_a_patch_matches_nu() {
     // Patch spanning z (periodic) over the middle of a periodic xy vortex.
     let (nc, tau, u0, n) = (32usize, 0.65, 0.01, 2usize);
-    let nu = (tau - 0.5) / 3.0;
+    let nu = GridSpec::viscosity_from_tau(tau);
     let k = 2.0 * PI / nc as f64;
     let spec = GridSpec::new(Dims::new(nc, nc, 4), tau, Boundaries::periodic());
     let mode = move |x: f64, y: f64| [-u0 * (k * x).cos() * (k * y).sin(), u0 * (k * x).sin() * (k * y).cos(), 0.0];

@@ -7,8 +7,8 @@ mod common;
 
 use lbm::core::prelude::*;
 use lbm::core::refine::{
-    FaceLayout, InterpMode, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, fine_spec, rescale,
-    restrict_layout,
+    FaceLayout, InterpMode, PatchSchedule, PatchSpec, RefineBackend, Refined, Rescale, fine_spec, force_to_coarse,
+    rescale, restrict_layout,
 };
 
 type B = CpuBackend<D3Q19, f64>;
@@ -277,7 +277,7 @@ fn composite_force_counts_each_link_once_on_a_sphere_cut_by_a_patch() {
         "fluid at rest, sphere cut by the patch edge: composite |F| {:.2e} (tolerance 1e-12); the patch's own links alone give fx {:.3} (x 1/4 in coarse units: {:.3})",
         mag(total),
         part[0],
-        part[0] / 4.0
+        force_to_coarse(part, 0.5)[0]
     );
     assert!(mag(total) < 1e-12);
     assert!(part[0].abs() > 0.1, "the cut must matter for the test to mean anything");

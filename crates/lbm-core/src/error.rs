@@ -20,6 +20,65 @@ impl std::fmt::Display for GridId {
     }
 }
 
+/// Which parameter of a patch a refinement check refused (see
+/// [`LbmError::Patch`]): the set-up a scene file or a caller gives per patch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PatchField {
+    /// The refinement ratio `n`.
+    Ratio,
+    /// The position of fine node 0.
+    Origin,
+    /// Fine nodes per axis.
+    Dims,
+    /// The box as a whole (origin, dims and ratio together) against its parent grid.
+    Placement,
+    /// The grid it is nested in.
+    Parent,
+    /// The coarse step it starts at.
+    Start,
+    /// The coarse step it is dropped at.
+    Stop,
+    /// The obstacle it follows.
+    Follow,
+}
+
+impl PatchField {
+    /// The parameter's name, as a scene file spells it inside a patch
+    /// (`ratio`, `origin`, ...; empty for [`PatchField::Placement`]).
+    pub fn name(self) -> &'static str {
+        match self {
+            PatchField::Ratio => "ratio",
+            PatchField::Origin => "origin",
+            PatchField::Dims => "dims",
+            PatchField::Placement => "",
+            PatchField::Parent => "parent",
+            PatchField::Start => "start",
+            PatchField::Stop => "stop",
+            PatchField::Follow => "follow",
+        }
+    }
+}
+
+impl std::fmt::Display for PatchField {
+    /// `patch.<name>`, or `patch` for the placement.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PatchField::Placement => write!(f, "patch"),
+            other => write!(f, "patch.{}", other.name()),
+        }
+    }
+}
+
+/// ` (patch i)` for a known index, nothing otherwise.
+fn patch_index(patch: &Option<usize>) -> String {
+    patch.map_or_else(String::new, |i| format!(" (patch {i})"))
+}
+
+/// ` at waypoint j` for a path, nothing otherwise.
+fn waypoint_text(waypoint: &Option<usize>) -> String {
+    waypoint.map_or_else(String::new, |j| format!(" at waypoint {j}"))
+}
+
 /// Every failure the library reports.
 #[derive(Debug, Error)]
 pub enum LbmError {
@@ -45,13 +104,30 @@ pub enum LbmError {
         /// Why it is rejected.
         reason: String,
     },
+    /// A patch parameter the refinement rules refuse: which patch, which of
+    /// its parameters, the value and why (the rules live in
+    /// [`crate::refine`]; a scene maps `field` to the key its file uses).
+    #[error("invalid {field} = {value}{}: {reason}", patch_index(patch))]
+    Patch {
+        /// The patch's index in the driver; `None` where the check does not
+        /// know it ([`crate::refine::fine_spec`] on its own).
+        patch: Option<usize>,
+        /// Which parameter.
+        field: PatchField,
+        /// The rejected value, formatted.
+        value: String,
+        /// Why it is rejected.
+        reason: String,
+    },
     /// An obstacle that does not fit in the grid.
-    #[error("obstacle {index} ({what}) lies outside the grid {dims:?}")]
+    #[error("obstacle {index} ({what}) lies outside the grid {dims:?}{}", waypoint_text(waypoint))]
     ObstacleOutside {
         /// Obstacle index.
         index: usize,
-        /// Its description.
+        /// Its description (the shape where it is outside).
         what: String,
+        /// For an obstacle on a path, the waypoint that puts it outside.
+        waypoint: Option<usize>,
         /// Grid dimensions.
         dims: [usize; 3],
     },
@@ -98,4 +174,21 @@ pub type Result<T, E = LbmError> = std::result::Result<T, E>;
 /// Shorthand for [`LbmError::InvalidParameter`].
 pub fn invalid(field: &'static str, value: impl std::fmt::Display, reason: impl Into<String>) -> LbmError {
     LbmError::InvalidParameter { field, value: value.to_string(), reason: reason.into() }
+}
+
+/// Shorthand for [`LbmError::Patch`] on a patch whose index the check does not know.
+pub fn invalid_patch(field: PatchField, value: impl std::fmt::Display, reason: impl Into<String>) -> LbmError {
+    LbmError::Patch { patch: None, field, value: value.to_string(), reason: reason.into() }
+}
+
+impl LbmError {
+    /// A [`LbmError::Patch`] about patch `index` (other errors unchanged).
+    pub fn for_patch(self, index: usize) -> Self {
+        match self {
+            LbmError::Patch { field, value, reason, .. } => {
+                LbmError::Patch { patch: Some(index), field, value, reason }
+            }
+            other => other,
+        }
+    }
 }

@@ -188,9 +188,6 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
                 }
             }
         }
-        for v in o.segment_velocities() {
-            check_velocity("obstacle velocity", v)?;
-        }
         let ok = match o.shape {
             Shape::Sphere { radius, .. } => radius.is_finite() && radius > 0.0,
             Shape::Cuboid { min, max } => (0..3).all(|a| min[a] <= max[a]),
@@ -200,19 +197,24 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
         }
         // A path is checked at every waypoint (the domain is a box, so the
         // segments between stay inside too); a constant velocity at t = 0.
-        let shapes: Vec<Shape> = match &o.motion {
-            Motion::Constant(_) => vec![o.shape],
-            Motion::Path(w) => w.iter().map(|p| o.shape.translated(p.offset)).collect(),
+        let shapes: Vec<(Option<usize>, Shape)> = match &o.motion {
+            Motion::Constant(_) => vec![(None, o.shape)],
+            Motion::Path(w) => w.iter().enumerate().map(|(j, p)| (Some(j), o.shape.translated(p.offset))).collect(),
         };
-        for shape in shapes {
+        for (waypoint, shape) in shapes {
             let (lo, hi) = shape.bounds();
             let inside = (0..3).all(|a| {
                 let top = spec.origin[a] + spec.spacing * (d[a] as f64 - 1.0);
                 lo[a] >= spec.origin[a] - 0.5 * spec.spacing && hi[a] <= top + 0.5 * spec.spacing
             });
             if !inside {
-                return Err(LbmError::ObstacleOutside { index: i, what: shape.to_string(), dims: d });
+                return Err(LbmError::ObstacleOutside { index: i, what: shape.to_string(), waypoint, dims: d });
             }
+        }
+        // After the domain: a path that leaves the domain is named by its
+        // waypoint even when it is also too fast.
+        for v in o.segment_velocities() {
+            check_velocity("obstacle velocity", v)?;
         }
     }
     Ok(())

@@ -163,9 +163,7 @@ impl Boundaries {
                 FaceBc::Wall { velocity } | FaceBc::Inlet { velocity } => {
                     check_velocity("boundary velocity", velocity)?
                 }
-                FaceBc::PressureOutlet { rho } if !(rho > 0.0 && rho.is_finite()) => {
-                    return Err(invalid("boundary rho", rho, "outlet density must be positive and finite"));
-                }
+                FaceBc::PressureOutlet { rho } => check_outlet_rho(rho)?,
                 _ => {}
             }
         }
@@ -188,6 +186,30 @@ pub fn check_velocity(field: &'static str, u: [f64; 3]) -> Result<()> {
             format!("{u:?}"),
             format!("|u| = {m:.4} reaches the lattice speed of sound c_s = {CS:.4} (Mach {:.3} >= 1)", m / CS),
         ));
+    }
+    Ok(())
+}
+
+/// Rejects an outlet density that is not positive and finite.
+pub fn check_outlet_rho(rho: f64) -> Result<()> {
+    if !(rho > 0.0 && rho.is_finite()) {
+        return Err(invalid("boundary rho", rho, "outlet density must be positive and finite"));
+    }
+    Ok(())
+}
+
+/// Rejects `tau <= 1/2` and non-finite values: BGK needs a positive viscosity.
+pub fn check_tau(tau: f64) -> Result<()> {
+    if !(tau.is_finite() && tau > 0.5) {
+        return Err(invalid("tau", tau, "BGK needs tau > 1/2 (nu = (tau - 1/2)/3 must be positive)"));
+    }
+    Ok(())
+}
+
+/// Rejects a uniform body force with a non-finite component.
+pub fn check_force(force: [f64; 3]) -> Result<()> {
+    if force.iter().any(|f| !f.is_finite()) {
+        return Err(invalid("force", format!("{force:?}"), "must be finite"));
     }
     Ok(())
 }
@@ -280,7 +302,17 @@ impl GridSpec {
     }
     /// Kinematic viscosity in this grid's lattice units (eq. 9).
     pub fn viscosity(&self) -> f64 {
-        (self.tau - 0.5) / 3.0
+        Self::viscosity_from_tau(self.tau)
+    }
+    /// The relaxation time of kinematic viscosity `nu` (lattice units):
+    /// `tau = 3 nu + 1/2` (eq. 9).
+    pub fn tau_from_viscosity(nu: f64) -> f64 {
+        3.0 * nu + 0.5
+    }
+    /// The kinematic viscosity of relaxation time `tau`: `nu = (tau - 1/2)/3`
+    /// (eq. 9), the inverse of [`GridSpec::tau_from_viscosity`].
+    pub fn viscosity_from_tau(tau: f64) -> f64 {
+        (tau - 0.5) / 3.0
     }
     /// Bytes of device memory for `q` populations of `real_bytes` each,
     /// two buffers, plus one flag byte per cell.
@@ -307,9 +339,7 @@ impl GridSpec {
         if d == 2 && nz != 1 {
             return Err(invalid("dims.z", nz, "a 2-D lattice needs nz = 1"));
         }
-        if !(self.tau.is_finite() && self.tau > 0.5) {
-            return Err(invalid("tau", self.tau, "BGK needs tau > 1/2 (nu = (tau - 1/2)/3 must be positive)"));
-        }
+        check_tau(self.tau)?;
         if let Collision::Trt { magic } = self.collision
             && !(magic.is_finite() && magic > 0.0)
         {
@@ -318,9 +348,7 @@ impl GridSpec {
         if !(self.spacing.is_finite() && self.spacing > 0.0) {
             return Err(invalid("spacing", self.spacing, "must be positive"));
         }
-        if self.force.iter().any(|f| !f.is_finite()) {
-            return Err(invalid("force", format!("{:?}", self.force), "must be finite"));
-        }
+        check_force(self.force)?;
         self.boundaries.validate(self.dims)
     }
 }

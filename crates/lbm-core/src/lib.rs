@@ -6,9 +6,9 @@
 //! - [`lattice`]: D3Q19 and D2Q9 velocity sets, one table each.
 //! - [`grid`]: dimensions, placement, relaxation, face boundary conditions.
 //! - [`geometry`]: obstacles, voxelisation, the pull rule at walls.
-//! - [`backend`]: the [`Backend`] trait every device implements.
+//! - [`backend`]: the [`Backend`](backend::Backend) trait every device implements.
 //! - [`cpu`]: the rayon backend.
-//! - [`reference`]: the plain f64 oracle every backend is tested against.
+//! - [`reference`](mod@reference): the plain f64 oracle every backend is tested against.
 //! - [`solver`]: the single-grid driver with the instability check.
 //! - [`refine`]: patches, their transforms and the refinement driver.
 //! - [`fields`]: vorticity confinement, smoke and rendering as backend

@@ -4,7 +4,7 @@
 //! Adding a kernel: a WGSL file (or entry point) in `shaders/`, a
 //! [`ShaderFile`] in `shader.rs` if new, a [`Kernel`] variant with its entry
 //! point and bind group layouts here, and a method on `GpuBackend` that
-//! binds its buffers and calls [`Context::dispatch`].
+//! binds its buffers and calls `Context::dispatch` (crate-private).
 
 use std::sync::Mutex;
 

@@ -248,6 +248,27 @@ fn bad_values_name_key_and_value() {
     expect_one("[[obstacles]]\nshape = \"box\"\nmin = [1.0, 1.0, 1.0]\nmax = [30.0, 2.0, 2.0]\n", "obstacles[1]", "30");
 }
 
+/// The rules lbm-core owns (patch placement, outlet density, body force,
+/// obstacle paths) are checked there once; the scene maps each refusal to
+/// the key the user wrote and the value given there.
+#[test]
+fn core_refusals_name_the_scene_key() {
+    expect_one("[[patches]]\ndims = [2, 9, 9]\norigin = [4.0, 4.0, 4.0]\n", "patches[0].dims", "[2, 9, 9]");
+    expect_one("[[patches]]\ndims = [9, 9, 9]\norigin = [4.1, 4.0, 4.0]\n", "patches[0].origin", "4.1");
+    let rho = BASE.replace("{ type = \"pressure_outlet\" }", "{ type = \"pressure_outlet\", rho = -1.0 }");
+    let p = problems(&rho);
+    assert!(p.len() == 1 && p[0].contains("boundaries.x_max.rho = -1"), "{p:?}");
+    let force = BASE.replace("viscosity = 0.05", "viscosity = 0.05\nforce = [nan, 0.0, 0.0]");
+    let p = problems(&force);
+    assert!(p.len() == 1 && p[0].contains("fluid.force = [NaN, 0, 0]"), "one problem, under its key: {p:?}");
+    let path = "[[obstacles]]\nshape = \"sphere\"\ncenter = [12.0, 6.0, 6.0]\nradius = 1.5\n";
+    expect_one(
+        &format!("{path}waypoints = [[0, 12.0, 6.0, 6.0], [20, 14.5, 6.0, 6.0]]\n"),
+        "obstacles[1].waypoints[1]",
+        "[20, 14.5, 6, 6]",
+    );
+}
+
 #[test]
 fn check_reports_every_problem() {
     let text = BASE.replace("viscosity = 0.05", "viscosity = 0.0")

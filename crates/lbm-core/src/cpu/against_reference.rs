@@ -112,7 +112,12 @@ fn generic_kernel<R: Real>() {
                     collide_cell::<D3Q19>(&c, p.omega.to_f64(), p.force.map(R::to_f64), &mut f);
                     want.extend(f);
                 }
-                check(&format!("generic kernel {} {c:?} omega {omega:.3} F {force:?}", R::NAME), &got, &want, tol::<R>());
+                check(
+                    &format!("generic kernel {} {c:?} omega {omega:.3} F {force:?}", R::NAME),
+                    &got,
+                    &want,
+                    tol::<R>(),
+                );
             }
         }
     }
@@ -129,7 +134,8 @@ fn fast_path<R: Real, const V: usize>() {
     for with_force in [false, true] {
         for (seed, omega) in [(5u64, 1.0 / 0.55), (6, 1.0), (7, 0.7)] {
             let cs = cases(seed, V, with_force);
-            let f: [[R; V]; 19] = std::array::from_fn(|q| std::array::from_fn(|j| R::from_f64(cs[j].f[q] - D3Q19::W[q])));
+            let f: [[R; V]; 19] =
+                std::array::from_fn(|q| std::array::from_fn(|j| R::from_f64(cs[j].f[q] - D3Q19::W[q])));
             // A different force per lane: the kernel takes them lane by lane.
             let force: [[R; V]; 3] = std::array::from_fn(|a| std::array::from_fn(|j| R::from_f64(cs[j].force[a])));
             let k = Coeffs::new(R::from_f64(omega));
@@ -189,8 +195,10 @@ fn rescaling<R: Real>() {
                         })
                         .collect();
                     rescale::<D3Q19, R>(&mut face, m, &r, &shift);
-                    let got: Vec<f64> =
-                        (0..m).flat_map(|k| (0..19).map(move |q| (k, q))).map(|(k, q)| (face[q * m + k] + shift[q]).to_f64()).collect();
+                    let got: Vec<f64> = (0..m)
+                        .flat_map(|k| (0..19).map(move |q| (k, q)))
+                        .map(|(k, q)| (face[q * m + k] + shift[q]).to_f64())
+                        .collect();
                     let what = format!("rescale {} {c:?} n={n} {label} shifted={shifted}", R::NAME);
                     check(&what, &got, &want, tol::<R>());
                 }

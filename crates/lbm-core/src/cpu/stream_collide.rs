@@ -33,7 +33,6 @@ pub(crate) struct InterfaceIn<'a, R> {
     pub m: usize,
 }
 
-
 /// Runs `$body` once per direction with `$q` a compile-time constant, so that
 /// lattice tables indexed by it fold into the code (no loop over a runtime
 /// table). Directions past `L::Q` compile to nothing.
@@ -53,7 +52,6 @@ macro_rules! unroll_q {
 /// Cells per chunk: the kernel works on fixed-width lanes so every loop
 /// has a compile-time trip count and vectorises without scalar tails.
 const W: usize = 8;
-
 
 /// One step: reads `f[cur]`, writes `f[1 - cur]`, then flips `cur`. With
 /// `fast_paths` off every row runs the generic kernel.
@@ -348,7 +346,6 @@ fn apply_special<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, sp: &Special<R>, cell: u
     }
 }
 
-
 /// Moments, then the collision (BGK, TRT or regularised, with Guo's forcing)
 /// for `W` lanes of pre-collision populations `ins[q]` (stored shifted by
 /// `w_q`). Hands each direction's post-collision lanes to `store`; returns
@@ -536,4 +533,3 @@ fn edot<R: Real>(e: [i32; 3], v: [R; 3]) -> R {
     }
     s
 }
-

@@ -176,11 +176,7 @@ fn face_bc(spec: &GridSpec, c: [usize; 3]) -> impl Iterator<Item = FaceBc> + '_ 
 fn after_collision<L: Lattice>(spec: &GridSpec, geom: &Geometry, c: usize, rho: f64, u: [f64; 3], f: &mut [f64]) {
     let p = spec.dims.coords(c);
     match geom.kind_at(c) {
-        k if k.is_solid() => {
-            for q in 0..L::Q {
-                f[q] = L::W[q];
-            }
-        }
+        k if k.is_solid() => f[..L::Q].copy_from_slice(&L::W[..L::Q]),
         CellKind::Inlet => {
             if let Some(uin) = face_bc(spec, p).find_map(|b| match b {
                 FaceBc::Inlet { velocity } => Some(velocity),

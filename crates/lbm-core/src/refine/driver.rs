@@ -2,34 +2,29 @@
 //! stop and follow obstacles, nested to any depth, one-way (the paper) or
 //! two-way coupled, stepped by recursive sub-cycling. Written once against
 //! [`RefineBackend`], so the CPU and GPU backends share it.
+//!
+//! - `schedule`: the set-up rules that need no grid ([`PatchSchedule`],
+//!   [`check_depth`], [`check_follow`]);
+//! - `substep`: a patch's substeps, face buffers and restriction;
+//! - `checkpoint`: [`Refined::save`] and [`Refined::restore`].
 
-use super::{
-    Coupling, FaceLayout, PatchSpec, RefineBackend, Rescale, TimeLevel, check_overlap, fine_spec, fluid_stencil,
-};
+mod checkpoint;
+mod schedule;
+mod substep;
+
+pub use checkpoint::{LiveState, RefinedState};
+pub use schedule::{PatchSchedule, check_depth, check_follow};
+pub use substep::restrict_layout;
+
+use super::{Coupling, FaceLayout, PatchSpec, RefineBackend, Rescale, TimeLevel, check_overlap, fine_spec};
 use crate::backend::{Diagnostics, MacroFields, StepParams};
-use crate::error::{GridId, Result, invalid};
+use crate::error::{GridId, LbmError, PatchField, Result, invalid_patch};
 use crate::geometry::{Geometry, Obstacle};
-use crate::grid::{CellKind, FaceBc, GridSpec};
+use crate::grid::GridSpec;
 use crate::lattice::Lattice;
 use crate::solver::{CheckState, Simulation, check_diagnostics, uncovered_cells};
 use std::time::{Duration, Instant};
-
-/// When a patch exists, in coarse steps: from `start` (inclusive) to `stop` (exclusive).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub struct PatchSchedule {
-    /// Coarse step at which the patch starts (its interior filled from the coarse grid).
-    pub start: u64,
-    /// Coarse step at which it is dropped; `None` = never.
-    pub stop: Option<u64>,
-}
-
-impl PatchSchedule {
-    /// Active for the whole run.
-    pub const ALWAYS: PatchSchedule = PatchSchedule { start: 0, stop: None };
-    fn active_at(&self, t: u64) -> bool {
-        t >= self.start && self.stop.is_none_or(|s| t < s)
-    }
-}
+use substep::{fine_geometry, now_level, prepare_faces, rescales, restrict_into, shifted_geometry, substeps};
 
 /// Wall time spent in each stage of [`Refined::step`] since the start (or the
 /// last [`Refined::reset_stage_times`]). On a device backend the work is
@@ -100,38 +95,6 @@ struct Patch<B: RefineBackend> {
     live: Option<Live<B>>,
 }
 
-/// What a live patch carries from one coarse step to the next (see
-/// [`Refined::save`]).
-#[derive(Clone, Debug, PartialEq)]
-pub struct LiveState<R> {
-    /// Its geometry.
-    pub geom: Geometry,
-    /// Its grid as the backend stores it.
-    pub grid: crate::backend::GridState<R>,
-    /// The face buffers at `T` and `T + 1`, as stored.
-    pub faces: [Vec<R>; 2],
-    /// The face buffer at `T` must be recomputed (just started or moved).
-    pub fresh: bool,
-    /// Both population buffers hold the state of now.
-    pub filled_now: bool,
-    /// Fine time, coarse units.
-    pub fine_time: f64,
-    /// The instability check's memory.
-    pub check: CheckState,
-}
-
-/// What a [`Refined`] driver carries from one coarse step to the next: the
-/// coarse simulation's state and, per patch, its offset and (if live) its
-/// [`LiveState`]. The set-up itself (specs, schedules, obstacles) is not
-/// in it: [`Refined::restore`] needs a driver built the same way.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RefinedState<R> {
-    /// The coarse grid.
-    pub coarse: crate::solver::SimState<R>,
-    /// Per patch: fine cells moved from its spec's origin, and its state if live.
-    pub patches: Vec<([i64; 3], Option<LiveState<R>>)>,
-}
-
 /// A coarse grid with superposed fine grids (patches, nested to any depth),
 /// each coupled to its parent one way or both ways.
 pub struct Refined<B: RefineBackend> {
@@ -163,7 +126,8 @@ impl<B: RefineBackend> Refined<B> {
     /// Adds a patch inside `parent` (or on the coarse grid for `None`), its
     /// ratio relative to the parent. A nested patch must lie inside its
     /// parent (one parent cell clear of the parent's interface), exist only
-    /// while the parent does, and not overlap its siblings.
+    /// while the parent does, and not overlap its siblings. A refusal is a
+    /// [`LbmError::Patch`] naming the new patch's index and the parameter.
     pub fn add_nested(
         &mut self,
         parent: Option<PatchId>,
@@ -171,66 +135,33 @@ impl<B: RefineBackend> Refined<B> {
         follow: Option<usize>,
         schedule: PatchSchedule,
     ) -> Result<PatchId> {
+        let index = self.patches.len();
+        let tag = |e: LbmError| e.for_patch(index);
         let depth = match parent {
             None => 1,
             Some(PatchId(p)) => {
                 let pp = self.patches.get(p).ok_or_else(|| {
-                    invalid("patch.parent", p, "no patch with this index (a parent comes before its children)")
+                    tag(invalid_patch(
+                        PatchField::Parent,
+                        p,
+                        "no patch with this index (a parent comes before its children)",
+                    ))
                 })?;
-                if pp.schedule.start > schedule.start {
-                    return Err(invalid(
-                        "patch.start",
-                        schedule.start,
-                        format!(
-                            "a nested patch cannot start before its parent (patch {p} starts at {})",
-                            pp.schedule.start
-                        ),
-                    ));
-                }
-                if let Some(ps) = pp.schedule.stop
-                    && schedule.stop.is_none_or(|s| s > ps)
-                {
-                    return Err(invalid(
-                        "patch.stop",
-                        schedule.stop.map_or("never".to_string(), |s| s.to_string()),
-                        format!("a nested patch cannot outlive its parent (patch {p} stops at {ps})"),
-                    ));
-                }
+                schedule.starts_within(&pp.schedule, p).map_err(tag)?;
+                schedule.ends_within(&pp.schedule, p).map_err(tag)?;
                 pp.depth + 1
             }
         };
-        if depth > MAX_DEPTH {
-            return Err(invalid("patch.parent", depth, format!("patches nest at most {MAX_DEPTH} deep")));
-        }
+        check_depth(depth).map_err(tag)?;
         let parent_spec = self.initial_spec_of(parent.map(|p| p.0))?;
         fine_spec(&parent_spec, &spec).map_err(|e| match parent {
-            Some(PatchId(p)) => {
-                invalid("patch", format!("nested in patch {p}"), format!("does not fit its parent: {e}"))
-            }
-            None => e,
+            Some(PatchId(p)) => tag(in_parent(e, p)),
+            None => tag(e),
         })?;
         if let Some(k) = follow {
-            let o = self
-                .coarse
-                .obstacles()
-                .get(k)
-                .ok_or_else(|| invalid("patch.follow", k, "no obstacle with this index"))?;
-            // The patch stays on the fine lattice, so it can move by whole fine
-            // cells per fine step at most: the obstacle must not outrun it.
-            let vmax = o.max_axis_speed();
-            if vmax > 1.0 {
-                return Err(invalid(
-                    "obstacle velocity",
-                    vmax,
-                    "a followed obstacle may move at most one coarse cell per coarse step",
-                ));
-            }
+            check_follow(self.coarse.obstacles(), k).map_err(tag)?;
         }
-        if let Some(stop) = schedule.stop
-            && stop <= schedule.start
-        {
-            return Err(invalid("patch.stop", stop, format!("must come after start = {}", schedule.start)));
-        }
+        schedule.check().map_err(tag)?;
         let parent = parent.map(|p| p.0);
         let mut siblings: Vec<PatchSpec> = self.patches.iter().filter(|p| p.parent == parent).map(|p| p.spec).collect();
         siblings.push(spec);
@@ -441,7 +372,9 @@ impl<B: RefineBackend> Refined<B> {
                 None => "the domain".to_string(),
                 Some(q) => format!("its parent patch {q}"),
             };
-            invalid("patch", format!("{i} following obstacle"), format!("would leave {what} at step {t}: {e}"))
+            let k = self.patches[i].follow.expect("a moving patch follows an obstacle");
+            invalid_patch(PatchField::Follow, k, format!("following the obstacle, would leave {what} at step {t}: {e}"))
+                .for_patch(i)
         })?;
         let layout = FaceLayout::interface(&fine);
         let geom = fine_geometry(self.coarse.obstacles(), &pv, &fine, &layout, t as f64);
@@ -541,92 +474,6 @@ impl<B: RefineBackend> Refined<B> {
         Ok(())
     }
 
-    /// Everything the next coarse step depends on, for a checkpoint: a
-    /// driver built with the same set-up and given it by
-    /// [`Refined::restore`] continues bit for bit. (The two-way restriction
-    /// buffers and the interpolation stencils are rebuilt: they are
-    /// overwritten or derived before they are read.)
-    pub fn save(&self) -> Result<RefinedState<B::Real>> {
-        let b = self.backend();
-        let mut patches = Vec::with_capacity(self.patches.len());
-        for p in &self.patches {
-            let live = match &p.live {
-                None => None,
-                Some(l) => Some(LiveState {
-                    geom: l.geom.clone(),
-                    grid: b.save_state(&l.grid)?,
-                    faces: [b.save_face(&l.face_prev)?, b.save_face(&l.face_next)?],
-                    fresh: l.fresh,
-                    filled_now: l.filled_now,
-                    fine_time: l.fine_time,
-                    check: l.check,
-                }),
-            };
-            patches.push((p.offset, live));
-        }
-        Ok(RefinedState { coarse: self.coarse.save()?, patches })
-    }
-
-    /// Continues from `s`, saved by a driver built with the same coarse
-    /// simulation and patches (added in the same order): the patches live
-    /// there are rebuilt at their saved placement with their saved state.
-    pub fn restore(&mut self, s: &RefinedState<B::Real>) -> Result<()> {
-        if s.patches.len() != self.patches.len() {
-            return Err(invalid(
-                "checkpoint",
-                format!("{} patches", s.patches.len()),
-                format!("the scene has {}", self.patches.len()),
-            ));
-        }
-        self.coarse.restore(&s.coarse)?;
-        for (i, (offset, live)) in s.patches.iter().enumerate() {
-            self.patches[i].offset = *offset;
-            self.patches[i].live = None;
-            let Some(ls) = live else { continue };
-            if self.patches[i].parent.is_some_and(|p| self.patches[p].live.is_none()) {
-                return Err(invalid("checkpoint", format!("patch {i}"), "live without its parent"));
-            }
-            // The placement the saved offset gives, as `placement` makes it.
-            let mut spec = self.patches[i].spec;
-            let n = self.total_ratio(PatchId(i)) as f64;
-            for a in 0..3 {
-                spec.origin[a] += offset[a] as f64 / n;
-            }
-            let pv = self.parent_view(i);
-            let fine = fine_spec(pv.spec, &spec)?;
-            let (down, up) = rescales(pv.spec, self.patches[i].spec.ratio);
-            let layout = FaceLayout::interface(&fine);
-            if ls.geom.dims != fine.dims {
-                return Err(invalid("checkpoint", format!("patch {i} geometry"), "does not match the patch's grid"));
-            }
-            let b = self.backend();
-            let mut grid = b.create_grid(&fine, &ls.geom)?;
-            b.load_state(&mut grid, &ls.grid)?;
-            let mut face_prev = b.create_face_buffer(&layout)?;
-            let mut face_next = b.create_face_buffer(&layout)?;
-            b.load_face(&mut face_prev, &ls.faces[0])?;
-            b.load_face(&mut face_next, &ls.faces[1])?;
-            let live = Live {
-                grid,
-                face_prev,
-                face_next,
-                face_tmp: b.create_face_buffer(&layout)?,
-                fine,
-                geom: ls.geom.clone(),
-                layout,
-                fresh: ls.fresh,
-                filled_now: ls.filled_now,
-                fine_time: ls.fine_time,
-                check: ls.check,
-                restrict: None,
-                down,
-                up,
-            };
-            self.patches[i].live = Some(live);
-        }
-        Ok(())
-    }
-
     /// The instability check on every grid now, the coarse grid first (a
     /// run's final state, whatever `check_every` is).
     pub fn check_all(&mut self) -> Result<()> {
@@ -652,16 +499,17 @@ impl<B: RefineBackend> Refined<B> {
     /// in coarse lattice units: every bounce-back link is counted on the
     /// finest active grid that owns its fluid node (a patch owns the cells of
     /// its nodes, `[origin - h/2, max_corner + h/2)`, less what its children
-    /// own), and a grid of spacing `h` contributes `h^2` times its own
-    /// momentum exchange (mass `h^3` per cell over a step of `h`).
+    /// own), and each grid's own momentum exchange is converted by
+    /// [`force_to_coarse`].
     pub fn obstacle_forces(&self) -> Result<Vec<[f64; 3]>> {
         let n = self.coarse.obstacles().len();
         let b = self.backend();
         let mut total = vec![[0.0f64; 3]; n];
         let mut add = |f: Vec<[f64; 3]>, h: f64| {
             for (t, v) in total.iter_mut().zip(f) {
+                let c = force_to_coarse(v, h);
                 for a in 0..3 {
-                    t[a] += v[a] * h * h;
+                    t[a] += c[a];
                 }
             }
         };
@@ -726,213 +574,22 @@ fn parent_view<'a, B: RefineBackend>(
     }
 }
 
-/// Where a parent grid keeps its state of now: the pull of its previous
-/// buffer, unless that buffer holds no earlier step (`no_previous`: a grid at
-/// step 0, or a patch filled in this step), then its stored state.
-fn now_level(no_previous: bool) -> TimeLevel {
-    if no_previous { TimeLevel::Stored } else { TimeLevel::Previous }
+/// A momentum-exchange force measured on a grid of spacing `h` (coarse
+/// units: `1/n` for a patch of total ratio `n`, 1 for the coarse grid), in
+/// coarse lattice units: `h^2 F` (mass `h^3` per cell over a step of `h`),
+/// so `F_c = F_f / n^2`. The one conversion from fine to coarse force units:
+/// [`Refined::obstacle_forces`] uses it for every grid, and a caller that
+/// weighs a single grid's [`crate::backend::Backend::obstacle_forces`] should too.
+pub fn force_to_coarse(force: [f64; 3], h: f64) -> [f64; 3] {
+    force.map(|v| v * h * h)
 }
 
-/// Coarse-to-fine (eq. 4) and fine-to-coarse rescalings of a patch of ratio
-/// `n` on a parent grid `parent` (its tau, uniform force and operator).
-fn rescales(parent: &GridSpec, n: usize) -> (Rescale, Rescale) {
-    (
-        Rescale::for_collision(&parent.collision, parent.tau, n, parent.force),
-        Rescale::fine_to_coarse(&parent.collision, parent.tau, n, parent.force),
-    )
-}
-
-/// The fine geometry at fine time `t` (coarse units): obstacles voxelised
-/// at fine resolution, and interface nodes without a fluid parent
-/// neighbour made solid.
-fn fine_geometry(
-    obstacles: &[Obstacle],
-    parent: &ParentView<'_>,
-    fine: &GridSpec,
-    layout: &FaceLayout,
-    t: f64,
-) -> Geometry {
-    let mut g = Geometry::voxelise(fine, obstacles, t);
-    for (k, &c) in layout.cells.iter().enumerate() {
-        if !g.kind_at(c as usize).is_solid() && fluid_stencil(parent.spec, parent.geom, layout.positions[k]).is_none() {
-            g.kind[c as usize] = CellKind::Wall as u8;
+/// A patch error from checking a patch against its parent patch `p`, saying so.
+fn in_parent(e: LbmError, p: usize) -> LbmError {
+    match e {
+        LbmError::Patch { patch, field, value, reason } => {
+            LbmError::Patch { patch, field, value, reason: format!("does not fit its parent patch {p}: {reason}") }
         }
+        other => other,
     }
-    g
-}
-
-/// Spatial interpolation (eq. 2) onto a patch's face buffers from its
-/// parent, before the parent's step: the buffer at `T` (reused from the last
-/// step's `T + 1` unless the patch is new or moved) and at `T + 1`.
-fn prepare_faces<B: RefineBackend>(
-    b: &B,
-    live: &mut Live<B>,
-    parent: &B::Grid,
-    now: TimeLevel,
-    mode: super::InterpMode,
-) -> Result<()> {
-    if live.fresh {
-        b.spatial_interp(parent, now, mode, &mut live.face_prev)?;
-        live.fresh = false;
-    } else {
-        std::mem::swap(&mut live.face_prev, &mut live.face_next);
-    }
-    b.spatial_interp(parent, TimeLevel::Current, mode, &mut live.face_next)
-}
-
-/// The `n` substeps of patch `i` that follow one step of its parent (which
-/// has already run, with this patch's face buffers prepared from its state
-/// before that step). Each substep: re-voxelise if obstacles move, prepare
-/// the children's faces, temporal interpolation and rescaling, the patch's
-/// own step, then the children's substeps and their restrictions.
-fn substeps<B: RefineBackend>(
-    b: &B,
-    obstacles: &[Obstacle],
-    moving: bool,
-    patches: &mut [Patch<B>],
-    times: &mut StageTimes,
-    i: usize,
-    live: &mut Live<B>,
-    parent: &ParentView<'_>,
-    t0: f64,
-) -> Result<()> {
-    let n = patches[i].spec.ratio;
-    let depth = patches[i].depth;
-    let children: Vec<usize> = (0..patches.len()).filter(|&c| patches[c].parent == Some(i)).collect();
-    let params = StepParams::from_spec(&live.fine);
-    let span = step_span(patches, i);
-    for k in 1..=n {
-        let clock = Instant::now();
-        if moving {
-            let g = fine_geometry(obstacles, parent, &live.fine, &live.layout, live.fine_time);
-            if g.kind != live.geom.kind || g.velocity != live.geom.velocity {
-                b.set_geometry(&mut live.grid, &g)?;
-                b.refill(&mut live.grid, &uncovered_cells(&live.geom, &g))?;
-                live.geom = g;
-            }
-        }
-        times.lifecycle += clock.elapsed();
-        let s0 = Instant::now();
-        for &c in &children {
-            let mode = patches[c].spec.mode;
-            let now = now_level(live.filled_now);
-            if let Some(cl) = patches[c].live.as_mut() {
-                prepare_faces(b, cl, &live.grid, now, mode)?;
-            }
-        }
-        times.spatial += s0.elapsed();
-        let c1 = Instant::now();
-        // (2) temporal interpolation at T + k/n, (3) rescaling, then the fine step.
-        b.temporal_interp(&live.face_prev, &live.face_next, k as f64 / n as f64, &mut live.face_tmp)?;
-        b.rescale(&mut live.face_tmp, &live.down)?;
-        let c2 = Instant::now();
-        b.stream_collide_patch(&mut live.grid, &live.face_tmp, &params)?;
-        live.filled_now = false;
-        times.temporal_rescale += c2 - c1;
-        let fine = c2.elapsed();
-        times.fine += fine;
-        times.fine_levels[depth - 1] += fine;
-        let tk = t0 + (k - 1) as f64 * span / n as f64;
-        live.fine_time = t0 + k as f64 * span / n as f64;
-        for &c in &children {
-            let Some(mut cl) = patches[c].live.take() else { continue };
-            let res = (|| {
-                let pv = ParentView { spec: &live.fine, geom: &live.geom };
-                substeps(b, obstacles, moving, patches, times, c, &mut cl, &pv, tk)?;
-                if patches[c].spec.coupling == Coupling::TwoWay {
-                    let r0 = Instant::now();
-                    restrict_into(b, &patches[c].spec, &mut cl, &pv, &mut live.grid, moving)?;
-                    times.restrict += r0.elapsed();
-                }
-                Ok(())
-            })();
-            patches[c].live = Some(cl);
-            res?;
-        }
-    }
-    Ok(())
-}
-
-/// Duration of one step of patch `i`'s parent, in coarse steps.
-fn step_span<B: RefineBackend>(patches: &[Patch<B>], i: usize) -> f64 {
-    match patches[i].parent {
-        None => 1.0,
-        Some(p) => step_span(patches, p) / patches[p].spec.ratio as f64,
-    }
-}
-
-/// Two-way coupling: the parent nodes inside the patch, one parent cell in
-/// from each of its interface faces (all the way to a face the patch shares
-/// with the domain), that are fluid on the parent and have a fluid fine
-/// stencil, take their state from the fine solution
-/// ([`RefineBackend::restrict`]). The node list is built once, and checked
-/// again every step while obstacles move.
-fn restrict_into<B: RefineBackend>(
-    b: &B,
-    setup: &PatchSpec,
-    live: &mut Live<B>,
-    parent: &ParentView<'_>,
-    parent_grid: &mut B::Grid,
-    moving: bool,
-) -> Result<()> {
-    if live.restrict.is_none() || moving {
-        // While obstacles move the nodes may change; the buffer (and the
-        // stencils it holds) is only remade when they did.
-        let layout = restrict_layout(parent.spec, parent.geom, &live.fine, &live.geom);
-        if live.restrict.as_ref().is_none_or(|(old, _)| *old != layout) {
-            let buffer = b.create_face_buffer(&layout)?;
-            live.restrict = Some((layout, buffer));
-        }
-    }
-    let (_, target) = live.restrict.as_mut().expect("built above");
-    let p = StepParams::from_spec(parent.spec);
-    b.restrict(&live.grid, setup.restrict_mode(), &live.up, parent_grid, target, &p)
-}
-
-/// The parent nodes a patch restricts into under two-way coupling: inside
-/// the patch's box, at least one parent cell in from each of its interface
-/// faces (up to a face it shares with the domain), fluid on the parent, and
-/// with a fluid fine stencil. A layout over the parent grid, for
-/// [`RefineBackend::restrict`].
-pub fn restrict_layout(parent: &GridSpec, parent_geom: &Geometry, fine: &GridSpec, fine_geom: &Geometry) -> FaceLayout {
-    let lo = super::to_lattice(parent, fine.origin);
-    let d = fine.dims.arr();
-    let n = parent.spacing / fine.spacing;
-    let eps = 1e-9;
-    let nc = parent.dims.arr();
-    // Per axis, the parent index range [first, last] of the restricted box.
-    let range: [(i64, i64); 3] = std::array::from_fn(|a| {
-        let hi = lo[a] + (d[a] as f64 - 1.0) / n;
-        let margin = |f: usize| if fine.boundaries.faces[f] == FaceBc::Interface { 1.0 } else { 0.0 };
-        let first = ((lo[a] + margin(2 * a) - eps).ceil() as i64).max(0);
-        let last = ((hi - margin(2 * a + 1) + eps).floor() as i64).min(nc[a] as i64 - 1);
-        (first, last)
-    });
-    FaceLayout::from_cells(parent, |c| {
-        (0..3).all(|a| (c[a] as i64) >= range[a].0 && (c[a] as i64) <= range[a].1)
-            && !parent_geom.kind_at(parent.dims.idx(c[0], c[1], c[2])).is_solid()
-            && {
-                let x: [f64; 3] = std::array::from_fn(|a| parent.origin[a] + parent.spacing * c[a] as f64);
-                fluid_stencil(fine, fine_geom, x).is_some()
-            }
-    })
-}
-
-/// `g` with its cells moved as `shift_patch` moves the data: cell `x` takes
-/// what cell `x + by` held; cells with no source are fluid.
-fn shifted_geometry(g: &Geometry, by: [i64; 3]) -> Geometry {
-    let d = g.dims;
-    let n = d.arr();
-    let mut out =
-        Geometry { dims: d, kind: vec![0; d.cells()], solid_id: vec![0; d.cells()], velocity: g.velocity.clone() };
-    for c in 0..d.cells() {
-        let x = d.coords(c);
-        let s: [i64; 3] = std::array::from_fn(|a| x[a] as i64 + by[a]);
-        if (0..3).all(|a| s[a] >= 0 && s[a] < n[a] as i64) {
-            let src = d.idx(s[0] as usize, s[1] as usize, s[2] as usize);
-            out.kind[c] = g.kind[src];
-            out.solid_id[c] = g.solid_id[src];
-        }
-    }
-    out
 }
