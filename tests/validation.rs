@@ -1,12 +1,13 @@
 //! Validation of the single-grid solver against exact invariants and
 //! analytic or published solutions. Each test prints what it measured and
-//! states its tolerance.
+//! states its tolerance. The analytic solutions (Poiseuille, Taylor-Green,
+//! shear wave) are lbm-studies' `cases`, the ones `lbm accuracy` measures.
 
 mod common;
 
 use common::rel_l2;
 use lbm::core::prelude::*;
-use std::f64::consts::PI;
+use lbm_studies::cases::{Poiseuille, ShearWave, TaylorGreen};
 
 fn sim<L: Lattice, R: Real>(spec: GridSpec, obstacles: Vec<Obstacle>) -> Simulation<CpuBackend<L, R>> {
     Simulation::new(CpuBackend::new(), spec, obstacles, RunParams::default()).unwrap()
@@ -77,9 +78,10 @@ fn mass_is_conserved_in_a_closed_box() {
 /// Force-driven channel between half-way bounce-back walls at y = -1/2 and
 /// y = h - 1/2; returns the relative L2 error against the parabola.
 fn poiseuille(h: usize, tau: f64) -> f64 {
-    let nu = (tau - 0.5) / 3.0;
+    let nu = GridSpec::viscosity_from_tau(tau);
     let umax = 0.02;
-    let fx = 8.0 * nu * umax / (h * h) as f64;
+    let channel = Poiseuille::with_centreline(h as f64, nu, umax);
+    let fx = channel.force;
     let spec = GridSpec::new(
         Dims::new(2, h, 1),
         tau,
@@ -98,7 +100,7 @@ fn poiseuille(h: usize, tau: f64) -> f64 {
             break;
         }
     }
-    let exact: Vec<f64> = (0..h).map(|y| fx / (2.0 * nu) * (y as f64 + 0.5) * (h as f64 - 0.5 - y as f64)).collect();
+    let exact: Vec<f64> = (0..h).map(|y| channel.velocity(y as f64)).collect();
     rel_l2(&last, &exact)
 }
 
@@ -149,16 +151,11 @@ fn decay_rate<L: Lattice>(
 #[test]
 fn taylor_green_decay_d2q9_and_extruded_d3q19() {
     let (n, tau, u0) = (48usize, 0.8, 0.01);
-    let nu = (tau - 0.5) / 3.0;
-    let k = 2.0 * PI / n as f64;
-    let mode = move |[x, y, _]: [usize; 3]| {
-        let (x, y) = (k * x as f64, k * y as f64);
-        [-u0 * x.cos() * y.sin(), u0 * x.sin() * y.cos(), 0.0]
-    };
-    let rho = move |[x, y, _]: [usize; 3]| {
-        1.0 - 3.0 * u0 * u0 / 4.0 * ((2.0 * k * x as f64).cos() + (2.0 * k * y as f64).cos())
-    };
-    let want = 2.0 * nu * k * k;
+    let nu = GridSpec::viscosity_from_tau(tau);
+    let vortex = TaylorGreen::new(u0, n as f64, nu);
+    let mode = move |[x, y, _]: [usize; 3]| vortex.velocity(x as f64, y as f64, 0.0);
+    let rho = move |[x, y, _]: [usize; 3]| vortex.density(x as f64, y as f64, 0.0);
+    let want = vortex.decay_rate();
     let r2 = decay_rate::<D2Q9>(GridSpec::new(Dims::new(n, n, 1), tau, Boundaries::periodic()), mode, rho);
     let r3 = decay_rate::<D3Q19>(GridSpec::new(Dims::new(n, n, 4), tau, Boundaries::periodic()), mode, rho);
     for (name, r) in [("D2Q9", r2), ("D3Q19 extruded", r3)] {
@@ -173,15 +170,15 @@ fn taylor_green_decay_d2q9_and_extruded_d3q19() {
 #[test]
 fn shear_wave_decays_at_nu_along_every_axis() {
     let (n, tau, u0) = (32usize, 0.7, 0.01);
-    let nu = (tau - 0.5) / 3.0;
-    let k = 2.0 * PI / n as f64;
+    let nu = GridSpec::viscosity_from_tau(tau);
+    let wave = ShearWave::new(u0, n as f64, nu);
     for axis in 0..3 {
         let mut dims = [4usize; 3];
         dims[axis] = n;
         let vel = (axis + 1) % 3;
         let mode = move |c: [usize; 3]| {
             let mut u = [0.0; 3];
-            u[vel] = u0 * (k * c[axis] as f64).sin();
+            u[vel] = wave.velocity(c[axis] as f64, 0.0);
             u
         };
         let r = decay_rate::<D3Q19>(
@@ -189,7 +186,7 @@ fn shear_wave_decays_at_nu_along_every_axis() {
             mode,
             |_| 1.0,
         );
-        let want = nu * k * k;
+        let want = wave.decay_rate();
         let rel = (r / want - 1.0).abs();
         println!(
             "shear wave, k along axis {axis}, u along {vel}: rate {r:.6e} vs nu k^2 {want:.6e}, rel {rel:.2e} (tolerance 1 %)"
@@ -243,7 +240,7 @@ const GHIA_V: [(f64, f64); 17] = [
 fn lid_driven_cavity_re100_matches_ghia() {
     let (n, ulid, re) = (128usize, 0.1, 100.0);
     let nu = ulid * n as f64 / re;
-    let tau = 3.0 * nu + 0.5;
+    let tau = GridSpec::tau_from_viscosity(nu);
     let spec = GridSpec::new(
         Dims::new(n, n, 1),
         tau,

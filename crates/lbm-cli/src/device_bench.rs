@@ -30,6 +30,7 @@ use lbm_core::grid::{Boundaries, Dims, GridSpec};
 use lbm_core::lattice::D3Q19;
 use lbm_gpu::GpuBackend;
 use lbm_scene::{Pipeline, Scene};
+use lbm_studies::machine::{cpu_description, today};
 
 /// Arguments of `lbm bench-device`.
 #[derive(clap::Args)]
@@ -232,7 +233,7 @@ fn table(a: &Args) -> Result<String> {
          largest storage binding {} MiB; host {} with {} threads.",
         if a.tiny { " --tiny" } else { "" },
         env!("CARGO_PKG_VERSION"),
-        crate::stability::today(),
+        today(),
         r.name,
         r.device_type,
         r.api,
@@ -240,7 +241,7 @@ fn table(a: &Args) -> Result<String> {
         r.driver_info,
         if r.timestamps { "yes" } else { "no" },
         r.max_binding_bytes >> 20,
-        crate::accuracy::cpu_description(),
+        cpu_description(),
         rayon::current_num_threads()
     );
     let _ = writeln!(t);

@@ -1,11 +1,9 @@
-//! The `lbm` command: `lbm run SCENE` and `lbm check SCENE`.
+//! The `lbm` command: `lbm run SCENE` and `lbm check SCENE`; the studies
+//! `lbm accuracy` and `lbm stability` are the lbm-studies crate's.
 #![warn(missing_docs)]
 
-mod accuracy;
 #[cfg(feature = "gpu")]
 mod device_bench;
-mod plot;
-mod stability;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -20,6 +18,8 @@ use lbm_core::cpu::CpuBackend;
 use lbm_core::fields::FieldBackend;
 use lbm_core::lattice::D3Q19;
 use lbm_scene::{BackendChoice, Pipeline, RunSummary, Scene};
+use lbm_studies::gpu::{Gpu, open_gpu};
+use lbm_studies::{accuracy, stability};
 
 /// Locally-refined lattice Boltzmann scenes (Zhao et al. 2007).
 #[derive(Parser)]
@@ -265,20 +265,6 @@ fn run(
             }
         },
     }
-}
-
-#[cfg(feature = "gpu")]
-type Gpu = lbm_gpu::GpuBackend;
-#[cfg(not(feature = "gpu"))]
-type Gpu = CpuBackend<D3Q19, f32>;
-
-#[cfg(feature = "gpu")]
-fn open_gpu() -> Result<Gpu, String> {
-    lbm_gpu::GpuBackend::new().map_err(|e| e.to_string())
-}
-#[cfg(not(feature = "gpu"))]
-fn open_gpu() -> Result<Gpu, String> {
-    Err("this lbm was built without the `gpu` feature".into())
 }
 
 /// Software Vulkan/GL adapters (Mesa's llvmpipe/lavapipe, SwiftShader) run

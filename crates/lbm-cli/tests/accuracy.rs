@@ -18,7 +18,7 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// The `--quick` resolutions (`resolutions` in `src/accuracy/mod.rs`).
+/// The `--quick` resolutions (`resolutions` in lbm-studies' `src/accuracy/runner.rs`).
 const QUICK: [(&str, &[usize]); 4] =
     [("shear-wave", &[8, 16, 32]), ("taylor-green", &[8, 16]), ("channel", &[4, 8]), ("sphere", &[2, 3])];
 const LAYOUTS: [&str; 6] =

@@ -1,6 +1,7 @@
 //! The reference cases of `lbm accuracy`: their set-ups in coarse lattice
-//! units, one run of a case at one resolution and layout on any backend,
-//! and the error measures.
+//! units (the analytic ones built on [`crate::cases`]), their description
+//! for the document, and the error measures. One run of a set-up is
+//! `runner::run`.
 //!
 //! Every case is D3Q19 BGK. A resolution `res` is the number of coarse cells
 //! across the case's reference length (the wavelength, the channel width,
@@ -11,12 +12,11 @@
 //! physical time.
 
 use std::f64::consts::PI;
-use std::time::Instant;
 
 use lbm_core::prelude::*;
-use lbm_core::refine::{
-    Coupling, FieldSampler, InterpMode, PatchSchedule, PatchSpec, RefineBackend, Refined, StageTimes, tau_fine,
-};
+use lbm_core::refine::{Coupling, FieldSampler, InterpMode, PatchSpec, tau_fine};
+
+use crate::cases::{Poiseuille, ShearWave, TaylorGreen};
 
 /// Refinement ratio of the uniform fine grid and of the patches.
 pub const RATIO: usize = 2;
@@ -194,7 +194,7 @@ impl Layout {
     /// The patch of this layout on the coarse grid, from the set-up's box
     /// (`None`: a uniform layout). The one-way layouts are the paper's
     /// coupling whatever `PatchSpec::new` defaults to.
-    fn patch(self, s: &Setup) -> Option<PatchSpec> {
+    pub(crate) fn patch(self, s: &Setup) -> Option<PatchSpec> {
         let p = s.patch;
         match self {
             Layout::Coarse | Layout::Fine => None,
@@ -243,13 +243,12 @@ impl Setup {
     pub fn new(case: Case, res: usize, quick: bool) -> Setup {
         let n = RATIO;
         let nf = n as f64;
-        let k = 2.0 * PI / res as f64;
         match case {
             Case::ShearWave => {
                 let coarse = GridSpec::new(Dims::new(res, SW_THICK, SW_THICK), SW_TAU, Boundaries::periodic());
-                let nu = coarse.viscosity();
+                let wave = ShearWave::new(SW_U0, res as f64, coarse.viscosity());
                 // Until the amplitude has fallen to 1/e: nu k^2 t = 1.
-                let steps = (1.0 / (nu * k * k)).round() as u64;
+                let steps = (1.0 / wave.decay_rate()).round() as u64;
                 // x in [N/4, 3N/4] (coarse nodes), spanning the periodic y and z.
                 let lo = (res / 4) as f64;
                 let span = res / 2;
@@ -257,25 +256,25 @@ impl Setup {
                 let (clo, cspan) = middle_half(res / 4, span);
                 let m = n * n;
                 let child = PatchSpec::new([clo, 0.0, 0.0], Dims::new(cspan * m + 1, SW_THICK * m, SW_THICK * m), n);
-                Setup { case, res, coarse, obstacles: vec![], steps, patch, child, k, u0: SW_U0 }
+                Setup { case, res, coarse, obstacles: vec![], steps, patch, child, k: wave.k, u0: wave.u0 }
             }
             Case::TaylorGreen => {
                 let coarse = GridSpec::new(Dims::new(res, res, TG_THICK), TG_TAU, Boundaries::periodic());
-                let nu = coarse.viscosity();
+                let vortex = TaylorGreen::new(TG_U0_N / res as f64, res as f64, coarse.viscosity());
                 // Until the amplitude has fallen to 1/e: 2 nu k^2 t = 1.
-                let steps = (1.0 / (2.0 * nu * k * k)).round() as u64;
+                let steps = (1.0 / vortex.decay_rate()).round() as u64;
                 let lo = (res / 4) as f64;
                 let span = res / 2;
                 let patch = PatchSpec::new([lo, lo, 0.0], Dims::new(span * n + 1, span * n + 1, TG_THICK * n), n);
                 let (clo, cspan) = middle_half(res / 4, span);
                 let m = n * n;
                 let child = PatchSpec::new([clo, clo, 0.0], Dims::new(cspan * m + 1, cspan * m + 1, TG_THICK * m), n);
-                Setup { case, res, coarse, obstacles: vec![], steps, patch, child, k, u0: TG_U0_N / res as f64 }
+                Setup { case, res, coarse, obstacles: vec![], steps, patch, child, k: vortex.k, u0: vortex.u0 }
             }
             Case::Channel => {
                 let h = res;
-                let nu = (CH_TAU - 0.5) / 3.0;
-                let force = 8.0 * nu * CH_UMAX / (h * h) as f64;
+                let nu = GridSpec::viscosity_from_tau(CH_TAU);
+                let force = Poiseuille::with_centreline(h as f64, nu, CH_UMAX).force;
                 let coarse = GridSpec::new(
                     Dims::new(CH_LEN, h, CH_DEPTH),
                     CH_TAU,
@@ -297,7 +296,7 @@ impl Setup {
             Case::Sphere => {
                 let d = res;
                 let df = d as f64;
-                let tau = 0.5 + 3.0 * SP_U * df / SP_RE;
+                let tau = GridSpec::tau_from_viscosity(SP_U * df / SP_RE);
                 let coarse = GridSpec::new(
                     Dims::new(SP_BOX[0] * d, SP_BOX[1] * d, SP_BOX[2] * d),
                     tau,
@@ -378,16 +377,11 @@ impl Setup {
     }
 
     /// Initial density and velocity at domain point `p` (coarse units).
-    fn initial(&self, p: [f64; 3]) -> (f64, [f64; 3]) {
+    pub(crate) fn initial(&self, p: [f64; 3]) -> (f64, [f64; 3]) {
         match self.case {
-            Case::ShearWave => (1.0, [0.0, self.u0 * (self.k * p[0]).sin(), 0.0]),
-            Case::TaylorGreen => {
-                let (k, u0) = (self.k, self.u0);
-                let (x, y) = (k * p[0], k * p[1]);
-                // Pressure of the vortex, p = -rho u0^2 / 4 (cos 2kx + cos 2ky), as density (c_s^2 = 1/3).
-                let rho = 1.0 - 0.75 * u0 * u0 * ((2.0 * x).cos() + (2.0 * y).cos());
-                (rho, [-u0 * x.cos() * y.sin(), u0 * x.sin() * y.cos(), 0.0])
-            }
+            Case::ShearWave => (1.0, self.exact(p, 0.0)),
+            // With the vortex's pressure as density.
+            Case::TaylorGreen => (self.taylor_green().density(p[0], p[1], 0.0), self.exact(p, 0.0)),
             Case::Channel => (1.0, self.exact(p, 0.0)),
             Case::Sphere => (1.0, [SP_U, 0.0, 0.0]),
         }
@@ -397,23 +391,19 @@ impl Setup {
     pub fn exact(&self, p: [f64; 3], t: f64) -> [f64; 3] {
         let nu = self.coarse.viscosity();
         match self.case {
-            Case::ShearWave => {
-                let a = self.u0 * (-nu * self.k * self.k * t).exp();
-                [0.0, a * (self.k * p[0]).sin(), 0.0]
-            }
-            Case::TaylorGreen => {
-                let a = self.u0 * (-2.0 * nu * self.k * self.k * t).exp();
-                let (x, y) = (self.k * p[0], self.k * p[1]);
-                [-a * x.cos() * y.sin(), a * x.sin() * y.cos(), 0.0]
-            }
+            Case::ShearWave => [0.0, ShearWave { u0: self.u0, k: self.k, nu }.velocity(p[0], t), 0.0],
+            Case::TaylorGreen => self.taylor_green().velocity(p[0], p[1], t),
+            // Walls at y = -1/2 and h - 1/2.
             Case::Channel => {
-                // Walls at y = -1/2 and h - 1/2.
-                let h = self.res as f64;
-                let fx = self.coarse.force[0];
-                [fx / (2.0 * nu) * (p[1] + 0.5) * (h - 0.5 - p[1]), 0.0, 0.0]
+                [Poiseuille { width: self.res as f64, nu, force: self.coarse.force[0] }.velocity(p[1]), 0.0, 0.0]
             }
             Case::Sphere => [f64::NAN; 3],
         }
+    }
+
+    /// The Taylor-Green case's vortex.
+    fn taylor_green(&self) -> TaylorGreen {
+        TaylorGreen { u0: self.u0, k: self.k, nu: self.coarse.viscosity() }
     }
 
     /// Sphere: the domain point (coarse units) of a point given in diameters,
@@ -458,87 +448,6 @@ pub fn sphere_probes() -> Vec<[f64; 3]> {
         }
     }
     v
-}
-
-/// What one run hands back.
-pub struct RunOut {
-    /// Density and velocity per grid, finest first (as the field sampler wants them).
-    pub grids: Vec<(GridSpec, MacroFields<f64>)>,
-    /// Sphere: drag coefficient at 90 % of the run and at its end.
-    pub drag: Option<[f64; 2]>,
-    /// Bytes of population storage, all grids.
-    pub bytes: u128,
-    /// Wall seconds creating the grids and the initial state.
-    pub setup_s: f64,
-    /// Wall seconds stepping (including a final sync).
-    pub step_s: f64,
-    /// Wall seconds downloading the fields.
-    pub download_s: f64,
-    /// The driver's per-stage times.
-    pub stages: StageTimes,
-}
-
-/// Runs `s` in `layout` on `backend`.
-pub fn run<B: RefineBackend<Lattice = D3Q19>>(backend: B, s: &Setup, layout: Layout) -> Result<RunOut> {
-    let t0 = Instant::now();
-    let spec = s.grid(layout);
-    let mut sim = Simulation::new(backend, spec.clone(), s.obstacles.clone(), RunParams::default())?;
-    sim.set_equilibrium(|c| s.initial(std::array::from_fn(|a| spec.origin[a] + spec.spacing * c[a] as f64)))?;
-    let mut r = Refined::new(sim);
-    let mut patches = Vec::new();
-    if let Some(p) = layout.patch(s) {
-        let outer = r.add_patch(p, None, PatchSchedule::ALWAYS)?;
-        if layout == Layout::TwoLevel {
-            let child = s.child.with_mode(InterpMode::Moments).with_coupling(Coupling::TwoWay).with_filter(false);
-            patches.push(r.add_nested(Some(outer), child, None, PatchSchedule::ALWAYS)?);
-        }
-        patches.push(outer);
-    }
-    r.backend().sync()?;
-    let setup_s = t0.elapsed().as_secs_f64();
-
-    let t1 = Instant::now();
-    let steps = s.grid_steps(layout);
-    let drag = if s.case == Case::Sphere {
-        let first = steps * 9 / 10;
-        r.run(first)?;
-        let a = drag_coefficient(&r, s)?;
-        r.run(steps - first)?;
-        Some([a, drag_coefficient(&r, s)?])
-    } else {
-        r.run(steps)?;
-        None
-    };
-    r.backend().sync()?;
-    let step_s = t1.elapsed().as_secs_f64();
-    let stages = r.stage_times();
-
-    let t2 = Instant::now();
-    // Finest first (the nested patch, then its parent), as the sampler wants.
-    let mut grids = Vec::new();
-    for &id in &patches {
-        let f = r.patch_fields(id)?.expect("the patches are active for the whole run");
-        grids.push((r.patch_spec(id).expect("active").clone(), to_f64(f)));
-    }
-    grids.push((r.coarse().spec().clone(), to_f64(r.coarse().fields()?)));
-    let download_s = t2.elapsed().as_secs_f64();
-    let bytes = r.grid_bytes().iter().map(|g| g.1).sum();
-    Ok(RunOut { grids, drag, bytes, setup_s, step_s, download_s, stages })
-}
-
-/// C_d = 2 F_x / (rho U^2 pi r^2) from the driver's composite momentum
-/// exchange (`Refined::obstacle_forces`): each bounce-back link counted on the
-/// finest grid that owns its fluid node, already in coarse units (a grid of
-/// spacing h contributes h^2 times its own force). The same call for every
-/// layout; a uniform fine run is a driver whose only grid has h = 1/2.
-fn drag_coefficient<B: RefineBackend>(r: &Refined<B>, s: &Setup) -> Result<f64> {
-    let fx = r.obstacle_forces()?[0][0];
-    let radius = s.res as f64 / 2.0;
-    Ok(2.0 * fx / (SP_U * SP_U * PI * radius * radius))
-}
-
-fn to_f64<R: Real>(m: MacroFields<R>) -> MacroFields<f64> {
-    MacroFields { rho: m.rho.iter().map(|v| v.to_f64()).collect(), u: m.u.iter().map(|v| v.map(R::to_f64)).collect() }
 }
 
 /// Relative L2 error of the velocity against the analytic solution over the
@@ -628,7 +537,7 @@ const ERROR_REGION: &str = "every node on the finest grid covering it, weighted 
 /// The set-up of `case` in words, for the document.
 pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
     let list = res.iter().map(|r| r.to_string()).collect::<Vec<_>>().join(", ");
-    let nu = |tau: f64| (tau - 0.5) / 3.0;
+    let nu = GridSpec::viscosity_from_tau;
     match case {
         Case::ShearWave => format!(
             "Periodic box N x {SW_THICK} x {SW_THICK} coarse cells, N = {list}; u_y = u0 sin(2 pi x / N), u0 = {SW_U0}, \
@@ -686,8 +595,8 @@ pub fn describe(case: Case, res: &[usize], quick: bool) -> String {
             SP_BOX[1],
             SP_BOX[2],
             100.0 * PI / 64.0,
-            0.5 + 3.0 * SP_U * res[0] as f64 / SP_RE,
-            0.5 + 3.0 * SP_U * *res.last().unwrap_or(&1) as f64 / SP_RE,
+            GridSpec::tau_from_viscosity(SP_U * res[0] as f64 / SP_RE),
+            GridSpec::tau_from_viscosity(SP_U * *res.last().unwrap_or(&1) as f64 / SP_RE),
             if quick { SP_STEPS_PER_D_QUICK } else { SP_STEPS_PER_D },
             if quick { SP_STEPS_PER_D_QUICK } else { SP_STEPS_PER_D } as f64 * SP_U / SP_BOX[0] as f64,
             if quick { " (--quick: far from steady)" } else { "" },

@@ -1,47 +1,15 @@
-//! `lbm accuracy`: error against wall time on a fixed set of reference cases
-//! (shear wave, Taylor-Green vortex, force-driven channel, flow past a
-//! sphere), each at several resolutions, in every configuration: uniform
-//! coarse, uniform fine, coarse + patch (one-way: paper's and moment
-//! interpolation; two-way), coarse + two nested two-way patches, on CPU f32,
-//! CPU f64 and GPU f32. Fits the convergence order per case and
-//! configuration, prints where the time went, and writes `accuracy.md`,
-//! `accuracy.csv` and `img/accuracy.png` under `--out`, all at the end and
-//! each through a temporary name.
+//! What runs in `lbm accuracy` and what it measures: the devices and
+//! configurations, the resolutions and budgets per device, one run of a
+//! set-up in a layout on any backend, and the loop over a case's
+//! configurations and resolutions that turns runs into rows.
 
-mod cases;
-mod figure;
-mod report;
-
-use std::path::{Path, PathBuf};
-use std::process::ExitCode;
+use std::f64::consts::PI;
 use std::time::{Duration, Instant};
 
-use lbm_core::cpu::CpuBackend;
-use lbm_core::error::Result;
-use lbm_core::lattice::D3Q19;
-use lbm_core::refine::StageTimes;
+use lbm_core::prelude::*;
+use lbm_core::refine::{Coupling, InterpMode, PatchSchedule, RefineBackend, Refined, StageTimes};
 
-pub use cases::{Case, Layout, Setup};
-
-/// Arguments of `lbm accuracy`.
-#[derive(clap::Args)]
-pub struct Args {
-    /// Output folder: writes accuracy.md, accuracy.csv and img/accuracy.png there.
-    #[arg(long, default_value = "docs")]
-    out: PathBuf,
-    /// Small resolutions and short runs (seconds; for tests). The numbers are not converged.
-    #[arg(long)]
-    quick: bool,
-    /// Skip the GPU configurations (the same as leaving gpu-f32 out of --devices).
-    #[arg(long)]
-    no_gpu: bool,
-    /// Only these cases (comma-separated) [default: all].
-    #[arg(long, value_enum, value_delimiter = ',')]
-    cases: Vec<Case>,
-    /// Only these devices (comma-separated) [default: all].
-    #[arg(long, value_enum, value_delimiter = ',')]
-    devices: Vec<Device>,
-}
+use super::cases::{self, Case, Layout, SP_U, Setup};
 
 /// Where a run executes, and in which precision.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, clap::ValueEnum)]
@@ -76,7 +44,7 @@ impl Device {
 }
 
 /// Resolutions per case (coarse cells across the reference length).
-fn resolutions(case: Case, quick: bool) -> &'static [usize] {
+pub(super) fn resolutions(case: Case, quick: bool) -> &'static [usize] {
     match (case, quick) {
         (Case::ShearWave, false) => &[8, 16, 32, 64],
         (Case::TaylorGreen, false) => &[16, 32, 64],
@@ -106,7 +74,7 @@ pub fn update_cap(device: Device, quick: bool) -> u64 {
 pub const GPU_RESOLUTIONS: usize = 2;
 
 /// Why a run is left out, if it is: `index` is the resolution's place in the case's list.
-fn left_out(device: Device, index: usize, updates: u64, quick: bool) -> Option<(bool, String)> {
+pub(super) fn left_out(device: Device, index: usize, updates: u64, quick: bool) -> Option<(bool, String)> {
     if device == Device::GpuF32 && index >= GPU_RESOLUTIONS {
         return Some((false, format!("the GPU runs the {GPU_RESOLUTIONS} smallest resolutions only")));
     }
@@ -243,129 +211,12 @@ pub struct Outcome {
     pub load: Option<[f64; 2]>,
 }
 
-/// Runs `lbm accuracy`.
-pub fn run(args: Args) -> ExitCode {
-    let t_start = Instant::now();
-    let load_start = load_average();
-    if let Err(e) = crate::plot::check_out_dir(&args.out) {
-        eprintln!("error: --out = {}: {e}", args.out.display());
-        return ExitCode::from(2);
-    }
-    let mut cases: Vec<Case> = if args.cases.is_empty() { Case::ALL.to_vec() } else { args.cases.clone() };
-    cases.sort();
-    cases.dedup();
-    let mut devices: Vec<Device> = if args.devices.is_empty() { Device::ALL.to_vec() } else { args.devices.clone() };
-    if args.no_gpu {
-        devices.retain(|&d| d != Device::GpuF32);
-    }
-    devices.sort();
-    devices.dedup();
-    let require_gpu = std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1");
-    let (gpu, gpu_status) = if !devices.contains(&Device::GpuF32) {
-        (None, GpuStatus::Skipped)
-    } else {
-        match crate::open_gpu() {
-            Ok(g) => {
-                let name = lbm_core::backend::Backend::name(&g);
-                eprintln!("GPU: {name}");
-                (Some(g), GpuStatus::Used(name))
-            }
-            Err(e) if require_gpu => {
-                eprintln!("error: LBM_REQUIRE_GPU=1 but no GPU adapter opened: {e}");
-                return ExitCode::from(2);
-            }
-            Err(e) => {
-                eprintln!("GPU configurations skipped: no GPU adapter opened ({e})");
-                (None, GpuStatus::Unavailable(e))
-            }
-        }
-    };
-    let command = std::iter::once("lbm".to_string()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ");
-    let threads = rayon::current_num_threads();
-    eprintln!(
-        "lbm accuracy{}: cases {}; CPU {threads} threads",
-        if args.quick { " --quick" } else { "" },
-        cases.iter().map(|c| c.key()).collect::<Vec<_>>().join(", ")
-    );
-
-    // The GPU compiles a pipeline on its first use (20-40 ms each on lavapipe):
-    // do that on tiny runs of every case and layout first, so the timed runs
-    // measure the kernels, not the compiler.
-    let mut warmup_s = 0.0;
-    if let Some(g) = &gpu {
-        let t = Instant::now();
-        for &case in &cases {
-            let mut s = Setup::new(case, resolutions(case, args.quick)[0], args.quick);
-            s.steps = 2;
-            for layout in Layout::ALL {
-                if let Err(e) = cases::run(g.clone(), &s, layout) {
-                    eprintln!("error: GPU warm-up, {}, {}: {e}", case.name(), layout.name());
-                    return ExitCode::from(1);
-                }
-            }
-        }
-        warmup_s = t.elapsed().as_secs_f64();
-        eprintln!("GPU warm-up (pipeline compilation on 2-step runs): {warmup_s:.2} s");
-    }
-
-    let mut rows = Vec::new();
-    let mut skipped = Vec::new();
-    let mut other = Duration::ZERO;
-    for &case in &cases {
-        if let Err(e) = run_case(case, args.quick, &devices, gpu.as_ref(), &mut rows, &mut skipped, &mut other) {
-            eprintln!("error: {} failed: {e}", case.name());
-            return ExitCode::from(1);
-        }
-    }
-    let outcome = Outcome {
-        command,
-        quick: args.quick,
-        cases,
-        rows,
-        skipped,
-        gpu: gpu_status,
-        threads,
-        total_s: t_start.elapsed().as_secs_f64(),
-        other_s: other.as_secs_f64(),
-        warmup_s,
-        cpu: cpu_description(),
-        load: load_start.zip(load_average()).map(|(a, b)| [a, b]),
-    };
-    let t_report = Instant::now();
-    let fits = report::fits(&outcome.rows);
-    report::print_orders(&fits);
-    let csv = report::csv(&outcome.rows);
-    let png = match figure::draw(&outcome, &fits) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("error: drawing the figure: {e}");
-            return ExitCode::from(1);
-        }
-    };
-    let draw_s = t_report.elapsed().as_secs_f64();
-    report::print_times(&outcome, draw_s);
-    let md = report::markdown(&outcome, &fits, draw_s);
-    match write_outputs(&args.out, &md, &csv, png) {
-        Ok(paths) => {
-            for p in paths {
-                eprintln!("wrote {}", p.display());
-            }
-            eprintln!("total {:.1} s", t_start.elapsed().as_secs_f64());
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(1)
-        }
-    }
-}
-
 /// Runs every configuration of `case` at its resolutions.
-fn run_case(
+pub(super) fn run_case(
     case: Case,
     quick: bool,
     devices: &[Device],
-    gpu: Option<&crate::Gpu>,
+    gpu: Option<&crate::gpu::Gpu>,
     rows: &mut Vec<Row>,
     skipped: &mut Vec<Skip>,
     other: &mut Duration,
@@ -405,9 +256,9 @@ fn run_case(
             continue;
         }
         let out = match config.device {
-            Device::CpuF32 => cases::run(CpuBackend::<D3Q19, f32>::new(), &setup, config.layout)?,
-            Device::CpuF64 => cases::run(CpuBackend::<D3Q19, f64>::new(), &setup, config.layout)?,
-            Device::GpuF32 => cases::run(gpu.expect("checked").clone(), &setup, config.layout)?,
+            Device::CpuF32 => run(CpuBackend::<D3Q19, f32>::new(), &setup, config.layout)?,
+            Device::CpuF64 => run(CpuBackend::<D3Q19, f64>::new(), &setup, config.layout)?,
+            Device::GpuF32 => run(gpu.expect("checked").clone(), &setup, config.layout)?,
         };
         let t = Instant::now();
         let error_outside = (case != Case::Sphere).then(|| cases::analytic_error_outside(&setup, &out.grids));
@@ -462,51 +313,83 @@ fn run_case(
     Ok(())
 }
 
-/// The one-minute load average (Linux): how busy the machine was besides this command.
-fn load_average() -> Option<f64> {
-    std::fs::read_to_string("/proc/loadavg").ok()?.split_whitespace().next()?.parse().ok()
+/// What one run hands back.
+pub struct RunOut {
+    /// Density and velocity per grid, finest first (as the field sampler wants them).
+    pub grids: Vec<(GridSpec, MacroFields<f64>)>,
+    /// Sphere: drag coefficient at 90 % of the run and at its end.
+    pub drag: Option<[f64; 2]>,
+    /// Bytes of population storage, all grids.
+    pub bytes: u128,
+    /// Wall seconds creating the grids and the initial state.
+    pub setup_s: f64,
+    /// Wall seconds stepping (including a final sync).
+    pub step_s: f64,
+    /// Wall seconds downloading the fields.
+    pub download_s: f64,
+    /// The driver's per-stage times.
+    pub stages: StageTimes,
 }
 
-/// "AMD EPYC, 2 logical CPUs, AVX2 + FMA" from /proc/cpuinfo (Linux), or what is known.
-pub(crate) fn cpu_description() -> String {
-    let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") else {
-        return format!("{} logical CPUs", std::thread::available_parallelism().map_or(0, |n| n.get()));
+/// Runs `s` in `layout` on `backend`.
+pub fn run<B: RefineBackend<Lattice = D3Q19>>(backend: B, s: &Setup, layout: Layout) -> Result<RunOut> {
+    let t0 = Instant::now();
+    let spec = s.grid(layout);
+    let mut sim = Simulation::new(backend, spec.clone(), s.obstacles.clone(), RunParams::default())?;
+    sim.set_equilibrium(|c| s.initial(std::array::from_fn(|a| spec.origin[a] + spec.spacing * c[a] as f64)))?;
+    let mut r = Refined::new(sim);
+    let mut patches = Vec::new();
+    if let Some(p) = layout.patch(s) {
+        let outer = r.add_patch(p, None, PatchSchedule::ALWAYS)?;
+        if layout == Layout::TwoLevel {
+            let child = s.child.with_mode(InterpMode::Moments).with_coupling(Coupling::TwoWay).with_filter(false);
+            patches.push(r.add_nested(Some(outer), child, None, PatchSchedule::ALWAYS)?);
+        }
+        patches.push(outer);
+    }
+    r.backend().sync()?;
+    let setup_s = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let steps = s.grid_steps(layout);
+    let drag = if s.case == Case::Sphere {
+        let first = steps * 9 / 10;
+        r.run(first)?;
+        let a = drag_coefficient(&r, s)?;
+        r.run(steps - first)?;
+        Some([a, drag_coefficient(&r, s)?])
+    } else {
+        r.run(steps)?;
+        None
     };
-    let field = |name: &str| {
-        info.lines().find(|l| l.starts_with(name)).and_then(|l| l.split(':').nth(1)).map(|v| v.trim().to_string())
-    };
-    let model = field("model name").unwrap_or_else(|| "unknown CPU".into());
-    let count = info.lines().filter(|l| l.starts_with("processor")).count();
-    let flags = field("flags").unwrap_or_default();
-    let has = |f: &str| flags.split_whitespace().any(|x| x == f);
-    let ext: Vec<&str> = [("avx512f", "AVX-512"), ("avx2", "AVX2"), ("fma", "FMA")]
-        .iter()
-        .filter(|(f, _)| has(f))
-        .map(|(_, n)| *n)
-        .collect();
-    format!(
-        "{model}, {count} logical CPUs{}",
-        if ext.is_empty() { String::new() } else { format!(", {}", ext.join(" + ")) }
-    )
+    r.backend().sync()?;
+    let step_s = t1.elapsed().as_secs_f64();
+    let stages = r.stage_times();
+
+    let t2 = Instant::now();
+    // Finest first (the nested patch, then its parent), as the sampler wants.
+    let mut grids = Vec::new();
+    for &id in &patches {
+        let f = r.patch_fields(id)?.expect("the patches are active for the whole run");
+        grids.push((r.patch_spec(id).expect("active").clone(), to_f64(f)));
+    }
+    grids.push((r.coarse().spec().clone(), to_f64(r.coarse().fields()?)));
+    let download_s = t2.elapsed().as_secs_f64();
+    let bytes = r.grid_bytes().iter().map(|g| g.1).sum();
+    Ok(RunOut { grids, drag, bytes, setup_s, step_s, download_s, stages })
 }
 
-/// Writes the three files, each through a temporary name, once everything is computed.
-fn write_outputs(
-    out: &Path,
-    md: &str,
-    csv: &str,
-    png: (u32, u32, Vec<u8>),
-) -> std::result::Result<Vec<PathBuf>, String> {
-    let img = out.join("img");
-    std::fs::create_dir_all(&img).map_err(|e| format!("{}: {e}", img.display()))?;
-    let write = |path: &Path, text: &str| -> std::result::Result<(), String> {
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
-        std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
-    };
-    let (md_p, csv_p, png_p) = (out.join("accuracy.md"), out.join("accuracy.csv"), img.join("accuracy.png"));
-    write(&csv_p, csv)?;
-    crate::plot::save_png(&png_p, png.0, png.1, png.2)?;
-    write(&md_p, md)?;
-    Ok(vec![md_p, csv_p, png_p])
+/// C_d = 2 F_x / (rho U^2 pi r^2) from the driver's composite momentum
+/// exchange (`Refined::obstacle_forces`): each bounce-back link counted on the
+/// finest grid that owns its fluid node, already in coarse units (a grid of
+/// spacing h contributes h^2 times its own force). The same call for every
+/// layout; a uniform fine run is a driver whose only grid has h = 1/2.
+fn drag_coefficient<B: RefineBackend>(r: &Refined<B>, s: &Setup) -> Result<f64> {
+    let fx = r.obstacle_forces()?[0][0];
+    let radius = s.res as f64 / 2.0;
+    Ok(2.0 * fx / (SP_U * SP_U * PI * radius * radius))
+}
+
+fn to_f64<R: Real>(m: MacroFields<R>) -> MacroFields<f64> {
+    MacroFields { rho: m.rho.iter().map(|v| v.to_f64()).collect(), u: m.u.iter().map(|v| v.map(R::to_f64)).collect() }
 }

@@ -6,7 +6,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::cases::{Case, Layout};
 use super::report::{Fit, curve};
-use super::{Config, Device, Outcome};
+use super::runner::{Config, Device, GpuStatus, Outcome};
 use crate::plot;
 
 const PANEL_W: u32 = 760;
@@ -223,9 +223,9 @@ fn draw_legend<DB: DrawingBackend>(
         area.draw_text(d.name(), &text, (x + 60, y2))?;
     }
     let note = match &o.gpu {
-        super::GpuStatus::Used(n) => format!("GPU = {n}: a software Vulkan on the same 2 CPU cores, not a GPU"),
-        super::GpuStatus::Skipped => "GPU configurations not run (not asked for)".to_string(),
-        super::GpuStatus::Unavailable(_) => "GPU configurations not run: no adapter".to_string(),
+        GpuStatus::Used(n) => format!("GPU = {n}: a software Vulkan on the same 2 CPU cores, not a GPU"),
+        GpuStatus::Skipped => "GPU configurations not run (not asked for)".to_string(),
+        GpuStatus::Unavailable(_) => "GPU configurations not run: no adapter".to_string(),
     };
     area.draw_text(&note, &text, (30, y3))?;
     area.draw_text(

@@ -1,8 +1,9 @@
 //! Shared plumbing of the `accuracy` and `stability` commands: the charts
 //! they draw in-process with plotters (an embedded font, no system fonts
-//! needed; an atomic PNG write) and the check of their output folder.
+//! needed; an atomic PNG write), the check of their output folder and the
+//! write of their three files.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 /// Font family name the charts use; registered from embedded DejaVu Sans.
@@ -46,4 +47,29 @@ pub fn check_out_dir(out: &Path) -> Result<(), String> {
         up = p.parent();
     }
     Ok(())
+}
+
+/// Writes a study's three files under `out`, `{stem}.md`, `{stem}.csv` and
+/// `img/{stem}.png` (an RGB8 buffer: width, height, pixels), each through a
+/// temporary name, once everything is computed; returns their paths.
+pub fn write_outputs(
+    out: &Path,
+    stem: &str,
+    md: &str,
+    csv: &str,
+    png: (u32, u32, Vec<u8>),
+) -> Result<Vec<PathBuf>, String> {
+    let img = out.join("img");
+    std::fs::create_dir_all(&img).map_err(|e| format!("{}: {e}", img.display()))?;
+    let write = |path: &Path, text: &str| -> Result<(), String> {
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
+        std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+    };
+    let (md_p, csv_p, png_p) =
+        (out.join(format!("{stem}.md")), out.join(format!("{stem}.csv")), img.join(format!("{stem}.png")));
+    write(&csv_p, csv)?;
+    save_png(&png_p, png.0, png.1, png.2)?;
+    write(&md_p, md)?;
+    Ok(vec![md_p, csv_p, png_p])
 }
