@@ -66,7 +66,6 @@ const TRANSFORM: Tol =
 /// Pure data movement (shift): no arithmetic at all.
 const EXACT: Tol = Tol { abs: 0.0, rel: 0.0, why: "copies only" };
 
-
 /// `m` nodes of plain populations near equilibrium (SoA): rho = 1 +- 2 %,
 /// |u_a| <= 0.03, plus a non-equilibrium part of 1 % of w_q.
 fn random_state(m: usize, seed: u64) -> Vec<f32> {
@@ -294,12 +293,7 @@ fn spatial_interp_after_geometry_change<B: Rb>(b: &B) {
     cpu.set_geometry(&mut r.coarse, &geom).unwrap();
     b.spatial_interp(&g.coarse, TimeLevel::Current, InterpMode::Populations, &mut fg).unwrap();
     cpu.spatial_interp(&r.coarse, TimeLevel::Current, InterpMode::Populations, &mut fr).unwrap();
-    compare(
-        "spatial after set_geometry",
-        &b.download_face(&fg).unwrap(),
-        &cpu.download_face(&fr).unwrap(),
-        TRANSFORM,
-    );
+    compare("spatial after set_geometry", &b.download_face(&fg).unwrap(), &cpu.download_face(&fr).unwrap(), TRANSFORM);
 }
 
 fn face_round_trip<B: Rb>(b: &B) {

@@ -45,7 +45,13 @@ fn wgsl_equilibrium_and_source_match_the_rust_references() {
             worst[4] = worst[4].max(d(o[38 + q], guo_source::<D3Q19, f64>(q, u64, f64_)));
         }
     }
-    let names = ["feq vs Rust f32", "feq vs Rust f64", "feq_shifted vs Rust f32", "feq_shifted vs feq f64 - w", "guo_source vs Rust f64"];
+    let names = [
+        "feq vs Rust f32",
+        "feq vs Rust f64",
+        "feq_shifted vs Rust f32",
+        "feq_shifted vs feq f64 - w",
+        "guo_source vs Rust f64",
+    ];
     for (n, w) in names.iter().zip(worst) {
         println!("WGSL {n}: max |diff| / w_q {w:.3e} (tolerance 1e-6)");
     }
