@@ -4,7 +4,7 @@
 
 use super::{rescale_factor, tau_fine};
 use crate::backend::feq;
-use crate::lattice::Lattice;
+use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 
 /// Parameters of the Filippova-Haenel rescaling (eq. 4) from coarse to fine.
@@ -177,28 +177,36 @@ fn rescale_general<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, s
     let q_n = L::Q;
     let force = r.force;
     let (fm, cf, ff) = r.general_weights();
+    // Per-node scratch on the stack: this runs once per interface node and
+    // substep, so nothing is allocated inside the loop, and f^eq and the
+    // source are evaluated once per direction.
+    let mut f = [0.0f64; MAX_Q];
+    let mut fe = [0.0f64; MAX_Q];
+    let mut src = [0.0f64; MAX_Q];
+    let mut neq = [0.0f64; MAX_Q];
+    let mut s_plus = [0.0f64; MAX_Q];
+    let mut s_minus = [0.0f64; MAX_Q];
     for k in 0..m {
-        let f: Vec<f64> = (0..q_n).map(|q| (face[q * m + k] + shift[q]).to_f64()).collect();
-        let rho: f64 = f.iter().sum();
+        for q in 0..q_n {
+            f[q] = (face[q * m + k] + shift[q]).to_f64();
+        }
+        let rho: f64 = f[..q_n].iter().sum();
         let u: [f64; 3] =
             std::array::from_fn(|a| ((0..q_n).map(|q| L::E[q][a] as f64 * f[q]).sum::<f64>() + 0.5 * force[a]) / rho);
-        let feq_q = |q: usize| feq::<L, f64>(q, rho, u);
-        let src = |q: usize| {
+        for q in 0..q_n {
+            fe[q] = feq::<L, f64>(q, rho, u);
             let e = L::E[q].map(|v| v as f64);
             let eu: f64 = (0..3).map(|a| e[a] * u[a]).sum();
             let ef: f64 = (0..3).map(|a| e[a] * force[a]).sum();
             let uf: f64 = (0..3).map(|a| u[a] * force[a]).sum();
-            L::W[q] * (3.0 * (ef - uf) + 9.0 * eu * ef)
-        };
+            src[q] = L::W[q] * (3.0 * (ef - uf) + 9.0 * eu * ef);
+        }
         // Non-equilibrium part without its force parts (coarse weights).
-        let mut neq: Vec<f64> = vec![0.0; q_n];
-        let mut s_plus = vec![0.0; q_n];
-        let mut s_minus = vec![0.0; q_n];
         for q in 0..q_n {
             let o = L::OPP[q];
-            s_plus[q] = 0.5 * (src(q) + src(o));
-            s_minus[q] = 0.5 * (src(q) - src(o));
-            neq[q] = f[q] - feq_q(q) - cf[0] * s_plus[q] - cf[1] * s_minus[q];
+            s_plus[q] = 0.5 * (src[q] + src[o]);
+            s_minus[q] = 0.5 * (src[q] - src[o]);
+            neq[q] = f[q] - fe[q] - cf[0] * s_plus[q] - cf[1] * s_minus[q];
         }
         if r.regularize {
             // Project on w_q [e_q . m / c_s^2 + Q_q : Pi / (2 c_s^4)], the first- and
@@ -228,7 +236,7 @@ fn rescale_general<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, s
         for q in 0..q_n {
             let o = L::OPP[q];
             let (np, nm) = (0.5 * (neq[q] + neq[o]), 0.5 * (neq[q] - neq[o]));
-            let v = feq_q(q) + r.factor * np + fm * nm + ff[0] * s_plus[q] + ff[1] * s_minus[q];
+            let v = fe[q] + r.factor * np + fm * nm + ff[0] * s_plus[q] + ff[1] * s_minus[q];
             face[q * m + k] = R::from_f64(v) - shift[q];
         }
     }
