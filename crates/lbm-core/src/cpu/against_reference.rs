@@ -129,35 +129,43 @@ fn generic_kernel_matches_the_reference() {
     generic_kernel::<f32>();
 }
 
-/// The pair-folded D3Q19 BGK fast path against `collide_cell`.
+/// The pair-folded D3Q19 fast path (BGK, and TRT at two magic parameters) against `collide_cell`.
 fn fast_path<R: Real, const V: usize>() {
-    for with_force in [false, true] {
+    for (c, with_force) in [Collision::Bgk, Collision::Trt { magic: 0.25 }, Collision::Trt { magic: 3.0 / 16.0 }]
+        .into_iter()
+        .flat_map(|c| [(c, false), (c, true)])
+    {
         for (seed, omega) in [(5u64, 1.0 / 0.55), (6, 1.0), (7, 0.7)] {
             let cs = cases(seed, V, with_force);
             let f: [[R; V]; 19] =
                 std::array::from_fn(|q| std::array::from_fn(|j| R::from_f64(cs[j].f[q] - D3Q19::W[q])));
             // A different force per lane: the kernel takes them lane by lane.
             let force: [[R; V]; 3] = std::array::from_fn(|a| std::array::from_fn(|j| R::from_f64(cs[j].force[a])));
-            let k = Coeffs::new(R::from_f64(omega));
+            let om = R::from_f64(omega);
+            let trt = matches!(c, Collision::Trt { .. });
+            let k = if trt { Coeffs::trt(om, R::from_f64(c.omega_minus(om.to_f64()))) } else { Coeffs::new(om) };
             let mut got = vec![0.0; 19 * V];
             let mut store = |q: usize, o: &[R; V]| {
                 for j in 0..V {
                     got[j * 19 + q] = o[j].to_f64() + D3Q19::W[q];
                 }
             };
-            if with_force {
-                d3q19::collide::<R, V, true>(&f, &force, &k, &mut store);
-            } else {
-                d3q19::collide::<R, V, false>(&f, &force, &k, &mut store);
+            match (with_force, trt) {
+                (true, false) => d3q19::collide::<R, V, true, false>(&f, &force, &k, &mut store),
+                (false, false) => d3q19::collide::<R, V, false, false>(&f, &force, &k, &mut store),
+                (true, true) => d3q19::collide::<R, V, true, true>(&f, &force, &k, &mut store),
+                (false, true) => d3q19::collide::<R, V, false, true>(&f, &force, &k, &mut store),
             }
+            let c_model = c;
             let mut want = vec![];
             for j in 0..V {
-                let mut c: Vec<f64> = (0..19).map(|q| f[q][j].to_f64() + D3Q19::W[q]).collect();
+                let mut cell: Vec<f64> = (0..19).map(|q| f[q][j].to_f64() + D3Q19::W[q]).collect();
                 let fj = [0, 1, 2].map(|a| force[a][j].to_f64());
-                collide_cell::<D3Q19>(&Collision::Bgk, R::from_f64(omega).to_f64(), fj, &mut c);
-                want.extend(c);
+                collide_cell::<D3Q19>(&c_model, om.to_f64(), fj, &mut cell);
+                want.extend(cell);
             }
-            check(&format!("fast path {} V={V} omega {omega:.3} force {with_force}", R::NAME), &got, &want, tol::<R>());
+            let what = format!("fast path {} V={V} {c:?} omega {omega:.3} force {with_force}", R::NAME);
+            check(&what, &got, &want, tol::<R>());
         }
     }
 }

@@ -1,4 +1,4 @@
-//! The D3Q19 BGK fast path of [`super::stream_collide`]: plain rows (no
+//! The D3Q19 BGK and TRT fast path of [`super::stream_collide`]: plain rows (no
 //! links, specials or interface nodes, which the caller redoes afterwards)
 //! collided in one pass per chunk with the lattice folded into the code.
 //!
@@ -9,6 +9,12 @@
 //! the generic kernel does. The chunk is one cache line per direction (16
 //! f32 or 8 f64 cells) and covers the whole row, the two end cells reading
 //! their wrapped or clamped source in place of the one outside the row.
+//!
+//! TRT is the same pass: the pair's symmetric part relaxes with `omega+`
+//! and its antisymmetric part with `omega-`, so only the kept part
+//! (`f - omega+ s/2 -+ omega- d/2` for the pair sum `s` and difference `d`)
+//! and the odd coefficients (`3 omega- w rho`, `(1 - omega-/2) 3 w e.F`)
+//! change.
 
 use super::kernel::{Ctx, RowTables, wrap};
 use crate::real::Real;
@@ -18,9 +24,12 @@ pub(super) const fn lanes<R>() -> usize {
     64 / std::mem::size_of::<R>()
 }
 
-/// Runs the row `t` of `ctx` (`nx >= V`), BGK, with or without a force.
+/// Runs the row `t` of `ctx` (`nx >= V`), BGK or (`TRT`) TRT, with or without a force.
 #[inline(never)]
-pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>) {
+pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool, const TRT: bool>(
+    ctx: &Ctx<'_, R>,
+    t: &RowTables<'_, R>,
+) {
     let nx = ctx.nx;
     // The source row of each direction, exact length: f_q(x) = rows[q][x - e_x].
     let mut rows: [&[R]; 19] = [&[]; 19];
@@ -30,7 +39,7 @@ pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool>(ctx: &Ctx<'
     // The two sources outside the row, wrapped (periodic) or clamped.
     let lo = wrap(-1, nx, ctx.per_x);
     let hi = wrap(nx as i64, nx, ctx.per_x);
-    let k = Coeffs::new(ctx.p.omega);
+    let k = if TRT { Coeffs::trt(ctx.p.omega, ctx.relax.omega_minus) } else { Coeffs::new(ctx.p.omega) };
     let mut x0 = 0;
     loop {
         let x = x0.min(nx - V);
@@ -63,7 +72,7 @@ pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool>(ctx: &Ctx<'
                 }
             }
         }
-        collide::<R, V, FORCE>(&f, &force, &k, |q, o| {
+        collide::<R, V, FORCE, TRT>(&f, &force, &k, |q, o| {
             // SAFETY: this thread owns the row; x + V <= nx.
             unsafe { ctx.out.run_mut(q * ctx.n + t.base + x, V) }.copy_from_slice(o);
         });
@@ -94,32 +103,46 @@ fn run<R: Real, const V: usize, const EX: i32>(r: &[R], x: usize, lo: usize, hi:
     }
 }
 
-/// Per-step constants of the BGK update, by weight class (axis `w = 1/18`,
-/// edge `w = 1/36`, rest `w = 1/3`).
+/// Per-step constants of the BGK or TRT update, by weight class (axis
+/// `w = 1/18`, edge `w = 1/36`, rest `w = 1/3`). For BGK the odd
+/// coefficients equal the even ones.
 pub(super) struct Coeffs<R> {
-    /// `1 - omega`: what is kept of each population.
+    /// `1 - omega`: what is kept of each population (BGK, and TRT's rest direction).
     keep: R,
+    /// TRT: `omega+ / 2` and `omega- / 2`, the kept part's weights on the pair sum and difference.
+    half: [R; 2],
+    /// `3 omega- w` for rest, axis, edge (`omega- = omega` for BGK).
+    ow3_odd: [R; 3],
+    /// Guo's odd prefactor `1 - omega- / 2` times `w`.
+    gw_odd: [R; 3],
     /// `omega w` for rest, axis, edge.
     ow: [R; 3],
     /// Guo's prefactor `1 - omega / 2` times `w` for rest, axis, edge.
     gw: [R; 3],
-    /// `3 omega w` for rest, axis, edge.
-    ow3: [R; 3],
     /// `4.5 omega w` for rest, axis, edge.
     ow45: [R; 3],
 }
 
 impl<R: Real> Coeffs<R> {
+    /// BGK with relaxation rate `omega`.
     pub(super) fn new(omega: R) -> Self {
+        Self::trt(omega, omega)
+    }
+    /// TRT with `omega+ = omega` and `omega- = omega_minus` (BGK where they are equal).
+    pub(super) fn trt(omega: R, omega_minus: R) -> Self {
         let c = R::from_f64;
         let w = [c(1.0 / 3.0), c(1.0 / 18.0), c(1.0 / 36.0)];
         let guo = R::one() - c(0.5) * omega;
+        let guo_minus = R::one() - c(0.5) * omega_minus;
         let ow = w.map(|w| omega * w);
+        let ow_minus = w.map(|w| omega_minus * w);
         Self {
             keep: R::one() - omega,
+            half: [c(0.5) * omega, c(0.5) * omega_minus],
+            ow3_odd: ow_minus.map(|v| c(3.0) * v),
+            gw_odd: w.map(|w| guo_minus * w),
             ow,
             gw: w.map(|w| guo * w),
-            ow3: ow.map(|v| c(3.0) * v),
             ow45: ow.map(|v| c(4.5) * v),
         }
     }
@@ -165,15 +188,16 @@ struct Cell<R, const V: usize> {
 
 /// The pair `P` (directions `2 P + 1` and `2 P + 2`, class `C`) of a chunk.
 #[inline(always)]
-fn pair<R: Real, const V: usize, const FORCE: bool, const P: usize, const C: usize>(
+fn pair<R: Real, const V: usize, const FORCE: bool, const TRT: bool, const P: usize, const C: usize>(
     f: &[[R; V]; 19],
     force: &[[R; V]; 3],
     k: &Coeffs<R>,
     cell: &Cell<R, V>,
+    (sum, diff): (&[R; V], &[R; V]),
     store: &mut impl FnMut(usize, &[R; V]),
 ) {
     let (qa, qb) = (2 * P + 1, 2 * P + 2);
-    let (g9, g3) = (R::from_f64(9.0) * k.gw[C + 1], R::from_f64(3.0) * k.gw[C + 1]);
+    let (g9, g3) = (R::from_f64(9.0) * k.gw[C + 1], R::from_f64(3.0) * k.gw_odd[C + 1]);
     let mut oa = [R::zero(); V];
     let mut ob = [R::zero(); V];
     for j in 0..V {
@@ -185,8 +209,15 @@ fn pair<R: Real, const V: usize, const FORCE: bool, const P: usize, const C: usi
             sym += g9 * eu * ef;
             asym += g3 * ef;
         }
-        oa[j] = k.keep * f[qa][j] + (sym + asym);
-        ob[j] = k.keep * f[qb][j] + (sym - asym);
+        if TRT {
+            // The pair's sum and difference, as the moments took them.
+            let (ks, kd) = (k.half[0] * sum[j], k.half[1] * diff[j]);
+            oa[j] = (f[qa][j] - ks - kd) + (sym + asym);
+            ob[j] = (f[qb][j] - ks + kd) + (sym - asym);
+        } else {
+            oa[j] = k.keep * f[qa][j] + (sym + asym);
+            ob[j] = k.keep * f[qb][j] + (sym - asym);
+        }
     }
     store(qa, &oa);
     store(qb, &ob);
@@ -200,7 +231,7 @@ fn pair<R: Real, const V: usize, const FORCE: bool, const P: usize, const C: usi
 /// Guo's source `w [3 (e - u) + 9 (e.u) e] . F` splits the same way into
 /// `w (9 (e.u)(e.F) - 3 u.F)` and `w 3 e.F`.
 #[inline(always)]
-pub(super) fn collide<R: Real, const V: usize, const FORCE: bool>(
+pub(super) fn collide<R: Real, const V: usize, const FORCE: bool, const TRT: bool>(
     f: &[[R; V]; 19],
     force: &[[R; V]; 3],
     k: &Coeffs<R>,
@@ -246,17 +277,17 @@ pub(super) fn collide<R: Real, const V: usize, const FORCE: bool>(
     let cell = Cell {
         u,
         even: [even(1), even(2)],
-        odd: [lane(|j| k.ow3[1] * rho[j]), lane(|j| k.ow3[2] * rho[j])],
+        odd: [lane(|j| k.ow3_odd[1] * rho[j]), lane(|j| k.ow3_odd[2] * rho[j])],
         quad: [lane(|j| k.ow45[1] * rho[j]), lane(|j| k.ow45[2] * rho[j])],
     };
     let st = &mut store;
-    pair::<R, V, FORCE, 0, 0>(f, force, k, &cell, st);
-    pair::<R, V, FORCE, 1, 0>(f, force, k, &cell, st);
-    pair::<R, V, FORCE, 2, 0>(f, force, k, &cell, st);
-    pair::<R, V, FORCE, 3, 1>(f, force, k, &cell, st);
-    pair::<R, V, FORCE, 4, 1>(f, force, k, &cell, st);
-    pair::<R, V, FORCE, 5, 1>(f, force, k, &cell, st);
-    pair::<R, V, FORCE, 6, 1>(f, force, k, &cell, st);
-    pair::<R, V, FORCE, 7, 1>(f, force, k, &cell, st);
-    pair::<R, V, FORCE, 8, 1>(f, force, k, &cell, st);
+    pair::<R, V, FORCE, TRT, 0, 0>(f, force, k, &cell, (&s[0], &d[0]), st);
+    pair::<R, V, FORCE, TRT, 1, 0>(f, force, k, &cell, (&s[1], &d[1]), st);
+    pair::<R, V, FORCE, TRT, 2, 0>(f, force, k, &cell, (&s[2], &d[2]), st);
+    pair::<R, V, FORCE, TRT, 3, 1>(f, force, k, &cell, (&s[3], &d[3]), st);
+    pair::<R, V, FORCE, TRT, 4, 1>(f, force, k, &cell, (&s[4], &d[4]), st);
+    pair::<R, V, FORCE, TRT, 5, 1>(f, force, k, &cell, (&s[5], &d[5]), st);
+    pair::<R, V, FORCE, TRT, 6, 1>(f, force, k, &cell, (&s[6], &d[6]), st);
+    pair::<R, V, FORCE, TRT, 7, 1>(f, force, k, &cell, (&s[7], &d[7]), st);
+    pair::<R, V, FORCE, TRT, 8, 1>(f, force, k, &cell, (&s[8], &d[8]), st);
 }

@@ -7,8 +7,8 @@
 //! operations are then redone one by one from a small gathered block. A row
 //! with many such cells (a wall plane, a patch face) is gathered whole
 //! instead. Rows are independent, so the result does not depend on the
-//! number of threads. D3Q19 BGK plain rows run the hand-specialised kernel
-//! of [`super::d3q19`] instead, ends included.
+//! number of threads. D3Q19 BGK and TRT plain rows run the hand-specialised
+//! kernel of [`super::d3q19`] instead, ends included.
 
 use rayon::prelude::*;
 
@@ -80,10 +80,11 @@ pub(crate) fn run<L: Lattice, R: Real>(
         p,
         per_x: per[0],
     };
-    // D3Q19 BGK plain rows take the specialised kernel.
+    // D3Q19 BGK and TRT plain rows take the specialised kernel.
     let fast = fast_paths
         && std::any::TypeId::of::<L>() == std::any::TypeId::of::<crate::lattice::D3Q19>()
-        && ctx.relax.model == BGK;
+        && (ctx.relax.model == BGK || ctx.relax.model == TRT);
+    let trt = ctx.relax.model == TRT;
     let scratch = || (Vec::<u32>::new(), vec![R::zero(); L::Q * nx]);
     (0..ny * nz).into_par_iter().with_min_len(2).for_each_init(scratch, |(rest, rows), row| {
         let (y, z) = (row % ny, row / ny);
@@ -118,11 +119,15 @@ pub(crate) fn run<L: Lattice, R: Real>(
             let v = d3q19::lanes::<R>();
             if fast && nx >= v {
                 // One cache line per direction per chunk, ends included (wrapped or clamped source).
-                match (v, ctx.relax.force) {
-                    (16, false) => d3q19::direct_row::<R, 16, false>(&ctx, &t),
-                    (16, true) => d3q19::direct_row::<R, 16, true>(&ctx, &t),
-                    (_, false) => d3q19::direct_row::<R, 8, false>(&ctx, &t),
-                    (_, true) => d3q19::direct_row::<R, 8, true>(&ctx, &t),
+                match (v, ctx.relax.force, trt) {
+                    (16, false, false) => d3q19::direct_row::<R, 16, false, false>(&ctx, &t),
+                    (16, true, false) => d3q19::direct_row::<R, 16, true, false>(&ctx, &t),
+                    (16, false, true) => d3q19::direct_row::<R, 16, false, true>(&ctx, &t),
+                    (16, true, true) => d3q19::direct_row::<R, 16, true, true>(&ctx, &t),
+                    (_, false, false) => d3q19::direct_row::<R, 8, false, false>(&ctx, &t),
+                    (_, true, false) => d3q19::direct_row::<R, 8, true, false>(&ctx, &t),
+                    (_, false, true) => d3q19::direct_row::<R, 8, false, true>(&ctx, &t),
+                    (_, true, true) => d3q19::direct_row::<R, 8, true, true>(&ctx, &t),
                 }
             } else {
                 direct_row::<L, R>(&ctx, &t);
