@@ -190,11 +190,11 @@ fn print_plan(s: &Scene) {
     let limit = lbm_scene::budget::available().map_or("no limit known".to_string(), |(b, src)| {
         format!("{:.2} GiB allowed, {src}", lbm_scene::budget::gib(b))
     });
-    eprintln!(
-        "  memory: {:.1} MiB estimated ({limit}); largest: {}",
-        total as f64 / (1u64 << 20) as f64,
-        items.first().map_or(String::new(), |i| format!("{} {:.1} MiB", i.what, i.bytes as f64 / (1u64 << 20) as f64))
-    );
+    let mib = |b: u128| b as f64 / (1u64 << 20) as f64;
+    eprintln!("  memory: {total} bytes ({:.1} MiB) estimated in all ({limit}), largest first:", mib(total));
+    for i in &items {
+        eprintln!("    {}: {} bytes ({:.2} MiB), sized by {}", i.what, i.bytes, mib(i.bytes), i.key);
+    }
     for w in &s.warnings {
         eprintln!("  {w}");
     }

@@ -43,6 +43,36 @@ fn check_lists_every_problem_and_fails() {
 }
 
 #[test]
+fn check_prints_the_memory_of_every_grid_and_buffer() {
+    let d = tmp("check-memory");
+    let f = d.join("ok.toml");
+    std::fs::write(
+        &f,
+        SCENE.replace("[output]", "[[patches]]\norigin = [3.0, 2.0, 2.0]\ndims = [11, 11, 11]\nratio = 2\n[output]"),
+    )
+    .unwrap();
+    let o = lbm().arg("check").arg(&f).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    println!("{err}");
+    assert!(o.status.success());
+    // Two buffers of 19 f32 populations per cell, counted here from the
+    // scene's sizes: 12 x 10 x 10 coarse cells and the 11^3 patch.
+    let coarse = 12 * 10 * 10 * 2 * 19 * 4;
+    let patch = 11 * 11 * 11 * 2 * 19 * 4;
+    assert!(err.contains(&format!("coarse grid populations: {coarse} bytes")), "coarse populations listed");
+    assert!(err.contains(&format!("patch 0 populations: {patch} bytes")), "patch populations listed");
+    assert!(err.contains("patch 0 face and restriction buffers: "));
+    assert!(err.contains("frame and its PNG: "));
+    // The total is the sum of the listed lines.
+    let listed: u128 = err
+        .lines()
+        .filter(|l| l.starts_with("    ") && l.contains(" bytes ("))
+        .map(|l| l.split(": ").nth(1).unwrap().split(' ').next().unwrap().parse::<u128>().unwrap())
+        .sum();
+    assert!(err.contains(&format!("memory: {listed} bytes")), "the total {listed} is printed");
+}
+
+#[test]
 fn bad_scene_writes_nothing() {
     let d = tmp("bad");
     let f = d.join("bad.toml");
