@@ -158,7 +158,11 @@ fn command(cli: Cli) -> ExitCode {
 
 fn print_plan(s: &Scene) {
     let d = s.coarse.dims;
-    eprintln!("  coarse grid {}x{}x{}, {}", d.nx, d.ny, d.nz, s.tau_note);
+    let collision = match s.coarse.collision {
+        lbm_core::grid::Collision::Trt { magic } => format!("TRT (magic {magic})"),
+        c => c.name().to_string(),
+    };
+    eprintln!("  coarse grid {}x{}x{}, {}, {collision} on every grid", d.nx, d.ny, d.nz, s.tau_note);
     for (i, p) in s.patches.iter().enumerate() {
         let f = p.spec.dims;
         eprintln!(

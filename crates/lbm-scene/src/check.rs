@@ -137,6 +137,10 @@ impl SceneFile {
         // A bad tau or force was reported above under its own key: the grid
         // is checked with stand-ins, so that its other problems still show.
         let mut coarse = GridSpec::new(dims, tau.max(0.500001), boundaries);
+        match self.fluid.collision() {
+            Ok(c) => coarse.collision = c,
+            Err((key, value, reason)) => p.push(problem(key, value, reason)),
+        }
         let force = self.fluid.force.unwrap_or([0.0; 3]);
         match check_force(force) {
             Ok(()) => coarse.force = force,

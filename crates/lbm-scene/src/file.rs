@@ -80,6 +80,35 @@ pub struct FluidDef {
     pub force: Option<[f64; 3]>,
     /// Instability check every this many steps (default 50).
     pub check_every: Option<u64>,
+    /// Collision operator of every grid: `"bgk"` (default), `"trt"` or
+    /// `"regularized"` (also spelled `"regularised"`).
+    pub collision: Option<String>,
+    /// TRT's magic parameter `Lambda` (default 1/4; 3/16 makes half-way
+    /// bounce-back exact for Poiseuille flow). Only with `collision = "trt"`.
+    pub magic: Option<f64>,
+}
+
+impl FluidDef {
+    /// The collision operator the keys give, or why not (naming the key).
+    pub fn collision(&self) -> Result<lbm_core::grid::Collision, (&'static str, String, String)> {
+        use lbm_core::grid::Collision;
+        let c = match self.collision.as_deref() {
+            None | Some("bgk") => Collision::Bgk,
+            Some("trt") => Collision::Trt { magic: self.magic.unwrap_or(0.25) },
+            Some("regularized" | "regularised") => Collision::Regularized,
+            Some(other) => {
+                let why = "must be \"bgk\", \"trt\" or \"regularized\"".to_string();
+                return Err(("fluid.collision", format!("{other:?}"), why));
+            }
+        };
+        match (c, self.magic) {
+            (Collision::Trt { magic }, _) if !(magic.is_finite() && magic > 0.0) => {
+                Err(("fluid.magic", magic.to_string(), "TRT's magic parameter must be positive and finite".into()))
+            }
+            (Collision::Trt { .. }, _) | (_, None) => Ok(c),
+            (_, Some(m)) => Err(("fluid.magic", m.to_string(), "applies to collision = \"trt\" only".into())),
+        }
+    }
 }
 
 /// `[boundaries]`: one entry per face.
@@ -289,6 +318,11 @@ pub struct PatchDef {
     /// Two-way only: Lagrava's filtered restriction (default false).
     #[serde(default)]
     pub filter: bool,
+    /// How the parent's state is interpolated at the patch's interface:
+    /// `"populations"` (the paper's eq. 2: trilinear, population by
+    /// population) or `"moments"` (rho, u and f - f^eq, tri-quadratic).
+    /// Default: populations for a one-way patch, moments for a two-way one.
+    pub interpolation: Option<String>,
     /// Nest the patch in this earlier patch (its index in `patches`): the
     /// ratio is then relative to that patch, the origin (still in coarse
     /// units) must be the parent's origin plus a multiple of `1/(2n)` parent
@@ -298,6 +332,16 @@ pub struct PatchDef {
 }
 
 impl PatchDef {
+    /// The interpolation mode `interpolation` asks for (`None`: the coupling's default).
+    pub fn interpolation(&self) -> Result<Option<lbm_core::refine::InterpMode>, String> {
+        use lbm_core::refine::InterpMode;
+        match self.interpolation.as_deref() {
+            None => Ok(None),
+            Some("populations") => Ok(Some(InterpMode::Populations)),
+            Some("moments") => Ok(Some(InterpMode::Moments)),
+            Some(_) => Err("must be \"populations\" or \"moments\"".to_string()),
+        }
+    }
     /// The coupling named by `coupling` (two-way when absent), or the
     /// reason the value is rejected.
     pub fn coupling(&self) -> Result<Coupling, String> {

@@ -191,10 +191,22 @@ impl SceneFile {
         // One-way is the paper's scheme (trilinear populations); two-way
         // interpolates moments tri-quadratically (docs/numerics.md).
         let dims = Dims::new(pd.dims[0], pd.dims[1], pd.dims[2]);
-        let spec = match coupling {
+        let mut spec = match coupling {
             Coupling::OneWay => PatchSpec::paper(origin, dims, pd.ratio),
             Coupling::TwoWay => PatchSpec::new(origin, dims, pd.ratio).with_filter(pd.filter),
         };
+        match pd.interpolation() {
+            Ok(Some(mode)) => spec = spec.with_mode(mode),
+            Ok(None) => {}
+            Err(reason) => {
+                p.push(problem(
+                    format!("{key}.interpolation"),
+                    format!("{:?}", pd.interpolation.as_deref().unwrap_or("")),
+                    reason,
+                ));
+                return None;
+            }
+        }
         let grid = match fine_spec(&parent_grid, &spec) {
             Ok(g) => g,
             Err(e) => {

@@ -270,6 +270,40 @@ fn core_refusals_name_the_scene_key() {
 }
 
 #[test]
+fn collision_and_interpolation_keys() {
+    use lbm_core::grid::Collision;
+    use lbm_core::refine::InterpMode;
+    let with = |fluid: &str, patch: &str| {
+        let text = BASE.replace("viscosity = 0.05", &format!("viscosity = 0.05\n{fluid}"))
+            + &format!("[[patches]]\ndims = [9, 9, 9]\norigin = [4.0, 4.0, 4.0]\n{patch}");
+        Scene::from_toml(&text)
+    };
+    let s = with("collision = \"trt\"\nmagic = 0.1875", "interpolation = \"populations\"").expect("valid");
+    assert_eq!(s.coarse.collision, Collision::Trt { magic: 0.1875 });
+    assert_eq!(s.patches[0].spec.mode, InterpMode::Populations, "two-way patch with the paper's interpolation");
+    assert_eq!(with("collision = \"trt\"", "").unwrap().coarse.collision, Collision::Trt { magic: 0.25 });
+    let s = with("collision = \"regularised\"", "coupling = \"one-way\"\ninterpolation = \"moments\"").unwrap();
+    assert_eq!(s.coarse.collision, Collision::Regularized);
+    assert_eq!(s.patches[0].spec.mode, InterpMode::Moments);
+    // Defaults: BGK; moments for two-way, populations for one-way.
+    let s = with("", "").unwrap();
+    assert_eq!((s.coarse.collision, s.patches[0].spec.mode), (Collision::Bgk, InterpMode::Moments));
+    assert_eq!(with("", "coupling = \"one-way\"").unwrap().patches[0].spec.mode, InterpMode::Populations);
+    let patch = "[[patches]]\ndims = [9, 9, 9]\norigin = [4.0, 4.0, 4.0]\n";
+    let fluid = |extra: &str| BASE.replace("viscosity = 0.05", &format!("viscosity = 0.05\n{extra}"));
+    for (text, key, value) in [
+        (fluid("collision = \"lbgk\""), "fluid.collision", "\"lbgk\""),
+        (fluid("magic = 0.25"), "fluid.magic", "0.25"),
+        (fluid("collision = \"trt\"\nmagic = -1.0"), "fluid.magic", "-1"),
+        (format!("{BASE}{patch}interpolation = \"cubic\"\n"), "patches[0].interpolation", "\"cubic\""),
+    ] {
+        let p = problems(&text);
+        println!("{key}: {p:?}");
+        assert!(p.len() == 1 && p[0].contains(key) && p[0].contains(value), "{key} = {value}: {p:?}");
+    }
+}
+
+#[test]
 fn check_reports_every_problem() {
     let text = BASE.replace("viscosity = 0.05", "viscosity = 0.0")
         + "[[patches]]\ndims = [9, 9, 9]\nratio = 1\norigin = [4.0, 4.0, 4.0]\n"
