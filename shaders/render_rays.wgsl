@@ -66,7 +66,98 @@ struct Hit {
     ok: bool,
 }
 
-// render.rs `ray_shape`: first hit and outward normal.
+// Shape::ray_hit on a box given by its corners.
+fn ray_box_hit(o: vec3<f32>, d: vec3<f32>, lo: vec3<f32>, hi: vec3<f32>) -> Hit {
+    let bx = ray_box(o, d, lo, hi);
+    if (bx.z == 0.0) {
+        return Hit(0.0, vec3<f32>(0.0), false);
+    }
+    let p = o + bx.x * d;
+    var nrm = vec3<f32>(0.0);
+    var best = FAR;
+    for (var a = 0u; a < 3u; a++) {
+        let e_lo = abs(p[a] - lo[a]);
+        if (e_lo < best) {
+            best = e_lo;
+            nrm = vec3<f32>(0.0);
+            nrm[a] = -1.0;
+        }
+        let e_hi = abs(p[a] - hi[a]);
+        if (e_hi < best) {
+            best = e_hi;
+            nrm = vec3<f32>(0.0);
+            nrm[a] = 1.0;
+        }
+    }
+    return Hit(bx.x, nrm, true);
+}
+
+// Keeps the nearer of two hits at t > 0.
+fn nearer(h: Hit, t: f32, n: vec3<f32>) -> Hit {
+    if (t > 0.0 && (!h.ok || t < h.t)) {
+        return Hit(t, n, true);
+    }
+    return h;
+}
+
+// shape.rs `ray_cylinder`: flat ends, or hemispheres when `round` (a capsule).
+fn ray_cylinder(o: vec3<f32>, d: vec3<f32>, a: vec3<f32>, b: vec3<f32>, r: f32, round: bool) -> Hit {
+    var h = Hit(0.0, vec3<f32>(0.0), false);
+    let axis = b - a;
+    let len = length(axis);
+    let w = axis / len;
+    let oa = o - a;
+    let os = dot(oa, w);
+    let ds = dot(d, w);
+    let op = oa - os * w;
+    let dp = d - ds * w;
+    let qa = dot(dp, dp);
+    let qb = dot(op, dp);
+    let qc = dot(op, op) - r * r;
+    if (qa > 1e-30) {
+        let disc = qb * qb - qa * qc;
+        if (disc >= 0.0) {
+            let sq = sqrt(disc);
+            for (var k = 0u; k < 2u; k++) {
+                let t = (-qb + select(-sq, sq, k == 1u)) / qa;
+                let s = os + t * ds;
+                if (s >= 0.0 && s <= len) {
+                    h = nearer(h, t, normalize(op + t * dp));
+                }
+            }
+        }
+    }
+    if (round) {
+        for (var e = 0u; e < 2u; e++) {
+            let c = select(a, b, e == 1u);
+            let oc = o - c;
+            let bb = dot(oc, d);
+            let q = oc - bb * d;
+            let disc = r * r - dot(q, q);
+            if (disc >= 0.0) {
+                for (var k = 0u; k < 2u; k++) {
+                    let t = -bb + select(-sqrt(disc), sqrt(disc), k == 1u);
+                    let s = os + t * ds;
+                    if ((e == 0u && s <= 0.0) || (e == 1u && s >= len)) {
+                        h = nearer(h, t, normalize(o + t * d - c));
+                    }
+                }
+            }
+        }
+    } else if (abs(ds) > 1e-30) {
+        for (var e = 0u; e < 2u; e++) {
+            let cap = select(0.0, len, e == 1u);
+            let t = (cap - os) / ds;
+            let q = op + t * dp;
+            if (dot(q, q) <= r * r) {
+                h = nearer(h, t, select(-w, w, e == 1u));
+            }
+        }
+    }
+    return h;
+}
+
+// Shape::ray_hit: first hit and outward normal.
 fn ray_shape(o: vec3<f32>, d: vec3<f32>, s: GpuShape) -> Hit {
     var h = Hit(0.0, vec3<f32>(0.0), false);
     if (s.kind == SHAPE_SPHERE) {
@@ -87,28 +178,21 @@ fn ray_shape(o: vec3<f32>, d: vec3<f32>, s: GpuShape) -> Hit {
         }
         return h;
     }
-    let bx = ray_box(o, d, s.a.xyz, s.b.xyz);
-    if (bx.z == 0.0) {
+    if (s.kind == SHAPE_CUBOID) {
+        return ray_box_hit(o, d, s.a.xyz, s.b.xyz);
+    }
+    if (s.kind == SHAPE_ORIENTED_BOX) {
+        let l = ray_box_hit(shape_to_local(s, o - s.a.xyz), shape_to_local(s, d), -s.b.xyz, s.b.xyz);
+        return Hit(l.t, shape_to_world(s, l.normal), l.ok);
+    }
+    if (s.kind == SHAPE_CYLINDER || s.kind == SHAPE_CAPSULE) {
+        return ray_cylinder(o, d, s.a.xyz, s.b.xyz, s.a.w, s.kind == SHAPE_CAPSULE);
+    }
+    if (ray_box(o, d, s.a.xyz, s.b.xyz).z == 0.0) {
         return h;
     }
-    let p = o + bx.x * d;
-    var nrm = vec3<f32>(0.0);
-    var best = FAR;
-    for (var a = 0u; a < 3u; a++) {
-        let e_lo = abs(p[a] - s.a[a]);
-        if (e_lo < best) {
-            best = e_lo;
-            nrm = vec3<f32>(0.0);
-            nrm[a] = -1.0;
-        }
-        let e_hi = abs(p[a] - s.b[a]);
-        if (e_hi < best) {
-            best = e_hi;
-            nrm = vec3<f32>(0.0);
-            nrm[a] = 1.0;
-        }
-    }
-    return Hit(bx.x, nrm, true);
+    let m = mesh_ray(s, o, d);
+    return Hit(m.x, m.yzw, m.x > 0.0);
 }
 
 // render.rs `trace`: colour of one ray, linear RGB.

@@ -55,7 +55,7 @@ fn volume_position(c: vec3<u32>) -> vec3<f32> {
 
 fn inside_obstacle(p: vec3<f32>) -> bool {
     for (var k = 0u; k < view.image.z; k++) {
-        if (shape_contains(obstacles[k], p)) {
+        if (obstacle_contains(obstacles[k], p)) {
             return true;
         }
     }

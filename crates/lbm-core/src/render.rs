@@ -163,26 +163,9 @@ impl Image {
     }
 }
 
-/// `a - b`.
-pub fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-/// `a . b`.
-pub fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-/// `a x b`.
-pub fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-/// `a / |a|` (the zero vector stays zero).
-pub fn normalize(a: [f64; 3]) -> [f64; 3] {
-    let l = dot(a, a).sqrt();
-    if l > 0.0 { a.map(|v| v / l) } else { a }
-}
-fn at(o: [f64; 3], d: [f64; 3], t: f64) -> [f64; 3] {
-    std::array::from_fn(|a| o[a] + t * d[a])
-}
+pub use crate::geometry::vec3::{cross, dot, normalize, sub};
+use crate::geometry::ray_box;
+use crate::geometry::vec3::at;
 
 /// The light volume: same nodes as `density`; value = light intensity
 /// arriving at the node. Slices are normal to the light's dominant axis and
@@ -255,59 +238,10 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
     out
 }
 
-/// Entry and exit distances of a ray through an axis-aligned box, if it hits.
-fn ray_box(o: [f64; 3], d: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> Option<(f64, f64)> {
-    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-    for a in 0..3 {
-        if d[a].abs() < 1e-300 {
-            if o[a] < lo[a] || o[a] > hi[a] {
-                return None;
-            }
-            continue;
-        }
-        let (mut ta, mut tb) = ((lo[a] - o[a]) / d[a], (hi[a] - o[a]) / d[a]);
-        if ta > tb {
-            std::mem::swap(&mut ta, &mut tb);
-        }
-        t0 = t0.max(ta);
-        t1 = t1.min(tb);
-    }
-    (t0 <= t1).then_some((t0, t1))
-}
-
-/// First hit of a ray on a shape: distance and outward normal.
+/// First hit of a ray on a shape: distance and outward normal
+/// ([`Shape::ray_hit`]).
 pub fn ray_shape(o: [f64; 3], d: [f64; 3], s: &Shape) -> Option<(f64, [f64; 3])> {
-    match *s {
-        Shape::Sphere { center, radius } => {
-            let oc = sub(o, center);
-            let b = dot(oc, d);
-            let c = dot(oc, oc) - radius * radius;
-            let disc = b * b - c;
-            if disc < 0.0 {
-                return None;
-            }
-            let sq = disc.sqrt();
-            let t = if -b - sq > 0.0 { -b - sq } else { -b + sq };
-            (t > 0.0).then(|| (t, normalize(sub(at(o, d, t), center))))
-        }
-        Shape::Cuboid { min, max } => {
-            let (t0, _) = ray_box(o, d, min, max)?;
-            let p = at(o, d, t0);
-            let mut nrm = [0.0; 3];
-            let mut best = f64::INFINITY;
-            for a in 0..3 {
-                for (face, sign) in [(min[a], -1.0), (max[a], 1.0)] {
-                    let e = (p[a] - face).abs();
-                    if e < best {
-                        best = e;
-                        nrm = [0.0; 3];
-                        nrm[a] = sign;
-                    }
-                }
-            }
-            Some((t0, nrm))
-        }
-    }
+    s.ray_hit(o, d)
 }
 
 /// What one ray gathered: colour in linear [0, 1] and the transmittance

@@ -172,7 +172,7 @@ impl ScalarGrid {
 
 /// A region that emits smoke: nodes inside `shape` are raised to `density`
 /// after every advection step.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct SmokeSource {
     /// Where, domain units.
     pub shape: Shape,

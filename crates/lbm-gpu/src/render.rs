@@ -33,30 +33,107 @@ use crate::shader;
 /// Workgroup size of the render stages (`WG_RENDER`).
 const WG_RENDER: u32 = 64;
 
-/// A shape as the shaders read it (`GpuShape` in `shaders/shared/shapes.wgsl`).
+/// A shape as the shaders read it (`GpuShape` in `shaders/shared/shapes.wgsl`,
+/// which gives each kind's fields).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuShape {
-    /// 0 sphere, 1 axis-aligned box.
+    /// `SHAPE_*` in shapes.wgsl: 0 sphere, 1 box, 2 turned box, 3 cylinder, 4 capsule, 5 mesh.
     pub kind: u32,
     /// A smoke source's density (unused for obstacles).
     pub value: f32,
+    /// Mesh: number of triangles.
+    pub count: u32,
     /// Padding.
-    pub pad: [u32; 2],
-    /// Sphere: centre and radius; box: lower corner.
+    pub pad: u32,
+    /// Mesh: first triangle (vec4 index), first bin word, bins along y and z.
+    pub info: [u32; 4],
+    /// First point (and radius).
     pub a: [f32; 4],
-    /// Box: upper corner; sphere: unused.
+    /// Second point or half sizes.
     pub b: [f32; 4],
+    /// Rotation row 0, or a mesh's bin origin and densities.
+    pub r0: [f32; 4],
+    /// Rotation row 1.
+    pub r1: [f32; 4],
+    /// Rotation row 2.
+    pub r2: [f32; 4],
+}
+
+/// Shapes with the triangles and bins of their meshes, as the render stages
+/// bind them (`obstacles`, `mesh_tris`, `mesh_bins`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PackedShapes {
+    /// One entry per shape.
+    pub shapes: Vec<GpuShape>,
+    /// Three corners per triangle, every mesh's after the previous one's.
+    pub tris: Vec<[f32; 4]>,
+    /// Per mesh: its bins' CSR starts, then their triangle numbers.
+    pub bins: Vec<u32>,
 }
 
 impl GpuShape {
-    /// `shape` rounded to f32, with `value`.
-    pub fn new(shape: &Shape, value: f32) -> Self {
+    /// `shape` rounded to f32, with `value`; `None` for a mesh, which needs
+    /// its triangles (see [`PackedShapes::new`]).
+    pub fn primitive(shape: &Shape, value: f32) -> Option<Self> {
         let v = |p: [f64; 3], w: f64| [p[0] as f32, p[1] as f32, p[2] as f32, w as f32];
-        match *shape {
-            Shape::Sphere { center, radius } => Self { kind: 0, value, pad: [0; 2], a: v(center, radius), b: [0.0; 4] },
-            Shape::Cuboid { min, max } => Self { kind: 1, value, pad: [0; 2], a: v(min, 0.0), b: v(max, 0.0) },
+        let mut g = Self { value, ..Self::default() };
+        match shape {
+            Shape::Sphere { center, radius } => {
+                g.a = v(*center, *radius);
+            }
+            Shape::Cuboid { min, max } => {
+                (g.kind, g.a, g.b) = (1, v(*min, 0.0), v(*max, 0.0));
+            }
+            Shape::OrientedBox { center, half, rotation } => {
+                (g.kind, g.a, g.b) = (2, v(*center, 0.0), v(*half, 0.0));
+                let m = &rotation.m;
+                (g.r0, g.r1, g.r2) = (v(m[0], 0.0), v(m[1], 0.0), v(m[2], 0.0));
+            }
+            Shape::Cylinder { a, b, radius } => {
+                (g.kind, g.a, g.b) = (3, v(*a, *radius), v(*b, 0.0));
+            }
+            Shape::Capsule { a, b, radius } => {
+                (g.kind, g.a, g.b) = (4, v(*a, *radius), v(*b, 0.0));
+            }
+            Shape::Mesh(_) => return None,
         }
+        Some(g)
+    }
+}
+
+impl PackedShapes {
+    /// Every shape, meshes with their triangles and bins.
+    pub fn new(shapes: &[Shape]) -> Self {
+        let mut out = Self::default();
+        for s in shapes {
+            let g = match s {
+                Shape::Mesh(m) => {
+                    let f = |p: [f64; 3]| [p[0] as f32, p[1] as f32, p[2] as f32, 0.0];
+                    let (lo, hi) = m.bounds();
+                    let bins = m.bins();
+                    let info = [out.tris.len() as u32, out.bins.len() as u32, bins.n[0] as u32, bins.n[1] as u32];
+                    for t in 0..m.triangles().len() {
+                        out.tris.extend(m.corners(t).map(f));
+                    }
+                    out.bins.extend_from_slice(bins.start);
+                    out.bins.extend_from_slice(bins.items);
+                    let r0 = [bins.lo[0] as f32, bins.lo[1] as f32, bins.inv[0] as f32, bins.inv[1] as f32];
+                    GpuShape {
+                        kind: 5,
+                        count: m.triangles().len() as u32,
+                        info,
+                        a: f(lo),
+                        b: f(hi),
+                        r0,
+                        ..GpuShape::default()
+                    }
+                }
+                other => GpuShape::primitive(other, 0.0).expect("not a mesh"),
+            };
+            out.shapes.push(g);
+        }
+        out
     }
 }
 
@@ -239,9 +316,10 @@ impl GpuRenderer {
         use Access::{Read, ReadWrite, Uniform};
         let ctx = backend.ctx.clone();
         ctx.checked("creating the renderer", || {
-            let light_layout = ctx.layout("render light", 0, &[Uniform, Read, ReadWrite, Read]);
+            // Binding 4 (the rays' pixels) is unused by the light pass.
+            let light_layout = ctx.layout("render light", 0, &[Uniform, Read, ReadWrite, Read, Read, Read, Read]);
             let slice_layout = ctx.layout("light slice", 0, &[Uniform]);
-            let rays_layout = ctx.layout("render rays", 0, &[Uniform, Read, Read, Read, ReadWrite]);
+            let rays_layout = ctx.layout("render rays", 0, &[Uniform, Read, Read, Read, ReadWrite, Read, Read]);
             let make = |file: &shader::ShaderFile, entry: &str, groups: &[Option<&wgpu::BindGroupLayout>]| {
                 let src = shader::source(file, 19);
                 ctx.pipeline(entry, &src, entry, groups)
@@ -321,9 +399,13 @@ impl GpuRenderer {
         let march = March::new(vol.dims, vol.spacing, light);
         let view = Self::view(vol, &march, obstacles.len(), cam, light, p);
         self.ctx.write(kind::PARAMS, &self.uniform, 0, bytemuck::bytes_of(&view));
-        let shapes: Vec<GpuShape> = obstacles.iter().map(|s| GpuShape::new(s, 0.0)).collect();
-        let obs = self.ctx.storage("render obstacles", (std::mem::size_of::<GpuShape>() * shapes.len().max(1)) as u64);
-        self.ctx.write(kind::SHAPES, &obs, 0, bytemuck::cast_slice(&shapes));
+        let packed = PackedShapes::new(obstacles);
+        let obs = self.ctx.storage("render obstacles", (std::mem::size_of::<GpuShape>() * packed.shapes.len().max(1)) as u64);
+        self.ctx.write(kind::SHAPES, &obs, 0, bytemuck::cast_slice(&packed.shapes));
+        let tris = self.ctx.storage("mesh triangles", (16 * packed.tris.len().max(1)) as u64);
+        self.ctx.write(kind::SHAPES, &tris, 0, bytemuck::cast_slice(&packed.tris));
+        let bins = self.ctx.storage("mesh bins", (4 * packed.bins.len().max(4)) as u64);
+        self.ctx.write(kind::SHAPES, &bins, 0, bytemuck::cast_slice(&packed.bins));
         let light_buf = Self::ensure(&self.ctx, &mut self.light, "light volume", vol.bytes() as u64);
         // One aligned uniform entry per slice, rewritten each frame (the order depends on the light).
         let stride = self.ctx.uniform_alignment();
@@ -351,7 +433,7 @@ impl GpuRenderer {
             "render light",
             &self.light_layout,
             0,
-            &[&self.uniform, vol.buffer(), &light_buf, &obs],
+            &[&self.uniform, vol.buffer(), &light_buf, &obs, &tris, &tris, &bins],
         );
         let d = vol.dims.arr();
         let [_, u, v] = march.axes;
@@ -373,7 +455,7 @@ impl GpuRenderer {
                 "render rays",
                 &self.rays_layout,
                 0,
-                &[&self.uniform, vol.buffer(), &light_buf, &obs, &pixels],
+                &[&self.uniform, vol.buffer(), &light_buf, &obs, &pixels, &tris, &bins],
             );
             steps.push(Dispatch {
                 pipeline: &self.rays_pipe,

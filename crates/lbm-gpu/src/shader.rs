@@ -195,6 +195,14 @@ pub const SMOKE_ADVECT: ShaderFile = ShaderFile {
     fields: &[],
     deps: &[SHAPES_SHARED],
 };
+/// `shaders/shared/mesh.wgsl`: triangle meshes (`TriMesh`) for the render
+/// stages, with their two buffers. Not a stage.
+pub const MESH_SHARED: ShaderFile = ShaderFile {
+    path: "shaders/shared/mesh.wgsl",
+    text: include_str!("../../../shaders/shared/mesh.wgsl"),
+    fields: &[],
+    deps: &[],
+};
 /// `shaders/shared/render.wgsl`: the view uniform and volume sampling of the
 /// render stages. Not a stage.
 pub const RENDER_SHARED: ShaderFile = ShaderFile {
@@ -208,14 +216,14 @@ pub const RENDER_LIGHT: ShaderFile = ShaderFile {
     path: "shaders/render_light.wgsl",
     text: include_str!("../../../shaders/render_light.wgsl"),
     fields: &[],
-    deps: &[SHAPES_SHARED, RENDER_SHARED],
+    deps: &[SHAPES_SHARED, MESH_SHARED, RENDER_SHARED],
 };
 /// `shaders/render_rays.wgsl`: one ray per pixel through the density and light volumes.
 pub const RENDER_RAYS: ShaderFile = ShaderFile {
     path: "shaders/render_rays.wgsl",
     text: include_str!("../../../shaders/render_rays.wgsl"),
     fields: &[],
-    deps: &[SHAPES_SHARED, RENDER_SHARED],
+    deps: &[SHAPES_SHARED, MESH_SHARED, RENDER_SHARED],
 };
 
 /// Every stage file, for validation.

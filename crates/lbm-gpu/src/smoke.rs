@@ -206,7 +206,18 @@ impl GpuSmoke {
         ctx.checked("creating the smoke stage", || {
             let kernels = Kernels::new(&ctx)?;
             let place = Place::on_grid(coarse, true);
-            let shapes: Vec<GpuShape> = sources.iter().map(|s| GpuShape::new(&s.shape, s.density)).collect();
+            let shapes = sources
+                .iter()
+                .map(|s| {
+                    GpuShape::primitive(&s.shape, s.density).ok_or_else(|| {
+                        lbm_core::error::invalid(
+                            "smoke source shape",
+                            s.shape.to_string(),
+                            "the GPU smoke stage takes spheres, boxes, cylinders and capsules; a mesh can be an obstacle",
+                        )
+                    })
+                })
+                .collect::<Result<Vec<GpuShape>>>()?;
             let src_buf = ctx.storage("smoke sources", (std::mem::size_of::<GpuShape>() * shapes.len().max(1)) as u64);
             ctx.write(kind::SMOKE, &src_buf, 0, bytemuck::cast_slice(&shapes));
             let fields = Self::alloc_fields(&ctx, place, &[])?;

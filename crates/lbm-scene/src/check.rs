@@ -161,10 +161,11 @@ impl SceneFile {
         }
 
         // Obstacles.
+        let shapes = crate::file::ShapeContext { size, base: &self.base };
         let mut obstacles = Vec::new();
         for (i, o) in self.obstacles.iter().enumerate() {
             let key = format!("obstacles[{i}]");
-            match o.shape_def().to_shape(&key) {
+            match o.shape_def().to_shape(&key, &shapes) {
                 Ok(shape) => {
                     let ob = match (&o.waypoints, o.velocity) {
                         (Some(_), Some(_)) => {
@@ -173,16 +174,16 @@ impl SceneFile {
                                 "given with velocity",
                                 "give either velocity or waypoints, not both",
                             ));
-                            Obstacle::fixed(shape)
+                            Obstacle::fixed(shape.clone())
                         }
                         (Some(w), None) => {
                             let c = shape.center();
                             let path = w
                                 .iter()
                                 .map(|q| Waypoint { t: q[0], offset: std::array::from_fn(|a| q[a + 1] - c[a]) });
-                            Obstacle::along(shape, path.collect())
+                            Obstacle::along(shape.clone(), path.collect())
                         }
-                        (None, v) => Obstacle::moving(shape, v.unwrap_or([0.0; 3])),
+                        (None, v) => Obstacle::moving(shape.clone(), v.unwrap_or([0.0; 3])),
                     };
                     if let Err(e) = validate_obstacles(&coarse, std::slice::from_ref(&ob)) {
                         p.push(obstacle_problem(&coarse, &key, o, &shape, &e));
@@ -212,7 +213,15 @@ impl SceneFile {
             }
             for (i, src) in s.sources.iter().enumerate() {
                 let key = format!("smoke.sources[{i}]");
-                match src.shape_def().to_shape(&key) {
+                if src.shape == crate::ShapeKind::Mesh {
+                    p.push(problem(
+                        format!("{key}.shape"),
+                        "\"mesh\"",
+                        "smoke sources are spheres, boxes, cylinders or capsules; a mesh can be an obstacle",
+                    ));
+                    continue;
+                }
+                match src.shape_def().to_shape(&key, &shapes) {
                     Ok(shape) => {
                         if !(src.density.is_finite() && src.density > 0.0) {
                             p.push(problem(format!("{key}.density"), src.density, "must be positive"));

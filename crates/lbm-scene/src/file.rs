@@ -3,7 +3,7 @@
 use serde::Deserialize;
 use std::path::PathBuf;
 
-use crate::{Problem, problem};
+use crate::{Problem, format_vec, problem};
 use lbm_core::geometry::Shape;
 use lbm_core::grid::FaceBc;
 use lbm_core::refine::Coupling;
@@ -37,6 +37,11 @@ pub struct SceneFile {
     pub vorticity: Option<VorticityDef>,
     /// Outputs.
     pub output: Option<OutputDef>,
+    /// Folder that relative paths in the file (mesh files) start from: the
+    /// scene file's own folder when it was read by [`crate::Scene::load`],
+    /// else the working directory.
+    #[serde(skip)]
+    pub base: PathBuf,
 }
 
 fn default_steps() -> u64 {
@@ -217,55 +222,189 @@ impl FaceDef {
 pub enum ShapeKind {
     /// `center` and `radius`.
     Sphere,
-    /// `min` and `max` corners.
+    /// `min` and `max` corners (and `rotation` about the centre).
     Box,
+    /// `from`, `to` and `radius`; or `axis`, `center` and `radius` for one
+    /// that spans the domain.
+    Cylinder,
+    /// `from`, `to` and `radius`: the points within `radius` of the segment.
+    Capsule,
+    /// A triangle mesh read from `file` (STL, binary or ASCII, or OBJ), with
+    /// `scale`, `rotation` and `center`.
+    Mesh,
 }
 
-/// A shape: `shape = "sphere", center = [..], radius = 4` or `shape = "box", min = [..], max = [..]`.
-#[derive(Clone, Debug)]
+/// `scale = 2.0` or `scale = [sx, sy, sz]`.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum ScaleDef {
+    /// The same on every axis.
+    Uniform(f64),
+    /// Per axis.
+    PerAxis([f64; 3]),
+}
+
+impl ScaleDef {
+    /// Per-axis factors.
+    pub fn factors(&self) -> [f64; 3] {
+        match *self {
+            ScaleDef::Uniform(s) => [s; 3],
+            ScaleDef::PerAxis(s) => s,
+        }
+    }
+}
+
+/// The shape keys shared by obstacles and smoke sources (see
+/// [`ObstacleDef`] for what each means).
+#[derive(Clone, Debug, Default)]
 pub struct ShapeDef {
-    /// Sphere or box.
-    pub shape: ShapeKind,
-    /// Sphere centre, coarse units.
+    /// Sphere, box, cylinder, capsule or mesh (`None` only in [`Default`]).
+    pub shape: Option<ShapeKind>,
+    /// Sphere centre; spanning cylinder's axis point; where a mesh's centre goes.
     pub center: Option<[f64; 3]>,
-    /// Sphere radius, coarse cells.
+    /// Sphere, cylinder or capsule radius, coarse cells.
     pub radius: Option<f64>,
     /// Box lower corner.
     pub min: Option<[f64; 3]>,
     /// Box upper corner.
     pub max: Option<[f64; 3]>,
+    /// Cylinder or capsule: one end.
+    pub from: Option<[f64; 3]>,
+    /// Cylinder or capsule: the other end.
+    pub to: Option<[f64; 3]>,
+    /// Cylinder spanning the domain along `"x"`, `"y"` or `"z"`.
+    pub axis: Option<String>,
+    /// Mesh file, relative to the scene file.
+    pub file: Option<PathBuf>,
+    /// Mesh scale.
+    pub scale: Option<ScaleDef>,
+    /// Degrees about x, then y, then z (fixed axes), about the shape's centre.
+    pub rotation: Option<[f64; 3]>,
+}
+
+/// What a shape needs from the scene: the domain and where files are.
+pub(crate) struct ShapeContext<'a> {
+    /// Coarse cells per axis.
+    pub size: [usize; 3],
+    /// Folder of the scene file (mesh paths are relative to it).
+    pub base: &'a std::path::Path,
 }
 
 impl ShapeDef {
-    pub(crate) fn to_shape(&self, key: &str) -> Result<Shape, Problem> {
-        let miss =
-            |what: &str| problem(format!("{key}.{what}"), "(missing)", format!("a {:?} needs {what}", self.shape));
-        let extra =
-            |what: &str| problem(format!("{key}.{what}"), "set", format!("does not apply to a {:?}", self.shape));
-        match self.shape {
+    pub(crate) fn to_shape(&self, key: &str, cx: &ShapeContext<'_>) -> Result<Shape, Problem> {
+        use lbm_core::geometry::Rotation;
+        let kind = self.shape.unwrap_or(ShapeKind::Sphere);
+        let name = format!("{kind:?}").to_lowercase();
+        let miss = |what: &str| problem(format!("{key}.{what}"), "(missing)", format!("a {name} needs {what}"));
+        let set: [(&str, bool); 9] = [
+            ("center", self.center.is_some()),
+            ("radius", self.radius.is_some()),
+            ("min", self.min.is_some()),
+            ("max", self.max.is_some()),
+            ("from", self.from.is_some()),
+            ("to", self.to.is_some()),
+            ("axis", self.axis.is_some()),
+            ("file", self.file.is_some()),
+            ("scale", self.scale.is_some()),
+        ];
+        let allowed: &[&str] = match kind {
+            ShapeKind::Sphere => &["center", "radius"],
+            ShapeKind::Box => &["min", "max"],
+            ShapeKind::Cylinder => &["center", "radius", "from", "to", "axis"],
+            ShapeKind::Capsule => &["radius", "from", "to"],
+            ShapeKind::Mesh => &["center", "file", "scale"],
+        };
+        if let Some((k, _)) = set.iter().find(|(k, on)| *on && !allowed.contains(k)) {
+            return Err(problem(format!("{key}.{k}"), "set", format!("does not apply to a {name}")));
+        }
+        let radius = || -> Result<f64, Problem> {
+            let r = self.radius.ok_or_else(|| miss("radius"))?;
+            if !(r.is_finite() && r > 0.0) {
+                return Err(problem(format!("{key}.radius"), r, "must be positive"));
+            }
+            Ok(r)
+        };
+        let finite = |what: &str, v: [f64; 3]| -> Result<[f64; 3], Problem> {
+            if v.iter().all(|c| c.is_finite()) {
+                Ok(v)
+            } else {
+                Err(problem(format!("{key}.{what}"), format_vec(v), "must be finite"))
+            }
+        };
+        let rotation = match self.rotation {
+            Some(r) => Rotation::from_degrees_xyz(finite("rotation", r)?),
+            None => Rotation::IDENTITY,
+        };
+        let shape = match kind {
             ShapeKind::Sphere => {
-                if self.min.is_some() || self.max.is_some() {
-                    return Err(extra("min/max"));
-                }
-                let center = self.center.ok_or_else(|| miss("center"))?;
-                let radius = self.radius.ok_or_else(|| miss("radius"))?;
-                if !(radius.is_finite() && radius > 0.0) {
-                    return Err(problem(format!("{key}.radius"), radius, "must be positive"));
-                }
-                Ok(Shape::Sphere { center, radius })
+                Shape::Sphere { center: finite("center", self.center.ok_or_else(|| miss("center"))?)?, radius: radius()? }
             }
             ShapeKind::Box => {
-                if self.center.is_some() || self.radius.is_some() {
-                    return Err(extra("center/radius"));
-                }
-                let min = self.min.ok_or_else(|| miss("min"))?;
-                let max = self.max.ok_or_else(|| miss("max"))?;
+                let min = finite("min", self.min.ok_or_else(|| miss("min"))?)?;
+                let max = finite("max", self.max.ok_or_else(|| miss("max"))?)?;
                 if (0..3).any(|a| min[a] > max[a]) {
                     return Err(problem(format!("{key}.max"), format!("{max:?}"), format!("below min = {min:?}")));
                 }
-                Ok(Shape::Cuboid { min, max })
+                Shape::Cuboid { min, max }
             }
-        }
+            ShapeKind::Cylinder | ShapeKind::Capsule => {
+                let r = radius()?;
+                let (a, b) = match (&self.axis, self.from, self.to) {
+                    (Some(axis), None, None) => {
+                        let k = match axis.as_str() {
+                            "x" => 0,
+                            "y" => 1,
+                            "z" => 2,
+                            _ => return Err(problem(format!("{key}.axis"), axis, "must be \"x\", \"y\" or \"z\"")),
+                        };
+                        let c = finite("center", self.center.ok_or_else(|| miss("center"))?)?;
+                        // Ends on the domain's faces, half a cell beyond the last nodes.
+                        let (mut a, mut b) = (c, c);
+                        (a[k], b[k]) = (-0.5, cx.size[k] as f64 - 0.5);
+                        (a, b)
+                    }
+                    (Some(_), _, _) => {
+                        return Err(problem(format!("{key}.axis"), "set", "give axis (spanning the domain) or from and to, not both"));
+                    }
+                    (None, from, to) => {
+                        if self.center.is_some() {
+                            return Err(problem(format!("{key}.center"), "set", "with from and to, a cylinder needs no center"));
+                        }
+                        let a = finite("from", from.ok_or_else(|| miss("from (or axis)"))?)?;
+                        let b = finite("to", to.ok_or_else(|| miss("to"))?)?;
+                        if kind == ShapeKind::Cylinder && a == b {
+                            return Err(problem(format!("{key}.to"), format_vec(b), "equals from: a cylinder needs two distinct ends"));
+                        }
+                        (a, b)
+                    }
+                };
+                if kind == ShapeKind::Cylinder { Shape::Cylinder { a, b, radius: r } } else { Shape::Capsule { a, b, radius: r } }
+            }
+            ShapeKind::Mesh => {
+                let file = self.file.as_ref().ok_or_else(|| miss("file"))?;
+                let path = cx.base.join(file);
+                let mesh = crate::mesh::load(&path)
+                    .map_err(|reason| problem(format!("{key}.file"), file.display(), reason))?;
+                let s = self.scale.map_or([1.0; 3], |s| s.factors());
+                if !s.iter().all(|v| v.is_finite() && *v != 0.0) {
+                    return Err(problem(format!("{key}.scale"), format_vec(s), "factors must be finite and nonzero"));
+                }
+                let (lo, hi) = mesh.bounds();
+                let c0: [f64; 3] = std::array::from_fn(|a| 0.5 * (lo[a] + hi[a]));
+                let c = finite("center", self.center.unwrap_or(c0))?;
+                // Scale and turn about the file's bounding-box centre, which lands on `center`.
+                let placed = mesh
+                    .mapped(|p| {
+                        let q = std::array::from_fn(|a| s[a] * (p[a] - c0[a]));
+                        let r = rotation.apply(q);
+                        std::array::from_fn(|a| c[a] + r[a])
+                    })
+                    .map_err(|e| problem(format!("{key}.scale"), format_vec(s), crate::reason_of(&e)))?;
+                return Ok(Shape::Mesh(std::sync::Arc::new(placed)));
+            }
+        };
+        let pivot = shape.center();
+        Ok(shape.rotated(&rotation, pivot))
     }
 }
 
@@ -273,16 +412,33 @@ impl ShapeDef {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleDef {
-    /// Sphere or box.
+    /// Sphere, box, cylinder, capsule or mesh.
     pub shape: ShapeKind,
-    /// Sphere centre, coarse units.
+    /// Sphere centre; for a cylinder along `axis`, a point on its axis; for
+    /// a mesh, where the centre of its bounding box in the file goes.
     pub center: Option<[f64; 3]>,
-    /// Sphere radius, coarse cells.
+    /// Sphere, cylinder or capsule radius, coarse cells.
     pub radius: Option<f64>,
     /// Box lower corner.
     pub min: Option<[f64; 3]>,
     /// Box upper corner.
     pub max: Option<[f64; 3]>,
+    /// Cylinder or capsule: centre of one end.
+    pub from: Option<[f64; 3]>,
+    /// Cylinder or capsule: centre of the other end.
+    pub to: Option<[f64; 3]>,
+    /// Cylinder through the whole domain along `"x"`, `"y"` or `"z"` (with
+    /// `center` and `radius`, instead of `from` and `to`).
+    pub axis: Option<String>,
+    /// Mesh: an STL (binary or ASCII) or OBJ file, relative to the scene
+    /// file. It must be closed (watertight).
+    pub file: Option<PathBuf>,
+    /// Mesh: scale factor, one number or `[sx, sy, sz]`, about its centre
+    /// (default 1: file units are coarse cells).
+    pub scale: Option<ScaleDef>,
+    /// `[rx, ry, rz]` degrees about x, then y, then z (fixed axes), about
+    /// the shape's centre (default none).
+    pub rotation: Option<[f64; 3]>,
     /// Constant velocity, lattice units (default at rest).
     pub velocity: Option<[f64; 3]>,
     /// A path instead: `[[t, x, y, z], ...]`, the shape's centre at coarse
@@ -356,14 +512,38 @@ impl PatchDef {
 impl ObstacleDef {
     /// The shape fields.
     pub fn shape_def(&self) -> ShapeDef {
-        ShapeDef { shape: self.shape, center: self.center, radius: self.radius, min: self.min, max: self.max }
+        ShapeDef {
+            shape: Some(self.shape),
+            center: self.center,
+            radius: self.radius,
+            min: self.min,
+            max: self.max,
+            from: self.from,
+            to: self.to,
+            axis: self.axis.clone(),
+            file: self.file.clone(),
+            scale: self.scale,
+            rotation: self.rotation,
+        }
     }
 }
 
 impl SourceDef {
     /// The shape fields.
     pub fn shape_def(&self) -> ShapeDef {
-        ShapeDef { shape: self.shape, center: self.center, radius: self.radius, min: self.min, max: self.max }
+        ShapeDef {
+            shape: Some(self.shape),
+            center: self.center,
+            radius: self.radius,
+            min: self.min,
+            max: self.max,
+            from: self.from,
+            to: self.to,
+            axis: self.axis.clone(),
+            file: self.file.clone(),
+            scale: self.scale,
+            rotation: self.rotation,
+        }
     }
 }
 
@@ -385,16 +565,33 @@ pub struct SmokeDef {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SourceDef {
-    /// Sphere or box.
+    /// Sphere, box, cylinder, capsule or mesh.
     pub shape: ShapeKind,
-    /// Sphere centre, coarse units.
+    /// Sphere centre; for a cylinder along `axis`, a point on its axis; for
+    /// a mesh, where the centre of its bounding box in the file goes.
     pub center: Option<[f64; 3]>,
-    /// Sphere radius, coarse cells.
+    /// Sphere, cylinder or capsule radius, coarse cells.
     pub radius: Option<f64>,
     /// Box lower corner.
     pub min: Option<[f64; 3]>,
     /// Box upper corner.
     pub max: Option<[f64; 3]>,
+    /// Cylinder or capsule: centre of one end.
+    pub from: Option<[f64; 3]>,
+    /// Cylinder or capsule: centre of the other end.
+    pub to: Option<[f64; 3]>,
+    /// Cylinder through the whole domain along `"x"`, `"y"` or `"z"` (with
+    /// `center` and `radius`, instead of `from` and `to`).
+    pub axis: Option<String>,
+    /// Mesh: an STL (binary or ASCII) or OBJ file, relative to the scene
+    /// file. It must be closed (watertight).
+    pub file: Option<PathBuf>,
+    /// Mesh: scale factor, one number or `[sx, sy, sz]`, about its centre
+    /// (default 1: file units are coarse cells).
+    pub scale: Option<ScaleDef>,
+    /// `[rx, ry, rz]` degrees about x, then y, then z (fixed axes), about
+    /// the shape's centre (default none).
+    pub rotation: Option<[f64; 3]>,
     /// Density kept inside (default 1).
     #[serde(default = "one")]
     pub density: f64,

@@ -21,6 +21,7 @@
 mod check;
 mod fields;
 mod file;
+pub mod mesh;
 pub mod output;
 mod patches;
 mod pipeline;
@@ -181,7 +182,10 @@ impl Scene {
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| SceneError { problems: vec![problem("scene", path.display(), e.to_string())] })?;
-        Self::from_toml(&text)
+        let mut file: SceneFile =
+            toml::from_str(&text).map_err(|e| SceneError { problems: vec![toml_problem(&e)] })?;
+        file.base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        file.check()
     }
 
     /// Nesting depth of patch `i`: 1 on the coarse grid, 2 inside such a patch, ...

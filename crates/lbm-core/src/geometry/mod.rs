@@ -3,61 +3,17 @@
 
 use std::sync::Arc;
 
+mod mesh;
+mod mesh_build;
+mod shape;
+pub mod vec3;
+
+pub use mesh::{MeshBins, TriMesh};
+pub use shape::{Shape, ray_box};
+pub use vec3::Rotation;
+
 use crate::error::{LbmError, Result, invalid};
 use crate::grid::{CellKind, Dims, Face, FaceBc, GridSpec, check_velocity};
-
-/// Shape of an obstacle, in domain (coarse-lattice) units.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Shape {
-    /// Sphere: a node is solid if its distance to `center` is at most `radius`.
-    Sphere {
-        /// Centre.
-        center: [f64; 3],
-        /// Radius.
-        radius: f64,
-    },
-    /// Axis-aligned box: a node is solid if `min <= p <= max` on every axis.
-    Cuboid {
-        /// Lower corner.
-        min: [f64; 3],
-        /// Upper corner.
-        max: [f64; 3],
-    },
-}
-
-impl Shape {
-    /// True if the point `p` (domain units) is inside.
-    #[inline]
-    pub fn contains(&self, p: [f64; 3]) -> bool {
-        match *self {
-            Shape::Sphere { center, radius } => {
-                let d: f64 = (0..3).map(|a| (p[a] - center[a]).powi(2)).sum();
-                d <= radius * radius
-            }
-            Shape::Cuboid { min, max } => (0..3).all(|a| p[a] >= min[a] && p[a] <= max[a]),
-        }
-    }
-    /// Axis-aligned bounding box `(min, max)`.
-    pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
-        match *self {
-            Shape::Sphere { center, radius } => (center.map(|c| c - radius), center.map(|c| c + radius)),
-            Shape::Cuboid { min, max } => (min, max),
-        }
-    }
-    /// The same shape moved by `d`.
-    pub fn translated(&self, d: [f64; 3]) -> Shape {
-        let add = |p: [f64; 3]| [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
-        match *self {
-            Shape::Sphere { center, radius } => Shape::Sphere { center: add(center), radius },
-            Shape::Cuboid { min, max } => Shape::Cuboid { min: add(min), max: add(max) },
-        }
-    }
-    /// Centre of the shape.
-    pub fn center(&self) -> [f64; 3] {
-        let (lo, hi) = self.bounds();
-        [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0]
-    }
-}
 
 /// One point of an obstacle's path: at coarse time `t` the shape is
 /// displaced by `offset` (domain units) from where it was defined.
@@ -188,27 +144,25 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
                 }
             }
         }
-        let ok = match o.shape {
-            Shape::Sphere { radius, .. } => radius.is_finite() && radius > 0.0,
-            Shape::Cuboid { min, max } => (0..3).all(|a| min[a] <= max[a]),
-        };
-        if !ok {
-            return Err(invalid("obstacle shape", o.shape.to_string(), "radius must be positive, min <= max"));
+        if let Some(reason) = o.shape.size_problem() {
+            return Err(invalid("obstacle shape", o.shape.to_string(), reason));
         }
         // A path is checked at every waypoint (the domain is a box, so the
         // segments between stay inside too); a constant velocity at t = 0.
-        let shapes: Vec<(Option<usize>, Shape)> = match &o.motion {
-            Motion::Constant(_) => vec![(None, o.shape)],
-            Motion::Path(w) => w.iter().enumerate().map(|(j, p)| (Some(j), o.shape.translated(p.offset))).collect(),
+        let shapes: Vec<(Option<usize>, [f64; 3])> = match &o.motion {
+            Motion::Constant(_) => vec![(None, [0.0; 3])],
+            Motion::Path(w) => w.iter().enumerate().map(|(j, p)| (Some(j), p.offset)).collect(),
         };
-        for (waypoint, shape) in shapes {
-            let (lo, hi) = shape.bounds();
+        let (lo0, hi0) = o.shape.bounds();
+        for (waypoint, offset) in shapes {
+            let (lo, hi) = (vec3::add(lo0, offset), vec3::add(hi0, offset));
             let inside = (0..3).all(|a| {
                 let top = spec.origin[a] + spec.spacing * (d[a] as f64 - 1.0);
                 lo[a] >= spec.origin[a] - 0.5 * spec.spacing && hi[a] <= top + 0.5 * spec.spacing
             });
             if !inside {
-                return Err(LbmError::ObstacleOutside { index: i, what: shape.to_string(), waypoint, dims: d });
+                let what = o.shape.translated(offset).to_string();
+                return Err(LbmError::ObstacleOutside { index: i, what, waypoint, dims: d });
             }
         }
         // After the domain: a path that leaves the domain is named by its
@@ -218,17 +172,6 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
         }
     }
     Ok(())
-}
-
-impl std::fmt::Display for Shape {
-    /// `sphere at [x, y, z], radius r` or `box [x0, y0, z0] to [x1, y1, z1]`.
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let v = |p: [f64; 3]| format!("[{}, {}, {}]", p[0], p[1], p[2]);
-        match self {
-            Shape::Sphere { center, radius } => write!(f, "sphere at {}, radius {radius}", v(*center)),
-            Shape::Cuboid { min, max } => write!(f, "box {} to {}", v(*min), v(*max)),
-        }
-    }
 }
 
 /// Per-cell geometry of one grid: kinds, which obstacle a solid belongs to,
@@ -278,7 +221,11 @@ impl Geometry {
         let mut g = Self::from_faces(spec);
         g.velocity = obstacles.iter().map(|o| o.velocity_at(t)).collect();
         for (k, o) in obstacles.iter().enumerate() {
-            g.paint(spec, &o.shape_at(t), k);
+            match &o.shape {
+                // A mesh is not rebuilt to move it: its rows are read shifted.
+                Shape::Mesh(m) => g.paint_mesh(spec, m, k, o.offset_at(t)),
+                s => g.paint(spec, &s.translated(o.offset_at(t)), k),
+            }
         }
         g
     }
@@ -287,14 +234,10 @@ impl Geometry {
     pub fn paint(&mut self, spec: &GridSpec, shape: &Shape, k: usize) {
         let dims = self.dims;
         let (lo, hi) = shape.bounds();
-        let range = |a: usize, n: usize| {
-            let l = ((lo[a] - spec.origin[a]) / spec.spacing).ceil().max(0.0) as usize;
-            let h = ((hi[a] - spec.origin[a]) / spec.spacing).floor();
-            if h < 0.0 { (1, 0) } else { (l, (h as usize).min(n - 1)) }
-        };
-        let (x0, x1) = range(0, dims.nx);
-        let (y0, y1) = range(1, dims.ny);
-        let (z0, z1) = range(2, dims.nz);
+        let [(x0, x1), (y0, y1), (z0, z1)] = node_range(spec, lo, hi, [0.0; 3]);
+        if let Shape::Mesh(m) = shape {
+            return self.paint_mesh(spec, m, k, [0.0; 3]);
+        }
         for z in z0..=z1 {
             for y in y0..=y1 {
                 for x in x0..=x1 {
@@ -304,13 +247,52 @@ impl Geometry {
                         spec.origin[2] + spec.spacing * z as f64,
                     ];
                     if shape.contains(p) {
-                        let i = dims.idx(x, y, z);
-                        self.kind[i] = CellKind::Obstacle as u8;
-                        self.solid_id[i] = (k + 1) as u16;
+                        self.mark(dims.idx(x, y, z), k);
                     }
                 }
             }
         }
+    }
+
+    /// A mesh, one grid row at a time: the row's crossings are found once
+    /// and the winding number swept along it (the same test as
+    /// [`TriMesh::contains`] at every node).
+    fn paint_mesh(&mut self, spec: &GridSpec, mesh: &TriMesh, k: usize, offset: [f64; 3]) {
+        let dims = self.dims;
+        let (lo, hi) = mesh.bounds();
+        let [(x0, x1), (y0, y1), (z0, z1)] = node_range(spec, lo, hi, offset);
+        let mut crossings = Vec::new();
+        for z in z0..=z1 {
+            for y in y0..=y1 {
+                crossings.clear();
+                let py = spec.origin[1] + spec.spacing * y as f64 - offset[1];
+                let pz = spec.origin[2] + spec.spacing * z as f64 - offset[2];
+                mesh.row_crossings(py, pz, &mut crossings);
+                if crossings.is_empty() {
+                    continue;
+                }
+                crossings.sort_by(|a, b| a.0.total_cmp(&b.0));
+                // Winding at x: the sum over crossings with x_c > x.
+                let mut ahead: i32 = crossings.iter().map(|c| c.1).sum();
+                let mut next = 0;
+                for x in x0..=x1 {
+                    let px = spec.origin[0] + spec.spacing * x as f64 - offset[0];
+                    while next < crossings.len() && crossings[next].0 <= px {
+                        ahead -= crossings[next].1;
+                        next += 1;
+                    }
+                    if ahead != 0 {
+                        self.mark(dims.idx(x, y, z), k);
+                    }
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn mark(&mut self, i: usize, k: usize) {
+        self.kind[i] = CellKind::Obstacle as u8;
+        self.solid_id[i] = (k + 1) as u16;
     }
 
     /// Kind of cell `i`.
@@ -331,6 +313,17 @@ impl Geometry {
             k => self.velocity[k as usize - 1],
         }
     }
+}
+
+/// The nodes of `spec` (inclusive index ranges per axis, empty as `(1, 0)`)
+/// inside the box `lo..hi` moved by `offset`.
+fn node_range(spec: &GridSpec, lo: [f64; 3], hi: [f64; 3], offset: [f64; 3]) -> [(usize, usize); 3] {
+    let n = spec.dims.arr();
+    std::array::from_fn(|a| {
+        let l = ((lo[a] + offset[a] - spec.origin[a]) / spec.spacing).ceil().max(0.0) as usize;
+        let h = ((hi[a] + offset[a] - spec.origin[a]) / spec.spacing).floor();
+        if h < 0.0 { (1, 0) } else { (l, (h as usize).min(n[a] - 1)) }
+    })
 }
 
 /// Where the population `q` of a fluid cell comes from in a pull step.
@@ -426,3 +419,6 @@ mod motion_tests {
         assert!(validate_obstacles(&spec, &[path(&[(0.0, [0.0; 3]), (100.0, [5.0, 0.0, 0.0])])]).is_ok());
     }
 }
+
+#[cfg(test)]
+mod shape_tests;
