@@ -82,6 +82,64 @@ fn scene_obstacles() -> Vec<Shape> {
     ]
 }
 
+/// One obstacle of every other kind: cylinder, capsule, turned box, a
+/// sphere mesh and a turned prism mesh (a wing-like outline).
+fn more_obstacles() -> Vec<Shape> {
+    use lbm_core::geometry::{Rotation, TriMesh};
+    use std::sync::Arc;
+    let r = Rotation::from_degrees_xyz([20.0, -35.0, 50.0]);
+    let outline: Vec<[f64; 2]> = (0..48)
+        .map(|k| std::f64::consts::TAU * k as f64 / 48.0)
+        .map(|a| [8.0 + 6.0 * a.cos(), 22.0 + 1.8 * a.sin() * (1.0 + 0.4 * a.cos())])
+        .collect();
+    let wing = TriMesh::prism(&outline, 2, 4.0, 20.0).unwrap().mapped(|p| r.about([8.0, 22.0, 12.0], p)).unwrap();
+    vec![
+        Shape::Cylinder { a: [24.0, 20.0, 4.0], b: [34.0, 26.0, 14.0], radius: 3.0 },
+        Shape::Capsule { a: [4.0, 6.0, 20.0], b: [14.0, 4.0, 24.0], radius: 2.5 },
+        Shape::Cuboid { min: [28.0, 4.0, 18.0], max: [35.0, 9.0, 24.0] }.rotated(&r, [31.5, 6.5, 21.0]),
+        Shape::Mesh(Arc::new(TriMesh::icosphere([18.0, 13.0, 15.0], 5.5, 3).unwrap())),
+        Shape::Mesh(Arc::new(wing)),
+    ]
+}
+
+#[test]
+fn every_shape_kind_shadows_and_renders_as_on_the_cpu() {
+    let Some(b) = gpu() else { return };
+    let density = test_density(Dims::new(40, 32, 28), 1.0);
+    let obstacles = more_obstacles();
+    let vol = GpuVolume::upload(b, &density).unwrap();
+    let mut r = GpuRenderer::new(b).unwrap();
+    let light = Light { direction: [0.4, -1.0, -0.3], intensity: 1.3 };
+    let cpu = light_volume(&density, &obstacles, &light, 0.25);
+    let gpu_light = r.light_volume(&vol, &obstacles, &light, 0.25).unwrap();
+    let err = max_abs_diff(&cpu.data, &gpu_light.data);
+    println!("light volume with every shape kind: max |GPU - CPU| = {err:.3e}");
+    // As light_volume_matches_the_cpu: f32 slices against f64. A node the
+    // two inside tests disagreed on would differ by the full intensity.
+    assert!(err <= 2e-5 * light.intensity as f32, "light volume differs by {err}");
+    let p = RenderParams::default();
+    for (name, cam) in [
+        ("front", scene_camera([20.0, 18.0, 75.0], [20.0, 12.0, 14.0])),
+        ("corner, from above", scene_camera([-6.0, 30.0, 34.0], [22.0, 10.0, 12.0])),
+    ] {
+        let cpu = render(&density, &obstacles, &cam, &light, &p);
+        let gpu = r.render_grid(b, &density, &obstacles, &cam, &light, &p).unwrap();
+        let mean = gpu.mean_abs_diff(&cpu);
+        let (max, over2) = pixel_stats(&gpu, &cpu);
+        println!(
+            "every shape kind, {name}: mean |GPU - CPU| = {:.3e} % of 255, max {max}/255, {over2} of {} channels off by more than 2",
+            100.0 * mean,
+            cpu.rgb.len()
+        );
+        // The bound of render_matches_the_cpu_within_one_percent.
+        assert!(mean < 0.01, "{name}: mean pixel difference {:.3} % >= 1 %", 100.0 * mean);
+        // The obstacles show: fewer background pixels than without them.
+        let bare = render(&density, &[], &cam, &light, &p);
+        let changed = (0..cpu.rgb.len()).filter(|&i| cpu.rgb[i] != bare.rgb[i]).count();
+        assert!(changed > cpu.rgb.len() / 20, "{name}: the obstacles change only {changed} channels");
+    }
+}
+
 fn scene_camera(eye: [f64; 3], target: [f64; 3]) -> Camera {
     let (width, height) = image_size();
     Camera { width, height, ..Camera::looking_at(eye, target) }
@@ -209,6 +267,14 @@ fn smoke_sources() -> Vec<SmokeSource> {
     vec![
         SmokeSource { shape: Shape::Sphere { center: [20.3, 5.2, 6.6], radius: 1.7 }, density: 1.25 },
         SmokeSource { shape: Shape::Cuboid { min: [10.2, 9.1, 1.6], max: [11.9, 10.8, 3.3] }, density: 0.7 },
+        // The other kinds a source may have (not a mesh: the GPU smoke stage has no triangles).
+        SmokeSource { shape: Shape::Capsule { a: [4.2, 14.1, 8.3], b: [7.9, 16.6, 10.2], radius: 1.1 }, density: 0.9 },
+        SmokeSource { shape: Shape::Cylinder { a: [15.1, 3.3, 11.2], b: [16.4, 3.9, 13.7], radius: 0.9 }, density: 1.1 },
+        SmokeSource {
+            shape: Shape::Cuboid { min: [3.1, 3.2, 3.3], max: [5.4, 4.9, 5.2] }
+                .rotated(&lbm_core::geometry::Rotation::from_degrees_xyz([25.0, 10.0, -40.0]), [4.25, 4.05, 4.25]),
+            density: 0.8,
+        },
     ]
 }
 
