@@ -1058,22 +1058,39 @@ impl<B: Rb> AddPatch for Refined<B> {
 /// patch, smoke, vorticity confinement, forces every 10 steps) through the
 /// whole scene pipeline for 50 steps on `B` and on the CPU, frames every 25
 /// steps: the grids and the composite forces as the other whole runs
-/// ([`compare_all`]), and the frames within the renderers' bound.
+/// ([`compare_all`]), and the frames within the renderers' bound
+/// ([`scene_matches_cpu`]).
+fn fig5_scene_50_steps<B: Rb + FieldBackend>(b: &B) {
+    scene_matches_cpu(b, "scenes/fig5.toml", 50, 25, Coupling::OneWay);
+}
+
+/// The shipped mesh scene (scenes/wing.toml): a wing read from an STL file,
+/// on a path, with a two-way patch following it, 30 steps, against the CPU
+/// as [`fig5_scene_50_steps`]; the patch moves and the wing is re-voxelised
+/// on both grids as it goes.
+fn wing_scene_30_steps<B: Rb + FieldBackend>(b: &B) {
+    scene_matches_cpu(b, "scenes/wing.toml", 30, 15, Coupling::TwoWay);
+}
+
+/// Runs the scene at `path` for `steps` coarse steps on `b` and on the CPU,
+/// frames every `every` steps, and compares the grids, the forces and the
+/// frames.
 ///
-/// Tolerance: [`run_tol`] for one ratio-2 one-way level, plus one more
-/// transform bound per grid per step for the confinement force (its
+/// Tolerance: [`run_tol`] for one ratio-2 level with `coupling`, plus one
+/// more transform bound per grid per step for the confinement force (its
 /// difference between the backends is ~2e-9 per step in
 /// tests/conformance_fields.rs, far below 1e-6, and enters the update once).
-fn fig5_scene_50_steps<B: Rb + FieldBackend>(b: &B) {
-    let mut scene = lbm_scene::Scene::load(std::path::Path::new("scenes/fig5.toml")).expect("scenes/fig5.toml");
+fn scene_matches_cpu<B: Rb + FieldBackend>(b: &B, path: &str, steps: u64, every: u64, coupling: Coupling) {
+    let mut scene = lbm_scene::Scene::load(std::path::Path::new(path)).expect(path);
     assert!(scene.vorticity > 0.0 && !scene.smoke.is_empty() && scene.patches.len() == 1);
-    scene.png.as_mut().expect("fig5 renders frames").every = 25;
+    scene.png.as_mut().expect("the scene renders frames").every = every;
+    let name = std::path::Path::new(path).file_stem().and_then(|s| s.to_str()).unwrap_or("scene").to_string();
     // One folder per call: the CPU and GPU instances run in one process.
     static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let run = |scene: &lbm_scene::Scene, tag: &str| {
         let mut s = scene.clone();
-        s.out_dir = std::env::temp_dir().join(format!("lbm-fig5-conformance-{tag}-{}-{call}", std::process::id()));
+        s.out_dir = std::env::temp_dir().join(format!("lbm-{name}-conformance-{tag}-{}-{call}", std::process::id()));
         let _ = std::fs::remove_dir_all(&s.out_dir);
         s.prepare_output().unwrap();
         s
@@ -1085,18 +1102,19 @@ fn fig5_scene_50_steps<B: Rb + FieldBackend>(b: &B) {
     let cpu = CpuBackend::<D3Q19, f32>::new();
     let deterministic = b.name() == cpu.name();
     let mut want = lbm_scene::Pipeline::new(cpu, sw.clone()).unwrap();
-    for _ in 0..50 {
+    for _ in 0..steps {
         got.step().unwrap();
         want.step().unwrap();
     }
-    let mut tol = run_tol(50, &[2], Coupling::OneWay);
-    let extra = 1e-6 * 50.0 * 2.0;
+    let mut tol = run_tol(steps, &[2], coupling);
+    let extra = 1e-6 * steps as f64 * 2.0;
     tol.abs += extra;
     tol.rel += extra;
     tol.why = "steps x (1 + 4 N_1) transform bounds + one per grid and step for the confinement force";
-    compare_all("Fig. 5 scene, 50 steps", got.simulation(), want.simulation(), tol);
-    for frame in ["frame_000025.png", "frame_000050.png"] {
-        let img = |dir: &std::path::Path| image::open(dir.join(frame)).expect("frame written").to_rgb8();
+    compare_all(&format!("{name} scene, {steps} steps"), got.simulation(), want.simulation(), tol);
+    for k in 1..=steps / every {
+        let frame = format!("frame_{:06}.png", k * every);
+        let img = |dir: &std::path::Path| image::open(dir.join(&frame)).expect("frame written").to_rgb8();
         let (a, w) = (img(&sg.out_dir), img(&sw.out_dir));
         assert_eq!(a.dimensions(), w.dimensions());
         let d: Vec<u8> = a.as_raw().iter().zip(w.as_raw()).map(|(x, y)| x.abs_diff(*y)).collect();
@@ -1104,7 +1122,7 @@ fn fig5_scene_50_steps<B: Rb + FieldBackend>(b: &B) {
         let max = d.iter().copied().max().unwrap_or(0);
         // The renderers' bound (crates/lbm-cli/tests/cli.rs): under 1 % mean
         // absolute channel difference; exact against itself.
-        println!("Fig. 5 scene {frame}: mean |diff| {:.4} %, max {max}/255", 100.0 * mean);
+        println!("{name} scene {frame}: mean |diff| {:.4} %, max {max}/255", 100.0 * mean);
         if deterministic {
             assert_eq!(max, 0, "the CPU pipeline is deterministic");
         } else {
@@ -1130,7 +1148,7 @@ macro_rules! refine_suite {
             static_patch_30_steps, static_patch_30_steps_one_way, static_patch_30_steps_other_models,
             moving_patch_follows_sphere, moving_patch_follows_sphere_one_way, patches_started_and_stopped,
             patches_started_and_stopped_one_way, nested_two_level_static, nested_ratio_3_in_ratio_2,
-            nested_two_level_filtered, nested_levels_follow_moving_sphere, fig5_scene_50_steps,
+            nested_two_level_filtered, nested_levels_follow_moving_sphere, fig5_scene_50_steps, wing_scene_30_steps,
         );
     };
     (@tests $backend:expr; $($name:ident),* $(,)?) => {

@@ -177,11 +177,22 @@ impl SceneFile {
                             Obstacle::fixed(shape.clone())
                         }
                         (Some(w), None) => {
+                            // The shape is placed where its path starts (offset 0
+                            // there), so that a patch following it is placed and
+                            // checked where it first is, not where the shape's own
+                            // keys put it (a mesh file's origin, say).
                             let c = shape.center();
+                            let first = w.first().map_or(c, |q| [q[1], q[2], q[3]]);
+                            let start = if w.first().is_some_and(|q| q.iter().all(|v| v.is_finite())) {
+                                shape.translated(std::array::from_fn(|a| first[a] - c[a]))
+                            } else {
+                                shape.clone()
+                            };
+                            let c = start.center();
                             let path = w
                                 .iter()
                                 .map(|q| Waypoint { t: q[0], offset: std::array::from_fn(|a| q[a + 1] - c[a]) });
-                            Obstacle::along(shape.clone(), path.collect())
+                            Obstacle::along(start, path.collect())
                         }
                         (None, v) => Obstacle::moving(shape.clone(), v.unwrap_or([0.0; 3])),
                     };

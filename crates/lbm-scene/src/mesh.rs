@@ -64,3 +64,30 @@ pub fn write_stl(path: &Path, mesh: &TriMesh) -> std::io::Result<()> {
     let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
     stl_io::write_stl(&mut file, tris.iter())
 }
+
+/// Outline of the symmetric NACA 4-digit section of relative `thickness`
+/// (0.15 for NACA 0015), unit chord from x = -1/2 (leading edge) to 1/2,
+/// with the closed trailing edge (last coefficient -0.1036) and cosine
+/// spacing: `2 n` points from the trailing edge over the upper surface to
+/// the leading edge and back under it. Convex, so a fan from the first
+/// point caps it ([`TriMesh::prism`]).
+pub fn naca_symmetric(thickness: f64, n: usize) -> Vec<[f64; 2]> {
+    let half = |x: f64| {
+        5.0 * thickness * (0.2969 * x.sqrt() - 0.1260 * x - 0.3516 * x * x + 0.2843 * x.powi(3) - 0.1036 * x.powi(4))
+    };
+    let x = |i: usize| 0.5 * (1.0 - (std::f64::consts::PI * i as f64 / n as f64).cos());
+    let mut out: Vec<[f64; 2]> = (0..=n).rev().map(|i| [x(i) - 0.5, half(x(i))]).collect();
+    out.extend((1..n).map(|i| [x(i) - 0.5, -half(x(i))]));
+    // Exactly closed at the trailing edge and on the chord at the nose.
+    out[0][1] = 0.0;
+    out[n][1] = 0.0;
+    out
+}
+
+/// The wing of `scenes/wing.toml`: a NACA 0015 section of unit chord swept
+/// over a span of 1 (z from -1/2 to 1/2), 2 x 64 outline points (508
+/// triangles). `cargo run -p lbm-scene --example make_meshes` writes it to
+/// `scenes/meshes/naca0015.stl`.
+pub fn naca0015_wing() -> TriMesh {
+    TriMesh::prism(&naca_symmetric(0.15, 64), 2, -0.5, 0.5).expect("a convex section swept is closed")
+}

@@ -1,0 +1,231 @@
+//! Scene keys for shapes: cylinders (finite or spanning the domain),
+//! capsules, turned boxes, and meshes read from STL and OBJ files, with the
+//! errors a user meets (open mesh, wrong keys, a mesh as a smoke source).
+
+use std::path::{Path, PathBuf};
+
+use lbm_core::geometry::{Rotation, Shape, TriMesh};
+use lbm_scene::Scene;
+
+const HEAD: &str = r#"
+steps = 4
+[domain]
+size = [32, 24, 20]
+[fluid]
+viscosity = 0.05
+"#;
+
+fn scene(obstacles: &str) -> Result<Scene, Vec<String>> {
+    Scene::from_toml(&format!("{HEAD}{obstacles}")).map_err(|e| e.problems.iter().map(|p| p.to_string()).collect())
+}
+
+/// A fresh folder under the target directory for this test's files.
+fn folder(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn close(a: [f64; 3], b: [f64; 3], tol: f64) -> bool {
+    (0..3).all(|k| (a[k] - b[k]).abs() <= tol)
+}
+
+#[test]
+fn cylinders_capsules_and_turned_boxes_from_keys() {
+    let s = scene(
+        r#"
+[[obstacles]]
+shape = "cylinder"
+from = [4.0, 6.0, 5.0]
+to = [12.0, 6.0, 9.0]
+radius = 2.5
+[[obstacles]]
+shape = "cylinder"
+axis = "z"
+center = [20.0, 12.0, 0.0]
+radius = 3.0
+[[obstacles]]
+shape = "capsule"
+from = [24.0, 4.0, 6.0]
+to = [28.0, 8.0, 6.0]
+radius = 1.5
+[[obstacles]]
+shape = "box"
+min = [4.0, 14.0, 8.0]
+max = [10.0, 18.0, 12.0]
+rotation = [0.0, 0.0, 30.0]
+"#,
+    )
+    .unwrap();
+    let o: Vec<&Shape> = s.obstacles.iter().map(|o| &o.shape).collect();
+    assert_eq!(*o[0], Shape::Cylinder { a: [4.0, 6.0, 5.0], b: [12.0, 6.0, 9.0], radius: 2.5 });
+    // Spanning z: the ends are on the faces, half a cell past the end nodes.
+    assert_eq!(*o[1], Shape::Cylinder { a: [20.0, 12.0, -0.5], b: [20.0, 12.0, 19.5], radius: 3.0 });
+    assert_eq!(*o[2], Shape::Capsule { a: [24.0, 4.0, 6.0], b: [28.0, 8.0, 6.0], radius: 1.5 });
+    let Shape::OrientedBox { center, half, rotation } = o[3] else { panic!("{:?}", o[3]) };
+    assert_eq!((*center, *half), ([7.0, 16.0, 10.0], [3.0, 2.0, 2.0]));
+    let x = rotation.apply([1.0, 0.0, 0.0]);
+    let c30 = 30f64.to_radians().cos();
+    assert!(close(x, [c30, 0.5, 0.0], 1e-12), "30 degrees about z turns x to {x:?}");
+    // The spanning cylinder is solid through every z layer.
+    let spec = lbm_core::grid::GridSpec::new(
+        lbm_core::grid::Dims::new(32, 24, 20),
+        s.tau,
+        lbm_core::grid::Boundaries::closed(),
+    );
+    let g = lbm_core::geometry::Geometry::voxelise(&spec, &s.obstacles[1..2], 0.0);
+    for z in 0..20 {
+        assert_eq!(g.solid_id[spec.dims.idx(20, 12, z)], 1, "layer {z}");
+    }
+}
+
+#[test]
+fn wrong_shape_keys_are_named() {
+    let one = |text: &str, key: &str, what: &str| {
+        let p = scene(text).unwrap_err();
+        println!("{p:?}");
+        assert!(p.len() == 1 && p[0].contains(key) && p[0].contains(what), "{key}: {p:?}");
+    };
+    one("[[obstacles]]\nshape = \"box\"\nmin = [1.0, 1.0, 1.0]\nmax = [3.0, 3.0, 3.0]\nradius = 2.0\n", "obstacles[0].radius", "box");
+    one("[[obstacles]]\nshape = \"cylinder\"\naxis = \"w\"\ncenter = [5.0, 5.0, 5.0]\nradius = 2.0\n", "obstacles[0].axis", "\"x\"");
+    one(
+        "[[obstacles]]\nshape = \"cylinder\"\naxis = \"x\"\nfrom = [1.0, 5.0, 5.0]\ncenter = [5.0, 5.0, 5.0]\nradius = 2.0\n",
+        "obstacles[0].axis",
+        "not both",
+    );
+    one("[[obstacles]]\nshape = \"capsule\"\nfrom = [4.0, 5.0, 5.0]\nradius = 2.0\n", "obstacles[0].to", "missing");
+    one("[[obstacles]]\nshape = \"cylinder\"\nfrom = [4.0, 5.0, 5.0]\nto = [4.0, 5.0, 5.0]\nradius = 1.0\n", "obstacles[0].to", "distinct");
+    one("[[obstacles]]\nshape = \"mesh\"\nfile = \"no-such-file.stl\"\n", "obstacles[0].file", "cannot open");
+    one("[[obstacles]]\nshape = \"mesh\"\nfile = \"shape.ply\"\n", "obstacles[0].file", ".stl or .obj");
+    one(
+        "[[obstacles]]\nshape = \"box\"\nmin = [1.0, 1.0, 1.0]\nmax = [3.0, 3.0, 3.0]\n\
+         [smoke]\nsources = [{ shape = \"mesh\", file = \"a.stl\" }]\n",
+        "smoke.sources[0].shape",
+        "obstacle",
+    );
+}
+
+/// Writes an ASCII STL of `mesh`'s triangles.
+fn write_ascii_stl(path: &Path, mesh: &TriMesh) {
+    let mut s = String::from("solid test\n");
+    for t in 0..mesh.triangles().len() {
+        s.push_str("facet normal 0 0 0\nouter loop\n");
+        for v in mesh.corners(t) {
+            s.push_str(&format!("vertex {} {} {}\n", v[0], v[1], v[2]));
+        }
+        s.push_str("endloop\nendfacet\n");
+    }
+    s.push_str("endsolid test\n");
+    std::fs::write(path, s).unwrap();
+}
+
+/// Writes an OBJ of `mesh`, one face per triangle.
+fn write_obj(path: &Path, mesh: &TriMesh) {
+    let mut s = String::from("o body\n");
+    for v in mesh.vertices() {
+        s.push_str(&format!("v {} {} {}\n", v[0], v[1], v[2]));
+    }
+    for t in mesh.triangles() {
+        s.push_str(&format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1));
+    }
+    std::fs::write(path, s).unwrap();
+}
+
+#[test]
+fn meshes_load_from_stl_and_obj_scaled_turned_and_placed() {
+    let dir = folder("shape_keys_meshes");
+    // A unit-radius sphere at the origin, in file units.
+    let unit = TriMesh::icosphere([0.0; 3], 1.0, 2).unwrap();
+    lbm_scene::mesh::write_stl(&dir.join("ball.stl"), &unit).unwrap();
+    write_ascii_stl(&dir.join("ball_ascii.stl"), &unit);
+    write_obj(&dir.join("ball.obj"), &unit);
+    // A 2 x 1 x 1 box, to see the scale and the rotation.
+    lbm_scene::mesh::write_stl(&dir.join("brick.stl"), &TriMesh::cuboid([0.0; 3], [2.0, 1.0, 1.0]).unwrap()).unwrap();
+    for file in ["ball.stl", "ball_ascii.stl", "ball.obj"] {
+        let text = format!(
+            "{HEAD}[[obstacles]]\nshape = \"mesh\"\nfile = \"{file}\"\nscale = 4.0\ncenter = [12.0, 10.0, 9.0]\n"
+        );
+        std::fs::write(dir.join("scene.toml"), text).unwrap();
+        let s = Scene::load(&dir.join("scene.toml")).unwrap_or_else(|e| panic!("{file}: {e}"));
+        let Shape::Mesh(m) = &s.obstacles[0].shape else { panic!("{file}: not a mesh") };
+        let (lo, hi) = m.bounds();
+        println!("{file}: {} triangles, bounds {lo:?} to {hi:?}", m.triangles().len());
+        assert_eq!(m.triangles().len(), 320, "{file}");
+        // f32 in the file: coordinates to ~1e-7 of 4 cells.
+        assert!(close(lo, [8.0, 6.0, 5.0], 1e-5) && close(hi, [16.0, 14.0, 13.0], 1e-5), "{file}: {lo:?} {hi:?}");
+        assert!(m.contains([12.0, 10.0, 9.0]) && !m.contains([15.9, 13.9, 12.9]), "{file}");
+    }
+    let text = format!(
+        "{HEAD}[[obstacles]]\nshape = \"mesh\"\nfile = \"brick.stl\"\nscale = [3.0, 2.0, 2.0]\n\
+         rotation = [0.0, 0.0, 90.0]\ncenter = [10.0, 10.0, 10.0]\n"
+    );
+    std::fs::write(dir.join("brick.toml"), text).unwrap();
+    let s = Scene::load(&dir.join("brick.toml")).unwrap();
+    // 6 x 2 x 2 after scaling, turned 90 degrees about z: 2 x 6 x 2 about the centre.
+    let (lo, hi) = s.obstacles[0].shape.bounds();
+    assert!(close(lo, [9.0, 7.0, 9.0], 1e-9) && close(hi, [11.0, 13.0, 11.0], 1e-9), "{lo:?} {hi:?}");
+    // The same brick as a turned analytic box has the same solid cells.
+    let r = Rotation::from_degrees_xyz([0.0, 0.0, 90.0]);
+    let analytic = Shape::Cuboid { min: [7.0, 9.0, 9.0], max: [13.0, 11.0, 11.0] }.rotated(&r, [10.0; 3]);
+    let spec = lbm_core::grid::GridSpec {
+        origin: [0.01, 0.02, 0.03],
+        ..lbm_core::grid::GridSpec::new(lbm_core::grid::Dims::new(24, 24, 24), 0.8, lbm_core::grid::Boundaries::closed())
+    };
+    let fixed = |sh: Shape| lbm_core::geometry::Geometry::voxelise(&spec, &[lbm_core::geometry::Obstacle::fixed(sh)], 0.0);
+    assert_eq!(fixed(s.obstacles[0].shape.clone()).kind, fixed(analytic).kind);
+}
+
+#[test]
+fn an_open_mesh_file_is_refused_naming_the_edge() {
+    let dir = folder("shape_keys_open_mesh");
+    let m = TriMesh::cuboid([0.0; 3], [4.0; 3]).unwrap();
+    // Every triangle but the last, as an ASCII STL.
+    let tris: Vec<[[f64; 3]; 3]> = (0..m.triangles().len() - 1).map(|t| m.corners(t)).collect();
+    let mut s = String::from("solid open\n");
+    for t in &tris {
+        s.push_str("facet normal 0 0 0\nouter loop\n");
+        for v in t {
+            s.push_str(&format!("vertex {} {} {}\n", v[0], v[1], v[2]));
+        }
+        s.push_str("endloop\nendfacet\n");
+    }
+    s.push_str("endsolid open\n");
+    std::fs::write(dir.join("open.stl"), s).unwrap();
+    std::fs::write(dir.join("scene.toml"), format!("{HEAD}[[obstacles]]\nshape = \"mesh\"\nfile = \"open.stl\"\ncenter = [10.0, 10.0, 10.0]\n"))
+        .unwrap();
+    let e = Scene::load(&dir.join("scene.toml")).unwrap_err();
+    let p: Vec<String> = e.problems.iter().map(|p| p.to_string()).collect();
+    println!("{p:?}");
+    assert!(p.len() == 1 && p[0].contains("obstacles[0].file") && p[0].contains("open.stl"), "{p:?}");
+    assert!(p[0].contains("edge from vertex") && p[0].contains("watertight"), "{p:?}");
+}
+
+#[test]
+fn the_shipped_wing_is_what_its_generator_makes() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let file = root.join("scenes/meshes/naca0015.stl");
+    let shipped = lbm_scene::mesh::load(&file).unwrap();
+    let made = lbm_scene::mesh::naca0015_wing();
+    let bytes = std::fs::metadata(&file).unwrap().len();
+    println!("{}: {} triangles, {bytes} bytes", file.display(), shipped.triangles().len());
+    assert!(bytes < 200_000, "the issue's size bound");
+    assert_eq!(shipped.triangles().len(), made.triangles().len(), "rerun the make_meshes example");
+    // Same corners triangle by triangle, to the f32 the file stores.
+    for t in 0..made.triangles().len() {
+        let (a, b) = (shipped.corners(t), made.corners(t));
+        assert!((0..3).all(|k| close(a[k], b[k], 1e-7)), "triangle {t}: {a:?} vs {b:?}; rerun the make_meshes example");
+    }
+    // A NACA 0015 section: 15 % thick at 30 % chord, closed, volume = span x area.
+    let (lo, hi) = made.bounds();
+    assert!(close(lo, [-0.5, -0.075, -0.5], 2e-4) && close(hi, [0.5, 0.075, 0.5], 2e-4), "{lo:?} {hi:?}");
+    // Section area of NACA 00t, c = 1: 10 t times the integral over [0, 1] of
+    // the thickness polynomial. The 128-gon inscribed in it is a little
+    // smaller (4e-4 of it, measured; the chords cut the curved surface most
+    // near the nose): 1e-3 allows for that, not for a wrong section.
+    let integral = 0.2969 * 2.0 / 3.0 - 0.1260 / 2.0 - 0.3516 / 3.0 + 0.2843 / 4.0 - 0.1036 / 5.0;
+    let area = 10.0 * 0.15 * integral;
+    let v = made.volume();
+    println!("volume {v:.6} against the section's area {area:.6}: {:.2e} relative", (v - area).abs() / area);
+    assert!(v < area && area - v < 1e-3 * area, "volume {v} vs {area}");
+}
