@@ -94,8 +94,9 @@ fn obstacle_forces(
         for (var q = 1u; q < Q; q++) {
             let s = pull_source(q, p);
             if (s.y == 1u && s.x == FACE_SLOTS + id) {
+                // Sent f*_i(c), got back the link's bounce-back.
                 let i = OPP[q];
-                let dp = 2.0 * src_load(i, c) + wall_add(s.x, q);
+                let dp = src_load(i, c) + bounce_back(q, c, p, s.x);
                 acc += vec3<f32>(E[i]) * dp;
                 rest += E[i] * W_NUM[i];
             }

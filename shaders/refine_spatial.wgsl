@@ -31,7 +31,7 @@ fn pre_collision(q: u32, c: u32, p: vec3<u32>) -> f32 {
     }
     let s = pull_source(q, p);
     if (s.y == 1u) {
-        return src_load(OPP[q], c) + wall_add(s.x, q);
+        return bounce_back(q, c, p, s.x);
     }
     return src_load(q, s.x);
 }

@@ -40,7 +40,7 @@ fn stream_collide(
     for (var q = 0u; q < Q; q++) {
         let s = pull_source(q, p);
         if (s.y == 1u) {
-            f[q] = src_load(OPP[q], c) + wall_add(s.x, q);
+            f[q] = bounce_back(q, c, p, s.x);
         } else {
             f[q] = src_load(q, s.x);
         }

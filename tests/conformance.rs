@@ -20,7 +20,7 @@ mod common;
 
 use common::compare::{Rng, Tol, compare_nan_equal};
 
-use lbm::core::geometry::{Source, pull_source};
+use lbm::core::geometry::{Source, Wall, Walls, pull_source};
 use lbm::core::prelude::*;
 use lbm::core::reference::ReferenceBackend;
 
@@ -253,6 +253,21 @@ fn boundary_setups() -> Vec<(&'static str, Setup, Option<StepParams<f32>>)> {
         Obstacle::moving(Shape::Cuboid { min: [11.0, 2.0, 2.0], max: [13.5, 8.0, 5.0] }, [0.0, 0.02, 0.04]),
     ];
     out.push(("moving obstacles", s, None));
+    // Interpolated walls (Bouzidi): links with the wall on either side of
+    // half-way, cells with and without a fluid cell beyond.
+    let mut s = Setup::new(spec(channel(FaceBc::Outflow)));
+    s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.6, [0.0; 3]).with_walls(Walls::Interpolated)];
+    out.push(("interpolated sphere", s, None));
+    let mut s = Setup::new(spec(Boundaries::periodic()));
+    s.obstacles = vec![
+        sphere([5.0, 5.5, 4.0], 2.2, [0.03, -0.01, 0.0]).with_walls(Walls::Interpolated),
+        Obstacle::moving(
+            Shape::Capsule { a: [11.2, 2.3, 2.1], b: [13.4, 7.6, 5.2], radius: 1.3 },
+            [0.0, 0.02, 0.04],
+        )
+        .with_walls(Walls::Interpolated),
+    ];
+    out.push(("interpolated moving obstacles", s, None));
     out.push(("uniform force", Setup::new(spec(Boundaries::periodic()).with_force([2e-4, -1e-4, 5e-5])), None));
     let mut s = Setup::new(spec(channel(FaceBc::Outflow)).with_force([1e-4, 0.0, 0.0]));
     s.field = Some(random_field(ODD, 11, 3e-4));
@@ -304,6 +319,14 @@ fn step_sphere<B: Lbm>(b: &B) {
 
 fn step_moving_obstacles<B: Lbm>(b: &B) {
     one_step_of(b, "moving obstacles", Collision::Bgk);
+}
+
+fn step_interpolated_sphere<B: Lbm>(b: &B) {
+    one_step_of(b, "interpolated sphere", Collision::Bgk);
+}
+
+fn step_interpolated_moving<B: Lbm>(b: &B) {
+    one_step_of(b, "interpolated moving obstacles", Collision::Bgk);
 }
 
 fn step_uniform_force<B: Lbm>(b: &B) {
@@ -468,14 +491,23 @@ fn force_scale(s: &Setup, f: &[f32], k: usize) -> [f64; 3] {
             continue;
         }
         for q in 1..19 {
-            if let Source::BounceBack { velocity, obstacle } =
+            if let Source::BounceBack { velocity, obstacle, wall } =
                 pull_source(&geom, &s.spec.boundaries.faces, d.coords(c), D3Q19::E[q])
                 && obstacle as usize == k + 1
             {
                 let i = D3Q19::OPP[q];
                 let e = D3Q19::E[q];
                 let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
-                let dp = (2.0 * f[i * n + c] as f64 + 2.0 * D3Q19::W[q] * eu / D3Q19::CS2).abs();
+                let add = (2.0 * D3Q19::W[q] * eu / D3Q19::CS2).abs();
+                let fi = (f[i * n + c] as f64).abs();
+                // |sent| + |each term of what came back|.
+                let dp = match wall {
+                    Wall::At { delta, beyond } if delta < 0.5 => {
+                        fi + 2.0 * delta * fi + beyond.map_or(fi, |j| (1.0 - 2.0 * delta) * (f[i * n + j] as f64).abs()) + add
+                    }
+                    Wall::At { delta, .. } => fi + (fi + (2.0 * delta - 1.0) * (f[q * n + c] as f64).abs() + add) / (2.0 * delta),
+                    Wall::HalfWay => 2.0 * fi + add,
+                };
                 for a in 0..3 {
                     out[a] += (D3Q19::E[i][a] as f64).abs() * dp;
                 }
@@ -486,8 +518,22 @@ fn force_scale(s: &Setup, f: &[f32], k: usize) -> [f64; 3] {
 }
 
 fn obstacle_forces_match<B: Lbm>(b: &B) {
+    forces_with_walls(b, Walls::Staircase);
+}
+
+fn interpolated_obstacle_forces_match<B: Lbm>(b: &B) {
+    forces_with_walls(b, Walls::Interpolated);
+}
+
+fn forces_with_walls<B: Lbm>(b: &B, walls: Walls) {
     let mut s = Setup::new(spec(channel(FaceBc::Outflow)));
-    s.obstacles = vec![sphere([5.0, 6.0, 4.0], 2.4, [0.0; 3]), sphere([12.0, 5.0, 4.0], 2.0, [0.02, 0.01, -0.01])];
+    s.obstacles = vec![
+        sphere([5.0, 6.0, 4.0], 2.4, [0.0; 3]).with_walls(walls),
+        sphere([12.0, 5.0, 4.0], 2.0, [0.02, 0.01, -0.01]).with_walls(walls),
+    ];
+    if walls == Walls::Interpolated {
+        assert!(!s.geometry(0.0).links.is_empty(), "the set-up has interpolated links");
+    }
     let cpu = reference();
     let p = StepParams::from_spec(&s.spec);
     let (mut g, mut r) = (s.grid(b), s.grid(&cpu));
@@ -633,6 +679,14 @@ fn periodic_box_100_steps_other_models<B: Lbm>(b: &B) {
 }
 
 fn channel_sphere_200_steps<B: Lbm>(b: &B) {
+    channel_sphere_run(b, Walls::Staircase);
+}
+
+fn channel_interpolated_sphere_200_steps<B: Lbm>(b: &B) {
+    channel_sphere_run(b, Walls::Interpolated);
+}
+
+fn channel_sphere_run<B: Lbm>(b: &B, walls: Walls) {
     let spec = GridSpec::new(
         Dims::new(40, 17, 15),
         0.6,
@@ -645,15 +699,25 @@ fn channel_sphere_200_steps<B: Lbm>(b: &B) {
             .with(Face::ZMax, FaceBc::WALL),
     );
     let mut s = Setup::new(spec);
-    s.obstacles = vec![sphere([11.0, 8.0, 7.0], 3.5, [0.0; 3])];
+    s.obstacles = vec![sphere([11.0, 8.0, 7.0], 3.5, [0.0; 3]).with_walls(walls)];
     let (got, want) = run_both(b, &s, 200, StepParams::from_spec(&s.spec));
-    compare_reports("channel with sphere, 200 steps", &got, &want, run_tol(200));
+    compare_reports(&format!("channel with sphere ({walls:?} walls), 200 steps"), &got, &want, run_tol(200));
 }
 
 fn moving_sphere_run<B: Lbm>(b: &B) {
-    // The solver's moving-obstacle loop: re-voxelise, refill, step.
+    moving_sphere_with(b, Walls::Staircase);
+}
+
+fn moving_interpolated_sphere_run<B: Lbm>(b: &B) {
+    moving_sphere_with(b, Walls::Interpolated);
+}
+
+fn moving_sphere_with<B: Lbm>(b: &B, walls: Walls) {
+    // The solver's moving-obstacle loop: re-voxelise, refill, step. With
+    // interpolated walls the distances change every step even when the
+    // cells do not: the geometry is set whenever it changes at all.
     let mut s = Setup::new(GridSpec::new(Dims::new(30, 14, 12), 0.75, Boundaries::closed()));
-    s.obstacles = vec![sphere([8.0, 7.0, 6.0], 3.0, [0.05, 0.0, 0.0])];
+    s.obstacles = vec![sphere([8.0, 7.0, 6.0], 3.0, [0.05, 0.0, 0.0]).with_walls(walls)];
     let cpu = reference();
     let (mut g, mut r) = (s.grid(b), s.grid(&cpu));
     let p = StepParams::from_spec(&s.spec);
@@ -661,7 +725,7 @@ fn moving_sphere_run<B: Lbm>(b: &B) {
     let steps = 60;
     for t in 0..steps {
         let next = s.geometry(t as f64);
-        if next.kind != geom.kind {
+        if next != geom {
             let cells: Vec<(u32, [f64; 3])> = (0..next.kind.len())
                 .filter(|&i| geom.kind_at(i).is_solid() && !next.kind_at(i).is_solid())
                 .map(|i| (i as u32, geom.solid_velocity(i)))
@@ -675,7 +739,7 @@ fn moving_sphere_run<B: Lbm>(b: &B) {
         b.stream_collide(&mut g, &p).unwrap();
         cpu.stream_collide(&mut r, &p).unwrap();
     }
-    compare_reports("moving sphere, 60 steps", &report(b, &g), &report(&cpu, &r), run_tol(steps));
+    compare_reports(&format!("moving sphere ({walls:?} walls), 60 steps"), &report(b, &g), &report(&cpu, &r), run_tol(steps));
     let fg = b.obstacle_forces(&g, 1).unwrap()[0];
     let fc = cpu.obstacle_forces(&r, 1).unwrap()[0];
     for a in 0..3 {
@@ -719,12 +783,14 @@ macro_rules! conformance_suite {
         conformance_suite!(@tests $backend;
             rest_state_and_round_trip, step_periodic, step_walls, step_moving_lid, step_mixed_walls,
             step_inlet_outflow, step_pressure_outlet, step_sphere, step_moving_obstacles,
+            step_interpolated_sphere, step_interpolated_moving,
             step_uniform_force, step_force_field, step_force_differs_from_spec, step_trt_quarter,
             step_trt_three_sixteenths, step_regularized, pure_streaming,
             macroscopic_with_forces, diagnostics_match, diagnostics_non_finite, diagnostics_min_population_cell,
-            obstacle_forces_match,
+            obstacle_forces_match, interpolated_obstacle_forces_match,
             refill_uncovered_cells, refill_leaves_out_pending_neighbours, periodic_box_100_steps, periodic_box_100_steps_other_models,
-            channel_sphere_200_steps, moving_sphere_run,
+            channel_sphere_200_steps, channel_interpolated_sphere_200_steps, moving_sphere_run,
+            moving_interpolated_sphere_run,
             large_grid_split, rejects_bad_input, steps_with_changing_parameters,
         );
     };

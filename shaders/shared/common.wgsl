@@ -41,7 +41,8 @@ struct Params {
     spec_force: vec4<f32>,
     // TRT's omega- for this step's omega (rounded from f64 on the host).
     omega_minus: f32,
-    pad1: u32,
+    // Where the rows of wall distances start in `walls` (see below).
+    link_base: u32,
     pad2: u32,
     pad3: u32,
     faces: array<FaceBc, 6>,
@@ -66,7 +67,10 @@ const BC_PRESSURE: u32 = 4u;
 const BC_INTERFACE: u32 = 5u;
 
 // Wall table: one slot per face (0..6), then one per solid id (6 + id, id 0
-// for static wall cells). A slot holds Q Ladd terms and the velocity.
+// for static wall cells). A slot holds Q Ladd terms and the velocity. From
+// params.link_base on: one row of Q wall distances per fluid cell with
+// links into an obstacle with interpolated walls (-1: no such link), the
+// row number + 1 in bits 8..32 of the fluid cell's word (0: no row).
 const SLOT_STRIDE: u32 = 24u;
 const SLOT_VELOCITY: u32 = 19u;
 const FACE_SLOTS: u32 = 6u;
@@ -74,7 +78,8 @@ const FACE_SLOTS: u32 = 6u;
 const NONE: u32 = 0xffffffffu;
 
 @group(0) @binding(0) var<uniform> params: Params;
-// Per cell: kind in bits 0..8, solid id in bits 16..32.
+// Per cell: kind in bits 0..8; solid id in bits 16..32 of a solid cell,
+// wall-distance row + 1 in bits 8..32 of a fluid cell.
 @group(0) @binding(1) var<storage, read> cells: array<u32>;
 @group(0) @binding(2) var<storage, read> walls: array<f32>;
 

@@ -22,7 +22,7 @@ use crate::solver::{CheckState, SimState};
 /// First bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"LBMCKPT\0";
 /// The format this build writes and reads.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 /// A checkpoint's content.
 #[derive(Clone, Debug, PartialEq)]
@@ -149,6 +149,13 @@ fn put_geom(w: &mut Writer, g: &Geometry) {
     w.pod(&g.solid_id);
     let flat: Vec<f64> = g.velocity.iter().flatten().copied().collect();
     w.pod(&flat);
+    // Version 2: the interpolated-wall links.
+    let cells: Vec<u32> = g.links.iter().map(|l| l.cell).collect();
+    let e: Vec<u8> = g.links.iter().flat_map(|l| l.e.map(|v| v as u8)).collect();
+    let delta: Vec<f64> = g.links.iter().map(|l| l.delta).collect();
+    w.pod(&cells);
+    w.pod(&e);
+    w.pod(&delta);
 }
 
 fn get_geom(r: &mut Reader<'_>) -> Result<Geometry> {
@@ -161,7 +168,20 @@ fn get_geom(r: &mut Reader<'_>) -> Result<Geometry> {
         return Err(bad("a geometry's arrays do not match its dimensions"));
     }
     let velocity = flat.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
-    Ok(Geometry { dims, kind, solid_id, velocity })
+    let cells: Vec<u32> = r.pod()?;
+    let e: Vec<u8> = r.pod()?;
+    let delta: Vec<f64> = r.pod()?;
+    if e.len() != 3 * cells.len() || delta.len() != cells.len() || cells.iter().any(|&c| c as usize >= dims.cells()) {
+        return Err(bad("a geometry's wall links do not match"));
+    }
+    let links = (0..cells.len())
+        .map(|k| crate::geometry::WallLink {
+            cell: cells[k],
+            e: [e[3 * k] as i8, e[3 * k + 1] as i8, e[3 * k + 2] as i8],
+            delta: delta[k],
+        })
+        .collect();
+    Ok(Geometry { dims, kind, solid_id, velocity, links })
 }
 
 fn put_grid<R: Real>(w: &mut Writer, g: &GridState<R>) {

@@ -102,6 +102,7 @@ pub struct GpuGrid {
     pub(crate) params_written: Option<GridParams>,
     pub(crate) cells_buf: wgpu::Buffer,
     pub(crate) walls_buf: wgpu::Buffer,
+    /// Floats the wall buffer holds (its slots and wall-distance rows).
     pub(crate) wall_slots: usize,
     pub(crate) force: Vec<wgpu::Buffer>,
     pub(crate) has_field: bool,
@@ -171,9 +172,12 @@ impl GpuGrid {
         let params_buf = ctx.uniform("grid params", std::mem::size_of::<GridParams>() as u64);
         ctx.write(kind::PARAMS, &params_buf, 0, bytemuck::bytes_of(&params));
         let cells_buf = ctx.storage("cells", 4 * n as u64);
-        let (walls, wall_slots) = wall_table(spec, geom);
+        let (flags, walls, link_base) = geometry_tables(spec, geom);
+        let wall_slots = walls.len();
+        params.link_base = link_base;
+        ctx.write(kind::PARAMS, &params_buf, 0, bytemuck::bytes_of(&params));
         let walls_buf = ctx.storage("walls", 4 * walls.len() as u64);
-        ctx.write(kind::GEOMETRY, &cells_buf, 0, bytemuck::cast_slice(&cell_flags(geom)));
+        ctx.write(kind::GEOMETRY, &cells_buf, 0, bytemuck::cast_slice(&flags));
         ctx.write(kind::GEOMETRY, &walls_buf, 0, bytemuck::cast_slice(&walls));
         let force = dummy_force(ctx, per);
         let make = |name: &str| -> Vec<wgpu::Buffer> {
@@ -225,14 +229,19 @@ impl GpuGrid {
 
     /// Uploads a new geometry (flags and wall table).
     pub(crate) fn set_geometry(&mut self, ctx: &Context, geom: &Geometry) {
-        ctx.write(kind::GEOMETRY, &self.cells_buf, 0, bytemuck::cast_slice(&cell_flags(geom)));
-        let (walls, slots) = wall_table(&self.spec, geom);
-        if slots > self.wall_slots {
+        let (flags, walls, link_base) = geometry_tables(&self.spec, geom);
+        ctx.write(kind::GEOMETRY, &self.cells_buf, 0, bytemuck::cast_slice(&flags));
+        if walls.len() > self.wall_slots {
             self.walls_buf = ctx.storage("walls", 4 * walls.len() as u64);
-            self.wall_slots = slots;
+            self.wall_slots = walls.len();
             self.rebind_grid(ctx);
         }
         ctx.write(kind::GEOMETRY, &self.walls_buf, 0, bytemuck::cast_slice(&walls));
+        if self.params.link_base != link_base {
+            self.params.link_base = link_base;
+            ctx.write(kind::PARAMS, &self.params_buf, 0, bytemuck::bytes_of(&self.params));
+            self.params_written = Some(self.params);
+        }
         self.geom = geom.clone();
         self.geom_gen += 1;
     }
@@ -303,9 +312,34 @@ fn dummy_force(ctx: &Context, per: u32) -> Vec<wgpu::Buffer> {
     (0..FORCE.buffers(per)).map(|_| ctx.storage("no force field", 4)).collect()
 }
 
-/// Per cell: kind in bits 0..8, solid id in bits 16..32.
-fn cell_flags(geom: &Geometry) -> Vec<u32> {
-    geom.kind.iter().zip(&geom.solid_id).map(|(&k, &s)| k as u32 | (s as u32) << 16).collect()
+/// The cell words, the wall table with its rows of wall distances, and
+/// where the rows start: per cell the kind in bits 0..8, a solid cell's id
+/// in bits 16..32, a fluid cell's row + 1 in bits 8..32 (0: no row). A row
+/// holds the wall distance of each direction `q` whose link `-e_q` meets
+/// an obstacle with interpolated walls, -1 for the others.
+fn geometry_tables(spec: &GridSpec, geom: &Geometry) -> (Vec<u32>, Vec<f32>, u32) {
+    let mut flags: Vec<u32> = geom.kind.iter().zip(&geom.solid_id).map(|(&k, &s)| k as u32 | (s as u32) << 16).collect();
+    let (mut walls, _) = wall_table(spec, geom);
+    let base = walls.len() as u32;
+    let mut row = 0u32;
+    let mut k = 0;
+    while k < geom.links.len() {
+        let c = geom.links[k].cell as usize;
+        let start = walls.len();
+        walls.extend((0..D3Q19::Q).map(|q| geom.wall_delta(c, D3Q19::E[q]).map_or(-1.0, |d| d as f32)));
+        while k < geom.links.len() && geom.links[k].cell as usize == c {
+            k += 1;
+        }
+        if walls[start..].iter().all(|&d| d < 0.0) {
+            // Only links D3Q19 does not have (cube corners).
+            walls.truncate(start);
+            continue;
+        }
+        row += 1;
+        assert!(row < 1 << 24, "more than 2^24 cells next to interpolated walls");
+        flags[c] |= row << 8;
+    }
+    (flags, walls, base)
 }
 
 /// The wall table: per slot the Ladd terms `2 w_q (e_q . u_w) / c_s^2`

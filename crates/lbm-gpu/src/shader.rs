@@ -83,7 +83,7 @@ pub const STREAM_COLLIDE: ShaderFile = ShaderFile {
     path: "shaders/stream_collide.wgsl",
     text: include_str!("../../../shaders/stream_collide.wgsl"),
     fields: &[SRC, DST],
-    deps: &[],
+    deps: &[BOUNCE_SHARED],
 };
 /// `shaders/macroscopic.wgsl`.
 pub const MACROSCOPIC: ShaderFile = ShaderFile {
@@ -99,12 +99,20 @@ pub const DIAGNOSTICS: ShaderFile = ShaderFile {
     fields: &[SRC],
     deps: &[],
 };
+/// `shaders/shared/bounce.wgsl`: one link's bounce-back, half-way or
+/// interpolated. Not a stage: put in front of the stages that pull.
+pub const BOUNCE_SHARED: ShaderFile = ShaderFile {
+    path: "shaders/shared/bounce.wgsl",
+    text: include_str!("../../../shaders/shared/bounce.wgsl"),
+    fields: &[],
+    deps: &[],
+};
 /// `shaders/boundaries.wgsl`: obstacle forces and refill.
 pub const BOUNDARIES: ShaderFile = ShaderFile {
     path: "shaders/boundaries.wgsl",
     text: include_str!("../../../shaders/boundaries.wgsl"),
     fields: &[SRC, POP_RW],
-    deps: &[],
+    deps: &[BOUNCE_SHARED],
 };
 
 /// `shaders/shared/refine.wgsl`: the face buffer bindings of the refinement
@@ -121,7 +129,7 @@ pub const STREAM_COLLIDE_PATCH: ShaderFile = ShaderFile {
     path: "shaders/stream_collide_patch.wgsl",
     text: include_str!("../../../shaders/stream_collide_patch.wgsl"),
     fields: &[],
-    deps: &[REFINE_SHARED, STREAM_COLLIDE],
+    deps: &[REFINE_SHARED, BOUNCE_SHARED, STREAM_COLLIDE],
 };
 /// `shaders/refine_spatial.wgsl`: interpolation of pulled source populations
 /// over the host's `mode_stencil` stencils (trilinear, eq. 2, or tri-quadratic).
@@ -129,7 +137,7 @@ pub const REFINE_SPATIAL: ShaderFile = ShaderFile {
     path: "shaders/refine_spatial.wgsl",
     text: include_str!("../../../shaders/refine_spatial.wgsl"),
     fields: &[SRC],
-    deps: &[REFINE_SHARED],
+    deps: &[REFINE_SHARED, BOUNCE_SHARED],
 };
 /// `shaders/refine_temporal.wgsl`: linear interpolation between two face buffers (eq. 1).
 pub const REFINE_TEMPORAL: ShaderFile = ShaderFile {
@@ -150,7 +158,7 @@ pub const REFINE_FILL: ShaderFile = ShaderFile {
     path: "shaders/refine_fill.wgsl",
     text: include_str!("../../../shaders/refine_fill.wgsl"),
     fields: &[DST],
-    deps: &[REFINE_SHARED, STREAM_COLLIDE],
+    deps: &[REFINE_SHARED, BOUNCE_SHARED, STREAM_COLLIDE],
 };
 /// `shaders/refine_shift.wgsl`: moves a patch's data by whole cells.
 pub const REFINE_SHIFT: ShaderFile = ShaderFile {

@@ -62,8 +62,11 @@ pub struct GridParams {
     /// TRT's `omega-` for the step's `omega` ([`Collision::omega_minus`],
     /// in f64 and rounded, as the CPU does); unused by the other operators.
     pub omega_minus: f32,
+    /// Where the rows of interpolated-wall distances start in the wall
+    /// table (floats), `LINK_BASE` in common.wgsl's terms.
+    pub link_base: u32,
     /// Padding to 16 bytes.
-    pub pad1: [u32; 3],
+    pub pad1: [u32; 2],
     /// Faces in `Face` order.
     pub faces: [FaceParams; 6],
 }

@@ -4,14 +4,17 @@
 
 use super::CpuGrid;
 use crate::backend::feq_shifted;
-use crate::geometry::{Geometry, Source, pull_source};
+use crate::geometry::{Bouzidi, Geometry, Source, Wall, pull_source};
 use crate::grid::{CellKind, Face, FaceBc, GridSpec};
 use crate::lattice::Lattice;
 use crate::real::Real;
 
 /// A bounce-back link: population `q` of the cell at `x` in its row comes
-/// back from the wall as `f*_opp(q)(cell) + add` (Ladd's moving-wall term,
-/// `add = 2 w_q rho_0 (e_q . u_w) / c_s^2` with `rho_0 = 1`).
+/// back from the wall as `f*_opp(q)(cell) + add` half-way (Ladd's
+/// moving-wall term, `add = 2 w_q rho_0 (e_q . u_w) / c_s^2` with
+/// `rho_0 = 1`), or as `own f*_opp(q)(cell) + other src[second] + add`
+/// for an interpolated wall ([`crate::geometry::Bouzidi`]; `add` already
+/// scaled, `second` the population's index in the source buffer).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Link<R> {
     /// x coordinate in the row.
@@ -22,6 +25,25 @@ pub struct Link<R> {
     pub obstacle: u16,
     /// Moving-wall term.
     pub add: R,
+    /// Weight of `f*_opp(q)(cell)`: 1 half-way.
+    pub own: R,
+    /// Weight of the second population: 0 half-way.
+    pub other: R,
+    /// Index `j n + cell` of the second population in the source buffer.
+    pub second: u32,
+}
+
+impl<R: Real> Link<R> {
+    /// The bounced-back value from `own_value = f*_opp(q)(cell)` and the
+    /// source buffer (half-way links read nothing else, as before).
+    #[inline(always)]
+    pub fn value(&self, own_value: R, src: &[R]) -> R {
+        if self.other == R::zero() && self.own == R::one() {
+            own_value + self.add
+        } else {
+            self.own * own_value + self.other * src[self.second as usize] + self.add
+        }
+    }
 }
 
 /// What happens to a cell after collision, beside the plain BGK update.
@@ -82,12 +104,34 @@ impl<R: Real> BoundaryTables<R> {
                         continue;
                     }
                     for q in 1..L::Q {
-                        if let Source::BounceBack { velocity, obstacle } = pull_source(geom, faces, [x, y, z], L::E[q])
+                        if let Source::BounceBack { velocity, obstacle, wall } =
+                            pull_source(geom, faces, [x, y, z], L::E[q])
                         {
                             let e = L::E[q];
                             let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
-                            let add = R::from_f64(2.0 * L::W[q] * eu / L::CS2);
-                            t.links.push(Link { x: x as u32, q: q as u8, obstacle, add });
+                            let add = 2.0 * L::W[q] * eu / L::CS2;
+                            let n = d.cells();
+                            let (own, other, second, scale) = match wall {
+                                Wall::HalfWay => (1.0, 0.0, 0, 1.0),
+                                Wall::At { delta, beyond } => {
+                                    let b = Bouzidi::new(delta, beyond.is_some());
+                                    let second = match (b.same_cell, beyond) {
+                                        (true, _) => q * n + c,
+                                        (false, Some(j)) => L::OPP[q] * n + j,
+                                        (false, None) => 0,
+                                    };
+                                    (b.own, b.other, second as u32, b.add_scale)
+                                }
+                            };
+                            t.links.push(Link {
+                                x: x as u32,
+                                q: q as u8,
+                                obstacle,
+                                add: R::from_f64(scale * add),
+                                own: R::from_f64(own),
+                                other: R::from_f64(other),
+                                second,
+                            });
                         }
                     }
                 }
@@ -125,7 +169,8 @@ fn face_of(spec: &GridSpec, c: [usize; 3]) -> impl Iterator<Item = Face> + '_ {
 
 /// Momentum exchange over the bounce-back links of the last step: the
 /// population `f*_i` sent into the wall and the one returned both carry
-/// momentum, `dP = e_i (2 f*_i + add)` with `i = opp(q)`.
+/// momentum, `dP = e_i (f*_i + returned)` with `i = opp(q)` (half-way:
+/// `returned = f*_i + add`).
 pub(crate) fn obstacle_forces<L: Lattice, R: Real>(grid: &CpuGrid<R>, n: usize) -> Vec<[f64; 3]> {
     link_forces::<L, R>(grid, n, &[], 1.0)
 }
@@ -169,8 +214,11 @@ fn link_forces<L: Lattice, R: Real>(
                 }
             }
             let i = L::OPP[l.q as usize];
-            // Stored values are shifted by w_i: add it back.
-            let dp = 2.0 * (prev[i * cells + c].to_f64() + rest * L::W[i]) + l.add.to_f64();
+            // Sent f*_i(c), got back the link's value; stored values are
+            // shifted by w_i: add it back to each.
+            let sent = prev[i * cells + c];
+            let got = l.value(sent, prev);
+            let dp = sent.to_f64() + got.to_f64() + 2.0 * rest * L::W[i];
             let e = L::E[i];
             let o = &mut out[l.obstacle as usize - 1];
             for a in 0..3 {

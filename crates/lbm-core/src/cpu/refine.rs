@@ -8,7 +8,7 @@ use super::stream_collide::{self, InterfaceIn};
 use super::{CpuBackend, CpuGrid};
 use crate::backend::{StepParams, feq_shifted};
 use crate::error::{LbmError, Result};
-use crate::geometry::{Source, pull_source};
+use crate::geometry::{Bouzidi, Source, Wall, pull_source};
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 use crate::refine::{
@@ -37,13 +37,39 @@ struct SpatialCache<R> {
     key: (u64, InterpMode, bool),
     /// Per node: up to [`STENCIL_LEN`] (index into `cells`, weight); `None`: no fluid neighbour.
     stencils: Vec<Option<[(u32, R); STENCIL_LEN]>>,
-    /// Per cell and direction: the pre-collision value is `buf[offset] + add`
-    /// (a plain pull, or a bounce-back with Ladd's term).
-    pulls: Vec<[(u32, R); MAX_Q]>,
+    /// Per cell and direction: how the pre-collision value is read (a
+    /// plain pull, or a bounce-back with Ladd's term, half-way or interpolated).
+    pulls: Vec<[Pull<R>; MAX_Q]>,
     /// Filtered moments: per gathered cell, the cells (indices into the
     /// gathered list) whose non-equilibrium parts it averages; empty for
     /// cells that are only neighbours.
     filter: Vec<Vec<u32>>,
+}
+
+/// One pre-collision read: `own * buf[at] + other * buf[second] + add`
+/// (`own = 1`, `other = 0` for a plain pull or a half-way bounce-back,
+/// which read only `buf[at]`).
+#[derive(Clone, Copy, Debug, Default)]
+struct Pull<R> {
+    at: u32,
+    add: R,
+    own: R,
+    other: R,
+    second: u32,
+}
+
+impl<R: Real> Pull<R> {
+    fn plain(at: usize, add: R) -> Self {
+        Self { at: at as u32, add, own: R::one(), other: R::zero(), second: 0 }
+    }
+    #[inline]
+    fn read(&self, buf: &[R]) -> R {
+        if self.other == R::zero() && self.own == R::one() {
+            buf[self.at as usize] + self.add
+        } else {
+            self.own * buf[self.at as usize] + self.other * buf[self.second as usize] + self.add
+        }
+    }
 }
 
 impl<R: Real> SpatialCache<R> {
@@ -90,17 +116,36 @@ impl<R: Real> SpatialCache<R> {
             .map(|&c| {
                 std::array::from_fn(|q| {
                     if q >= L::Q {
-                        return (0, R::zero());
+                        return Pull::plain(0, R::zero());
                     }
                     if stored {
-                        return ((q * n + c) as u32, R::zero());
+                        return Pull::plain(q * n + c, R::zero());
                     }
                     match pull_source(&coarse.geom, faces, coarse.spec.dims.coords(c), L::E[q]) {
-                        Source::Cell(s) => ((q * n + s) as u32, R::zero()),
-                        Source::BounceBack { velocity, .. } => {
+                        Source::Cell(s) => Pull::plain(q * n + s, R::zero()),
+                        Source::BounceBack { velocity, wall, .. } => {
                             let e = L::E[q];
                             let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
-                            ((L::OPP[q] * n + c) as u32, R::from_f64(2.0 * L::W[q] * eu / L::CS2))
+                            let add = 2.0 * L::W[q] * eu / L::CS2;
+                            let own = L::OPP[q] * n + c;
+                            match wall {
+                                Wall::HalfWay => Pull::plain(own, R::from_f64(add)),
+                                Wall::At { delta, beyond } => {
+                                    let b = Bouzidi::new(delta, beyond.is_some());
+                                    let second = match (b.same_cell, beyond) {
+                                        (true, _) => q * n + c,
+                                        (false, Some(j)) => L::OPP[q] * n + j,
+                                        (false, None) => 0,
+                                    };
+                                    Pull {
+                                        at: own as u32,
+                                        add: R::from_f64(b.add_scale * add),
+                                        own: R::from_f64(b.own),
+                                        other: R::from_f64(b.other),
+                                        second: second as u32,
+                                    }
+                                }
+                            }
                         }
                     }
                 })
@@ -182,7 +227,7 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
             let pre: Vec<[R; MAX_Q]> = cache
                 .pulls
                 .par_iter()
-                .map(|p| std::array::from_fn(|q| if q < L::Q { buf[p[q].0 as usize] + p[q].1 } else { R::zero() }))
+                .map(|p| std::array::from_fn(|q| if q < L::Q { p[q].read(buf) } else { R::zero() }))
                 .collect();
             // Moment modes: each cell's rho - 1, u and f - f^eq, once.
             let cell_moments: Vec<(R, [R; 3], [R; MAX_Q])> = if mode == InterpMode::Populations {

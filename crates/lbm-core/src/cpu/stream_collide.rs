@@ -204,10 +204,11 @@ fn gathered_row<L: Lattice, R: Real>(
             }
         }
     }
-    // Bounce-back (Ladd's moving-wall form): f_q(x) = f*_opp(q)(x) + add.
+    // Bounce-back (Ladd's moving-wall form): f_q(x) = f*_opp(q)(x) + add,
+    // or the interpolated wall's blend.
     for l in t.links {
         let (q, x) = (l.q as usize, l.x as usize);
-        rows[q * nx + x] = ctx.src[L::OPP[q] * ctx.n + t.base + x] + l.add;
+        rows[q * nx + x] = l.value(ctx.src[L::OPP[q] * ctx.n + t.base + x], ctx.src);
     }
     // Patch interface nodes: pre-collision populations from the face buffer.
     if let Some(i) = iface {
@@ -261,11 +262,12 @@ fn gathered_chunk<L: Lattice, R: Real>(
             let sx = wrap(x as i64 - L::E[q][0] as i64, ctx.nx, ctx.per_x);
             f[q][j] = ctx.src[t.srow[q] + sx];
         }
-        // Bounce-back (Ladd's moving-wall form): f_q(x) = f*_opp(q)(x) + add.
+        // Bounce-back (Ladd's moving-wall form): f_q(x) = f*_opp(q)(x) + add,
+        // or the interpolated wall's blend.
         let lo = t.links.partition_point(|l| (l.x as usize) < x);
         for l in t.links[lo..].iter().take_while(|l| l.x as usize == x) {
             let q = l.q as usize;
-            f[q][j] = ctx.src[L::OPP[q] * ctx.n + t.base + x] + l.add;
+            f[q][j] = l.value(ctx.src[L::OPP[q] * ctx.n + t.base + x], ctx.src);
         }
         // Patch interface node: pre-collision populations from the face buffer.
         if let Some(i) = iface {

@@ -37,7 +37,20 @@ pub enum Motion {
     Path(Arc<[Waypoint]>),
 }
 
-/// A solid body in the flow: a shape and its motion.
+/// How the links from fluid cells into an obstacle are bounced back.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Walls {
+    /// Half-way bounce-back: the wall is taken midway along every link,
+    /// whatever the shape (a staircase; first order on curved walls).
+    #[default]
+    Staircase,
+    /// Bouzidi, Firdaouss and Lallemand's (2001) linear interpolated
+    /// bounce-back, with the wall's distance along each link from the exact
+    /// shape ([`Geometry::wall_delta`]); second order.
+    Interpolated,
+}
+
+/// A solid body in the flow: a shape, its motion and its wall rule.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Obstacle {
     /// Shape at time 0 before any displacement (for a path: where the
@@ -45,20 +58,26 @@ pub struct Obstacle {
     pub shape: Shape,
     /// Motion.
     pub motion: Motion,
+    /// Wall rule (default staircase).
+    pub walls: Walls,
 }
 
 impl Obstacle {
     /// A static obstacle.
     pub fn fixed(shape: Shape) -> Self {
-        Self { shape, motion: Motion::Constant([0.0; 3]) }
+        Self { shape, motion: Motion::Constant([0.0; 3]), walls: Walls::Staircase }
     }
     /// An obstacle moving at constant `velocity`.
     pub fn moving(shape: Shape, velocity: [f64; 3]) -> Self {
-        Self { shape, motion: Motion::Constant(velocity) }
+        Self { shape, motion: Motion::Constant(velocity), walls: Walls::Staircase }
     }
     /// An obstacle following `waypoints` (checked by [`validate_obstacles`]).
     pub fn along(shape: Shape, waypoints: Vec<Waypoint>) -> Self {
-        Self { shape, motion: Motion::Path(waypoints.into()) }
+        Self { shape, motion: Motion::Path(waypoints.into()), walls: Walls::Staircase }
+    }
+    /// The same obstacle with the wall rule `walls`.
+    pub fn with_walls(self, walls: Walls) -> Self {
+        Self { walls, ..self }
     }
     /// True if it ever moves.
     pub fn is_moving(&self) -> bool {
@@ -186,13 +205,53 @@ pub struct Geometry {
     pub solid_id: Vec<u16>,
     /// Velocity of obstacle `k` at `velocity[k]`, lattice units.
     pub velocity: Vec<[f64; 3]>,
+    /// The links from fluid cells into obstacles with interpolated walls,
+    /// sorted by cell: where the wall cuts each ([`Geometry::wall_delta`]).
+    pub links: Vec<WallLink>,
+}
+
+/// A link from a fluid cell to a solid neighbour of an obstacle with
+/// interpolated walls: the solid node is at `cell - e` (`e` one of the 26
+/// neighbour offsets, so every lattice finds its links), and the surface
+/// cuts the link at `delta` of its length from the fluid node, `0 <= delta <= 1`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WallLink {
+    /// The fluid cell.
+    pub cell: u32,
+    /// Lattice offset from the solid node to the fluid cell.
+    pub e: [i8; 3],
+    /// Fraction of the link from the fluid node to the wall.
+    pub delta: f64,
+}
+
+/// How a bounce-back link's wall lies.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Wall {
+    /// Midway along the link (half-way bounce-back).
+    HalfWay,
+    /// At `delta` of the link from the fluid node (interpolated
+    /// bounce-back); `beyond` is the fluid cell on the far side of the fluid
+    /// node from the wall (`cell + e_q`, inside the grid without wrapping),
+    /// if there is one.
+    At {
+        /// Fraction of the link from the fluid node to the wall.
+        delta: f64,
+        /// The next fluid cell away from the wall.
+        beyond: Option<usize>,
+    },
 }
 
 impl Geometry {
     /// All fluid, with inlet/outlet nodes on the faces that have them.
     pub fn from_faces(spec: &GridSpec) -> Self {
         let dims = spec.dims;
-        let mut g = Self { dims, kind: vec![0; dims.cells()], solid_id: vec![0; dims.cells()], velocity: vec![] };
+        let mut g = Self {
+            dims,
+            kind: vec![0; dims.cells()],
+            solid_id: vec![0; dims.cells()],
+            velocity: vec![],
+            links: vec![],
+        };
         for f in Face::ALL {
             let k = match spec.boundaries.get(f) {
                 FaceBc::Inlet { .. } => CellKind::Inlet,
@@ -227,7 +286,76 @@ impl Geometry {
                 s => g.paint(spec, &s.translated(o.offset_at(t)), k),
             }
         }
+        g.find_wall_links(spec, obstacles, t);
         g
+    }
+
+    /// Where the surface cuts each link from a fluid cell into an obstacle
+    /// with interpolated walls: a ray from the fluid node towards the solid
+    /// one, on the exact shape. Only cells near such obstacles are visited.
+    fn find_wall_links(&mut self, spec: &GridSpec, obstacles: &[Obstacle], t: f64) {
+        self.links.clear();
+        let interp: Vec<usize> = (0..obstacles.len()).filter(|&k| obstacles[k].walls == Walls::Interpolated).collect();
+        if interp.is_empty() {
+            return;
+        }
+        let offsets: Vec<[f64; 3]> = obstacles.iter().map(|o| o.offset_at(t)).collect();
+        let dims = self.dims;
+        let n = dims.arr();
+        let mut cells: Vec<usize> = Vec::new();
+        for &k in &interp {
+            let (lo, hi) = obstacles[k].shape.bounds();
+            let pad = [spec.spacing; 3];
+            let r = node_range(spec, vec3::sub(lo, pad), vec3::add(hi, pad), offsets[k]);
+            for z in r[2].0..=r[2].1 {
+                for y in r[1].0..=r[1].1 {
+                    for x in r[0].0..=r[0].1 {
+                        cells.push(dims.idx(x, y, z));
+                    }
+                }
+            }
+        }
+        cells.sort_unstable();
+        cells.dedup();
+        for c in cells {
+            if self.kind_at(c).is_solid() {
+                continue;
+            }
+            let p = dims.coords(c);
+            for e in NEIGHBOURS {
+                let s: [i64; 3] = std::array::from_fn(|a| p[a] as i64 - e[a] as i64);
+                if (0..3).any(|a| s[a] < 0 || s[a] >= n[a] as i64) {
+                    continue;
+                }
+                let si = dims.idx(s[0] as usize, s[1] as usize, s[2] as usize);
+                let id = self.solid_id[si] as usize;
+                if id == 0 || obstacles[id - 1].walls != Walls::Interpolated || !self.kind_at(si).is_solid() {
+                    continue;
+                }
+                let k = id - 1;
+                // In the shape's own frame: the node moved back by the offset.
+                let node: [f64; 3] = std::array::from_fn(|a| spec.origin[a] + spec.spacing * p[a] as f64 - offsets[k][a]);
+                let len = spec.spacing * ((e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) as f64).sqrt();
+                let dir = [-e[0] as f64 * spec.spacing / len, -e[1] as f64 * spec.spacing / len, -e[2] as f64 * spec.spacing / len];
+                // The segment leaves the (outside) fluid node and ends in the
+                // solid one, so it crosses the surface; if round-off hides the
+                // crossing, the link keeps the half-way wall.
+                let delta = match obstacles[k].shape.ray_hit(node, dir) {
+                    Some((t, _)) if t <= len * (1.0 + 1e-9) => (t / len).clamp(0.0, 1.0),
+                    _ => 0.5,
+                };
+                self.links.push(WallLink { cell: c as u32, e, delta });
+            }
+        }
+    }
+
+    /// Where the wall cuts the link from fluid cell `c` to the solid node
+    /// at `c - e`, as a fraction of the link from `c`, if that solid node
+    /// belongs to an obstacle with interpolated walls.
+    pub fn wall_delta(&self, c: usize, e: [i32; 3]) -> Option<f64> {
+        let lo = self.links.partition_point(|l| (l.cell as usize) < c);
+        let e8 = e.map(|v| v as i8);
+        self.links[lo..].iter().take_while(|l| l.cell as usize == c).find(|l| l.e == e8).map(|l| l.delta)
     }
 
     /// Marks the nodes inside `shape` as solid cells of obstacle `k`.
@@ -326,18 +454,38 @@ fn node_range(spec: &GridSpec, lo: [f64; 3], hi: [f64; 3], offset: [f64; 3]) -> 
     })
 }
 
+/// The 26 neighbour offsets of a node (every lattice's directions but rest
+/// are among them).
+const NEIGHBOURS: [[i8; 3]; 26] = {
+    let mut out = [[0i8; 3]; 26];
+    let mut k = 0;
+    let mut i = 0;
+    while i < 27 {
+        let e = [(i % 3) as i8 - 1, (i / 3 % 3) as i8 - 1, (i / 9) as i8 - 1];
+        if !(e[0] == 0 && e[1] == 0 && e[2] == 0) {
+            out[k] = e;
+            k += 1;
+        }
+        i += 1;
+    }
+    out
+};
+
 /// Where the population `q` of a fluid cell comes from in a pull step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Source {
     /// Streamed from this cell index (periodic wrap and zero-gradient clamp applied).
     Cell(usize),
     /// Bounced back at a wall or solid moving with `velocity`; `obstacle` is
-    /// `k + 1` for obstacle `k`, 0 for domain walls and static wall cells.
+    /// `k + 1` for obstacle `k`, 0 for domain walls and static wall cells;
+    /// `wall` says where along the link the wall lies.
     BounceBack {
         /// Wall velocity.
         velocity: [f64; 3],
         /// Obstacle id (0: not an obstacle).
         obstacle: u16,
+        /// Half-way or interpolated.
+        wall: Wall,
     },
 }
 
@@ -367,13 +515,72 @@ pub fn pull_source(geom: &Geometry, faces: &[FaceBc; 6], c: [usize; 3], e: [i32;
         };
     }
     if let Some(velocity) = wall {
-        return Source::BounceBack { velocity, obstacle: 0 };
+        return Source::BounceBack { velocity, obstacle: 0, wall: Wall::HalfWay };
     }
     let i = geom.dims.idx(s[0], s[1], s[2]);
     if geom.kind_at(i).is_solid() {
-        Source::BounceBack { velocity: geom.solid_velocity(i), obstacle: geom.solid_id[i] }
+        let here = geom.dims.idx(c[0], c[1], c[2]);
+        let wall = match geom.links.is_empty() {
+            true => Wall::HalfWay,
+            false => match geom.wall_delta(here, e) {
+                Some(delta) => {
+                    // The cell beyond: c + e, inside the grid (no wrap) and fluid.
+                    let b: [i64; 3] = std::array::from_fn(|a| c[a] as i64 + e[a] as i64);
+                    let inside = (0..3).all(|a| b[a] >= 0 && b[a] < n[a] as i64);
+                    let beyond = inside
+                        .then(|| geom.dims.idx(b[0] as usize, b[1] as usize, b[2] as usize))
+                        .filter(|&j| !geom.kind_at(j).is_solid());
+                    Wall::At { delta, beyond }
+                }
+                None => Wall::HalfWay,
+            },
+        };
+        Source::BounceBack { velocity: geom.solid_velocity(i), obstacle: geom.solid_id[i], wall }
     } else {
         Source::Cell(i)
+    }
+}
+
+/// Bouzidi, Firdaouss and Lallemand's linear interpolated bounce-back as
+/// weights: the population `q` of a fluid cell whose link `-e_q` meets the
+/// wall at `delta` is
+/// `own * f*_opp(q)(cell) + other * f*_j(other cell) + add_scale * add`
+/// with `add` Ladd's moving-wall term and, for `delta < 1/2`,
+/// `j = opp(q)` at the cell beyond (`c + e_q`), else `j = q` at the cell
+/// itself:
+///
+/// - `delta < 1/2`: `2 delta f*_opp(c) + (1 - 2 delta) f*_opp(c + e_q) + add`;
+/// - `delta >= 1/2`: `(f*_opp(c) + (2 delta - 1) f*_q(c) + add) / (2 delta)`.
+///
+/// Both are half-way bounce-back at `delta = 1/2`. Without a cell beyond
+/// (a gap one cell wide) the link keeps the plain bounce-back value
+/// `f*_opp(c) + add`. The weights sum to 1, so the rule acts alike on
+/// populations stored shifted by the weights.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bouzidi {
+    /// Weight of `f*_opp(q)` at the cell.
+    pub own: f64,
+    /// Weight of the second population.
+    pub other: f64,
+    /// The second population is `f*_q` of the cell itself (else `f*_opp(q)` beyond).
+    pub same_cell: bool,
+    /// Factor on Ladd's term.
+    pub add_scale: f64,
+}
+
+impl Bouzidi {
+    /// The weights for a wall at `delta` with or without a fluid cell beyond.
+    pub fn new(delta: f64, has_beyond: bool) -> Self {
+        if delta < 0.5 {
+            if has_beyond {
+                Self { own: 2.0 * delta, other: 1.0 - 2.0 * delta, same_cell: false, add_scale: 1.0 }
+            } else {
+                Self { own: 1.0, other: 0.0, same_cell: false, add_scale: 1.0 }
+            }
+        } else {
+            let inv = 1.0 / (2.0 * delta);
+            Self { own: inv, other: (2.0 * delta - 1.0) * inv, same_cell: true, add_scale: inv }
+        }
     }
 }
 

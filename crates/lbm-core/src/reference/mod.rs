@@ -27,7 +27,7 @@ pub use refine::{RefFace, rescale_node};
 
 use crate::backend::{Backend, CellBox, Diagnostics, GridState, MacroFields, StepParams, feq};
 use crate::error::{LbmError, Result, invalid};
-use crate::geometry::{Geometry, Source, pull_source};
+use crate::geometry::{Geometry, Source, Wall, pull_source};
 use crate::grid::{CellKind, Collision, Face, FaceBc, GridSpec};
 use crate::lattice::Lattice;
 use crate::real::Real;
@@ -203,12 +203,26 @@ fn after_collision<L: Lattice>(spec: &GridSpec, geom: &Geometry, c: usize, rho: 
 
 /// The pre-collision value of direction `q` at cell `c` pulled from `src`:
 /// from the neighbour `c - e_q`, or bounced back from a wall or obstacle
-/// with Ladd's moving-wall term `2 w_q (e_q . u_w) / c_s^2`.
+/// with Ladd's moving-wall term `2 w_q (e_q . u_w) / c_s^2`: half-way, or
+/// for a wall at `delta` of the link Bouzidi, Firdaouss and Lallemand's
+/// linear interpolation (2001, their eqs. 5-6 with the moving-wall term):
+/// `2 d f*_i(c) + (1 - 2 d) f*_i(c + e_q) + add` for `d < 1/2` (no cell
+/// beyond: `f*_i(c) + add`), `(f*_i(c) + (2 d - 1) f*_q(c) + add) / (2 d)`
+/// for `d >= 1/2`, with `i = opp q`.
 fn pull<L: Lattice>(spec: &GridSpec, geom: &Geometry, src: &[f64], c: usize, q: usize) -> f64 {
     match pull_source(geom, &spec.boundaries.faces, spec.dims.coords(c), L::E[q]) {
         Source::Cell(s) => src[s * L::Q + q],
-        Source::BounceBack { velocity, .. } => {
-            src[c * L::Q + L::OPP[q]] + 2.0 * L::W[q] * dot(e_of::<L>(q), velocity) / L::CS2
+        Source::BounceBack { velocity, wall, .. } => {
+            let i = L::OPP[q];
+            let add = 2.0 * L::W[q] * dot(e_of::<L>(q), velocity) / L::CS2;
+            match wall {
+                Wall::HalfWay => src[c * L::Q + i] + add,
+                Wall::At { delta: d, beyond } if d < 0.5 => match beyond {
+                    Some(b) => 2.0 * d * src[c * L::Q + i] + (1.0 - 2.0 * d) * src[b * L::Q + i] + add,
+                    None => src[c * L::Q + i] + add,
+                },
+                Wall::At { delta: d, .. } => (src[c * L::Q + i] + (2.0 * d - 1.0) * src[c * L::Q + q] + add) / (2.0 * d),
+            }
         }
     }
 }
@@ -445,8 +459,9 @@ impl<L: Lattice, R: Real> Backend for ReferenceBackend<L, R> {
 
 /// Momentum exchange on the bounce-back links of the last step: a link from
 /// fluid cell `c` in direction `q` into obstacle `k` sent `f*_i(c)`
-/// (`i = opp q`, read in the buffer the step read) and got back
-/// `f*_i(c) + add`, so the obstacle took `e_i (2 f*_i + add)`. Without
+/// (`i = opp q`, read in the buffer the step read) and got back what the
+/// pull gave (`f*_i(c) + add` half-way, the interpolation otherwise), so
+/// the obstacle took `e_i (f*_i + got)`. Without
 /// `with_rest` the rest state's part `2 w_i e_i` is left out (gauge form),
 /// and links whose fluid cell lies in an `exclude` box are skipped.
 fn link_forces<L: Lattice>(grid: &RefGrid, n: usize, exclude: &[CellBox], with_rest: bool) -> Vec<[f64; 3]> {
@@ -459,18 +474,18 @@ fn link_forces<L: Lattice>(grid: &RefGrid, n: usize, exclude: &[CellBox], with_r
             continue;
         }
         for q in 1..L::Q {
-            let Source::BounceBack { velocity, obstacle } =
-                pull_source(&grid.geom, &grid.spec.boundaries.faces, p, L::E[q])
+            let Source::BounceBack { obstacle, .. } = pull_source(&grid.geom, &grid.spec.boundaries.faces, p, L::E[q])
             else {
                 continue;
             };
             if obstacle == 0 || obstacle as usize > n {
                 continue;
             }
+            // Sent f*_i(c), got back what the pull gives (half-way or interpolated).
             let i = L::OPP[q];
-            let add = 2.0 * L::W[q] * dot(e_of::<L>(q), velocity) / L::CS2;
-            let sent = prev[c * L::Q + i] - if with_rest { 0.0 } else { L::W[i] };
-            let dp = 2.0 * sent + add;
+            let rest = if with_rest { 0.0 } else { L::W[i] };
+            let got = pull::<L>(&grid.spec, &grid.geom, prev, c, q);
+            let dp = (prev[c * L::Q + i] - rest) + (got - rest);
             let e = e_of::<L>(i);
             for a in 0..3 {
                 out[obstacle as usize - 1][a] += e[a] * dp;

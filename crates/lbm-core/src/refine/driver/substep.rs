@@ -43,6 +43,10 @@ pub(super) fn fine_geometry(
             g.kind[c as usize] = CellKind::Wall as u8;
         }
     }
+    // Links of cells just made solid are never read; drop them.
+    let kind = std::mem::take(&mut g.kind);
+    g.links.retain(|l| !CellKind::from_u8(kind[l.cell as usize]).is_solid());
+    g.kind = kind;
     g
 }
 
@@ -208,8 +212,25 @@ pub fn restrict_layout(parent: &GridSpec, parent_geom: &Geometry, fine: &GridSpe
 pub(super) fn shifted_geometry(g: &Geometry, by: [i64; 3]) -> Geometry {
     let d = g.dims;
     let n = d.arr();
-    let mut out =
-        Geometry { dims: d, kind: vec![0; d.cells()], solid_id: vec![0; d.cells()], velocity: g.velocity.clone() };
+    let mut out = Geometry {
+        dims: d,
+        kind: vec![0; d.cells()],
+        solid_id: vec![0; d.cells()],
+        velocity: g.velocity.clone(),
+        links: vec![],
+    };
+    // Links move with their cells (a uniform shift keeps them sorted).
+    out.links = g
+        .links
+        .iter()
+        .filter_map(|l| {
+            let x = d.coords(l.cell as usize);
+            let t: [i64; 3] = std::array::from_fn(|a| x[a] as i64 - by[a]);
+            (0..3)
+                .all(|a| t[a] >= 0 && t[a] < n[a] as i64)
+                .then(|| crate::geometry::WallLink { cell: d.idx(t[0] as usize, t[1] as usize, t[2] as usize) as u32, ..*l })
+        })
+        .collect();
     for c in 0..d.cells() {
         let x = d.coords(c);
         let s: [i64; 3] = std::array::from_fn(|a| x[a] as i64 + by[a]);

@@ -1,0 +1,37 @@
+// Bounce-back of one link (twin of lbm-core's `Link::value` in
+// cpu/boundaries.rs and the reference's `pull`): half-way with Ladd's
+// moving-wall term, or Bouzidi, Firdaouss and Lallemand's linear
+// interpolation when the fluid cell has a row of wall distances
+// (common.wgsl's wall table). Put in front of the stages that pull
+// populations: stream_collide, refine_spatial, boundaries.
+
+// The population q of fluid cell c at p bounced back from wall slot `slot`
+// (`pull_source` gave it): with i = OPP[q] and add Ladd's term,
+//   half-way          f*_i(c) + add
+//   d < 1/2           2 d f*_i(c) + (1 - 2 d) f*_i(c + e_q) + add
+//                     (f*_i(c) + add without a fluid cell c + e_q in the grid)
+//   d >= 1/2          (f*_i(c) + (2 d - 1) f*_q(c) + add) / (2 d)
+fn bounce_back(q: u32, c: u32, p: vec3<u32>, slot: u32) -> f32 {
+    let own = src_load(OPP[q], c);
+    let add = wall_add(slot, q);
+    let row = cells[c] >> 8u;
+    if (row == 0u) {
+        return own + add;
+    }
+    let d = walls[params.link_base + (row - 1u) * Q + q];
+    if (d < 0.0) {
+        return own + add;
+    }
+    if (d < 0.5) {
+        let b = vec3<i32>(p) + E[q];
+        let n = vec3<i32>(i32(params.nx), i32(params.ny), i32(params.nz));
+        if (all(b >= vec3<i32>(0)) && all(b < n)) {
+            let bc = cell_at(vec3<u32>(b));
+            if (!is_solid(cell_kind(bc))) {
+                return 2.0 * d * own + (1.0 - 2.0 * d) * src_load(OPP[q], bc) + add;
+            }
+        }
+        return own + add;
+    }
+    return (own + (2.0 * d - 1.0) * src_load(q, c) + add) / (2.0 * d);
+}
