@@ -72,11 +72,15 @@ fn finish_cell(c: u32, kind: u32, p: vec3<u32>, f: ptr<function, array<f32, Q>>)
     } else if (kind == KIND_OUTLET) {
         outlet = first_face_with(p, BC_PRESSURE);
     }
+    var uin = vec3<f32>(0.0);
+    if (inlet != NONE) {
+        uin = inlet_velocity(inlet, p);
+    }
     // @unroll
     for (var q = 0u; q < Q; q++) {
         var o = (*f)[q];
         if (inlet != NONE) {
-            o = feq_shifted(q, rd, params.faces[inlet].vel.xyz);
+            o = feq_shifted(q, rd, uin);
         } else if (outlet != NONE) {
             o = o - feq_shifted(q, rd, u) + feq_shifted(q, params.faces[outlet].rho - 1.0, u);
         }

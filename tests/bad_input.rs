@@ -35,7 +35,7 @@ fn speed_at_or_above_sound() {
         Dims::new(8, 8, 8),
         0.8,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [0.6, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([0.6, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::Outflow),
     );
     let m = err_text(try_new(spec, vec![]));
@@ -52,7 +52,7 @@ fn mach_above_0_3_warns() {
         Dims::new(8, 8, 8),
         0.8,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [u, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([u, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::Outflow),
     );
     let s = try_new(spec.clone(), vec![]).unwrap();
@@ -68,7 +68,7 @@ trait WithInlet {
 impl WithInlet for GridSpec {
     fn with(mut self, tau: f64, u: f64) -> Self {
         self.tau = tau;
-        self.boundaries.faces[0] = FaceBc::Inlet { velocity: [u, 0.0, 0.0] };
+        self.boundaries.faces[0] = FaceBc::inlet([u, 0.0, 0.0]);
         self
     }
 }

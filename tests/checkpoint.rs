@@ -24,7 +24,7 @@ fn build<B: Rb>(b: &B) -> Refined<B> {
         Dims::new(24, 12, 12),
         0.6,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [0.05, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     );
     let sphere = Obstacle::moving(Shape::Sphere { center: [8.0, 6.0, 6.0], radius: 2.0 }, [0.04, 0.0, 0.0]);

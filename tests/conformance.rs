@@ -125,7 +125,7 @@ fn spec(bc: Boundaries) -> GridSpec {
 /// x inlet, x outflow (or pressure outlet), walls on y, periodic z.
 fn channel(outlet: FaceBc) -> Boundaries {
     Boundaries::periodic()
-        .with(Face::XMin, FaceBc::Inlet { velocity: [0.05, 0.01, -0.005] })
+        .with(Face::XMin, FaceBc::inlet([0.05, 0.01, -0.005]))
         .with(Face::XMax, outlet)
         .with(Face::YMin, FaceBc::WALL)
         .with(Face::YMax, FaceBc::WALL)
@@ -268,6 +268,25 @@ fn boundary_setups() -> Vec<(&'static str, Setup, Option<StepParams<f32>>)> {
         .with_walls(Walls::Interpolated),
     ];
     out.push(("interpolated moving obstacles", s, None));
+    // A plate through the periodic x and z faces, its surface 0.29 of a
+    // link from the first fluid row (delta < 1/2 reads the cell beyond):
+    // links and cells beyond wrap across the faces.
+    let mut s = Setup::new(spec(Boundaries::periodic()));
+    let d = ODD.arr().map(|v| v as f64 - 0.5);
+    s.obstacles = vec![
+        Obstacle::moving(Shape::Cuboid { min: [-0.5, -0.5, -0.5], max: [d[0], 2.71, d[2]] }, [0.02, 0.0, -0.01])
+            .with_walls(Walls::Interpolated),
+    ];
+    out.push(("interpolated plate across periodic faces", s, None));
+    // Parabolic inlets: a duct (walls on y and z, the product profile) and a
+    // channel (walls on y only, periodic z: the 2-D profile).
+    let duct = Boundaries::closed().with(Face::XMax, FaceBc::Outflow);
+    let inlet = |b: Boundaries| {
+        let profile = lbm::core::grid::InletProfile::parabolic(&b.faces, Face::XMin, ODD);
+        b.with(Face::XMin, FaceBc::Inlet { velocity: [0.06, 0.01, -0.005], profile })
+    };
+    out.push(("parabolic duct inlet", Setup::new(spec(inlet(duct))), None));
+    out.push(("parabolic channel inlet", Setup::new(spec(inlet(channel(FaceBc::Outflow)))), None));
     out.push(("uniform force", Setup::new(spec(Boundaries::periodic()).with_force([2e-4, -1e-4, 5e-5])), None));
     let mut s = Setup::new(spec(channel(FaceBc::Outflow)).with_force([1e-4, 0.0, 0.0]));
     s.field = Some(random_field(ODD, 11, 3e-4));
@@ -327,6 +346,15 @@ fn step_interpolated_sphere<B: Lbm>(b: &B) {
 
 fn step_interpolated_moving<B: Lbm>(b: &B) {
     one_step_of(b, "interpolated moving obstacles", Collision::Bgk);
+}
+
+fn step_interpolated_periodic_plate<B: Lbm>(b: &B) {
+    one_step_of(b, "interpolated plate across periodic faces", Collision::Bgk);
+}
+
+fn step_parabolic_inlets<B: Lbm>(b: &B) {
+    one_step_of(b, "parabolic duct inlet", Collision::Bgk);
+    one_step_of(b, "parabolic channel inlet", Collision::Bgk);
 }
 
 fn step_uniform_force<B: Lbm>(b: &B) {
@@ -691,7 +719,7 @@ fn channel_sphere_run<B: Lbm>(b: &B, walls: Walls) {
         Dims::new(40, 17, 15),
         0.6,
         Boundaries::periodic()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [0.05, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 })
             .with(Face::YMin, FaceBc::WALL)
             .with(Face::YMax, FaceBc::WALL)
@@ -783,7 +811,8 @@ macro_rules! conformance_suite {
         conformance_suite!(@tests $backend;
             rest_state_and_round_trip, step_periodic, step_walls, step_moving_lid, step_mixed_walls,
             step_inlet_outflow, step_pressure_outlet, step_sphere, step_moving_obstacles,
-            step_interpolated_sphere, step_interpolated_moving,
+            step_interpolated_sphere, step_interpolated_moving, step_interpolated_periodic_plate,
+            step_parabolic_inlets,
             step_uniform_force, step_force_field, step_force_differs_from_spec, step_trt_quarter,
             step_trt_three_sixteenths, step_regularized, pure_streaming,
             macroscopic_with_forces, diagnostics_match, diagnostics_non_finite, diagnostics_min_population_cell,

@@ -173,7 +173,7 @@ fn plain_case(what: &str, gpu: &lbm::gpu::GpuBackend) {
         Boundaries::closed()
             .with(Face::XMin, FaceBc::Periodic)
             .with(Face::XMax, FaceBc::Periodic)
-            .with(Face::ZMin, FaceBc::Inlet { velocity: [0.0, 0.0, 0.03] })
+            .with(Face::ZMin, FaceBc::inlet([0.0, 0.0, 0.03]))
             .with(Face::ZMax, FaceBc::PressureOutlet { rho: 1.0 }),
     );
     let obstacles = [Obstacle::fixed(Shape::Sphere { center: [9.5, 7.0, 6.0], radius: 2.5 })];
@@ -216,7 +216,7 @@ fn vorticity_confinement_matches_the_cpu_on_patches() {
         Dims::new(20, 12, 12),
         0.62,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [0.05, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     );
     let obstacles = vec![Obstacle::fixed(Shape::Sphere { center: [8.0, 6.0, 6.0], radius: 2.0 })];

@@ -93,7 +93,7 @@ fn coarse_spec_with(c: Collision) -> GridSpec {
         Dims::new(17, 12, 9),
         0.7,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [0.04, 0.005, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([0.04, 0.005, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     )
     .with_force(FORCE)
@@ -694,7 +694,7 @@ fn channel_sim_with<B: Rb>(b: &B, dims: Dims, tau: f64, obstacles: Vec<Obstacle>
         dims,
         tau,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [U_IN, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([U_IN, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     )
     .with_collision(c);

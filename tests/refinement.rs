@@ -16,7 +16,7 @@ fn coarse_sim(spec: GridSpec, obstacles: Vec<Obstacle>) -> Simulation<B> {
     // Start from the inlet's uniform flow, if any: an impulsive start sends a
     // pressure wave of relative size u / c_s through a closed channel.
     let u0 = match spec.boundaries.get(Face::XMin) {
-        FaceBc::Inlet { velocity } => velocity,
+        FaceBc::Inlet { velocity, .. } => velocity,
         _ => [0.0; 3],
     };
     let mut s = Simulation::new(B::new(), spec, obstacles, RunParams::default()).unwrap();
@@ -266,7 +266,7 @@ fn sphere_channel() -> (GridSpec, Obstacle) {
         Dims::new(30, 16, 16),
         0.6,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [0.05, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     );
     (spec, Obstacle::fixed(Shape::Sphere { center: [10.0, 7.6, 7.4], radius: 3.0 }))
@@ -364,7 +364,7 @@ fn a_moving_patch_follows_its_sphere() {
         Dims::new(40, 16, 16),
         0.6,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [0.03, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([0.03, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     );
     let v = -0.05;
@@ -405,7 +405,7 @@ fn a_patch_follows_a_sphere_along_waypoints() {
         Dims::new(40, 18, 18),
         0.6,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [0.03, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([0.03, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     );
     let shape = Shape::Sphere { center: [28.0, 7.5, 8.5], radius: 2.5 };

@@ -50,7 +50,7 @@ fn channel_with_sphere() -> Refined<B> {
         Dims::new(24, 14, 14),
         0.6,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [0.04, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([0.04, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     );
     let sphere = Obstacle::fixed(Shape::Sphere { center: [10.0, 6.5, 6.5], radius: 3.0 });

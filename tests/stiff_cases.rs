@@ -79,7 +79,7 @@ fn inlet_at_mach<B: Backend<Lattice = D3Q19, Real = f32>>(b: B, mach: f64, movin
         Dims::new(32, 16, 16),
         0.6,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [u, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([u, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     );
     let sphere = Obstacle::fixed(Shape::Sphere { center: [10.0, 7.5, 7.5], radius: 3.0 });
@@ -148,7 +148,7 @@ fn mach_cases<B: Backend<Lattice = D3Q19, Real = f32> + Clone>(b: B) {
     let spec = GridSpec::new(
         Dims::new(8, 8, 8),
         0.6,
-        Boundaries::closed().with(Face::XMin, FaceBc::Inlet { velocity: [CS, 0.0, 0.0] }),
+        Boundaries::closed().with(Face::XMin, FaceBc::inlet([CS, 0.0, 0.0])),
     );
     let e = Simulation::new(b, spec, vec![], RunParams::default()).err().expect("Mach 1 inlet rejected").to_string();
     println!("Mach 1: {e}");

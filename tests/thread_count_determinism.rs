@@ -10,7 +10,7 @@ fn run(threads: usize) -> (Vec<f32>, Diagnostics, Vec<[f64; 3]>) {
         Dims::new(33, 17, 15),
         0.62,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [0.05, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::Outflow),
     )
     .with_force([1e-6, 0.0, 0.0]);

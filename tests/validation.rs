@@ -289,3 +289,66 @@ fn lid_driven_cavity_re100_matches_ghia() {
     println!("cavity Re 100, n = {n}: max |u - u_Ghia| / U_lid = {worst:.4} (tolerance 0.02)");
     assert!(worst < 0.02);
 }
+
+/// Force-driven channel between two plates (box obstacles) whose surfaces
+/// lie off the lattice, at y_b = 1.37 and y_t = y_b + n + 0.21 (fractions
+/// 0.37 and 0.58 of a cell past the last solid node: one link on each side
+/// of half-way). Returns the relative L2 error of the steady profile against
+/// the parabola between the true walls.
+fn off_lattice_poiseuille(n: usize, walls: lbm::core::geometry::Walls) -> f64 {
+    let tau = 0.8;
+    let nu = GridSpec::viscosity_from_tau(tau);
+    let (yb, yt) = (1.37, 1.37 + n as f64 + 0.21);
+    let h = yt - yb;
+    let umax = 0.02;
+    let fx = 8.0 * nu * umax / (h * h);
+    let ny = yt.ceil() as usize + 2;
+    let spec = GridSpec::new(
+        Dims::new(2, ny, 1),
+        tau,
+        Boundaries::periodic().with(Face::YMin, FaceBc::WALL).with(Face::YMax, FaceBc::WALL),
+    )
+    .with_force([fx, 0.0, 0.0]);
+    let plate = |lo: f64, hi: f64| {
+        Obstacle::fixed(Shape::Cuboid { min: [-0.5, lo, -0.5], max: [1.5, hi, 0.5] }).with_walls(walls)
+    };
+    let mut s = sim::<D3Q19, f64>(spec, vec![plate(-0.5, yb), plate(yt, ny as f64 - 0.5)]);
+    let fluid: Vec<usize> = (0..ny).filter(|&y| (y as f64) > yb && (y as f64) < yt).collect();
+    let mut last = vec![0.0; fluid.len()];
+    for _ in 0..400 {
+        s.run(250).unwrap();
+        let u = common::component(&s.fields().unwrap(), 0);
+        let prof: Vec<f64> = fluid.iter().map(|&y| u[y * 2]).collect();
+        let change = prof.iter().zip(&last).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        last = prof;
+        if change < 1e-12 * umax {
+            break;
+        }
+    }
+    let exact: Vec<f64> = fluid.iter().map(|&y| fx / (2.0 * nu) * (y as f64 - yb) * (yt - y as f64)).collect();
+    rel_l2(&last, &exact)
+}
+
+#[test]
+fn interpolated_walls_converge_at_second_order_off_the_lattice() {
+    use lbm::core::geometry::Walls;
+    let ns = [8, 16, 32];
+    let err = |w| ns.map(|n| off_lattice_poiseuille(n, w));
+    let (bfl, stair) = (err(Walls::Interpolated), err(Walls::Staircase));
+    let order = |e: [f64; 3]| [(e[0] / e[1]).log2(), (e[1] / e[2]).log2()];
+    let (ob, os) = (order(bfl), order(stair));
+    println!("off-lattice Poiseuille, L2 rel error at n = {ns:?}:");
+    println!("  interpolated {:.3e} {:.3e} {:.3e}, orders {:.2} {:.2}", bfl[0], bfl[1], bfl[2], ob[0], ob[1]);
+    println!("  staircase    {:.3e} {:.3e} {:.3e}, orders {:.2} {:.2}", stair[0], stair[1], stair[2], os[0], os[1]);
+    // The bar for curved walls, here on plates cut off the lattice.
+    for o in ob {
+        assert!(o >= 1.8, "interpolated walls converge at order {o} < 1.8");
+    }
+    // The staircase moves each wall to the half-way point, an O(1/n) shift.
+    for o in os {
+        assert!(o < 1.5, "staircase walls converge at order {o}: the test does not tell the two apart");
+    }
+    for k in 0..3 {
+        assert!(bfl[k] < stair[k], "n = {}: interpolated {} not below staircase {}", ns[k], bfl[k], stair[k]);
+    }
+}

@@ -20,7 +20,7 @@ pub fn channel(n: usize, tau: f64) -> GridSpec {
         Dims::new(n, n, n),
         tau,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [U_IN, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([U_IN, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     )
 }

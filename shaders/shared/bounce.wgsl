@@ -9,7 +9,8 @@
 // (`pull_source` gave it): with i = OPP[q] and add Ladd's term,
 //   half-way          f*_i(c) + add
 //   d < 1/2           2 d f*_i(c) + (1 - 2 d) f*_i(c + e_q) + add
-//                     (f*_i(c) + add without a fluid cell c + e_q in the grid)
+//                     (f*_i(c) + add without a fluid cell c + e_q, wrapped
+//                     across periodic faces)
 //   d >= 1/2          (f*_i(c) + (2 d - 1) f*_q(c) + add) / (2 d)
 fn bounce_back(q: u32, c: u32, p: vec3<u32>, slot: u32) -> f32 {
     let own = src_load(OPP[q], c);
@@ -23,9 +24,18 @@ fn bounce_back(q: u32, c: u32, p: vec3<u32>, slot: u32) -> f32 {
         return own + add;
     }
     if (d < 0.5) {
-        let b = vec3<i32>(p) + E[q];
+        // The cell beyond, c + e_q, wrapped across periodic faces.
+        var b = vec3<i32>(p) + E[q];
         let n = vec3<i32>(i32(params.nx), i32(params.ny), i32(params.nz));
-        if (all(b >= vec3<i32>(0)) && all(b < n)) {
+        var inside = true;
+        for (var a = 0u; a < 3u; a++) {
+            if (b[a] < 0 || b[a] >= n[a]) {
+                let face = 2u * a + select(0u, 1u, b[a] >= n[a]);
+                inside = inside && params.faces[face].kind == BC_PERIODIC;
+                b[a] = (b[a] + n[a]) % n[a];
+            }
+        }
+        if (inside) {
             let bc = cell_at(vec3<u32>(b));
             if (!is_solid(cell_kind(bc))) {
                 return 2.0 * d * own + (1.0 - 2.0 * d) * src_load(OPP[q], bc) + add;

@@ -19,6 +19,10 @@ struct FaceBc {
     rho: f32,
     pad0: u32,
     pad1: u32,
+    // Inlet profile (lbm_core::grid::InletProfile): per axis with lo < hi
+    // the factor 4 (x - lo)(hi - x) / (hi - lo)^2; elsewhere 1.
+    lo: vec4<f32>,
+    hi: vec4<f32>,
 }
 
 // Per-grid uniform, rewritten by queue.write_buffer when omega or the step
@@ -39,6 +43,8 @@ struct Params {
     step_force: vec4<f32>,
     // Force of the grid spec, used by macroscopic and diagnostics.
     spec_force: vec4<f32>,
+    // Node 0's position (domain units) and, in w, the spacing.
+    place: vec4<f32>,
     // TRT's omega- for this step's omega (rounded from f64 on the host).
     omega_minus: f32,
     // Where the rows of wall distances start in `walls` (see below).
@@ -243,4 +249,20 @@ fn is_finite_f32(v: f32) -> bool {
 
 fn is_nan_f32(v: f32) -> bool {
     return (bitcast<u32>(v) & 0x7fffffffu) > 0x7f800000u;
+}
+
+// FaceBc::inlet_velocity_at: the inlet velocity of face `face` at the node p,
+// its velocity times the profile's factor at the node's position.
+fn inlet_velocity(face: u32, p: vec3<u32>) -> vec3<f32> {
+    let fb = params.faces[face];
+    let x = params.place.xyz + params.place.w * vec3<f32>(p);
+    var k = 1.0;
+    for (var a = 0u; a < 3u; a++) {
+        let lo = fb.lo[a];
+        let hi = fb.hi[a];
+        if (hi > lo) {
+            k = k * (4.0 * (x[a] - lo) * (hi - x[a]) / ((hi - lo) * (hi - lo)));
+        }
+    }
+    return fb.vel.xyz * k;
 }

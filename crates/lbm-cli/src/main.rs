@@ -163,6 +163,14 @@ fn print_plan(s: &Scene) {
         c => c.name().to_string(),
     };
     eprintln!("  coarse grid {}x{}x{}, {}, {collision} on every grid", d.nx, d.ny, d.nz, s.tau_note);
+    for (i, o) in s.obstacles.iter().enumerate() {
+        let walls = match o.walls {
+            lbm_core::geometry::Walls::Staircase => "staircase (half-way) walls",
+            lbm_core::geometry::Walls::Interpolated => "interpolated (Bouzidi) walls",
+        };
+        let motion = if o.is_moving() { ", moving" } else { "" };
+        eprintln!("  obstacle {i}: {}, {walls}{motion}", o.shape);
+    }
     for (i, p) in s.patches.iter().enumerate() {
         let f = p.spec.dims;
         eprintln!(

@@ -89,10 +89,12 @@ pub enum FaceBc {
         velocity: [f64; 3],
     },
     /// Velocity inlet: the face's nodes take the equilibrium at the given
-    /// velocity and their own (pulled) density.
+    /// velocity (times the profile at the node) and their own (pulled) density.
     Inlet {
-        /// Inflow velocity in lattice units.
+        /// Inflow velocity in lattice units (the peak, for a parabolic profile).
         velocity: [f64; 3],
+        /// How the velocity varies over the face.
+        profile: InletProfile,
     },
     /// Zero-gradient outflow: populations entering from outside are copied
     /// from the boundary node's own row (first-order extrapolation).
@@ -108,7 +110,70 @@ pub enum FaceBc {
     Interface,
 }
 
+/// How an inlet's velocity varies over its face.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum InletProfile {
+    /// The same velocity at every node.
+    #[default]
+    Uniform,
+    /// Poiseuille's profile: on every axis `a` with `lo[a] < hi[a]` (the
+    /// walls bounding the face along that axis, domain units) the velocity
+    /// is scaled by `4 (p_a - lo_a)(hi_a - p_a) / (hi_a - lo_a)^2`, 1 at the
+    /// centre and 0 on the walls; other axes leave it alone. Bounded on one
+    /// axis it is the 2-D channel profile, on two the product profile of a
+    /// rectangular duct (mean 4/9 of the peak).
+    Parabolic {
+        /// Lower wall per axis.
+        lo: [f64; 3],
+        /// Upper wall per axis (equal to `lo`: not bounded on that axis).
+        hi: [f64; 3],
+    },
+}
+
+impl InletProfile {
+    /// The parabolic profile of inlet face `face` of the coarse grid of
+    /// `dims` (origin 0, spacing 1) with `faces`: bounded on each other axis
+    /// whose two faces are walls (half-way, half a cell outside the end nodes).
+    pub fn parabolic(faces: &[FaceBc; 6], face: Face, dims: Dims) -> Self {
+        let n = dims.arr();
+        let (mut lo, mut hi) = ([0.0; 3], [0.0; 3]);
+        for a in 0..3 {
+            let walls = matches!(faces[2 * a], FaceBc::Wall { .. }) && matches!(faces[2 * a + 1], FaceBc::Wall { .. });
+            if a != face.axis() && walls {
+                (lo[a], hi[a]) = (-0.5, n[a] as f64 - 0.5);
+            }
+        }
+        InletProfile::Parabolic { lo, hi }
+    }
+    /// The factor on the inlet velocity at the point `p` (domain units).
+    #[inline]
+    pub fn factor(&self, p: [f64; 3]) -> f64 {
+        match *self {
+            InletProfile::Uniform => 1.0,
+            InletProfile::Parabolic { lo, hi } => (0..3)
+                .filter(|&a| hi[a] > lo[a])
+                .map(|a| 4.0 * (p[a] - lo[a]) * (hi[a] - p[a]) / ((hi[a] - lo[a]) * (hi[a] - lo[a])))
+                .product(),
+        }
+    }
+}
+
 impl FaceBc {
+    /// A uniform velocity inlet.
+    pub fn inlet(velocity: [f64; 3]) -> Self {
+        FaceBc::Inlet { velocity, profile: InletProfile::Uniform }
+    }
+    /// The inlet velocity at the point `p` (domain units) of this face, if
+    /// it is an inlet: its velocity times its profile's factor there.
+    pub fn inlet_velocity_at(&self, p: [f64; 3]) -> Option<[f64; 3]> {
+        match self {
+            FaceBc::Inlet { velocity, profile } => {
+                let f = profile.factor(p);
+                Some(velocity.map(|v| v * f))
+            }
+            _ => None,
+        }
+    }
     /// A wall at rest.
     pub const WALL: FaceBc = FaceBc::Wall { velocity: [0.0; 3] };
 }
@@ -160,7 +225,7 @@ impl Boundaries {
         }
         for f in Face::ALL {
             match self.get(f) {
-                FaceBc::Wall { velocity } | FaceBc::Inlet { velocity } => {
+                FaceBc::Wall { velocity } | FaceBc::Inlet { velocity, .. } => {
                     check_velocity("boundary velocity", velocity)?
                 }
                 FaceBc::PressureOutlet { rho } => check_outlet_rho(rho)?,

@@ -87,7 +87,7 @@ impl<B: Backend> Simulation<B> {
         }
         let mut warnings = Vec::new();
         for f in crate::grid::Face::ALL {
-            if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity } = spec.boundaries.get(f) {
+            if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity, .. } = spec.boundaries.get(f) {
                 warnings.extend(mach_warning(f.name(), velocity));
             }
         }

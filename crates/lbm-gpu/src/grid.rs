@@ -166,6 +166,7 @@ impl GpuGrid {
         let n = spec.dims.cells();
         let per = kernels.per;
         let mut params = GridParams::new(spec.dims.arr(), &spec.boundaries, spec.force);
+        params.place = [spec.origin[0] as f32, spec.origin[1] as f32, spec.origin[2] as f32, spec.spacing as f32];
         params.omega = (1.0 / spec.tau) as f32;
         params.collision = collision_code(&spec.collision);
         params.omega_minus = spec.collision.omega_minus(1.0 / spec.tau) as f32;

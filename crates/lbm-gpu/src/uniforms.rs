@@ -3,7 +3,7 @@
 //! sizes against naga's layouter so the two cannot drift.
 
 use bytemuck::{Pod, Zeroable};
-use lbm_core::grid::{Boundaries, Collision, FaceBc};
+use lbm_core::grid::{Boundaries, Collision, FaceBc, InletProfile};
 
 /// One face of the domain (`FaceBc` in `shaders/shared/common.wgsl`).
 #[repr(C)]
@@ -17,6 +17,10 @@ pub struct FaceParams {
     pub rho: f32,
     /// Padding to 32 bytes.
     pub pad: [u32; 2],
+    /// Inlet profile: lower wall per axis (`InletProfile::Parabolic`'s `lo`; w unused).
+    pub lo: [f32; 4],
+    /// Inlet profile: upper wall per axis (equal to `lo`: unbounded; w unused).
+    pub hi: [f32; 4],
 }
 
 impl FaceParams {
@@ -26,12 +30,16 @@ impl FaceParams {
         let (kind, vel, rho) = match bc {
             FaceBc::Periodic => (0, [0.0; 4], 0.0),
             FaceBc::Wall { velocity } => (1, v3(velocity), 0.0),
-            FaceBc::Inlet { velocity } => (2, v3(velocity), 0.0),
+            FaceBc::Inlet { velocity, .. } => (2, v3(velocity), 0.0),
             FaceBc::Outflow => (3, [0.0; 4], 0.0),
             FaceBc::PressureOutlet { rho } => (4, [0.0; 4], rho as f32),
             FaceBc::Interface => (5, [0.0; 4], 0.0),
         };
-        Self { vel, kind, rho, pad: [0; 2] }
+        let (lo, hi) = match bc {
+            FaceBc::Inlet { profile: InletProfile::Parabolic { lo, hi }, .. } => (v3(lo), v3(hi)),
+            _ => ([0.0; 4], [0.0; 4]),
+        };
+        Self { vel, kind, rho, pad: [0; 2], lo, hi }
     }
 }
 
@@ -59,6 +67,9 @@ pub struct GridParams {
     pub step_force: [f32; 4],
     /// Uniform force of the grid spec, for macroscopic and diagnostics (w unused).
     pub spec_force: [f32; 4],
+    /// Position of node 0 (domain units) and the spacing in w: where a node
+    /// is, for the inlet profiles.
+    pub place: [f32; 4],
     /// TRT's `omega-` for the step's `omega` ([`Collision::omega_minus`],
     /// in f64 and rounded, as the CPU does); unused by the other operators.
     pub omega_minus: f32,

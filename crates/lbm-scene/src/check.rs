@@ -116,7 +116,7 @@ impl SceneFile {
             let key = format!("boundaries.{}", face.name());
             match def.to_bc() {
                 Ok(bc) => {
-                    if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity } = bc
+                    if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity, .. } = bc
                         && let Err(e) = check_velocity("velocity", velocity)
                     {
                         p.push(problem(format!("{key}.velocity"), format_vec(velocity), reason_of(&e)));
@@ -133,7 +133,24 @@ impl SceneFile {
                 Err(reason) => p.push(problem(key, def.to_string(), reason)),
             }
         }
-        let boundaries = Boundaries { faces };
+        // Parabolic inlets, once every face is known.
+        let mut parabolic = faces;
+        for (face, def) in Face::ALL.iter().zip([&b.x_min, &b.x_max, &b.y_min, &b.y_max, &b.z_min, &b.z_max]) {
+            if let (Some(def), FaceBc::Inlet { velocity, .. }) = (def, faces[*face as usize])
+                && def.parabolic()
+            {
+                let profile = lbm_core::grid::InletProfile::parabolic(&faces, *face, dims);
+                if profile == (lbm_core::grid::InletProfile::Parabolic { lo: [0.0; 3], hi: [0.0; 3] }) {
+                    p.push(problem(
+                        format!("boundaries.{}.profile", face.name()),
+                        "\"parabolic\"",
+                        "no other axis has walls on both sides to bound the profile",
+                    ));
+                }
+                parabolic[*face as usize] = FaceBc::Inlet { velocity, profile };
+            }
+        }
+        let boundaries = Boundaries { faces: parabolic };
         // A bad tau or force was reported above under its own key: the grid
         // is checked with stand-ins, so that its other problems still show.
         let mut coarse = GridSpec::new(dims, tau.max(0.500001), boundaries);
@@ -155,7 +172,7 @@ impl SceneFile {
         }
         let mut warnings = Vec::new();
         for f in Face::ALL {
-            if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity } = boundaries.get(f) {
+            if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity, .. } = boundaries.get(f) {
                 warnings.extend(lbm_core::grid::mach_warning(f.name(), velocity));
             }
         }
@@ -195,6 +212,13 @@ impl SceneFile {
                             Obstacle::along(start, path.collect())
                         }
                         (None, v) => Obstacle::moving(shape.clone(), v.unwrap_or([0.0; 3])),
+                    };
+                    let ob = match o.walls() {
+                        Ok(w) => ob.with_walls(w),
+                        Err(reason) => {
+                            p.push(problem(format!("{key}.walls"), o.walls.as_deref().unwrap_or(""), reason));
+                            ob
+                        }
                     };
                     if let Err(e) = validate_obstacles(&coarse, std::slice::from_ref(&ob)) {
                         p.push(obstacle_problem(&coarse, &key, o, &shape, &e));

@@ -161,6 +161,10 @@ pub struct FaceDef {
     pub velocity: Option<[f64; 3]>,
     /// Outlet density.
     pub rho: Option<f64>,
+    /// Inlet only: `"uniform"` (default) or `"parabolic"` (Poiseuille's
+    /// profile across every other axis bounded by walls on both sides,
+    /// `velocity` at its peak).
+    pub profile: Option<String>,
 }
 
 impl std::fmt::Display for FaceDef {
@@ -180,15 +184,28 @@ impl std::fmt::Display for FaceDef {
         if let Some(r) = self.rho {
             write!(f, ", rho = {r}")?;
         }
+        if let Some(p) = &self.profile {
+            write!(f, ", profile = \"{p}\"")?;
+        }
         write!(f, " }}")
     }
 }
 
 impl FaceDef {
+    /// True if the face asks for the parabolic inlet profile (the profile
+    /// needs the other faces, so [`SceneFile::check`] sets it).
+    pub fn parabolic(&self) -> bool {
+        self.profile.as_deref() == Some("parabolic")
+    }
     pub(crate) fn to_bc(&self) -> Result<FaceBc, String> {
         let no = |what: &str, set: bool| {
             if set { Err(format!("`{what}` does not apply to this face type")) } else { Ok(()) }
         };
+        if self.kind != FaceKind::Inlet {
+            no("profile", self.profile.is_some())?;
+        } else if !matches!(self.profile.as_deref(), None | Some("uniform") | Some("parabolic")) {
+            return Err("profile must be \"uniform\" or \"parabolic\"".to_string());
+        }
         Ok(match self.kind {
             FaceKind::Periodic => {
                 no("velocity", self.velocity.is_some())?;
@@ -201,7 +218,7 @@ impl FaceDef {
             }
             FaceKind::Inlet => {
                 no("rho", self.rho.is_some())?;
-                FaceBc::Inlet { velocity: self.velocity.ok_or("an inlet needs velocity = [ux, uy, uz]")? }
+                FaceBc::inlet(self.velocity.ok_or("an inlet needs velocity = [ux, uy, uz]")?)
             }
             FaceKind::Outflow => {
                 no("velocity", self.velocity.is_some())?;
@@ -445,6 +462,22 @@ pub struct ObstacleDef {
     /// step `t`, times increasing; straight at constant speed between
     /// waypoints, at rest before the first and after the last.
     pub waypoints: Option<Vec<[f64; 4]>>,
+    /// `"staircase"` (half-way bounce-back, the default) or
+    /// `"interpolated"` (Bouzidi's, with the wall's distance on each link
+    /// from the exact shape).
+    pub walls: Option<String>,
+}
+
+impl ObstacleDef {
+    /// The wall rule `walls` names (staircase when absent), or why not.
+    pub fn walls(&self) -> Result<lbm_core::geometry::Walls, String> {
+        use lbm_core::geometry::Walls;
+        match self.walls.as_deref() {
+            None | Some("staircase") => Ok(Walls::Staircase),
+            Some("interpolated") => Ok(Walls::Interpolated),
+            Some(_) => Err("must be \"staircase\" or \"interpolated\"".to_string()),
+        }
+    }
 }
 
 /// `[[patches]]`: a fine grid.

@@ -229,3 +229,55 @@ fn the_shipped_wing_is_what_its_generator_makes() {
     println!("volume {v:.6} against the section's area {area:.6}: {:.2e} relative", (v - area).abs() / area);
     assert!(v < area && area - v < 1e-3 * area, "volume {v} vs {area}");
 }
+
+#[test]
+fn walls_and_inlet_profile_keys() {
+    use lbm_core::geometry::Walls;
+    use lbm_core::grid::{Face, FaceBc, InletProfile};
+    let s = scene(
+        r#"
+[boundaries]
+x_min = { type = "inlet", velocity = [0.04, 0.0, 0.0], profile = "parabolic" }
+x_max = { type = "pressure_outlet" }
+z_min = { type = "periodic" }
+z_max = { type = "periodic" }
+[[obstacles]]
+shape = "cylinder"
+axis = "z"
+center = [10.0, 11.7, 0.0]
+radius = 3.2
+walls = "interpolated"
+[[obstacles]]
+shape = "sphere"
+center = [24.0, 12.0, 10.0]
+radius = 2.0
+"#,
+    )
+    .unwrap();
+    assert_eq!(s.obstacles[0].walls, Walls::Interpolated);
+    assert_eq!(s.obstacles[1].walls, Walls::Staircase);
+    // Walls on y only: the channel profile across y, uniform along the periodic z.
+    let FaceBc::Inlet { velocity, profile } = s.coarse.boundaries.get(Face::XMin) else { panic!("not an inlet") };
+    assert_eq!(velocity, [0.04, 0.0, 0.0]);
+    assert_eq!(profile, InletProfile::Parabolic { lo: [0.0, -0.5, 0.0], hi: [0.0, 23.5, 0.0] });
+    assert_eq!(profile.factor([0.0, 11.5, 3.0]), 1.0);
+    assert_eq!(profile.factor([0.0, -0.5, 3.0]), 0.0);
+    // The interpolated cylinder has its links on the coarse grid.
+    let g = lbm_core::geometry::Geometry::voxelise(&s.coarse, &s.obstacles, 0.0);
+    assert!(!g.links.is_empty() && g.links.iter().all(|l| (0.0..=1.0).contains(&l.delta)));
+    for (text, key, what) in [
+        ("[[obstacles]]\nshape = \"sphere\"\ncenter = [9.0, 9.0, 9.0]\nradius = 2.0\nwalls = \"smooth\"\n", "obstacles[0].walls", "interpolated"),
+        ("[boundaries]\nx_min = { type = \"inlet\", velocity = [0.04, 0.0, 0.0], profile = \"plug\" }\n", "boundaries.x_min", "parabolic"),
+        ("[boundaries]\nx_min = { type = \"wall\", profile = \"parabolic\" }\n", "boundaries.x_min", "profile"),
+        (
+            "[boundaries]\nx_min = { type = \"inlet\", velocity = [0.04, 0.0, 0.0], profile = \"parabolic\" }\n\
+             y_min = { type = \"periodic\" }\ny_max = { type = \"periodic\" }\nz_min = { type = \"periodic\" }\nz_max = { type = \"periodic\" }\n",
+            "boundaries.x_min.profile",
+            "no other axis",
+        ),
+    ] {
+        let p = scene(text).unwrap_err();
+        println!("{p:?}");
+        assert!(p.len() == 1 && p[0].contains(key) && p[0].contains(what), "{key}: {p:?}");
+    }
+}

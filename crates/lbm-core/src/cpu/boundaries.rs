@@ -143,12 +143,11 @@ impl<R: Real> BoundaryTables<R> {
     }
 }
 
-/// Velocity of the inlet face(s) a cell lies on (the first in face order).
+/// Velocity of the inlet face(s) a cell lies on (the first in face order),
+/// with the face's profile at the cell's position.
 pub(crate) fn inlet_velocity(spec: &GridSpec, c: [usize; 3]) -> Option<[f64; 3]> {
-    face_of(spec, c).find_map(|f| match spec.boundaries.get(f) {
-        FaceBc::Inlet { velocity } => Some(velocity),
-        _ => None,
-    })
+    let p: [f64; 3] = std::array::from_fn(|a| spec.origin[a] + spec.spacing * c[a] as f64);
+    face_of(spec, c).find_map(|f| spec.boundaries.get(f).inlet_velocity_at(p))
 }
 
 /// Density of a pressure-outlet face a cell lies on (`None` for zero-gradient).

@@ -212,7 +212,8 @@ pub struct Geometry {
 
 /// A link from a fluid cell to a solid neighbour of an obstacle with
 /// interpolated walls: the solid node is at `cell - e` (`e` one of the 26
-/// neighbour offsets, so every lattice finds its links), and the surface
+/// neighbour offsets, so every lattice finds its links; wrapped across
+/// periodic faces, the ray then starting from the fluid node's image), and the surface
 /// cuts the link at `delta` of its length from the fluid node, `0 <= delta <= 1`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WallLink {
@@ -231,8 +232,8 @@ pub enum Wall {
     HalfWay,
     /// At `delta` of the link from the fluid node (interpolated
     /// bounce-back); `beyond` is the fluid cell on the far side of the fluid
-    /// node from the wall (`cell + e_q`, inside the grid without wrapping),
-    /// if there is one.
+    /// node from the wall (`cell + e_q`, wrapped across periodic faces), if
+    /// there is one.
     At {
         /// Fraction of the link from the fluid node to the wall.
         delta: f64,
@@ -323,8 +324,23 @@ impl Geometry {
             }
             let p = dims.coords(c);
             for e in NEIGHBOURS {
-                let s: [i64; 3] = std::array::from_fn(|a| p[a] as i64 - e[a] as i64);
-                if (0..3).any(|a| s[a] < 0 || s[a] >= n[a] as i64) {
+                let mut s: [i64; 3] = std::array::from_fn(|a| p[a] as i64 - e[a] as i64);
+                // Across a periodic face the solid node is the wrapped one,
+                // and the ray starts from the fluid node's image beside it.
+                let mut image = [0.0; 3];
+                let mut outside = false;
+                for a in 0..3 {
+                    if s[a] < 0 || s[a] >= n[a] as i64 {
+                        let face = if s[a] < 0 { 2 * a } else { 2 * a + 1 };
+                        if spec.boundaries.faces[face] != FaceBc::Periodic {
+                            outside = true;
+                        }
+                        let shift = if s[a] < 0 { n[a] as i64 } else { -(n[a] as i64) };
+                        s[a] += shift;
+                        image[a] = shift as f64 * spec.spacing;
+                    }
+                }
+                if outside {
                     continue;
                 }
                 let si = dims.idx(s[0] as usize, s[1] as usize, s[2] as usize);
@@ -334,7 +350,8 @@ impl Geometry {
                 }
                 let k = id - 1;
                 // In the shape's own frame: the node moved back by the offset.
-                let node: [f64; 3] = std::array::from_fn(|a| spec.origin[a] + spec.spacing * p[a] as f64 - offsets[k][a]);
+                let node: [f64; 3] =
+                    std::array::from_fn(|a| spec.origin[a] + spec.spacing * p[a] as f64 + image[a] - offsets[k][a]);
                 let len = spec.spacing * ((e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) as f64).sqrt();
                 let dir = [-e[0] as f64 * spec.spacing / len, -e[1] as f64 * spec.spacing / len, -e[2] as f64 * spec.spacing / len];
                 // The segment leaves the (outside) fluid node and ends in the
@@ -524,9 +541,17 @@ pub fn pull_source(geom: &Geometry, faces: &[FaceBc; 6], c: [usize; 3], e: [i32;
             true => Wall::HalfWay,
             false => match geom.wall_delta(here, e) {
                 Some(delta) => {
-                    // The cell beyond: c + e, inside the grid (no wrap) and fluid.
-                    let b: [i64; 3] = std::array::from_fn(|a| c[a] as i64 + e[a] as i64);
-                    let inside = (0..3).all(|a| b[a] >= 0 && b[a] < n[a] as i64);
+                    // The cell beyond: c + e, wrapped across periodic faces,
+                    // inside the grid and fluid.
+                    let mut b: [i64; 3] = std::array::from_fn(|a| c[a] as i64 + e[a] as i64);
+                    let mut inside = true;
+                    for a in 0..3 {
+                        if b[a] < 0 || b[a] >= n[a] as i64 {
+                            let face = if b[a] < 0 { 2 * a } else { 2 * a + 1 };
+                            inside &= faces[face] == FaceBc::Periodic;
+                            b[a] = b[a].rem_euclid(n[a] as i64);
+                        }
+                    }
                     let beyond = inside
                         .then(|| geom.dims.idx(b[0] as usize, b[1] as usize, b[2] as usize))
                         .filter(|&j| !geom.kind_at(j).is_solid());

@@ -178,8 +178,13 @@ fn after_collision<L: Lattice>(spec: &GridSpec, geom: &Geometry, c: usize, rho: 
     match geom.kind_at(c) {
         k if k.is_solid() => f[..L::Q].copy_from_slice(&L::W[..L::Q]),
         CellKind::Inlet => {
+            // The profile at the node's position: u_in times its factor there.
+            let x: [f64; 3] = std::array::from_fn(|a| spec.origin[a] + spec.spacing * p[a] as f64);
             if let Some(uin) = face_bc(spec, p).find_map(|b| match b {
-                FaceBc::Inlet { velocity } => Some(velocity),
+                FaceBc::Inlet { velocity, profile } => {
+                    let k = profile.factor(x);
+                    Some(velocity.map(|v| v * k))
+                }
                 _ => None,
             }) {
                 for q in 0..L::Q {

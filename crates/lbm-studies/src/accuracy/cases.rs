@@ -301,7 +301,7 @@ impl Setup {
                     Dims::new(SP_BOX[0] * d, SP_BOX[1] * d, SP_BOX[2] * d),
                     tau,
                     Boundaries::closed()
-                        .with(Face::XMin, FaceBc::Inlet { velocity: [SP_U, 0.0, 0.0] })
+                        .with(Face::XMin, FaceBc::inlet([SP_U, 0.0, 0.0]))
                         .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
                 );
                 let c = sphere_centre(d);

@@ -204,7 +204,7 @@ fn channel(backend: B, c: &Case) -> Result<(Simulation<B>, bool), LbmError> {
         Dims::new(DIMS[0], DIMS[1], DIMS[2]),
         c.tau,
         Boundaries::periodic()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [c.u, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([c.u, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     )
     .with_collision(c.model.collision());
