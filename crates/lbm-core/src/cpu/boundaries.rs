@@ -110,19 +110,7 @@ impl<R: Real> BoundaryTables<R> {
                             let e = L::E[q];
                             let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
                             let add = 2.0 * L::W[q] * eu / L::CS2;
-                            let n = d.cells();
-                            let (own, other, second, scale) = match wall {
-                                Wall::HalfWay => (1.0, 0.0, 0, 1.0),
-                                Wall::At { delta, beyond } => {
-                                    let b = Bouzidi::new(delta, beyond.is_some());
-                                    let second = match (b.same_cell, beyond) {
-                                        (true, _) => q * n + c,
-                                        (false, Some(j)) => L::OPP[q] * n + j,
-                                        (false, None) => 0,
-                                    };
-                                    (b.own, b.other, second as u32, b.add_scale)
-                                }
-                            };
+                            let (own, other, second, scale) = link_weights::<L>(wall, q, c, d.cells());
                             t.links.push(Link {
                                 x: x as u32,
                                 q: q as u8,
@@ -140,6 +128,24 @@ impl<R: Real> BoundaryTables<R> {
             }
         }
         t
+    }
+}
+
+/// How a link of cell `c` (of `n`) in direction `q` reads its bounce-back
+/// in SoA storage: `(own, other, second, add_scale)` for
+/// `own f*_opp(q)(c) + other src[second] + add_scale add`.
+pub(crate) fn link_weights<L: Lattice>(wall: Wall, q: usize, c: usize, n: usize) -> (f64, f64, u32, f64) {
+    match wall {
+        Wall::HalfWay => (1.0, 0.0, 0, 1.0),
+        Wall::At { delta, beyond } => {
+            let b = Bouzidi::new(delta, beyond.is_some());
+            let second = match (b.same_cell, beyond) {
+                (true, _) => q * n + c,
+                (false, Some(j)) => L::OPP[q] * n + j,
+                (false, None) => 0,
+            };
+            (b.own, b.other, second as u32, b.add_scale)
+        }
     }
 }
 

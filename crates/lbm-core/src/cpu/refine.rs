@@ -4,11 +4,12 @@
 
 use rayon::prelude::*;
 
+use super::boundaries::link_weights;
 use super::stream_collide::{self, InterfaceIn};
 use super::{CpuBackend, CpuGrid};
 use crate::backend::{StepParams, feq_shifted};
 use crate::error::{LbmError, Result};
-use crate::geometry::{Bouzidi, Source, Wall, pull_source};
+use crate::geometry::{Source, pull_source};
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 use crate::refine::{
@@ -127,24 +128,13 @@ impl<R: Real> SpatialCache<R> {
                             let e = L::E[q];
                             let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
                             let add = 2.0 * L::W[q] * eu / L::CS2;
-                            let own = L::OPP[q] * n + c;
-                            match wall {
-                                Wall::HalfWay => Pull::plain(own, R::from_f64(add)),
-                                Wall::At { delta, beyond } => {
-                                    let b = Bouzidi::new(delta, beyond.is_some());
-                                    let second = match (b.same_cell, beyond) {
-                                        (true, _) => q * n + c,
-                                        (false, Some(j)) => L::OPP[q] * n + j,
-                                        (false, None) => 0,
-                                    };
-                                    Pull {
-                                        at: own as u32,
-                                        add: R::from_f64(b.add_scale * add),
-                                        own: R::from_f64(b.own),
-                                        other: R::from_f64(b.other),
-                                        second: second as u32,
-                                    }
-                                }
+                            let (own, other, second, scale) = link_weights::<L>(wall, q, c, n);
+                            Pull {
+                                at: (L::OPP[q] * n + c) as u32,
+                                add: R::from_f64(scale * add),
+                                own: R::from_f64(own),
+                                other: R::from_f64(other),
+                                second,
                             }
                         }
                     }

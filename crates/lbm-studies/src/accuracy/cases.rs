@@ -239,6 +239,12 @@ pub struct Setup {
 }
 
 impl Setup {
+    /// The same set-up with every obstacle's wall rule `walls`.
+    pub fn with_walls(mut self, walls: lbm_core::geometry::Walls) -> Setup {
+        self.obstacles = self.obstacles.into_iter().map(|o| o.with_walls(walls)).collect();
+        self
+    }
+
     /// The set-up of `case` at resolution `res`; `quick` shortens the sphere run.
     pub fn new(case: Case, res: usize, quick: bool) -> Setup {
         let n = RATIO;

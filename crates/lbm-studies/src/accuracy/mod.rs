@@ -45,6 +45,28 @@ pub struct Args {
     /// Only these devices (comma-separated) [default: all].
     #[arg(long, value_enum, value_delimiter = ',')]
     devices: Vec<Device>,
+    /// Wall rule of the sphere: half-way bounce-back or Bouzidi's
+    /// interpolated bounce-back (the other cases have no obstacle).
+    #[arg(long, value_enum, default_value = "staircase")]
+    walls: WallsArg,
+}
+
+/// `--walls`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum WallsArg {
+    /// Half-way bounce-back.
+    Staircase,
+    /// Bouzidi, Firdaouss and Lallemand's interpolated bounce-back.
+    Interpolated,
+}
+
+impl WallsArg {
+    fn walls(self) -> lbm_core::geometry::Walls {
+        match self {
+            WallsArg::Staircase => lbm_core::geometry::Walls::Staircase,
+            WallsArg::Interpolated => lbm_core::geometry::Walls::Interpolated,
+        }
+    }
 }
 
 /// Runs `lbm accuracy`.
@@ -99,7 +121,7 @@ pub fn run(args: Args) -> ExitCode {
     if let Some(g) = &gpu {
         let t = Instant::now();
         for &case in &cases {
-            let mut s = Setup::new(case, resolutions(case, args.quick)[0], args.quick);
+            let mut s = Setup::new(case, resolutions(case, args.quick)[0], args.quick).with_walls(args.walls.walls());
             s.steps = 2;
             for layout in Layout::ALL {
                 if let Err(e) = runner::run(g.clone(), &s, layout) {
@@ -116,7 +138,8 @@ pub fn run(args: Args) -> ExitCode {
     let mut skipped = Vec::new();
     let mut other = Duration::ZERO;
     for &case in &cases {
-        if let Err(e) = run_case(case, args.quick, &devices, gpu.as_ref(), &mut rows, &mut skipped, &mut other) {
+        let walls = args.walls.walls();
+        if let Err(e) = run_case(case, args.quick, walls, &devices, gpu.as_ref(), &mut rows, &mut skipped, &mut other) {
             eprintln!("error: {} failed: {e}", case.name());
             return ExitCode::from(1);
         }

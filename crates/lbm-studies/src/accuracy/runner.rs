@@ -215,6 +215,7 @@ pub struct Outcome {
 pub(super) fn run_case(
     case: Case,
     quick: bool,
+    walls: lbm_core::geometry::Walls,
     devices: &[Device],
     gpu: Option<&crate::gpu::Gpu>,
     rows: &mut Vec<Row>,
@@ -247,7 +248,7 @@ pub(super) fn run_case(
         if config.device == Device::GpuF32 && gpu.is_none() {
             continue;
         }
-        let setup = Setup::new(case, r, quick);
+        let setup = Setup::new(case, r, quick).with_walls(walls);
         let (cells, updates) = setup.size(config.layout);
         let is_ref = case == Case::Sphere && config == reference && r == top;
         let index = res.iter().position(|&x| x == r).expect("a listed resolution");
