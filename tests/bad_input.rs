@@ -34,9 +34,7 @@ fn speed_at_or_above_sound() {
     let spec = GridSpec::new(
         Dims::new(8, 8, 8),
         0.8,
-        Boundaries::closed()
-            .with(Face::XMin, FaceBc::inlet([0.6, 0.0, 0.0]))
-            .with(Face::XMax, FaceBc::Outflow),
+        Boundaries::closed().with(Face::XMin, FaceBc::inlet([0.6, 0.0, 0.0])).with(Face::XMax, FaceBc::Outflow),
     );
     let m = err_text(try_new(spec, vec![]));
     assert!(m.contains("boundary velocity") && m.contains("0.6") && m.contains("speed of sound"), "{m}");
@@ -51,9 +49,7 @@ fn mach_above_0_3_warns() {
     let spec = GridSpec::new(
         Dims::new(8, 8, 8),
         0.8,
-        Boundaries::closed()
-            .with(Face::XMin, FaceBc::inlet([u, 0.0, 0.0]))
-            .with(Face::XMax, FaceBc::Outflow),
+        Boundaries::closed().with(Face::XMin, FaceBc::inlet([u, 0.0, 0.0])).with(Face::XMax, FaceBc::Outflow),
     );
     let s = try_new(spec.clone(), vec![]).unwrap();
     println!("warnings: {:?}", s.warnings());

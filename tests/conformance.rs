@@ -261,11 +261,8 @@ fn boundary_setups() -> Vec<(&'static str, Setup, Option<StepParams<f32>>)> {
     let mut s = Setup::new(spec(Boundaries::periodic()));
     s.obstacles = vec![
         sphere([5.0, 5.5, 4.0], 2.2, [0.03, -0.01, 0.0]).with_walls(Walls::Interpolated),
-        Obstacle::moving(
-            Shape::Capsule { a: [11.2, 2.3, 2.1], b: [13.4, 7.6, 5.2], radius: 1.3 },
-            [0.0, 0.02, 0.04],
-        )
-        .with_walls(Walls::Interpolated),
+        Obstacle::moving(Shape::Capsule { a: [11.2, 2.3, 2.1], b: [13.4, 7.6, 5.2], radius: 1.3 }, [0.0, 0.02, 0.04])
+            .with_walls(Walls::Interpolated),
     ];
     out.push(("interpolated moving obstacles", s, None));
     // A plate through the periodic x and z faces, its surface 0.29 of a
@@ -531,9 +528,13 @@ fn force_scale(s: &Setup, f: &[f32], k: usize) -> [f64; 3] {
                 // |sent| + |each term of what came back|.
                 let dp = match wall {
                     Wall::At { delta, beyond } if delta < 0.5 => {
-                        fi + 2.0 * delta * fi + beyond.map_or(fi, |j| (1.0 - 2.0 * delta) * (f[i * n + j] as f64).abs()) + add
+                        fi + 2.0 * delta * fi
+                            + beyond.map_or(fi, |j| (1.0 - 2.0 * delta) * (f[i * n + j] as f64).abs())
+                            + add
                     }
-                    Wall::At { delta, .. } => fi + (fi + (2.0 * delta - 1.0) * (f[q * n + c] as f64).abs() + add) / (2.0 * delta),
+                    Wall::At { delta, .. } => {
+                        fi + (fi + (2.0 * delta - 1.0) * (f[q * n + c] as f64).abs() + add) / (2.0 * delta)
+                    }
                     Wall::HalfWay => 2.0 * fi + add,
                 };
                 for a in 0..3 {
@@ -767,7 +768,12 @@ fn moving_sphere_with<B: Lbm>(b: &B, walls: Walls) {
         b.stream_collide(&mut g, &p).unwrap();
         cpu.stream_collide(&mut r, &p).unwrap();
     }
-    compare_reports(&format!("moving sphere ({walls:?} walls), 60 steps"), &report(b, &g), &report(&cpu, &r), run_tol(steps));
+    compare_reports(
+        &format!("moving sphere ({walls:?} walls), 60 steps"),
+        &report(b, &g),
+        &report(&cpu, &r),
+        run_tol(steps),
+    );
     let fg = b.obstacle_forces(&g, 1).unwrap()[0];
     let fc = cpu.obstacle_forces(&r, 1).unwrap()[0];
     for a in 0..3 {

@@ -145,11 +145,8 @@ fn mach_cases<B: Backend<Lattice = D3Q19, Real = f32> + Clone>(b: B) {
         }
     }
     // And |u| >= c_s is refused at set-up, naming the face and the value.
-    let spec = GridSpec::new(
-        Dims::new(8, 8, 8),
-        0.6,
-        Boundaries::closed().with(Face::XMin, FaceBc::inlet([CS, 0.0, 0.0])),
-    );
+    let spec =
+        GridSpec::new(Dims::new(8, 8, 8), 0.6, Boundaries::closed().with(Face::XMin, FaceBc::inlet([CS, 0.0, 0.0])));
     let e = Simulation::new(b, spec, vec![], RunParams::default()).err().expect("Mach 1 inlet rejected").to_string();
     println!("Mach 1: {e}");
     assert!(e.contains("speed of sound"), "{e}");

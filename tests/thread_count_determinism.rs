@@ -9,9 +9,7 @@ fn run(threads: usize) -> (Vec<f32>, Diagnostics, Vec<[f64; 3]>) {
     let spec = GridSpec::new(
         Dims::new(33, 17, 15),
         0.62,
-        Boundaries::closed()
-            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
-            .with(Face::XMax, FaceBc::Outflow),
+        Boundaries::closed().with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0])).with(Face::XMax, FaceBc::Outflow),
     )
     .with_force([1e-6, 0.0, 0.0]);
     let sphere = Obstacle::moving(Shape::Sphere { center: [12.0, 8.0, 7.0], radius: 3.5 }, [0.02, 0.0, 0.0]);

@@ -163,9 +163,9 @@ impl Image {
     }
 }
 
-pub use crate::geometry::vec3::{cross, dot, normalize, sub};
 use crate::geometry::ray_box;
 use crate::geometry::vec3::at;
+pub use crate::geometry::vec3::{cross, dot, normalize, sub};
 
 /// The light volume: same nodes as `density`; value = light intensity
 /// arriving at the node. Slices are normal to the light's dominant axis and

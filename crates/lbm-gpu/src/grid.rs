@@ -319,7 +319,8 @@ fn dummy_force(ctx: &Context, per: u32) -> Vec<wgpu::Buffer> {
 /// holds the wall distance of each direction `q` whose link `-e_q` meets
 /// an obstacle with interpolated walls, -1 for the others.
 fn geometry_tables(spec: &GridSpec, geom: &Geometry) -> (Vec<u32>, Vec<f32>, u32) {
-    let mut flags: Vec<u32> = geom.kind.iter().zip(&geom.solid_id).map(|(&k, &s)| k as u32 | (s as u32) << 16).collect();
+    let mut flags: Vec<u32> =
+        geom.kind.iter().zip(&geom.solid_id).map(|(&k, &s)| k as u32 | (s as u32) << 16).collect();
     let (mut walls, _) = wall_table(spec, geom);
     let base = walls.len() as u32;
     let mut row = 0u32;

@@ -64,5 +64,5 @@ pub use grid::GpuGrid;
 pub use naga;
 pub use probe::{AdapterReport, CopyBandwidth};
 pub use refine::GpuFace;
-pub use render::{GpuRenderer, GpuShape, GpuVolume, LightSlice, RenderUniform};
+pub use render::{GpuRenderer, GpuShape, GpuVolume, LightSlice, PackedShapes, RenderUniform};
 pub use smoke::{GpuSmoke, SmokeField, SmokeUniform};

@@ -400,7 +400,8 @@ impl GpuRenderer {
         let view = Self::view(vol, &march, obstacles.len(), cam, light, p);
         self.ctx.write(kind::PARAMS, &self.uniform, 0, bytemuck::bytes_of(&view));
         let packed = PackedShapes::new(obstacles);
-        let obs = self.ctx.storage("render obstacles", (std::mem::size_of::<GpuShape>() * packed.shapes.len().max(1)) as u64);
+        let obs =
+            self.ctx.storage("render obstacles", (std::mem::size_of::<GpuShape>() * packed.shapes.len().max(1)) as u64);
         self.ctx.write(kind::SHAPES, &obs, 0, bytemuck::cast_slice(&packed.shapes));
         let tris = self.ctx.storage("mesh triangles", (16 * packed.tris.len().max(1)) as u64);
         self.ctx.write(kind::SHAPES, &tris, 0, bytemuck::cast_slice(&packed.tris));

@@ -269,7 +269,10 @@ fn smoke_sources() -> Vec<SmokeSource> {
         SmokeSource { shape: Shape::Cuboid { min: [10.2, 9.1, 1.6], max: [11.9, 10.8, 3.3] }, density: 0.7 },
         // The other kinds a source may have (not a mesh: the GPU smoke stage has no triangles).
         SmokeSource { shape: Shape::Capsule { a: [4.2, 14.1, 8.3], b: [7.9, 16.6, 10.2], radius: 1.1 }, density: 0.9 },
-        SmokeSource { shape: Shape::Cylinder { a: [15.1, 3.3, 11.2], b: [16.4, 3.9, 13.7], radius: 0.9 }, density: 1.1 },
+        SmokeSource {
+            shape: Shape::Cylinder { a: [15.1, 3.3, 11.2], b: [16.4, 3.9, 13.7], radius: 0.9 },
+            density: 1.1,
+        },
         SmokeSource {
             shape: Shape::Cuboid { min: [3.1, 3.2, 3.3], max: [5.4, 4.9, 5.2] }
                 .rotated(&lbm_core::geometry::Rotation::from_degrees_xyz([25.0, 10.0, -40.0]), [4.25, 4.05, 4.25]),

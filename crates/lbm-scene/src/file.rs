@@ -353,9 +353,10 @@ impl ShapeDef {
             None => Rotation::IDENTITY,
         };
         let shape = match kind {
-            ShapeKind::Sphere => {
-                Shape::Sphere { center: finite("center", self.center.ok_or_else(|| miss("center"))?)?, radius: radius()? }
-            }
+            ShapeKind::Sphere => Shape::Sphere {
+                center: finite("center", self.center.ok_or_else(|| miss("center"))?)?,
+                radius: radius()?,
+            },
             ShapeKind::Box => {
                 let min = finite("min", self.min.ok_or_else(|| miss("min"))?)?;
                 let max = finite("max", self.max.ok_or_else(|| miss("max"))?)?;
@@ -381,21 +382,37 @@ impl ShapeDef {
                         (a, b)
                     }
                     (Some(_), _, _) => {
-                        return Err(problem(format!("{key}.axis"), "set", "give axis (spanning the domain) or from and to, not both"));
+                        return Err(problem(
+                            format!("{key}.axis"),
+                            "set",
+                            "give axis (spanning the domain) or from and to, not both",
+                        ));
                     }
                     (None, from, to) => {
                         if self.center.is_some() {
-                            return Err(problem(format!("{key}.center"), "set", "with from and to, a cylinder needs no center"));
+                            return Err(problem(
+                                format!("{key}.center"),
+                                "set",
+                                "with from and to, a cylinder needs no center",
+                            ));
                         }
                         let a = finite("from", from.ok_or_else(|| miss("from (or axis)"))?)?;
                         let b = finite("to", to.ok_or_else(|| miss("to"))?)?;
                         if kind == ShapeKind::Cylinder && a == b {
-                            return Err(problem(format!("{key}.to"), format_vec(b), "equals from: a cylinder needs two distinct ends"));
+                            return Err(problem(
+                                format!("{key}.to"),
+                                format_vec(b),
+                                "equals from: a cylinder needs two distinct ends",
+                            ));
                         }
                         (a, b)
                     }
                 };
-                if kind == ShapeKind::Cylinder { Shape::Cylinder { a, b, radius: r } } else { Shape::Capsule { a, b, radius: r } }
+                if kind == ShapeKind::Cylinder {
+                    Shape::Cylinder { a, b, radius: r }
+                } else {
+                    Shape::Capsule { a, b, radius: r }
+                }
             }
             ShapeKind::Mesh => {
                 let file = self.file.as_ref().ok_or_else(|| miss("file"))?;

@@ -182,8 +182,7 @@ impl Scene {
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| SceneError { problems: vec![problem("scene", path.display(), e.to_string())] })?;
-        let mut file: SceneFile =
-            toml::from_str(&text).map_err(|e| SceneError { problems: vec![toml_problem(&e)] })?;
+        let mut file: SceneFile = toml::from_str(&text).map_err(|e| SceneError { problems: vec![toml_problem(&e)] })?;
         file.base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         file.check()
     }

@@ -87,15 +87,27 @@ fn wrong_shape_keys_are_named() {
         println!("{p:?}");
         assert!(p.len() == 1 && p[0].contains(key) && p[0].contains(what), "{key}: {p:?}");
     };
-    one("[[obstacles]]\nshape = \"box\"\nmin = [1.0, 1.0, 1.0]\nmax = [3.0, 3.0, 3.0]\nradius = 2.0\n", "obstacles[0].radius", "box");
-    one("[[obstacles]]\nshape = \"cylinder\"\naxis = \"w\"\ncenter = [5.0, 5.0, 5.0]\nradius = 2.0\n", "obstacles[0].axis", "\"x\"");
+    one(
+        "[[obstacles]]\nshape = \"box\"\nmin = [1.0, 1.0, 1.0]\nmax = [3.0, 3.0, 3.0]\nradius = 2.0\n",
+        "obstacles[0].radius",
+        "box",
+    );
+    one(
+        "[[obstacles]]\nshape = \"cylinder\"\naxis = \"w\"\ncenter = [5.0, 5.0, 5.0]\nradius = 2.0\n",
+        "obstacles[0].axis",
+        "\"x\"",
+    );
     one(
         "[[obstacles]]\nshape = \"cylinder\"\naxis = \"x\"\nfrom = [1.0, 5.0, 5.0]\ncenter = [5.0, 5.0, 5.0]\nradius = 2.0\n",
         "obstacles[0].axis",
         "not both",
     );
     one("[[obstacles]]\nshape = \"capsule\"\nfrom = [4.0, 5.0, 5.0]\nradius = 2.0\n", "obstacles[0].to", "missing");
-    one("[[obstacles]]\nshape = \"cylinder\"\nfrom = [4.0, 5.0, 5.0]\nto = [4.0, 5.0, 5.0]\nradius = 1.0\n", "obstacles[0].to", "distinct");
+    one(
+        "[[obstacles]]\nshape = \"cylinder\"\nfrom = [4.0, 5.0, 5.0]\nto = [4.0, 5.0, 5.0]\nradius = 1.0\n",
+        "obstacles[0].to",
+        "distinct",
+    );
     one("[[obstacles]]\nshape = \"mesh\"\nfile = \"no-such-file.stl\"\n", "obstacles[0].file", "cannot open");
     one("[[obstacles]]\nshape = \"mesh\"\nfile = \"shape.ply\"\n", "obstacles[0].file", ".stl or .obj");
     one(
@@ -170,9 +182,14 @@ fn meshes_load_from_stl_and_obj_scaled_turned_and_placed() {
     let analytic = Shape::Cuboid { min: [7.0, 9.0, 9.0], max: [13.0, 11.0, 11.0] }.rotated(&r, [10.0; 3]);
     let spec = lbm_core::grid::GridSpec {
         origin: [0.01, 0.02, 0.03],
-        ..lbm_core::grid::GridSpec::new(lbm_core::grid::Dims::new(24, 24, 24), 0.8, lbm_core::grid::Boundaries::closed())
+        ..lbm_core::grid::GridSpec::new(
+            lbm_core::grid::Dims::new(24, 24, 24),
+            0.8,
+            lbm_core::grid::Boundaries::closed(),
+        )
     };
-    let fixed = |sh: Shape| lbm_core::geometry::Geometry::voxelise(&spec, &[lbm_core::geometry::Obstacle::fixed(sh)], 0.0);
+    let fixed =
+        |sh: Shape| lbm_core::geometry::Geometry::voxelise(&spec, &[lbm_core::geometry::Obstacle::fixed(sh)], 0.0);
     assert_eq!(fixed(s.obstacles[0].shape.clone()).kind, fixed(analytic).kind);
 }
 
@@ -192,8 +209,11 @@ fn an_open_mesh_file_is_refused_naming_the_edge() {
     }
     s.push_str("endsolid open\n");
     std::fs::write(dir.join("open.stl"), s).unwrap();
-    std::fs::write(dir.join("scene.toml"), format!("{HEAD}[[obstacles]]\nshape = \"mesh\"\nfile = \"open.stl\"\ncenter = [10.0, 10.0, 10.0]\n"))
-        .unwrap();
+    std::fs::write(
+        dir.join("scene.toml"),
+        format!("{HEAD}[[obstacles]]\nshape = \"mesh\"\nfile = \"open.stl\"\ncenter = [10.0, 10.0, 10.0]\n"),
+    )
+    .unwrap();
     let e = Scene::load(&dir.join("scene.toml")).unwrap_err();
     let p: Vec<String> = e.problems.iter().map(|p| p.to_string()).collect();
     println!("{p:?}");
@@ -266,8 +286,16 @@ radius = 2.0
     let g = lbm_core::geometry::Geometry::voxelise(&s.coarse, &s.obstacles, 0.0);
     assert!(!g.links.is_empty() && g.links.iter().all(|l| (0.0..=1.0).contains(&l.delta)));
     for (text, key, what) in [
-        ("[[obstacles]]\nshape = \"sphere\"\ncenter = [9.0, 9.0, 9.0]\nradius = 2.0\nwalls = \"smooth\"\n", "obstacles[0].walls", "interpolated"),
-        ("[boundaries]\nx_min = { type = \"inlet\", velocity = [0.04, 0.0, 0.0], profile = \"plug\" }\n", "boundaries.x_min", "parabolic"),
+        (
+            "[[obstacles]]\nshape = \"sphere\"\ncenter = [9.0, 9.0, 9.0]\nradius = 2.0\nwalls = \"smooth\"\n",
+            "obstacles[0].walls",
+            "interpolated",
+        ),
+        (
+            "[boundaries]\nx_min = { type = \"inlet\", velocity = [0.04, 0.0, 0.0], profile = \"plug\" }\n",
+            "boundaries.x_min",
+            "parabolic",
+        ),
         ("[boundaries]\nx_min = { type = \"wall\", profile = \"parabolic\" }\n", "boundaries.x_min", "profile"),
         (
             "[boundaries]\nx_min = { type = \"inlet\", velocity = [0.04, 0.0, 0.0], profile = \"parabolic\" }\n\

@@ -233,11 +233,7 @@ impl TriMesh {
             // order for o < 0 it runs the other way.
             let covered = (0..3).all(|i| {
                 let (u, v) = (q[(i + 1) % 3], q[(i + 2) % 3]);
-                if w[i] == 0.0 {
-                    if o > 0.0 { owns(u, v) } else { owns(v, u) }
-                } else {
-                    (w[i] > 0.0) == (o > 0.0)
-                }
+                if w[i] == 0.0 { if o > 0.0 { owns(u, v) } else { owns(v, u) } } else { (w[i] > 0.0) == (o > 0.0) }
             });
             if covered {
                 let sum = w[0] + w[1] + w[2];
@@ -346,10 +342,8 @@ fn check_closed(v: &[[f64; 3]], tris: &[[u32; 3]]) -> Result<()> {
             if ahead == 1 && back == 1 {
                 continue;
             }
-            let what = format!(
-                "edge from vertex {a} {:?} to vertex {b} {:?} (triangle {k})",
-                v[a as usize], v[b as usize]
-            );
+            let what =
+                format!("edge from vertex {a} {:?} to vertex {b} {:?} (triangle {k})", v[a as usize], v[b as usize]);
             let reason = if back == 0 && ahead == 1 {
                 "is open: no other triangle shares it; the mesh must be closed (watertight)".to_string()
             } else if ahead >= 2 && back == 0 {
@@ -377,8 +371,14 @@ impl Bins {
             .iter()
             .map(|t| {
                 let c = t.map(|i| v[i as usize]);
-                let (y0, y1) = (c.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min), c.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max));
-                let (z0, z1) = (c.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min), c.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max));
+                let (y0, y1) = (
+                    c.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min),
+                    c.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max),
+                );
+                let (z0, z1) = (
+                    c.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min),
+                    c.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max),
+                );
                 let (my, mz) = (1e-3 / inv[0], 1e-3 / inv[1]);
                 [b.cell(0, y0 - my), b.cell(0, y1 + my), b.cell(1, z0 - mz), b.cell(1, z1 + mz)]
             })

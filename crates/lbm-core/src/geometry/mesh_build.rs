@@ -13,7 +13,13 @@ impl TriMesh {
     /// The box `min..max` as 12 outward triangles.
     pub fn cuboid(min: [f64; 3], max: [f64; 3]) -> Result<Self> {
         let v: Vec<[f64; 3]> = (0..8)
-            .map(|k| [if k & 1 == 0 { min[0] } else { max[0] }, if k & 2 == 0 { min[1] } else { max[1] }, if k & 4 == 0 { min[2] } else { max[2] }])
+            .map(|k| {
+                [
+                    if k & 1 == 0 { min[0] } else { max[0] },
+                    if k & 2 == 0 { min[1] } else { max[1] },
+                    if k & 4 == 0 { min[2] } else { max[2] },
+                ]
+            })
             .collect();
         // Each face as a quad, corners counter-clockwise seen from outside.
         let quads = [[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [0, 2, 3, 1], [4, 5, 7, 6]];

@@ -353,7 +353,11 @@ impl Geometry {
                 let node: [f64; 3] =
                     std::array::from_fn(|a| spec.origin[a] + spec.spacing * p[a] as f64 + image[a] - offsets[k][a]);
                 let len = spec.spacing * ((e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) as f64).sqrt();
-                let dir = [-e[0] as f64 * spec.spacing / len, -e[1] as f64 * spec.spacing / len, -e[2] as f64 * spec.spacing / len];
+                let dir = [
+                    -e[0] as f64 * spec.spacing / len,
+                    -e[1] as f64 * spec.spacing / len,
+                    -e[2] as f64 * spec.spacing / len,
+                ];
                 // The segment leaves the (outside) fluid node and ends in the
                 // solid one, so it crosses the surface; if round-off hides the
                 // crossing, the link keeps the half-way wall.

@@ -113,15 +113,11 @@ impl Shape {
                 // r sqrt(1 - w_i^2) from its centre (w the unit axis).
                 let w = normalize(sub(*b, *a));
                 let e: [f64; 3] = std::array::from_fn(|i| radius * (1.0 - w[i] * w[i]).max(0.0).sqrt());
-                (
-                    std::array::from_fn(|i| a[i].min(b[i]) - e[i]),
-                    std::array::from_fn(|i| a[i].max(b[i]) + e[i]),
-                )
+                (std::array::from_fn(|i| a[i].min(b[i]) - e[i]), std::array::from_fn(|i| a[i].max(b[i]) + e[i]))
             }
-            Shape::Capsule { a, b, radius } => (
-                std::array::from_fn(|i| a[i].min(b[i]) - radius),
-                std::array::from_fn(|i| a[i].max(b[i]) + radius),
-            ),
+            Shape::Capsule { a, b, radius } => {
+                (std::array::from_fn(|i| a[i].min(b[i]) - radius), std::array::from_fn(|i| a[i].max(b[i]) + radius))
+            }
             Shape::Mesh(m) => m.bounds(),
         }
     }
@@ -184,7 +180,9 @@ impl Shape {
         let r_ok = |r: f64| r.is_finite() && r > 0.0;
         match self {
             Shape::Sphere { radius, .. } if !r_ok(*radius) => Some("radius must be positive"),
-            Shape::Cuboid { min, max } if (0..3).any(|a| !(min[a] <= max[a])) => Some("min <= max on every axis"),
+            Shape::Cuboid { min, max } if (0..3).any(|a| min[a] > max[a] || min[a].is_nan() || max[a].is_nan()) => {
+                Some("min <= max on every axis")
+            }
             Shape::OrientedBox { half, .. } if !half.iter().all(|h| h.is_finite() && *h >= 0.0) => {
                 Some("half sizes must be non-negative")
             }

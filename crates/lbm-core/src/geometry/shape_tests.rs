@@ -77,7 +77,9 @@ fn rays_through_shared_edges_and_vertices_count_once() {
     // Node rows (y, z) on the grid's integers run exactly along the diagonals
     // the x faces are split by, and along their corners: a ray counted twice
     // or not at all would make whole rows differ from the box.
-    for (lo, hi) in [([2.5, 2.5, 2.5], [9.5, 9.5, 9.5]), ([2.5, 3.0, 3.0], [9.5, 9.0, 9.0]), ([2.5, 3.0, 2.0], [7.5, 8.0, 9.0])] {
+    for (lo, hi) in
+        [([2.5, 2.5, 2.5], [9.5, 9.5, 9.5]), ([2.5, 3.0, 3.0], [9.5, 9.0, 9.0]), ([2.5, 3.0, 2.0], [7.5, 8.0, 9.0])]
+    {
         // The x_max face split along its other diagonal, so that the two x
         // faces' diagonals cross different rows (with the same split they
         // could hide a double count on both).
@@ -91,7 +93,8 @@ fn rays_through_shared_edges_and_vertices_count_once() {
         // mesh's rule gives them to one side. Only those may differ.
         for i in 0..a.len() {
             let p = node(12, [0.0; 3], i);
-            let on_face = (1..3).any(|k| p[k] == lo[k] || p[k] == hi[k]) && (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
+            let on_face =
+                (1..3).any(|k| p[k] == lo[k] || p[k] == hi[k]) && (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
             assert!(a[i] == b[i] || on_face, "box {lo:?}..{hi:?}: node {p:?} mesh {} box {}", a[i], b[i]);
         }
     }
@@ -177,8 +180,10 @@ fn an_open_or_inconsistent_mesh_is_refused_naming_the_edge() {
 /// Every shape kind, placed in a 30^3 box.
 fn all_shapes() -> Vec<Shape> {
     let r = Rotation::from_degrees_xyz([20.0, -35.0, 50.0]);
-    let wing: Vec<[f64; 2]> =
-        (0..40).map(|k| std::f64::consts::TAU * k as f64 / 40.0).map(|a| [15.0 + 9.0 * a.cos(), 15.0 + 2.5 * a.sin() * (1.0 + 0.3 * a.cos())]).collect();
+    let wing: Vec<[f64; 2]> = (0..40)
+        .map(|k| std::f64::consts::TAU * k as f64 / 40.0)
+        .map(|a| [15.0 + 9.0 * a.cos(), 15.0 + 2.5 * a.sin() * (1.0 + 0.3 * a.cos())])
+        .collect();
     vec![
         Shape::Sphere { center: [15.2, 14.7, 15.1], radius: 6.3 },
         Shape::Cuboid { min: [8.0, 9.5, 7.0], max: [20.0, 18.0, 22.5] },

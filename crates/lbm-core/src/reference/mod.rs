@@ -226,7 +226,9 @@ fn pull<L: Lattice>(spec: &GridSpec, geom: &Geometry, src: &[f64], c: usize, q: 
                     Some(b) => 2.0 * d * src[c * L::Q + i] + (1.0 - 2.0 * d) * src[b * L::Q + i] + add,
                     None => src[c * L::Q + i] + add,
                 },
-                Wall::At { delta: d, .. } => (src[c * L::Q + i] + (2.0 * d - 1.0) * src[c * L::Q + q] + add) / (2.0 * d),
+                Wall::At { delta: d, .. } => {
+                    (src[c * L::Q + i] + (2.0 * d - 1.0) * src[c * L::Q + q] + add) / (2.0 * d)
+                }
             }
         }
     }

@@ -226,9 +226,10 @@ pub(super) fn shifted_geometry(g: &Geometry, by: [i64; 3]) -> Geometry {
         .filter_map(|l| {
             let x = d.coords(l.cell as usize);
             let t: [i64; 3] = std::array::from_fn(|a| x[a] as i64 - by[a]);
-            (0..3)
-                .all(|a| t[a] >= 0 && t[a] < n[a] as i64)
-                .then(|| crate::geometry::WallLink { cell: d.idx(t[0] as usize, t[1] as usize, t[2] as usize) as u32, ..*l })
+            (0..3).all(|a| t[a] >= 0 && t[a] < n[a] as i64).then(|| crate::geometry::WallLink {
+                cell: d.idx(t[0] as usize, t[1] as usize, t[2] as usize) as u32,
+                ..*l
+            })
         })
         .collect();
     for c in 0..d.cells() {
