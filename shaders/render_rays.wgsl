@@ -105,7 +105,8 @@ fn ray_cylinder(o: vec3<f32>, d: vec3<f32>, a: vec3<f32>, b: vec3<f32>, r: f32, 
     var h = Hit(0.0, vec3<f32>(0.0), false);
     let axis = b - a;
     let len = length(axis);
-    let w = axis / len;
+    // A capsule with both ends at one point is a sphere (the CPU's normalize gives 0).
+    let w = select(vec3<f32>(0.0), axis / len, len > 0.0);
     let oa = o - a;
     let os = dot(oa, w);
     let ds = dot(d, w);

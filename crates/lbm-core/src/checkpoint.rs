@@ -174,6 +174,12 @@ fn get_geom(r: &mut Reader<'_>) -> Result<Geometry> {
     if e.len() != 3 * cells.len() || delta.len() != cells.len() || cells.iter().any(|&c| c as usize >= dims.cells()) {
         return Err(bad("a geometry's wall links do not match"));
     }
+    // Geometry::wall_delta searches the links by cell.
+    let sorted = cells.windows(2).all(|w| w[0] <= w[1]);
+    let offsets = e.iter().all(|&v| matches!(v as i8, -1..=1));
+    if !sorted || !offsets || !delta.iter().all(|d| (0.0..=1.0).contains(d)) {
+        return Err(bad("a geometry's wall links are out of order or out of range"));
+    }
     let links = (0..cells.len())
         .map(|k| crate::geometry::WallLink {
             cell: cells[k],

@@ -380,6 +380,16 @@ impl RefineBackend for GpuBackend {
             fine.spec.origin[a] += by[a] as f64 * fine.spec.spacing;
         }
         fine.geom_gen += 1;
+        // Node positions moved: the inlet profiles read them from `place`
+        // (written in order with the batch).
+        fine.params.place = [
+            fine.spec.origin[0] as f32,
+            fine.spec.origin[1] as f32,
+            fine.spec.origin[2] as f32,
+            fine.spec.spacing as f32,
+        ];
+        self.ctx.write(kind::PARAMS, &fine.params_buf, 0, bytemuck::bytes_of(&fine.params));
+        fine.params_written = Some(fine.params);
         let pipeline = fine.kernels.get(&self.ctx, Kernel::RefineShift)?;
         let launch = self.cell_launch(fine.cells())?;
         // Recorded into the batch: a device error comes with its submission.

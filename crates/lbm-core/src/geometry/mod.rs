@@ -306,11 +306,29 @@ impl Geometry {
         let mut cells: Vec<usize> = Vec::new();
         for &k in &interp {
             let (lo, hi) = obstacles[k].shape.bounds();
-            let pad = [spec.spacing; 3];
-            let r = node_range(spec, vec3::sub(lo, pad), vec3::add(hi, pad), offsets[k]);
-            for z in r[2].0..=r[2].1 {
-                for y in r[1].0..=r[1].1 {
-                    for x in r[0].0..=r[0].1 {
+            // The nodes within one cell of the bounds, unclamped: on a
+            // periodic axis those past a face are the wrapped ones (the
+            // fluid cells whose links cross the face), elsewhere they drop.
+            let axis: [Vec<usize>; 3] = std::array::from_fn(|a| {
+                let l = ((lo[a] + offsets[k][a] - spec.origin[a]) / spec.spacing).ceil() as i64 - 1;
+                let h = ((hi[a] + offsets[k][a] - spec.origin[a]) / spec.spacing).floor() as i64 + 1;
+                let periodic = spec.boundaries.faces[2 * a] == FaceBc::Periodic;
+                let m = n[a] as i64;
+                let mut v: Vec<usize> = if periodic && h - l + 1 >= m {
+                    (0..n[a]).collect()
+                } else {
+                    (l..=h)
+                        .filter_map(|i| if periodic { Some(i.rem_euclid(m)) } else { (0..m).contains(&i).then_some(i) })
+                        .map(|i| i as usize)
+                        .collect()
+                };
+                v.sort_unstable();
+                v.dedup();
+                v
+            });
+            for &z in &axis[2] {
+                for &y in &axis[1] {
+                    for &x in &axis[0] {
                         cells.push(dims.idx(x, y, z));
                     }
                 }

@@ -244,3 +244,40 @@ fn bounds_hold_every_solid_node() {
         assert!(any > 100, "{s}: {any} solid nodes");
     }
 }
+
+#[test]
+fn wall_links_wrap_across_a_periodic_face_from_either_side() {
+    // A plate at y in [-0.2, 2.2] of a grid periodic in y: the fluid row
+    // y = ny - 1 reaches it across the y faces, where the wall is 0.8 of
+    // the link away (from y = ny - 1 to its image of node 0 at y = ny).
+    let (nx, ny, nz) = (4, 10, 3);
+    let spec = GridSpec::new(Dims::new(nx, ny, nz), 0.8, Boundaries::periodic());
+    let plate =
+        Obstacle::fixed(Shape::Cuboid { min: [-0.5, -0.2, -0.5], max: [nx as f64 - 0.5, 2.2, nz as f64 - 0.5] })
+            .with_walls(Walls::Interpolated);
+    let g = Geometry::voxelise(&spec, &[plate], 0.0);
+    let top = spec.dims.idx(1, ny - 1, 1);
+    let d = g.wall_delta(top, [0, -1, 0]).expect("a link across the y face");
+    assert!((d - 0.8).abs() < 1e-12, "delta {d}");
+    // And the near side: y = 3 to the plate top at 2.2.
+    let d = g.wall_delta(spec.dims.idx(1, 3, 1), [0, 1, 0]).expect("a link to the plate top");
+    assert!((d - 0.8).abs() < 1e-12, "delta {d}");
+}
+
+#[test]
+fn a_moving_interpolated_wall_updates_its_distances_every_step() {
+    use crate::cpu::CpuBackend;
+    use crate::lattice::D3Q19;
+    use crate::solver::{RunParams, Simulation};
+    // 0.01 cells per step: the voxels stay the same for many steps, the
+    // distances must not.
+    let spec = GridSpec::new(Dims::new(16, 12, 12), 0.8, Boundaries::closed());
+    let ball = Obstacle::moving(Shape::Sphere { center: [7.3, 6.1, 5.9], radius: 3.1 }, [0.01, 0.0, 0.0])
+        .with_walls(Walls::Interpolated);
+    let mut s = Simulation::new(CpuBackend::<D3Q19, f64>::new(), spec, vec![ball], RunParams::default()).unwrap();
+    let before = s.geometry().clone();
+    s.run(2).unwrap();
+    let after = s.geometry();
+    assert_eq!(before.kind, after.kind, "no cell changed in two steps of 0.01");
+    assert_ne!(before.links, after.links, "the distances must follow the wall");
+}

@@ -94,7 +94,7 @@ pub(super) fn substeps<B: RefineBackend>(
         let clock = Instant::now();
         if moving {
             let g = fine_geometry(obstacles, parent, &live.fine, &live.layout, live.fine_time);
-            if g.kind != live.geom.kind || g.velocity != live.geom.velocity {
+            if g.kind != live.geom.kind || g.velocity != live.geom.velocity || g.links != live.geom.links {
                 b.set_geometry(&mut live.grid, &g)?;
                 b.refill(&mut live.grid, &uncovered_cells(&live.geom, &g))?;
                 live.geom = g;
