@@ -23,7 +23,7 @@ fn main() -> Result<()> {
         Dims::new(nx, ny, nz),
         tau,
         Boundaries::closed()
-            .with(Face::XMin, FaceBc::Inlet { velocity: [u_in, 0.0, 0.0] })
+            .with(Face::XMin, FaceBc::inlet([u_in, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::Outflow),
     );
     let sphere = Obstacle::fixed(Shape::Sphere { center: [24.0, 23.5, 23.5], radius });
