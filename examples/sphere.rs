@@ -22,9 +22,7 @@ fn main() -> Result<()> {
     let spec = GridSpec::new(
         Dims::new(nx, ny, nz),
         tau,
-        Boundaries::closed()
-            .with(Face::XMin, FaceBc::inlet([u_in, 0.0, 0.0]))
-            .with(Face::XMax, FaceBc::Outflow),
+        Boundaries::closed().with(Face::XMin, FaceBc::inlet([u_in, 0.0, 0.0])).with(Face::XMax, FaceBc::Outflow),
     );
     let sphere = Obstacle::fixed(Shape::Sphere { center: [24.0, 23.5, 23.5], radius });
     let backend = CpuBackend::<D3Q19, f32>::new();
