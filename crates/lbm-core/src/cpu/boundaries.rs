@@ -9,12 +9,67 @@ use crate::grid::{CellKind, Face, FaceBc, GridSpec};
 use crate::lattice::Lattice;
 use crate::real::Real;
 
+/// How a bounced-back population is read:
+/// `own * first + other * src[second] + add`, where `first` is `f*_opp(q)`
+/// of the link's cell, `src` the source buffer and `add` Ladd's moving-wall
+/// term (`2 w_q rho_0 (e_q . u_w) / c_s^2`, `rho_0 = 1`), scaled for an
+/// interpolated wall
+/// ([`crate::geometry::Bouzidi`]). Half-way: `own = 1`, `other = 0`, and
+/// nothing but `first` is read.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounce<R> {
+    /// Weight of `first`: 1 half-way.
+    pub own: R,
+    /// Weight of the second population: 0 half-way.
+    pub other: R,
+    /// Index `j n + cell` of the second population in the source buffer.
+    pub second: u32,
+    /// Moving-wall term.
+    pub add: R,
+}
+
+impl<R: Real> Bounce<R> {
+    /// `first + add`: a plain read (with `add = 0`) or a half-way bounce-back.
+    pub fn plain(add: R) -> Self {
+        Self { own: R::one(), other: R::zero(), second: 0, add }
+    }
+    /// The read of population `q` of cell `c` (of `n`, SoA storage)
+    /// bounced back from a wall moving with `velocity` at `wall`.
+    pub(crate) fn of<L: Lattice>(velocity: [f64; 3], wall: Wall, q: usize, c: usize, n: usize) -> Self {
+        let e = L::E[q];
+        let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
+        let add = 2.0 * L::W[q] * eu / L::CS2;
+        match wall {
+            Wall::HalfWay => Self::plain(R::from_f64(add)),
+            Wall::At { delta, beyond } => {
+                let b = Bouzidi::new(delta, beyond.is_some());
+                let second = match (b.same_cell, beyond) {
+                    (true, _) => q * n + c,
+                    (false, Some(j)) => L::OPP[q] * n + j,
+                    (false, None) => 0,
+                };
+                Self {
+                    own: R::from_f64(b.own),
+                    other: R::from_f64(b.other),
+                    second: second as u32,
+                    add: R::from_f64(b.add_scale * add),
+                }
+            }
+        }
+    }
+    /// The value read, from `first` and the source buffer.
+    #[inline(always)]
+    pub fn value(&self, first: R, src: &[R]) -> R {
+        if self.other == R::zero() && self.own == R::one() {
+            first + self.add
+        } else {
+            self.own * first + self.other * src[self.second as usize] + self.add
+        }
+    }
+}
+
 /// A bounce-back link: population `q` of the cell at `x` in its row comes
-/// back from the wall as `f*_opp(q)(cell) + add` half-way (Ladd's
-/// moving-wall term, `add = 2 w_q rho_0 (e_q . u_w) / c_s^2` with
-/// `rho_0 = 1`), or as `own f*_opp(q)(cell) + other src[second] + add`
-/// for an interpolated wall ([`crate::geometry::Bouzidi`]; `add` already
-/// scaled, `second` the population's index in the source buffer).
+/// back from the wall as `bounce.value(f*_opp(q)(cell), src)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Link<R> {
     /// x coordinate in the row.
@@ -23,27 +78,8 @@ pub struct Link<R> {
     pub q: u8,
     /// `k + 1` for obstacle `k`; 0 for walls.
     pub obstacle: u16,
-    /// Moving-wall term.
-    pub add: R,
-    /// Weight of `f*_opp(q)(cell)`: 1 half-way.
-    pub own: R,
-    /// Weight of the second population: 0 half-way.
-    pub other: R,
-    /// Index `j n + cell` of the second population in the source buffer.
-    pub second: u32,
-}
-
-impl<R: Real> Link<R> {
-    /// The bounced-back value from `own_value = f*_opp(q)(cell)` and the
-    /// source buffer (half-way links read nothing else, as before).
-    #[inline(always)]
-    pub fn value(&self, own_value: R, src: &[R]) -> R {
-        if self.other == R::zero() && self.own == R::one() {
-            own_value + self.add
-        } else {
-            self.own * own_value + self.other * src[self.second as usize] + self.add
-        }
-    }
+    /// How the value is read.
+    pub bounce: Bounce<R>,
 }
 
 /// What happens to a cell after collision, beside the plain BGK update.
@@ -107,19 +143,8 @@ impl<R: Real> BoundaryTables<R> {
                         if let Source::BounceBack { velocity, obstacle, wall } =
                             pull_source(geom, faces, [x, y, z], L::E[q])
                         {
-                            let e = L::E[q];
-                            let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
-                            let add = 2.0 * L::W[q] * eu / L::CS2;
-                            let (own, other, second, scale) = link_weights::<L>(wall, q, c, d.cells());
-                            t.links.push(Link {
-                                x: x as u32,
-                                q: q as u8,
-                                obstacle,
-                                add: R::from_f64(scale * add),
-                                own: R::from_f64(own),
-                                other: R::from_f64(other),
-                                second,
-                            });
+                            let bounce = Bounce::of::<L>(velocity, wall, q, c, d.cells());
+                            t.links.push(Link { x: x as u32, q: q as u8, obstacle, bounce });
                         }
                     }
                 }
@@ -128,24 +153,6 @@ impl<R: Real> BoundaryTables<R> {
             }
         }
         t
-    }
-}
-
-/// How a link of cell `c` (of `n`) in direction `q` reads its bounce-back
-/// in SoA storage: `(own, other, second, add_scale)` for
-/// `own f*_opp(q)(c) + other src[second] + add_scale add`.
-pub(crate) fn link_weights<L: Lattice>(wall: Wall, q: usize, c: usize, n: usize) -> (f64, f64, u32, f64) {
-    match wall {
-        Wall::HalfWay => (1.0, 0.0, 0, 1.0),
-        Wall::At { delta, beyond } => {
-            let b = Bouzidi::new(delta, beyond.is_some());
-            let second = match (b.same_cell, beyond) {
-                (true, _) => q * n + c,
-                (false, Some(j)) => L::OPP[q] * n + j,
-                (false, None) => 0,
-            };
-            (b.own, b.other, second as u32, b.add_scale)
-        }
     }
 }
 
@@ -222,7 +229,7 @@ fn link_forces<L: Lattice, R: Real>(
             // Sent f*_i(c), got back the link's value; stored values are
             // shifted by w_i: add it back to each.
             let sent = prev[i * cells + c];
-            let got = l.value(sent, prev);
+            let got = l.bounce.value(sent, prev);
             let dp = sent.to_f64() + got.to_f64() + 2.0 * rest * L::W[i];
             let e = L::E[i];
             let o = &mut out[l.obstacle as usize - 1];

@@ -23,7 +23,7 @@ use crate::grid::{Dims, GridSpec};
 use crate::lattice::Lattice;
 use crate::real::Real;
 
-pub use boundaries::{Link, Special, SpecialOp};
+pub use boundaries::{Bounce, Link, Special, SpecialOp};
 pub use refine::CpuFace;
 
 /// The CPU backend for lattice `L` and scalar `R`, running on a rayon pool.

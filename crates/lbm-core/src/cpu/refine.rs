@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use super::boundaries::link_weights;
+use super::boundaries::Bounce;
 use super::stream_collide::{self, InterfaceIn};
 use super::{CpuBackend, CpuGrid};
 use crate::backend::{StepParams, feq_shifted};
@@ -47,29 +47,21 @@ struct SpatialCache<R> {
     filter: Vec<Vec<u32>>,
 }
 
-/// One pre-collision read: `own * buf[at] + other * buf[second] + add`
-/// (`own = 1`, `other = 0` for a plain pull or a half-way bounce-back,
-/// which read only `buf[at]`).
-#[derive(Clone, Copy, Debug, Default)]
+/// One pre-collision read: `bounce.value(buf[at], buf)` (a plain pull
+/// or a half-way bounce-back reads only `buf[at]`).
+#[derive(Clone, Copy, Debug)]
 struct Pull<R> {
     at: u32,
-    add: R,
-    own: R,
-    other: R,
-    second: u32,
+    bounce: Bounce<R>,
 }
 
 impl<R: Real> Pull<R> {
-    fn plain(at: usize, add: R) -> Self {
-        Self { at: at as u32, add, own: R::one(), other: R::zero(), second: 0 }
+    fn plain(at: usize) -> Self {
+        Self { at: at as u32, bounce: Bounce::plain(R::zero()) }
     }
     #[inline]
     fn read(&self, buf: &[R]) -> R {
-        if self.other == R::zero() && self.own == R::one() {
-            buf[self.at as usize] + self.add
-        } else {
-            self.own * buf[self.at as usize] + self.other * buf[self.second as usize] + self.add
-        }
+        self.bounce.value(buf[self.at as usize], buf)
     }
 }
 
@@ -117,25 +109,15 @@ impl<R: Real> SpatialCache<R> {
             .map(|&c| {
                 std::array::from_fn(|q| {
                     if q >= L::Q {
-                        return Pull::plain(0, R::zero());
+                        return Pull::plain(0);
                     }
                     if stored {
-                        return Pull::plain(q * n + c, R::zero());
+                        return Pull::plain(q * n + c);
                     }
                     match pull_source(&coarse.geom, faces, coarse.spec.dims.coords(c), L::E[q]) {
-                        Source::Cell(s) => Pull::plain(q * n + s, R::zero()),
+                        Source::Cell(s) => Pull::plain(q * n + s),
                         Source::BounceBack { velocity, wall, .. } => {
-                            let e = L::E[q];
-                            let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
-                            let add = 2.0 * L::W[q] * eu / L::CS2;
-                            let (own, other, second, scale) = link_weights::<L>(wall, q, c, n);
-                            Pull {
-                                at: (L::OPP[q] * n + c) as u32,
-                                add: R::from_f64(scale * add),
-                                own: R::from_f64(own),
-                                other: R::from_f64(other),
-                                second,
-                            }
+                            Pull { at: (L::OPP[q] * n + c) as u32, bounce: Bounce::of::<L>(velocity, wall, q, c, n) }
                         }
                     }
                 })

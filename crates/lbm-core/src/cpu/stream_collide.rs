@@ -208,7 +208,7 @@ fn gathered_row<L: Lattice, R: Real>(
     // or the interpolated wall's blend.
     for l in t.links {
         let (q, x) = (l.q as usize, l.x as usize);
-        rows[q * nx + x] = l.value(ctx.src[L::OPP[q] * ctx.n + t.base + x], ctx.src);
+        rows[q * nx + x] = l.bounce.value(ctx.src[L::OPP[q] * ctx.n + t.base + x], ctx.src);
     }
     // Patch interface nodes: pre-collision populations from the face buffer.
     if let Some(i) = iface {
@@ -267,7 +267,7 @@ fn gathered_chunk<L: Lattice, R: Real>(
         let lo = t.links.partition_point(|l| (l.x as usize) < x);
         for l in t.links[lo..].iter().take_while(|l| l.x as usize == x) {
             let q = l.q as usize;
-            f[q][j] = l.value(ctx.src[L::OPP[q] * ctx.n + t.base + x], ctx.src);
+            f[q][j] = l.bounce.value(ctx.src[L::OPP[q] * ctx.n + t.base + x], ctx.src);
         }
         // Patch interface node: pre-collision populations from the face buffer.
         if let Some(i) = iface {
