@@ -25,7 +25,7 @@ fn mesh_owns(a: vec2<f32>, b: vec2<f32>) -> bool {
     return d.y < 0.0 || (d.y == 0.0 && d.x > 0.0);
 }
 
-fn mesh_bin(s: GpuShape, v: f32, lo: f32, inv: f32, n: u32) -> u32 {
+fn mesh_bin(v: f32, lo: f32, inv: f32, n: u32) -> u32 {
     return min(u32(max(floor((v - lo) * inv), 0.0)), n - 1u);
 }
 
@@ -36,7 +36,7 @@ fn mesh_winding(s: GpuShape, p: vec3<f32>) -> i32 {
     }
     let ny = s.info.z;
     let nz = s.info.w;
-    let k = mesh_bin(s, p.z, s.r0.y, s.r0.w, nz) * ny + mesh_bin(s, p.y, s.r0.x, s.r0.z, ny);
+    let k = mesh_bin(p.z, s.r0.y, s.r0.w, nz) * ny + mesh_bin(p.y, s.r0.x, s.r0.z, ny);
     let base = s.info.y;
     let items = base + ny * nz + 1u;
     let q = p.yz;

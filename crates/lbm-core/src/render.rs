@@ -238,12 +238,6 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
     out
 }
 
-/// First hit of a ray on a shape: distance and outward normal
-/// ([`Shape::ray_hit`]).
-pub fn ray_shape(o: [f64; 3], d: [f64; 3], s: &Shape) -> Option<(f64, [f64; 3])> {
-    s.ray_hit(o, d)
-}
-
 /// What one ray gathered: colour in linear [0, 1] and the transmittance
 /// left when it ended (1 = clear view of what lies behind).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -269,7 +263,7 @@ pub fn trace(
     let n = density.dims.arr();
     let lo = density.origin;
     let hi: [f64; 3] = std::array::from_fn(|a| lo[a] + density.spacing * (n[a] as f64 - 1.0));
-    let hit = obstacles.iter().filter_map(|s| ray_shape(o, d, s)).min_by(|a, b| a.0.total_cmp(&b.0));
+    let hit = obstacles.iter().filter_map(|s| s.ray_hit(o, d)).min_by(|a, b| a.0.total_cmp(&b.0));
     let mut color = [0.0; 3];
     let mut tr = 1.0;
     let t_end = hit.map_or(f64::INFINITY, |h| h.0);

@@ -167,7 +167,7 @@ impl<B: Backend> Simulation<B> {
         let next = Geometry::voxelise(&self.spec, &self.obstacles, self.step as f64);
         // A path changes the velocity at its waypoints even where the cells
         // stay, and interpolated walls move their distances every step.
-        if next.kind != self.geom.kind || next.velocity != self.geom.velocity || next.links != self.geom.links {
+        if next != self.geom {
             let uncovered = uncovered_cells(&self.geom, &next);
             self.backend.set_geometry(&mut self.grid, &next)?;
             self.backend.refill(&mut self.grid, &uncovered)?;

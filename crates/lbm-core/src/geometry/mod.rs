@@ -342,26 +342,15 @@ impl Geometry {
             }
             let p = dims.coords(c);
             for e in NEIGHBOURS {
-                let mut s: [i64; 3] = std::array::from_fn(|a| p[a] as i64 - e[a] as i64);
                 // Across a periodic face the solid node is the wrapped one,
                 // and the ray starts from the fluid node's image beside it.
-                let mut image = [0.0; 3];
-                let mut outside = false;
-                for a in 0..3 {
-                    if s[a] < 0 || s[a] >= n[a] as i64 {
-                        let face = if s[a] < 0 { 2 * a } else { 2 * a + 1 };
-                        if spec.boundaries.faces[face] != FaceBc::Periodic {
-                            outside = true;
-                        }
-                        let shift = if s[a] < 0 { n[a] as i64 } else { -(n[a] as i64) };
-                        s[a] += shift;
-                        image[a] = shift as f64 * spec.spacing;
-                    }
-                }
-                if outside {
+                let Some((s, shift)) =
+                    wrap_periodic(&spec.boundaries.faces, n, std::array::from_fn(|a| p[a] as i64 - e[a] as i64))
+                else {
                     continue;
-                }
-                let si = dims.idx(s[0] as usize, s[1] as usize, s[2] as usize);
+                };
+                let image: [f64; 3] = std::array::from_fn(|a| shift[a] as f64 * spec.spacing);
+                let si = dims.idx(s[0], s[1], s[2]);
                 let id = self.solid_id[si] as usize;
                 if id == 0 || obstacles[id - 1].walls != Walls::Interpolated || !self.kind_at(si).is_solid() {
                     continue;
@@ -493,6 +482,24 @@ fn node_range(spec: &GridSpec, lo: [f64; 3], hi: [f64; 3], offset: [f64; 3]) -> 
     })
 }
 
+/// The node `v` of a grid of `n` nodes per axis brought inside across
+/// periodic faces: the node and the shift added (nodes per axis), or `None`
+/// if it lies past a face that is not periodic.
+fn wrap_periodic(faces: &[FaceBc; 6], n: [usize; 3], v: [i64; 3]) -> Option<([usize; 3], [i64; 3])> {
+    let mut shift = [0i64; 3];
+    for a in 0..3 {
+        let m = n[a] as i64;
+        if v[a] < 0 || v[a] >= m {
+            let face = if v[a] < 0 { 2 * a } else { 2 * a + 1 };
+            if faces[face] != FaceBc::Periodic {
+                return None;
+            }
+            shift[a] = v[a].rem_euclid(m) - v[a];
+        }
+    }
+    Some((std::array::from_fn(|a| (v[a] + shift[a]) as usize), shift))
+}
+
 /// The 26 neighbour offsets of a node (every lattice's directions but rest
 /// are among them).
 const NEIGHBOURS: [[i8; 3]; 26] = {
@@ -559,28 +566,15 @@ pub fn pull_source(geom: &Geometry, faces: &[FaceBc; 6], c: [usize; 3], e: [i32;
     let i = geom.dims.idx(s[0], s[1], s[2]);
     if geom.kind_at(i).is_solid() {
         let here = geom.dims.idx(c[0], c[1], c[2]);
-        let wall = match geom.links.is_empty() {
-            true => Wall::HalfWay,
-            false => match geom.wall_delta(here, e) {
-                Some(delta) => {
-                    // The cell beyond: c + e, wrapped across periodic faces,
-                    // inside the grid and fluid.
-                    let mut b: [i64; 3] = std::array::from_fn(|a| c[a] as i64 + e[a] as i64);
-                    let mut inside = true;
-                    for a in 0..3 {
-                        if b[a] < 0 || b[a] >= n[a] as i64 {
-                            let face = if b[a] < 0 { 2 * a } else { 2 * a + 1 };
-                            inside &= faces[face] == FaceBc::Periodic;
-                            b[a] = b[a].rem_euclid(n[a] as i64);
-                        }
-                    }
-                    let beyond = inside
-                        .then(|| geom.dims.idx(b[0] as usize, b[1] as usize, b[2] as usize))
-                        .filter(|&j| !geom.kind_at(j).is_solid());
-                    Wall::At { delta, beyond }
-                }
-                None => Wall::HalfWay,
-            },
+        let wall = match geom.wall_delta(here, e) {
+            Some(delta) => {
+                // The cell beyond, c + e, wrapped across periodic faces, if fluid.
+                let beyond = wrap_periodic(faces, n, std::array::from_fn(|a| c[a] as i64 + e[a] as i64))
+                    .map(|(b, _)| geom.dims.idx(b[0], b[1], b[2]))
+                    .filter(|&j| !geom.kind_at(j).is_solid());
+                Wall::At { delta, beyond }
+            }
+            None => Wall::HalfWay,
         };
         Source::BounceBack { velocity: geom.solid_velocity(i), obstacle: geom.solid_id[i], wall }
     } else {

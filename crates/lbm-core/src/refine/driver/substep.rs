@@ -44,9 +44,8 @@ pub(super) fn fine_geometry(
         }
     }
     // Links of cells just made solid are never read; drop them.
-    let kind = std::mem::take(&mut g.kind);
-    g.links.retain(|l| !CellKind::from_u8(kind[l.cell as usize]).is_solid());
-    g.kind = kind;
+    let Geometry { kind, links, .. } = &mut g;
+    links.retain(|l| !CellKind::from_u8(kind[l.cell as usize]).is_solid());
     g
 }
 
@@ -94,7 +93,9 @@ pub(super) fn substeps<B: RefineBackend>(
         let clock = Instant::now();
         if moving {
             let g = fine_geometry(obstacles, parent, &live.fine, &live.layout, live.fine_time);
-            if g.kind != live.geom.kind || g.velocity != live.geom.velocity || g.links != live.geom.links {
+            // Cells, a path's velocity at a waypoint, or interpolated walls'
+            // distances (which move every step) changed.
+            if g != live.geom {
                 b.set_geometry(&mut live.grid, &g)?;
                 b.refill(&mut live.grid, &uncovered_cells(&live.geom, &g))?;
                 live.geom = g;
