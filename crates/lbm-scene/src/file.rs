@@ -442,37 +442,69 @@ impl ShapeDef {
     }
 }
 
+/// Defines a scene struct with the shape keys of [`ShapeDef`] in front of
+/// its own fields, and its `shape_def`. serde's `flatten` cannot share the
+/// keys: it does not work with `deny_unknown_fields`.
+macro_rules! with_shape_keys {
+    ($(#[$m:meta])* pub struct $name:ident { $($(#[$fm:meta])* pub $f:ident: $t:ty,)* }) => {
+        $(#[$m])*
+        pub struct $name {
+            /// Sphere, box, cylinder, capsule or mesh.
+            pub shape: ShapeKind,
+            /// Sphere centre; for a cylinder along `axis`, a point on its axis; for
+            /// a mesh, where the centre of its bounding box in the file goes.
+            pub center: Option<[f64; 3]>,
+            /// Sphere, cylinder or capsule radius, coarse cells.
+            pub radius: Option<f64>,
+            /// Box lower corner.
+            pub min: Option<[f64; 3]>,
+            /// Box upper corner.
+            pub max: Option<[f64; 3]>,
+            /// Cylinder or capsule: centre of one end.
+            pub from: Option<[f64; 3]>,
+            /// Cylinder or capsule: centre of the other end.
+            pub to: Option<[f64; 3]>,
+            /// Cylinder through the whole domain along `"x"`, `"y"` or `"z"` (with
+            /// `center` and `radius`, instead of `from` and `to`).
+            pub axis: Option<String>,
+            /// Mesh: an STL (binary or ASCII) or OBJ file, relative to the scene
+            /// file. It must be closed (watertight).
+            pub file: Option<PathBuf>,
+            /// Mesh: scale factor, one number or `[sx, sy, sz]`, about its centre
+            /// (default 1: file units are coarse cells).
+            pub scale: Option<ScaleDef>,
+            /// `[rx, ry, rz]` degrees about x, then y, then z (fixed axes), about
+            /// the shape's centre (default none).
+            pub rotation: Option<[f64; 3]>,
+            $($(#[$fm])* pub $f: $t,)*
+        }
+
+        impl $name {
+            /// The shape fields.
+            pub fn shape_def(&self) -> ShapeDef {
+                ShapeDef {
+                    shape: Some(self.shape),
+                    center: self.center,
+                    radius: self.radius,
+                    min: self.min,
+                    max: self.max,
+                    from: self.from,
+                    to: self.to,
+                    axis: self.axis.clone(),
+                    file: self.file.clone(),
+                    scale: self.scale,
+                    rotation: self.rotation,
+                }
+            }
+        }
+    };
+}
+
+with_shape_keys! {
 /// `[[obstacles]]`: a shape and its motion.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleDef {
-    /// Sphere, box, cylinder, capsule or mesh.
-    pub shape: ShapeKind,
-    /// Sphere centre; for a cylinder along `axis`, a point on its axis; for
-    /// a mesh, where the centre of its bounding box in the file goes.
-    pub center: Option<[f64; 3]>,
-    /// Sphere, cylinder or capsule radius, coarse cells.
-    pub radius: Option<f64>,
-    /// Box lower corner.
-    pub min: Option<[f64; 3]>,
-    /// Box upper corner.
-    pub max: Option<[f64; 3]>,
-    /// Cylinder or capsule: centre of one end.
-    pub from: Option<[f64; 3]>,
-    /// Cylinder or capsule: centre of the other end.
-    pub to: Option<[f64; 3]>,
-    /// Cylinder through the whole domain along `"x"`, `"y"` or `"z"` (with
-    /// `center` and `radius`, instead of `from` and `to`).
-    pub axis: Option<String>,
-    /// Mesh: an STL (binary or ASCII) or OBJ file, relative to the scene
-    /// file. It must be closed (watertight).
-    pub file: Option<PathBuf>,
-    /// Mesh: scale factor, one number or `[sx, sy, sz]`, about its centre
-    /// (default 1: file units are coarse cells).
-    pub scale: Option<ScaleDef>,
-    /// `[rx, ry, rz]` degrees about x, then y, then z (fixed axes), about
-    /// the shape's centre (default none).
-    pub rotation: Option<[f64; 3]>,
     /// Constant velocity, lattice units (default at rest).
     pub velocity: Option<[f64; 3]>,
     /// A path instead: `[[t, x, y, z], ...]`, the shape's centre at coarse
@@ -483,6 +515,7 @@ pub struct ObstacleDef {
     /// `"interpolated"` (Bouzidi's, with the wall's distance on each link
     /// from the exact shape).
     pub walls: Option<String>,
+}
 }
 
 impl ObstacleDef {
@@ -559,44 +592,6 @@ impl PatchDef {
     }
 }
 
-impl ObstacleDef {
-    /// The shape fields.
-    pub fn shape_def(&self) -> ShapeDef {
-        ShapeDef {
-            shape: Some(self.shape),
-            center: self.center,
-            radius: self.radius,
-            min: self.min,
-            max: self.max,
-            from: self.from,
-            to: self.to,
-            axis: self.axis.clone(),
-            file: self.file.clone(),
-            scale: self.scale,
-            rotation: self.rotation,
-        }
-    }
-}
-
-impl SourceDef {
-    /// The shape fields.
-    pub fn shape_def(&self) -> ShapeDef {
-        ShapeDef {
-            shape: Some(self.shape),
-            center: self.center,
-            radius: self.radius,
-            min: self.min,
-            max: self.max,
-            from: self.from,
-            to: self.to,
-            axis: self.axis.clone(),
-            file: self.file.clone(),
-            scale: self.scale,
-            rotation: self.rotation,
-        }
-    }
-}
-
 fn default_ratio() -> usize {
     2
 }
@@ -611,40 +606,15 @@ pub struct SmokeDef {
     pub blend_width: Option<f64>,
 }
 
+with_shape_keys! {
 /// `[[smoke.sources]]`: a shape whose nodes are kept at `density`.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SourceDef {
-    /// Sphere, box, cylinder, capsule or mesh.
-    pub shape: ShapeKind,
-    /// Sphere centre; for a cylinder along `axis`, a point on its axis; for
-    /// a mesh, where the centre of its bounding box in the file goes.
-    pub center: Option<[f64; 3]>,
-    /// Sphere, cylinder or capsule radius, coarse cells.
-    pub radius: Option<f64>,
-    /// Box lower corner.
-    pub min: Option<[f64; 3]>,
-    /// Box upper corner.
-    pub max: Option<[f64; 3]>,
-    /// Cylinder or capsule: centre of one end.
-    pub from: Option<[f64; 3]>,
-    /// Cylinder or capsule: centre of the other end.
-    pub to: Option<[f64; 3]>,
-    /// Cylinder through the whole domain along `"x"`, `"y"` or `"z"` (with
-    /// `center` and `radius`, instead of `from` and `to`).
-    pub axis: Option<String>,
-    /// Mesh: an STL (binary or ASCII) or OBJ file, relative to the scene
-    /// file. It must be closed (watertight).
-    pub file: Option<PathBuf>,
-    /// Mesh: scale factor, one number or `[sx, sy, sz]`, about its centre
-    /// (default 1: file units are coarse cells).
-    pub scale: Option<ScaleDef>,
-    /// `[rx, ry, rz]` degrees about x, then y, then z (fixed axes), about
-    /// the shape's centre (default none).
-    pub rotation: Option<[f64; 3]>,
     /// Density kept inside (default 1).
     #[serde(default = "one")]
     pub density: f64,
+}
 }
 
 fn one() -> f64 {
