@@ -119,8 +119,9 @@ fn obstacle_forces(
 
 // True if cell `j` is still waiting in the list after item `k` (the list is
 // sorted by cell index): it holds the solid's rest state, not fluid.
-fn refill_pending(j: u32, k: u32) -> bool {
-    var lo = k + 1u;
+// Whether cell j is in the refill list (sorted by cell).
+fn refill_listed(j: u32) -> bool {
+    var lo = 0u;
     var hi = refill_list.count;
     while (lo < hi) {
         let mid = (lo + hi) / 2u;
@@ -138,14 +139,19 @@ fn refill_pending(j: u32, k: u32) -> bool {
 }
 
 // Equilibrium at the mean density of the fluid neighbours (inside the grid,
-// no wrap) and the given velocity. Sums of shifted populations are density
-// deviations, so the mean is rho - 1 directly. One invocation walks the list in order,
-// so a cell sees the refilled values of the cells before it, as on the CPU,
-// and leaves out the neighbours still waiting in the list.
-@compute @workgroup_size(1)
-fn refill() {
+// no wrap) that are not in the list themselves, and the given velocity.
+// Sums of shifted populations are density deviations, so the mean is
+// rho - 1 directly. No cell reads another's refilled value: one invocation
+// per listed cell, as the CPU's order-free refill.
+@compute @workgroup_size(64)
+fn refill(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let k = launch_index(wid, nwg, lid, 64u);
     let dims = vec3<i32>(i32(params.nx), i32(params.ny), i32(params.nz));
-    for (var k = 0u; k < refill_list.count; k++) {
+    if (k < refill_list.count) {
         let item = refill_list.items[k];
         let c = item.cell;
         let p = vec3<i32>(cell_coords(c));
@@ -157,7 +163,7 @@ fn refill() {
                 continue;
             }
             let j = cell_at(vec3<u32>(s));
-            if (is_solid(cell_kind(j)) || refill_pending(j, k)) {
+            if (is_solid(cell_kind(j)) || refill_listed(j)) {
                 continue;
             }
             // @unroll

@@ -150,9 +150,11 @@ pub trait Backend: Send + Sync {
     fn obstacle_forces_excluding(&self, grid: &Self::Grid, n: usize, exclude: &[CellBox]) -> Result<Vec<[f64; 3]>>;
 
     /// Refills cells that a moving obstacle uncovered: equilibrium at the mean
-    /// density of their fluid neighbours and the given wall velocity. `cells`
-    /// is sorted by cell index and refilled in that order; neighbours still
-    /// waiting in the list are not fluid yet and are left out of the mean.
+    /// density of their fluid neighbours and the given wall velocity. The
+    /// listed cells are not fluid yet (they hold the solid's rest state):
+    /// none of them is averaged in, so no cell reads another's refilled
+    /// value and the order of `cells` does not matter; a cell with no other
+    /// fluid neighbour gets density 1.
     fn refill(&self, grid: &mut Self::Grid, cells: &[(u32, [f64; 3])]) -> Result<()>;
 
     /// Whether the kernels implement this collision operator (BGK by default;

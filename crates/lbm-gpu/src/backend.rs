@@ -525,17 +525,21 @@ impl Backend for GpuBackend {
         }
         let (buf, bg, _) = s.refill.as_ref().expect("allocated above");
         let header = RefillHeader { count: cells.len() as u32, pad: [0; 3] };
-        let items: Vec<RefillCell> = cells
+        // Sorted by cell: the kernel looks listed neighbours up by bisection.
+        let mut items: Vec<RefillCell> = cells
             .iter()
             .map(|&(cell, u)| RefillCell { cell, ux: u[0] as f32, uy: u[1] as f32, uz: u[2] as f32 })
             .collect();
+        items.sort_by_key(|i| i.cell);
         self.ctx.write(kind::LISTS, buf, 0, bytemuck::bytes_of(&header));
         self.ctx.write(kind::LISTS, buf, 16, bytemuck::cast_slice(&items));
+        // One invocation per listed cell (64 per workgroup, boundaries.wgsl).
+        let launch = self.ctx.fold((cells.len() as u64).div_ceil(64) as u32)?;
         self.ctx.dispatch(
             "refill",
             &pipeline,
             &[Some(&grid.grid_bg), None, Some(bg), Some(&grid.rw_bg[grid.cur])],
-            [1, 1],
+            launch,
         );
         Ok(())
     }

@@ -241,17 +241,19 @@ fn link_forces<L: Lattice, R: Real>(
     out
 }
 
-/// Refills uncovered cells, in the list's (increasing) order, with the
-/// equilibrium at the mean density of their fluid neighbours and the wall
-/// velocity. A neighbour still waiting in the list holds the solid's rest
-/// state, not fluid: it is left out (cells refilled before it count).
+/// Refills uncovered cells with the equilibrium at the mean density of
+/// their fluid neighbours that are not in the list themselves (a listed
+/// neighbour holds the solid's rest state, not fluid), and the wall
+/// velocity; a cell with no such neighbour gets density 1. No cell reads
+/// another's refilled value, so the order does not matter (and the GPU
+/// refills every cell at once).
 pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, [f64; 3])]) {
     let d = grid.spec.dims;
     let n = d.cells();
     let f = &mut grid.f[grid.cur];
-    debug_assert!(cells.windows(2).all(|w| w[0].0 < w[1].0), "refill cells must be sorted by index");
-    for (k, &(c, u)) in cells.iter().enumerate() {
-        let pending = &cells[k + 1..];
+    let mut listed: Vec<u32> = cells.iter().map(|c| c.0).collect();
+    listed.sort_unstable();
+    for &(c, u) in cells {
         let [x, y, z] = d.coords(c as usize);
         let (mut sum, mut cnt) = (0.0f64, 0usize);
         for e in &L::E[1..L::Q] {
@@ -260,7 +262,7 @@ pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, 
                 continue;
             }
             let j = d.idx(s[0] as usize, s[1] as usize, s[2] as usize);
-            if grid.geom.kind_at(j).is_solid() || pending.binary_search_by_key(&(j as u32), |p| p.0).is_ok() {
+            if grid.geom.kind_at(j).is_solid() || listed.binary_search(&(j as u32)).is_ok() {
                 continue;
             }
             sum += (0..L::Q).map(|q| f[q * n + j].to_f64()).sum::<f64>();

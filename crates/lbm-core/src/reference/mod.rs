@@ -438,8 +438,10 @@ impl<L: Lattice, R: Real> Backend for ReferenceBackend<L, R> {
     fn refill(&self, grid: &mut RefGrid, cells: &[(u32, [f64; 3])]) -> Result<()> {
         let d = grid.spec.dims;
         let f = &mut grid.f[grid.cur];
-        for (k, &(c, u)) in cells.iter().enumerate() {
-            let pending = &cells[k + 1..];
+        // Every listed cell holds the solid's rest state until it is
+        // refilled: none is averaged in (so the order does not matter).
+        let listed: std::collections::HashSet<usize> = cells.iter().map(|w| w.0 as usize).collect();
+        for &(c, u) in cells {
             let p = d.coords(c as usize);
             let (mut sum, mut count) = (0.0, 0usize);
             for e in &L::E[1..L::Q] {
@@ -448,8 +450,8 @@ impl<L: Lattice, R: Real> Backend for ReferenceBackend<L, R> {
                     continue;
                 }
                 let j = d.idx(s[0] as usize, s[1] as usize, s[2] as usize);
-                // Solid neighbours and those still waiting to be refilled hold no fluid.
-                if grid.geom.kind_at(j).is_solid() || pending.iter().any(|w| w.0 as usize == j) {
+                // Solid neighbours and those being refilled hold no fluid.
+                if grid.geom.kind_at(j).is_solid() || listed.contains(&j) {
                     continue;
                 }
                 sum += f[j * L::Q..(j + 1) * L::Q].iter().sum::<f64>();
