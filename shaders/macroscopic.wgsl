@@ -22,7 +22,7 @@ fn macroscopic(
     var rho = 1.0;
     var u: vec3<f32>;
     if (is_solid(info & 0xffu)) {
-        u = slot_velocity(FACE_SLOTS + (info >> 16u));
+        u = slot_velocity_at(FACE_SLOTS + (info >> 16u), vec3<f32>(cell_coords(c)));
     } else {
         // Shifted populations: their sum is rho - 1.
         var rd = 0.0;

@@ -158,6 +158,52 @@ fn ray_cylinder(o: vec3<f32>, d: vec3<f32>, a: vec3<f32>, b: vec3<f32>, r: f32, 
     return h;
 }
 
+// shape.rs `ray_tube`: the outer side, the hole's side (normal towards the
+// axis) and the two annular ends; the nearest crossing is the entry.
+fn ray_tube(o: vec3<f32>, d: vec3<f32>, a: vec3<f32>, b: vec3<f32>, inner: f32, outer: f32) -> Hit {
+    var h = Hit(0.0, vec3<f32>(0.0), false);
+    let axis = b - a;
+    let len = length(axis);
+    let w = axis / len;
+    let oa = o - a;
+    let os = dot(oa, w);
+    let ds = dot(d, w);
+    let op = oa - os * w;
+    let dp = d - ds * w;
+    let qa = dot(dp, dp);
+    if (qa > 1e-30) {
+        for (var side = 0u; side < 2u; side++) {
+            let r = select(outer, inner, side == 1u);
+            let sign = select(1.0, -1.0, side == 1u);
+            let qb = dot(op, dp);
+            let qc = dot(op, op) - r * r;
+            let disc = qb * qb - qa * qc;
+            if (r > 0.0 && disc >= 0.0) {
+                let sq = sqrt(disc);
+                for (var k = 0u; k < 2u; k++) {
+                    let t = (-qb + select(-sq, sq, k == 1u)) / qa;
+                    let s = os + t * ds;
+                    if (s >= 0.0 && s <= len) {
+                        h = nearer(h, t, sign * normalize(op + t * dp));
+                    }
+                }
+            }
+        }
+    }
+    if (abs(ds) > 1e-30) {
+        for (var e = 0u; e < 2u; e++) {
+            let cap = select(0.0, len, e == 1u);
+            let t = (cap - os) / ds;
+            let q = op + t * dp;
+            let r2 = dot(q, q);
+            if (r2 <= outer * outer && r2 >= inner * inner) {
+                h = nearer(h, t, select(-w, w, e == 1u));
+            }
+        }
+    }
+    return h;
+}
+
 // Shape::ray_hit: first hit and outward normal.
 fn ray_shape(o: vec3<f32>, d: vec3<f32>, s: GpuShape) -> Hit {
     var h = Hit(0.0, vec3<f32>(0.0), false);
@@ -188,6 +234,9 @@ fn ray_shape(o: vec3<f32>, d: vec3<f32>, s: GpuShape) -> Hit {
     }
     if (s.kind == SHAPE_CYLINDER || s.kind == SHAPE_CAPSULE) {
         return ray_cylinder(o, d, s.a.xyz, s.b.xyz, s.a.w, s.kind == SHAPE_CAPSULE);
+    }
+    if (s.kind == SHAPE_TUBE) {
+        return ray_tube(o, d, s.a.xyz, s.b.xyz, s.b.w, s.a.w);
     }
     if (ray_box(o, d, s.a.xyz, s.b.xyz).z == 0.0) {
         return h;

@@ -275,6 +275,27 @@ fn boundary_setups() -> Vec<(&'static str, Setup, Option<StepParams<f32>>)> {
             .with_walls(Walls::Interpolated),
     ];
     out.push(("interpolated plate across periodic faces", s, None));
+    // Spinning bodies: a cylinder about its own axis (half-way walls) and a
+    // sphere about its centre (interpolated walls) keep their cells; the
+    // wall velocity omega x r is taken where each link meets the wall. A
+    // box turning about an edge-parallel axis through a corner (its cells
+    // change from step to step; here the first step).
+    let mut s = Setup::new(spec(Boundaries::periodic()));
+    s.obstacles = vec![
+        Obstacle::fixed(Shape::Cylinder { a: [4.3, 5.1, -0.5], b: [4.3, 5.1, 7.5], radius: 2.4 })
+            .with_spin([0.0, 0.0, 0.02], [4.3, 5.1, 0.0]),
+        sphere([12.0, 6.0, 4.0], 2.3, [0.01, 0.0, 0.0])
+            .with_walls(Walls::Interpolated)
+            .with_spin([0.01, -0.015, 0.02], [12.0, 6.0, 4.0]),
+    ];
+    out.push(("spinning bodies", s, None));
+    let mut s = Setup::new(spec(Boundaries::periodic()));
+    s.obstacles = vec![
+        Obstacle::fixed(Shape::Cuboid { min: [5.0, 3.0, 2.0], max: [9.0, 6.5, 5.0] })
+            .with_walls(Walls::Interpolated)
+            .with_spin([0.0, 0.0, 0.03], [5.0, 3.0, 0.0]),
+    ];
+    out.push(("turning box", s, None));
     // Parabolic inlets: a duct (walls on y and z, the product profile) and a
     // channel (walls on y only, periodic z: the 2-D profile).
     let duct = Boundaries::closed().with(Face::XMax, FaceBc::Outflow);
@@ -347,6 +368,11 @@ fn step_interpolated_moving<B: Lbm>(b: &B) {
 
 fn step_interpolated_periodic_plate<B: Lbm>(b: &B) {
     one_step_of(b, "interpolated plate across periodic faces", Collision::Bgk);
+}
+
+fn step_spinning_bodies<B: Lbm>(b: &B) {
+    one_step_of(b, "spinning bodies", Collision::Bgk);
+    one_step_of(b, "turning box", Collision::Bgk);
 }
 
 fn step_parabolic_inlets<B: Lbm>(b: &B) {
@@ -613,8 +639,8 @@ fn refill_uncovered_cells<B: Lbm>(b: &B) {
 
 /// A line of cells uncovered at once, in fluid at rho = 1.1 at rest: each
 /// refilled cell must get 1.1, the mean of its fluid neighbours; a neighbour
-/// still waiting in the list holds the solid's rest state (rho = 1) and must
-/// not be averaged in.
+/// in the list holds the solid's rest state (rho = 1) and must not be
+/// averaged in, before or after its own refill.
 fn refill_leaves_out_pending_neighbours<B: Lbm>(b: &B) {
     let spec = GridSpec::new(Dims::new(9, 8, 7), 0.8, Boundaries::periodic());
     let bar = Obstacle::fixed(Shape::Cuboid { min: [2.0, 4.0, 3.0], max: [6.0, 4.0, 3.0] });
@@ -747,6 +773,24 @@ fn moving_sphere_with<B: Lbm>(b: &B, walls: Walls) {
     // cells do not: the geometry is set whenever it changes at all.
     let mut s = Setup::new(GridSpec::new(Dims::new(30, 14, 12), 0.75, Boundaries::closed()));
     s.obstacles = vec![sphere([8.0, 7.0, 6.0], 3.0, [0.05, 0.0, 0.0]).with_walls(walls)];
+    moving_run(b, s, &format!("moving sphere ({walls:?} walls)"));
+}
+
+fn turning_body_run<B: Lbm>(b: &B) {
+    // A turned box spinning about a tilted axis through a point off its
+    // centre while it translates: its cells, distances and the wall
+    // velocity at every link change each step.
+    let mut s = Setup::new(GridSpec::new(Dims::new(30, 14, 12), 0.75, Boundaries::closed()));
+    let boxed = Shape::Cuboid { min: [6.0, 4.5, 4.0], max: [11.0, 9.0, 8.0] };
+    s.obstacles = vec![
+        Obstacle::moving(boxed, [0.03, 0.0, 0.0])
+            .with_walls(Walls::Interpolated)
+            .with_spin([0.004, 0.0, 0.012], [8.0, 6.5, 6.0]),
+    ];
+    moving_run(b, s, "turning box");
+}
+
+fn moving_run<B: Lbm>(b: &B, s: Setup, what: &str) {
     let cpu = reference();
     let (mut g, mut r) = (s.grid(b), s.grid(&cpu));
     let p = StepParams::from_spec(&s.spec);
@@ -768,19 +812,43 @@ fn moving_sphere_with<B: Lbm>(b: &B, walls: Walls) {
         b.stream_collide(&mut g, &p).unwrap();
         cpu.stream_collide(&mut r, &p).unwrap();
     }
-    compare_reports(
-        &format!("moving sphere ({walls:?} walls), 60 steps"),
-        &report(b, &g),
-        &report(&cpu, &r),
-        run_tol(steps),
-    );
+    compare_reports(&format!("{what}, 60 steps"), &report(b, &g), &report(&cpu, &r), run_tol(steps));
     let fg = b.obstacle_forces(&g, 1).unwrap()[0];
     let fc = cpu.obstacle_forces(&r, 1).unwrap()[0];
     for a in 0..3 {
         // Forces are sums of ~200 links of size ~0.2: the population bound times that.
         let tol = Tol { abs: run_tol(steps).abs * 200.0 * 0.2 + 1e-5, rel: 0.0, why: "run bound x links x |e dP|" };
-        compare_scalar(&format!("moving sphere force[{a}]"), fg[a], fc[a], tol);
+        compare_scalar(&format!("{what} force[{a}]"), fg[a], fc[a], tol);
     }
+}
+
+/// A whole face of a box uncovered at once on a patch-like grid (origin
+/// and spacing of a ratio-2 patch): 1,189 cells refilled in one call,
+/// against the oracle. The GPU once walked the list in one invocation and
+/// left the cells past the first few hundred untouched on lavapipe; every
+/// backend now refills each cell from its neighbours outside the list.
+fn refill_of_a_whole_face<B: Lbm>(b: &B) {
+    let mut spec = GridSpec::new(Dims::new(49, 49, 37), 0.62, Boundaries::closed());
+    spec.origin = [11.5, 11.5, 3.0];
+    spec.spacing = 0.5;
+    let mut s = Setup::new(spec);
+    // The box's y_min face lies on a layer of nodes: half a step later the
+    // whole layer is fluid.
+    s.obstacles =
+        vec![Obstacle::moving(Shape::Cuboid { min: [13.5, 22.0, 5.0], max: [33.5, 25.0, 19.0] }, [0.0, 0.03, 0.0])];
+    let cpu = reference();
+    let (mut g, mut r) = (s.grid(b), s.grid(&cpu));
+    let (g0, g1) = (s.geometry(0.0), s.geometry(0.5));
+    let cells: Vec<(u32, [f64; 3])> = (0..g1.kind.len())
+        .filter(|&i| g0.kind_at(i).is_solid() && !g1.kind_at(i).is_solid())
+        .map(|i| (i as u32, g0.solid_velocity(i)))
+        .collect();
+    assert_eq!(cells.len(), 41 * 29, "the face's 41 x 29 nodes");
+    b.set_geometry(&mut g, &g1).unwrap();
+    cpu.set_geometry(&mut r, &g1).unwrap();
+    b.refill(&mut g, &cells).unwrap();
+    cpu.refill(&mut r, &cells).unwrap();
+    compare_reports("refill of 1,189 cells", &report(b, &g), &report(&cpu, &r), ONE_STEP);
 }
 
 fn large_grid_split<B: Lbm>(b: &B) {
@@ -818,7 +886,7 @@ macro_rules! conformance_suite {
             rest_state_and_round_trip, step_periodic, step_walls, step_moving_lid, step_mixed_walls,
             step_inlet_outflow, step_pressure_outlet, step_sphere, step_moving_obstacles,
             step_interpolated_sphere, step_interpolated_moving, step_interpolated_periodic_plate,
-            step_parabolic_inlets,
+            step_parabolic_inlets, step_spinning_bodies, turning_body_run, refill_of_a_whole_face,
             step_uniform_force, step_force_field, step_force_differs_from_spec, step_trt_quarter,
             step_trt_three_sixteenths, step_regularized, pure_streaming,
             macroscopic_with_forces, diagnostics_match, diagnostics_non_finite, diagnostics_min_population_cell,

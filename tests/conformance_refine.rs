@@ -35,6 +35,7 @@ mod common;
 use common::compare::{Rng, Tol, compare};
 
 use lbm::core::fields::FieldBackend;
+use lbm::core::geometry::Walls;
 use lbm::core::prelude::*;
 use lbm::core::reference::ReferenceBackend;
 use lbm::core::refine::{
@@ -886,6 +887,37 @@ fn static_patch_run<B: Rb>(b: &B, c: Collision, scheme: Scheme) {
     compare_all(&what, &got, &want, run_tol(30, &[2], spec.coupling));
 }
 
+/// Spinning bodies under a static two-way patch, against the oracle: a box
+/// turning about z with interpolated walls (re-voxelised on both grids each
+/// step) and a sphere spinning in place with half-way walls (its cells stay,
+/// its wall moves with omega x r).
+fn static_patch_with_spinning_bodies<B: Rb>(b: &B) {
+    let bodies = || {
+        vec![
+            Obstacle::fixed(Shape::Cuboid { min: [8.0, 6.5, 5.0], max: [13.0, 9.0, 9.0] })
+                .with_walls(Walls::Interpolated)
+                .with_spin([0.0, 0.0, 0.01], [10.5, 7.75, 7.0]),
+            Obstacle::fixed(Shape::Sphere { center: [17.0, 9.0, 8.0], radius: 1.8 })
+                .with_spin([0.01, 0.0, -0.02], [17.0, 9.0, 8.0]),
+        ]
+    };
+    let dims = Dims::new(25, 17, 15);
+    let mut got = Refined::new(channel_sim_with(b, dims, 0.6, bodies(), Collision::Bgk));
+    let mut want = Refined::new(channel_sim_with(&reference(), dims, 0.6, bodies(), Collision::Bgk));
+    let spec = TWO_WAY([5.5, 3.5, 3.0], Dims::new(21, 19, 17), 2);
+    for r in [&mut got as &mut dyn AddPatch, &mut want] {
+        r.add(spec, None, PatchSchedule::ALWAYS);
+    }
+    got.run(20).unwrap();
+    want.run(20).unwrap();
+    compare_all(
+        "static patch n=2 with spinning bodies, 20 coarse steps",
+        &got,
+        &want,
+        run_tol(20, &[2], spec.coupling),
+    );
+}
+
 fn moving_patch_follows_sphere<B: Rb>(b: &B) {
     moving_patch_run(b, TWO_WAY);
 }
@@ -1072,6 +1104,15 @@ fn wing_scene_30_steps<B: Rb + FieldBackend>(b: &B) {
     scene_matches_cpu(b, "scenes/wing.toml", 30, 15, Coupling::TwoWay);
 }
 
+/// The shipped spinning paddle (`scenes/mixer.toml`): a box turning about
+/// z with interpolated walls under a static two-way patch, 20 steps, against
+/// the CPU as [`fig5_scene_50_steps`]. The box is re-voxelised on both grids
+/// every step, and every link's wall velocity is `omega x r` where it meets
+/// the wall.
+fn mixer_scene_20_steps<B: Rb + FieldBackend>(b: &B) {
+    scene_matches_cpu(b, "scenes/mixer.toml", 20, 10, Coupling::TwoWay);
+}
+
 /// Runs the scene at `path` for `steps` coarse steps on `b` and on the CPU,
 /// frames every `every` steps, and compares the grids, the forces and the
 /// frames.
@@ -1149,6 +1190,7 @@ macro_rules! refine_suite {
             moving_patch_follows_sphere, moving_patch_follows_sphere_one_way, patches_started_and_stopped,
             patches_started_and_stopped_one_way, nested_two_level_static, nested_ratio_3_in_ratio_2,
             nested_two_level_filtered, nested_levels_follow_moving_sphere, fig5_scene_50_steps, wing_scene_30_steps,
+            mixer_scene_20_steps, static_patch_with_spinning_bodies,
         );
     };
     (@tests $backend:expr; $($name:ident),* $(,)?) => {

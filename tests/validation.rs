@@ -352,3 +352,25 @@ fn interpolated_walls_converge_at_second_order_off_the_lattice() {
         assert!(bfl[k] < stair[k], "n = {}: interpolated {} not below staircase {}", ns[k], bfl[k], stair[k]);
     }
 }
+
+#[test]
+fn circular_couette_flow_with_a_spinning_cylinder() {
+    use lbm::core::geometry::Walls;
+    use lbm_studies::couette;
+    // The bar: within 1 % of the analytic azimuthal velocity at 32
+    // cells across the gap with interpolated walls (max over every fluid
+    // node, over the rim speed); and second order from 16 to 32.
+    let (r16, r32) = (couette::run(16, Walls::Interpolated).unwrap(), couette::run(32, Walls::Interpolated).unwrap());
+    let order = (r16.l2_error / r32.l2_error).log2();
+    println!("Couette, interpolated walls: gap 16 {r16:?}");
+    println!("Couette, interpolated walls: gap 32 {r32:?}; L2 order {order:.2}");
+    assert!(r32.max_error < 0.01, "max error {:.3e} of the rim speed at gap 32", r32.max_error);
+    assert!(order >= 1.8, "L2 order {order:.2} from gap 16 to 32");
+    // Half-way bounce-back keeps the mass to rounding (its moving-wall
+    // terms cancel around a body spinning in place), while its staircase
+    // error is first order: at gap 16 it is above the interpolated one.
+    let h16 = couette::run(16, Walls::Staircase).unwrap();
+    println!("Couette, staircase walls: gap 16 {h16:?}");
+    assert!(h16.mass_change.abs() < 1e-12, "half-way walls changed the mass by {:.1e}", h16.mass_change);
+    assert!(h16.l2_error > 4.0 * r16.l2_error, "staircase {:.2e} vs interpolated {:.2e}", h16.l2_error, r16.l2_error);
+}

@@ -14,12 +14,13 @@
 //   d >= 1/2          (f*_i(c) + (2 d - 1) f*_q(c) + add) / (2 d)
 fn bounce_back(q: u32, c: u32, p: vec3<u32>, slot: u32) -> f32 {
     let own = src_load(OPP[q], c);
-    let add = wall_add(slot, q);
     let row = cells[c] >> 8u;
-    if (row == 0u) {
-        return own + add;
+    var d = -1.0;
+    if (row != 0u) {
+        d = walls[params.link_base + (row - 1u) * Q + q];
     }
-    let d = walls[params.link_base + (row - 1u) * Q + q];
+    // Ladd's term where the link meets the wall: c - d e_q (half-way: d = 1/2).
+    let add = wall_add_at(slot, q, vec3<f32>(p) - select(0.5, d, d >= 0.0) * vec3<f32>(E[q]));
     if (d < 0.0) {
         return own + add;
     }

@@ -77,8 +77,14 @@ const BC_INTERFACE: u32 = 5u;
 // params.link_base on: one row of Q wall distances per fluid cell with
 // links into an obstacle with interpolated walls (-1: no such link), the
 // row number + 1 in bits 8..32 of the fluid cell's word (0: no row).
-const SLOT_STRIDE: u32 = 24u;
+// A spinning obstacle's slot also holds a flag (1: spinning), its angular
+// velocity and axis point in cell coordinates (lbm-core's GridSpin): its
+// wall moves with velocity + omega x (x - pivot).
+const SLOT_STRIDE: u32 = 32u;
 const SLOT_VELOCITY: u32 = 19u;
+const SLOT_SPIN: u32 = 22u;
+const SLOT_OMEGA: u32 = 24u;
+const SLOT_PIVOT: u32 = 28u;
 const FACE_SLOTS: u32 = 6u;
 
 const NONE: u32 = 0xffffffffu;
@@ -120,6 +126,34 @@ fn wall_add(slot: u32, q: u32) -> f32 {
 fn slot_velocity(slot: u32) -> vec3<f32> {
     let b = slot * SLOT_STRIDE + SLOT_VELOCITY;
     return vec3<f32>(walls[b], walls[b + 1u], walls[b + 2u]);
+}
+
+fn slot_spins(slot: u32) -> bool {
+    return walls[slot * SLOT_STRIDE + SLOT_SPIN] != 0.0;
+}
+
+// The wall velocity of a slot at the point x (cell coordinates):
+// geometry's `wall_velocity`.
+fn slot_velocity_at(slot: u32, x: vec3<f32>) -> vec3<f32> {
+    let u = slot_velocity(slot);
+    if (!slot_spins(slot)) {
+        return u;
+    }
+    let b = slot * SLOT_STRIDE;
+    let w = vec3<f32>(walls[b + SLOT_OMEGA], walls[b + SLOT_OMEGA + 1u], walls[b + SLOT_OMEGA + 2u]);
+    let o = vec3<f32>(walls[b + SLOT_PIVOT], walls[b + SLOT_PIVOT + 1u], walls[b + SLOT_PIVOT + 2u]);
+    return u + cross(w, x - o);
+}
+
+// Ladd's term of link q at the wall point x: from the table, or for a
+// spinning obstacle 2 w_q (e_q . u_w(x)) / c_s^2 with u_w at x.
+fn wall_add_at(slot: u32, q: u32, x: vec3<f32>) -> f32 {
+    if (!slot_spins(slot)) {
+        return wall_add(slot, q);
+    }
+    let u = slot_velocity_at(slot, x);
+    let e = vec3<f32>(E[q]);
+    return 6.0 * W[q] * (e.x * u.x + e.y * u.y + e.z * u.z);
 }
 
 // The WGSL references of the equilibrium and Guo's source: every kernel

@@ -9,12 +9,14 @@ const SHAPE_ORIENTED_BOX: u32 = 2u;
 const SHAPE_CYLINDER: u32 = 3u;
 const SHAPE_CAPSULE: u32 = 4u;
 const SHAPE_MESH: u32 = 5u;
+const SHAPE_TUBE: u32 = 6u;
 
 // Per kind:
 //   sphere       a.xyz centre, a.w radius
 //   cuboid       a.xyz lower corner, b.xyz upper corner
 //   oriented box a.xyz centre, b.xyz half sizes, r0..r2 rows of the rotation
 //   cylinder     a.xyz one end, b.xyz the other, a.w radius (capsule alike)
+//   tube         a.xyz one end, b.xyz the other, a.w outer radius, b.w inner
 //   mesh         a.xyz, b.xyz bounding box; r0 = (y0, z0, 1/dy, 1/dz) of its
 //                (y, z) bins; info = (first triangle, first bin word, bins
 //                along y, bins along z), `count` its triangles
@@ -67,6 +69,10 @@ fn shape_contains(s: GpuShape, p: vec3<f32>) -> bool {
     if (s.kind == SHAPE_CYLINDER) {
         let c = shape_axis_coords(p, s.a.xyz, s.b.xyz);
         return c.x >= 0.0 && c.x <= 1.0 && c.y <= s.a.w * s.a.w;
+    }
+    if (s.kind == SHAPE_TUBE) {
+        let c = shape_axis_coords(p, s.a.xyz, s.b.xyz);
+        return c.x >= 0.0 && c.x <= 1.0 && c.y <= s.a.w * s.a.w && c.y >= s.b.w * s.b.w;
     }
     if (s.kind == SHAPE_CAPSULE) {
         let c = shape_axis_coords(p, s.a.xyz, s.b.xyz);

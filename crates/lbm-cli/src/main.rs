@@ -168,8 +168,19 @@ fn print_plan(s: &Scene) {
             lbm_core::geometry::Walls::Staircase => "staircase (half-way) walls",
             lbm_core::geometry::Walls::Interpolated => "interpolated (Bouzidi) walls",
         };
-        let motion = if o.is_moving() { ", moving" } else { "" };
-        eprintln!("  obstacle {i}: {}, {walls}{motion}", o.shape);
+        let moves = o.segment_velocities().iter().any(|v| *v != [0.0; 3]);
+        let motion = if moves { ", moving" } else { "" };
+        let spin = match o.spin {
+            Some(sp) if o.rim_speed() > 0.0 => format!(
+                ", spinning at {:?} rad/step about {:?} (rim speed {:.4}{})",
+                sp.omega,
+                sp.pivot,
+                o.rim_speed(),
+                if o.turns_shape() { ", turning its cells" } else { ", about its own axis: cells stay" }
+            ),
+            _ => String::new(),
+        };
+        eprintln!("  obstacle {i}: {}, {walls}{motion}{spin}", o.shape);
     }
     for (i, p) in s.patches.iter().enumerate() {
         let f = p.spec.dims;

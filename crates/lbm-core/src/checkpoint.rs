@@ -22,7 +22,7 @@ use crate::solver::{CheckState, SimState};
 /// First bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"LBMCKPT\0";
 /// The format this build writes and reads.
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 
 /// A checkpoint's content.
 #[derive(Clone, Debug, PartialEq)]
@@ -156,6 +156,9 @@ fn put_geom(w: &mut Writer, g: &Geometry) {
     w.pod(&cells);
     w.pod(&e);
     w.pod(&delta);
+    // Version 3: the spins (omega, pivot per obstacle).
+    let spin: Vec<f64> = g.spin.iter().flat_map(|s| s.omega.into_iter().chain(s.pivot)).collect();
+    w.pod(&spin);
 }
 
 fn get_geom(r: &mut Reader<'_>) -> Result<Geometry> {
@@ -187,7 +190,15 @@ fn get_geom(r: &mut Reader<'_>) -> Result<Geometry> {
             delta: delta[k],
         })
         .collect();
-    Ok(Geometry { dims, kind, solid_id, velocity, links })
+    let flat: Vec<f64> = r.pod()?;
+    if !flat.len().is_multiple_of(6) || !flat.iter().all(|v| v.is_finite()) {
+        return Err(bad("a geometry's spins do not match"));
+    }
+    let spin = flat
+        .chunks(6)
+        .map(|c| crate::geometry::GridSpin { omega: [c[0], c[1], c[2]], pivot: [c[3], c[4], c[5]] })
+        .collect();
+    Ok(Geometry { dims, kind, solid_id, velocity, spin, links })
 }
 
 fn put_grid<R: Real>(w: &mut Writer, g: &GridState<R>) {

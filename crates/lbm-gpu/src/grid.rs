@@ -16,7 +16,12 @@ use crate::shader::{FORCE, SRC};
 use crate::uniforms::{GridParams, collision_code};
 
 /// Floats per slot of the wall table (`SLOT_STRIDE` in common.wgsl).
-const SLOT_STRIDE: usize = 24;
+const SLOT_STRIDE: usize = 32;
+/// Where a slot's spin flag, angular velocity and axis point start
+/// (`SLOT_SPIN`, `SLOT_OMEGA`, `SLOT_PIVOT` in common.wgsl).
+const SLOT_SPIN: usize = 22;
+const SLOT_OMEGA: usize = 24;
+const SLOT_PIVOT: usize = 28;
 /// Face slots before the solid-id slots (`FACE_SLOTS` in common.wgsl).
 const FACE_SLOTS: usize = 6;
 
@@ -345,8 +350,12 @@ fn geometry_tables(spec: &GridSpec, geom: &Geometry) -> (Vec<u32>, Vec<f32>, u32
 }
 
 /// The wall table: per slot the Ladd terms `2 w_q (e_q . u_w) / c_s^2`
-/// (computed in f64 and rounded, as the CPU link tables) and the velocity.
-/// Slots 0..6 are the faces, then one per solid id (0: static wall cells).
+/// (computed in f64 and rounded, as the CPU link tables) and the velocity;
+/// for a spinning obstacle also a flag, its angular velocity and axis point
+/// in cell coordinates ([`lbm_core::geometry::GridSpin`]), from which the
+/// shaders compute the Ladd term of each link at the point where it meets
+/// the wall. Slots 0..6 are the faces, then one per solid id (0: static
+/// wall cells).
 fn wall_table(spec: &GridSpec, geom: &Geometry) -> (Vec<f32>, usize) {
     let ids = geom.solid_id.iter().copied().max().unwrap_or(0).max(geom.velocity.len() as u16) as usize;
     let slots = FACE_SLOTS + 1 + ids;
@@ -371,6 +380,14 @@ fn wall_table(spec: &GridSpec, geom: &Geometry) -> (Vec<f32>, usize) {
         }
         for a in 0..3 {
             slot[D3Q19::Q + a] = v[a] as f32;
+        }
+        let spin = if s > FACE_SLOTS { geom.spin.get(s - FACE_SLOTS - 1) } else { None };
+        if let Some(sp) = spin.filter(|sp| sp.omega != [0.0; 3]) {
+            slot[SLOT_SPIN] = 1.0;
+            for a in 0..3 {
+                slot[SLOT_OMEGA + a] = sp.omega[a] as f32;
+                slot[SLOT_PIVOT + a] = sp.pivot[a] as f32;
+            }
         }
     }
     (t, slots)

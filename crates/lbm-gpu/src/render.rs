@@ -96,6 +96,9 @@ impl GpuShape {
             Shape::Capsule { a, b, radius } => {
                 (g.kind, g.a, g.b) = (4, v(*a, *radius), v(*b, 0.0));
             }
+            Shape::Tube { a, b, inner, outer } => {
+                (g.kind, g.a, g.b) = (6, v(*a, *outer), v(*b, *inner));
+            }
             Shape::Mesh(_) => return None,
         }
         Some(g)

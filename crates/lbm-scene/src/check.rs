@@ -220,6 +220,23 @@ impl SceneFile {
                             ob
                         }
                     };
+                    let ob = match (o.angular_velocity, o.pivot) {
+                        (None, Some(v)) => {
+                            p.push(problem(
+                                format!("{key}.pivot"),
+                                format_vec(v),
+                                "applies with angular_velocity only",
+                            ));
+                            ob
+                        }
+                        (Some(w), pivot) => {
+                            // The pivot moves with the shape to where its path starts.
+                            let moved = lbm_core::geometry::vec3::sub(ob.shape.center(), shape.center());
+                            let pivot = pivot.map_or(ob.shape.center(), |q| std::array::from_fn(|a| q[a] + moved[a]));
+                            ob.with_spin(w, pivot)
+                        }
+                        (None, None) => ob,
+                    };
                     if let Err(e) = validate_obstacles(&coarse, std::slice::from_ref(&ob)) {
                         p.push(obstacle_problem(&coarse, &key, o, &shape, &e));
                     } else if let Some(pr) = self.leaves_during_run(&coarse, &key, o, &ob) {
@@ -491,6 +508,10 @@ fn obstacle_problem(coarse: &GridSpec, key: &str, o: &ObstacleDef, shape: &Shape
         LbmError::ObstacleOutside { what, waypoint: None, .. } => problem(key, what, format!("lies outside {domain}")),
         LbmError::InvalidParameter { field: "obstacle waypoints", value, reason } => {
             problem(format!("{key}.waypoints"), value, reason.clone())
+        }
+        LbmError::InvalidParameter { field: "obstacle spin", value, reason } => {
+            let w = o.angular_velocity.unwrap_or([f64::NAN; 3]);
+            problem(format!("{key}.angular_velocity"), format!("{} ({value})", format_vec(w)), reason.clone())
         }
         LbmError::InvalidParameter { field: "obstacle velocity", value, reason } => match o.velocity {
             Some(v) if o.waypoints.is_none() => problem(format!("{key}.velocity"), format_vec(v), reason.clone()),

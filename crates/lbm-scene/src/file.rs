@@ -246,6 +246,9 @@ pub enum ShapeKind {
     Cylinder,
     /// `from`, `to` and `radius`: the points within `radius` of the segment.
     Capsule,
+    /// A hollow cylinder (pipe wall): `radius` (outer) and `inner_radius`,
+    /// with `from` and `to`, or `axis` and `center` to span the domain.
+    Tube,
     /// A triangle mesh read from `file` (STL, binary or ASCII, or OBJ), with
     /// `scale`, `rotation` and `center`.
     Mesh,
@@ -281,6 +284,8 @@ pub struct ShapeDef {
     pub center: Option<[f64; 3]>,
     /// Sphere, cylinder or capsule radius, coarse cells.
     pub radius: Option<f64>,
+    /// Tube: radius of its hole.
+    pub inner_radius: Option<f64>,
     /// Box lower corner.
     pub min: Option<[f64; 3]>,
     /// Box upper corner.
@@ -313,9 +318,10 @@ impl ShapeDef {
         let kind = self.shape.unwrap_or(ShapeKind::Sphere);
         let name = format!("{kind:?}").to_lowercase();
         let miss = |what: &str| problem(format!("{key}.{what}"), "(missing)", format!("a {name} needs {what}"));
-        let set: [(&str, bool); 9] = [
+        let set: [(&str, bool); 10] = [
             ("center", self.center.is_some()),
             ("radius", self.radius.is_some()),
+            ("inner_radius", self.inner_radius.is_some()),
             ("min", self.min.is_some()),
             ("max", self.max.is_some()),
             ("from", self.from.is_some()),
@@ -329,6 +335,7 @@ impl ShapeDef {
             ShapeKind::Box => &["min", "max"],
             ShapeKind::Cylinder => &["center", "radius", "from", "to", "axis"],
             ShapeKind::Capsule => &["radius", "from", "to"],
+            ShapeKind::Tube => &["center", "radius", "inner_radius", "from", "to", "axis"],
             ShapeKind::Mesh => &["center", "file", "scale"],
         };
         if let Some((k, _)) = set.iter().find(|(k, on)| *on && !allowed.contains(k)) {
@@ -365,7 +372,7 @@ impl ShapeDef {
                 }
                 Shape::Cuboid { min, max }
             }
-            ShapeKind::Cylinder | ShapeKind::Capsule => {
+            ShapeKind::Cylinder | ShapeKind::Capsule | ShapeKind::Tube => {
                 let r = radius()?;
                 let (a, b) = match (&self.axis, self.from, self.to) {
                     (Some(axis), None, None) => {
@@ -398,20 +405,30 @@ impl ShapeDef {
                         }
                         let a = finite("from", from.ok_or_else(|| miss("from (or axis)"))?)?;
                         let b = finite("to", to.ok_or_else(|| miss("to"))?)?;
-                        if kind == ShapeKind::Cylinder && a == b {
+                        if kind != ShapeKind::Capsule && a == b {
                             return Err(problem(
                                 format!("{key}.to"),
                                 format_vec(b),
-                                "equals from: a cylinder needs two distinct ends",
+                                format!("equals from: a {name} needs two distinct ends"),
                             ));
                         }
                         (a, b)
                     }
                 };
-                if kind == ShapeKind::Cylinder {
-                    Shape::Cylinder { a, b, radius: r }
-                } else {
-                    Shape::Capsule { a, b, radius: r }
+                match kind {
+                    ShapeKind::Cylinder => Shape::Cylinder { a, b, radius: r },
+                    ShapeKind::Capsule => Shape::Capsule { a, b, radius: r },
+                    _ => {
+                        let inner = self.inner_radius.ok_or_else(|| miss("inner_radius"))?;
+                        if !(inner.is_finite() && inner >= 0.0 && inner < r) {
+                            return Err(problem(
+                                format!("{key}.inner_radius"),
+                                inner,
+                                format!("must be at least 0 and below radius = {r}"),
+                            ));
+                        }
+                        Shape::Tube { a, b, inner, outer: r }
+                    }
                 }
             }
             ShapeKind::Mesh => {
@@ -449,13 +466,16 @@ macro_rules! with_shape_keys {
     ($(#[$m:meta])* pub struct $name:ident { $($(#[$fm:meta])* pub $f:ident: $t:ty,)* }) => {
         $(#[$m])*
         pub struct $name {
-            /// Sphere, box, cylinder, capsule or mesh.
+            /// Sphere, box, cylinder, capsule, tube or mesh.
             pub shape: ShapeKind,
             /// Sphere centre; for a cylinder along `axis`, a point on its axis; for
             /// a mesh, where the centre of its bounding box in the file goes.
             pub center: Option<[f64; 3]>,
-            /// Sphere, cylinder or capsule radius, coarse cells.
+            /// Sphere, cylinder or capsule radius, coarse cells; a tube's
+            /// outer radius.
             pub radius: Option<f64>,
+            /// Tube: radius of its hole (fluid), below `radius`.
+            pub inner_radius: Option<f64>,
             /// Box lower corner.
             pub min: Option<[f64; 3]>,
             /// Box upper corner.
@@ -486,6 +506,7 @@ macro_rules! with_shape_keys {
                     shape: Some(self.shape),
                     center: self.center,
                     radius: self.radius,
+                    inner_radius: self.inner_radius,
                     min: self.min,
                     max: self.max,
                     from: self.from,
@@ -515,6 +536,14 @@ pub struct ObstacleDef {
     /// `"interpolated"` (Bouzidi's, with the wall's distance on each link
     /// from the exact shape).
     pub walls: Option<String>,
+    /// Spin: `[wx, wy, wz]`, radians per coarse step about the axis
+    /// through `pivot` (right-handed). A body spun about its own axis of
+    /// symmetry (a cylinder, capsule or tube about its axis, a sphere about
+    /// its centre) keeps its cells and only moves its wall; any other turns.
+    pub angular_velocity: Option<[f64; 3]>,
+    /// The point the spin's axis goes through, coarse units, where the
+    /// shape's keys put it (default: the shape's centre).
+    pub pivot: Option<[f64; 3]>,
 }
 }
 

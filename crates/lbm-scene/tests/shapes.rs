@@ -309,3 +309,78 @@ radius = 2.0
         assert!(p.len() == 1 && p[0].contains(key) && p[0].contains(what), "{key}: {p:?}");
     }
 }
+
+#[test]
+fn tubes_and_spinning_obstacles_from_keys() {
+    let s = scene(
+        r#"
+[[obstacles]]
+shape = "tube"
+axis = "z"
+center = [16.0, 12.0, 0.0]
+radius = 11.0
+inner_radius = 9.0
+[[obstacles]]
+shape = "cylinder"
+axis = "z"
+center = [16.0, 12.0, 0.0]
+radius = 4.0
+walls = "interpolated"
+angular_velocity = [0.0, 0.0, 0.005]
+[[obstacles]]
+shape = "box"
+min = [2.0, 2.0, 2.0]
+max = [4.0, 5.0, 4.0]
+angular_velocity = [0.01, 0.0, 0.0]
+pivot = [3.0, 3.0, 3.0]
+waypoints = [[0.0, 3.0, 3.5, 3.0], [10.0, 4.0, 3.5, 3.0]]
+"#,
+    )
+    .unwrap();
+    let o = &s.obstacles;
+    assert_eq!(o[0].shape, Shape::Tube { a: [16.0, 12.0, -0.5], b: [16.0, 12.0, 19.5], inner: 9.0, outer: 11.0 });
+    // The pivot defaults to the shape's centre; a cylinder spun about its
+    // axis keeps its cells.
+    let spin = o[1].spin.expect("a spin");
+    assert_eq!((spin.omega, spin.pivot), ([0.0, 0.0, 0.005], [16.0, 12.0, 9.5]));
+    assert!(!o[1].is_moving() && !o[1].turns_shape());
+    // The box turns, and its pivot moves with it to where its path starts
+    // (the box's centre [3, 3.5, 3] is the path's first point: no move).
+    assert!(o[2].turns_shape() && o[2].is_moving());
+    assert_eq!(o[2].spin.unwrap().pivot, [3.0, 3.0, 3.0]);
+    let g = lbm_core::geometry::Geometry::voxelise(
+        &lbm_core::grid::GridSpec::new(
+            lbm_core::grid::Dims::new(32, 24, 20),
+            s.tau,
+            lbm_core::grid::Boundaries::closed(),
+        ),
+        &o[..2],
+        0.0,
+    );
+    // Fluid in the tube's hole and outside it, solid in its wall.
+    let spec_dims = lbm_core::grid::Dims::new(32, 24, 20);
+    let id = |x: usize, y: usize| g.solid_id[spec_dims.idx(x, y, 7)];
+    assert_eq!((id(16 + 10, 12), id(16 + 6, 12), id(16, 12), id(1, 1)), (1, 0, 2, 0));
+}
+
+#[test]
+fn wrong_tube_and_spin_keys_are_named() {
+    let one = |text: &str, key: &str, what: &str| {
+        let p = scene(text).unwrap_err();
+        println!("{p:?}");
+        assert!(p.len() == 1 && p[0].contains(key) && p[0].contains(what), "{key}: {p:?}");
+    };
+    let tube = "[[obstacles]]\nshape = \"tube\"\nfrom = [8.0, 8.0, 2.0]\nto = [8.0, 8.0, 12.0]\nradius = 4.0\n";
+    one(tube, "obstacles[0].inner_radius", "missing");
+    one(&format!("{tube}inner_radius = 4.0\n"), "obstacles[0].inner_radius", "below radius");
+    one(
+        "[[obstacles]]\nshape = \"sphere\"\ncenter = [8.0, 8.0, 8.0]\nradius = 2.0\ninner_radius = 1.0\n",
+        "obstacles[0].inner_radius",
+        "does not apply",
+    );
+    let ball = "[[obstacles]]\nshape = \"sphere\"\ncenter = [8.0, 8.0, 8.0]\nradius = 2.0\n";
+    one(&format!("{ball}pivot = [8.0, 8.0, 8.0]\n"), "obstacles[0].pivot", "angular_velocity");
+    // A rim 2 cells from the axis at 0.5 rad per step moves at 1.0: past c_s.
+    one(&format!("{ball}angular_velocity = [0.0, 0.0, 0.5]\n"), "obstacles[0].angular_velocity", "speed of sound");
+    one(&format!("{ball}angular_velocity = [0.0, 0.0, 0.05]\npivot = [8.0, 8.0, 2.0]\n"), "obstacles[0]", "outside");
+}

@@ -1,7 +1,7 @@
 //! The analytic solutions the studies and the validation tests measure the
 //! solver against, in lattice units of the grid they run on: the decaying
-//! shear wave, the Taylor-Green vortex and the force-driven channel
-//! (Poiseuille). `lbm accuracy` builds its reference cases from them
+//! shear wave, the Taylor-Green vortex, the force-driven channel
+//! (Poiseuille) and circular Couette flow. `lbm accuracy` builds its reference cases from them
 //! (`accuracy::Setup`), and `tests/validation.rs` checks the single-grid
 //! solver on them.
 //!
@@ -111,9 +111,46 @@ impl Poiseuille {
     }
 }
 
+/// Steady circular Couette flow between an inner cylinder of radius `r1`
+/// turning at `omega` and a fixed outer one of radius `r2`: the azimuthal
+/// velocity `u(r) = A r + B / r` with `A = -omega r1^2 / (r2^2 - r1^2)` and
+/// `B = omega r1^2 r2^2 / (r2^2 - r1^2)` (exact for the incompressible
+/// Navier-Stokes equations; no radial velocity).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Couette {
+    /// Inner radius.
+    pub r1: f64,
+    /// Outer radius.
+    pub r2: f64,
+    /// Angular velocity of the inner cylinder.
+    pub omega: f64,
+}
+
+impl Couette {
+    /// The azimuthal velocity at distance `r` from the axis.
+    pub fn velocity(&self, r: f64) -> f64 {
+        let d = self.r2 * self.r2 - self.r1 * self.r1;
+        let a = -self.omega * self.r1 * self.r1 / d;
+        let b = self.omega * self.r1 * self.r1 * self.r2 * self.r2 / d;
+        a * r + b / r
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn couette_moves_with_both_walls_and_solves_the_azimuthal_equation() {
+        let c = Couette { r1: 8.0, r2: 24.0, omega: 0.002 };
+        assert!((c.velocity(8.0) - 0.016).abs() < 1e-15);
+        assert!(c.velocity(24.0).abs() < 1e-15);
+        // u'' + u'/r - u/r^2 = 0, by central differences (exact to h^2).
+        let (r, h) = (13.7, 1e-3);
+        let (um, u0, up) = (c.velocity(r - h), c.velocity(r), c.velocity(r + h));
+        let res = (up - 2.0 * u0 + um) / (h * h) + (up - um) / (2.0 * h * r) - u0 / (r * r);
+        assert!(res.abs() < 1e-8, "residual {res}");
+    }
 
     #[test]
     fn poiseuille_solves_the_steady_momentum_equation_with_no_slip_at_the_walls() {

@@ -9,6 +9,8 @@
 //!   writes `stability.md`, `stability.csv`, `img/stability.png`;
 //! - [`cases`]: the analytic solutions (shear wave, Taylor-Green,
 //!   Poiseuille) that the accuracy study and `tests/validation.rs` share;
+//! - [`couette`]: circular Couette flow between a spinning cylinder and a
+//!   fixed tube, against [`cases::Couette`];
 //! - [`machine`]: the CPU, load and date the documents and `lbm
 //!   bench-device` report;
 //! - [`gpu`]: the GPU backend the studies and `lbm run` open (the `gpu`
@@ -17,6 +19,7 @@
 
 pub mod accuracy;
 pub mod cases;
+pub mod couette;
 pub mod gpu;
 pub mod machine;
 pub mod plot;

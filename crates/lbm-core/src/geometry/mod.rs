@@ -37,6 +37,19 @@ pub enum Motion {
     Path(Arc<[Waypoint]>),
 }
 
+/// A rigid rotation of an obstacle, on top of its [`Motion`]: the angular
+/// velocity `omega` (radians per coarse step, right-handed about
+/// `omega / |omega|`) about `pivot` (domain units, where the shape is
+/// defined; it moves with the obstacle's displacement). A wall point `x`
+/// then moves with `v + omega x (x - pivot)`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Spin {
+    /// Angular velocity, radians per coarse step.
+    pub omega: [f64; 3],
+    /// Point on the axis, in the shape's own frame.
+    pub pivot: [f64; 3],
+}
+
 /// How the links from fluid cells into an obstacle are bounced back.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Walls {
@@ -60,28 +73,83 @@ pub struct Obstacle {
     pub motion: Motion,
     /// Wall rule (default staircase).
     pub walls: Walls,
+    /// Rotation (`None`: the body only translates).
+    pub spin: Option<Spin>,
 }
 
 impl Obstacle {
     /// A static obstacle.
     pub fn fixed(shape: Shape) -> Self {
-        Self { shape, motion: Motion::Constant([0.0; 3]), walls: Walls::Staircase }
+        Self { shape, motion: Motion::Constant([0.0; 3]), walls: Walls::Staircase, spin: None }
     }
     /// An obstacle moving at constant `velocity`.
     pub fn moving(shape: Shape, velocity: [f64; 3]) -> Self {
-        Self { shape, motion: Motion::Constant(velocity), walls: Walls::Staircase }
+        Self { shape, motion: Motion::Constant(velocity), walls: Walls::Staircase, spin: None }
     }
     /// An obstacle following `waypoints` (checked by [`validate_obstacles`]).
     pub fn along(shape: Shape, waypoints: Vec<Waypoint>) -> Self {
-        Self { shape, motion: Motion::Path(waypoints.into()), walls: Walls::Staircase }
+        Self { shape, motion: Motion::Path(waypoints.into()), walls: Walls::Staircase, spin: None }
     }
     /// The same obstacle with the wall rule `walls`.
     pub fn with_walls(self, walls: Walls) -> Self {
         Self { walls, ..self }
     }
-    /// True if it ever moves.
+    /// The same obstacle spinning with angular velocity `omega` (radians
+    /// per coarse step) about `pivot` (see [`Spin`]).
+    pub fn with_spin(self, omega: [f64; 3], pivot: [f64; 3]) -> Self {
+        Self { spin: Some(Spin { omega, pivot }), ..self }
+    }
+    /// The spin, if it turns at all.
+    fn turning(&self) -> Option<Spin> {
+        self.spin.filter(|s| s.omega.iter().any(|&w| w != 0.0))
+    }
+    /// True if the shape itself turns as it spins (a body spun about its
+    /// own axis of symmetry keeps its cells; only its wall velocity moves).
+    pub fn turns_shape(&self) -> bool {
+        self.turning().is_some_and(|s| !self.shape.turns_into_itself(vec3::normalize(s.omega), s.pivot))
+    }
+    /// True if its cells or wall distances change with time (it translates,
+    /// or it spins and its shape is not turned into itself by the spin).
     pub fn is_moving(&self) -> bool {
-        self.segment_velocities().iter().any(|v| v.iter().any(|&c| c != 0.0))
+        self.segment_velocities().iter().any(|v| v.iter().any(|&c| c != 0.0)) || self.turns_shape()
+    }
+    /// The shape turned to its angle at coarse time `t`, before the
+    /// displacement.
+    pub fn turned_at(&self, t: f64) -> Shape {
+        match self.turning() {
+            Some(s) if self.turns_shape() => {
+                let w = vec3::norm(s.omega);
+                self.shape.rotated(&Rotation::about_axis(vec3::scale(s.omega, 1.0 / w), w * t), s.pivot)
+            }
+            _ => self.shape.clone(),
+        }
+    }
+    /// The cylinder about the axis of `spin` that holds the body at every
+    /// angle: its radius the body's reach from the axis, its ends where the
+    /// bounding box's corners project on the axis.
+    fn swept_cylinder(&self, spin: Spin) -> Shape {
+        let w = vec3::normalize(spin.omega);
+        let (lo, hi) = self.shape.bounds();
+        let (mut s0, mut s1) = (f64::INFINITY, f64::NEG_INFINITY);
+        for k in 0..8 {
+            let c: [f64; 3] = std::array::from_fn(|i| if k >> i & 1 == 1 { hi[i] } else { lo[i] });
+            let s = vec3::dot(vec3::sub(c, spin.pivot), w);
+            (s0, s1) = (s0.min(s), s1.max(s));
+        }
+        Shape::Cylinder {
+            a: vec3::add(spin.pivot, vec3::scale(w, s0)),
+            b: vec3::add(spin.pivot, vec3::scale(w, s1)),
+            radius: self.shape.reach_from_line(spin.omega, spin.pivot),
+        }
+    }
+    /// The spin as a grid holds it at coarse time `t` (see [`GridSpin`]).
+    fn grid_spin(&self, spec: &GridSpec, t: f64) -> GridSpin {
+        let Some(s) = self.turning() else { return GridSpin::default() };
+        let p = vec3::add(s.pivot, self.offset_at(t));
+        GridSpin {
+            omega: vec3::scale(s.omega, spec.spacing),
+            pivot: std::array::from_fn(|a| (p[a] - spec.origin[a]) / spec.spacing),
+        }
     }
     /// Displacement at coarse time `t`.
     pub fn offset_at(&self, t: f64) -> [f64; 3] {
@@ -124,13 +192,20 @@ impl Obstacle {
             Motion::Path(w) => w.windows(2).map(|p| segment_velocity(p[0], p[1])).collect(),
         }
     }
-    /// Largest speed along each axis over the whole motion.
-    pub fn max_axis_speed(&self) -> f64 {
-        self.segment_velocities().iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()))
+    /// The fastest a point of the body moves by its spin alone: `|omega|`
+    /// times its farthest distance from the spin's axis (0 without spin).
+    pub fn rim_speed(&self) -> f64 {
+        self.turning().map_or(0.0, |s| vec3::norm(s.omega) * self.shape.reach_from_line(s.omega, s.pivot))
     }
-    /// Shape at coarse time `t`.
+    /// Largest speed along each axis over the whole motion: of the
+    /// translation, plus the spin's rim speed.
+    pub fn max_axis_speed(&self) -> f64 {
+        let spin = self.rim_speed();
+        self.segment_velocities().iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())) + spin
+    }
+    /// Shape at coarse time `t`: turned by the spin, then displaced.
     pub fn shape_at(&self, t: f64) -> Shape {
-        self.shape.translated(self.offset_at(t))
+        self.turned_at(t).translated(self.offset_at(t))
     }
 }
 
@@ -166,13 +241,40 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
         if let Some(reason) = o.shape.size_problem() {
             return Err(invalid("obstacle shape", o.shape.to_string(), reason));
         }
+        if let Some(s) = o.spin {
+            if !s.omega.iter().chain(&s.pivot).all(|v| v.is_finite()) {
+                return Err(invalid(
+                    "obstacle spin",
+                    format!("angular velocity {:?} about {:?}", s.omega, s.pivot),
+                    "must be finite",
+                ));
+            }
+            let rim = o.rim_speed();
+            if rim >= crate::grid::CS {
+                return Err(invalid(
+                    "obstacle spin",
+                    format!("angular velocity {:?}", s.omega),
+                    format!(
+                        "the body's rim, {:.3} from the spin's axis, would move at {rim:.4}, past the lattice speed \
+                         of sound {:.4}",
+                        o.shape.reach_from_line(s.omega, s.pivot),
+                        crate::grid::CS
+                    ),
+                ));
+            }
+        }
         // A path is checked at every waypoint (the domain is a box, so the
         // segments between stay inside too); a constant velocity at t = 0.
         let shapes: Vec<(Option<usize>, [f64; 3])> = match &o.motion {
             Motion::Constant(_) => vec![(None, [0.0; 3])],
             Motion::Path(w) => w.iter().enumerate().map(|(j, p)| (Some(j), p.offset)).collect(),
         };
-        let (lo0, hi0) = o.shape.bounds();
+        // A turning body is checked by the cylinder about the spin's axis
+        // that holds everything it sweeps.
+        let (lo0, hi0) = match o.spin {
+            Some(s) if o.turns_shape() => o.swept_cylinder(s).bounds(),
+            _ => o.shape.bounds(),
+        };
         for (waypoint, offset) in shapes {
             let (lo, hi) = (vec3::add(lo0, offset), vec3::add(hi0, offset));
             let inside = (0..3).all(|a| {
@@ -205,9 +307,25 @@ pub struct Geometry {
     pub solid_id: Vec<u16>,
     /// Velocity of obstacle `k` at `velocity[k]`, lattice units.
     pub velocity: Vec<[f64; 3]>,
+    /// Spin of obstacle `k` at `spin[k]`, in this grid's cell indices (all
+    /// zero, or empty, for bodies that do not spin).
+    pub spin: Vec<GridSpin>,
     /// The links from fluid cells into obstacles with interpolated walls,
     /// sorted by cell: where the wall cuts each ([`Geometry::wall_delta`]).
     pub links: Vec<WallLink>,
+}
+
+/// An obstacle's spin on one grid: a wall point at cell coordinates `x`
+/// (fractional, `(p - origin) / spacing`) moves with
+/// `velocity + omega x (x - pivot)` in lattice units. `omega` is the
+/// angular velocity (radians per coarse step) times the grid's spacing;
+/// `pivot` is in cell coordinates.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GridSpin {
+    /// Angular velocity times the spacing.
+    pub omega: [f64; 3],
+    /// The axis point, in cell coordinates.
+    pub pivot: [f64; 3],
 }
 
 /// A link from a fluid cell to a solid neighbour of an obstacle with
@@ -251,6 +369,7 @@ impl Geometry {
             kind: vec![0; dims.cells()],
             solid_id: vec![0; dims.cells()],
             velocity: vec![],
+            spin: vec![],
             links: vec![],
         };
         for f in Face::ALL {
@@ -280,21 +399,26 @@ impl Geometry {
     pub fn voxelise(spec: &GridSpec, obstacles: &[Obstacle], t: f64) -> Self {
         let mut g = Self::from_faces(spec);
         g.velocity = obstacles.iter().map(|o| o.velocity_at(t)).collect();
+        if obstacles.iter().any(|o| o.turning().is_some()) {
+            g.spin = obstacles.iter().map(|o| o.grid_spin(spec, t)).collect();
+        }
+        // Each shape at its angle, before the displacement.
+        let turned: Vec<Shape> = obstacles.iter().map(|o| o.turned_at(t)).collect();
         for (k, o) in obstacles.iter().enumerate() {
-            match &o.shape {
+            match &turned[k] {
                 // A mesh is not rebuilt to move it: its rows are read shifted.
                 Shape::Mesh(m) => g.paint_mesh(spec, m, k, o.offset_at(t)),
                 s => g.paint(spec, &s.translated(o.offset_at(t)), k),
             }
         }
-        g.find_wall_links(spec, obstacles, t);
+        g.find_wall_links(spec, obstacles, &turned, t);
         g
     }
 
     /// Where the surface cuts each link from a fluid cell into an obstacle
     /// with interpolated walls: a ray from the fluid node towards the solid
     /// one, on the exact shape. Only cells near such obstacles are visited.
-    fn find_wall_links(&mut self, spec: &GridSpec, obstacles: &[Obstacle], t: f64) {
+    fn find_wall_links(&mut self, spec: &GridSpec, obstacles: &[Obstacle], turned: &[Shape], t: f64) {
         self.links.clear();
         let interp: Vec<usize> = (0..obstacles.len()).filter(|&k| obstacles[k].walls == Walls::Interpolated).collect();
         if interp.is_empty() {
@@ -305,7 +429,7 @@ impl Geometry {
         let n = dims.arr();
         let mut cells: Vec<usize> = Vec::new();
         for &k in &interp {
-            let (lo, hi) = obstacles[k].shape.bounds();
+            let (lo, hi) = turned[k].bounds();
             // The nodes within one cell of the bounds, unclamped: on a
             // periodic axis those past a face are the wrapped ones (the
             // fluid cells whose links cross the face), elsewhere they drop.
@@ -368,8 +492,19 @@ impl Geometry {
                 // The segment leaves the (outside) fluid node and ends in the
                 // solid one, so it crosses the surface; if round-off hides the
                 // crossing, the link keeps the half-way wall.
-                let delta = match obstacles[k].shape.ray_hit(node, dir) {
-                    Some((t, _)) if t <= len * (1.0 + 1e-9) => (t / len).clamp(0.0, 1.0),
+                // Across a periodic face the wall may lie on either side of
+                // it: from the image towards the solid node, or (a body that
+                // spans the periodic axis) from the fluid node itself, on its
+                // side of the face. The nearer crossing within the link wins.
+                let mut hit = turned[k].ray_hit(node, dir).map(|h| h.0);
+                if shift != [0; 3] {
+                    let own: [f64; 3] = std::array::from_fn(|a| node[a] - image[a]);
+                    if let Some((t, _)) = turned[k].ray_hit(own, dir) {
+                        hit = Some(hit.map_or(t, |h| h.min(t)));
+                    }
+                }
+                let delta = match hit {
+                    Some(t) if t <= len * (1.0 + 1e-9) => (t / len).clamp(0.0, 1.0),
                     _ => 0.5,
                 };
                 self.links.push(WallLink { cell: c as u32, e, delta });
@@ -462,11 +597,25 @@ impl Geometry {
         self.kind.iter().filter(|&&k| !CellKind::from_u8(k).is_solid()).count()
     }
 
-    /// Velocity of a solid cell (0 for walls).
+    /// Velocity of a solid cell (0 for walls), at its node.
     pub fn solid_velocity(&self, i: usize) -> [f64; 3] {
+        let c = self.dims.coords(i);
+        self.wall_velocity(i, c.map(|v| v as f64))
+    }
+
+    /// Velocity of the wall of solid cell `i` at the point `x` (cell
+    /// coordinates): its obstacle's velocity plus its spin's
+    /// `omega x (x - pivot)`; 0 for walls.
+    pub fn wall_velocity(&self, i: usize, x: [f64; 3]) -> [f64; 3] {
         match self.solid_id[i] {
             0 => [0.0; 3],
-            k => self.velocity[k as usize - 1],
+            k => {
+                let v = self.velocity[k as usize - 1];
+                match self.spin.get(k as usize - 1) {
+                    Some(s) if s.omega != [0.0; 3] => vec3::add(v, vec3::cross(s.omega, vec3::sub(x, s.pivot))),
+                    _ => v,
+                }
+            }
         }
     }
 }
@@ -576,7 +725,13 @@ pub fn pull_source(geom: &Geometry, faces: &[FaceBc; 6], c: [usize; 3], e: [i32;
             }
             None => Wall::HalfWay,
         };
-        Source::BounceBack { velocity: geom.solid_velocity(i), obstacle: geom.solid_id[i], wall }
+        // The wall's velocity where the link meets it.
+        let d = match wall {
+            Wall::HalfWay => 0.5,
+            Wall::At { delta, .. } => delta,
+        };
+        let x: [f64; 3] = std::array::from_fn(|a| c[a] as f64 - d * e[a] as f64);
+        Source::BounceBack { velocity: geom.wall_velocity(i, x), obstacle: geom.solid_id[i], wall }
     } else {
         Source::Cell(i)
     }

@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use super::mesh::TriMesh;
-use super::vec3::{Rotation, add, at, dot, normalize, scale, sub};
+use super::vec3::{Rotation, add, at, cross, dot, norm, normalize, scale, sub};
 
 /// Shape of an obstacle or a smoke source, in domain (coarse-lattice) units.
 #[derive(Clone, Debug, PartialEq)]
@@ -53,6 +53,20 @@ pub enum Shape {
         /// Radius.
         radius: f64,
     },
+    /// Tube (a hollow cylinder, e.g. a pipe wall or the outer cylinder of a
+    /// Couette cell): the points whose projection on the axis from `a` to
+    /// `b` lies between the two and whose distance to the axis is between
+    /// `inner` and `outer`. The hole is fluid.
+    Tube {
+        /// Centre of one end.
+        a: [f64; 3],
+        /// Centre of the other end.
+        b: [f64; 3],
+        /// Radius of the hole.
+        inner: f64,
+        /// Outer radius.
+        outer: f64,
+    },
     /// A closed triangle mesh (already scaled, turned and placed).
     Mesh(Arc<TriMesh>),
 }
@@ -87,6 +101,10 @@ impl Shape {
                 let (s, d2) = axis_coords(p, *a, *b);
                 (0.0..=1.0).contains(&s) && d2 <= radius * radius
             }
+            Shape::Tube { a, b, inner, outer } => {
+                let (s, d2) = axis_coords(p, *a, *b);
+                (0.0..=1.0).contains(&s) && d2 <= outer * outer && d2 >= inner * inner
+            }
             Shape::Capsule { a, b, radius } => {
                 let (s, _) = axis_coords(p, *a, *b);
                 let c = add(*a, scale(sub(*b, *a), s.clamp(0.0, 1.0)));
@@ -108,7 +126,7 @@ impl Shape {
                 let e: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| m[i][j].abs() * half[j]).sum());
                 (sub(*center, e), add(*center, e))
             }
-            Shape::Cylinder { a, b, radius } => {
+            Shape::Cylinder { a, b, radius } | Shape::Tube { a, b, outer: radius, .. } => {
                 // The end discs: along axis i a disc of radius r reaches
                 // r sqrt(1 - w_i^2) from its centre (w the unit axis).
                 let w = normalize(sub(*b, *a));
@@ -132,6 +150,9 @@ impl Shape {
             }
             Shape::Cylinder { a, b, radius } => Shape::Cylinder { a: add(*a, d), b: add(*b, d), radius: *radius },
             Shape::Capsule { a, b, radius } => Shape::Capsule { a: add(*a, d), b: add(*b, d), radius: *radius },
+            Shape::Tube { a, b, inner, outer } => {
+                Shape::Tube { a: add(*a, d), b: add(*b, d), inner: *inner, outer: *outer }
+            }
             Shape::Mesh(m) => {
                 Shape::Mesh(Arc::new(m.mapped(|v| add(v, d)).expect("a translated closed mesh stays closed")))
             }
@@ -158,6 +179,9 @@ impl Shape {
             }
             Shape::Cylinder { a, b, radius } => Shape::Cylinder { a: turn(*a), b: turn(*b), radius: *radius },
             Shape::Capsule { a, b, radius } => Shape::Capsule { a: turn(*a), b: turn(*b), radius: *radius },
+            Shape::Tube { a, b, inner, outer } => {
+                Shape::Tube { a: turn(*a), b: turn(*b), inner: *inner, outer: *outer }
+            }
             Shape::Mesh(m) => Shape::Mesh(Arc::new(m.mapped(turn).expect("a turned closed mesh stays closed"))),
         }
     }
@@ -166,7 +190,9 @@ impl Shape {
     pub fn center(&self) -> [f64; 3] {
         match self {
             Shape::Sphere { center, .. } | Shape::OrientedBox { center, .. } => *center,
-            Shape::Cylinder { a, b, .. } | Shape::Capsule { a, b, .. } => scale(add(*a, *b), 0.5),
+            Shape::Cylinder { a, b, .. } | Shape::Capsule { a, b, .. } | Shape::Tube { a, b, .. } => {
+                scale(add(*a, *b), 0.5)
+            }
             _ => {
                 let (lo, hi) = self.bounds();
                 scale(add(lo, hi), 0.5)
@@ -195,7 +221,78 @@ impl Shape {
                     None
                 }
             }
+            Shape::Tube { a, b, inner, outer } => {
+                if !r_ok(*outer) || !inner.is_finite() || *inner < 0.0 || inner >= outer {
+                    Some("a tube needs 0 <= inner radius < outer radius")
+                } else if a == b {
+                    Some("the two ends of a tube must differ")
+                } else {
+                    None
+                }
+            }
             _ => None,
+        }
+    }
+
+    /// The axis (unit) and a point on it of a shape that is unchanged by
+    /// any rotation about that line: cylinders, capsules and tubes. A
+    /// sphere is unchanged by rotations about any line through its centre
+    /// (`None` here; see [`Shape::turns_into_itself`]).
+    fn symmetry_axis(&self) -> Option<([f64; 3], [f64; 3])> {
+        match self {
+            Shape::Cylinder { a, b, .. } | Shape::Capsule { a, b, .. } | Shape::Tube { a, b, .. } => {
+                Some((normalize(sub(*b, *a)), *a))
+            }
+            _ => None,
+        }
+    }
+
+    /// True if every rotation about the axis `axis` (unit) through `pivot`
+    /// maps the shape onto itself, so a body spinning so keeps its cells and
+    /// only its wall velocity changes: a sphere about a line through its
+    /// centre, a cylinder, capsule or tube about its own axis (to 1e-9 of
+    /// the shape's size).
+    pub fn turns_into_itself(&self, axis: [f64; 3], pivot: [f64; 3]) -> bool {
+        let (lo, hi) = self.bounds();
+        let tol = 1e-9 * (1.0 + norm(sub(hi, lo)));
+        let off_line = |p: [f64; 3], w: [f64; 3], q: [f64; 3]| {
+            let d = sub(p, q);
+            norm(sub(d, scale(w, dot(d, w))))
+        };
+        match self {
+            Shape::Sphere { center, .. } => norm(sub(*center, pivot)) <= tol,
+            _ => match self.symmetry_axis() {
+                Some((w, p0)) => {
+                    let parallel = norm(cross(normalize(axis), w)) <= 1e-9;
+                    parallel && off_line(p0, w, pivot) <= tol
+                }
+                None => false,
+            },
+        }
+    }
+
+    /// The largest distance from a point of the shape to the line through
+    /// `pivot` along `axis` (unit): exact for spheres, and for cylinders,
+    /// capsules and tubes parallel to the line; an upper bound otherwise
+    /// (the bounding box's corners). A body spinning about that line moves
+    /// no faster than `|omega|` times this.
+    pub fn reach_from_line(&self, axis: [f64; 3], pivot: [f64; 3]) -> f64 {
+        let w = normalize(axis);
+        let off = |p: [f64; 3]| {
+            let d = sub(p, pivot);
+            norm(sub(d, scale(w, dot(d, w))))
+        };
+        match self {
+            Shape::Sphere { center, radius } => off(*center) + radius,
+            Shape::Cylinder { a, b, radius }
+            | Shape::Capsule { a, b, radius }
+            | Shape::Tube { a, b, outer: radius, .. } => off(*a).max(off(*b)) + radius,
+            _ => {
+                let (lo, hi) = self.bounds();
+                (0..8)
+                    .map(|k| off(std::array::from_fn(|i| if k >> i & 1 == 1 { hi[i] } else { lo[i] })))
+                    .fold(0.0, f64::max)
+            }
         }
     }
 
@@ -213,6 +310,7 @@ impl Shape {
             }
             Shape::Cylinder { a, b, radius } => ray_cylinder(o, d, *a, *b, *radius, false),
             Shape::Capsule { a, b, radius } => ray_cylinder(o, d, *a, *b, *radius, true),
+            Shape::Tube { a, b, inner, outer } => ray_tube(o, d, *a, *b, *inner, *outer),
             Shape::Mesh(m) => m.ray_hit(o, d),
         }
     }
@@ -323,6 +421,51 @@ fn ray_cylinder(o: [f64; 3], d: [f64; 3], a: [f64; 3], b: [f64; 3], r: f64, roun
     best
 }
 
+/// First hit on a tube: its outer side (normal away from the axis), the
+/// side of its hole (normal towards the axis) and its two annular ends.
+/// The ray starts outside the solid, so the nearest crossing is an entry.
+fn ray_tube(o: [f64; 3], d: [f64; 3], a: [f64; 3], b: [f64; 3], inner: f64, outer: f64) -> Option<(f64, [f64; 3])> {
+    let axis = sub(b, a);
+    let len = dot(axis, axis).sqrt();
+    let w = normalize(axis);
+    let oa = sub(o, a);
+    let (os, ds) = (dot(oa, w), dot(d, w));
+    let operp = sub(oa, scale(w, os));
+    let dperp = sub(d, scale(w, ds));
+    let mut best: Option<(f64, [f64; 3])> = None;
+    let mut offer = |t: f64, n: [f64; 3]| {
+        if t > 0.0 && best.is_none_or(|(bt, _)| t < bt) {
+            best = Some((t, n));
+        }
+    };
+    let qa = dot(dperp, dperp);
+    if qa > 1e-300 {
+        for (r, sign) in [(outer, 1.0), (inner, -1.0)] {
+            let (qb, qc) = (dot(operp, dperp), dot(operp, operp) - r * r);
+            let disc = qb * qb - qa * qc;
+            if r > 0.0 && disc >= 0.0 {
+                let sq = disc.sqrt();
+                for t in [(-qb - sq) / qa, (-qb + sq) / qa] {
+                    if (0.0..=len).contains(&(os + t * ds)) {
+                        offer(t, scale(normalize(add(operp, scale(dperp, t))), sign));
+                    }
+                }
+            }
+        }
+    }
+    if ds.abs() > 1e-300 {
+        for (s_cap, n) in [(0.0, scale(w, -1.0)), (len, w)] {
+            let t = (s_cap - os) / ds;
+            let q = add(operp, scale(dperp, t));
+            let r2 = dot(q, q);
+            if r2 <= outer * outer && r2 >= inner * inner {
+                offer(t, n);
+            }
+        }
+    }
+    best
+}
+
 /// Both roots of a ray and a sphere (entry first), if it meets it.
 fn ray_sphere_both(o: [f64; 3], d: [f64; 3], c: [f64; 3], r: f64) -> Option<(f64, f64)> {
     let oc = sub(o, c);
@@ -343,6 +486,9 @@ impl std::fmt::Display for Shape {
             }
             Shape::Cylinder { a, b, radius } => write!(f, "cylinder {} to {}, radius {radius}", v(*a), v(*b)),
             Shape::Capsule { a, b, radius } => write!(f, "capsule {} to {}, radius {radius}", v(*a), v(*b)),
+            Shape::Tube { a, b, inner, outer } => {
+                write!(f, "tube {} to {}, radii {inner} to {outer}", v(*a), v(*b))
+            }
             Shape::Mesh(m) => {
                 let (lo, hi) = m.bounds();
                 write!(f, "mesh of {} triangles in {} to {}", m.triangles().len(), v(lo), v(hi))

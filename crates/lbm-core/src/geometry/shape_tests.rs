@@ -190,6 +190,7 @@ fn all_shapes() -> Vec<Shape> {
         Shape::Cuboid { min: [8.0, 9.5, 7.0], max: [20.0, 18.0, 22.5] }.rotated(&r, [14.0, 13.75, 14.75]),
         Shape::Cylinder { a: [6.0, 8.0, 9.0], b: [23.0, 20.0, 19.0], radius: 4.2 },
         Shape::Capsule { a: [6.0, 8.0, 9.0], b: [23.0, 20.0, 19.0], radius: 4.2 },
+        Shape::Tube { a: [6.0, 8.0, 9.0], b: [23.0, 20.0, 19.0], inner: 3.1, outer: 6.2 },
         Shape::Mesh(Arc::new(TriMesh::icosphere([15.0, 15.5, 14.5], 7.0, 3).unwrap())),
         Shape::Mesh(Arc::new(TriMesh::prism(&wing, 2, 6.0, 24.0).unwrap().mapped(|p| r.about([15.0; 3], p)).unwrap())),
     ]
@@ -262,6 +263,55 @@ fn wall_links_wrap_across_a_periodic_face_from_either_side() {
     // And the near side: y = 3 to the plate top at 2.2.
     let d = g.wall_delta(spec.dims.idx(1, 3, 1), [0, 1, 0]).expect("a link to the plate top");
     assert!((d - 0.8).abs() < 1e-12, "delta {d}");
+}
+
+#[test]
+fn a_tube_across_a_periodic_axis_has_the_same_distances_at_the_faces_as_inside() {
+    // A tube along z spanning a grid periodic in z, its ends on the z faces:
+    // the shape is the same at every z, so the links that cross a z face
+    // must cut its wall where the same links one layer inside do. A ray
+    // from the fluid node's image alone would meet the tube's end there.
+    let (n, nz) = (20, 3);
+    let spec = GridSpec::new(Dims::new(n, n, nz), 0.8, Boundaries::periodic());
+    let c = [9.3, 9.6, 0.0];
+    let tube = Shape::Tube { a: [c[0], c[1], -0.5], b: [c[0], c[1], nz as f64 - 0.5], inner: 6.3, outer: 9.0 };
+    let g = Geometry::voxelise(&spec, &[Obstacle::fixed(tube).with_walls(Walls::Interpolated)], 0.0);
+    let (mut across, mut worst) = (0, 0.0f64);
+    for l in &g.links {
+        let p = spec.dims.coords(l.cell as usize);
+        if l.e[2] == 0 || (p[2] != 0 && p[2] != nz - 1) {
+            continue;
+        }
+        let crosses = (p[2] == 0 && l.e[2] == 1) || (p[2] == nz - 1 && l.e[2] == -1);
+        if !crosses {
+            continue;
+        }
+        across += 1;
+        let inside = spec.dims.idx(p[0], p[1], 1);
+        let e = [l.e[0] as i32, l.e[1] as i32, l.e[2] as i32];
+        let d = g.wall_delta(inside, e).expect("the same link one layer inside");
+        worst = worst.max((d - l.delta).abs());
+    }
+    println!("{across} links across the z faces; worst distance difference {worst:.1e}");
+    assert!(across > 50, "{across} links across the z faces");
+    assert!(worst < 1e-9, "distance across a face differs from inside by {worst}");
+}
+
+#[test]
+fn spin_invariance_is_recognised_only_about_the_symmetry_axis() {
+    let cyl = Shape::Cylinder { a: [1.0, 2.0, 3.0], b: [1.0, 2.0, 9.0], radius: 2.0 };
+    assert!(cyl.turns_into_itself([0.0, 0.0, -1.0], [1.0, 2.0, 40.0]));
+    assert!(!cyl.turns_into_itself([0.0, 0.0, 1.0], [1.0, 2.5, 4.0]), "pivot off the axis");
+    assert!(!cyl.turns_into_itself([0.0, 0.1, 1.0], [1.0, 2.0, 4.0]), "tilted axis");
+    let ball = Shape::Sphere { center: [4.0, 4.0, 4.0], radius: 1.0 };
+    assert!(ball.turns_into_itself([0.3, -0.2, 0.9], [4.0, 4.0, 4.0]));
+    assert!(!ball.turns_into_itself([0.0, 0.0, 1.0], [4.0, 4.5, 4.0]));
+    // The rim's distance from the axis: the radius about the own axis.
+    assert!((cyl.reach_from_line([0.0, 0.0, 1.0], [1.0, 2.0, 0.0]) - 2.0).abs() < 1e-12);
+    assert!((ball.reach_from_line([0.0, 1.0, 0.0], [4.0, 0.0, 5.0]) - 2.0).abs() < 1e-12);
+    let boxed = Shape::Cuboid { min: [0.0; 3], max: [2.0; 3] };
+    assert!((boxed.reach_from_line([0.0, 0.0, 1.0], [1.0, 1.0, 0.0]) - 2f64.sqrt()).abs() < 1e-12);
+    assert!(!boxed.turns_into_itself([0.0, 0.0, 1.0], [1.0; 3]), "a box is not turned into itself by every angle");
 }
 
 #[test]

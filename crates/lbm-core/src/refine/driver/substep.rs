@@ -218,6 +218,12 @@ pub(super) fn shifted_geometry(g: &Geometry, by: [i64; 3]) -> Geometry {
         kind: vec![0; d.cells()],
         solid_id: vec![0; d.cells()],
         velocity: g.velocity.clone(),
+        // The spin's axis moves with the cells.
+        spin: g
+            .spin
+            .iter()
+            .map(|s| crate::geometry::GridSpin { pivot: std::array::from_fn(|a| s.pivot[a] - by[a] as f64), ..*s })
+            .collect(),
         links: vec![],
     };
     // Links move with their cells (a uniform shift keeps them sorted).
