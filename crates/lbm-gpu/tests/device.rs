@@ -87,9 +87,9 @@ fn device_memory_is_what_the_grid_needs() {
     let n = spec.dims.cells() as u64;
     let g = b.create_grid(&spec, &Geometry::from_faces(&spec)).unwrap();
     // Two population buffers, 4-byte cell flags, the uniform, the wall
-    // table (7 slots of 24 floats) and one 4-byte stand-in force buffer.
+    // table (7 slots of 32 floats) and one 4-byte stand-in force buffer.
     let uniform = std::mem::size_of::<lbm_gpu::uniforms::GridParams>() as u64;
-    let want = 2 * 19 * 4 * n + 4 * n + uniform + 7 * 24 * 4 + 4;
+    let want = 2 * 19 * 4 * n + 4 * n + uniform + 7 * 32 * 4 + 4;
     assert_eq!(g.device_bytes(), want);
     // Stages allocate scratch only when they run.
     b.macroscopic(&g).unwrap();

@@ -382,5 +382,5 @@ fn wrong_tube_and_spin_keys_are_named() {
     one(&format!("{ball}pivot = [8.0, 8.0, 8.0]\n"), "obstacles[0].pivot", "angular_velocity");
     // A rim 2 cells from the axis at 0.5 rad per step moves at 1.0: past c_s.
     one(&format!("{ball}angular_velocity = [0.0, 0.0, 0.5]\n"), "obstacles[0].angular_velocity", "speed of sound");
-    one(&format!("{ball}angular_velocity = [0.0, 0.0, 0.05]\npivot = [8.0, 8.0, 2.0]\n"), "obstacles[0]", "outside");
+    one(&format!("{ball}angular_velocity = [0.0, 0.0, 0.05]\npivot = [8.0, 2.0, 8.0]\n"), "obstacles[0]", "outside");
 }

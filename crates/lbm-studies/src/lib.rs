@@ -11,6 +11,8 @@
 //!   Poiseuille) that the accuracy study and `tests/validation.rs` share;
 //! - [`couette`]: circular Couette flow between a spinning cylinder and a
 //!   fixed tube, against [`cases::Couette`];
+//! - [`schaefer_turek`]: Schaefer and Turek's 2D-1 cylinder benchmark on
+//!   a D3Q19 slab;
 //! - [`machine`]: the CPU, load and date the documents and `lbm
 //!   bench-device` report;
 //! - [`gpu`]: the GPU backend the studies and `lbm run` open (the `gpu`
@@ -23,4 +25,5 @@ pub mod couette;
 pub mod gpu;
 pub mod machine;
 pub mod plot;
+pub mod schaefer_turek;
 pub mod stability;

@@ -367,16 +367,32 @@ fn ray_box_normal(o: [f64; 3], d: [f64; 3], min: [f64; 3], max: [f64; 3]) -> Opt
     Some((t0, nrm))
 }
 
+/// A ray `o + t d` in the frame of the axis from `a` to `b`: the axis'
+/// length and unit vector, the ray's origin and direction along it
+/// (`os`, `ds`) and across it (`operp`, `dperp`).
+struct AxisRay {
+    len: f64,
+    w: [f64; 3],
+    os: f64,
+    ds: f64,
+    operp: [f64; 3],
+    dperp: [f64; 3],
+}
+
+impl AxisRay {
+    fn new(o: [f64; 3], d: [f64; 3], a: [f64; 3], b: [f64; 3]) -> Self {
+        let axis = sub(b, a);
+        let w = normalize(axis);
+        let oa = sub(o, a);
+        let (os, ds) = (dot(oa, w), dot(d, w));
+        Self { len: dot(axis, axis).sqrt(), w, os, ds, operp: sub(oa, scale(w, os)), dperp: sub(d, scale(w, ds)) }
+    }
+}
+
 /// First hit on a cylinder with flat ends (`round`: a capsule, with
 /// hemispheres of the same radius at both ends).
 fn ray_cylinder(o: [f64; 3], d: [f64; 3], a: [f64; 3], b: [f64; 3], r: f64, round: bool) -> Option<(f64, [f64; 3])> {
-    let axis = sub(b, a);
-    let len = dot(axis, axis).sqrt();
-    let w = normalize(axis);
-    let oa = sub(o, a);
-    let (os, ds) = (dot(oa, w), dot(d, w));
-    let operp = sub(oa, scale(w, os));
-    let dperp = sub(d, scale(w, ds));
+    let AxisRay { len, w, os, ds, operp, dperp } = AxisRay::new(o, d, a, b);
     let mut best: Option<(f64, [f64; 3])> = None;
     let mut offer = |t: f64, n: [f64; 3]| {
         if t > 0.0 && best.is_none_or(|(bt, _)| t < bt) {
@@ -425,13 +441,7 @@ fn ray_cylinder(o: [f64; 3], d: [f64; 3], a: [f64; 3], b: [f64; 3], r: f64, roun
 /// side of its hole (normal towards the axis) and its two annular ends.
 /// The ray starts outside the solid, so the nearest crossing is an entry.
 fn ray_tube(o: [f64; 3], d: [f64; 3], a: [f64; 3], b: [f64; 3], inner: f64, outer: f64) -> Option<(f64, [f64; 3])> {
-    let axis = sub(b, a);
-    let len = dot(axis, axis).sqrt();
-    let w = normalize(axis);
-    let oa = sub(o, a);
-    let (os, ds) = (dot(oa, w), dot(d, w));
-    let operp = sub(oa, scale(w, os));
-    let dperp = sub(d, scale(w, ds));
+    let AxisRay { len, w, os, ds, operp, dperp } = AxisRay::new(o, d, a, b);
     let mut best: Option<(f64, [f64; 3])> = None;
     let mut offer = |t: f64, n: [f64; 3]| {
         if t > 0.0 && best.is_none_or(|(bt, _)| t < bt) {
