@@ -374,3 +374,30 @@ fn circular_couette_flow_with_a_spinning_cylinder() {
     assert!(h16.mass_change.abs() < 1e-12, "half-way walls changed the mass by {:.1e}", h16.mass_change);
     assert!(h16.l2_error > 4.0 * r16.l2_error, "staircase {:.2e} vs interpolated {:.2e}", h16.l2_error, r16.l2_error);
 }
+
+#[test]
+fn schaefer_turek_2d1_drag_at_ten_cells_across() {
+    use lbm::core::geometry::Walls;
+    use lbm_studies::schaefer_turek::{CD_REF, CL_REF, U_MEAN, run};
+    // Re 20 past a cylinder in a channel, 10 cells across it (the table in
+    // docs/numerics.md has finer grids). The discretisation error at D = 10
+    // is +4.5 % (interpolated) and +9.7 % (staircase) in C_d; the 6 % bar
+    // on the interpolated run is there to catch a wrong force scale, inflow
+    // profile or Reynolds number (each moves C_d by tens of percent), not to
+    // grade the scheme, and curved walls must beat the staircase.
+    let (i, s) = (run(10, Walls::Interpolated, U_MEAN).unwrap(), run(10, Walls::Staircase, U_MEAN).unwrap());
+    for (name, r) in [("interpolated", i), ("staircase", s)] {
+        println!(
+            "Schaefer-Turek 2D-1, D = 10, {name}: C_d {:.4} ({:+.2} %), C_l {:.4} ({:+.0} %), {} steps, {:.1} s",
+            r.cd,
+            100.0 * (r.cd / CD_REF - 1.0),
+            r.cl,
+            100.0 * (r.cl / CL_REF - 1.0),
+            r.steps,
+            r.seconds
+        );
+    }
+    assert!((i.cd / CD_REF - 1.0).abs() < 0.06, "C_d {:.4} against {CD_REF}", i.cd);
+    assert!((i.cd - CD_REF).abs() < (s.cd - CD_REF).abs(), "interpolated {:.4} vs staircase {:.4}", i.cd, s.cd);
+    assert!(i.cl > 0.0, "the cylinder sits below the channel's middle: lift {:.4} must be positive", i.cl);
+}

@@ -17,7 +17,8 @@ use lbm_core::prelude::*;
 pub const CD_REF: f64 = 5.5795;
 /// The benchmark's lift coefficient.
 pub const CL_REF: f64 = 0.0106;
-/// Mean inflow velocity, lattice units (the parabola's peak is 1.5 times it).
+/// The default mean inflow velocity, lattice units (the parabola's peak is
+/// 1.5 times it: Mach 0.13).
 pub const U_MEAN: f64 = 0.05;
 
 /// A measured run.
@@ -29,6 +30,8 @@ pub struct BenchmarkRun {
     pub cells: usize,
     /// Relaxation time.
     pub tau: f64,
+    /// Mean inflow velocity, lattice units.
+    pub u_mean: f64,
     /// Steps run.
     pub steps: u64,
     /// Drag coefficient `2 F_x / (U_mean^2 D)` per unit depth.
@@ -40,21 +43,22 @@ pub struct BenchmarkRun {
 }
 
 /// The benchmark with `d` cells across the cylinder on one uniform grid,
-/// walls `walls`, run until the drag changes by less than `1e-6` of itself
-/// over 1000 steps (at most `60 L / U` steps).
-pub fn run(d: usize, walls: Walls) -> Result<BenchmarkRun> {
+/// walls `walls` and mean inflow `u_mean` (lattice units; the viscosity
+/// follows from Re = 20), run until the drag changes by less than `1e-6`
+/// of itself over 1000 steps (at most `60 L / U` steps).
+pub fn run(d: usize, walls: Walls, u_mean: f64) -> Result<BenchmarkRun> {
     let dd = d as f64;
     let (nx, ny) = ((22.0 * dd).round() as usize, (4.1 * dd).round() as usize);
     // Walls half a cell out: the channel is y in [-1/2, ny - 1/2], the
     // inlet nodes at x = 0.
     let h = ny as f64;
-    let nu = U_MEAN * dd / 20.0;
+    let nu = u_mean * dd / 20.0;
     let tau = GridSpec::tau_from_viscosity(nu);
     let faces = Boundaries::periodic().with(Face::YMin, FaceBc::WALL).with(Face::YMax, FaceBc::WALL);
     let dims = Dims::new(nx, ny, 1);
     let profile = InletProfile::parabolic(&faces.faces, Face::XMin, dims);
     let boundaries = faces
-        .with(Face::XMin, FaceBc::Inlet { velocity: [1.5 * U_MEAN, 0.0, 0.0], profile })
+        .with(Face::XMin, FaceBc::Inlet { velocity: [1.5 * u_mean, 0.0, 0.0], profile })
         .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
     let spec = GridSpec::new(dims, tau, boundaries);
     let (cx, cy) = (2.0 * dd, -0.5 + 2.0 * dd);
@@ -64,11 +68,11 @@ pub fn run(d: usize, walls: Walls) -> Result<BenchmarkRun> {
     // Start from the inflow profile everywhere (outside the cylinder).
     s.set_equilibrium(|p| {
         let y = p[1] as f64 + 0.5;
-        (1.0, [6.0 * U_MEAN * y * (h - y) / (h * h), 0.0, 0.0])
+        (1.0, [6.0 * u_mean * y * (h - y) / (h * h), 0.0, 0.0])
     })?;
     let clock = Instant::now();
-    let scale = 2.0 / (U_MEAN * U_MEAN * dd);
-    let max_steps = (60.0 * nx as f64 / U_MEAN) as u64;
+    let scale = 2.0 / (u_mean * u_mean * dd);
+    let max_steps = (60.0 * nx as f64 / u_mean) as u64;
     let mut last = f64::NAN;
     let mut force = [0.0; 3];
     while s.time() < max_steps {
@@ -84,6 +88,7 @@ pub fn run(d: usize, walls: Walls) -> Result<BenchmarkRun> {
         diameter: d,
         cells: nx * ny,
         tau,
+        u_mean,
         steps: s.time(),
         cd: force[0] * scale,
         cl: force[1] * scale,
