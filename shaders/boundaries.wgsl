@@ -117,9 +117,8 @@ fn obstacle_forces(
     }
 }
 
-// True if cell `j` is still waiting in the list after item `k` (the list is
-// sorted by cell index): it holds the solid's rest state, not fluid.
-// Whether cell j is in the refill list (sorted by cell).
+// Whether cell j is in the refill list (sorted by cell): it holds the
+// solid's rest state, not fluid.
 fn refill_listed(j: u32) -> bool {
     var lo = 0u;
     var hi = refill_list.count;

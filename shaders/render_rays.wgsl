@@ -100,9 +100,17 @@ fn nearer(h: Hit, t: f32, n: vec3<f32>) -> Hit {
     return h;
 }
 
-// shape.rs `ray_cylinder`: flat ends, or hemispheres when `round` (a capsule).
-fn ray_cylinder(o: vec3<f32>, d: vec3<f32>, a: vec3<f32>, b: vec3<f32>, r: f32, round: bool) -> Hit {
-    var h = Hit(0.0, vec3<f32>(0.0), false);
+// shape.rs `AxisRay`: a ray in the frame of the axis a -> b.
+struct AxisRay {
+    len: f32,
+    w: vec3<f32>,
+    os: f32,
+    ds: f32,
+    op: vec3<f32>,
+    dp: vec3<f32>,
+}
+
+fn axis_ray(o: vec3<f32>, d: vec3<f32>, a: vec3<f32>, b: vec3<f32>) -> AxisRay {
     let axis = b - a;
     let len = length(axis);
     // A capsule with both ends at one point is a sphere (the CPU's normalize gives 0).
@@ -110,94 +118,71 @@ fn ray_cylinder(o: vec3<f32>, d: vec3<f32>, a: vec3<f32>, b: vec3<f32>, r: f32, 
     let oa = o - a;
     let os = dot(oa, w);
     let ds = dot(d, w);
-    let op = oa - os * w;
-    let dp = d - ds * w;
-    let qa = dot(dp, dp);
-    let qb = dot(op, dp);
-    let qc = dot(op, op) - r * r;
-    if (qa > 1e-30) {
-        let disc = qb * qb - qa * qc;
-        if (disc >= 0.0) {
-            let sq = sqrt(disc);
-            for (var k = 0u; k < 2u; k++) {
-                let t = (-qb + select(-sq, sq, k == 1u)) / qa;
-                let s = os + t * ds;
-                if (s >= 0.0 && s <= len) {
-                    h = nearer(h, t, normalize(op + t * dp));
-                }
-            }
-        }
+    return AxisRay(len, w, os, ds, oa - os * w, d - ds * w);
+}
+
+// `AxisRay::side`: the crossings of the side of radius r (r > 0) within
+// the axis' length, the radial normal times `sign`.
+fn axis_side(h0: Hit, ray: AxisRay, r: f32, sign: f32) -> Hit {
+    var h = h0;
+    let qa = dot(ray.dp, ray.dp);
+    if (qa <= 1e-30 || r <= 0.0) {
+        return h;
     }
-    if (round) {
-        for (var e = 0u; e < 2u; e++) {
-            let c = select(a, b, e == 1u);
-            let oc = o - c;
-            let bb = dot(oc, d);
-            let q = oc - bb * d;
-            let disc = r * r - dot(q, q);
-            if (disc >= 0.0) {
-                for (var k = 0u; k < 2u; k++) {
-                    let t = -bb + select(-sqrt(disc), sqrt(disc), k == 1u);
-                    let s = os + t * ds;
-                    if ((e == 0u && s <= 0.0) || (e == 1u && s >= len)) {
-                        h = nearer(h, t, normalize(o + t * d - c));
-                    }
-                }
-            }
-        }
-    } else if (abs(ds) > 1e-30) {
-        for (var e = 0u; e < 2u; e++) {
-            let cap = select(0.0, len, e == 1u);
-            let t = (cap - os) / ds;
-            let q = op + t * dp;
-            if (dot(q, q) <= r * r) {
-                h = nearer(h, t, select(-w, w, e == 1u));
+    let qb = dot(ray.op, ray.dp);
+    let qc = dot(ray.op, ray.op) - r * r;
+    let disc = qb * qb - qa * qc;
+    if (disc >= 0.0) {
+        let sq = sqrt(disc);
+        for (var k = 0u; k < 2u; k++) {
+            let t = (-qb + select(-sq, sq, k == 1u)) / qa;
+            let s = ray.os + t * ray.ds;
+            if (s >= 0.0 && s <= ray.len) {
+                h = nearer(h, t, sign * normalize(ray.op + t * ray.dp));
             }
         }
     }
     return h;
 }
 
-// shape.rs `ray_tube`: the outer side, the hole's side (normal towards the
-// axis) and the two annular ends; the nearest crossing is the entry.
-fn ray_tube(o: vec3<f32>, d: vec3<f32>, a: vec3<f32>, b: vec3<f32>, inner: f32, outer: f32) -> Hit {
-    var h = Hit(0.0, vec3<f32>(0.0), false);
-    let axis = b - a;
-    let len = length(axis);
-    let w = axis / len;
-    let oa = o - a;
-    let os = dot(oa, w);
-    let ds = dot(d, w);
-    let op = oa - os * w;
-    let dp = d - ds * w;
-    let qa = dot(dp, dp);
-    if (qa > 1e-30) {
-        for (var side = 0u; side < 2u; side++) {
-            let r = select(outer, inner, side == 1u);
-            let sign = select(1.0, -1.0, side == 1u);
-            let qb = dot(op, dp);
-            let qc = dot(op, op) - r * r;
-            let disc = qb * qb - qa * qc;
-            if (r > 0.0 && disc >= 0.0) {
-                let sq = sqrt(disc);
-                for (var k = 0u; k < 2u; k++) {
-                    let t = (-qb + select(-sq, sq, k == 1u)) / qa;
-                    let s = os + t * ds;
-                    if (s >= 0.0 && s <= len) {
-                        h = nearer(h, t, sign * normalize(op + t * dp));
-                    }
+// shape.rs `ray_capsule`: the side and the hemispheres at both ends.
+fn ray_capsule(o: vec3<f32>, d: vec3<f32>, a: vec3<f32>, b: vec3<f32>, r: f32) -> Hit {
+    let ray = axis_ray(o, d, a, b);
+    var h = axis_side(Hit(0.0, vec3<f32>(0.0), false), ray, r, 1.0);
+    for (var e = 0u; e < 2u; e++) {
+        let c = select(a, b, e == 1u);
+        let oc = o - c;
+        let bb = dot(oc, d);
+        let q = oc - bb * d;
+        let disc = r * r - dot(q, q);
+        if (disc >= 0.0) {
+            for (var k = 0u; k < 2u; k++) {
+                let t = -bb + select(-sqrt(disc), sqrt(disc), k == 1u);
+                let s = ray.os + t * ray.ds;
+                if ((e == 0u && s <= 0.0) || (e == 1u && s >= ray.len)) {
+                    h = nearer(h, t, normalize(o + t * d - c));
                 }
             }
         }
     }
-    if (abs(ds) > 1e-30) {
+    return h;
+}
+
+// shape.rs `ray_tube` (a flat-ended cylinder when inner = 0): the outer
+// side, the hole's side (normal towards the axis) and the two annular
+// ends; the nearest crossing is the entry.
+fn ray_tube(o: vec3<f32>, d: vec3<f32>, a: vec3<f32>, b: vec3<f32>, inner: f32, outer: f32) -> Hit {
+    let ray = axis_ray(o, d, a, b);
+    var h = axis_side(Hit(0.0, vec3<f32>(0.0), false), ray, outer, 1.0);
+    h = axis_side(h, ray, inner, -1.0);
+    if (abs(ray.ds) > 1e-30) {
         for (var e = 0u; e < 2u; e++) {
-            let cap = select(0.0, len, e == 1u);
-            let t = (cap - os) / ds;
-            let q = op + t * dp;
+            let cap = select(0.0, ray.len, e == 1u);
+            let t = (cap - ray.os) / ray.ds;
+            let q = ray.op + t * ray.dp;
             let r2 = dot(q, q);
             if (r2 <= outer * outer && r2 >= inner * inner) {
-                h = nearer(h, t, select(-w, w, e == 1u));
+                h = nearer(h, t, select(-ray.w, ray.w, e == 1u));
             }
         }
     }
@@ -232,8 +217,11 @@ fn ray_shape(o: vec3<f32>, d: vec3<f32>, s: GpuShape) -> Hit {
         let l = ray_box_hit(shape_to_local(s, o - s.a.xyz), shape_to_local(s, d), -s.b.xyz, s.b.xyz);
         return Hit(l.t, shape_to_world(s, l.normal), l.ok);
     }
-    if (s.kind == SHAPE_CYLINDER || s.kind == SHAPE_CAPSULE) {
-        return ray_cylinder(o, d, s.a.xyz, s.b.xyz, s.a.w, s.kind == SHAPE_CAPSULE);
+    if (s.kind == SHAPE_CYLINDER) {
+        return ray_tube(o, d, s.a.xyz, s.b.xyz, 0.0, s.a.w);
+    }
+    if (s.kind == SHAPE_CAPSULE) {
+        return ray_capsule(o, d, s.a.xyz, s.b.xyz, s.a.w);
     }
     if (s.kind == SHAPE_TUBE) {
         return ray_tube(o, d, s.a.xyz, s.b.xyz, s.b.w, s.a.w);

@@ -168,8 +168,7 @@ fn print_plan(s: &Scene) {
             lbm_core::geometry::Walls::Staircase => "staircase (half-way) walls",
             lbm_core::geometry::Walls::Interpolated => "interpolated (Bouzidi) walls",
         };
-        let moves = o.segment_velocities().iter().any(|v| *v != [0.0; 3]);
-        let motion = if moves { ", moving" } else { "" };
+        let motion = if o.translates() { ", moving" } else { "" };
         let spin = match o.spin {
             Some(sp) if o.rim_speed() > 0.0 => format!(
                 ", spinning at {:?} rad/step about {:?} (rim speed {:.4}{})",

@@ -82,8 +82,8 @@ fn scene_obstacles() -> Vec<Shape> {
     ]
 }
 
-/// One obstacle of every other kind: cylinder, capsule, turned box, a
-/// sphere mesh and a turned prism mesh (a wing-like outline).
+/// One obstacle of every other kind: cylinder, capsule, tube, turned box,
+/// a sphere mesh and a turned prism mesh (a wing-like outline).
 fn more_obstacles() -> Vec<Shape> {
     use lbm_core::geometry::{Rotation, TriMesh};
     use std::sync::Arc;
@@ -96,6 +96,7 @@ fn more_obstacles() -> Vec<Shape> {
     vec![
         Shape::Cylinder { a: [24.0, 20.0, 4.0], b: [34.0, 26.0, 14.0], radius: 3.0 },
         Shape::Capsule { a: [4.0, 6.0, 20.0], b: [14.0, 4.0, 24.0], radius: 2.5 },
+        Shape::Tube { a: [29.0, 25.0, 19.0], b: [35.0, 28.0, 24.0], inner: 1.6, outer: 3.2 },
         Shape::Cuboid { min: [28.0, 4.0, 18.0], max: [35.0, 9.0, 24.0] }.rotated(&r, [31.5, 6.5, 21.0]),
         Shape::Mesh(Arc::new(TriMesh::icosphere([18.0, 13.0, 15.0], 5.5, 3).unwrap())),
         Shape::Mesh(Arc::new(wing)),

@@ -108,10 +108,14 @@ impl Obstacle {
     pub fn turns_shape(&self) -> bool {
         self.turning().is_some_and(|s| !self.shape.turns_into_itself(vec3::normalize(s.omega), s.pivot))
     }
+    /// True if it ever translates.
+    pub fn translates(&self) -> bool {
+        self.segment_velocities().iter().any(|v| v.iter().any(|&c| c != 0.0))
+    }
     /// True if its cells or wall distances change with time (it translates,
     /// or it spins and its shape is not turned into itself by the spin).
     pub fn is_moving(&self) -> bool {
-        self.segment_velocities().iter().any(|v| v.iter().any(|&c| c != 0.0)) || self.turns_shape()
+        self.translates() || self.turns_shape()
     }
     /// The shape turned to its angle at coarse time `t`, before the
     /// displacement.
@@ -131,8 +135,7 @@ impl Obstacle {
         let w = vec3::normalize(spin.omega);
         let (lo, hi) = self.shape.bounds();
         let (mut s0, mut s1) = (f64::INFINITY, f64::NEG_INFINITY);
-        for k in 0..8 {
-            let c: [f64; 3] = std::array::from_fn(|i| if k >> i & 1 == 1 { hi[i] } else { lo[i] });
+        for c in vec3::box_corners(lo, hi) {
             let s = vec3::dot(vec3::sub(c, spin.pivot), w);
             (s0, s1) = (s0.min(s), s1.max(s));
         }

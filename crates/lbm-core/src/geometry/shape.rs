@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use super::mesh::TriMesh;
-use super::vec3::{Rotation, add, at, cross, dot, norm, normalize, scale, sub};
+use super::vec3::{Rotation, add, at, box_corners, cross, distance_to_line, dot, norm, normalize, scale, sub};
 
 /// Shape of an obstacle or a smoke source, in domain (coarse-lattice) units.
 #[derive(Clone, Debug, PartialEq)]
@@ -255,16 +255,12 @@ impl Shape {
     pub fn turns_into_itself(&self, axis: [f64; 3], pivot: [f64; 3]) -> bool {
         let (lo, hi) = self.bounds();
         let tol = 1e-9 * (1.0 + norm(sub(hi, lo)));
-        let off_line = |p: [f64; 3], w: [f64; 3], q: [f64; 3]| {
-            let d = sub(p, q);
-            norm(sub(d, scale(w, dot(d, w))))
-        };
         match self {
             Shape::Sphere { center, .. } => norm(sub(*center, pivot)) <= tol,
             _ => match self.symmetry_axis() {
                 Some((w, p0)) => {
                     let parallel = norm(cross(normalize(axis), w)) <= 1e-9;
-                    parallel && off_line(p0, w, pivot) <= tol
+                    parallel && distance_to_line(p0, pivot, w) <= tol
                 }
                 None => false,
             },
@@ -278,10 +274,7 @@ impl Shape {
     /// no faster than `|omega|` times this.
     pub fn reach_from_line(&self, axis: [f64; 3], pivot: [f64; 3]) -> f64 {
         let w = normalize(axis);
-        let off = |p: [f64; 3]| {
-            let d = sub(p, pivot);
-            norm(sub(d, scale(w, dot(d, w))))
-        };
+        let off = |p: [f64; 3]| distance_to_line(p, pivot, w);
         match self {
             Shape::Sphere { center, radius } => off(*center) + radius,
             Shape::Cylinder { a, b, radius }
@@ -289,9 +282,7 @@ impl Shape {
             | Shape::Tube { a, b, outer: radius, .. } => off(*a).max(off(*b)) + radius,
             _ => {
                 let (lo, hi) = self.bounds();
-                (0..8)
-                    .map(|k| off(std::array::from_fn(|i| if k >> i & 1 == 1 { hi[i] } else { lo[i] })))
-                    .fold(0.0, f64::max)
+                box_corners(lo, hi).into_iter().map(off).fold(0.0, f64::max)
             }
         }
     }
@@ -308,8 +299,8 @@ impl Shape {
                 let (t, n) = ray_box_normal(lo, ld, half.map(|h| -h), *half)?;
                 Some((t, rotation.apply(n)))
             }
-            Shape::Cylinder { a, b, radius } => ray_cylinder(o, d, *a, *b, *radius, false),
-            Shape::Capsule { a, b, radius } => ray_cylinder(o, d, *a, *b, *radius, true),
+            Shape::Cylinder { a, b, radius } => ray_tube(o, d, *a, *b, 0.0, *radius),
+            Shape::Capsule { a, b, radius } => ray_capsule(o, d, *a, *b, *radius),
             Shape::Tube { a, b, inner, outer } => ray_tube(o, d, *a, *b, *inner, *outer),
             Shape::Mesh(m) => m.ray_hit(o, d),
         }
@@ -387,89 +378,70 @@ impl AxisRay {
         let (os, ds) = (dot(oa, w), dot(d, w));
         Self { len: dot(axis, axis).sqrt(), w, os, ds, operp: sub(oa, scale(w, os)), dperp: sub(d, scale(w, ds)) }
     }
-}
 
-/// First hit on a cylinder with flat ends (`round`: a capsule, with
-/// hemispheres of the same radius at both ends).
-fn ray_cylinder(o: [f64; 3], d: [f64; 3], a: [f64; 3], b: [f64; 3], r: f64, round: bool) -> Option<(f64, [f64; 3])> {
-    let AxisRay { len, w, os, ds, operp, dperp } = AxisRay::new(o, d, a, b);
-    let mut best: Option<(f64, [f64; 3])> = None;
-    let mut offer = |t: f64, n: [f64; 3]| {
-        if t > 0.0 && best.is_none_or(|(bt, _)| t < bt) {
-            best = Some((t, n));
+    /// The crossings of the side `|operp + t dperp| = r` (r > 0) whose
+    /// axial coordinate lies in `[0, len]`, with the radial normal times
+    /// `sign` (+1 away from the axis, -1 towards it).
+    fn side(&self, r: f64, sign: f64, best: &mut Option<(f64, [f64; 3])>) {
+        let (qa, qb, qc) =
+            (dot(self.dperp, self.dperp), dot(self.operp, self.dperp), dot(self.operp, self.operp) - r * r);
+        if qa <= 1e-300 || r <= 0.0 {
+            return;
         }
-    };
-    // Side: |operp + t dperp| = r with the axial coordinate in [0, len].
-    let (qa, qb, qc) = (dot(dperp, dperp), dot(operp, dperp), dot(operp, operp) - r * r);
-    if qa > 1e-300 {
         let disc = qb * qb - qa * qc;
         if disc >= 0.0 {
             let sq = disc.sqrt();
             for t in [(-qb - sq) / qa, (-qb + sq) / qa] {
-                let s = os + t * ds;
-                if (0.0..=len).contains(&s) {
-                    offer(t, normalize(add(operp, scale(dperp, t))));
+                if (0.0..=self.len).contains(&(self.os + t * self.ds)) {
+                    nearer(best, t, scale(normalize(add(self.operp, scale(self.dperp, t))), sign));
                 }
             }
         }
     }
-    if round {
-        for (c, outside) in [(a, -1.0), (b, 1.0)] {
-            if let Some((t0, t1)) = ray_sphere_both(o, d, c, r) {
-                for t in [t0, t1] {
-                    let s = os + t * ds;
-                    let cap = if outside < 0.0 { s <= 0.0 } else { s >= len };
-                    if cap {
-                        offer(t, normalize(sub(at(o, d, t), c)));
-                    }
+}
+
+/// Keeps the nearer of `best` and the hit at `t > 0` with normal `n`.
+fn nearer(best: &mut Option<(f64, [f64; 3])>, t: f64, n: [f64; 3]) {
+    if t > 0.0 && best.is_none_or(|(bt, _)| t < bt) {
+        *best = Some((t, n));
+    }
+}
+
+/// First hit on a capsule: its side and the hemispheres at both ends.
+fn ray_capsule(o: [f64; 3], d: [f64; 3], a: [f64; 3], b: [f64; 3], r: f64) -> Option<(f64, [f64; 3])> {
+    let ray = AxisRay::new(o, d, a, b);
+    let mut best = None;
+    ray.side(r, 1.0, &mut best);
+    for (c, outside) in [(a, -1.0), (b, 1.0)] {
+        if let Some((t0, t1)) = ray_sphere_both(o, d, c, r) {
+            for t in [t0, t1] {
+                let s = ray.os + t * ray.ds;
+                let cap = if outside < 0.0 { s <= 0.0 } else { s >= ray.len };
+                if cap {
+                    nearer(&mut best, t, normalize(sub(at(o, d, t), c)));
                 }
-            }
-        }
-    } else if ds.abs() > 1e-300 {
-        for (s_cap, n) in [(0.0, scale(w, -1.0)), (len, w)] {
-            let t = (s_cap - os) / ds;
-            let q = add(operp, scale(dperp, t));
-            if dot(q, q) <= r * r {
-                offer(t, n);
             }
         }
     }
     best
 }
 
-/// First hit on a tube: its outer side (normal away from the axis), the
-/// side of its hole (normal towards the axis) and its two annular ends.
-/// The ray starts outside the solid, so the nearest crossing is an entry.
+/// First hit on a tube (a flat-ended cylinder when `inner = 0`): its outer
+/// side (normal away from the axis), the side of its hole (normal towards
+/// the axis) and its two annular ends. The ray starts outside the solid,
+/// so the nearest crossing is an entry.
 fn ray_tube(o: [f64; 3], d: [f64; 3], a: [f64; 3], b: [f64; 3], inner: f64, outer: f64) -> Option<(f64, [f64; 3])> {
-    let AxisRay { len, w, os, ds, operp, dperp } = AxisRay::new(o, d, a, b);
-    let mut best: Option<(f64, [f64; 3])> = None;
-    let mut offer = |t: f64, n: [f64; 3]| {
-        if t > 0.0 && best.is_none_or(|(bt, _)| t < bt) {
-            best = Some((t, n));
-        }
-    };
-    let qa = dot(dperp, dperp);
-    if qa > 1e-300 {
-        for (r, sign) in [(outer, 1.0), (inner, -1.0)] {
-            let (qb, qc) = (dot(operp, dperp), dot(operp, operp) - r * r);
-            let disc = qb * qb - qa * qc;
-            if r > 0.0 && disc >= 0.0 {
-                let sq = disc.sqrt();
-                for t in [(-qb - sq) / qa, (-qb + sq) / qa] {
-                    if (0.0..=len).contains(&(os + t * ds)) {
-                        offer(t, scale(normalize(add(operp, scale(dperp, t))), sign));
-                    }
-                }
-            }
-        }
-    }
-    if ds.abs() > 1e-300 {
-        for (s_cap, n) in [(0.0, scale(w, -1.0)), (len, w)] {
-            let t = (s_cap - os) / ds;
-            let q = add(operp, scale(dperp, t));
+    let ray = AxisRay::new(o, d, a, b);
+    let mut best = None;
+    ray.side(outer, 1.0, &mut best);
+    ray.side(inner, -1.0, &mut best);
+    if ray.ds.abs() > 1e-300 {
+        for (s_cap, n) in [(0.0, scale(ray.w, -1.0)), (ray.len, ray.w)] {
+            let t = (s_cap - ray.os) / ray.ds;
+            let q = add(ray.operp, scale(ray.dperp, t));
             let r2 = dot(q, q);
             if r2 <= outer * outer && r2 >= inner * inner {
-                offer(t, n);
+                nearer(&mut best, t, n);
             }
         }
     }

@@ -43,6 +43,18 @@ pub fn at(o: [f64; 3], d: [f64; 3], t: f64) -> [f64; 3] {
     [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]]
 }
 
+/// Distance from `p` to the line through `q` along the unit vector `w`.
+#[inline]
+pub fn distance_to_line(p: [f64; 3], q: [f64; 3], w: [f64; 3]) -> f64 {
+    let d = sub(p, q);
+    norm(sub(d, scale(w, dot(d, w))))
+}
+/// The eight corners of the box `lo..hi` (corner `k` takes `hi` on axis
+/// `i` where bit `i` of `k` is set).
+pub fn box_corners(lo: [f64; 3], hi: [f64; 3]) -> [[f64; 3]; 8] {
+    std::array::from_fn(|k| std::array::from_fn(|i| if k >> i & 1 == 1 { hi[i] } else { lo[i] }))
+}
+
 /// A proper rotation, as its matrix (rows): `apply(v) = M v`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Rotation {
