@@ -49,9 +49,24 @@ pub fn check_out_dir(out: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// The line in a study's markdown below which sections written by other
+/// commands (each names its own) are kept when the study rewrites the file.
+pub const KEPT_BELOW: &str =
+    "<!-- Sections below this line are written by the commands they name; a study rewriting this file keeps them. -->";
+
+/// `md` followed by what `old` holds from the [`KEPT_BELOW`] line on (that
+/// line included), if it has one.
+pub fn with_kept_sections(md: &str, old: Option<&str>) -> String {
+    match old.and_then(|o| o.find(KEPT_BELOW).map(|at| &o[at..])) {
+        Some(tail) => format!("{}\n\n{tail}", md.trim_end()),
+        None => md.to_string(),
+    }
+}
+
 /// Writes a study's three files under `out`, `{stem}.md`, `{stem}.csv` and
 /// `img/{stem}.png` (an RGB8 buffer: width, height, pixels), each through a
-/// temporary name, once everything is computed; returns their paths.
+/// temporary name, once everything is computed; returns their paths. The
+/// markdown keeps the sections the old file had below [`KEPT_BELOW`].
 pub fn write_outputs(
     out: &Path,
     stem: &str,
@@ -70,6 +85,23 @@ pub fn write_outputs(
         (out.join(format!("{stem}.md")), out.join(format!("{stem}.csv")), img.join(format!("{stem}.png")));
     write(&csv_p, csv)?;
     save_png(&png_p, png.0, png.1, png.2)?;
-    write(&md_p, md)?;
+    let old = std::fs::read_to_string(&md_p).ok();
+    write(&md_p, &with_kept_sections(md, old.as_deref()))?;
     Ok(vec![md_p, csv_p, png_p])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{KEPT_BELOW, with_kept_sections};
+
+    #[test]
+    fn a_rewritten_study_keeps_the_sections_below_the_marker() {
+        let old = format!("# Old\nold table\n\n{KEPT_BELOW}\n\n## Validation\nkept table\n");
+        let new = with_kept_sections("# New\nnew table\n", Some(&old));
+        assert!(new.starts_with("# New\nnew table"), "{new}");
+        assert!(!new.contains("old table"), "{new}");
+        assert!(new.ends_with(&format!("{KEPT_BELOW}\n\n## Validation\nkept table\n")), "{new}");
+        assert_eq!(with_kept_sections("# New\n", Some("# Old, no marker\n")), "# New\n");
+        assert_eq!(with_kept_sections("# New\n", None), "# New\n");
+    }
 }
