@@ -74,7 +74,7 @@ fn finish_cell(c: u32, kind: u32, p: vec3<u32>, f: ptr<function, array<f32, Q>>)
     }
     var uin = vec3<f32>(0.0);
     if (inlet != NONE) {
-        uin = inlet_velocity(inlet, p);
+        uin = inlet_velocity(inlet, p) * params.inlet;
     }
     // @unroll
     for (var q = 0u; q < Q; q++) {

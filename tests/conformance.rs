@@ -305,6 +305,10 @@ fn boundary_setups() -> Vec<(&'static str, Setup, Option<StepParams<f32>>)> {
     };
     out.push(("parabolic duct inlet", Setup::new(spec(inlet(duct))), None));
     out.push(("parabolic channel inlet", Setup::new(spec(inlet(channel(FaceBc::Outflow)))), None));
+    // An inlet ramp scales the inlet velocity per step (StepParams::inlet).
+    let s = Setup::new(spec(inlet(Boundaries::closed().with(Face::XMax, FaceBc::Outflow))));
+    let p = StepParams::from_spec(&s.spec).with_inlet(0.37);
+    out.push(("ramped parabolic inlet", s, Some(p)));
     out.push(("uniform force", Setup::new(spec(Boundaries::periodic()).with_force([2e-4, -1e-4, 5e-5])), None));
     let mut s = Setup::new(spec(channel(FaceBc::Outflow)).with_force([1e-4, 0.0, 0.0]));
     s.field = Some(random_field(ODD, 11, 3e-4));
@@ -312,7 +316,7 @@ fn boundary_setups() -> Vec<(&'static str, Setup, Option<StepParams<f32>>)> {
     out.push(("force field", s, None));
     // The step force comes from StepParams; macroscopic uses the spec's.
     let s = Setup::new(spec(Boundaries::periodic()).with_force([1e-4, 0.0, 0.0]));
-    out.push(("step force != spec force", s, Some(StepParams { omega: 1.3, force: [0.0, 3e-4, -2e-4] })));
+    out.push(("step force != spec force", s, Some(StepParams::new(1.3, [0.0, 3e-4, -2e-4]))));
     out
 }
 
@@ -378,6 +382,7 @@ fn step_spinning_bodies<B: Lbm>(b: &B) {
 fn step_parabolic_inlets<B: Lbm>(b: &B) {
     one_step_of(b, "parabolic duct inlet", Collision::Bgk);
     one_step_of(b, "parabolic channel inlet", Collision::Bgk);
+    one_step_of(b, "ramped parabolic inlet", Collision::Bgk);
 }
 
 fn step_uniform_force<B: Lbm>(b: &B) {
@@ -433,7 +438,7 @@ fn pure_streaming<B: Lbm>(b: &B) {
         .with(Face::XMax, FaceBc::Outflow);
     let mut s = Setup::new(spec(bc));
     s.obstacles = vec![sphere([8.0, 6.0, 4.0], 2.5, [0.02, 0.01, 0.0])];
-    let p = StepParams { omega: 0.0, force: [0.0; 3] };
+    let p = StepParams::new(0.0, [0.0; 3]);
     let (got, want) = run_both(b, &s, 3, p);
     let moves = Tol { abs: 0.0, rel: 2f64.powi(-23), why: "3 f32 roundings of f + Ladd's term, one of the download" };
     compare_nan_equal("pure streaming populations", &got.f, &want.f, moves);
@@ -697,11 +702,11 @@ fn steps_with_changing_parameters<B: Lbm>(b: &B) {
     let mut g = setup.grid(b);
     let mut r = setup.grid(&cpu);
     let params = [
-        StepParams { omega: 1.25, force: [0.0; 3] },
-        StepParams { omega: 1.7, force: [2e-4, 0.0, 0.0] },
-        StepParams { omega: 0.9, force: [0.0, -3e-4, 1e-4] },
-        StepParams { omega: 1.7, force: [0.0; 3] },
-        StepParams { omega: 1.1, force: [1e-4, 1e-4, 0.0] },
+        StepParams::new(1.25, [0.0; 3]),
+        StepParams::new(1.7, [2e-4, 0.0, 0.0]),
+        StepParams::new(0.9, [0.0, -3e-4, 1e-4]),
+        StepParams::new(1.7, [0.0; 3]),
+        StepParams::new(1.1, [1e-4, 1e-4, 0.0]),
     ];
     for p in &params {
         b.stream_collide(&mut g, p).expect("stream_collide");

@@ -145,7 +145,7 @@ fn grids_with<B: Rb>(b: &B, patch: &PatchSpec, c: Collision) -> Grids<B> {
     let cg = Geometry::voxelise(&cs, &coarse_obstacles(), 0.0);
     let mut coarse = b.create_grid(&cs, &cg).expect("coarse grid");
     b.upload_populations(&mut coarse, &random_state(cs.dims.cells(), 3)).expect("upload");
-    b.stream_collide(&mut coarse, &StepParams { omega: 0.0, force: [0.0; 3] }).expect("streaming");
+    b.stream_collide(&mut coarse, &StepParams::new(0.0, [0.0; 3])).expect("streaming");
     let fs = fine_spec(&cs, patch).expect("patch inside the domain");
     let layout = FaceLayout::interface(&fs);
     // As the driver: fine obstacles, and interface nodes without a fluid
@@ -918,6 +918,50 @@ fn static_patch_with_spinning_bodies<B: Rb>(b: &B) {
     );
 }
 
+/// A channel started from rest with its inlet ramped over 30 steps and a
+/// two-way patch on the inlet face: 20 coarse steps against the reference,
+/// and the inlet nodes of both grids (the coarse one outside the patch) at
+/// the ramp's factor for t = 20 (the patch's last substep ends there).
+fn ramped_inlet_into_a_patch<B: Rb>(b: &B) {
+    let mut got = Refined::new(ramped_channel(b, 30.0));
+    let mut want = Refined::new(ramped_channel(&reference(), 30.0));
+    // n = 2: the node next to the inlet face sits at -1/2 + 1/4.
+    let spec = TWO_WAY([-0.25, 3.5, 3.0], Dims::new(17, 15, 13), 2);
+    for r in [&mut got as &mut dyn AddPatch, &mut want] {
+        r.add(spec, None, PatchSchedule::ALWAYS);
+    }
+    got.run(20).unwrap();
+    want.run(20).unwrap();
+    compare_all("ramped inlet into a two-way patch, 20 coarse steps", &got, &want, run_tol(20, &[2], spec.coupling));
+    let factor = got.coarse().params().inlet_factor(20.0);
+    let expect = U_IN * factor;
+    let coarse = got.coarse().fields().unwrap();
+    let fine = got.patch_fields(lbm::core::refine::PatchId(0)).unwrap().expect("active");
+    let fdims = got.patch_spec(lbm::core::refine::PatchId(0)).expect("active").dims;
+    let cdims = got.coarse().spec().dims;
+    let at = |m: &MacroFields<B::Real>, d: Dims, y: usize, z: usize| m.u[d.idx(0, y, z)][0].to_f64();
+    // Coarse (0, 12, 6) lies beyond the patch (y <= 10.5); fine (0, 7, 6) is at y = 7, z = 6.
+    let (uc, uf) = (at(&coarse, cdims, 12, 6), at(&fine, fdims, 7, 6));
+    println!(
+        "inlet u_x at t = 20 with a 30-step ramp: coarse {uc:.6}, fine {uf:.6}, ramp {expect:.6} (factor {factor:.4})"
+    );
+    // f32 rounding of the equilibrium's first moment (~1e-7 of U) is far
+    // below the bar of 1e-5 U; a factor from the wrong time is off by
+    // U (f(20) - f(19.5)) = 2.3e-2 U.
+    for (name, v) in [("coarse", uc), ("fine", uf)] {
+        assert!((v - expect).abs() < 1e-5 * U_IN, "{name} inlet node {v} against {expect}");
+    }
+}
+
+/// [`channel_sim_with`]'s empty channel at rest, its inlet ramped over `ramp` steps.
+fn ramped_channel<C: Rb>(b: &C, ramp: f64) -> Simulation<C> {
+    let spec = channel_sim_with(b, Dims::new(21, 15, 13), 0.6, vec![], Collision::Bgk).spec().clone();
+    let params = RunParams { inlet_ramp: ramp, ..RunParams::default() };
+    let mut s = Simulation::new(b.clone(), spec, vec![], params).expect("coarse simulation");
+    s.set_equilibrium(|_| (1.0, [0.0; 3])).unwrap();
+    s
+}
+
 fn moving_patch_follows_sphere<B: Rb>(b: &B) {
     moving_patch_run(b, TWO_WAY);
 }
@@ -1190,7 +1234,7 @@ macro_rules! refine_suite {
             moving_patch_follows_sphere, moving_patch_follows_sphere_one_way, patches_started_and_stopped,
             patches_started_and_stopped_one_way, nested_two_level_static, nested_ratio_3_in_ratio_2,
             nested_two_level_filtered, nested_levels_follow_moving_sphere, fig5_scene_50_steps, wing_scene_30_steps,
-            mixer_scene_20_steps, static_patch_with_spinning_bodies,
+            mixer_scene_20_steps, static_patch_with_spinning_bodies, ramped_inlet_into_a_patch,
         );
     };
     (@tests $backend:expr; $($name:ident),* $(,)?) => {

@@ -73,7 +73,7 @@ proptest! {
             for q in 0..19 { o[D3Q19::OPP[q] * n..][..n].copy_from_slice(&f[q * n..][..n]); }
             o
         };
-        let pure = StepParams { omega: 0.0, force: [0.0; 3] };
+        let pure = StepParams::new(0.0, [0.0; 3]);
         b.upload_populations(&mut g, &f0).unwrap();
         b.stream_collide(&mut g, &pure).unwrap();
         let moved = b.download_populations(&g).unwrap();

@@ -409,7 +409,7 @@ fn a_patch_follows_a_sphere_along_waypoints() {
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
     );
     let shape = Shape::Sphere { center: [28.0, 7.5, 8.5], radius: 2.5 };
-    let w = |t: f64, dx: f64, dy: f64| Waypoint { t, offset: [dx, dy, 0.0] };
+    let w = |t: f64, dx: f64, dy: f64| Waypoint::at(t, [dx, dy, 0.0]);
     let path = vec![w(0.0, 0.0, 0.0), w(60.0, -3.0, 0.0), w(100.0, -3.0, 0.0), w(160.0, -3.0, 1.5)];
     let sph = Obstacle::along(shape, path);
     assert_eq!(sph.velocity_at(30.0), [-0.05, 0.0, 0.0]);

@@ -401,3 +401,50 @@ fn schaefer_turek_2d1_drag_at_ten_cells_across() {
     assert!((i.cd - CD_REF).abs() < (s.cd - CD_REF).abs(), "interpolated {:.4} vs staircase {:.4}", i.cd, s.cd);
     assert!(i.cl > 0.0, "the cylinder sits below the channel's middle: lift {:.4} must be positive", i.cl);
 }
+
+/// Largest `|rho - 1|` over the run, and `u_x` at an inlet node at its end,
+/// of a periodic-across duct 48 cells long started from rest with an inlet
+/// of 0.05 at x = 0 (ramped over `ramp` steps) and a fixed-density outlet.
+fn start_up_pulse(ramp: f64, steps: u64) -> (f64, f64) {
+    let b = Boundaries::periodic()
+        .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
+        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
+    let spec = GridSpec::new(Dims::new(48, 3, 3), 0.8, b);
+    let params = RunParams { inlet_ramp: ramp, ..RunParams::default() };
+    let mut s = Simulation::new(CpuBackend::<D3Q19, f64>::new(), spec, vec![], params).unwrap();
+    let mut peak = 0.0f64;
+    for _ in 0..steps {
+        s.step().unwrap();
+        let m = s.fields().unwrap();
+        peak = m.rho.iter().fold(peak, |p, &r| p.max((r - 1.0).abs()));
+    }
+    (peak, s.fields().unwrap().u[0][0])
+}
+
+#[test]
+fn an_inlet_ramp_removes_the_start_up_pressure_pulse() {
+    // An inlet switched on at once sends a pressure wave of amplitude
+    // rho U / c_s = 0.087 down the duct (linear acoustics), which rings
+    // between the inlet and the outlet. A ramp T much longer than the
+    // acoustic crossing (48 / c_s = 83 steps) accelerates the column
+    // quasi-statically: the pressure difference is L du/dt, whose peak
+    // U pi / (2 T) gives |rho - 1| = 3 L U pi / (2 T) = 0.019 at T = 600
+    // (the column's own ringing, period 4 L / c_s = 333 steps, comes on top:
+    // T is less than two periods).
+    // Bars: the impulsive pulse at least 80 % of the acoustic value (its
+    // ringing may add to it; the bar catches a start that is not
+    // impulsive), the ramped one below twice the quasi-static value and
+    // below a third of the impulsive one, and the inlet at its full
+    // velocity once the ramp is over (to round-off).
+    let (u, l, t) = (0.05, 48.0, 600.0);
+    let (sudden, _) = start_up_pulse(0.0, 300);
+    let (ramped, inlet) = start_up_pulse(t, 900);
+    let acoustic = u / (1.0f64 / 3.0).sqrt();
+    let quasi = 3.0 * l * u * std::f64::consts::PI / (2.0 * t);
+    println!(
+        "start-up pulse |rho - 1|: sudden {sudden:.4} (acoustic {acoustic:.4}), ramped over {t} steps {ramped:.4} (quasi-static {quasi:.4}); inlet u_x after the ramp {inlet:.6}"
+    );
+    assert!(sudden > 0.8 * acoustic, "sudden start {sudden:.4} against {acoustic:.4}");
+    assert!(ramped < 2.0 * quasi && ramped < sudden / 3.0, "ramped {ramped:.4}");
+    assert!((inlet - u).abs() < 1e-12, "inlet u_x {inlet} after the ramp");
+}

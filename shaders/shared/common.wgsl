@@ -25,8 +25,8 @@ struct FaceBc {
     hi: vec4<f32>,
 }
 
-// Per-grid uniform, rewritten by queue.write_buffer when omega or the step
-// force change. Mirrors `GridParams` in lbm-gpu/src/uniforms.rs.
+// Per-grid uniform, rewritten (in order with the recorded passes) when
+// omega, the step force or the inlet factor change. Mirrors `GridParams` in lbm-gpu/src/uniforms.rs.
 struct Params {
     nx: u32,
     ny: u32,
@@ -49,7 +49,8 @@ struct Params {
     omega_minus: f32,
     // Where the rows of wall distances start in `walls` (see below).
     link_base: u32,
-    pad2: u32,
+    // Factor on every inlet face's velocity this step (an inlet ramp).
+    inlet: f32,
     pad3: u32,
     faces: array<FaceBc, 6>,
 }

@@ -51,6 +51,6 @@ pub fn collide_once<L: Lattice>(f: &[f64], tau: f64, force: [f64; 3], c: Collisi
     let spec = GridSpec::new(Dims::new(1, 1, 1), tau, Boundaries::periodic()).with_collision(c);
     let mut g = b.create_grid(&spec, &Geometry::from_faces(&spec)).unwrap();
     b.upload_populations(&mut g, f).unwrap();
-    b.stream_collide(&mut g, &StepParams { omega: 1.0 / tau, force }).unwrap();
+    b.stream_collide(&mut g, &StepParams::new(1.0 / tau, force)).unwrap();
     b.download_populations(&g).unwrap()
 }

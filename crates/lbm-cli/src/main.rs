@@ -163,6 +163,9 @@ fn print_plan(s: &Scene) {
         c => c.name().to_string(),
     };
     eprintln!("  coarse grid {}x{}x{}, {}, {collision} on every grid", d.nx, d.ny, d.nz, s.tau_note);
+    if s.inlet_ramp > 0.0 {
+        eprintln!("  inlets ramped from rest over {} coarse steps ((1 - cos(pi t / T)) / 2)", s.inlet_ramp);
+    }
     for (i, o) in s.obstacles.iter().enumerate() {
         let walls = match o.walls {
             lbm_core::geometry::Walls::Staircase => "staircase (half-way) walls",
@@ -170,6 +173,11 @@ fn print_plan(s: &Scene) {
         };
         let motion = if o.translates() { ", moving" } else { "" };
         let spin = match o.spin {
+            _ if o.path_turns() && o.turns_shape() => format!(
+                ", turned by its waypoints about {:?} (rim speed up to {:.4}, turning its cells)",
+                o.pivot(),
+                o.rim_speed()
+            ),
             Some(sp) if o.rim_speed() > 0.0 => format!(
                 ", spinning at {:?} rad/step about {:?} (rim speed {:.4}{})",
                 sp.omega,

@@ -19,12 +19,25 @@ pub struct StepParams<R> {
     pub omega: R,
     /// Uniform body force, this grid's lattice units (added to a force field if one is set).
     pub force: [R; 3],
+    /// Factor on every inlet face's velocity this step (an inlet ramp,
+    /// [`crate::solver::RunParams::inlet_ramp`]; 1: the face's own velocity).
+    pub inlet: R,
 }
 
 impl<R: Real> StepParams<R> {
     /// Parameters of `spec`: `omega = 1/tau`, its uniform force.
     pub fn from_spec(spec: &GridSpec) -> Self {
-        Self { omega: R::from_f64(1.0 / spec.tau), force: spec.force.map(R::from_f64) }
+        Self { omega: R::from_f64(1.0 / spec.tau), force: spec.force.map(R::from_f64), inlet: R::one() }
+    }
+
+    /// Relaxation rate `omega` and force `force`, inlets at their full velocity.
+    pub fn new(omega: R, force: [R; 3]) -> Self {
+        Self { omega, force, inlet: R::one() }
+    }
+
+    /// The same with every inlet velocity scaled by `factor`.
+    pub fn with_inlet(self, factor: f64) -> Self {
+        Self { inlet: R::from_f64(factor), ..self }
     }
 }
 

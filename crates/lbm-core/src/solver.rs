@@ -27,11 +27,34 @@ pub struct RunParams {
     /// flow starting from rest, or the pressure wave of an impulsive start,
     /// grows fast but stays below it; a blow-up passes it on its way to Mach 1).
     pub growth_floor: f64,
+    /// Coarse steps over which every inlet's velocity rises from rest to its
+    /// full value, smoothly: the factor `(1 - cos(pi t / T)) / 2` at time
+    /// `t < T` (zero slope at both ends, so the start sends no pressure
+    /// pulse through the domain; default 0: full velocity from the first
+    /// step). See [`RunParams::inlet_factor`].
+    pub inlet_ramp: f64,
+}
+
+impl RunParams {
+    /// The factor on every inlet velocity for the state at time `t` (coarse
+    /// steps; a patch's substeps fall between): 1 without a ramp or from
+    /// `t = inlet_ramp` on.
+    pub fn inlet_factor(&self, t: f64) -> f64 {
+        let ramp = self.inlet_ramp;
+        if ramp > 0.0 && t < ramp { 0.5 * (1.0 - (std::f64::consts::PI * t.max(0.0) / ramp).cos()) } else { 1.0 }
+    }
 }
 
 impl Default for RunParams {
     fn default() -> Self {
-        Self { check_every: 50, max_speed: CS, min_population: -0.05, max_growth: 4.0, growth_floor: 0.1 }
+        Self {
+            check_every: 50,
+            max_speed: CS,
+            min_population: -0.05,
+            max_growth: 4.0,
+            growth_floor: 0.1,
+            inlet_ramp: 0.0,
+        }
     }
 }
 
@@ -78,6 +101,13 @@ impl<B: Backend> Simulation<B> {
     pub fn new(backend: B, spec: GridSpec, obstacles: Vec<Obstacle>, params: RunParams) -> Result<Self> {
         spec.validate(<B::Lattice as Lattice>::Q, std::mem::size_of::<B::Real>(), <B::Lattice as Lattice>::D)?;
         validate_obstacles(&spec, &obstacles)?;
+        if !(params.inlet_ramp.is_finite() && params.inlet_ramp >= 0.0) {
+            return Err(crate::error::invalid(
+                "inlet_ramp",
+                params.inlet_ramp,
+                "must be a finite number of coarse steps >= 0 (0: no ramp)",
+            ));
+        }
         if !backend.supports_collision(&spec.collision) {
             return Err(crate::error::invalid(
                 "collision",
@@ -209,7 +239,9 @@ impl<B: Backend> Simulation<B> {
 
     /// The stream-collide step and the check, with the geometry as it is.
     pub fn advance(&mut self) -> Result<()> {
-        self.backend.stream_collide(&mut self.grid, &StepParams::from_spec(&self.spec))?;
+        // The inlets take the ramp's factor for the state this step makes.
+        let p = StepParams::from_spec(&self.spec).with_inlet(self.params.inlet_factor((self.step + 1) as f64));
+        self.backend.stream_collide(&mut self.grid, &p)?;
         self.step += 1;
         if self.params.check_every > 0 && self.step.is_multiple_of(self.params.check_every) {
             self.check()?;
@@ -328,4 +360,23 @@ pub fn uncovered_cells(old: &Geometry, new: &Geometry) -> Vec<(u32, [f64; 3])> {
         .filter(|&i| old.kind_at(i).is_solid() && !new.kind_at(i).is_solid())
         .map(|i| (i as u32, old.solid_velocity(i)))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RunParams;
+
+    #[test]
+    fn the_inlet_ramp_rises_smoothly_from_rest_to_one() {
+        let p = RunParams { inlet_ramp: 200.0, ..RunParams::default() };
+        assert_eq!(p.inlet_factor(0.0), 0.0);
+        assert!((p.inlet_factor(100.0) - 0.5).abs() < 1e-15);
+        assert_eq!(p.inlet_factor(200.0), 1.0);
+        assert_eq!(p.inlet_factor(1e6), 1.0);
+        // Rising, with zero slope at both ends (second order in the distance).
+        let f: Vec<f64> = (0..=200).map(|t| p.inlet_factor(t as f64)).collect();
+        assert!(f.windows(2).all(|w| w[1] > w[0]), "not rising");
+        assert!(f[1] < 1e-3 && 1.0 - f[199] < 1e-3, "ends: {} and {}", f[1], f[199]);
+        assert_eq!(RunParams::default().inlet_factor(0.0), 1.0, "no ramp: full from the start");
+    }
 }

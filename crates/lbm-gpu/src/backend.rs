@@ -411,6 +411,7 @@ impl Backend for GpuBackend {
         // As the CPU's Relax::new: omega- from the step's omega, in f64.
         prm.omega_minus = grid.spec.collision.omega_minus(p.omega as f64) as f32;
         prm.step_force = [p.force[0], p.force[1], p.force[2], 0.0];
+        prm.inlet = p.inlet;
         prm.has_force = (grid.has_field || p.force.iter().any(|&v| v != 0.0)) as u32;
         // Only when it changed: a steady run writes its uniform once.
         if grid.params_written != Some(*prm) {

@@ -76,8 +76,10 @@ pub struct GridParams {
     /// Where the rows of interpolated-wall distances start in the wall
     /// table (floats), `LINK_BASE` in common.wgsl's terms.
     pub link_base: u32,
+    /// Factor on every inlet face's velocity this step (`StepParams::inlet`).
+    pub inlet: f32,
     /// Padding to 16 bytes.
-    pub pad1: [u32; 2],
+    pub pad1: u32,
     /// Faces in `Face` order.
     pub faces: [FaceParams; 6],
 }
@@ -109,6 +111,7 @@ impl GridParams {
             cells: (dims[0] * dims[1] * dims[2]) as u32,
             spec_force: [force[0] as f32, force[1] as f32, force[2] as f32, 0.0],
             faces: boundaries.faces.map(FaceParams::from_bc),
+            inlet: 1.0,
             ..Default::default()
         }
     }

@@ -21,8 +21,29 @@ impl SceneFile {
     /// Checks every field, collecting every problem; returns the scene in lattice units.
     pub fn check(&self) -> Result<Scene, SceneError> {
         let mut p: Vec<Problem> = Vec::new();
-        let size = self.domain.size;
-        if size.iter().any(|&v| v < 3) {
+        let given = &self.domain.size;
+        let size: [usize; 3] = match given[..] {
+            [x, y, z] => [x, y, z],
+            [x, y] => {
+                p.push(problem(
+                    "domain.size",
+                    format!("{given:?}"),
+                    "2-D scenes (D2Q9) are not supported: the scene pipeline (obstacles, patches, smoke, \
+                     rendering) is 3-D; give [nx, ny, nz], e.g. a thin slab periodic in z for a 2-D flow",
+                ));
+                [x, y, 3]
+            }
+            _ => {
+                p.push(problem("domain.size", format!("{given:?}"), "give three cell counts [nx, ny, nz]"));
+                [3; 3]
+            }
+        };
+        if given.len() != 3 {
+            // Everything else is placed in the domain: checked against a
+            // stand-in it would only add problems that are not there.
+            return Err(SceneError { problems: p });
+        }
+        if given.len() == 3 && size.iter().any(|&v| v < 3) {
             p.push(problem("domain.size", format!("{size:?}"), "every axis needs at least 3 cells"));
         }
         let dims = Dims::new(size[0].max(3), size[1].max(3), size[2].max(3));
@@ -151,6 +172,17 @@ impl SceneFile {
             }
         }
         let boundaries = Boundaries { faces: parabolic };
+        let inlet_ramp = b.inlet_ramp.unwrap_or(0.0);
+        if let Some(r) = b.inlet_ramp {
+            if !(r.is_finite() && r > 0.0) {
+                p.push(problem("boundaries.inlet_ramp", r, "must be a positive number of coarse steps"));
+            } else if ![&b.x_min, &b.x_max, &b.y_min, &b.y_max, &b.z_min, &b.z_max]
+                .iter()
+                .any(|d| d.as_ref().is_some_and(|d| d.kind == crate::file::FaceKind::Inlet))
+            {
+                p.push(problem("boundaries.inlet_ramp", r, "no face is an inlet: there is nothing to ramp"));
+            }
+        }
         // A bad tau or force was reported above under its own key: the grid
         // is checked with stand-ins, so that its other problems still show.
         let mut coarse = GridSpec::new(dims, tau.max(0.500001), boundaries);
@@ -193,6 +225,15 @@ impl SceneFile {
                             ));
                             Obstacle::fixed(shape.clone())
                         }
+                        (Some(w), None) if w.iter().any(|q| q.len() != 4 && q.len() != 7) => {
+                            let j = w.iter().position(|q| q.len() != 4 && q.len() != 7).unwrap_or(0);
+                            p.push(problem(
+                                format!("{key}.waypoints[{j}]"),
+                                format!("{:?}", w[j]),
+                                "a waypoint is [t, x, y, z] or [t, x, y, z, rx, ry, rz] (a turn in radians)",
+                            ));
+                            Obstacle::fixed(shape.clone())
+                        }
                         (Some(w), None) => {
                             // The shape is placed where its path starts (offset 0
                             // there), so that a patch following it is placed and
@@ -206,9 +247,10 @@ impl SceneFile {
                                 shape.clone()
                             };
                             let c = start.center();
-                            let path = w
-                                .iter()
-                                .map(|q| Waypoint { t: q[0], offset: std::array::from_fn(|a| q[a + 1] - c[a]) });
+                            let path = w.iter().map(|q| {
+                                let at = Waypoint::at(q[0], std::array::from_fn(|a| q[a + 1] - c[a]));
+                                if q.len() == 7 { at.turned([q[4], q[5], q[6]]) } else { at }
+                            });
                             Obstacle::along(start, path.collect())
                         }
                         (None, v) => Obstacle::moving(shape.clone(), v.unwrap_or([0.0; 3])),
@@ -220,12 +262,20 @@ impl SceneFile {
                             ob
                         }
                     };
+                    // Waypoints with turns (or refused above for their length).
+                    let turning_path = o.waypoints.as_ref().is_some_and(|w| w.iter().any(|q| q.len() != 4));
                     let ob = match (o.angular_velocity, o.pivot) {
+                        (None, Some(_)) if turning_path && !ob.path_turns() => ob,
+                        (None, Some(q)) if turning_path => {
+                            // The pivot moves with the shape to where its path starts.
+                            let moved = lbm_core::geometry::vec3::sub(ob.shape.center(), shape.center());
+                            ob.with_spin([0.0; 3], std::array::from_fn(|a| q[a] + moved[a]))
+                        }
                         (None, Some(v)) => {
                             p.push(problem(
                                 format!("{key}.pivot"),
                                 format_vec(v),
-                                "applies with angular_velocity only",
+                                "applies with angular_velocity or turning waypoints only",
                             ));
                             ob
                         }
@@ -414,6 +464,7 @@ impl SceneFile {
             smoke_blend: self.smoke.as_ref().and_then(|s| s.blend_width).unwrap_or(3.0),
             vorticity,
             check_every: self.fluid.check_every.unwrap_or(50),
+            inlet_ramp,
             out_dir: out.dir.clone().unwrap_or_else(|| PathBuf::from("out")),
             png,
             vtk_every: out.vtk.map(|v| v.every),
@@ -498,16 +549,21 @@ fn obstacle_problem(coarse: &GridSpec, key: &str, o: &ObstacleDef, shape: &Shape
     let domain = domain_text(coarse);
     match e {
         LbmError::ObstacleOutside { what, waypoint: Some(j), .. } => {
-            let q = o.waypoints.as_ref().and_then(|w| w.get(*j)).copied().unwrap_or([f64::NAN; 4]);
+            let q = o.waypoints.as_ref().and_then(|w| w.get(*j)).cloned().unwrap_or_default();
+            let q: Vec<String> = q.iter().map(|v| v.to_string()).collect();
             problem(
                 format!("{key}.waypoints[{j}]"),
-                format!("[{}, {}, {}, {}]", q[0], q[1], q[2], q[3]),
+                format!("[{}]", q.join(", ")),
                 format!("puts the obstacle ({what}) outside {domain}"),
             )
         }
         LbmError::ObstacleOutside { what, waypoint: None, .. } => problem(key, what, format!("lies outside {domain}")),
         LbmError::InvalidParameter { field: "obstacle waypoints", value, reason } => {
             problem(format!("{key}.waypoints"), value, reason.clone())
+        }
+        LbmError::InvalidParameter { field: "obstacle spin", value, reason } if o.angular_velocity.is_none() => {
+            // Waypoints that turn the body: only the pivot is the user's.
+            problem(format!("{key}.pivot"), format_vec(o.pivot.unwrap_or([f64::NAN; 3])), format!("{value}: {reason}"))
         }
         LbmError::InvalidParameter { field: "obstacle spin", value, reason } => {
             let w = o.angular_velocity.unwrap_or([f64::NAN; 3]);

@@ -65,8 +65,9 @@ pub enum BackendChoice {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DomainDef {
-    /// Coarse cells per axis.
-    pub size: [usize; 3],
+    /// Coarse cells per axis, `[nx, ny, nz]` (a 2-D `[nx, ny]` is refused
+    /// by name: there are no 2-D scenes).
+    pub size: Vec<usize>,
 }
 
 /// `[fluid]`: give `viscosity`, or `reynolds` with `length` and `velocity`.
@@ -132,6 +133,9 @@ pub struct BoundariesDef {
     pub z_min: Option<FaceDef>,
     /// Face z = max.
     pub z_max: Option<FaceDef>,
+    /// Coarse steps over which every inlet's velocity rises smoothly from
+    /// rest to its full value (`RunParams::inlet_ramp`; default none).
+    pub inlet_ramp: Option<f64>,
 }
 
 /// Kind of a face condition.
@@ -530,8 +534,10 @@ pub struct ObstacleDef {
     pub velocity: Option<[f64; 3]>,
     /// A path instead: `[[t, x, y, z], ...]`, the shape's centre at coarse
     /// step `t`, times increasing; straight at constant speed between
-    /// waypoints, at rest before the first and after the last.
-    pub waypoints: Option<Vec<[f64; 4]>>,
+    /// waypoints, at rest before the first and after the last. A waypoint
+    /// `[t, x, y, z, rx, ry, rz]` also turns the body to the rotation vector
+    /// `r` (radians) about `pivot`, at constant angular velocity between.
+    pub waypoints: Option<Vec<Vec<f64>>>,
     /// `"staircase"` (half-way bounce-back, the default) or
     /// `"interpolated"` (Bouzidi's, with the wall's distance on each link
     /// from the exact shape).

@@ -157,6 +157,8 @@ pub struct Scene {
     pub vorticity: f64,
     /// Instability check interval.
     pub check_every: u64,
+    /// Coarse steps of the inlet ramp (0: none).
+    pub inlet_ramp: f64,
     /// Output folder.
     pub out_dir: PathBuf,
     /// PNG frames.

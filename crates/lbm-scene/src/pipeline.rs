@@ -58,7 +58,7 @@ pub struct Pipeline<B: FieldBackend<Lattice = D3Q19, Real = f32>> {
 impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
     /// Builds the grids and stages on `backend`. Writes no file.
     pub fn new(backend: B, scene: Scene) -> Result<Self> {
-        let params = RunParams { check_every: scene.check_every, ..RunParams::default() };
+        let params = RunParams { check_every: scene.check_every, inlet_ramp: scene.inlet_ramp, ..RunParams::default() };
         let coarse = Simulation::new(backend, scene.coarse.clone(), scene.obstacles.clone(), params)?;
         let mass0 = coarse.diagnostics()?.mass;
         let mut sim = Refined::new(coarse);

@@ -248,6 +248,35 @@ fn bad_values_name_key_and_value() {
     expect_one("[[obstacles]]\nshape = \"box\"\nmin = [1.0, 1.0, 1.0]\nmax = [30.0, 2.0, 2.0]\n", "obstacles[1]", "30");
 }
 
+#[test]
+fn an_inlet_ramp_reaches_the_run_and_bad_ramps_are_named() {
+    let ramped = BASE
+        .replace("x_max = { type = \"pressure_outlet\" }", "x_max = { type = \"pressure_outlet\" }\ninlet_ramp = 40.0");
+    let scene = Scene::from_toml(&ramped).expect("a ramped scene checks");
+    assert_eq!(scene.inlet_ramp, 40.0);
+    let run = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), scene).expect("pipeline");
+    assert_eq!(run.simulation().coarse().params().inlet_ramp, 40.0, "the ramp reaches the run parameters");
+    for bad in ["-5.0", "0.0", "nan"] {
+        let p = problems(&ramped.replace("inlet_ramp = 40.0", &format!("inlet_ramp = {bad}")));
+        println!("inlet_ramp = {bad} -> {p:?}");
+        assert_eq!(p.len(), 1, "{p:?}");
+        assert!(p[0].contains("boundaries.inlet_ramp") && p[0].contains("positive"), "{}", p[0]);
+    }
+    let no_inlet = ramped.replace("type = \"inlet\", velocity = [0.04, 0.0, 0.0]", "type = \"wall\"");
+    let p = problems(&no_inlet);
+    assert!(p.len() == 1 && p[0].contains("boundaries.inlet_ramp") && p[0].contains("no face is an inlet"), "{p:?}");
+}
+
+#[test]
+fn a_2d_size_is_refused_by_name() {
+    let p = problems(&BASE.replace("size = [16, 12, 12]", "size = [16, 12]"));
+    println!("{p:?}");
+    // One problem: nothing else is checked against a domain that is not there.
+    assert!(p.len() == 1 && p[0].contains("domain.size") && p[0].contains("[16, 12]") && p[0].contains("2-D"), "{p:?}");
+    let p = problems(&BASE.replace("size = [16, 12, 12]", "size = [16, 12, 12, 4]"));
+    assert!(p.len() == 1 && p[0].contains("domain.size") && p[0].contains("three"), "{p:?}");
+}
+
 /// The rules lbm-core owns (patch placement, outlet density, body force,
 /// obstacle paths) are checked there once; the scene maps each refusal to
 /// the key the user wrote and the value given there.

@@ -384,3 +384,92 @@ fn wrong_tube_and_spin_keys_are_named() {
     one(&format!("{ball}angular_velocity = [0.0, 0.0, 0.5]\n"), "obstacles[0].angular_velocity", "speed of sound");
     one(&format!("{ball}angular_velocity = [0.0, 0.0, 0.05]\npivot = [8.0, 2.0, 8.0]\n"), "obstacles[0]", "outside");
 }
+
+#[test]
+fn waypoints_with_turns_turn_the_body_and_bad_turns_are_named() {
+    use lbm_core::geometry::{Geometry, Obstacle, Waypoint};
+    use lbm_core::grid::{Boundaries, Dims, GridSpec};
+    // A flap (a box 8 x 2 x 6) hinged at its left end, turned by its
+    // waypoints to 0.5 rad about z by step 50 and back to 0.2 by step 80;
+    // its centre stays where it starts.
+    let s = scene(
+        r#"
+[[obstacles]]
+shape = "box"
+min = [10.0, 11.0, 7.0]
+max = [18.0, 13.0, 13.0]
+pivot = [10.0, 12.0, 10.0]
+waypoints = [[0, 14.0, 12.0, 10.0, 0, 0, 0], [50, 14.0, 12.0, 10.0, 0, 0, 0.5], [80, 14.0, 12.0, 10.0, 0, 0, 0.2]]
+"#,
+    )
+    .unwrap();
+    let o = &s.obstacles[0];
+    assert!(o.path_turns() && o.turns_shape() && o.is_moving() && o.spins());
+    assert_eq!(o.pivot(), [10.0, 12.0, 10.0]);
+    let z = [0.0, 0.0, 1.0];
+    assert_eq!(o.angular_velocity_at(20.0), [0.0, 0.0, 0.01]);
+    assert!((o.angular_velocity_at(60.0)[2] + 0.01).abs() < 1e-15);
+    assert_eq!(o.angular_velocity_at(80.0), [0.0; 3], "at rest from the last waypoint on");
+    // One axis: the turns are the orientation (0.3 rad at t = 30, 0.4 at 60).
+    for (t, angle) in [(0.0, 0.0), (30.0, 0.3), (50.0, 0.5), (60.0, 0.4), (100.0, 0.2)] {
+        let want = Rotation::about_axis(z, angle);
+        let got = o.rotation_at(t);
+        let err = (0..3).flat_map(|i| (0..3).map(move |j| (i, j))).map(|(i, j)| (got.m[i][j] - want.m[i][j]).abs());
+        let err = err.fold(0.0, f64::max);
+        assert!(err < 1e-14, "t = {t}: rotation off by {err}");
+    }
+    // The rim moves at |omega| times the reach from the hinge: sqrt(8^2 + 1^2) * 0.01.
+    assert!((o.rim_speed() - 0.01 * 65f64.sqrt()).abs() < 1e-12, "rim {}", o.rim_speed());
+
+    // A path turning about z at 0.01 rad/step with the body in place is the
+    // spin of 0.01 rad/step: the same cells, wall distances and wall
+    // velocities at every time inside the segment.
+    let spec = GridSpec::new(Dims::new(32, 24, 20), s.tau, Boundaries::closed());
+    let flap = Shape::Cuboid { min: [10.0, 11.0, 7.0], max: [18.0, 13.0, 13.0] };
+    let hinge = [10.0, 12.0, 10.0];
+    let path = Obstacle::along(
+        flap.clone(),
+        vec![Waypoint::at(0.0, [0.0; 3]), Waypoint::at(100.0, [0.0; 3]).turned([0.0, 0.0, 1.0])],
+    )
+    .with_spin([0.0; 3], hinge)
+    .with_walls(lbm_core::geometry::Walls::Interpolated);
+    let spin =
+        Obstacle::fixed(flap).with_spin([0.0, 0.0, 0.01], hinge).with_walls(lbm_core::geometry::Walls::Interpolated);
+    for t in [0.0, 17.5, 43.0, 99.0] {
+        let (a, b) = (Geometry::voxelise(&spec, &[path.clone()], t), Geometry::voxelise(&spec, &[spin.clone()], t));
+        assert!(a == b, "t = {t}: the turning path and the spin give different geometries");
+    }
+
+    // Refusals: a turn of the wrong length, turns with an angular velocity,
+    // a rim past the speed of sound, and a flap that sweeps out of the domain.
+    let bad = |extra: &str, key: &str, what: &str| {
+        let e = scene(extra).expect_err("refused");
+        println!("{e:?}");
+        assert!(e.len() == 1 && e[0].contains(key) && e[0].contains(what), "{e:?}");
+    };
+    let flap = "[[obstacles]]\nshape = \"box\"\nmin = [10.0, 11.0, 7.0]\nmax = [18.0, 13.0, 13.0]\npivot = [10.0, 12.0, 10.0]\n";
+    bad(&format!("{flap}waypoints = [[0, 14.0, 12.0, 10.0, 0, 0]]\n"), "obstacles[0].waypoints[0]", "rx, ry, rz");
+    bad(
+        &format!(
+            "{flap}angular_velocity = [0, 0, 0.01]\nwaypoints = [[0, 14.0, 12.0, 10.0], [10, 14.0, 12.0, 10.0, 0, 0, 1]]\n"
+        ),
+        "obstacles[0].angular_velocity",
+        "not both",
+    );
+    bad(
+        &format!("{flap}waypoints = [[0, 14.0, 12.0, 10.0], [1, 14.0, 12.0, 10.0, 0, 0, 1]]\n"),
+        "obstacles[0].waypoints",
+        "speed of sound",
+    );
+    // A flap 16 long hinged at x = 4, y = 12: turned about z by 1.6 rad its
+    // tip reaches y = 12 + 16 > 23.5 (past the wall) on the way; by 0.4 rad
+    // it stays inside (tip at y = 19.2).
+    let long =
+        "[[obstacles]]\nshape = \"box\"\nmin = [4.0, 11.0, 7.0]\nmax = [20.0, 13.0, 13.0]\npivot = [4.0, 12.0, 10.0]\n";
+    bad(
+        &format!("{long}waypoints = [[0, 12.0, 12.0, 10.0], [400, 12.0, 12.0, 10.0, 0, 0, 1.6]]\n"),
+        "obstacles[0].waypoints[1]",
+        "turning on its way there",
+    );
+    assert!(scene(&format!("{long}waypoints = [[0, 12.0, 12.0, 10.0], [400, 12.0, 12.0, 10.0, 0, 0, 0.4]]\n")).is_ok());
+}

@@ -102,7 +102,7 @@ fn generic_kernel<R: Real>() {
                         data[q * m + k] = R::from_f64(case.f[q] - D3Q19::W[q]);
                     }
                 }
-                let p = StepParams { omega: R::from_f64(omega), force: force.map(R::from_f64) };
+                let p = StepParams::new(R::from_f64(omega), force.map(R::from_f64));
                 let mut got = vec![0.0; 19 * m];
                 collide_soa::<D3Q19, R>(&c, &p, &data, m, |k, q, v| got[k * 19 + q] = v.to_f64() + D3Q19::W[q]);
                 let mut want = vec![];

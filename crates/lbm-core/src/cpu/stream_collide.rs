@@ -345,7 +345,7 @@ fn apply_special<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, sp: &Special<R>, cell: u
         let o = unsafe { &mut ctx.out.run_mut(q * ctx.n + cell, 1)[0] };
         *o = match sp.op {
             SpecialOp::Solid => R::zero(),
-            SpecialOp::Inlet(uin) => feq_shifted::<L, R>(q, rho_dev, uin),
+            SpecialOp::Inlet(uin) => feq_shifted::<L, R>(q, rho_dev, uin.map(|v| v * ctx.p.inlet)),
             SpecialOp::Pressure(r0) => {
                 *o - feq_shifted::<L, R>(q, rho_dev, u) + feq_shifted::<L, R>(q, r0 - R::one(), u)
             }

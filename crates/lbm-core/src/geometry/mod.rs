@@ -16,13 +16,34 @@ use crate::error::{LbmError, Result, invalid};
 use crate::grid::{CellKind, Dims, Face, FaceBc, GridSpec, check_velocity};
 
 /// One point of an obstacle's path: at coarse time `t` the shape is
-/// displaced by `offset` (domain units) from where it was defined.
+/// displaced by `offset` (domain units) from where it was defined, and
+/// turned by `turn` about the obstacle's pivot ([`Obstacle::pivot`]).
+///
+/// Between two waypoints the body moves at the constant velocity
+/// `(offset_b - offset_a) / (t_b - t_a)` and turns at the constant angular
+/// velocity `(turn_b - turn_a) / (t_b - t_a)`. A turn is a rotation vector
+/// (the axis times the angle, radians); while the turns share one axis
+/// they are the body's orientation exactly, and otherwise its orientation
+/// is the first waypoint's turn followed by each segment's rotation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Waypoint {
     /// Coarse time.
     pub t: f64,
     /// Displacement of the shape at `t`.
     pub offset: [f64; 3],
+    /// Turn at `t` (rotation vector, radians; zero: as defined).
+    pub turn: [f64; 3],
+}
+
+impl Waypoint {
+    /// A waypoint that displaces the shape without turning it.
+    pub fn at(t: f64, offset: [f64; 3]) -> Self {
+        Self { t, offset, turn: [0.0; 3] }
+    }
+    /// The same waypoint with the turn `turn` (radians).
+    pub fn turned(self, turn: [f64; 3]) -> Self {
+        Self { turn, ..self }
+    }
 }
 
 /// How an obstacle moves. Velocities are in lattice units, i.e. domain
@@ -103,54 +124,97 @@ impl Obstacle {
     fn turning(&self) -> Option<Spin> {
         self.spin.filter(|s| s.omega.iter().any(|&w| w != 0.0))
     }
-    /// True if the shape itself turns as it spins (a body spun about its
-    /// own axis of symmetry keeps its cells; only its wall velocity moves).
+    /// The point the body turns about, where the shape is defined: the
+    /// spin's pivot, else the shape's centre.
+    pub fn pivot(&self) -> [f64; 3] {
+        self.spin.map_or_else(|| self.shape.center(), |s| s.pivot)
+    }
+    /// True if a waypoint of its path turns the body.
+    pub fn path_turns(&self) -> bool {
+        matches!(&self.motion, Motion::Path(w) if w.iter().any(|p| p.turn.iter().any(|&c| c != 0.0)))
+    }
+    /// The angular velocity of each path segment (empty without a path).
+    fn segment_rates(&self) -> Vec<[f64; 3]> {
+        match &self.motion {
+            Motion::Path(w) => w.windows(2).map(|p| segment_rate(p[0], p[1])).collect(),
+            Motion::Constant(_) => vec![],
+        }
+    }
+    /// True if it ever turns: a spin, or a path whose turns change.
+    pub fn spins(&self) -> bool {
+        self.turning().is_some() || self.segment_rates().iter().any(|w| w.iter().any(|&c| c != 0.0))
+    }
+    /// True if the shape itself turns with time (a body spun about its own
+    /// axis of symmetry keeps its cells; only its wall velocity moves; a
+    /// body whose waypoints' turns change is taken as turning, whatever its
+    /// symmetry).
     pub fn turns_shape(&self) -> bool {
         self.turning().is_some_and(|s| !self.shape.turns_into_itself(vec3::normalize(s.omega), s.pivot))
+            || self.segment_rates().iter().any(|w| w.iter().any(|&c| c != 0.0))
+    }
+    /// Angular velocity at coarse time `t`, radians per coarse step: the
+    /// spin's, or on a path that of the segment holding `[t, t + dt)`
+    /// (zero before the first waypoint and from the last on).
+    pub fn angular_velocity_at(&self, t: f64) -> [f64; 3] {
+        if let Some(s) = self.turning() {
+            return s.omega;
+        }
+        match &self.motion {
+            Motion::Path(w) => {
+                let j = w.partition_point(|p| p.t <= t);
+                if j == 0 || j == w.len() { [0.0; 3] } else { segment_rate(w[j - 1], w[j]) }
+            }
+            Motion::Constant(_) => [0.0; 3],
+        }
+    }
+    /// The body's rotation at coarse time `t` (about [`Obstacle::pivot`],
+    /// before the displacement): the spin's angle `|omega| t`, or the path's
+    /// first turn followed by each segment's turn up to `t`.
+    pub fn rotation_at(&self, t: f64) -> Rotation {
+        if let Some(s) = self.turning() {
+            let w = vec3::norm(s.omega);
+            return Rotation::about_axis(vec3::scale(s.omega, 1.0 / w), w * t);
+        }
+        let Motion::Path(w) = &self.motion else { return Rotation::IDENTITY };
+        let Some(first) = w.first() else { return Rotation::IDENTITY };
+        let mut r = turn_rotation(first.turn);
+        for p in w.windows(2) {
+            if t <= p[0].t {
+                break;
+            }
+            let dt = t.min(p[1].t) - p[0].t;
+            r = turn_rotation(vec3::scale(segment_rate(p[0], p[1]), dt)).then_after(&r);
+        }
+        r
     }
     /// True if it ever translates.
     pub fn translates(&self) -> bool {
         self.segment_velocities().iter().any(|v| v.iter().any(|&c| c != 0.0))
     }
     /// True if its cells or wall distances change with time (it translates,
-    /// or it spins and its shape is not turned into itself by the spin).
+    /// it spins and its shape is not turned into itself by the spin, or its
+    /// waypoints' turns change).
     pub fn is_moving(&self) -> bool {
         self.translates() || self.turns_shape()
     }
     /// The shape turned to its angle at coarse time `t`, before the
     /// displacement.
     pub fn turned_at(&self, t: f64) -> Shape {
-        match self.turning() {
-            Some(s) if self.turns_shape() => {
-                let w = vec3::norm(s.omega);
-                self.shape.rotated(&Rotation::about_axis(vec3::scale(s.omega, 1.0 / w), w * t), s.pivot)
-            }
-            _ => self.shape.clone(),
-        }
-    }
-    /// The cylinder about the axis of `spin` that holds the body at every
-    /// angle: its radius the body's reach from the axis, its ends where the
-    /// bounding box's corners project on the axis.
-    fn swept_cylinder(&self, spin: Spin) -> Shape {
-        let w = vec3::normalize(spin.omega);
-        let (lo, hi) = self.shape.bounds();
-        let (mut s0, mut s1) = (f64::INFINITY, f64::NEG_INFINITY);
-        for c in vec3::box_corners(lo, hi) {
-            let s = vec3::dot(vec3::sub(c, spin.pivot), w);
-            (s0, s1) = (s0.min(s), s1.max(s));
-        }
-        Shape::Cylinder {
-            a: vec3::add(spin.pivot, vec3::scale(w, s0)),
-            b: vec3::add(spin.pivot, vec3::scale(w, s1)),
-            radius: self.shape.reach_from_line(spin.omega, spin.pivot),
+        if self.turns_shape() || self.path_turns() {
+            self.shape.rotated(&self.rotation_at(t), self.pivot())
+        } else {
+            self.shape.clone()
         }
     }
     /// The spin as a grid holds it at coarse time `t` (see [`GridSpin`]).
     fn grid_spin(&self, spec: &GridSpec, t: f64) -> GridSpin {
-        let Some(s) = self.turning() else { return GridSpin::default() };
-        let p = vec3::add(s.pivot, self.offset_at(t));
+        let omega = self.angular_velocity_at(t);
+        if omega == [0.0; 3] {
+            return GridSpin::default();
+        }
+        let p = vec3::add(self.pivot(), self.offset_at(t));
         GridSpin {
-            omega: vec3::scale(s.omega, spec.spacing),
+            omega: vec3::scale(omega, spec.spacing),
             pivot: std::array::from_fn(|a| (p[a] - spec.origin[a]) / spec.spacing),
         }
     }
@@ -195,10 +259,26 @@ impl Obstacle {
             Motion::Path(w) => w.windows(2).map(|p| segment_velocity(p[0], p[1])).collect(),
         }
     }
-    /// The fastest a point of the body moves by its spin alone: `|omega|`
-    /// times its farthest distance from the spin's axis (0 without spin).
+    /// The fastest a point of the body moves by its rotation alone:
+    /// `|omega|` times its farthest distance from the axis (0 if it does not
+    /// turn); on a turning path, the largest over the segments, each with
+    /// the body as it is at the segment's start.
     pub fn rim_speed(&self) -> f64 {
-        self.turning().map_or(0.0, |s| vec3::norm(s.omega) * self.shape.reach_from_line(s.omega, s.pivot))
+        if let Some(s) = self.turning() {
+            return vec3::norm(s.omega) * self.shape.reach_from_line(s.omega, s.pivot);
+        }
+        let Motion::Path(w) = &self.motion else { return 0.0 };
+        let pivot = self.pivot();
+        w.windows(2)
+            .map(|p| {
+                let rate = segment_rate(p[0], p[1]);
+                if rate == [0.0; 3] {
+                    return 0.0;
+                }
+                let shape = self.shape.rotated(&self.rotation_at(p[0].t), pivot);
+                vec3::norm(rate) * shape.reach_from_line(rate, pivot)
+            })
+            .fold(0.0, f64::max)
     }
     /// Largest speed along each axis over the whole motion: of the
     /// translation, plus the spin's rim speed.
@@ -216,6 +296,34 @@ fn segment_velocity(a: Waypoint, b: Waypoint) -> [f64; 3] {
     std::array::from_fn(|k| (b.offset[k] - a.offset[k]) / (b.t - a.t))
 }
 
+/// The angular velocity from waypoint `a` to `b`.
+fn segment_rate(a: Waypoint, b: Waypoint) -> [f64; 3] {
+    std::array::from_fn(|k| (b.turn[k] - a.turn[k]) / (b.t - a.t))
+}
+
+/// The rotation of a rotation vector (axis times angle; zero: none).
+fn turn_rotation(turn: [f64; 3]) -> Rotation {
+    Rotation::about_axis(turn, vec3::norm(turn))
+}
+
+/// The cylinder about the axis `omega` through `pivot` that holds `shape`
+/// at every angle: its radius the body's reach from the axis, its ends
+/// where the bounding box's corners project on the axis.
+fn swept_cylinder(shape: &Shape, omega: [f64; 3], pivot: [f64; 3]) -> Shape {
+    let w = vec3::normalize(omega);
+    let (lo, hi) = shape.bounds();
+    let (mut s0, mut s1) = (f64::INFINITY, f64::NEG_INFINITY);
+    for c in vec3::box_corners(lo, hi) {
+        let s = vec3::dot(vec3::sub(c, pivot), w);
+        (s0, s1) = (s0.min(s), s1.max(s));
+    }
+    Shape::Cylinder {
+        a: vec3::add(pivot, vec3::scale(w, s0)),
+        b: vec3::add(pivot, vec3::scale(w, s1)),
+        radius: shape.reach_from_line(omega, pivot),
+    }
+}
+
 /// Checks obstacles against the domain of the coarse grid `spec`.
 pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()> {
     let d = spec.dims.arr();
@@ -225,11 +333,11 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
                 return Err(invalid("obstacle waypoints", "[]", "a path needs at least one waypoint"));
             }
             for (j, p) in w.iter().enumerate() {
-                if !p.t.is_finite() || p.t < 0.0 || !p.offset.iter().all(|c| c.is_finite()) {
+                if !p.t.is_finite() || p.t < 0.0 || !p.offset.iter().chain(&p.turn).all(|c| c.is_finite()) {
                     return Err(invalid(
                         "obstacle waypoints",
-                        format!("waypoint {j}: t = {}, offset {:?}", p.t, p.offset),
-                        "times and offsets must be finite, t >= 0",
+                        format!("waypoint {j}: t = {}, offset {:?}, turn {:?}", p.t, p.offset, p.turn),
+                        "times, offsets and turns must be finite, t >= 0",
                     ));
                 }
                 if j > 0 && p.t <= w[j - 1].t {
@@ -252,40 +360,79 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
                     "must be finite",
                 ));
             }
-            let rim = o.rim_speed();
-            if rim >= crate::grid::CS {
+            if o.turning().is_some() && o.path_turns() {
                 return Err(invalid(
                     "obstacle spin",
-                    format!("angular velocity {:?}", s.omega),
-                    format!(
-                        "the body's rim, {:.3} from the spin's axis, would move at {rim:.4}, past the lattice speed \
-                         of sound {:.4}",
-                        o.shape.reach_from_line(s.omega, s.pivot),
-                        crate::grid::CS
-                    ),
+                    format!("angular velocity {:?} on a path with turns", s.omega),
+                    "a body turns by its angular velocity or by its waypoints' turns, not both",
                 ));
             }
         }
+        let rim = o.rim_speed();
+        if rim >= crate::grid::CS {
+            let what = match o.turning() {
+                Some(s) => format!("angular velocity {:?}", s.omega),
+                None => "the waypoints' turns".to_string(),
+            };
+            return Err(invalid(
+                if o.turning().is_some() { "obstacle spin" } else { "obstacle waypoints" },
+                what,
+                format!(
+                    "the body's rim would move at {rim:.4} by the rotation alone, past the lattice speed of sound {:.4}",
+                    crate::grid::CS
+                ),
+            ));
+        }
         // A path is checked at every waypoint (the domain is a box, so the
         // segments between stay inside too); a constant velocity at t = 0.
-        let shapes: Vec<(Option<usize>, [f64; 3])> = match &o.motion {
-            Motion::Constant(_) => vec![(None, [0.0; 3])],
-            Motion::Path(w) => w.iter().enumerate().map(|(j, p)| (Some(j), p.offset)).collect(),
-        };
-        // A turning body is checked by the cylinder about the spin's axis
-        // that holds everything it sweeps.
-        let (lo0, hi0) = match o.spin {
-            Some(s) if o.turns_shape() => o.swept_cylinder(s).bounds(),
+        // A body spinning into new cells is checked by the cylinder about
+        // the spin's axis that holds everything it sweeps. A body turned by
+        // its waypoints is checked along each segment, every degree of its
+        // turn (and at each waypoint), by its bounding box's corners turned
+        // and moved there: between two samples a corner at distance r from
+        // the pivot strays at most r (1 - cos 0.5 deg) = 4e-5 r from the
+        // chord, far below a cell.
+        let spun = match o.turning() {
+            Some(s) if o.turns_shape() => swept_cylinder(&o.shape, s.omega, s.pivot).bounds(),
             _ => o.shape.bounds(),
         };
-        for (waypoint, offset) in shapes {
+        // (waypoint, bounds, offset, the time of a turned sample)
+        type Check = (Option<usize>, ([f64; 3], [f64; 3]), [f64; 3], Option<f64>);
+        let boxes: Vec<Check> = match &o.motion {
+            Motion::Constant(_) => vec![(None, spun, [0.0; 3], None)],
+            Motion::Path(w) if o.path_turns() => {
+                let (pivot, (lo, hi)) = (o.pivot(), o.shape.bounds());
+                let at = |t: f64| {
+                    let r = o.rotation_at(t);
+                    let pts = vec3::box_corners(lo, hi).map(|c| r.about(pivot, c));
+                    let lo = std::array::from_fn(|a| pts.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min));
+                    let hi = std::array::from_fn(|a| pts.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max));
+                    (lo, hi)
+                };
+                let mut v = vec![(Some(0), at(w[0].t), w[0].offset, Some(w[0].t))];
+                for j in 0..w.len() - 1 {
+                    let angle = vec3::norm(vec3::sub(w[j + 1].turn, w[j].turn));
+                    let n = (angle / 1f64.to_radians()).ceil().max(1.0) as usize;
+                    for k in 1..=n {
+                        let t = w[j].t + (w[j + 1].t - w[j].t) * k as f64 / n as f64;
+                        v.push((Some(j + 1), at(t), o.offset_at(t), Some(t)));
+                    }
+                }
+                v
+            }
+            Motion::Path(w) => w.iter().enumerate().map(|(j, p)| (Some(j), spun, p.offset, None)).collect(),
+        };
+        for (waypoint, (lo0, hi0), offset, turned) in boxes {
             let (lo, hi) = (vec3::add(lo0, offset), vec3::add(hi0, offset));
             let inside = (0..3).all(|a| {
                 let top = spec.origin[a] + spec.spacing * (d[a] as f64 - 1.0);
                 lo[a] >= spec.origin[a] - 0.5 * spec.spacing && hi[a] <= top + 0.5 * spec.spacing
             });
             if !inside {
-                let what = o.shape.translated(offset).to_string();
+                let what = match turned {
+                    Some(t) => format!("{}, turning on its way there, at step {t:.1}", o.shape_at(t)),
+                    None => o.shape.translated(offset).to_string(),
+                };
                 return Err(LbmError::ObstacleOutside { index: i, what, waypoint, dims: d });
             }
         }
@@ -402,7 +549,7 @@ impl Geometry {
     pub fn voxelise(spec: &GridSpec, obstacles: &[Obstacle], t: f64) -> Self {
         let mut g = Self::from_faces(spec);
         g.velocity = obstacles.iter().map(|o| o.velocity_at(t)).collect();
-        if obstacles.iter().any(|o| o.turning().is_some()) {
+        if obstacles.iter().any(Obstacle::spins) {
             g.spin = obstacles.iter().map(|o| o.grid_spin(spec, t)).collect();
         }
         // Each shape at its angle, before the displacement.
@@ -790,7 +937,7 @@ mod motion_tests {
 
     fn path(points: &[(f64, [f64; 3])]) -> Obstacle {
         let shape = Shape::Sphere { center: [10.0; 3], radius: 2.0 };
-        Obstacle::along(shape, points.iter().map(|&(t, offset)| Waypoint { t, offset }).collect())
+        Obstacle::along(shape, points.iter().map(|&(t, offset)| Waypoint::at(t, offset)).collect())
     }
 
     #[test]

@@ -173,7 +173,15 @@ fn face_bc(spec: &GridSpec, c: [usize; 3]) -> impl Iterator<Item = FaceBc> + '_ 
 /// state; an inlet cell the equilibrium at its own density and the inlet
 /// velocity; a pressure-outlet cell has its equilibrium part moved to the
 /// outlet density.
-fn after_collision<L: Lattice>(spec: &GridSpec, geom: &Geometry, c: usize, rho: f64, u: [f64; 3], f: &mut [f64]) {
+fn after_collision<L: Lattice>(
+    spec: &GridSpec,
+    geom: &Geometry,
+    c: usize,
+    rho: f64,
+    u: [f64; 3],
+    inlet: f64,
+    f: &mut [f64],
+) {
     let p = spec.dims.coords(c);
     match geom.kind_at(c) {
         k if k.is_solid() => f[..L::Q].copy_from_slice(&L::W[..L::Q]),
@@ -182,7 +190,7 @@ fn after_collision<L: Lattice>(spec: &GridSpec, geom: &Geometry, c: usize, rho: 
             let x: [f64; 3] = std::array::from_fn(|a| spec.origin[a] + spec.spacing * p[a] as f64);
             if let Some(uin) = face_bc(spec, p).find_map(|b| match b {
                 FaceBc::Inlet { velocity, profile } => {
-                    let k = profile.factor(x);
+                    let k = profile.factor(x) * inlet;
                     Some(velocity.map(|v| v * k))
                 }
                 _ => None,
@@ -237,7 +245,8 @@ fn pull<L: Lattice>(spec: &GridSpec, geom: &Geometry, src: &[f64], c: usize, q: 
 /// One step of `grid`: pull, collide, boundary operations; nodes listed in
 /// `iface` (sorted cells and their pre-collision populations, node-major)
 /// take theirs from it instead of the pull.
-fn step<L: Lattice>(grid: &mut RefGrid, omega: f64, force: [f64; 3], iface: Option<(&[u32], &[f64])>) {
+fn step<L: Lattice>(grid: &mut RefGrid, p: StepF64, iface: Option<(&[u32], &[f64])>) {
+    let StepF64 { omega, force, inlet } = p;
     let n = grid.spec.dims.cells();
     let (a, b) = grid.f.split_at_mut(1);
     let (src, dst) = if grid.cur == 0 { (&a[0], &mut b[0]) } else { (&b[0], &mut a[0]) };
@@ -252,9 +261,23 @@ fn step<L: Lattice>(grid: &mut RefGrid, omega: f64, force: [f64; 3], iface: Opti
             };
         }
         let (rho, u) = collide_cell::<L>(&collision, omega, force_at(force, field, n, c), out);
-        after_collision::<L>(spec, geom, c, rho, u, out);
+        after_collision::<L>(spec, geom, c, rho, u, inlet, out);
     });
     grid.cur = 1 - grid.cur;
+}
+
+/// A step's parameters in f64.
+#[derive(Clone, Copy)]
+pub(crate) struct StepF64 {
+    omega: f64,
+    force: [f64; 3],
+    inlet: f64,
+}
+
+impl StepF64 {
+    pub(crate) fn of<R: Real>(p: &StepParams<R>) -> Self {
+        Self { omega: p.omega.to_f64(), force: p.force.map(R::to_f64), inlet: p.inlet.to_f64() }
+    }
 }
 
 /// Cell-major f64 from a SoA slice of `R` (`q * n + c`).
@@ -369,7 +392,7 @@ impl<L: Lattice, R: Real> Backend for ReferenceBackend<L, R> {
     }
 
     fn stream_collide(&self, grid: &mut RefGrid, p: &StepParams<R>) -> Result<()> {
-        step::<L>(grid, p.omega.to_f64(), p.force.map(R::to_f64), None);
+        step::<L>(grid, StepF64::of(p), None);
         Ok(())
     }
 

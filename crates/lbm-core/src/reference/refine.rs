@@ -236,7 +236,7 @@ impl<L: Lattice, R: Real> RefineBackend for ReferenceBackend<L, R> {
         if iface.layout.dims != fine.spec.dims {
             return Err(LbmError::Backend("interface layout does not match the patch grid".into()));
         }
-        step::<L>(fine, p.omega.to_f64(), p.force.map(R::to_f64), Some((&iface.layout.cells, &iface.data)));
+        step::<L>(fine, super::StepF64::of(p), Some((&iface.layout.cells, &iface.data)));
         Ok(())
     }
 

@@ -24,7 +24,7 @@ use crate::grid::GridSpec;
 use crate::lattice::Lattice;
 use crate::solver::{CheckState, Simulation, check_diagnostics, uncovered_cells};
 use std::time::{Duration, Instant};
-use substep::{fine_geometry, now_level, prepare_faces, rescales, restrict_into, shifted_geometry, substeps};
+use substep::{World, fine_geometry, now_level, prepare_faces, rescales, restrict_into, shifted_geometry, substeps};
 
 /// Wall time spent in each stage of [`Refined::step`] since the start (or the
 /// last [`Refined::reset_stage_times`]). On a device backend the work is
@@ -446,7 +446,8 @@ impl<B: RefineBackend> Refined<B> {
             let Some(mut live) = patches[i].live.take() else { continue };
             let res = (|| {
                 let pv = ParentView { spec: coarse.spec(), geom: coarse.geometry() };
-                substeps(coarse.backend(), coarse.obstacles(), moving, patches, times, i, &mut live, &pv, t as f64)?;
+                let world = World { obstacles: coarse.obstacles(), moving, run: coarse.params() };
+                substeps(coarse.backend(), &world, patches, times, i, &mut live, &pv, t as f64)?;
                 if patches[i].spec.coupling == Coupling::TwoWay {
                     let c0 = Instant::now();
                     let (b, grid, spec, geom) = coarse.grid_parts_mut();

@@ -8,7 +8,7 @@ use crate::error::Result;
 use crate::geometry::{Geometry, Obstacle};
 use crate::grid::{CellKind, FaceBc, GridSpec};
 use crate::refine::{Coupling, FaceLayout, InterpMode, PatchSpec, RefineBackend, Rescale, TimeLevel, fluid_stencil};
-use crate::solver::uncovered_cells;
+use crate::solver::{RunParams, uncovered_cells};
 use std::time::Instant;
 
 /// Where a parent grid keeps its state of now: the pull of its previous
@@ -68,6 +68,15 @@ pub(super) fn prepare_faces<B: RefineBackend>(
     b.spatial_interp(parent, TimeLevel::Current, mode, &mut live.face_next)
 }
 
+/// What every grid's step reads besides its own state: the obstacles,
+/// whether any moves, and the run parameters (the inlet ramp).
+#[derive(Clone, Copy)]
+pub(super) struct World<'a> {
+    pub obstacles: &'a [Obstacle],
+    pub moving: bool,
+    pub run: &'a RunParams,
+}
+
 /// The `n` substeps of patch `i` that follow one step of its parent (which
 /// has already run, with this patch's face buffers prepared from its state
 /// before that step). Each substep: re-voxelise if obstacles move, prepare
@@ -75,8 +84,7 @@ pub(super) fn prepare_faces<B: RefineBackend>(
 /// own step, then the children's substeps and their restrictions.
 pub(super) fn substeps<B: RefineBackend>(
     b: &B,
-    obstacles: &[Obstacle],
-    moving: bool,
+    world: &World<'_>,
     patches: &mut [Patch<B>],
     times: &mut StageTimes,
     i: usize,
@@ -84,10 +92,10 @@ pub(super) fn substeps<B: RefineBackend>(
     parent: &ParentView<'_>,
     t0: f64,
 ) -> Result<()> {
+    let World { obstacles, moving, run } = *world;
     let n = patches[i].spec.ratio;
     let depth = patches[i].depth;
     let children: Vec<usize> = (0..patches.len()).filter(|&c| patches[c].parent == Some(i)).collect();
-    let params = StepParams::from_spec(&live.fine);
     let span = step_span(patches, i);
     for k in 1..=n {
         let clock = Instant::now();
@@ -116,6 +124,9 @@ pub(super) fn substeps<B: RefineBackend>(
         b.temporal_interp(&live.face_prev, &live.face_next, k as f64 / n as f64, &mut live.face_tmp)?;
         b.rescale(&mut live.face_tmp, &live.down)?;
         let c2 = Instant::now();
+        // The inlets (where the patch meets one) at the ramp's factor for
+        // the substep's end, as the coarse grid's step.
+        let params = StepParams::from_spec(&live.fine).with_inlet(run.inlet_factor(t0 + k as f64 * span / n as f64));
         b.stream_collide_patch(&mut live.grid, &live.face_tmp, &params)?;
         live.filled_now = false;
         times.temporal_rescale += c2 - c1;
@@ -128,7 +139,7 @@ pub(super) fn substeps<B: RefineBackend>(
             let Some(mut cl) = patches[c].live.take() else { continue };
             let res = (|| {
                 let pv = ParentView { spec: &live.fine, geom: &live.geom };
-                substeps(b, obstacles, moving, patches, times, c, &mut cl, &pv, tk)?;
+                substeps(b, world, patches, times, c, &mut cl, &pv, tk)?;
                 if patches[c].spec.coupling == Coupling::TwoWay {
                     let r0 = Instant::now();
                     restrict_into(b, &patches[c].spec, &mut cl, &pv, &mut live.grid, moving)?;
@@ -181,8 +192,9 @@ pub(super) fn restrict_into<B: RefineBackend>(
 
 /// The parent nodes a patch restricts into under two-way coupling: inside
 /// the patch's box, at least one parent cell in from each of its interface
-/// faces (up to a face it shares with the domain), fluid on the parent, and
-/// with a fluid fine stencil. A layout over the parent grid, for
+/// faces (up to a face it shares with the domain), plain fluid on the parent
+/// (not solid, and not an inlet or outlet node, which keep their own
+/// condition), and with a fluid fine stencil. A layout over the parent grid, for
 /// [`RefineBackend::restrict`].
 pub fn restrict_layout(parent: &GridSpec, parent_geom: &Geometry, fine: &GridSpec, fine_geom: &Geometry) -> FaceLayout {
     let lo = crate::refine::to_lattice(parent, fine.origin);
@@ -200,7 +212,7 @@ pub fn restrict_layout(parent: &GridSpec, parent_geom: &Geometry, fine: &GridSpe
     });
     FaceLayout::from_cells(parent, |c| {
         (0..3).all(|a| (c[a] as i64) >= range[a].0 && (c[a] as i64) <= range[a].1)
-            && !parent_geom.kind_at(parent.dims.idx(c[0], c[1], c[2])).is_solid()
+            && parent_geom.kind_at(parent.dims.idx(c[0], c[1], c[2])) == CellKind::Fluid
             && {
                 let x: [f64; 3] = std::array::from_fn(|a| parent.origin[a] + parent.spacing * c[a] as f64);
                 fluid_stencil(fine, fine_geom, x).is_some()
