@@ -262,7 +262,9 @@ impl Obstacle {
     /// The fastest a point of the body moves by its rotation alone:
     /// `|omega|` times its farthest distance from the axis (0 if it does not
     /// turn); on a turning path, the largest over the segments, each with
-    /// the body as it is at the segment's start.
+    /// the body as it is at the segment's start (its reach from the axis is
+    /// the defined shape's from the axis turned back, which keeps the
+    /// shape's own exact reach).
     pub fn rim_speed(&self) -> f64 {
         if let Some(s) = self.turning() {
             return vec3::norm(s.omega) * self.shape.reach_from_line(s.omega, s.pivot);
@@ -275,8 +277,8 @@ impl Obstacle {
                 if rate == [0.0; 3] {
                     return 0.0;
                 }
-                let shape = self.shape.rotated(&self.rotation_at(p[0].t), pivot);
-                vec3::norm(rate) * shape.reach_from_line(rate, pivot)
+                let back = self.rotation_at(p[0].t).apply_inverse(rate);
+                vec3::norm(rate) * self.shape.reach_from_line(back, pivot)
             })
             .fold(0.0, f64::max)
     }
