@@ -436,7 +436,10 @@ waypoints = [[0, 14.0, 12.0, 10.0, 0, 0, 0], [50, 14.0, 12.0, 10.0, 0, 0, 0.5], 
     let spin =
         Obstacle::fixed(flap).with_spin([0.0, 0.0, 0.01], hinge).with_walls(lbm_core::geometry::Walls::Interpolated);
     for t in [0.0, 17.5, 43.0, 99.0] {
-        let (a, b) = (Geometry::voxelise(&spec, &[path.clone()], t), Geometry::voxelise(&spec, &[spin.clone()], t));
+        let (a, b) = (
+            Geometry::voxelise(&spec, std::slice::from_ref(&path), t),
+            Geometry::voxelise(&spec, std::slice::from_ref(&spin), t),
+        );
         assert!(a == b, "t = {t}: the turning path and the spin give different geometries");
     }
 
