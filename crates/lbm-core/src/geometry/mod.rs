@@ -140,9 +140,13 @@ impl Obstacle {
             Motion::Constant(_) => vec![],
         }
     }
+    /// True if a path segment turns the body (its turns change).
+    fn turns_along_path(&self) -> bool {
+        self.segment_rates().iter().any(|w| w.iter().any(|&c| c != 0.0))
+    }
     /// True if it ever turns: a spin, or a path whose turns change.
     pub fn spins(&self) -> bool {
-        self.turning().is_some() || self.segment_rates().iter().any(|w| w.iter().any(|&c| c != 0.0))
+        self.turning().is_some() || self.turns_along_path()
     }
     /// True if the shape itself turns with time (a body spun about its own
     /// axis of symmetry keeps its cells; only its wall velocity moves; a
@@ -150,7 +154,7 @@ impl Obstacle {
     /// symmetry).
     pub fn turns_shape(&self) -> bool {
         self.turning().is_some_and(|s| !self.shape.turns_into_itself(vec3::normalize(s.omega), s.pivot))
-            || self.segment_rates().iter().any(|w| w.iter().any(|&c| c != 0.0))
+            || self.turns_along_path()
     }
     /// Angular velocity at coarse time `t`, radians per coarse step: the
     /// spin's, or on a path that of the segment holding `[t, t + dt)`
@@ -295,12 +299,17 @@ impl Obstacle {
 }
 
 fn segment_velocity(a: Waypoint, b: Waypoint) -> [f64; 3] {
-    std::array::from_fn(|k| (b.offset[k] - a.offset[k]) / (b.t - a.t))
+    per_step(a.offset, b.offset, b.t - a.t)
 }
 
 /// The angular velocity from waypoint `a` to `b`.
 fn segment_rate(a: Waypoint, b: Waypoint) -> [f64; 3] {
-    std::array::from_fn(|k| (b.turn[k] - a.turn[k]) / (b.t - a.t))
+    per_step(a.turn, b.turn, b.t - a.t)
+}
+
+/// The constant rate that takes `a` to `b` in `dt` steps.
+fn per_step(a: [f64; 3], b: [f64; 3], dt: f64) -> [f64; 3] {
+    std::array::from_fn(|k| (b[k] - a[k]) / dt)
 }
 
 /// The rotation of a rotation vector (axis times angle; zero: none).
@@ -390,8 +399,8 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
         // A body spinning into new cells is checked by the cylinder about
         // the spin's axis that holds everything it sweeps. A body turned by
         // its waypoints is checked along each segment, every degree of its
-        // turn (and at each waypoint), by its bounding box's corners turned
-        // and moved there: between two samples a corner at distance r from
+        // turn (and at each waypoint), by its bounding box turned and moved
+        // there (the turned box's own bounds): between two samples a corner at distance r from
         // the pivot strays at most r (1 - cos 0.5 deg) = 4e-5 r from the
         // chord, far below a cell.
         let spun = match o.turning() {
@@ -403,14 +412,9 @@ pub fn validate_obstacles(spec: &GridSpec, obstacles: &[Obstacle]) -> Result<()>
         let boxes: Vec<Check> = match &o.motion {
             Motion::Constant(_) => vec![(None, spun, [0.0; 3], None)],
             Motion::Path(w) if o.path_turns() => {
-                let (pivot, (lo, hi)) = (o.pivot(), o.shape.bounds());
-                let at = |t: f64| {
-                    let r = o.rotation_at(t);
-                    let pts = vec3::box_corners(lo, hi).map(|c| r.about(pivot, c));
-                    let lo = std::array::from_fn(|a| pts.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min));
-                    let hi = std::array::from_fn(|a| pts.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max));
-                    (lo, hi)
-                };
+                let (pivot, (min, max)) = (o.pivot(), o.shape.bounds());
+                let bounding = Shape::Cuboid { min, max };
+                let at = |t: f64| bounding.rotated(&o.rotation_at(t), pivot).bounds();
                 let mut v = vec![(Some(0), at(w[0].t), w[0].offset, Some(w[0].t))];
                 for j in 0..w.len() - 1 {
                     let angle = vec3::norm(vec3::sub(w[j + 1].turn, w[j].turn));
