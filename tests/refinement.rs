@@ -443,3 +443,48 @@ fn a_patch_follows_a_sphere_along_waypoints() {
     assert_eq!(differ, 0);
     assert_eq!(g.velocity, vec![[0.0; 3]]);
 }
+
+#[test]
+fn a_patch_follows_a_body_swung_about_an_off_centre_pivot() {
+    // A sphere on an arm of 5 cells from the pivot, turned by -90 degrees
+    // about z over 200 steps: its centre swings from (20, 16.5, 6) to
+    // (25, 11.5, 6) while the path's offset stays zero. A patch following
+    // the offset alone would stay put and lose the body (its margin is 2
+    // coarse cells; the centre moves 7.1).
+    let spec = GridSpec::new(Dims::new(40, 24, 12), 0.6, Boundaries::closed());
+    let shape = Shape::Sphere { center: [20.0, 16.5, 6.0], radius: 2.0 };
+    let quarter = Waypoint::at(200.0, [0.0; 3]).turned([0.0, 0.0, -PI / 2.0]);
+    let body = Obstacle::along(shape.clone(), vec![Waypoint::at(0.0, [0.0; 3]), quarter])
+        .with_spin([0.0; 3], [20.0, 11.5, 6.0]);
+    let end = body.centre_offset_at(200.0);
+    println!("centre offset at the end {end:?} (expected [5, -5, 0])");
+    assert!((end[0] - 5.0).abs() < 1e-12 && (end[1] + 5.0).abs() < 1e-12 && end[2].abs() < 1e-12);
+    let mut r = refined(spec, vec![body.clone()]);
+    let n = 2usize;
+    let p = PatchSpec::new([16.0, 12.5, 2.0], Dims::new(17, 17, 17), n);
+    let id = r.add_patch(p, Some(0), PatchSchedule::ALWAYS).unwrap();
+    let (mut worst_lag, mut worst_margin): (f64, f64) = (0.0, f64::INFINITY);
+    for _ in 0..200 {
+        r.step().unwrap();
+        let t = r.time() as f64;
+        let s = r.patch_spec(id).unwrap();
+        // The centre as the turned shape has it, not as centre_offset_at says.
+        let c = body.shape_at(t).center();
+        let (lo, hi) = body.shape_at(t).bounds();
+        for a in 0..3 {
+            let moved = c[a] - shape.center()[a];
+            worst_lag = worst_lag.max((s.origin[a] - p.origin[a] - moved).abs() * n as f64);
+            let top = s.origin[a] + (s.dims.arr()[a] - 1) as f64 * s.spacing;
+            worst_margin = worst_margin.min(lo[a] - s.origin[a]).min(top - hi[a]);
+        }
+        let d = r.patch_diagnostics(id).unwrap().unwrap();
+        assert!(d.first_non_finite.is_none(), "NaN at step {}", r.time());
+    }
+    println!(
+        "swung body: max lag {worst_lag:.2} fine cells (tolerance 0.5: rounding to the fine lattice), \
+         smallest margin body-to-patch edge {worst_margin:.2} coarse cells (must stay >= 1.75)"
+    );
+    assert!(worst_lag <= 0.5 + 1e-9);
+    // 2 cells at the start, less at most the half fine cell of rounding.
+    assert!(worst_margin >= 1.75 - 1e-9);
+}

@@ -241,6 +241,21 @@ impl Obstacle {
             }
         }
     }
+    /// Displacement at coarse time `t` of the shape's centre
+    /// ([`Shape::center`]) from where the shape is defined: the offset, plus
+    /// how far the turn about [`Obstacle::pivot`] has swung the centre. A
+    /// body turning about its own centre (or not at all) gives the offset.
+    /// A patch that follows the obstacle moves by this.
+    pub fn centre_offset_at(&self, t: f64) -> [f64; 3] {
+        let off = self.offset_at(t);
+        if !self.spins() && !self.path_turns() {
+            return off;
+        }
+        let (c, p) = (self.shape.center(), self.pivot());
+        let arm = vec3::sub(c, p);
+        let swung = vec3::sub(self.rotation_at(t).apply(arm), arm);
+        vec3::add(off, swung)
+    }
     /// Velocity at coarse time `t`: on a path, that of the segment holding
     /// `[t, t + dt)` for small `dt` (zero before the first and from the last
     /// waypoint on).

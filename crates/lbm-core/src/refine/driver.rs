@@ -283,13 +283,16 @@ impl<B: RefineBackend> Refined<B> {
         parent_view(&self.coarse, &self.patches, self.patches[i].parent)
     }
 
-    /// Where the patch sits at coarse time `t`, and its fine-cell offset.
+    /// Where the patch sits at coarse time `t`, and its fine-cell offset: a
+    /// following patch moves with the obstacle's centre (which a turn about
+    /// an off-centre pivot swings round), snapped to its fine lattice.
     fn placement(&self, i: usize, t: u64) -> (PatchSpec, [i64; 3]) {
         let p = &self.patches[i];
         let Some(k) = p.follow else { return (p.spec, [0; 3]) };
         let o = &self.coarse.obstacles()[k];
         let n = self.total_ratio(PatchId(i)) as f64;
-        let off: [i64; 3] = std::array::from_fn(|a| (o.offset_at(t as f64)[a] * n).round() as i64);
+        let moved = o.centre_offset_at(t as f64);
+        let off: [i64; 3] = std::array::from_fn(|a| (moved[a] * n).round() as i64);
         let mut s = p.spec;
         for a in 0..3 {
             s.origin[a] += off[a] as f64 / n;
