@@ -1,5 +1,9 @@
 //! Runs the periodic D3Q19 kernel for profiling and quick A/B timings:
-//! `cargo run --release --example kernel_profile -- [n=128] [steps=50] [f32|f64] [repeats=3]`.
+//! `cargo bench --bench kernel_profile -- [n=128] [steps=50] [f32|f64] [repeats=3]`
+//! (the binary under target/release/deps/ can be run under a profiler with
+//! the same arguments). A bench target rather than an example: `cargo test`
+//! builds every example, and this one alone took 96 s of CI's build on a
+//! 2-core machine, for a loop no test runs.
 //!
 //! One untimed step first (page faults, caches), then `repeats` timed runs
 //! of `steps` steps; prints each and the best, which is the figure least
@@ -26,7 +30,8 @@ fn run<R: Real>(n: usize, steps: usize, repeats: usize) {
 }
 
 fn main() {
-    let mut a = std::env::args().skip(1);
+    // `cargo bench` passes `--bench`: only the positional arguments count.
+    let mut a = std::env::args().skip(1).filter(|v| !v.starts_with("--"));
     let n: usize = a.next().and_then(|v| v.parse().ok()).unwrap_or(128);
     let steps: usize = a.next().and_then(|v| v.parse().ok()).unwrap_or(50);
     let real = a.next().unwrap_or_else(|| "f32".into());

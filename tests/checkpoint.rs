@@ -7,7 +7,7 @@
 //! stops before it, and a force field. Corrupted, truncated and
 //! mismatched files are refused with a reason.
 
-mod common;
+use crate::common;
 
 use lbm::core::checkpoint::{self, Checkpoint};
 use lbm::core::prelude::*;

@@ -3,7 +3,7 @@
 //! and the regularised operator stays bounded. CPU backend (the GPU backend
 //! is held to it by `tests/conformance.rs`).
 
-mod common;
+use crate::common;
 
 use common::{collide_once, moments};
 use lbm::core::prelude::*;

@@ -10,7 +10,7 @@
 //! from the measured velocity difference and f32 rounding.
 #![cfg(feature = "gpu")]
 
-mod common;
+use crate::common;
 
 use lbm::core::fields::FieldBackend;
 use lbm::core::prelude::*;

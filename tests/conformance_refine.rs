@@ -30,7 +30,7 @@
 //! Without an adapter the GPU tests print why and pass, unless
 //! `LBM_REQUIRE_GPU=1`, where they fail.
 
-mod common;
+use crate::common;
 
 use common::compare::{Rng, Tol, compare};
 

@@ -6,9 +6,10 @@
 //! the steps take at most one submission each, plus one per read-back.
 #![cfg(feature = "gpu")]
 
-mod common;
+use std::sync::OnceLock;
 
 use lbm::core::backend::Backend;
+use lbm::gpu::{GpuBackend, GpuOptions};
 
 const SCENE: &str = r#"
 [domain]
@@ -36,7 +37,10 @@ png = { every = 10, width = 64, height = 48 }
 
 #[test]
 fn a_refined_smoke_run_reads_back_only_frames_and_checks() {
-    let Some(gpu) = common::gpu::plain() else { return };
+    // A device of its own: the counters are per device, and the other tests
+    // of this binary run at the same time on the shared one.
+    static OWN: OnceLock<Result<GpuBackend, String>> = OnceLock::new();
+    let Some(gpu) = lbm::gpu::testing::shared(&OWN, GpuOptions::default()) else { return };
     let mut scene = lbm_scene::Scene::from_toml(SCENE).expect("the scene checks");
     scene.out_dir = std::env::temp_dir().join(format!("lbm-device-counters-{}", std::process::id()));
     scene.prepare_output().unwrap();

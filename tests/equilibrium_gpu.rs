@@ -10,7 +10,7 @@
 //! reference. Without an adapter the test skips, unless `LBM_REQUIRE_GPU=1`.
 #![cfg(feature = "gpu")]
 
-mod common;
+use crate::common;
 
 use common::unit_rng;
 use lbm::core::backend::{feq, feq_shifted, guo_source};

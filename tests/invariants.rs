@@ -1,7 +1,7 @@
 //! Properties of the collision, the equilibrium and the streaming, over
 //! random states (proptest). Tolerances are a few ulps of the sums involved.
 
-mod common;
+use crate::common;
 
 use common::{collide_once, moments};
 

@@ -2,7 +2,7 @@
 //! commutation of space and time interpolation, over random states, ratios
 //! 2-4 and patch positions (proptest). Written against `RefineBackend`.
 
-mod common;
+use crate::common;
 
 use lbm::core::prelude::*;
 use lbm::core::refine::{

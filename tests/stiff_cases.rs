@@ -7,7 +7,7 @@
 //! wgpu backend (lavapipe in CI; with `LBM_REQUIRE_GPU=1` a missing adapter
 //! fails the test instead of skipping it).
 
-mod common;
+use crate::common;
 
 use lbm::core::grid::CS;
 use lbm::core::prelude::*;

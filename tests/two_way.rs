@@ -3,7 +3,7 @@
 //! round-off), uniform flow through two-way and nested patches that start,
 //! stop and move, and the composite obstacle force.
 
-mod common;
+use crate::common;
 
 use lbm::core::prelude::*;
 use lbm::core::refine::{

@@ -3,7 +3,7 @@
 //! states its tolerance. The analytic solutions (Poiseuille, Taylor-Green,
 //! shear wave) are lbm-studies' `cases`, the ones `lbm accuracy` measures.
 
-mod common;
+use crate::common;
 
 use common::rel_l2;
 use lbm::core::prelude::*;

@@ -6,7 +6,7 @@
 use lbm_core::prelude::*;
 use lbm_gpu::{GpuBackend, GpuOptions};
 
-mod common;
+use crate::common;
 use common::gpu;
 
 #[test]

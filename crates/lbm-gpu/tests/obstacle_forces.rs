@@ -6,7 +6,7 @@
 use lbm_core::backend::CellBox;
 use lbm_core::prelude::*;
 
-mod common;
+use crate::common;
 use common::gpu;
 
 /// SplitMix64 in [-1, 1): the same seeded state on both backends.

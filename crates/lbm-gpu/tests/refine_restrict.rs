@@ -11,7 +11,7 @@ use lbm_core::prelude::*;
 use lbm_core::refine::{FaceLayout, InterpMode, PatchSpec, RefineBackend, Rescale, fine_spec};
 use lbm_gpu::{GpuBackend, GpuGrid};
 
-mod common;
+use crate::common;
 use common::gpu;
 
 const TAU: f64 = 0.7;

@@ -25,7 +25,7 @@ use lbm_core::render::{Camera, Image, Light, RenderParams, light_volume, render}
 use lbm_core::smoke::{ScalarGrid, Smoke, SmokeParams, SmokeSource};
 use lbm_gpu::{GpuBackend, GpuOptions, GpuRenderer, GpuSmoke, GpuVolume, naga, shader};
 
-mod common;
+use crate::common;
 use common::gpu;
 
 /// Image size of the render comparisons: 192x160 by default, `LBM_RENDER_PX=WxH`
