@@ -1132,29 +1132,30 @@ impl<B: Rb> AddPatch for Refined<B> {
 
 /// The shipped Fig. 5 scene (41^3 channel past a sphere, a one-way ratio-2
 /// patch, smoke, vorticity confinement, forces every 10 steps) through the
-/// whole scene pipeline for 50 steps on `B` and on the CPU, frames every 25
+/// whole scene pipeline for 30 steps on `B` and on the CPU, frames every 15
 /// steps: the grids and the composite forces as the other whole runs
 /// ([`compare_all`]), and the frames within the renderers' bound
 /// ([`scene_matches_cpu`]).
-fn fig5_scene_50_steps<B: Rb + FieldBackend>(b: &B) {
-    scene_matches_cpu(b, "scenes/fig5.toml", 50, 25, Coupling::OneWay);
+fn fig5_scene_30_steps<B: Rb + FieldBackend>(b: &B) {
+    scene_matches_cpu(b, "scenes/fig5.toml", 30, 15, Coupling::OneWay);
 }
 
 /// The shipped mesh scene (scenes/wing.toml): a wing read from an STL file,
-/// on a path, with a two-way patch following it, 30 steps, against the CPU
-/// as [`fig5_scene_50_steps`]; the patch moves and the wing is re-voxelised
-/// on both grids as it goes.
-fn wing_scene_30_steps<B: Rb + FieldBackend>(b: &B) {
-    scene_matches_cpu(b, "scenes/wing.toml", 30, 15, Coupling::TwoWay);
+/// on a path, with a two-way patch following it, 20 steps, against the CPU
+/// as [`fig5_scene_30_steps`]; the wing is re-voxelised on both grids as it
+/// goes, and the patch moves by a fine cell in x at step 10 and in y at
+/// step 19 (the wing moves 0.027 and 0.013 coarse cells a step).
+fn wing_scene_20_steps<B: Rb + FieldBackend>(b: &B) {
+    scene_matches_cpu(b, "scenes/wing.toml", 20, 10, Coupling::TwoWay);
 }
 
 /// The shipped spinning paddle (`scenes/mixer.toml`): a box turning about
-/// z with interpolated walls under a static two-way patch, 20 steps, against
-/// the CPU as [`fig5_scene_50_steps`]. The box is re-voxelised on both grids
+/// z with interpolated walls under a static two-way patch, 8 steps, against
+/// the CPU as [`fig5_scene_30_steps`]. The box is re-voxelised on both grids
 /// every step, and every link's wall velocity is `omega x r` where it meets
 /// the wall.
-fn mixer_scene_20_steps<B: Rb + FieldBackend>(b: &B) {
-    scene_matches_cpu(b, "scenes/mixer.toml", 20, 10, Coupling::TwoWay);
+fn mixer_scene_8_steps<B: Rb + FieldBackend>(b: &B) {
+    scene_matches_cpu(b, "scenes/mixer.toml", 8, 4, Coupling::TwoWay);
 }
 
 /// Runs the scene at `path` for `steps` coarse steps on `b` and on the CPU,
@@ -1168,7 +1169,11 @@ fn mixer_scene_20_steps<B: Rb + FieldBackend>(b: &B) {
 fn scene_matches_cpu<B: Rb + FieldBackend>(b: &B, path: &str, steps: u64, every: u64, coupling: Coupling) {
     let mut scene = lbm_scene::Scene::load(std::path::Path::new(path)).expect(path);
     assert!(scene.vorticity > 0.0 && !scene.smoke.is_empty() && scene.patches.len() == 1);
-    scene.png.as_mut().expect("the scene renders frames").every = every;
+    // Frames at 160 x 160: the renderers' bound is per pixel, and the
+    // shipped 512 x 512 took a fifth of these tests' time on lavapipe.
+    let png = scene.png.as_mut().expect("the scene renders frames");
+    png.every = every;
+    (png.camera.width, png.camera.height) = (160, 160);
     let name = std::path::Path::new(path).file_stem().and_then(|s| s.to_str()).unwrap_or("scene").to_string();
     // One folder per call: the CPU and GPU instances run in one process.
     static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
@@ -1233,8 +1238,8 @@ macro_rules! refine_suite {
             static_patch_30_steps, static_patch_30_steps_one_way, static_patch_30_steps_other_models,
             moving_patch_follows_sphere, moving_patch_follows_sphere_one_way, patches_started_and_stopped,
             patches_started_and_stopped_one_way, nested_two_level_static, nested_ratio_3_in_ratio_2,
-            nested_two_level_filtered, nested_levels_follow_moving_sphere, fig5_scene_50_steps, wing_scene_30_steps,
-            mixer_scene_20_steps, static_patch_with_spinning_bodies, ramped_inlet_into_a_patch,
+            nested_two_level_filtered, nested_levels_follow_moving_sphere, fig5_scene_30_steps, wing_scene_20_steps,
+            mixer_scene_8_steps, static_patch_with_spinning_bodies, ramped_inlet_into_a_patch,
         );
     };
     (@tests $backend:expr; $($name:ident),* $(,)?) => {

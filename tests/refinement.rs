@@ -465,12 +465,14 @@ fn a_patch_follows_a_body_swung_about_an_off_centre_pivot() {
     let id = r.add_patch(p, Some(0), PatchSchedule::ALWAYS).unwrap();
     let (mut worst_lag, mut worst_margin): (f64, f64) = (0.0, f64::INFINITY);
     for _ in 0..200 {
-        r.step().unwrap();
+        // A step from t places the patch for the body at t, then the body
+        // moves on during the step.
         let t = r.time() as f64;
+        r.step().unwrap();
         let s = r.patch_spec(id).unwrap();
         // The centre as the turned shape has it, not as centre_offset_at says.
         let c = body.shape_at(t).center();
-        let (lo, hi) = body.shape_at(t).bounds();
+        let (lo, hi) = body.shape_at(t + 1.0).bounds();
         for a in 0..3 {
             let moved = c[a] - shape.center()[a];
             worst_lag = worst_lag.max((s.origin[a] - p.origin[a] - moved).abs() * n as f64);
@@ -482,9 +484,10 @@ fn a_patch_follows_a_body_swung_about_an_off_centre_pivot() {
     }
     println!(
         "swung body: max lag {worst_lag:.2} fine cells (tolerance 0.5: rounding to the fine lattice), \
-         smallest margin body-to-patch edge {worst_margin:.2} coarse cells (must stay >= 1.75)"
+         smallest margin body-to-patch edge after each step {worst_margin:.2} coarse cells (must stay >= 1.71)"
     );
     assert!(worst_lag <= 0.5 + 1e-9);
-    // 2 cells at the start, less at most the half fine cell of rounding.
-    assert!(worst_margin >= 1.75 - 1e-9);
+    // 2 cells at the start, less the half fine cell (0.25 coarse) of
+    // rounding and the centre's travel in one step (5 pi / 400 = 0.039).
+    assert!(worst_margin >= 2.0 - 0.25 - 0.04);
 }
