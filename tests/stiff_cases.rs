@@ -7,8 +7,6 @@
 //! wgpu backend (lavapipe in CI; with `LBM_REQUIRE_GPU=1` a missing adapter
 //! fails the test instead of skipping it).
 
-use crate::common;
-
 use lbm::core::grid::CS;
 use lbm::core::prelude::*;
 use lbm::core::refine::{PatchSchedule, PatchSpec, RefineBackend, Refined};
