@@ -251,10 +251,8 @@ impl Obstacle {
         if !self.spins() && !self.path_turns() {
             return off;
         }
-        let (c, p) = (self.shape.center(), self.pivot());
-        let arm = vec3::sub(c, p);
-        let swung = vec3::sub(self.rotation_at(t).apply(arm), arm);
-        vec3::add(off, swung)
+        let c = self.shape.center();
+        vec3::add(off, vec3::sub(self.rotation_at(t).about(self.pivot(), c), c))
     }
     /// Velocity at coarse time `t`: on a path, that of the segment holding
     /// `[t, t + dt)` for small `dt` (zero before the first and from the last
