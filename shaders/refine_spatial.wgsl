@@ -88,24 +88,56 @@ fn filter_neq(p: vec3<u32>, force: vec3<f32>, own: ptr<function, array<f32, Q>>)
     }
 }
 
+// One entry point per mode, each calling `spatial_node` with the mode as a
+// literal: the compiler inlines it and drops the other modes' code. A
+// uniform branch would cost nothing on a GPU's SIMT hardware, but a CPU
+// Vulkan (lavapipe) runs every side of every branch under a lane mask, so
+// one kernel for all modes paid the filter's 18 neighbour pulls per stencil
+// cell in every mode (docs/performance.md). Mode 0 reads only the first 8
+// stencil entries, where mode_stencil puts the trilinear weights.
+
 @compute @workgroup_size(64)
 fn refine_spatial(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let k = launch_index(wid, nwg, lid, WG_FACE);
+    spatial_node(launch_index(wid, nwg, lid, WG_FACE), 0u);
+}
+
+@compute @workgroup_size(64)
+fn refine_spatial_moments(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    spatial_node(launch_index(wid, nwg, lid, WG_FACE), 1u);
+}
+
+@compute @workgroup_size(64)
+fn refine_spatial_filtered(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    spatial_node(launch_index(wid, nwg, lid, WG_FACE), 2u);
+}
+
+// Node k of the face buffer in interpolation mode `mode` (a literal at
+// every call).
+fn spatial_node(k: u32, mode: u32) {
     let m = face_params.m;
     if (k >= m) {
         return;
     }
-    let moments = face_params.mode != 0u;
-    let filtered = face_params.mode == 2u;
+    let moments = mode != 0u;
+    let filtered = mode == 2u;
+    let len = select(TRILINEAR_LEN, STENCIL_LEN, moments);
     let force = params.spec_force.xyz;
     var out: array<f32, Q>;
     var rd = 0.0;
     var u = vec3<f32>(0.0);
-    for (var s = 0u; s < STENCIL_LEN; s++) {
+    for (var s = 0u; s < len; s++) {
         let st = stencils[STENCIL_LEN * k + s];
         if (st.w == 0.0) {
             continue;

@@ -15,7 +15,8 @@ struct RefineParams {
     // Nodes in the layout.
     m: u32,
     // Spatial: 0 raw populations, 1 moments, 2 filtered moments
-    // (lbm_core::refine::InterpMode::code).
+    // (lbm_core::refine::InterpMode::code). Not read by the shaders: each
+    // mode has its own entry point (refine_spatial.wgsl).
     mode: u32,
     // Temporal: weight w of the second buffer.
     weight: f32,
@@ -55,6 +56,10 @@ const WG_FACE: u32 = 64u;
 
 // Stencil entries per node (lbm_core::refine::STENCIL_LEN).
 const STENCIL_LEN: u32 = 27u;
+
+// Entries a trilinear (mode 0) stencil fills: mode_stencil pads
+// lbm_core::refine::fluid_stencil's 8 with weight-0 entries.
+const TRILINEAR_LEN: u32 = 8u;
 
 @group(3) @binding(0) var<uniform> face_params: RefineParams;
 @group(3) @binding(1) var<storage, read_write> face: array<f32>;

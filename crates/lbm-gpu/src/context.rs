@@ -26,7 +26,7 @@
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use lbm_core::backend::{DeviceCounters, Transfer};
 use lbm_core::error::{LbmError, Result};
@@ -143,7 +143,17 @@ pub(crate) struct Context {
     counts: Mutex<Counts>,
     /// The submission before the last one (what [`Context::submit`] waits for).
     in_flight: Mutex<Option<wgpu::SubmissionIndex>>,
+    /// [`TRACE_ENV`] was set: every pass is submitted, waited for and timed.
+    trace: bool,
 }
+
+/// Set to `1` to profile on any adapter, timestamps or not: each compute
+/// pass is submitted on its own with everything recorded before it, waited
+/// for, and its wall time printed to stderr (`lbm-gpu trace: pass LABEL MS`),
+/// as is each pipeline's creation. The first pass of a pipeline includes any
+/// compilation the driver defers to first use (lavapipe compiles with LLVM
+/// there). It serialises the batch, so totals are not a run's speed.
+pub const TRACE_ENV: &str = "LBM_GPU_TRACE";
 
 fn backend_err(what: &str, e: impl std::fmt::Display) -> LbmError {
     LbmError::Backend(format!("{what}: {e}"))
@@ -230,6 +240,7 @@ impl Context {
             arena,
             counts: Mutex::default(),
             in_flight: Mutex::default(),
+            trace: std::env::var(TRACE_ENV).is_ok_and(|v| v == "1"),
         })
     }
 
@@ -556,6 +567,21 @@ impl Context {
         }
         drop(timer);
         b.passes += 1;
+        drop(b);
+        if self.trace {
+            // Profiling only: everything recorded so far, this pass last, run
+            // to completion. Errors stay for the next checked call.
+            let t0 = Instant::now();
+            let _ = self.flush().and_then(|_| self.drain());
+            eprintln!("lbm-gpu trace: pass {label} {:.3} ms", t0.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+
+    /// With [`TRACE_ENV`] set, prints how long `what` took to stderr.
+    pub(crate) fn trace_since(&self, what: &str, t0: Instant) {
+        if self.trace {
+            eprintln!("lbm-gpu trace: {what} {:.3} ms", t0.elapsed().as_secs_f64() * 1e3);
+        }
     }
 
     /// Records copies of `(src, src_offset, dst, dst_offset, bytes)` ranges

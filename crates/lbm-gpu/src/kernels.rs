@@ -28,8 +28,13 @@ pub enum Kernel {
     Refill,
     /// `stream_collide_patch.wgsl`: a patch's interface nodes from the face buffer.
     StreamCollidePatch,
-    /// `refine_spatial.wgsl`: spatial interpolation onto a face buffer (eq. 2).
+    /// `refine_spatial.wgsl`: spatial interpolation onto a face buffer (eq. 2),
+    /// raw populations (the paper's mode).
     RefineSpatial,
+    /// `refine_spatial.wgsl`, `refine_spatial_moments`: the moment mode.
+    RefineSpatialMoments,
+    /// `refine_spatial.wgsl`, `refine_spatial_filtered`: the filtered moment mode.
+    RefineSpatialFiltered,
     /// `refine_temporal.wgsl`: temporal interpolation of face buffers (eq. 1).
     RefineTemporal,
     /// `refine_rescale.wgsl`: rescaling of a face buffer (eq. 4).
@@ -46,7 +51,7 @@ pub enum Kernel {
 
 impl Kernel {
     /// All kernels.
-    pub const ALL: [Kernel; 13] = [
+    pub const ALL: [Kernel; 15] = [
         Kernel::StreamCollide,
         Kernel::Macroscopic,
         Kernel::Diagnostics,
@@ -54,6 +59,8 @@ impl Kernel {
         Kernel::Refill,
         Kernel::StreamCollidePatch,
         Kernel::RefineSpatial,
+        Kernel::RefineSpatialMoments,
+        Kernel::RefineSpatialFiltered,
         Kernel::RefineTemporal,
         Kernel::RefineRescale,
         Kernel::RefineFill,
@@ -69,7 +76,9 @@ impl Kernel {
             Kernel::Diagnostics => shader::DIAGNOSTICS,
             Kernel::ObstacleForces | Kernel::Refill => shader::BOUNDARIES,
             Kernel::StreamCollidePatch => shader::STREAM_COLLIDE_PATCH,
-            Kernel::RefineSpatial => shader::REFINE_SPATIAL,
+            Kernel::RefineSpatial | Kernel::RefineSpatialMoments | Kernel::RefineSpatialFiltered => {
+                shader::REFINE_SPATIAL
+            }
             Kernel::RefineTemporal => shader::REFINE_TEMPORAL,
             Kernel::RefineRescale => shader::REFINE_RESCALE,
             Kernel::RefineFill => shader::REFINE_FILL,
@@ -87,6 +96,8 @@ impl Kernel {
             Kernel::Refill => "refill",
             Kernel::StreamCollidePatch => "stream_collide_patch",
             Kernel::RefineSpatial => "refine_spatial",
+            Kernel::RefineSpatialMoments => "refine_spatial_moments",
+            Kernel::RefineSpatialFiltered => "refine_spatial_filtered",
             Kernel::RefineTemporal => "refine_temporal",
             Kernel::RefineRescale => "refine_rescale",
             Kernel::RefineFill => "refine_fill",
@@ -196,7 +207,11 @@ impl Kernels {
             Kernel::Macroscopic => grid + pops + MACRO_OUT.buffers(self.per),
             Kernel::Diagnostics | Kernel::Refill => grid + pops + 1,
             Kernel::ObstacleForces => grid + pops + 2,
-            Kernel::StreamCollidePatch | Kernel::RefineSpatial | Kernel::RefineFill => grid + pops + face,
+            Kernel::StreamCollidePatch
+            | Kernel::RefineSpatial
+            | Kernel::RefineSpatialMoments
+            | Kernel::RefineSpatialFiltered
+            | Kernel::RefineFill => grid + pops + face,
             Kernel::RefineTemporal => 2 + face,
             Kernel::RefineRescale => face,
             Kernel::VorticityCurl => grid + VEL.buffers(self.per) + OMEGA.buffers(self.per),
@@ -221,7 +236,9 @@ impl Kernels {
             Kernel::StreamCollidePatch | Kernel::RefineFill => {
                 vec![Some(&l.grid), None, Some(&l.pop_rw), Some(&l.face.rw)]
             }
-            Kernel::RefineSpatial => vec![Some(&l.grid), Some(&l.pop_read), None, Some(&l.face.rw)],
+            Kernel::RefineSpatial | Kernel::RefineSpatialMoments | Kernel::RefineSpatialFiltered => {
+                vec![Some(&l.grid), Some(&l.pop_read), None, Some(&l.face.rw)]
+            }
             Kernel::RefineTemporal => vec![None, Some(&l.face.read), Some(&l.face.read), Some(&l.face.rw)],
             Kernel::RefineRescale => vec![None, None, None, Some(&l.face.rw)],
             Kernel::RefineShift => vec![Some(&l.grid), Some(&l.pop_read), Some(&l.pop_rw), Some(&l.face.shift)],
@@ -230,9 +247,11 @@ impl Kernels {
         };
         let file = k.file();
         let src = shader::source(&file, self.per);
+        let t0 = std::time::Instant::now();
         let made = ctx
             .pipeline(k.entry(), &src, k.entry(), &groups)
             .map_err(|e| LbmError::Backend(format!("{} ({}): {e}", file.path, k.entry())))?;
+        ctx.trace_since(&format!("pipeline {}", k.entry()), t0);
         *p = Some(made.clone());
         Ok(made)
     }

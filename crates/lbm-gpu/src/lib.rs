@@ -42,6 +42,11 @@
 //! The adapter comes from the environment (`WGPU_ADAPTER_NAME`,
 //! `WGPU_BACKEND`); with none, [`GpuBackend::new`] returns
 //! [`lbm_core::error::LbmError::Backend`].
+//!
+//! Profiling: with `LBM_GPU_TRACE=1` ([`TRACE_ENV`]) every compute pass is
+//! run on its own and its wall time printed to stderr, which names the hot
+//! kernel on adapters without timestamps and shows compilation that a
+//! driver defers to a pipeline's first dispatch.
 #![warn(missing_docs)]
 
 mod backend;
@@ -58,7 +63,7 @@ pub mod testing;
 pub mod uniforms;
 
 pub use backend::GpuBackend;
-pub use context::GpuOptions;
+pub use context::{GpuOptions, TRACE_ENV};
 pub use grid::GpuGrid;
 /// naga, as used to validate the shaders (same version as wgpu's).
 pub use naga;

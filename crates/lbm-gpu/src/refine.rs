@@ -262,7 +262,13 @@ impl RefineBackend for GpuBackend {
         if m == 0 {
             return Ok(());
         }
-        let pipeline = coarse.kernels.get(&self.ctx, Kernel::RefineSpatial)?;
+        // One entry point per mode (shaders/refine_spatial.wgsl says why).
+        let kernel = match mode {
+            InterpMode::Populations => Kernel::RefineSpatial,
+            InterpMode::Moments => Kernel::RefineSpatialMoments,
+            InterpMode::FilteredMoments => Kernel::RefineSpatialFiltered,
+        };
+        let pipeline = coarse.kernels.get(&self.ctx, kernel)?;
         let launch = self.node_launch(m)?;
         // Recorded into the batch: a device error comes with its submission.
         // The stencils depend on the mode (trilinear or tri-quadratic);

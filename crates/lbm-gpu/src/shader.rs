@@ -437,6 +437,8 @@ pub fn validate(source: &str, path: &str) -> Result<(naga::Module, naga::valid::
 #[cfg(test)]
 mod tests {
     use super::*;
+    use lbm_core::geometry::Geometry;
+    use lbm_core::grid::GridSpec;
 
     #[test]
     fn hex_literals_are_exact() {
@@ -459,6 +461,12 @@ mod tests {
         // uploads lbm_core::refine::STENCIL_LEN entries per node.
         let want = format!("const STENCIL_LEN: u32 = {}u;", lbm_core::refine::STENCIL_LEN);
         assert!(REFINE_SHARED.text.contains(&want), "shared/refine.wgsl must declare `{want}`");
+        // refine_spatial reads only the first TRILINEAR_LEN entries in mode 0,
+        // where mode_stencil puts fluid_stencil's weights: the type below
+        // stops compiling if that stencil changes length.
+        type Trilinear = fn(&GridSpec, &Geometry, [f64; 3]) -> Option<[(usize, f64); 8]>;
+        let _: Trilinear = lbm_core::refine::fluid_stencil;
+        assert!(REFINE_SHARED.text.contains("const TRILINEAR_LEN: u32 = 8u;"), "shared/refine.wgsl: TRILINEAR_LEN");
     }
 
     #[test]
