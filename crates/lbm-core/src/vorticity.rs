@@ -88,6 +88,12 @@ pub const FLAT_GRADIENT: f64 = 1e-12;
 /// `a * cells + i` as [`crate::backend::Backend::set_force_field`] takes it,
 /// in the grid's lattice units (see the module docs for `h`). Solid cells and
 /// cells where `|grad|omega||` is below [`FLAT_GRADIENT`] get no force.
+///
+/// Two parallel passes over rows: `omega` and `|omega|` together, then
+/// `grad |omega|`, `N` and the force, written straight into the three
+/// planes. The arithmetic is that of [`vorticity`] and
+/// [`magnitude_gradient`], operation for operation, so the result is the
+/// same to the bit (a test holds it to that).
 pub fn confinement_force(
     dims: Dims,
     u: &[[f32; 3]],
@@ -97,28 +103,107 @@ pub fn confinement_force(
     h: f64,
 ) -> Vec<f32> {
     let n = dims.cells();
-    let w = vorticity(dims, u, solid, periodic);
-    let mag: Vec<f64> = w.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).collect();
-    let grad = magnitude_gradient(dims, &mag, solid, periodic);
-    let per_cell: Vec<[f32; 3]> = (0..n)
-        .into_par_iter()
-        .map(|i| {
+    let nx = dims.nx;
+    let mut w = vec![[0.0f64; 3]; n];
+    let mut mag = vec![0.0f64; n];
+    w.par_chunks_mut(nx).zip(mag.par_chunks_mut(nx)).enumerate().for_each(|(row, (wr, mr))| {
+        let (y, z) = (row % dims.ny, row / dims.ny);
+        for x in 0..nx {
+            let i = row * nx + x;
+            if solid[i] {
+                continue;
+            }
+            let nb = neighbours(dims, solid, periodic, [x, y, z], i);
+            let d = |a: usize, comp: usize| diff(nb[a], i, |j| u[j][comp] as f64);
+            let v = [d(1, 2) - d(2, 1), d(2, 0) - d(0, 2), d(0, 1) - d(1, 0)];
+            wr[x] = v;
+            mr[x] = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        }
+    });
+    let mut out = vec![0.0f32; 3 * n];
+    let (fx, rest) = out.split_at_mut(n);
+    let (fy, fz) = rest.split_at_mut(n);
+    let (w, mag) = (&w, &mag);
+    fx.par_chunks_mut(nx).zip(fy.par_chunks_mut(nx)).zip(fz.par_chunks_mut(nx)).enumerate().for_each(
+        |(row, ((rx, ry), rz))| {
+            let (y, z) = (row % dims.ny, row / dims.ny);
+            for x in 0..nx {
+                let i = row * nx + x;
+                if solid[i] {
+                    continue;
+                }
+                let nb = neighbours(dims, solid, periodic, [x, y, z], i);
+                let g: [f64; 3] = std::array::from_fn(|a| diff(nb[a], i, |j| mag[j]));
+                let gl = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+                if gl < FLAT_GRADIENT {
+                    continue;
+                }
+                let nn = g.map(|v| v / gl);
+                let o = w[i];
+                let cross = [nn[1] * o[2] - nn[2] * o[1], nn[2] * o[0] - nn[0] * o[2], nn[0] * o[1] - nn[1] * o[0]];
+                rx[x] = (eps * h * cross[0]) as f32;
+                ry[x] = (eps * h * cross[1]) as f32;
+                rz[x] = (eps * h * cross[2]) as f32;
+            }
+        },
+    );
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The multi-pass composition the fused [`confinement_force`] replaced:
+    /// [`vorticity`], `|omega|`, [`magnitude_gradient`], then the force.
+    fn composed(dims: Dims, u: &[[f32; 3]], solid: &[bool], periodic: [bool; 3], eps: f64, h: f64) -> Vec<f32> {
+        let n = dims.cells();
+        let w = vorticity(dims, u, solid, periodic);
+        let mag: Vec<f64> = w.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).collect();
+        let grad = magnitude_gradient(dims, &mag, solid, periodic);
+        let mut out = vec![0.0f32; 3 * n];
+        for i in 0..n {
             let g = grad[i];
             let gl = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
             if solid[i] || gl < FLAT_GRADIENT {
-                return [0.0; 3];
+                continue;
             }
             let nn = g.map(|v| v / gl);
             let o = w[i];
             let cross = [nn[1] * o[2] - nn[2] * o[1], nn[2] * o[0] - nn[0] * o[2], nn[0] * o[1] - nn[1] * o[0]];
-            cross.map(|v| (eps * h * v) as f32)
-        })
-        .collect();
-    let mut out = vec![0.0f32; 3 * n];
-    for (i, f) in per_cell.iter().enumerate() {
-        for a in 0..3 {
-            out[a * n + i] = f[a];
+            for a in 0..3 {
+                out[a * n + i] = (eps * h * cross[a]) as f32;
+            }
+        }
+        out
+    }
+
+    /// Bit for bit the composition, on a random field with solids, across
+    /// periodic and closed axes and a grid of one cell in z.
+    #[test]
+    fn fused_force_equals_the_composed_passes() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (dims, periodic) in [
+            (Dims::new(13, 9, 7), [true, false, true]),
+            (Dims::new(8, 11, 1), [false, true, false]),
+            (Dims::new(5, 5, 5), [false; 3]),
+        ] {
+            let n = dims.cells();
+            let u: Vec<[f32; 3]> = (0..n).map(|_| std::array::from_fn(|_| (0.1 * (next() - 0.5)) as f32)).collect();
+            let solid: Vec<bool> = (0..n).map(|_| next() < 0.15).collect();
+            let got = confinement_force(dims, &u, &solid, periodic, 0.3, 0.5);
+            let want = composed(dims, &u, &solid, periodic, 0.3, 0.5);
+            let forced = got.iter().filter(|v| **v != 0.0).count();
+            println!("{dims:?} {periodic:?}: {forced} non-zero components of {}", 3 * n);
+            assert!(forced > n, "too few forced cells to test anything");
+            let same = got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "fused confinement force differs from the composed passes");
         }
     }
-    out
 }
