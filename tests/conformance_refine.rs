@@ -1204,10 +1204,10 @@ fn scene_matches_cpu<B: Rb + FieldBackend>(b: &B, path: &str, steps: u64, every:
     compare_all(&format!("{name} scene, {steps} steps"), got.simulation(), want.simulation(), tol);
     for k in 1..=steps / every {
         let frame = format!("frame_{:06}.png", k * every);
-        let img = |dir: &std::path::Path| image::open(dir.join(&frame)).expect("frame written").to_rgb8();
-        let (a, w) = (img(&sg.out_dir), img(&sw.out_dir));
-        assert_eq!(a.dimensions(), w.dimensions());
-        let d: Vec<u8> = a.as_raw().iter().zip(w.as_raw()).map(|(x, y)| x.abs_diff(*y)).collect();
+        let img = |dir: &std::path::Path| lbm_scene::output::read_png_rgb(&dir.join(&frame)).expect("frame written");
+        let ((aw, ah, a), (ww, wh, w)) = (img(&sg.out_dir), img(&sw.out_dir));
+        assert_eq!((aw, ah), (ww, wh));
+        let d: Vec<u8> = a.iter().zip(&w).map(|(x, y)| x.abs_diff(*y)).collect();
         let mean = d.iter().map(|&v| v as f64).sum::<f64>() / d.len() as f64 / 255.0;
         let max = d.iter().copied().max().unwrap_or(0);
         // The renderers' bound (crates/lbm-cli/tests/cli.rs): under 1 % mean

@@ -108,10 +108,10 @@ fn quick_run_writes_outputs_with_second_order_convergence() {
     for p in [&md_p, &csv_p, &png_p] {
         assert!(p.is_file(), "{} not written", p.display());
     }
-    let img = image::open(&png_p).expect("a readable PNG").to_rgb8();
-    let dark = img.pixels().filter(|p| p.0.iter().all(|&c| c < 128)).count();
-    println!("figure {}x{}, {dark} dark pixels", img.width(), img.height());
-    assert!(img.width() >= 800 && img.height() >= 600);
+    let (width, height, rgb) = lbm_scene::output::read_png_rgb(&png_p).expect("a readable PNG");
+    let dark = rgb.chunks_exact(3).filter(|p| p.iter().all(|&c| c < 128)).count();
+    println!("figure {width}x{height}, {dark} dark pixels");
+    assert!(width >= 800 && height >= 600);
     // Axes, labels and legend are drawn: far more than a few dark pixels.
     assert!(dark > 5000, "the figure looks empty ({dark} dark pixels)");
     let leftovers: Vec<_> = walk(&out).into_iter().filter(|p| p.to_string_lossy().ends_with(".tmp")).collect();

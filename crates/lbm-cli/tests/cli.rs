@@ -138,9 +138,10 @@ fn instability_stops_with_step_grid_and_cell_keeping_files() {
 
 /// Mean absolute channel difference of two PNGs, as a fraction of 255.
 fn png_diff(a: &std::path::Path, b: &std::path::Path) -> (f64, u8) {
-    let (a, b) = (image::open(a).unwrap().to_rgb8(), image::open(b).unwrap().to_rgb8());
-    assert_eq!(a.dimensions(), b.dimensions());
-    let d: Vec<u8> = a.as_raw().iter().zip(b.as_raw()).map(|(x, y)| x.abs_diff(*y)).collect();
+    let read = |p: &std::path::Path| lbm_scene::output::read_png_rgb(p).unwrap_or_else(|e| panic!("{e}"));
+    let ((aw, ah, a), (bw, bh, b)) = (read(a), read(b));
+    assert_eq!((aw, ah), (bw, bh));
+    let d: Vec<u8> = a.iter().zip(&b).map(|(x, y)| x.abs_diff(*y)).collect();
     (d.iter().map(|&v| v as f64).sum::<f64>() / d.len() as f64 / 255.0, d.iter().copied().max().unwrap_or(0))
 }
 
@@ -216,10 +217,10 @@ png = {{ every = 15, width = 160, height = 128 }}
         println!("{frame}: GPU vs CPU mean |diff| {:.4} %, max {max}/255", 100.0 * mean);
         assert!(mean < 0.01);
         // Not a trivial match of two empty frames: smoke and sphere cover part of it.
-        let img = image::open(gpu.join(frame)).unwrap().to_rgb8();
-        let bg = *img.get_pixel(0, 0);
-        let lit = img.pixels().filter(|p| (0..3).any(|c| p[c].abs_diff(bg[c]) > 20)).count();
-        println!("  {lit} of {} pixels differ from the background", img.width() * img.height());
-        assert!(lit * 50 > (img.width() * img.height()) as usize);
+        let (w, h, rgb) = lbm_scene::output::read_png_rgb(&gpu.join(frame)).unwrap();
+        let bg = [rgb[0], rgb[1], rgb[2]];
+        let lit = rgb.chunks_exact(3).filter(|p| (0..3).any(|c| p[c].abs_diff(bg[c]) > 20)).count();
+        println!("  {lit} of {} pixels differ from the background", w * h);
+        assert!(lit * 50 > (w * h) as usize);
     }
 }

@@ -321,7 +321,7 @@ fn complete_files(dir: &Path) {
         let name = e.file_name().to_string_lossy().to_string();
         assert!(!name.ends_with(".tmp"), "{name} left behind");
         if name.ends_with(".png") {
-            image::open(e.path()).unwrap_or_else(|err| panic!("{name} does not decode: {err}"));
+            lbm_scene::output::read_png_rgb(&e.path()).unwrap_or_else(|err| panic!("{name} does not decode: {err}"));
         }
         if name.ends_with(".csv") {
             let text = std::fs::read_to_string(e.path()).unwrap();

@@ -160,7 +160,7 @@ fn quick_map_flags_the_known_cases() {
         assert!(md.contains(section), "no {section} in the md");
     }
     assert!(md.contains("lbm stability --quick"), "the md must name its command");
-    let (w, h) = image::image_dimensions(out.join("img/stability.png")).unwrap();
+    let (w, h, _) = lbm_scene::output::read_png_rgb(&out.join("img/stability.png")).unwrap();
     println!("png {w}x{h}");
     assert!(w >= 900 && h >= 600);
     assert!(!out.join("stability.md.tmp").exists() && !out.join("img/stability.png.tmp").exists());

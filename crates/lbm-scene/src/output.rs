@@ -28,17 +28,59 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 
 /// Encodes an RGB8 image as PNG and writes it atomically.
 pub fn write_png(path: &Path, img: &Image) -> std::io::Result<()> {
-    let mut buf = Vec::new();
-    let enc = image::codecs::png::PngEncoder::new(&mut buf);
-    image::ImageEncoder::write_image(
-        enc,
-        &img.rgb,
-        img.width as u32,
-        img.height as u32,
-        image::ExtendedColorType::Rgb8,
-    )
-    .map_err(std::io::Error::other)?;
+    let buf = encode_png(img.width as u32, img.height as u32, &img.rgb)?;
     write_atomic(path, &buf)
+}
+
+/// PNG bytes of an RGB8 buffer (`width * height * 3` bytes, rows top to
+/// bottom, 8 bits per channel).
+pub fn encode_png(width: u32, height: u32, rgb: &[u8]) -> std::io::Result<Vec<u8>> {
+    if rgb.len() as u64 != 3 * width as u64 * height as u64 {
+        return Err(std::io::Error::other(format!(
+            "PNG of {width}x{height}: {} bytes of RGB, expected {}",
+            rgb.len(),
+            3 * width as u64 * height as u64
+        )));
+    }
+    let mut buf = Vec::new();
+    let mut enc = png::Encoder::new(&mut buf, width, height);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut w = enc.write_header().map_err(std::io::Error::other)?;
+    w.write_image_data(rgb).map_err(std::io::Error::other)?;
+    w.finish().map_err(std::io::Error::other)?;
+    Ok(buf)
+}
+
+/// Reads a PNG as RGB8: `(width, height, rgb)`. Palette, grey and 16-bit
+/// images are expanded to 8-bit RGB, and alpha is dropped, so any PNG a
+/// viewer shows reads back as its colours.
+pub fn read_png_rgb(path: &Path) -> std::io::Result<(u32, u32, Vec<u8>)> {
+    let file = std::io::BufReader::new(std::fs::File::open(path)?);
+    let mut dec = png::Decoder::new(file);
+    dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let err = |e: png::DecodingError| std::io::Error::other(format!("{}: {e}", path.display()));
+    let mut reader = dec.read_info().map_err(err)?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| std::io::Error::other(format!("{}: image too large", path.display())))?;
+    let mut raw = vec![0u8; size];
+    let info = reader.next_frame(&mut raw).map_err(err)?;
+    raw.truncate(info.buffer_size());
+    let channels = match info.color_type {
+        png::ColorType::Grayscale => 1,
+        png::ColorType::GrayscaleAlpha => 2,
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+        png::ColorType::Indexed => {
+            return Err(std::io::Error::other(format!("{}: palette left unexpanded", path.display())));
+        }
+    };
+    let rgb = raw
+        .chunks_exact(channels)
+        .flat_map(|p| if channels < 3 { [p[0], p[0], p[0]] } else { [p[0], p[1], p[2]] })
+        .collect();
+    Ok((info.width, info.height, rgb))
 }
 
 /// A CSV table kept in memory and rewritten whole (atomically) on flush.
@@ -145,6 +187,37 @@ pub fn pvd(entries: &[(u64, usize, String)]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An RGB image survives the PNG round trip exactly; a grey+alpha PNG
+    /// (not what the project writes, but what a viewer may save) reads
+    /// back as grey RGB; a buffer of the wrong size is refused.
+    #[test]
+    fn png_round_trip() {
+        let dir = std::env::temp_dir().join(format!("lbm-png-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (w, h) = (7u32, 5u32);
+        let rgb: Vec<u8> = (0..3 * w * h).map(|i| (i * 37 % 251) as u8).collect();
+        let img = Image { width: w as usize, height: h as usize, rgb: rgb.clone() };
+        let p = dir.join("rgb.png");
+        write_png(&p, &img).unwrap();
+        assert_eq!(read_png_rgb(&p).unwrap(), (w, h, rgb));
+
+        let mut buf = Vec::new();
+        let mut enc = png::Encoder::new(&mut buf, 2, 1);
+        enc.set_color(png::ColorType::GrayscaleAlpha);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header().unwrap();
+        wr.write_image_data(&[10, 255, 200, 0]).unwrap();
+        wr.finish().unwrap();
+        let g = dir.join("grey.png");
+        std::fs::write(&g, &buf).unwrap();
+        assert_eq!(read_png_rgb(&g).unwrap(), (2, 1, vec![10, 10, 10, 200, 200, 200]));
+
+        let err = encode_png(3, 3, &[0; 5]).unwrap_err().to_string();
+        println!("{err}");
+        assert!(err.contains("5 bytes") && err.contains("expected 27"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     /// A write that fails (here the rename, onto a folder) leaves no `.tmp`
     /// behind and the target as it was (issue 14, defect 8).

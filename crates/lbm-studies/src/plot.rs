@@ -24,10 +24,19 @@ pub fn register_fonts() {
 /// Writes an RGB8 buffer (`w * h * 3` bytes, rows top to bottom) as a PNG,
 /// to a temporary name first and then renamed, so no half file is left.
 pub fn save_png(path: &Path, w: u32, h: u32, rgb: Vec<u8>) -> Result<(), String> {
-    let img =
-        image::RgbImage::from_raw(w, h, rgb).ok_or_else(|| format!("{}: buffer size mismatch", path.display()))?;
+    if rgb.len() as u64 != 3 * w as u64 * h as u64 {
+        return Err(format!("{}: buffer size mismatch", path.display()));
+    }
+    let mut buf = Vec::new();
+    let mut enc = png::Encoder::new(&mut buf, w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
     let tmp = path.with_extension("png.tmp");
-    img.save_with_format(&tmp, image::ImageFormat::Png).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    let encode = |e: png::EncodingError| format!("{}: {e}", tmp.display());
+    let mut writer = enc.write_header().map_err(encode)?;
+    writer.write_image_data(&rgb).map_err(encode)?;
+    writer.finish().map_err(encode)?;
+    std::fs::write(&tmp, &buf).map_err(|e| format!("{}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
 }
 
