@@ -1,4 +1,4 @@
-//! The root package's integration tests: the conformance suite, refinement, stiff cases, bad input.
+//! The root package's integration tests: the conformance suite, validation, refinement, stiff cases, bad input.
 //!
 //! One test binary per package: every file here is a module of it, so the
 //! release build links the dependencies (wgpu among them) once instead of
@@ -26,3 +26,4 @@ mod stiff_cases;
 mod thread_count_determinism;
 mod two_way;
 mod two_way_physics;
+mod validation;

@@ -38,6 +38,8 @@ pub mod refine;
 pub mod render;
 pub mod smoke;
 pub mod solver;
+#[cfg(test)]
+mod test_rng;
 pub mod vorticity;
 
 /// The names most programs need.

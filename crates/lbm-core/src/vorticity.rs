@@ -153,6 +153,7 @@ pub fn confinement_force(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_rng::Rng;
 
     /// The multi-pass composition the fused [`confinement_force`] replaced:
     /// [`vorticity`], `|omega|`, [`magnitude_gradient`], then the force.
@@ -182,13 +183,8 @@ mod tests {
     /// periodic and closed axes and a grid of one cell in z.
     #[test]
     fn fused_force_equals_the_composed_passes() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let mut next = || rng.unit();
         for (dims, periodic) in [
             (Dims::new(13, 9, 7), [true, false, true]),
             (Dims::new(8, 11, 1), [false, true, false]),

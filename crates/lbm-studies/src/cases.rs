@@ -2,7 +2,7 @@
 //! solver against, in lattice units of the grid they run on: the decaying
 //! shear wave, the Taylor-Green vortex, the force-driven channel
 //! (Poiseuille) and circular Couette flow. `lbm accuracy` builds its reference cases from them
-//! (`accuracy::Setup`), and `crates/lbm-studies/tests/validation.rs` checks the single-grid
+//! (`accuracy::Setup`), and `tests/validation.rs` checks the single-grid
 //! solver on them.
 //!
 //! Positions are node coordinates of the grid (node `i` at `x = i`); `nu` is

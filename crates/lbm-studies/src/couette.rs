@@ -3,7 +3,7 @@
 //! periodic in z. It validates the spinning wall (the wall velocity
 //! `omega x r` taken at each link where it meets the wall) and curved walls
 //! on the CPU: the steady azimuthal velocity against [`Couette`]. Run by
-//! `crates/lbm-studies/tests/validation.rs` and the `couette` example, which writes the table
+//! `tests/validation.rs` and the `couette` example, which writes the table
 //! of docs/accuracy.md.
 
 use std::f64::consts::PI;

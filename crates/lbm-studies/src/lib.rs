@@ -8,7 +8,7 @@
 //!   over (tau, inlet velocity) per collision model and grid configuration;
 //!   writes `stability.md`, `stability.csv`, `img/stability.png`;
 //! - [`cases`]: the analytic solutions (shear wave, Taylor-Green,
-//!   Poiseuille) that the accuracy study and `crates/lbm-studies/tests/validation.rs` share;
+//!   Poiseuille) that the accuracy study and `tests/validation.rs` share;
 //! - [`couette`]: circular Couette flow between a spinning cylinder and a
 //!   fixed tube, against [`cases::Couette`];
 //! - [`schaefer_turek`]: Schaefer and Turek's 2D-1 cylinder benchmark on

@@ -18,17 +18,7 @@ use crate::lattice::{D3Q19, Lattice};
 use crate::real::Real;
 use crate::reference::{collide_cell, rescale_node};
 use crate::refine::{Rescale, rescale, shift_of};
-
-/// A seeded xorshift in `[-1, 1)`.
-struct Rng(u64);
-impl Rng {
-    fn sym(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        2.0 * (self.0 >> 11) as f64 / (1u64 << 53) as f64 - 1.0
-    }
-}
+use crate::test_rng::Rng;
 
 /// One random cell: rho in 1 +- 5 %, |u_a| <= 0.1, |F_a| <= 1e-3 (or 0),
 /// pre-collision populations f^eq + 2 % of w noise.

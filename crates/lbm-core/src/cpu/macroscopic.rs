@@ -89,6 +89,7 @@ mod tests {
     use crate::geometry::{Geometry, Obstacle, Shape};
     use crate::grid::{Boundaries, Dims, GridSpec};
     use crate::lattice::D3Q19;
+    use crate::test_rng::Rng;
 
     /// The blocked pass equals the per-cell loop it replaced, bit for bit,
     /// on random populations with a uniform force, a force field, solid
@@ -101,13 +102,8 @@ mod tests {
         let mut g = be.create_grid(&spec, &geom).unwrap();
         let n = spec.dims.cells();
         assert!(n % BLOCK != 0);
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let mut next = || rng.unit();
         let pops: Vec<R> = (0..19 * n).map(|k| R::from_f64(D3Q19::W[k / n] * (1.0 + 0.2 * (next() - 0.5)))).collect();
         be.upload_populations(&mut g, &pops).unwrap();
         let field: Vec<R> = (0..3 * n).map(|_| R::from_f64(1e-4 * (next() - 0.5))).collect();

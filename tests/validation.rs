@@ -3,24 +3,11 @@
 //! states its tolerance. The analytic solutions (Poiseuille, Taylor-Green,
 //! shear wave) are lbm-studies' `cases`, the ones `lbm accuracy` measures.
 
-//!
-//! Kept beside lbm-studies (its own test binary): the root package's test
-//! suite then does not wait for lbm-studies to build.
+use crate::common;
 
-use lbm_core::prelude::*;
+use common::rel_l2;
+use lbm::core::prelude::*;
 use lbm_studies::cases::{Poiseuille, ShearWave, TaylorGreen};
-
-/// Relative L2 distance of `a` from `b`.
-fn rel_l2(a: &[f64], b: &[f64]) -> f64 {
-    let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
-    let den: f64 = b.iter().map(|y| y * y).sum();
-    (num / den).sqrt()
-}
-
-/// Velocity component `a` of all cells as f64.
-fn component<R: Real>(m: &MacroFields<R>, a: usize) -> Vec<f64> {
-    m.u.iter().map(|v| v[a].to_f64()).collect()
-}
 
 fn sim<L: Lattice, R: Real>(spec: GridSpec, obstacles: Vec<Obstacle>) -> Simulation<CpuBackend<L, R>> {
     Simulation::new(CpuBackend::new(), spec, obstacles, RunParams::default()).unwrap()
@@ -105,7 +92,7 @@ fn poiseuille(h: usize, tau: f64) -> f64 {
     let mut last = vec![0.0; h];
     for _ in 0..400 {
         s.run(250).unwrap();
-        let u = component(&s.fields().unwrap(), 0);
+        let u = common::component(&s.fields().unwrap(), 0);
         let prof: Vec<f64> = (0..h).map(|y| u[y * 2]).collect();
         let change = prof.iter().zip(&last).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         last = prof;
@@ -266,7 +253,7 @@ fn lid_driven_cavity_re100_matches_ghia() {
     let mut prev = vec![0.0; n * n];
     for _ in 0..100 {
         s.run(1000).unwrap();
-        let u = component(&s.fields().unwrap(), 0);
+        let u = common::component(&s.fields().unwrap(), 0);
         let change = u.iter().zip(&prev).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         prev = u;
         if change < 1e-7 * ulid {
@@ -275,7 +262,7 @@ fn lid_driven_cavity_re100_matches_ghia() {
     }
     println!("cavity: tau {tau:.4}, {} steps", s.time());
     let m = s.fields().unwrap();
-    let (ux, uy) = (component(&m, 0), component(&m, 1));
+    let (ux, uy) = (common::component(&m, 0), common::component(&m, 1));
     // Node i sits at (i + 1/2)/n in cavity units (walls half a cell outside).
     let sample = |f: &[f64], x: f64, y: f64| {
         let (gx, gy) =
@@ -308,7 +295,7 @@ fn lid_driven_cavity_re100_matches_ghia() {
 /// 0.37 and 0.58 of a cell past the last solid node: one link on each side
 /// of half-way). Returns the relative L2 error of the steady profile against
 /// the parabola between the true walls.
-fn off_lattice_poiseuille(n: usize, walls: lbm_core::geometry::Walls) -> f64 {
+fn off_lattice_poiseuille(n: usize, walls: lbm::core::geometry::Walls) -> f64 {
     let tau = 0.8;
     let nu = GridSpec::viscosity_from_tau(tau);
     let (yb, yt) = (1.37, 1.37 + n as f64 + 0.21);
@@ -330,7 +317,7 @@ fn off_lattice_poiseuille(n: usize, walls: lbm_core::geometry::Walls) -> f64 {
     let mut last = vec![0.0; fluid.len()];
     for _ in 0..400 {
         s.run(250).unwrap();
-        let u = component(&s.fields().unwrap(), 0);
+        let u = common::component(&s.fields().unwrap(), 0);
         let prof: Vec<f64> = fluid.iter().map(|&y| u[y * 2]).collect();
         let change = prof.iter().zip(&last).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         last = prof;
@@ -344,7 +331,7 @@ fn off_lattice_poiseuille(n: usize, walls: lbm_core::geometry::Walls) -> f64 {
 
 #[test]
 fn interpolated_walls_converge_at_second_order_off_the_lattice() {
-    use lbm_core::geometry::Walls;
+    use lbm::core::geometry::Walls;
     let ns = [8, 16, 32];
     let err = |w| ns.map(|n| off_lattice_poiseuille(n, w));
     let (bfl, stair) = (err(Walls::Interpolated), err(Walls::Staircase));
@@ -368,7 +355,7 @@ fn interpolated_walls_converge_at_second_order_off_the_lattice() {
 
 #[test]
 fn circular_couette_flow_with_a_spinning_cylinder() {
-    use lbm_core::geometry::Walls;
+    use lbm::core::geometry::Walls;
     use lbm_studies::couette;
     // The bar: within 1 % of the analytic azimuthal velocity at 32
     // cells across the gap with interpolated walls (max over every fluid
@@ -390,7 +377,7 @@ fn circular_couette_flow_with_a_spinning_cylinder() {
 
 #[test]
 fn schaefer_turek_2d1_drag_at_ten_cells_across() {
-    use lbm_core::geometry::Walls;
+    use lbm::core::geometry::Walls;
     use lbm_studies::schaefer_turek::{CD_REF, CL_REF, U_MEAN, run};
     // Re 20 past a cylinder in a channel, 10 cells across it (the table in
     // docs/numerics.md has finer grids). The discretisation error at D = 10
