@@ -101,7 +101,7 @@ mod tests {
         let be = CpuBackend::<D3Q19, R>::new();
         let mut g = be.create_grid(&spec, &geom).unwrap();
         let n = spec.dims.cells();
-        assert!(n % BLOCK != 0);
+        assert!(!n.is_multiple_of(BLOCK));
         let mut rng = Rng(0x2545_f491_4f6c_dd1d);
         let mut next = || rng.unit();
         let pops: Vec<R> = (0..19 * n).map(|k| R::from_f64(D3Q19::W[k / n] * (1.0 + 0.2 * (next() - 0.5)))).collect();
