@@ -50,6 +50,21 @@ fn diff(nb: [Option<usize>; 2], here: usize, value: impl Fn(usize) -> f64) -> f6
     }
 }
 
+/// `curl u` at fluid cell `i` (coordinates `c`), in cells.
+#[inline(always)]
+fn curl_at(dims: Dims, u: &[[f32; 3]], solid: &[bool], periodic: [bool; 3], c: [usize; 3], i: usize) -> [f64; 3] {
+    let nb = neighbours(dims, solid, periodic, c, i);
+    let d = |a: usize, comp: usize| diff(nb[a], i, |j| u[j][comp] as f64);
+    [d(1, 2) - d(2, 1), d(2, 0) - d(0, 2), d(0, 1) - d(1, 0)]
+}
+
+/// `grad mag` at fluid cell `i` (coordinates `c`), in cells.
+#[inline(always)]
+fn gradient_at(dims: Dims, mag: &[f64], solid: &[bool], periodic: [bool; 3], c: [usize; 3], i: usize) -> [f64; 3] {
+    let nb = neighbours(dims, solid, periodic, c, i);
+    std::array::from_fn(|a| diff(nb[a], i, |j| mag[j]))
+}
+
 /// Vorticity `curl u` per cell in lattice units of the grid (zero in solids).
 pub fn vorticity(dims: Dims, u: &[[f32; 3]], solid: &[bool], periodic: [bool; 3]) -> Vec<[f64; 3]> {
     (0..dims.cells())
@@ -58,9 +73,7 @@ pub fn vorticity(dims: Dims, u: &[[f32; 3]], solid: &[bool], periodic: [bool; 3]
             if solid[i] {
                 return [0.0; 3];
             }
-            let nb = neighbours(dims, solid, periodic, dims.coords(i), i);
-            let d = |a: usize, comp: usize| diff(nb[a], i, |j| u[j][comp] as f64);
-            [d(1, 2) - d(2, 1), d(2, 0) - d(0, 2), d(0, 1) - d(1, 0)]
+            curl_at(dims, u, solid, periodic, dims.coords(i), i)
         })
         .collect()
 }
@@ -74,8 +87,7 @@ pub fn magnitude_gradient(dims: Dims, mag: &[f64], solid: &[bool], periodic: [bo
             if solid[i] {
                 return [0.0; 3];
             }
-            let nb = neighbours(dims, solid, periodic, dims.coords(i), i);
-            std::array::from_fn(|a| diff(nb[a], i, |j| mag[j]))
+            gradient_at(dims, mag, solid, periodic, dims.coords(i), i)
         })
         .collect()
 }
@@ -113,9 +125,7 @@ pub fn confinement_force(
             if solid[i] {
                 continue;
             }
-            let nb = neighbours(dims, solid, periodic, [x, y, z], i);
-            let d = |a: usize, comp: usize| diff(nb[a], i, |j| u[j][comp] as f64);
-            let v = [d(1, 2) - d(2, 1), d(2, 0) - d(0, 2), d(0, 1) - d(1, 0)];
+            let v = curl_at(dims, u, solid, periodic, [x, y, z], i);
             wr[x] = v;
             mr[x] = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         }
@@ -132,8 +142,7 @@ pub fn confinement_force(
                 if solid[i] {
                     continue;
                 }
-                let nb = neighbours(dims, solid, periodic, [x, y, z], i);
-                let g: [f64; 3] = std::array::from_fn(|a| diff(nb[a], i, |j| mag[j]));
+                let g = gradient_at(dims, mag, solid, periodic, [x, y, z], i);
                 let gl = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
                 if gl < FLAT_GRADIENT {
                     continue;
