@@ -215,6 +215,19 @@ fn print_plan(s: &Scene) {
     }
     let stages: Vec<&str> = s.stages().iter().map(|x| x.name()).collect();
     eprintln!("  stages: {}", stages.join(", "));
+    if let Some(a) = &s.animation {
+        let (w, h) = (a.frame.camera.width, a.frame.camera.height);
+        let file = match a.format {
+            lbm_scene::AnimationFormat::Gif => lbm_scene::AnimationPlan::GIF.to_string(),
+            lbm_scene::AnimationFormat::PngSeq => "anim_NNNNNN.png".to_string(),
+        };
+        eprintln!(
+            "  animation: {} frames of {w}x{h} (every {} steps) to {file}, {} fps",
+            a.frames(s.steps),
+            a.frame.every,
+            a.fps
+        );
+    }
     let items = lbm_scene::budget::estimate(s);
     let total: u128 = items.iter().map(|i| i.bytes).sum();
     let limit = lbm_scene::budget::available().map_or("no limit known".to_string(), |(b, src)| {

@@ -323,6 +323,11 @@ fn complete_files(dir: &Path) {
         if name.ends_with(".png") {
             lbm_scene::output::read_png_rgb(&e.path()).unwrap_or_else(|err| panic!("{name} does not decode: {err}"));
         }
+        if name.ends_with(".gif") {
+            let f =
+                lbm_scene::output::read_gif(&e.path()).unwrap_or_else(|err| panic!("{name} does not decode: {err}"));
+            assert!(!f.is_empty(), "{name} holds no frame");
+        }
         if name.ends_with(".csv") {
             let text = std::fs::read_to_string(e.path()).unwrap();
             let mut lines = text.lines();
@@ -342,7 +347,11 @@ fn complete_files(dir: &Path) {
 fn sigterm_keeps_complete_outputs() {
     let d = tmp("sigterm");
     let out = d.join("out");
-    let text = scene(&[("steps = 20", "steps = 100000"), ("every = 10, width", "every = 50, width")]);
+    let text = scene(&[
+        ("steps = 20", "steps = 100000"),
+        ("every = 10, width", "every = 50, width"),
+        ("forces = { every = 5 }", "forces = { every = 5 }\nanimation = { every = 25, width = 40, height = 24 }"),
+    ]);
     let f = d.join("scene.toml");
     std::fs::write(&f, text).unwrap();
     let mut child = lbm().arg("run").arg(&f).args(["--out", out.to_str().unwrap()]).spawn().unwrap();
@@ -362,6 +371,9 @@ fn sigterm_keeps_complete_outputs() {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("lbm-run.json")).unwrap()).unwrap();
     assert_eq!(m["state"], "interrupted");
+    let gif = lbm_scene::output::read_gif(&out.join("animation.gif")).expect("the animation is complete");
+    println!("animation.gif after SIGTERM: {} frames", gif.len());
+    assert!(gif.len() >= 2, "frames at steps 25 and 50 at least");
 }
 
 /// A shorter rerun into the same folder left the older frames beside the
@@ -419,7 +431,7 @@ fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
     v
 }
 
-/// A run with frames, forces and VTK output stopped by `signal` once its
+/// A run with frames, an animated GIF, forces and VTK output stopped by `signal` once its
 /// frame at step `after` exists and resumed with `lbm resume` from its last
 /// checkpoint (every `every` steps) writes the same files, byte for byte,
 /// as the run that never stopped, on `backend`.
@@ -427,7 +439,10 @@ fn resume_reproduces(backend: &str, signal: &str, after: u64, every: u64) {
     let d = tmp(&format!("resume-{backend}-{signal}-{after}"));
     let text = scene(&[
         ("steps = 20", "steps = 40"),
-        ("forces = { every = 5 }", "forces = { every = 5 }\nvtk = { every = 15 }"),
+        (
+            "forces = { every = 5 }",
+            "forces = { every = 5 }\nvtk = { every = 15 }\nanimation = { every = 5, width = 40, height = 24 }",
+        ),
     ]);
     std::fs::write(d.join("scene.toml"), &text).unwrap();
     let straight = d.join("straight");

@@ -148,6 +148,30 @@ pub fn estimate(scene: &Scene) -> Vec<Item> {
         let (w, h) = (png.camera.width as u128, png.camera.height as u128);
         items.push(Item { key: "output.png.width/height".into(), what: "frame and its PNG".into(), bytes: w * h * 7 });
     }
+    if let Some(a) = &scene.animation {
+        let (w, h) = (a.frame.camera.width as u128, a.frame.camera.height as u128);
+        if scene.png.is_none() {
+            let cells = render_cells(coarse.dims, render_spacing(coarse.dims, max_ratio));
+            items.push(Item {
+                key: "output.animation".into(),
+                what: format!("render volume and light volume (spacing 1/{max_ratio} or the cap)"),
+                bytes: cells * 8,
+            });
+        }
+        // A frame's RGB and RGBA copies and its indices while quantised.
+        let mut frame = w * h * 8;
+        if a.format == crate::AnimationFormat::Gif {
+            // The GIF in memory and its copy while written: LZW's codes are
+            // at most 12 bits per 8-bit index (1.5 bytes per pixel), plus a
+            // 768-byte palette per frame.
+            frame += 2 * a.frames(scene.steps) as u128 * (w * h * 3 / 2 + 800);
+        }
+        items.push(Item {
+            key: "output.animation".into(),
+            what: format!("{:?} animation frames", a.format),
+            bytes: frame,
+        });
+    }
     items.sort_by_key(|i| std::cmp::Reverse(i.bytes));
     items
 }

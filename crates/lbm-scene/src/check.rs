@@ -14,7 +14,8 @@ use lbm_core::smoke::SmokeSource;
 use std::path::PathBuf;
 
 use crate::{
-    MAX_VORTICITY, ObstacleDef, PngPlan, Problem, Scene, SceneError, SceneFile, budget, format_vec, problem, reason_of,
+    AnimationFormat, AnimationPlan, MAX_VORTICITY, ObstacleDef, PngDef, PngPlan, Problem, Scene, SceneError, SceneFile,
+    budget, format_vec, problem, reason_of,
 };
 
 impl SceneFile {
@@ -370,12 +371,13 @@ impl SceneFile {
             }
         };
         let domain_center = [(size[0] as f64 - 1.0) / 2.0, (size[1] as f64 - 1.0) / 2.0, (size[2] as f64 - 1.0) / 2.0];
-        let png = out.png.as_ref().map(|g| {
-            every_ok(&mut p, "output.png.every", g.every);
+        // One frame plan for PNG frames and for the animation: `g` gives the
+        // camera, light and extinction, `w x h` the size; problems with the
+        // size are named under `size_key`.
+        let frame_plan = |p: &mut Vec<Problem>, g: &PngDef, every: u64, (w, h): (usize, usize), size_key: &str| {
             let cam = g.camera.clone().unwrap_or_default();
-            let (w, h) = (g.width.unwrap_or(512), g.height.unwrap_or(512));
             if w == 0 || h == 0 || w > 8192 || h > 8192 {
-                p.push(problem("output.png.width/height", format!("{w}x{h}"), "must be 1..=8192"));
+                p.push(problem(size_key, format!("{w}x{h}"), "must be 1..=8192"));
             }
             let fov = cam.fov.unwrap_or(40.0);
             if !(fov > 1.0 && fov < 170.0) {
@@ -421,7 +423,38 @@ impl SceneFile {
                 }
                 params.extinction = e;
             }
-            PngPlan { every: g.every.max(1), camera, light, params }
+            PngPlan { every: every.max(1), camera, light, params }
+        };
+        let png = out.png.as_ref().map(|g| {
+            every_ok(&mut p, "output.png.every", g.every);
+            frame_plan(&mut p, g, g.every, (g.width.unwrap_or(512), g.height.unwrap_or(512)), "output.png.width/height")
+        });
+        let animation = out.animation.as_ref().map(|a| {
+            every_ok(&mut p, "output.animation.every", a.every);
+            let fps = a.fps.unwrap_or(15);
+            if !(1..=50).contains(&fps) {
+                p.push(problem(
+                    "output.animation.fps",
+                    fps,
+                    "must be 1..=50 (a GIF stores whole centiseconds, and players slow delays under 2 to 10)",
+                ));
+            }
+            let base = out.png.as_ref().map_or((320, 320), |g| (g.width.unwrap_or(512), g.height.unwrap_or(512)));
+            let size = (a.width.unwrap_or(base.0), a.height.unwrap_or(base.1));
+            // The camera, light and extinction of [output.png] were checked
+            // (and named) above: only the size's problems count here.
+            let mut own = Vec::new();
+            let defaults =
+                PngDef { every: a.every, width: None, height: None, extinction: None, camera: None, light: None };
+            let frame = frame_plan(
+                &mut own,
+                out.png.as_ref().unwrap_or(&defaults),
+                a.every,
+                size,
+                "output.animation.width/height",
+            );
+            p.extend(own.into_iter().filter(|q| q.key == "output.animation.width/height"));
+            AnimationPlan { format: a.format.unwrap_or(AnimationFormat::Gif), fps: fps.clamp(1, 50), frame }
         });
         if let Some(v) = out.vtk.as_ref() {
             every_ok(&mut p, "output.vtk.every", v.every);
@@ -467,6 +500,7 @@ impl SceneFile {
             inlet_ramp,
             out_dir: out.dir.clone().unwrap_or_else(|| PathBuf::from("out")),
             png,
+            animation,
             vtk_every: out.vtk.map(|v| v.every),
             forces_every: out.forces.map(|v| v.every),
             probes,

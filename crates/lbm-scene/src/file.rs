@@ -672,6 +672,9 @@ pub struct OutputDef {
     pub dir: Option<PathBuf>,
     /// PNG frames.
     pub png: Option<PngDef>,
+    /// An animation (GIF or numbered PNGs), rendered with `[output.png]`'s
+    /// camera, light and extinction when that table is there.
+    pub animation: Option<AnimationDef>,
     /// VTK ImageData snapshots of the coarse grid.
     pub vtk: Option<EveryDef>,
     /// Obstacle force CSV.
@@ -704,6 +707,34 @@ pub struct PngDef {
     pub camera: Option<CameraDef>,
     /// Light (default from above-left).
     pub light: Option<LightDef>,
+}
+
+/// `[output.animation]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnimationDef {
+    /// A frame every this many steps (and after the last step).
+    pub every: u64,
+    /// `"gif"` (default: one looping `animation.gif`) or `"png-seq"`
+    /// (`anim_000020.png`, ...).
+    pub format: Option<AnimationFormat>,
+    /// Frames per second of playback (default 15; a GIF stores whole
+    /// centiseconds, 1..=50).
+    pub fps: Option<u32>,
+    /// Width in pixels (default `[output.png]`'s, else 320).
+    pub width: Option<usize>,
+    /// Height in pixels (default `[output.png]`'s, else 320).
+    pub height: Option<usize>,
+}
+
+/// How an animation is stored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AnimationFormat {
+    /// One looping animated GIF, `animation.gif`.
+    Gif,
+    /// Numbered PNG frames, `anim_NNNNNN.png`.
+    PngSeq,
 }
 
 /// `[output.png.camera]`.

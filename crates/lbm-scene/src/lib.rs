@@ -132,6 +132,27 @@ pub struct PngPlan {
     pub params: RenderParams,
 }
 
+/// Animation output, resolved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AnimationPlan {
+    /// GIF or numbered PNGs.
+    pub format: AnimationFormat,
+    /// Playback frames per second.
+    pub fps: u32,
+    /// The frames: interval, camera (at the animation's size), light, optics.
+    pub frame: PngPlan,
+}
+
+impl AnimationPlan {
+    /// File name of the GIF.
+    pub const GIF: &'static str = "animation.gif";
+    /// Frames it will hold in a run of `steps` steps: one every `every`
+    /// steps and one after the last step if that is not on the interval.
+    pub fn frames(&self, steps: u64) -> u64 {
+        steps / self.frame.every + u64::from(!steps.is_multiple_of(self.frame.every))
+    }
+}
+
 /// A checked scene: everything in lattice units, ready to build a [`Pipeline`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scene {
@@ -163,6 +184,8 @@ pub struct Scene {
     pub out_dir: PathBuf,
     /// PNG frames.
     pub png: Option<PngPlan>,
+    /// Animation.
+    pub animation: Option<AnimationPlan>,
     /// VTK ImageData snapshots every this many steps.
     pub vtk_every: Option<u64>,
     /// Obstacle force CSV every this many steps.
@@ -220,6 +243,9 @@ impl Scene {
         }
         if self.png.is_some() {
             s.push(Stage::Render);
+        }
+        if self.animation.is_some() {
+            s.push(Stage::Animation);
         }
         if self.forces_every.is_some() {
             s.push(Stage::Forces);

@@ -14,13 +14,20 @@ pub const MANIFEST: &str = "lbm-run.json";
 pub const CHECKPOINT: &str = "checkpoint.lbmck";
 
 /// Whether `name` is one a run writes: frames, CSV tables, VTK files and
-/// series, the failure report, the manifest, or a temporary of one of them.
+/// series, the animation, the failure report, the manifest, or a temporary of one of them.
 pub fn is_run_output(name: &str) -> bool {
     let name = name.strip_suffix(".tmp").unwrap_or(name);
-    (name.starts_with("frame_") && name.ends_with(".png"))
+    ((name.starts_with("frame_") || name.starts_with("anim_")) && name.ends_with(".png"))
         || matches!(
             name,
-            "forces.csv" | "probes.csv" | "unstable.json" | "coarse.pvd" | "grids.pvd" | MANIFEST | CHECKPOINT
+            "forces.csv"
+                | "probes.csv"
+                | "animation.gif"
+                | "unstable.json"
+                | "coarse.pvd"
+                | "grids.pvd"
+                | MANIFEST
+                | CHECKPOINT
         )
         || name.ends_with(".vti")
 }

@@ -83,6 +83,138 @@ pub fn read_png_rgb(path: &Path) -> std::io::Result<(u32, u32, Vec<u8>)> {
     Ok((info.width, info.height, rgb))
 }
 
+/// An animated GIF (looping), kept whole in memory and rewritten
+/// atomically after every frame: the file on disk is always a complete
+/// GIF of the frames so far, so a run that stops early (Ctrl-C, an
+/// instability, a crash) keeps a playable animation of what it reached.
+///
+/// Each frame gets its own 256-colour palette from the NeuQuant quantiser
+/// (the `gif` crate's, through `color_quant`, at speed 10); a frame with at
+/// most 256 colours is stored exactly. GIF delays are whole centiseconds, so
+/// `fps` plays as `100 / round(100 / fps)` frames per second.
+pub struct GifAnimation {
+    path: PathBuf,
+    enc: gif::Encoder<Vec<u8>>,
+    width: u16,
+    height: u16,
+    delay_cs: u16,
+    frames: u64,
+}
+
+/// NeuQuant's sampling factor: 1 (best, slowest) to 30; 10 is the
+/// quantiser's own suggested compromise.
+const GIF_QUANT_SPEED: i32 = 10;
+
+impl GifAnimation {
+    /// An empty animation of `width x height` frames at `fps` (1..=100)
+    /// that will be written to `path`. Writes nothing yet.
+    pub fn new(path: PathBuf, width: usize, height: usize, fps: u32) -> std::io::Result<Self> {
+        let dim = |v: usize, what: &str| {
+            u16::try_from(v)
+                .ok()
+                .filter(|&v| v > 0)
+                .ok_or_else(|| std::io::Error::other(format!("GIF {what} {v}: must be 1..=65535")))
+        };
+        let (w, h) = (dim(width, "width")?, dim(height, "height")?);
+        if !(1..=100).contains(&fps) {
+            return Err(std::io::Error::other(format!("GIF at {fps} frames per second: must be 1..=100")));
+        }
+        let enc = Self::header(w, h)?;
+        let delay_cs = (100.0 / fps as f64).round() as u16;
+        Ok(Self { path, enc, width: w, height: h, delay_cs, frames: 0 })
+    }
+
+    /// An encoder that has written the header, screen descriptor and loop
+    /// extension (and nothing else) into its buffer.
+    fn header(w: u16, h: u16) -> std::io::Result<gif::Encoder<Vec<u8>>> {
+        let mut enc = gif::Encoder::new(Vec::new(), w, h, &[]).map_err(std::io::Error::other)?;
+        enc.set_repeat(gif::Repeat::Infinite).map_err(std::io::Error::other)?;
+        Ok(enc)
+    }
+
+    /// Appends a frame and rewrites the file.
+    pub fn push(&mut self, img: &Image) -> std::io::Result<()> {
+        if (img.width, img.height) != (self.width as usize, self.height as usize) {
+            return Err(std::io::Error::other(format!(
+                "a {}x{} frame in a {}x{} GIF",
+                img.width, img.height, self.width, self.height
+            )));
+        }
+        let mut frame = gif::Frame::from_rgb_speed(self.width, self.height, &img.rgb, GIF_QUANT_SPEED);
+        frame.delay = self.delay_cs;
+        self.enc.write_frame(&frame).map_err(std::io::Error::other)?;
+        self.frames += 1;
+        self.write()
+    }
+
+    /// The file with the trailer appended, written atomically.
+    fn write(&self) -> std::io::Result<()> {
+        let mut bytes = Vec::with_capacity(self.enc.get_ref().len() + 1);
+        bytes.extend_from_slice(self.enc.get_ref());
+        bytes.push(0x3B);
+        write_atomic(&self.path, &bytes)
+    }
+
+    /// Frames so far.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+    /// The encoded frames so far, header first, without the trailer (what
+    /// a checkpoint keeps).
+    pub fn bytes(&self) -> &[u8] {
+        self.enc.get_ref()
+    }
+    /// The file it is written to.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+    /// Delay between frames, centiseconds.
+    pub fn delay_cs(&self) -> u16 {
+        self.delay_cs
+    }
+
+    /// Continues an animation from [`GifAnimation::bytes`] and its frame
+    /// count (a checkpoint's restore) and rewrites the file. Refuses bytes
+    /// that do not start with this animation's own header (another size).
+    pub fn resume(&mut self, bytes: Vec<u8>, frames: u64) -> std::io::Result<()> {
+        let fresh = Self::header(self.width, self.height)?;
+        if !bytes.starts_with(fresh.get_ref()) {
+            return Err(std::io::Error::other(format!(
+                "the saved animation is not a {}x{} looping GIF",
+                self.width, self.height
+            )));
+        }
+        *self.enc.get_mut() = bytes;
+        self.frames = frames;
+        self.write()
+    }
+}
+
+/// One decoded GIF frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GifFrame {
+    /// Its pixels as RGB8 (the frame's own rectangle).
+    pub image: Image,
+    /// Its delay, centiseconds.
+    pub delay_cs: u16,
+}
+
+/// Reads every frame of a GIF (a check that the file is complete: a
+/// truncated one fails).
+pub fn read_gif(path: &Path) -> std::io::Result<Vec<GifFrame>> {
+    let err = |e: gif::DecodingError| std::io::Error::other(format!("{}: {e}", path.display()));
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::RGBA);
+    let mut d = opts.read_info(std::io::BufReader::new(std::fs::File::open(path)?)).map_err(err)?;
+    let mut out = Vec::new();
+    while let Some(f) = d.read_next_frame().map_err(err)? {
+        let rgb = f.buffer.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        let image = Image { width: f.width as usize, height: f.height as usize, rgb };
+        out.push(GifFrame { image, delay_cs: f.delay });
+    }
+    Ok(out)
+}
+
 /// A CSV table kept in memory and rewritten whole (atomically) on flush.
 #[derive(Clone, Debug)]
 pub struct CsvTable {
@@ -216,6 +348,83 @@ mod tests {
         let err = encode_png(3, 3, &[0; 5]).unwrap_err().to_string();
         println!("{err}");
         assert!(err.contains("5 bytes") && err.contains("expected 27"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn decode_gif(path: &Path) -> Vec<(Vec<u8>, u16)> {
+        read_gif(path).unwrap().into_iter().map(|f| (f.image.rgb, f.delay_cs)).collect()
+    }
+
+    /// A GIF holds every frame pushed, with the delay from the frame rate;
+    /// frames of at most 256 colours come back exactly, a smooth gradient
+    /// (4096 colours) within a stated bound; after each push the file on
+    /// disk is a complete GIF; and an animation resumed from its bytes
+    /// writes the same file as one never interrupted.
+    #[test]
+    fn gif_animation_round_trip_and_resume() {
+        let dir = std::env::temp_dir().join(format!("lbm-gif-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (w, h) = (64usize, 48usize);
+        // Frame 0 and 1: four colours in quadrants, moved by one pixel.
+        let quads = |shift: usize| {
+            let mut rgb = Vec::with_capacity(3 * w * h);
+            for y in 0..h {
+                for x in 0..w {
+                    let c = [[250, 10, 10], [10, 250, 10], [10, 10, 250], [200, 200, 30]]
+                        [((x + shift) * 2 / w).min(1) + 2 * (y * 2 / h)];
+                    rgb.extend_from_slice(&c);
+                }
+            }
+            Image { width: w, height: h, rgb }
+        };
+        // Frame 2: red along x, green along y (64 x 48 distinct colours).
+        let grad = Image {
+            width: w,
+            height: h,
+            rgb: (0..w * h).flat_map(|i| [(i % w * 4) as u8, (i / w * 5) as u8, 128]).collect(),
+        };
+        let frames = [quads(0), quads(1), grad];
+
+        let full = dir.join("full.gif");
+        let mut a = GifAnimation::new(full.clone(), w, h, 15).unwrap();
+        assert_eq!(a.delay_cs(), 7, "15 fps: round(100 / 15) centiseconds");
+        let mut after_two = Vec::new();
+        for (k, f) in frames.iter().enumerate() {
+            a.push(f).unwrap();
+            let got = decode_gif(&full);
+            assert_eq!(got.len(), k + 1, "the file after {} pushes is a complete GIF of them", k + 1);
+            if k == 1 {
+                after_two = a.bytes().to_vec();
+            }
+        }
+        assert_eq!(a.frames(), 3);
+        let got = decode_gif(&full);
+        assert!(got.iter().all(|(_, d)| *d == 7));
+        assert_eq!(got[0].0, frames[0].rgb, "four colours are stored exactly");
+        assert_eq!(got[1].0, frames[1].rgb);
+        // 256 palette entries over the 2-D gradient's 256 x 240 levels of
+        // red and green: an even 16 x 16 lattice of entries would leave at
+        // most 8 levels per channel, so 8 bounds the mean channel error.
+        let err: f64 = got[2].0.iter().zip(&frames[2].rgb).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>()
+            / frames[2].rgb.len() as f64;
+        println!("gradient frame: mean channel error {err:.2} levels (bound 8)");
+        assert!(err <= 8.0, "mean channel error {err}");
+
+        let resumed = dir.join("resumed.gif");
+        let mut b = GifAnimation::new(resumed.clone(), w, h, 15).unwrap();
+        b.resume(after_two, 2).unwrap();
+        assert_eq!(decode_gif(&resumed).len(), 2, "resume rewrites the file at once");
+        b.push(&frames[2]).unwrap();
+        assert_eq!(std::fs::read(&resumed).unwrap(), std::fs::read(&full).unwrap());
+
+        let mut c = GifAnimation::new(dir.join("other.gif"), w + 1, h, 15).unwrap();
+        let e = c.resume(a.bytes().to_vec(), 3).unwrap_err().to_string();
+        println!("refused as expected: {e}");
+        assert!(e.contains("65x48"), "{e}");
+        let e = c.push(&frames[0]).unwrap_err().to_string();
+        assert!(e.contains("64x48 frame in a 65x48"), "{e}");
+        assert!(GifAnimation::new(dir.join("x.gif"), 0, h, 15).is_err());
+        assert!(GifAnimation::new(dir.join("x.gif"), w, h, 0).is_err());
         let _ = std::fs::remove_dir_all(&dir);
     }
 

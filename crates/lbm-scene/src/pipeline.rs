@@ -20,9 +20,10 @@ use lbm_core::refine::{PatchId, Refined};
 use lbm_core::smoke::ScalarGrid;
 use lbm_core::solver::{RunParams, Simulation};
 
-use crate::Scene;
 use crate::fields::{Renderer, SmokeStage};
-use crate::output::{CsvTable, write_png};
+use crate::output::{CsvTable, GifAnimation, write_png};
+use crate::{AnimationFormat, AnimationPlan, PngPlan, Scene};
+use lbm_core::render::Image;
 use vtk::VtkSeries;
 
 /// The scene's stages on backend `B`. Stages the scene does not use hold
@@ -36,6 +37,8 @@ pub struct Pipeline<B: FieldBackend<Lattice = D3Q19, Real = f32>> {
     smoke_order: Vec<usize>,
     smoke: Option<SmokeStage<B>>,
     renderer: Option<Renderer<B>>,
+    /// The GIF being written (`None` for numbered PNGs or no animation).
+    gif: Option<GifAnimation>,
     forces: Option<CsvTable>,
     probes: Option<CsvTable>,
     vtk: Option<VtkSeries>,
@@ -44,6 +47,8 @@ pub struct Pipeline<B: FieldBackend<Lattice = D3Q19, Real = f32>> {
     max_mach: f64,
     cell_updates: u128,
     last_frame: Option<u64>,
+    /// Step of the last animation frame.
+    last_anim: Option<u64>,
     /// Step of the last forces, probes and VTK output, so the final
     /// outputs do not repeat a row written at the same step.
     last_rows: [Option<u64>; 3],
@@ -77,11 +82,19 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             true => None,
             false => Some(SmokeStage::new(sim.backend(), &scene)?),
         };
-        let renderer = match scene.png {
-            Some(_) => Some(Renderer::new(sim.backend())?),
-            None => None,
+        let renderer = match scene.png.is_some() || scene.animation.is_some() {
+            true => Some(Renderer::new(sim.backend())?),
+            false => None,
         };
         let dir = &scene.out_dir;
+        let gif = match &scene.animation {
+            Some(a) if a.format == AnimationFormat::Gif => {
+                let (w, h) = (a.frame.camera.width, a.frame.camera.height);
+                let path = dir.join(AnimationPlan::GIF);
+                Some(GifAnimation::new(path.clone(), w, h, a.fps).map_err(|e| Self::io(&path, "the animation", e))?)
+            }
+            _ => None,
+        };
         let forces = scene.forces_every.map(|_| CsvTable::new(dir.join("forces.csv"), "step,obstacle,grid,fx,fy,fz"));
         let probes =
             scene.probes.as_ref().map(|_| CsvTable::new(dir.join("probes.csv"), "step,probe,x,y,z,rho,ux,uy,uz"));
@@ -97,6 +110,7 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             smoke_order,
             smoke,
             renderer,
+            gif,
             forces,
             probes,
             vtk,
@@ -105,6 +119,7 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             max_mach: 0.0,
             cell_updates: 0,
             last_frame: None,
+            last_anim: None,
             last_rows: [None; 3],
             render_bytes: 0,
             files: vec![],
@@ -301,6 +316,12 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         {
             self.frame()?;
         }
+        if let Some(a) = &self.scene.animation
+            && (now.is_multiple_of(a.frame.every) || last)
+            && self.last_anim != Some(now)
+        {
+            self.animation_frame()?;
+        }
         let t = Instant::now();
         let n_obs = self.scene.obstacles.len();
         if self.forces.is_some() && due(self.scene.forces_every, 0) {
@@ -355,25 +376,31 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         Ok(self.sim.obstacle_forces()?.into_iter().map(|f| ("composite".to_string(), f)).collect())
     }
 
-    fn frame(&mut self) -> Result<()> {
-        let png = self.scene.png.clone().expect("png stage");
-        let t0 = Instant::now();
+    /// The smoke and obstacles now, rendered as `plan` says.
+    fn render_image(&mut self, plan: &PngPlan) -> Result<Image> {
         let now = self.sim.time();
         let ratio = self
             .patch_ids
             .iter()
-            .enumerate()
-            .filter(|(_, id)| self.sim.is_active(**id))
-            .map(|(_, id)| self.sim.total_ratio(*id))
+            .filter(|id| self.sim.is_active(**id))
+            .map(|id| self.sim.total_ratio(*id))
             .max()
             .unwrap_or(1);
         let shapes: Vec<Shape> = self.scene.obstacles.iter().map(|o| o.shape_at(now as f64)).collect();
-        let renderer = self.renderer.as_mut().expect("png stage");
+        let renderer = self.renderer.as_mut().expect("a render stage");
         // The finest active spacing, capped so the volume stays within the budget.
         let spacing = crate::budget::render_spacing(self.scene.coarse.dims, ratio);
         let (img, bytes) =
-            renderer.frame(self.sim.backend(), self.smoke.as_ref(), &self.scene, spacing, &shapes, &png)?;
+            renderer.frame(self.sim.backend(), self.smoke.as_ref(), &self.scene, spacing, &shapes, plan)?;
         self.render_bytes = bytes as u128;
+        Ok(img)
+    }
+
+    fn frame(&mut self) -> Result<()> {
+        let png = self.scene.png.clone().expect("png stage");
+        let t0 = Instant::now();
+        let now = self.sim.time();
+        let img = self.render_image(&png)?;
         let path = self.scene.out_dir.join(format!("frame_{now:06}.png"));
         write_png(&path, &img).map_err(|e| Self::io(&path, "a frame", e))?;
         self.files.push(path);
@@ -381,6 +408,33 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         self.times.frames += 1;
         self.last_frame = Some(now);
         self.sample_mach()?;
+        Ok(())
+    }
+
+    /// One animation frame: appended to the GIF (rewritten whole, so the
+    /// file is complete after every frame) or written as `anim_NNNNNN.png`.
+    fn animation_frame(&mut self) -> Result<()> {
+        let plan = self.scene.animation.clone().expect("animation stage");
+        let t0 = Instant::now();
+        let now = self.sim.time();
+        let img = self.render_image(&plan.frame)?;
+        let path = match self.gif.as_mut() {
+            Some(gif) => {
+                gif.push(&img).map_err(|e| Self::io(gif.path(), "the animation", e))?;
+                gif.path().to_path_buf()
+            }
+            None => {
+                let path = self.scene.out_dir.join(format!("anim_{now:06}.png"));
+                write_png(&path, &img).map_err(|e| Self::io(&path, "an animation frame", e))?;
+                path
+            }
+        };
+        if !self.files.contains(&path) {
+            self.files.push(path);
+        }
+        self.times.animation += t0.elapsed();
+        self.times.animation_frames += 1;
+        self.last_anim = Some(now);
         Ok(())
     }
 
@@ -417,6 +471,10 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         if stages.contains(&Stage::Render) {
             let f = self.times.frames.max(1) as f64;
             stage_ms.push(("render_per_frame", self.times.render.as_secs_f64() * 1e3 / f));
+        }
+        if stages.contains(&Stage::Animation) {
+            let f = self.times.animation_frames.max(1) as f64;
+            stage_ms.push(("animation_per_frame", self.times.animation.as_secs_f64() * 1e3 / f));
         }
         if self.counters0.is_some() {
             stage_ms.push(("device", per(self.times.device)));

@@ -468,3 +468,80 @@ fn a_failed_output_write_names_the_file() {
     assert!(!dir.join("forces.csv.tmp").exists(), "the temporary is removed");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `[output.animation]`: its size defaults to `[output.png]`'s and its
+/// camera follows that table's; bad values are named by key; a run writes
+/// one GIF holding a frame per interval plus the last step (or numbered
+/// PNGs), and the GIF's frames are the PNG sequence's within the bound of
+/// a 256-colour palette.
+#[test]
+fn an_animation_is_written_as_gif_or_png_sequence() {
+    let png = "[output]\npng = { every = 100, width = 48, height = 40, camera = { fov = 30.0 } }\n";
+    let s = Scene::from_toml(&format!("{BASE}{png}animation = {{ every = 2 }}\n")).unwrap();
+    let a = s.animation.as_ref().expect("an animation plan");
+    assert_eq!((a.frame.camera.width, a.frame.camera.height, a.fps), (48, 40, 15));
+    assert_eq!(a.frame.camera.fov_deg, 30.0, "the png table's camera");
+    assert_eq!(a.format, lbm_scene::AnimationFormat::Gif);
+    assert_eq!(a.frames(6), 3);
+    assert_eq!(a.frames(7), 4, "one more after a last step off the interval");
+    assert!(s.stages().contains(&Stage::Animation) && s.stages().contains(&Stage::Render));
+    let s = Scene::from_toml(&format!("{BASE}[output]\nanimation = {{ every = 2 }}\n")).unwrap();
+    let a = s.animation.as_ref().unwrap();
+    assert_eq!((a.frame.camera.width, a.frame.camera.height), (320, 320), "no png table: 320 x 320");
+    assert!(!s.stages().contains(&Stage::Render));
+
+    expect_one("[output]\nanimation = { every = 0 }\n", "output.animation.every", "0");
+    expect_one("[output]\nanimation = { every = 2, fps = 60 }\n", "output.animation.fps", "60");
+    expect_one("[output]\nanimation = { every = 2, fps = 0 }\n", "output.animation.fps", "0");
+    expect_one("[output]\nanimation = { every = 2, width = 0 }\n", "output.animation.width/height", "0x320");
+    let p = problems(&format!("{BASE}[output]\nanimation = {{ every = 2, format = \"mp4\" }}\n"));
+    println!("{p:?}");
+    assert!(p.len() == 1 && p[0].contains("mp4") && p[0].contains("png-seq"), "{p:?}");
+
+    let run = |format: &str| {
+        let dir = std::env::temp_dir().join(format!("lbm-scene-anim-{format}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let text = format!(
+            "{}[smoke]\nsources = [{{ shape = \"box\", min = [0.0, 4.0, 4.0], max = [1.0, 8.0, 8.0] }}]\n\
+             [output]\nanimation = {{ every = 3, format = \"{format}\", width = 40, height = 30, fps = 20 }}\n",
+            BASE.replace("steps = 6", "steps = 7")
+        );
+        let mut s = Scene::from_toml(&text).unwrap();
+        s.out_dir = dir.clone();
+        s.prepare_output().unwrap();
+        let mut p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), s).unwrap();
+        for _ in 0..7 {
+            p.step().unwrap();
+        }
+        let sum = p.finish(false).unwrap();
+        assert!(sum.stage_ms.iter().any(|(k, _)| *k == "animation_per_frame"), "{:?}", sum.stage_ms);
+        let mut names: Vec<String> =
+            std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        names.sort();
+        println!("{format}: {names:?}");
+        assert!(!names.iter().any(|n| n.ends_with(".tmp") || n.starts_with("frame_")), "{names:?}");
+        (dir, names, sum.files)
+    };
+    let (gdir, gnames, gfiles) = run("gif");
+    assert_eq!(gnames, vec!["animation.gif"]);
+    assert_eq!(gfiles, vec![gdir.join("animation.gif")], "listed once for the manifest");
+    let gif = lbm_scene::output::read_gif(&gdir.join("animation.gif")).unwrap();
+    let (sdir, snames, _) = run("png-seq");
+    let seq = ["anim_000003.png", "anim_000006.png", "anim_000007.png"];
+    assert_eq!(snames, seq);
+    assert_eq!(gif.len(), 3, "steps 3, 6 and the last, 7");
+    for (f, name) in gif.iter().zip(seq) {
+        assert_eq!((f.image.width, f.image.height, f.delay_cs), (40, 30, 5), "20 fps: 5 cs");
+        let (w, h, rgb) = lbm_scene::output::read_png_rgb(&sdir.join(name)).unwrap();
+        assert_eq!((w, h), (40, 30));
+        // The same run on the CPU renders the same image; the GIF differs by
+        // its palette: 256 entries leave at most 8 levels per channel on an
+        // even lattice over two channels' range (see the output unit test).
+        let err =
+            rgb.iter().zip(&f.image.rgb).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>() / rgb.len() as f64;
+        println!("{name}: GIF frame vs PNG, mean channel error {err:.3} levels (bound 8)");
+        assert!(err <= 8.0, "{name}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&gdir);
+    let _ = std::fs::remove_dir_all(&sdir);
+}

@@ -48,6 +48,16 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             w.str(t.as_ref().map_or("", |t| t.text()));
         }
         extra.push(("pipeline".to_string(), w.bytes));
+        if self.scene.animation.is_some() {
+            // Its own section, so checkpoints of scenes without one read as before.
+            let mut w = Writer::default();
+            opt(&mut w, self.last_anim);
+            w.u64(self.times.animation_frames);
+            let gif = self.gif.as_ref().map_or(&[][..], |g| g.bytes());
+            w.pod(gif);
+            w.u64(self.gif.as_ref().map_or(0, |g| g.frames()));
+            extra.push(("animation".to_string(), w.bytes));
+        }
         if let Some(sm) = &self.smoke {
             let mut w = Writer::default();
             w.pod(&sm.coarse(b)?.data);
@@ -114,6 +124,18 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
             let text = r.str()?;
             if let Some(t) = t.as_mut() {
                 t.set_text(text);
+            }
+        }
+        if self.scene.animation.is_some() {
+            let d = section("animation").ok_or_else(|| bad("no animation section".into()))?;
+            let mut r = Reader::new(d);
+            self.last_anim = opt(&mut r)?;
+            self.times.animation_frames = r.u64()?;
+            let bytes = r.pod::<u8>()?;
+            let frames = r.u64()?;
+            if let Some(g) = self.gif.as_mut() {
+                g.resume(bytes, frames)
+                    .map_err(|e| LbmError::Output { path: g.path().display().to_string(), reason: e.to_string() })?;
             }
         }
         if let Some(sm) = self.smoke.as_mut() {

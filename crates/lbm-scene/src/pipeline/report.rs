@@ -21,6 +21,8 @@ pub enum Stage {
     Smoke,
     /// Volume rendering to PNG.
     Render,
+    /// Volume rendering to an animation (GIF or numbered PNGs).
+    Animation,
     /// Obstacle force CSV.
     Forces,
     /// Point probe CSV.
@@ -39,6 +41,7 @@ impl Stage {
             Stage::Vorticity => "vorticity confinement",
             Stage::Smoke => "smoke",
             Stage::Render => "render",
+            Stage::Animation => "animation",
             Stage::Forces => "forces csv",
             Stage::Probes => "probes csv",
             Stage::Vtk => "vtk",
@@ -65,6 +68,11 @@ pub struct StageTimes {
     pub output: Duration,
     /// Frames rendered.
     pub frames: u64,
+    /// Animation frames: resample, light volume, rays, quantisation,
+    /// encoding and the file's rewrite.
+    pub animation: Duration,
+    /// Animation frames written.
+    pub animation_frames: u64,
 }
 
 /// What a run did, for the console and `--json`.
