@@ -298,7 +298,13 @@ fn render_rays(
         return;
     }
     let c = trace(view.eye.xyz, camera_ray(f32(i % w), f32(i / w)));
-    // (c.clamp(0, 1) * 255).round(): half away from zero, as Rust's round.
-    let b = vec3<u32>(floor(clamp(c, vec3<f32>(0.0), vec3<f32>(1.0)) * 255.0 + 0.5));
+    // As lbm_core::render::encode_channel: exposure, clamp, the sRGB curve
+    // (IEC 61966-2-1) unless linear, then round half away from zero.
+    let v = clamp(c * view.obstacle_color.w, vec3<f32>(0.0), vec3<f32>(1.0));
+    var e = v;
+    if (view.image.w == ENCODING_SRGB) {
+        e = select(1.055 * pow(v, vec3<f32>(1.0 / 2.4)) - 0.055, 12.92 * v, v <= vec3<f32>(0.0031308));
+    }
+    let b = vec3<u32>(floor(e * 255.0 + 0.5));
     pixels[i] = b.x | (b.y << 8u) | (b.z << 16u);
 }

@@ -212,7 +212,7 @@ mod confinement {
 mod rendering {
     use lbm_core::geometry::Shape;
     use lbm_core::grid::Dims;
-    use lbm_core::render::{Camera, Light, RenderParams, light_volume, render, trace};
+    use lbm_core::render::{Camera, Light, RenderParams, encode_channel, light_volume, render, trace};
     use lbm_core::smoke::ScalarGrid;
 
     fn volume(n: usize, value: f32) -> ScalarGrid {
@@ -231,7 +231,7 @@ mod rendering {
     fn empty_volume_renders_the_background() {
         let p = RenderParams::default();
         let img = render(&volume(12, 0.0), &[], &camera(12, 64), &Light::default(), &p);
-        let bg = p.background.map(|c| (c * 255.0).round() as u8);
+        let bg = p.background.map(|c| encode_channel(c, p.exposure, p.encoding));
         let off = (0..64 * 64).filter(|&i| img.pixel(i % 64, i / 64) != bg).count();
         println!("pixels differing from the background: {off}");
         assert_eq!(off, 0);
@@ -278,7 +278,7 @@ mod rendering {
         let sphere = Shape::Sphere { center: [c, c, c], radius: r };
         let p = RenderParams::default();
         let img = render(&volume(n, 0.0), &[sphere], &cam, &Light::default(), &p);
-        let bg = p.background.map(|v| (v * 255.0).round() as u8);
+        let bg = p.background.map(|v| encode_channel(v, p.exposure, p.encoding));
         // Angular radius of the sphere from the eye, in pixels.
         let dist = 3.0 * n as f64;
         let ang = (r / dist).asin();

@@ -29,17 +29,22 @@ struct RenderUniform {
     right: vec4<f32>,
     // Camera up axis (orthogonal to forward and right).
     up: vec4<f32>,
-    // Image width, height, number of obstacles; w unused.
+    // Image width, height, number of obstacles; w: output encoding
+    // (ENCODING_SRGB or ENCODING_LINEAR).
     image: vec4<u32>,
     // Extinction, albedo, ambient, ray step in voxels.
     optics: vec4<f32>,
     // Smoke colour; w: transmittance below which a ray stops.
     smoke_color: vec4<f32>,
-    // Obstacle colour; w unused.
+    // Obstacle colour; w: exposure (factor on the linear colour).
     obstacle_color: vec4<f32>,
     // Background colour; w unused.
     background: vec4<f32>,
 }
+
+// lbm_core::render::Encoding, as `image.w`.
+const ENCODING_SRGB: u32 = 0u;
+const ENCODING_LINEAR: u32 = 1u;
 
 @group(1) @binding(0) var<uniform> view: RenderUniform;
 @group(1) @binding(1) var<storage, read> density: array<f32>;

@@ -103,21 +103,61 @@ impl Default for Light {
     }
 }
 
-/// Optical and colour parameters, with documented defaults.
+/// How a pixel's linear colour becomes its 8-bit value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Encoding {
+    /// The sRGB transfer curve (IEC 61966-2-1), what a PNG or GIF viewer
+    /// assumes: light is added and attenuated in linear units, then encoded,
+    /// so half the light shows as half the brightness. The default.
+    Srgb,
+    /// The linear value written as it is (the renderer before it encoded;
+    /// dark tones crushed on a display).
+    Linear,
+}
+
+/// The sRGB transfer curve: linear light in [0, 1] to its encoded value.
+pub fn linear_to_srgb(c: f64) -> f64 {
+    if c <= 0.003_130_8 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 }
+}
+
+/// The inverse of [`linear_to_srgb`]: an sRGB colour value (as a colour
+/// picker gives it) to linear light.
+pub fn srgb_to_linear(c: f64) -> f64 {
+    if c <= 0.040_45 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
+}
+
+/// A pixel channel's 8-bit value: linear `c` times `exposure`, clamped to
+/// [0, 1], encoded, then rounded (half away from zero).
+pub fn encode_channel(c: f64, exposure: f64, encoding: Encoding) -> u8 {
+    let v = (c * exposure).clamp(0.0, 1.0);
+    let e = match encoding {
+        Encoding::Srgb => linear_to_srgb(v),
+        Encoding::Linear => v,
+    };
+    (e * 255.0).round() as u8
+}
+
+/// Optical and colour parameters, with documented defaults. Colours are
+/// linear RGB in [0, 1]; the defaults are named by their sRGB values.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderParams {
     /// Extinction per unit density per domain unit of path (default 0.25).
     pub extinction: f64,
     /// Fraction of extinguished light scattered towards the eye (default 0.9).
     pub albedo: f64,
-    /// Light reaching every point regardless of shadows (default 0.15).
+    /// Light reaching every point regardless of shadows, linear (default
+    /// 0.05, encoded 0.25: shadows stay dark but not black).
     pub ambient: f64,
-    /// Smoke colour, linear RGB in [0, 1] (default near white).
+    /// Smoke colour (default near white, sRGB 0.95, 0.95, 0.92).
     pub smoke_color: [f64; 3],
-    /// Obstacle colour (default a muted red).
+    /// Obstacle colour (default a muted red, sRGB 0.75, 0.25, 0.2).
     pub obstacle_color: [f64; 3],
-    /// Background colour (default dark blue-grey).
+    /// Background colour (default dark blue-grey, sRGB 0.08, 0.09, 0.12).
     pub background: [f64; 3],
+    /// Factor on the linear colour before it is encoded (default 1).
+    pub exposure: f64,
+    /// Output encoding (default sRGB).
+    pub encoding: Encoding,
     /// Ray step in voxels of the density volume (default 0.5).
     pub step: f64,
     /// Stop a ray once its transmittance falls below this (default 0.005).
@@ -129,10 +169,12 @@ impl Default for RenderParams {
         Self {
             extinction: 0.25,
             albedo: 0.9,
-            ambient: 0.15,
-            smoke_color: [0.95, 0.95, 0.92],
-            obstacle_color: [0.75, 0.25, 0.2],
-            background: [0.08, 0.09, 0.12],
+            ambient: 0.05,
+            smoke_color: [0.95, 0.95, 0.92].map(srgb_to_linear),
+            obstacle_color: [0.75, 0.25, 0.2].map(srgb_to_linear),
+            background: [0.08, 0.09, 0.12].map(srgb_to_linear),
+            exposure: 1.0,
+            encoding: Encoding::Srgb,
             step: 0.5,
             min_transmittance: 0.005,
         }
@@ -325,7 +367,7 @@ pub fn render_with_light(
         for x in 0..w {
             let s = trace(density, light_vol, obstacles, light, p, cam.eye, cam.ray(x as f64, y as f64));
             for c in 0..3 {
-                row[3 * x + c] = (s.color[c].clamp(0.0, 1.0) * 255.0).round() as u8;
+                row[3 * x + c] = encode_channel(s.color[c], p.exposure, p.encoding);
             }
         }
     });
@@ -335,6 +377,30 @@ pub fn render_with_light(
 #[cfg(test)]
 mod framing_tests {
     use super::*;
+
+    /// The sRGB curve against its defining values: continuous at the
+    /// breakpoint (both pieces give 0.0404 there, to 1e-6), 18 % grey encodes
+    /// to 0.4614 (the standard's middle grey, 118/255), the ends are fixed,
+    /// and the inverse undoes it to 1e-12; exposure scales before the clamp.
+    #[test]
+    fn srgb_encoding_matches_the_standard() {
+        let lo = 12.92 * 0.003_130_8;
+        let hi = 1.055 * 0.003_130_8f64.powf(1.0 / 2.4) - 0.055;
+        println!("breakpoint: linear piece {lo:.7}, power piece {hi:.7}");
+        assert!((lo - hi).abs() < 1e-6);
+        assert!((linear_to_srgb(0.18) - 0.4614).abs() < 1e-4, "{}", linear_to_srgb(0.18));
+        // 1.055 - 0.055 is one ulp under 1 in f64.
+        assert!(linear_to_srgb(0.0) == 0.0 && (linear_to_srgb(1.0) - 1.0).abs() < 1e-15);
+        for k in 0..=100 {
+            let c = k as f64 / 100.0;
+            assert!((srgb_to_linear(linear_to_srgb(c)) - c).abs() < 1e-12, "{c}");
+        }
+        assert_eq!(encode_channel(0.18, 1.0, Encoding::Srgb), 118);
+        assert_eq!(encode_channel(0.18, 1.0, Encoding::Linear), 46);
+        assert_eq!(encode_channel(0.09, 2.0, Encoding::Srgb), 118);
+        assert_eq!(encode_channel(0.9, 2.0, Encoding::Srgb), 255);
+        assert_eq!(encode_channel(-0.1, 1.0, Encoding::Srgb), 0);
+    }
 
     #[test]
     fn framing_puts_every_corner_inside_and_one_on_the_margin() {

@@ -22,7 +22,7 @@ use bytemuck::{Pod, Zeroable};
 use lbm_core::error::{LbmError, Result};
 use lbm_core::geometry::Shape;
 use lbm_core::grid::Dims;
-use lbm_core::render::{Camera, Image, Light, RenderParams, cross, dot, normalize, sub};
+use lbm_core::render::{Camera, Encoding, Image, Light, RenderParams, cross, dot, normalize, sub};
 use lbm_core::smoke::ScalarGrid;
 
 use crate::backend::GpuBackend;
@@ -162,13 +162,13 @@ pub struct RenderUniform {
     pub right: [f32; 4],
     /// Up axis.
     pub up: [f32; 4],
-    /// Width, height, number of obstacles, unused.
+    /// Width, height, number of obstacles, output encoding (0 sRGB, 1 linear).
     pub image: [u32; 4],
     /// Extinction, albedo, ambient, ray step in voxels.
     pub optics: [f32; 4],
     /// Smoke colour; `[3]`: minimum transmittance.
     pub smoke_color: [f32; 4],
-    /// Obstacle colour.
+    /// Obstacle colour; `[3]`: exposure.
     pub obstacle_color: [f32; 4],
     /// Background colour.
     pub background: [f32; 4],
@@ -363,6 +363,10 @@ impl GpuRenderer {
         let t = (cam.fov_deg.to_radians() / 2.0).tan();
         let aspect = cam.width as f64 / cam.height as f64;
         let [ax, u, v] = march.axes;
+        let encoding = match p.encoding {
+            Encoding::Srgb => 0,
+            Encoding::Linear => 1,
+        };
         RenderUniform {
             size: [d[0] as u32, d[1] as u32, d[2] as u32, wrap],
             place: v4(vol.origin, vol.spacing),
@@ -373,10 +377,10 @@ impl GpuRenderer {
             forward: v4(fwd, aspect),
             right: v4(right, 0.0),
             up: v4(up, 0.0),
-            image: [cam.width as u32, cam.height as u32, n_obstacles as u32, 0],
+            image: [cam.width as u32, cam.height as u32, n_obstacles as u32, encoding],
             optics: [p.extinction as f32, p.albedo as f32, p.ambient as f32, p.step as f32],
             smoke_color: v4(p.smoke_color, p.min_transmittance),
-            obstacle_color: v4(p.obstacle_color, 0.0),
+            obstacle_color: v4(p.obstacle_color, p.exposure),
             background: v4(p.background, 0.0),
         }
     }

@@ -214,6 +214,21 @@ fn render_matches_the_cpu_within_one_percent() {
             (0..cpu.height).flat_map(|y| (0..cpu.width).map(move |x| (x, y))).map(|(x, y)| cpu.pixel(x, y)).collect();
         assert!(distinct.len() > 500, "{name}: only {} distinct colours", distinct.len());
     }
+    // The encoding and exposure reach the shader: linear output at twice
+    // the exposure agrees as well, and differs from the default frame.
+    let cam = scene_camera([20.0, 18.0, 75.0], [20.0, 12.0, 14.0]);
+    let q = RenderParams { encoding: lbm_core::render::Encoding::Linear, exposure: 2.0, ..p };
+    let cpu = render(&density, &obstacles, &cam, &light, &q);
+    let gpu = r.render_grid(b, &density, &obstacles, &cam, &light, &q).unwrap();
+    let mean = gpu.mean_abs_diff(&cpu);
+    let other = cpu.mean_abs_diff(&render(&density, &obstacles, &cam, &light, &p));
+    println!(
+        "linear, exposure 2: mean |GPU - CPU| = {:.3e} % of 255; {:.2} % from the sRGB frame",
+        100.0 * mean,
+        100.0 * other
+    );
+    assert!(mean < 0.01, "linear, exposure 2: mean pixel difference {:.3} % >= 1 %", 100.0 * mean);
+    assert!(other > 0.01, "the encoding and exposure change the frame: {:.3} %", 100.0 * other);
 }
 
 /// Coarse grid of the smoke tests: periodic in x (wrapped stencils), walls elsewhere.

@@ -423,6 +423,18 @@ impl SceneFile {
                 }
                 params.extinction = e;
             }
+            if let Some(e) = g.exposure {
+                if !(e > 0.0 && e.is_finite()) {
+                    p.push(problem("output.png.exposure", e, "must be positive and finite"));
+                }
+                params.exposure = e;
+            }
+            if let Some(e) = g.encoding {
+                params.encoding = match e {
+                    crate::EncodingDef::Srgb => lbm_core::render::Encoding::Srgb,
+                    crate::EncodingDef::Linear => lbm_core::render::Encoding::Linear,
+                };
+            }
             PngPlan { every: every.max(1), camera, light, params }
         };
         let png = out.png.as_ref().map(|g| {
@@ -444,8 +456,7 @@ impl SceneFile {
             // The camera, light and extinction of [output.png] were checked
             // (and named) above: only the size's problems count here.
             let mut own = Vec::new();
-            let defaults =
-                PngDef { every: a.every, width: None, height: None, extinction: None, camera: None, light: None };
+            let defaults = PngDef { every: a.every, ..PngDef::default() };
             let frame = frame_plan(
                 &mut own,
                 out.png.as_ref().unwrap_or(&defaults),

@@ -692,7 +692,7 @@ pub struct EveryDef {
 }
 
 /// `[output.png]`.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PngDef {
     /// A frame every this many steps.
@@ -703,6 +703,10 @@ pub struct PngDef {
     pub height: Option<usize>,
     /// Extinction per unit density and length (default 0.25).
     pub extinction: Option<f64>,
+    /// Factor on the linear colour before encoding (default 1).
+    pub exposure: Option<f64>,
+    /// `"srgb"` (default: gamma-correct, as viewers expect) or `"linear"`.
+    pub encoding: Option<EncodingDef>,
     /// Camera (default: above and in front of the domain centre).
     pub camera: Option<CameraDef>,
     /// Light (default from above-left).
@@ -725,6 +729,16 @@ pub struct AnimationDef {
     pub width: Option<usize>,
     /// Height in pixels (default `[output.png]`'s, else 320).
     pub height: Option<usize>,
+}
+
+/// `output.png.encoding`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EncodingDef {
+    /// The sRGB transfer curve.
+    Srgb,
+    /// Linear values as they are.
+    Linear,
 }
 
 /// How an animation is stored.

@@ -545,3 +545,24 @@ fn an_animation_is_written_as_gif_or_png_sequence() {
     let _ = std::fs::remove_dir_all(&gdir);
     let _ = std::fs::remove_dir_all(&sdir);
 }
+
+/// `output.png.exposure` and `encoding` reach the render parameters (sRGB
+/// by default); a non-positive exposure and an unknown encoding are named.
+#[test]
+fn exposure_and_encoding_keys() {
+    use lbm_core::render::Encoding;
+    let s = Scene::from_toml(&format!("{BASE}[output]\npng = {{ every = 2 }}\n")).unwrap();
+    let p = s.png.unwrap().params;
+    assert_eq!((p.exposure, p.encoding), (1.0, Encoding::Srgb));
+    let s = Scene::from_toml(&format!(
+        "{BASE}[output]\npng = {{ every = 2, exposure = 1.5, encoding = \"linear\" }}\nanimation = {{ every = 2 }}\n"
+    ))
+    .unwrap();
+    let p = s.png.unwrap().params;
+    assert_eq!((p.exposure, p.encoding), (1.5, Encoding::Linear));
+    assert_eq!(s.animation.unwrap().frame.params, p, "the animation renders as the png table says");
+    expect_one("[output]\npng = { every = 2, exposure = 0.0 }\n", "output.png.exposure", "0");
+    let p = problems(&format!("{BASE}[output]\npng = {{ every = 2, encoding = \"gamma\" }}\n"));
+    println!("{p:?}");
+    assert!(p.len() == 1 && p[0].contains("gamma") && p[0].contains("srgb"), "{p:?}");
+}
