@@ -104,6 +104,12 @@ impl ScalarGrid {
     /// Monotone tricubic value at `p`: [`mono_cubic`] along x on 16 rows,
     /// along y on 4, along z once. Each pass stays within the range of its
     /// inputs, so the result lies within the range of the 64 nodes used.
+    ///
+    /// Where the 64 nodes hold one value (bit for bit), that value is the
+    /// result without the 21 cubics: [`mono_cubic`] of four equal values is
+    /// that value exactly (zero slopes, `f1 + t * 0`, clamped to `[f1, f1]`),
+    /// so this is the same number, not an approximation. Most of a smoke
+    /// scene is empty, and there it saves most of the work.
     pub fn sample_cubic(&self, p: [f64; 3]) -> f64 {
         let l = self.local(p);
         let f = l.map(f64::floor);
@@ -115,13 +121,26 @@ impl ScalarGrid {
                 ix[a][k] = if n[a] == 1 { 0 } else { self.index(a, f[a] as i64 - 1 + k as i64) };
             }
         }
+        let mut v = [[[0f32; 4]; 4]; 4];
+        for kz in 0..4 {
+            for ky in 0..4 {
+                let row = self.dims.idx(0, ix[1][ky], ix[2][kz]);
+                v[kz][ky] = ix[0].map(|i| self.data[row + i]);
+            }
+        }
+        let v0 = v[0][0][0];
+        if v0.is_finite()
+            && t.iter().all(|x| x.is_finite())
+            && v.as_flattened().as_flattened().iter().all(|x| x.to_bits() == v0.to_bits())
+        {
+            // `+ 0.0` as the cubics' `f1 + t * 0` does: -0.0 comes out as +0.0.
+            return v0 as f64 + 0.0;
+        }
         let mut zs = [0.0; 4];
         for (kz, z) in zs.iter_mut().enumerate() {
             let mut ys = [0.0; 4];
             for (ky, y) in ys.iter_mut().enumerate() {
-                let row = self.dims.idx(0, ix[1][ky], ix[2][kz]);
-                let xs = ix[0].map(|i| self.data[row + i] as f64);
-                *y = mono_cubic(xs, t[0]);
+                *y = mono_cubic(v[kz][ky].map(f64::from), t[0]);
             }
             *z = mono_cubic(ys, t[1]);
         }
@@ -381,5 +400,56 @@ mod nan_tests {
         assert!(mono_cubic([0.0, 1.0, 2.0, 3.0], f64::NAN).is_nan());
         // Finite data is untouched by the guard.
         assert_eq!(mono_cubic([0.0, 1.0, 2.0, 3.0], 0.5), 1.5);
+    }
+
+    /// The constant-stencil shortcut of `sample_cubic` returns the same bits
+    /// as the 21 cubics: checked against the plain evaluation on a field of
+    /// constant blocks (0, -0, 1, 0.25), random values, an infinite and a
+    /// NaN node, at points inside blocks, across their edges, and NaN.
+    #[test]
+    fn constant_stencils_give_the_cubics_bits() {
+        fn plain(g: &ScalarGrid, p: [f64; 3]) -> f64 {
+            let l = g.local(p);
+            let f = l.map(f64::floor);
+            let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
+            let at = |a: usize, k: usize| g.index(a, f[a] as i64 - 1 + k as i64);
+            let mut zs = [0.0; 4];
+            for (kz, z) in zs.iter_mut().enumerate() {
+                let mut ys = [0.0; 4];
+                for (ky, y) in ys.iter_mut().enumerate() {
+                    let xs = std::array::from_fn(|kx| g.data[g.dims.idx(at(0, kx), at(1, ky), at(2, kz))] as f64);
+                    *y = mono_cubic(xs, t[0]);
+                }
+                *z = mono_cubic(ys, t[1]);
+            }
+            mono_cubic(zs, t[2])
+        }
+        let mut rng = crate::test_rng::Rng(7);
+        let d = Dims::new(24, 20, 18);
+        let mut g = ScalarGrid::new(d, [0.5, -1.0, 2.0], 0.5, [true, false, false]);
+        for c in 0..d.cells() {
+            let [x, y, z] = d.coords(c);
+            g.data[c] = match (x / 6 + y / 5 + z / 6) % 5 {
+                0 => 0.0,
+                1 => -0.0,
+                2 => 1.0,
+                3 => 0.25,
+                _ => rng.unit() as f32,
+            };
+        }
+        g.data[d.idx(20, 3, 3)] = f32::INFINITY;
+        g.data[d.idx(3, 16, 14)] = f32::NAN;
+        let (mut same, mut n) = (0, 0);
+        for _ in 0..20_000 {
+            let p: [f64; 3] = std::array::from_fn(|a| g.origin[a] + (rng.unit() * 1.2 - 0.1) * g.spacing * 20.0);
+            let (a, b) = (g.sample_cubic(p), plain(&g, p));
+            assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{p:?}: {a} vs {b}");
+            n += 1;
+            let l = g.local(p).map(f64::floor);
+            same += usize::from(l[0] >= 0.0 && l[1] >= 0.0 && a == 0.0);
+        }
+        assert!(g.sample_cubic([f64::NAN, 3.0, 4.0]).is_nan() && plain(&g, [f64::NAN, 3.0, 4.0]).is_nan());
+        println!("{n} points agree bit for bit ({same} of them zero)");
+        assert!(same > 100, "the shortcut was taken: {same} zero samples");
     }
 }
