@@ -2,6 +2,7 @@
 //! `lbm accuracy` and `lbm stability` are the lbm-studies crate's.
 #![warn(missing_docs)]
 
+mod detail;
 #[cfg(feature = "gpu")]
 mod device_bench;
 
@@ -70,6 +71,9 @@ enum Cmd {
     Accuracy(accuracy::Args),
     /// Stability map over (tau, inlet velocity) for each collision model and refinement ratio.
     Stability(stability::Args),
+    /// What a patch adds to a picture: a refined scene against the same
+    /// scene without patches and uniformly finer, detail inside the patch's box.
+    Detail(detail::Args),
     /// One markdown table of the wgpu backend on this adapter: copy bandwidth,
     /// uniform MLUPS, the Fig. 5 scene, CPU vs GPU (benches/device.sh runs it).
     #[cfg(feature = "gpu")]
@@ -151,6 +155,7 @@ fn command(cli: Cli) -> ExitCode {
         },
         Cmd::Accuracy(a) => accuracy::run(a),
         Cmd::Stability(a) => stability::run(a),
+        Cmd::Detail(a) => detail::run(a),
         #[cfg(feature = "gpu")]
         Cmd::BenchDevice(a) => device_bench::run(a),
     }

@@ -224,3 +224,72 @@ png = {{ every = 15, width = 160, height = 128 }}
         assert!(lit * 50 > (w * h) as usize);
     }
 }
+
+/// `lbm detail` runs a refined scene, its uniform coarse and its uniform
+/// fine twin, prints the table and writes the three frames side by side;
+/// the uniform fine run's ratios to itself are 1.00. A patch not active at
+/// the step, a fractional scale, and a "coarse" scene with a patch are
+/// refused with exit 2, naming the problem.
+#[test]
+fn detail_compares_refined_coarse_and_fine() {
+    let d = tmp("detail");
+    let base = |size: &str, center: &str, radius: &str, source: &str, cam: &str, ext: &str| {
+        format!(
+            "steps = 4\nbackend = \"cpu\"\n[domain]\nsize = {size}\n[fluid]\nviscosity = 0.05\n\
+             [boundaries]\nx_min = {{ type = \"inlet\", velocity = [0.04, 0.0, 0.0] }}\nx_max = {{ type = \"pressure_outlet\" }}\n\
+             [[obstacles]]\nshape = \"sphere\"\ncenter = {center}\nradius = {radius}\n\
+             [smoke]\nsources = [{{ shape = \"sphere\", center = {source}, radius = {radius} }}]\n\
+             [output]\npng = {{ every = 100, width = 48, height = 32{ext}, camera = {{ eye = {cam}, target = [8.0, 5.5, 5.5] }} }}\n"
+        )
+    };
+    let cam_c = "[8.0, 5.5, 40.0]";
+    // The smoke source reaches into the patch's box (x from 5): there is smoke to measure at once.
+    let coarse = base("[16, 12, 12]", "[8.0, 5.5, 5.5]", "2.0", "[4.0, 5.5, 5.5]", cam_c, "");
+    let patch = "[[patches]]\ndims = [13, 13, 13]\norigin = [5.0, 2.5, 2.5]\n";
+    let refined = format!("{coarse}{patch}");
+    // Every point p at 2 p + 0.5; extinction halved (default 0.25).
+    let fine = base(
+        "[32, 24, 24]",
+        "[16.5, 11.5, 11.5]",
+        "4.0",
+        "[8.5, 11.5, 11.5]",
+        "[16.5, 11.5, 80.5]",
+        ", extinction = 0.125",
+    )
+    .replace("target = [8.0, 5.5, 5.5]", "target = [16.5, 11.5, 11.5]")
+    .replace("viscosity = 0.05", "viscosity = 0.1");
+    for (n, t) in [("r.toml", &refined), ("c.toml", &coarse), ("f.toml", &fine)] {
+        std::fs::write(d.join(n), t).unwrap();
+    }
+    let img = d.join("side.png");
+    let args = |steps: &str, scale: &str, c: &str| {
+        let mut v: Vec<String> = ["detail", "--refined", "r.toml", "--coarse", c, "--fine", "f.toml", "--steps", steps]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        v.extend(["--fine-scale".into(), scale.into(), "--image".into(), img.display().to_string()]);
+        v
+    };
+    let o = lbm().current_dir(&d).args(args("3", "2", "c.toml")).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    println!("{out}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success());
+    let fine_row = out.lines().find(|l| l.starts_with("| uniform fine | 6 |")).expect("the fine run, 6 steps");
+    let cells: Vec<&str> = fine_row.split('|').map(str::trim).collect();
+    assert_eq!((cells[6], cells[8]), ("1.00", "1.00"), "{fine_row}");
+    assert!(out.contains("| refined | 3 |") && out.contains("| uniform coarse | 3 |"));
+    let (w, h, _) = lbm_scene::output::read_png_rgb(&img).unwrap();
+    assert_eq!((w, h), (3 * 48 + 8, 32), "three frames and two 4-pixel gaps");
+
+    let refused = |a: Vec<String>, needle: &str| {
+        let o = lbm().current_dir(&d).args(a).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        println!("{err}");
+        assert_eq!(o.status.code(), Some(2));
+        assert!(err.contains(needle), "{err}");
+    };
+    refused(args("3", "1.5", "c.toml"), "--fine-scale = 1.5");
+    refused(args("3", "2", "r.toml"), "without patches");
+    std::fs::write(d.join("r.toml"), format!("{coarse}{patch}start = 10\n")).unwrap();
+    refused(args("3", "2", "c.toml"), "patch 0 is not active at step 3");
+}

@@ -58,6 +58,11 @@ impl<B: FieldBackend> SmokeStage<B> {
         backend.smoke_sync_patches(&mut self.smoke, specs)
     }
 
+    /// The blended density resampled at `spacing`, where the backend keeps it.
+    pub(crate) fn resample(&self, backend: &B, spacing: f64) -> Result<B::Volume> {
+        backend.smoke_resample(&self.smoke, spacing)
+    }
+
     /// Sets the coarse (`None`) or a slot's fine density exactly.
     pub(crate) fn set(&mut self, backend: &B, slot: Option<usize>, data: &[f32]) -> Result<()> {
         backend.smoke_set(&mut self.smoke, slot, data)

@@ -19,6 +19,7 @@
 #![warn(missing_docs)]
 
 mod check;
+pub mod detail;
 mod fields;
 mod file;
 pub mod mesh;

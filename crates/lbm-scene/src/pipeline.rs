@@ -396,6 +396,24 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         Ok(img)
     }
 
+    /// The frame `plan` (e.g. the scene's `png`) would show now, rendered
+    /// without writing a file.
+    pub fn render_now(&mut self, plan: &PngPlan) -> Result<Image> {
+        if self.renderer.is_none() {
+            self.renderer = Some(Renderer::new(self.sim.backend())?);
+        }
+        self.render_image(plan)
+    }
+
+    /// The blended smoke density resampled over the domain at `spacing`
+    /// (as the renderer sees it), read back to the host; `None` without smoke.
+    pub fn smoke_volume(&self, spacing: f64) -> Result<Option<ScalarGrid>>
+    where
+        B: FieldBackend<Volume = ScalarGrid>,
+    {
+        self.smoke.as_ref().map(|s| s.resample(self.sim.backend(), spacing)).transpose()
+    }
+
     fn frame(&mut self) -> Result<()> {
         let png = self.scene.png.clone().expect("png stage");
         let t0 = Instant::now();
