@@ -49,6 +49,40 @@ pub fn mono_cubic(f: [f64; 4], t: f64) -> f64 {
     v.clamp(lo, hi)
 }
 
+/// [`mono_cubic`] on four interpolation problems at once, lane `l` on
+/// `f[0][l] .. f[3][l]`, with selects instead of branches so the lanes
+/// become one vector. The same operations in the same order as
+/// [`mono_cubic`], so each lane's result has its bits (unit test
+/// `mono_cubic_lanes_has_the_scalar_bits`).
+#[inline(always)]
+fn mono_cubic_lanes(f: [[f64; 4]; 4], t: f64) -> [f64; 4] {
+    let mut out = [0.0; 4];
+    for l in 0..4 {
+        let (f0, f1, f2, f3) = (f[0][l], f[1][l], f[2][l], f[3][l]);
+        let delta = f2 - f1;
+        let limit = |d: f64| {
+            let cap = 3.0 * delta;
+            let capped = if d.abs() > cap.abs() { cap } else { d };
+            if d * delta <= 0.0 { 0.0 } else { capped }
+        };
+        let d1 = limit(0.5 * (f2 - f0));
+        let d2 = limit(0.5 * (f3 - f1));
+        let a3 = d1 + d2 - 2.0 * delta;
+        let a2 = 3.0 * delta - 2.0 * d1 - d2;
+        let v = f1 + t * (d1 + t * (a2 + t * a3));
+        let (lo, hi) = if f1 <= f2 { (f1, f2) } else { (f2, f1) };
+        let c = if v < lo {
+            lo
+        } else if v > hi {
+            hi
+        } else {
+            v
+        };
+        out[l] = if lo.is_nan() || hi.is_nan() || v.is_nan() { f64::NAN } else { c };
+    }
+    out
+}
+
 /// A scalar field on a regular grid: node `(i, j, k)` sits at
 /// `origin + spacing * (i, j, k)` in domain units; x fastest.
 #[derive(Clone, Debug, PartialEq)]
@@ -98,7 +132,20 @@ impl ScalarGrid {
     #[inline]
     fn index(&self, a: usize, i: i64) -> usize {
         let n = self.dims.arr()[a] as i64;
-        if self.periodic[a] { i.rem_euclid(n) as usize } else { i.clamp(0, n - 1) as usize }
+        if !self.periodic[a] {
+            return i.clamp(0, n - 1) as usize;
+        }
+        // A stencil reaches at most two nodes past either end: one add or
+        // subtract instead of a division (the same index as rem_euclid).
+        if (0..n).contains(&i) {
+            i as usize
+        } else if (-n..0).contains(&i) {
+            (i + n) as usize
+        } else if (n..2 * n).contains(&i) {
+            (i - n) as usize
+        } else {
+            i.rem_euclid(n) as usize
+        }
     }
 
     /// Monotone tricubic value at `p`: [`mono_cubic`] along x on 16 rows,
@@ -136,14 +183,17 @@ impl ScalarGrid {
             // `+ 0.0` as the cubics' `f1 + t * 0` does: -0.0 comes out as +0.0.
             return v0 as f64 + 0.0;
         }
-        let mut zs = [0.0; 4];
-        for (kz, z) in zs.iter_mut().enumerate() {
-            let mut ys = [0.0; 4];
-            for (ky, y) in ys.iter_mut().enumerate() {
-                *y = mono_cubic(v[kz][ky].map(f64::from), t[0]);
+        // Along x, the four rows of each z plane as four lanes; then along
+        // y, the four planes as lanes; then along z.
+        let mut ys = [[0.0; 4]; 4];
+        for kz in 0..4 {
+            let rows: [[f64; 4]; 4] = std::array::from_fn(|kx| std::array::from_fn(|ky| v[kz][ky][kx] as f64));
+            let along_x = mono_cubic_lanes(rows, t[0]);
+            for ky in 0..4 {
+                ys[ky][kz] = along_x[ky];
             }
-            *z = mono_cubic(ys, t[1]);
         }
+        let zs = mono_cubic_lanes(ys, t[1]);
         mono_cubic(zs, t[2])
     }
 
@@ -400,6 +450,35 @@ mod nan_tests {
         assert!(mono_cubic([0.0, 1.0, 2.0, 3.0], f64::NAN).is_nan());
         // Finite data is untouched by the guard.
         assert_eq!(mono_cubic([0.0, 1.0, 2.0, 3.0], 0.5), 1.5);
+    }
+
+    /// Each lane of `mono_cubic_lanes` has the bits of `mono_cubic` on the
+    /// same four values: random values, equal pairs (zero slopes), steep
+    /// slopes (the limiter), signed zeros, infinities and NaN.
+    #[test]
+    fn mono_cubic_lanes_has_the_scalar_bits() {
+        let mut rng = crate::test_rng::Rng(11);
+        let special = [0.0, -0.0, 1.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN, 1e-300, 3.0];
+        let mut pick = |rng: &mut crate::test_rng::Rng| match (rng.unit() * 10.0) as usize {
+            0 => special[(rng.unit() * special.len() as f64) as usize % special.len()],
+            1 => 1.0,
+            2 => 100.0 * rng.sym(),
+            _ => rng.sym(),
+        };
+        for _ in 0..50_000 {
+            let f: [[f64; 4]; 4] = std::array::from_fn(|_| std::array::from_fn(|_| pick(&mut rng)));
+            let t = if rng.unit() < 0.02 { f64::NAN } else { rng.unit() };
+            let lanes = mono_cubic_lanes(f, t);
+            for l in 0..4 {
+                let s = mono_cubic([f[0][l], f[1][l], f[2][l], f[3][l]], t);
+                assert!(
+                    lanes[l].to_bits() == s.to_bits() || (lanes[l].is_nan() && s.is_nan()),
+                    "{:?} at {t}: {} vs {s}",
+                    [f[0][l], f[1][l], f[2][l], f[3][l]],
+                    lanes[l]
+                );
+            }
+        }
     }
 
     /// The constant-stencil shortcut of `sample_cubic` returns the same bits
