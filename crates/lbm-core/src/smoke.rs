@@ -459,7 +459,7 @@ mod nan_tests {
     fn mono_cubic_lanes_has_the_scalar_bits() {
         let mut rng = crate::test_rng::Rng(11);
         let special = [0.0, -0.0, 1.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN, 1e-300, 3.0];
-        let mut pick = |rng: &mut crate::test_rng::Rng| match (rng.unit() * 10.0) as usize {
+        let pick = |rng: &mut crate::test_rng::Rng| match (rng.unit() * 10.0) as usize {
             0 => special[(rng.unit() * special.len() as f64) as usize % special.len()],
             1 => 1.0,
             2 => 100.0 * rng.sym(),
