@@ -79,13 +79,8 @@ fn measure(
     h: f64,
     scale: f64,
 ) -> Result<Measured, String> {
-    let t = Instant::now();
     let err = |e: lbm_core::error::LbmError| format!("{name}: {e}");
-    let mut p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), scene).map_err(err)?;
-    for _ in 0..steps {
-        p.step().map_err(err)?;
-    }
-    let wall = t.elapsed().as_secs_f64();
+    let (mut p, wall) = advance(name, scene, steps)?;
     let frame = p.render_now(png).map_err(err)?;
     let vol = p.smoke_volume(h).map_err(err)?.ok_or_else(|| format!("{name}: the scene has no smoke"))?;
     let smoke = gradient_energy(&vol, box_.0, box_.1, scale);
@@ -93,6 +88,18 @@ fn measure(
     Ok(Measured { name, steps, wall, frame, smoke })
 }
 
+/// The CPU pipeline of `scene` after `steps` steps, and the seconds they took.
+fn advance(name: &str, scene: Scene, steps: u64) -> Result<(Pipeline<CpuBackend<D3Q19, f32>>, f64), String> {
+    let t = Instant::now();
+    let err = |e: lbm_core::error::LbmError| format!("{name}: {e}");
+    let mut p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), scene).map_err(err)?;
+    for _ in 0..steps {
+        p.step().map_err(err)?;
+    }
+    Ok((p, t.elapsed().as_secs_f64()))
+}
+
+/// Runs `lbm detail`: exit 0, or 2 with the reason.
 pub fn run(a: Args) -> ExitCode {
     match go(a) {
         Ok(()) => ExitCode::SUCCESS,
@@ -118,13 +125,8 @@ fn go(a: Args) -> Result<(), String> {
     }
     let (s, o) = (a.fine_scale, a.fine_offset);
     // The patch's box where it is at the last step: run the refined scene first.
-    let t = Instant::now();
     let err = |e: lbm_core::error::LbmError| format!("refined: {e}");
-    let mut pr = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), refined).map_err(err)?;
-    for _ in 0..a.steps {
-        pr.step().map_err(err)?;
-    }
-    let wall = t.elapsed().as_secs_f64();
+    let (mut pr, wall) = advance("refined", refined, a.steps)?;
     let spec = pr
         .simulation()
         .patch_spec(PatchId(a.patch))
