@@ -111,8 +111,8 @@ pub fn run(a: Args) -> ExitCode {
 }
 
 fn go(a: Args) -> Result<(), String> {
-    if !(a.fine_scale >= 1.0 && a.fine_scale.fract() == 0.0) {
-        return Err(format!("--fine-scale = {}: must be a whole number >= 1", a.fine_scale));
+    if !(a.fine_scale >= 1.0 && a.fine_scale <= 16.0 && a.fine_scale.fract() == 0.0) {
+        return Err(format!("--fine-scale = {}: must be a whole number from 1 to 16", a.fine_scale));
     }
     let (refined, png_r) = load(&a.refined)?;
     let (coarse, png_c) = load(&a.coarse)?;
@@ -122,6 +122,19 @@ fn go(a: Args) -> Result<(), String> {
     }
     if !coarse.patches.is_empty() || !fine.patches.is_empty() {
         return Err("--coarse and --fine must be scenes without patches".into());
+    }
+    // Before any step: the frames must compare pixel for pixel.
+    let size = |p: &PngPlan| (p.camera.width, p.camera.height);
+    for (name, p) in [("--coarse", &png_c), ("--fine", &png_f)] {
+        if size(p) != size(&png_r) {
+            return Err(format!(
+                "{name}: its frame is {}x{}, the refined scene's {}x{}",
+                size(p).0,
+                size(p).1,
+                size(&png_r).0,
+                size(&png_r).1
+            ));
+        }
     }
     let (s, o) = (a.fine_scale, a.fine_offset);
     // The patch's box where it is at the last step: run the refined scene first.
@@ -135,6 +148,8 @@ fn go(a: Args) -> Result<(), String> {
     let lo = spec.origin;
     let hi: [f64; 3] = std::array::from_fn(|i| spec.origin[i] + spec.spacing * (spec.dims.arr()[i] - 1) as f64);
     let h = spec.spacing;
+    // Before the two other runs: the box must be in view.
+    let (rect, ppu) = footprint(&png_r.camera, lo, hi).ok_or("the patch's box is not in front of the camera")?;
     let frame = pr.render_now(&png_r).map_err(err)?;
     let vol = pr.smoke_volume(h).map_err(err)?.ok_or("refined: the scene has no smoke")?;
     eprintln!("  refined: {} steps in {wall:.1} s", a.steps);
@@ -144,17 +159,8 @@ fn go(a: Args) -> Result<(), String> {
     let map = |p: [f64; 3]| p.map(|v| s * v + o);
     // The fine scene's units are 1/s coarse units: its gradients per coarse
     // length are s times its own.
-    let f = measure("uniform fine", fine, &png_f, a.steps * s as u64, (map(lo), map(hi)), h * s, s)?;
+    let f = measure("uniform fine", fine, &png_f, a.steps.saturating_mul(s as u64), (map(lo), map(hi)), h * s, s)?;
 
-    let (rect, ppu) = footprint(&png_r.camera, lo, hi).ok_or("the patch's box is not in front of the camera")?;
-    for m in [&c, &f] {
-        if (m.frame.width, m.frame.height) != (r.frame.width, r.frame.height) {
-            return Err(format!(
-                "{}: its frame is {}x{}, not the refined scene's size",
-                m.name, m.frame.width, m.frame.height
-            ));
-        }
-    }
     // Half a coarse cell on screen: the high-pass keeps what is finer than
     // the coarse grid resolves (wavelengths under about 2.7 coarse cells).
     let sigma = 0.5 * ppu;

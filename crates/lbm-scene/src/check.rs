@@ -424,8 +424,8 @@ impl SceneFile {
                 params.extinction = e;
             }
             if let Some(e) = g.exposure {
-                if !(e > 0.0 && e.is_finite()) {
-                    p.push(problem("output.png.exposure", e, "must be positive and finite"));
+                if !(e > 0.0 && e <= f32::MAX as f64) {
+                    p.push(problem("output.png.exposure", e, "must be positive and finite in f32 (the GPU's)"));
                 }
                 params.exposure = e;
             }

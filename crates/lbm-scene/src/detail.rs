@@ -3,9 +3,11 @@
 //!
 //! - In the image: the high-pass energy of the luminance inside the box's
 //!   screen footprint, `mean (L - G_sigma * L)^2`, where `G_sigma` is a
-//!   Gaussian blur whose width is one coarse cell on screen, so what is left
-//!   is the structure finer than the coarse grid can carry; and that energy
-//!   as a fraction of the footprint's luminance variance.
+//!   Gaussian blur (`lbm detail` takes sigma = half a coarse cell on screen,
+//!   so what is left is the structure finer than the coarse grid can
+//!   carry); and that energy as a fraction of the footprint's luminance
+//!   variance. The footprint is the box's projected bounding rectangle
+//!   rounded outwards, so it holds up to a pixel of margin on each side.
 //! - In the field: the smoke's gradient energy `mean |grad s|^2` over the
 //!   nodes inside the box, by central differences on the field's own nodes,
 //!   in per-coarse-length units.
@@ -84,6 +86,10 @@ pub fn footprint(cam: &Camera, lo: [f64; 3], hi: [f64; 3]) -> Option<(Rect, f64)
 /// deviation `sigma` pixels, separable, truncated at 3 sigma, with the
 /// edge pixels repeated beyond the image.
 pub fn gaussian_blur(values: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
+    if sigma.is_nan() || sigma <= 0.0 {
+        // No blur (and no 0/0 in the kernel).
+        return values.to_vec();
+    }
     let r = (3.0 * sigma).ceil().max(1.0) as i64;
     let k: Vec<f64> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
     let norm: f64 = k.iter().sum();

@@ -49,7 +49,9 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         }
         extra.push(("pipeline".to_string(), w.bytes));
         if self.scene.animation.is_some() {
-            // Its own section, so checkpoints of scenes without one read as before.
+            // Its own section, present only when the scene has an animation.
+            // (Checkpoints written before the animation and sRGB keys existed
+            // are refused anyway: the scene hash covers every resolved key.)
             let mut w = Writer::default();
             opt(&mut w, self.last_anim);
             w.u64(self.times.animation_frames);
