@@ -67,12 +67,12 @@ fn load(path: &std::path::Path) -> Result<(Scene, PngPlan), String> {
     Ok((s, png))
 }
 
-/// Runs `scene` for `steps`, then renders it and measures the smoke's
-/// gradient energy in the box `[lo, hi]` (the scene's own units) on a grid
-/// of spacing `h`, times `scale^2`.
+/// Renders `p` (a run of `steps` steps that took `wall` seconds) and
+/// measures the smoke's gradient energy in the box `[lo, hi]` (the scene's
+/// own units) on a grid of spacing `h`, times `scale^2`.
 fn measure(
     name: &'static str,
-    scene: Scene,
+    (mut p, wall): (Pipeline<CpuBackend<D3Q19, f32>>, f64),
     png: &PngPlan,
     steps: u64,
     box_: ([f64; 3], [f64; 3]),
@@ -80,7 +80,6 @@ fn measure(
     scale: f64,
 ) -> Result<Measured, String> {
     let err = |e: lbm_core::error::LbmError| format!("{name}: {e}");
-    let (mut p, wall) = advance(name, scene, steps)?;
     let frame = p.render_now(png).map_err(err)?;
     let vol = p.smoke_volume(h).map_err(err)?.ok_or_else(|| format!("{name}: the scene has no smoke"))?;
     let smoke = gradient_energy(&vol, box_.0, box_.1, scale);
@@ -138,28 +137,32 @@ fn go(a: Args) -> Result<(), String> {
     }
     let (s, o) = (a.fine_scale, a.fine_offset);
     // The patch's box where it is at the last step: run the refined scene first.
-    let err = |e: lbm_core::error::LbmError| format!("refined: {e}");
-    let (mut pr, wall) = advance("refined", refined, a.steps)?;
-    let spec = pr
-        .simulation()
-        .patch_spec(PatchId(a.patch))
-        .cloned()
-        .ok_or_else(|| format!("patch {} is not active at step {}: pick a step while it runs", a.patch, a.steps))?;
+    let pr = advance("refined", refined, a.steps)?;
+    let spec =
+        pr.0.simulation()
+            .patch_spec(PatchId(a.patch))
+            .cloned()
+            .ok_or_else(|| format!("patch {} is not active at step {}: pick a step while it runs", a.patch, a.steps))?;
     let lo = spec.origin;
     let hi: [f64; 3] = std::array::from_fn(|i| spec.origin[i] + spec.spacing * (spec.dims.arr()[i] - 1) as f64);
     let h = spec.spacing;
     // Before the two other runs: the box must be in view.
     let (rect, ppu) = footprint(&png_r.camera, lo, hi).ok_or("the patch's box is not in front of the camera")?;
-    let frame = pr.render_now(&png_r).map_err(err)?;
-    let vol = pr.smoke_volume(h).map_err(err)?.ok_or("refined: the scene has no smoke")?;
-    eprintln!("  refined: {} steps in {wall:.1} s", a.steps);
-    let r = Measured { name: "refined", steps: a.steps, wall, frame, smoke: gradient_energy(&vol, lo, hi, 1.0) };
-    drop(pr);
-    let c = measure("uniform coarse", coarse, &png_c, a.steps, (lo, hi), h, 1.0)?;
+    let r = measure("refined", pr, &png_r, a.steps, (lo, hi), h, 1.0)?;
+    let c = measure("uniform coarse", advance("uniform coarse", coarse, a.steps)?, &png_c, a.steps, (lo, hi), h, 1.0)?;
     let map = |p: [f64; 3]| p.map(|v| s * v + o);
     // The fine scene's units are 1/s coarse units: its gradients per coarse
     // length are s times its own.
-    let f = measure("uniform fine", fine, &png_f, a.steps.saturating_mul(s as u64), (map(lo), map(hi)), h * s, s)?;
+    let fine_steps = a.steps.saturating_mul(s as u64);
+    let f = measure(
+        "uniform fine",
+        advance("uniform fine", fine, fine_steps)?,
+        &png_f,
+        fine_steps,
+        (map(lo), map(hi)),
+        h * s,
+        s,
+    )?;
 
     // Half a coarse cell on screen: the high-pass keeps what is finer than
     // the coarse grid resolves (wavelengths under about 2.7 coarse cells).

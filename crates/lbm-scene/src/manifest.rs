@@ -22,7 +22,7 @@ pub fn is_run_output(name: &str) -> bool {
             name,
             "forces.csv"
                 | "probes.csv"
-                | "animation.gif"
+                | crate::AnimationPlan::GIF
                 | "unstable.json"
                 | "coarse.pvd"
                 | "grids.pvd"
