@@ -448,3 +448,71 @@ fn an_inlet_ramp_removes_the_start_up_pressure_pulse() {
     assert!(ramped < 2.0 * quasi && ramped < sudden / 3.0, "ramped {ramped:.4}");
     assert!((inlet - u).abs() < 1e-12, "inlet u_x {inlet} after the ramp");
 }
+
+/// Density at the inlet node (the pressure antinode of the channel's
+/// quarter-wave mode) over the `window` steps after `T + settle` of a duct
+/// 32 cells long, periodic across, tau 0.52, an inlet of 0.05 ramped over
+/// `ramp` steps at x = 0 and a fixed-density outlet.
+fn inlet_density_after_ramp(ramp: f64, settle: u64, window: u64) -> Vec<f64> {
+    let b = Boundaries::periodic()
+        .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
+        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
+    let spec = GridSpec::new(Dims::new(32, 3, 3), 0.52, b);
+    let params = RunParams { inlet_ramp: ramp, ..RunParams::default() };
+    let mut s = Simulation::new(CpuBackend::<D3Q19, f64>::new(), spec, vec![], params).unwrap();
+    for _ in 0..ramp.ceil() as u64 + settle {
+        s.step().unwrap();
+    }
+    (0..window)
+        .map(|_| {
+            s.step().unwrap();
+            s.fields().unwrap().rho[0]
+        })
+        .collect()
+}
+
+#[test]
+fn the_channel_rings_at_its_quarter_wave_period_and_the_auto_ramp_leaves_it_quiet() {
+    // The duct's lowest mode: 4 L c_s / (c_s^2 - U^2) = 223.4 steps; its bulk
+    // viscous decay time 1 / (nu k^2) = 6.2e4 steps, so over these runs the
+    // ringing a start leaves is undamped. `ramp_ringing` predicts how much
+    // of a sudden start's a ramp leaves, in the lossless linear limit.
+    let b = Boundaries::periodic()
+        .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
+        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
+    let c = b.channel_acoustics(Dims::new(32, 3, 3), GridSpec::viscosity_from_tau(0.52)).unwrap();
+    let p = c.period;
+    let window = (3.0 * p) as u64;
+    let ringing = |ramp: f64| {
+        let rho = inlet_density_after_ramp(ramp, (2.0 * p) as u64, window);
+        let (lo, hi) = rho.iter().fold((f64::MAX, f64::MIN), |(l, h), &r| (l.min(r), h.max(r)));
+        let mean = rho.iter().sum::<f64>() / rho.len() as f64;
+        // Upward crossings of the mean: the period.
+        let ups: Vec<usize> = (1..rho.len()).filter(|&i| rho[i - 1] < mean && rho[i] >= mean).collect();
+        let period = (ups.len() > 1).then(|| (ups[ups.len() - 1] - ups[0]) as f64 / (ups.len() - 1) as f64);
+        (0.5 * (hi - lo), period)
+    };
+    let (loud_t, mid_t, quiet_t) = (0.45 * p, 2.0 * p, QUIET_RAMP_PERIODS * p);
+    let (loud, period) = ringing(loud_t);
+    let (mid, _) = ringing(mid_t);
+    let (quiet, _) = ringing(quiet_t);
+    let period = period.expect("the loud start rings");
+    let predicted = |t: f64| ramp_ringing(t, p) / ramp_ringing(loud_t, p);
+    println!(
+        "period {period:.1} steps (formula {p:.1}); inlet density amplitude: ramp {loud_t:.0} {loud:.3e}, ramp {mid_t:.0} {mid:.3e} ({:.4} of it, predicted {:.4}), ramp {quiet_t:.0} (auto) {quiet:.3e} ({:.5} of it, predicted {:.1e})",
+        mid / loud,
+        predicted(mid_t),
+        quiet / loud,
+        predicted(quiet_t)
+    );
+    // Bars: the period to 2 % (the formula's half-cell ends, counted in whole
+    // steps over three periods); the sidelobe at T = 2 P to 20 % of its
+    // prediction (the wave is linear to a few percent at this amplitude);
+    // and the auto ramp below 5 % of the loud one, where the lossless
+    // estimate says 0: lattice dispersion and the mean flow still growing
+    // during the ramp leave a floor above it (0.2 % measured on a 64-cell
+    // channel, docs/numerics.md).
+    assert!((period / p - 1.0).abs() < 0.02, "period {period} against {p}");
+    assert!((mid / loud / predicted(mid_t) - 1.0).abs() < 0.2, "T = 2 P: {}", mid / loud);
+    assert!(quiet < 0.05 * loud, "auto ramp {quiet:e} against {loud:e}");
+}

@@ -169,7 +169,17 @@ fn print_plan(s: &Scene) {
     };
     eprintln!("  coarse grid {}x{}x{}, {}, {collision} on every grid", d.nx, d.ny, d.nz, s.tau_note);
     if s.inlet_ramp > 0.0 {
-        eprintln!("  inlets ramped from rest over {} coarse steps ((1 - cos(pi t / T)) / 2)", s.inlet_ramp);
+        eprintln!("  inlets ramped from rest over {:.1} coarse steps ((1 - cos(pi t / T)) / 2)", s.inlet_ramp);
+    }
+    if let Some(c) = s.acoustics {
+        eprintln!(
+            "  channel {} -> {}: lowest acoustic mode {:.1} coarse steps (viscous decay {:.2e} steps); the start leaves {:.2} % of a sudden start's ringing",
+            c.inlet.name(),
+            c.outlet.name(),
+            c.period,
+            c.decay,
+            100.0 * lbm_core::grid::ramp_ringing(s.inlet_ramp, c.period)
+        );
     }
     for (i, o) in s.obstacles.iter().enumerate() {
         let walls = match o.walls {

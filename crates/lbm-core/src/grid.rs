@@ -236,6 +236,86 @@ impl Boundaries {
     }
 }
 
+/// The lowest acoustic mode of a channel whose velocity inlet faces a
+/// fixed-density outlet across the domain: a quarter-wave resonator (the
+/// inlet holds the velocity, a closed end for sound; the outlet holds the
+/// density, an open end), so its modes are the odd multiples of
+/// `1 / period`. Its viscous decay time in the bulk is `1 / (nu k^2)`: at
+/// tau near 1/2 it lasts for hundreds of thousands of steps, so whatever
+/// the start-up leaves in it rings through the whole run (docs/numerics.md,
+/// "Inlet ramp").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChannelAcoustics {
+    /// The inlet face.
+    pub inlet: Face,
+    /// The pressure-outlet face opposite it.
+    pub outlet: Face,
+    /// Nodes along the axis between them, the resonator's length (the
+    /// reflecting planes lie half a cell outside the end nodes).
+    pub length: f64,
+    /// Period of the lowest mode, `4 L c_s / (c_s^2 - U^2)` steps (the
+    /// round trip up and down the mean flow `U`, the inlet's peak speed
+    /// along the axis).
+    pub period: f64,
+    /// Its viscous decay time `1 / (nu k^2)`, `k = 2 pi / (4 L)`, in steps.
+    pub decay: f64,
+}
+
+/// A ramp of this many lowest periods: `(k + 1/2)` periods with `k >= 1`
+/// put every mode of the quarter-wave channel at a zero of the ramp's
+/// spectrum (see [`ramp_ringing`]). 2.5 rather than 1.5 because the zero
+/// is wider there: with the period misjudged by 3 % (the ends' half cells,
+/// a mean flow still growing) 2.5 leaves about half of what 1.5 does.
+pub const QUIET_RAMP_PERIODS: f64 = 2.5;
+
+impl Boundaries {
+    /// The channel's lowest acoustic mode, when an inlet faces a pressure
+    /// outlet across axis `a` (`dims` its nodes, `nu` the grid's kinematic
+    /// viscosity in lattice units); the longest such axis if there are
+    /// several. `None` otherwise: a zero-gradient outflow lets the wave out
+    /// (and the mean density float), so it is not counted.
+    pub fn channel_acoustics(&self, dims: Dims, nu: f64) -> Option<ChannelAcoustics> {
+        let n = [dims.nx, dims.ny, dims.nz];
+        let mut best: Option<ChannelAcoustics> = None;
+        for a in 0..3 {
+            for (inlet, outlet) in [(2 * a, 2 * a + 1), (2 * a + 1, 2 * a)] {
+                let (FaceBc::Inlet { velocity, .. }, FaceBc::PressureOutlet { .. }) =
+                    (self.faces[inlet], self.faces[outlet])
+                else {
+                    continue;
+                };
+                let length = n[a] as f64;
+                let u = velocity[a].abs().min(0.99 * CS);
+                let period = 4.0 * length * CS / (CS * CS - u * u);
+                let k = 2.0 * std::f64::consts::PI / (4.0 * length);
+                let decay = 1.0 / (nu * k * k);
+                let c = ChannelAcoustics { inlet: Face::ALL[inlet], outlet: Face::ALL[outlet], length, period, decay };
+                if best.is_none_or(|b| c.period > b.period) {
+                    best = Some(c);
+                }
+            }
+        }
+        best
+    }
+}
+
+/// How much of a sudden start's standing wave a raised-cosine inlet ramp of
+/// `ramp` steps leaves in a quarter-wave channel of lowest period `period`
+/// (1 for `ramp = 0`), in the lossless linear limit: the ramp's
+/// acceleration is a half sine of length `T`, whose spectrum at frequency
+/// `f`, normalised to 1 at `f = 0`, is `cos(pi f T) / (1 - 4 f^2 T^2)`. Each
+/// odd mode `m` (frequency `(2m + 1) / period`) is weighted by the `1/(2m+1)`
+/// of a step's modal content, and the largest of the first four is
+/// returned. Zero when `T / period` is `k + 1/2`, `k >= 1`.
+pub fn ramp_ringing(ramp: f64, period: f64) -> f64 {
+    let spectrum = |x: f64| {
+        let d = 1.0 - 4.0 * x * x;
+        if d.abs() < 1e-9 { std::f64::consts::FRAC_PI_4 } else { (std::f64::consts::PI * x).cos() / d }
+    };
+    let x = ramp.max(0.0) / period;
+    (0..4).map(|m| (spectrum((2 * m + 1) as f64 * x) / (2 * m + 1) as f64).abs()).fold(0.0, f64::max)
+}
+
 /// Lattice speed of sound, `1/sqrt(3)`.
 pub const CS: f64 = 0.577_350_269_189_625_8;
 
@@ -451,5 +531,53 @@ impl CellKind {
             4 => CellKind::Outlet,
             _ => CellKind::Fluid,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_channel_with_an_inlet_facing_a_pressure_outlet_has_a_quarter_wave_mode() {
+        let b = Boundaries::periodic()
+            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
+            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
+        let c = b.channel_acoustics(Dims::new(64, 32, 32), 0.05 * 8.0 / 300.0).expect("a channel");
+        // 4 L c_s / (c_s^2 - U^2) = 4 * 64 * 0.57735 / (1/3 - 0.0025) = 446.756 steps.
+        println!("{c:?}");
+        assert_eq!((c.inlet, c.outlet, c.length), (Face::XMin, Face::XMax, 64.0));
+        assert!((c.period - 446.7557).abs() < 1e-3, "{}", c.period);
+        // nu k^2 with k = 2 pi / 256 and nu = 1/750: 1.246e6 steps.
+        assert!((c.decay / 1.2453e6 - 1.0).abs() < 1e-3, "{}", c.decay);
+        // Reversed, and on another axis.
+        let r = Boundaries::periodic()
+            .with(Face::YMax, FaceBc::inlet([0.0, -0.05, 0.0]))
+            .with(Face::YMin, FaceBc::PressureOutlet { rho: 1.0 });
+        let c = r.channel_acoustics(Dims::new(8, 64, 8), 0.01).expect("a channel along y");
+        assert_eq!((c.inlet, c.outlet), (Face::YMax, Face::YMin));
+        assert!((c.period - 446.7557).abs() < 1e-3);
+        // A zero-gradient outflow, or no outlet, is not a quarter-wave channel.
+        let o = b.with(Face::XMax, FaceBc::Outflow);
+        assert_eq!(o.channel_acoustics(Dims::new(64, 32, 32), 0.01), None);
+        assert_eq!(Boundaries::closed().channel_acoustics(Dims::new(8, 8, 8), 0.01), None);
+    }
+
+    #[test]
+    fn the_ramp_spectrum_is_one_for_a_sudden_start_and_zero_at_half_odd_periods() {
+        let p = 400.0;
+        assert!((ramp_ringing(0.0, p) - 1.0).abs() < 1e-15);
+        // T = P / 2: the 0/0 of the fundamental, pi / 4.
+        assert!((ramp_ringing(0.5 * p, p) - std::f64::consts::FRAC_PI_4).abs() < 1e-9);
+        for k in 1..6 {
+            let r = ramp_ringing((k as f64 + 0.5) * p, p);
+            assert!(r < 1e-12, "T = {k}.5 P: {r}");
+        }
+        // Between the zeros, the sidelobe of the fundamental at T = 2 P: 1 / 15.
+        assert!((ramp_ringing(2.0 * p, p) - 1.0 / 15.0).abs() < 1e-12);
+        // The quiet ramp with the period misjudged by 3 %, against 1.5 periods.
+        let (quiet, short) = (ramp_ringing(QUIET_RAMP_PERIODS * 1.03 * p, p), ramp_ringing(1.5 * 1.03 * p, p));
+        println!("3 % off: 2.5 periods leave {quiet:.4}, 1.5 periods {short:.4}");
+        assert!(quiet < 0.6 * short && quiet < 0.01);
     }
 }

@@ -48,7 +48,10 @@ pub mod prelude {
     pub use crate::cpu::CpuBackend;
     pub use crate::error::{GridId, LbmError, Result};
     pub use crate::geometry::{Geometry, Motion, Obstacle, Shape, Waypoint};
-    pub use crate::grid::{Boundaries, CellKind, Collision, Dims, Face, FaceBc, GridSpec};
+    pub use crate::grid::{
+        Boundaries, CellKind, ChannelAcoustics, Collision, Dims, Face, FaceBc, GridSpec, QUIET_RAMP_PERIODS,
+        ramp_ringing,
+    };
     pub use crate::lattice::{D2Q9, D3Q19, Lattice};
     pub use crate::real::Real;
     pub use crate::solver::{RunParams, Simulation};

@@ -13,6 +13,7 @@ use lbm_core::render::{Camera, Light, RenderParams};
 use lbm_core::smoke::SmokeSource;
 use std::path::PathBuf;
 
+use crate::file::RampDef;
 use crate::{
     AnimationFormat, AnimationPlan, MAX_VORTICITY, ObstacleDef, PngDef, PngPlan, Problem, Scene, SceneError, SceneFile,
     budget, format_vec, problem, reason_of,
@@ -173,15 +174,63 @@ impl SceneFile {
             }
         }
         let boundaries = Boundaries { faces: parabolic };
-        let inlet_ramp = b.inlet_ramp.unwrap_or(0.0);
-        if let Some(r) = b.inlet_ramp {
-            if !(r.is_finite() && r > 0.0) {
-                p.push(problem("boundaries.inlet_ramp", r, "must be a positive number of coarse steps"));
-            } else if ![&b.x_min, &b.x_max, &b.y_min, &b.y_max, &b.z_min, &b.z_max]
-                .iter()
-                .any(|d| d.as_ref().is_some_and(|d| d.kind == crate::file::FaceKind::Inlet))
-            {
-                p.push(problem("boundaries.inlet_ramp", r, "no face is an inlet: there is nothing to ramp"));
+        // The channel's lowest acoustic mode, if an inlet faces a pressure
+        // outlet: what an inlet ramp must not excite.
+        let acoustics = boundaries.channel_acoustics(dims, GridSpec::viscosity_from_tau(tau.max(0.500001)));
+        let any_inlet = [&b.x_min, &b.x_max, &b.y_min, &b.y_max, &b.z_min, &b.z_max]
+            .iter()
+            .any(|d| d.as_ref().is_some_and(|d| d.kind == crate::file::FaceKind::Inlet));
+        let (inlet_ramp, ramp_given) = match &b.inlet_ramp {
+            None => (0.0, Some("none (a sudden start)".to_string())),
+            Some(RampDef::Steps(r)) => {
+                if !(r.is_finite() && *r > 0.0) {
+                    p.push(problem("boundaries.inlet_ramp", r, "must be a positive number of coarse steps"));
+                    (0.0, None)
+                } else if !any_inlet {
+                    p.push(problem("boundaries.inlet_ramp", r, "no face is an inlet: there is nothing to ramp"));
+                    (0.0, None)
+                } else {
+                    (*r, Some(format!("{r}")))
+                }
+            }
+            Some(RampDef::Named(name)) if name == "auto" => match acoustics {
+                Some(c) => (lbm_core::grid::QUIET_RAMP_PERIODS * c.period, None),
+                None => {
+                    p.push(problem(
+                        "boundaries.inlet_ramp",
+                        "\"auto\"",
+                        "needs an inlet face opposite a pressure_outlet face (the channel whose acoustic period it \
+                         is timed by); give the ramp in coarse steps",
+                    ));
+                    (0.0, None)
+                }
+            },
+            Some(RampDef::Named(name)) => {
+                p.push(problem(
+                    "boundaries.inlet_ramp",
+                    format!("\"{name}\""),
+                    "must be a positive number of coarse steps or \"auto\"",
+                ));
+                (0.0, None)
+            }
+        };
+        let mut warnings = Vec::new();
+        if let (Some(c), Some(given)) = (acoustics, ramp_given) {
+            let left = lbm_core::grid::ramp_ringing(inlet_ramp, c.period);
+            if left > 0.01 {
+                warnings.push(format!(
+                    "warning: boundaries.inlet_ramp = {given}: the channel from {} to {} rings with a period of \
+                     {:.1} coarse steps and a viscous decay time in the bulk of {:.2e} steps, and this start leaves about {:.0} % \
+                     of a sudden start's standing pressure wave in it; inlet_ramp = \"auto\" ramps over {:.0} \
+                     steps ({} periods), where the channel's modes cancel",
+                    c.inlet.name(),
+                    c.outlet.name(),
+                    c.period,
+                    c.decay,
+                    100.0 * left,
+                    lbm_core::grid::QUIET_RAMP_PERIODS * c.period,
+                    lbm_core::grid::QUIET_RAMP_PERIODS,
+                ));
             }
         }
         // A bad tau or force was reported above under its own key: the grid
@@ -203,7 +252,6 @@ impl SceneFile {
                 _ => p.push(problem("boundaries", "", reason_of(&e))),
             }
         }
-        let mut warnings = Vec::new();
         for f in Face::ALL {
             if let FaceBc::Wall { velocity } | FaceBc::Inlet { velocity, .. } = boundaries.get(f) {
                 warnings.extend(lbm_core::grid::mach_warning(f.name(), velocity));
@@ -509,6 +557,7 @@ impl SceneFile {
             vorticity,
             check_every: self.fluid.check_every.unwrap_or(50),
             inlet_ramp,
+            acoustics,
             out_dir: out.dir.clone().unwrap_or_else(|| PathBuf::from("out")),
             png,
             animation,

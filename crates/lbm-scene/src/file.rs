@@ -134,8 +134,19 @@ pub struct BoundariesDef {
     /// Face z = max.
     pub z_max: Option<FaceDef>,
     /// Coarse steps over which every inlet's velocity rises smoothly from
-    /// rest to its full value (`RunParams::inlet_ramp`; default none).
-    pub inlet_ramp: Option<f64>,
+    /// rest to its full value (`RunParams::inlet_ramp`; default none), or
+    /// `"auto"`: 2.5 periods of the channel's lowest acoustic mode.
+    pub inlet_ramp: Option<RampDef>,
+}
+
+/// `inlet_ramp = 600` (coarse steps) or `inlet_ramp = "auto"`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum RampDef {
+    /// Coarse steps.
+    Steps(f64),
+    /// A named choice: only `"auto"`.
+    Named(String),
 }
 
 /// Kind of a face condition.

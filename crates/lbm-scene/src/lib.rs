@@ -181,6 +181,9 @@ pub struct Scene {
     pub check_every: u64,
     /// Coarse steps of the inlet ramp (0: none).
     pub inlet_ramp: f64,
+    /// The lowest acoustic mode of the channel, when an inlet faces a
+    /// pressure outlet (`Boundaries::channel_acoustics`).
+    pub acoustics: Option<lbm_core::grid::ChannelAcoustics>,
     /// Output folder.
     pub out_dir: PathBuf,
     /// PNG frames.

@@ -268,6 +268,43 @@ fn an_inlet_ramp_reaches_the_run_and_bad_ramps_are_named() {
 }
 
 #[test]
+fn an_auto_inlet_ramp_is_timed_by_the_channel_and_a_loud_start_is_warned_about() {
+    let outlet = "x_max = { type = \"pressure_outlet\" }";
+    let auto = BASE.replace(outlet, &format!("{outlet}\ninlet_ramp = \"auto\""));
+    let s = Scene::from_toml(&auto).expect("an auto ramp checks");
+    let c = s.acoustics.expect("the inlet faces a pressure outlet");
+    // The quarter-wave period 4 L c_s / (c_s^2 - U^2), L = 16 nodes, U = 0.04.
+    let cs = lbm_core::grid::CS;
+    let period = 4.0 * 16.0 * cs / (cs * cs - 0.04 * 0.04);
+    println!("period {:.3}, auto ramp {:.3}, warnings {:?}", c.period, s.inlet_ramp, s.warnings);
+    assert!((c.period - period).abs() < 1e-9, "{}", c.period);
+    assert!((s.inlet_ramp - 2.5 * period).abs() < 1e-9, "{}", s.inlet_ramp);
+    assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+    let run = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), s).expect("pipeline");
+    assert!(
+        (run.simulation().coarse().params().inlet_ramp - 2.5 * period).abs() < 1e-9,
+        "the auto ramp reaches the run"
+    );
+    // A sudden start and a ramp of half a period (a TOML integer) ring: one
+    // warning each, naming the key, what was given and the auto ramp.
+    let half = BASE.replace(outlet, &format!("{outlet}\ninlet_ramp = 56"));
+    for (text, given) in [(BASE.to_string(), "none"), (half, "= 56")] {
+        let s = Scene::from_toml(&text).expect("a loud start still checks");
+        let w: Vec<_> = s.warnings.iter().filter(|w| w.contains("boundaries.inlet_ramp")).collect();
+        println!("{w:?}");
+        assert_eq!(w.len(), 1, "{:?}", s.warnings);
+        assert!(w[0].contains(given) && w[0].contains(&format!("{:.0} steps", 2.5 * period)), "{}", w[0]);
+    }
+    // Refused: another name, and "auto" where no inlet faces a pressure outlet.
+    let p = problems(&auto.replace("\"auto\"", "\"slow\""));
+    println!("{p:?}");
+    assert!(p.len() == 1 && p[0].contains("boundaries.inlet_ramp = \"slow\"") && p[0].contains("\"auto\""), "{p:?}");
+    let p = problems(&auto.replace(outlet, "x_max = { type = \"outflow\" }"));
+    println!("{p:?}");
+    assert!(p.len() == 1 && p[0].contains("boundaries.inlet_ramp") && p[0].contains("pressure_outlet"), "{p:?}");
+}
+
+#[test]
 fn a_2d_size_is_refused_by_name() {
     let p = problems(&BASE.replace("size = [16, 12, 12]", "size = [16, 12]"));
     println!("{p:?}");
