@@ -46,7 +46,8 @@ fn bench_operators(c: &mut Criterion) {
         ("bgk_generic", Collision::Bgk, CpuBackend::new().generic_kernels()),
         ("trt_fast", Collision::Trt { magic: 0.25 }, CpuBackend::new()),
         ("trt_generic", Collision::Trt { magic: 0.25 }, CpuBackend::new().generic_kernels()),
-        ("regularized", Collision::Regularized, CpuBackend::new()),
+        ("regularized_fast", Collision::Regularized, CpuBackend::new()),
+        ("regularized_generic", Collision::Regularized, CpuBackend::new().generic_kernels()),
     ];
     for (name, collision, b) in cases {
         let spec = base.clone().with_collision(collision);

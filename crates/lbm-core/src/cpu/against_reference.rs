@@ -11,6 +11,7 @@
 //! roundings of values below w: 1e-6 w.
 
 use super::d3q19::{self, Coeffs};
+use super::kernel::{BGK, REG, TRT};
 use super::stream_collide::collide_soa;
 use crate::backend::{StepParams, feq, feq_shifted};
 use crate::grid::Collision;
@@ -119,12 +120,10 @@ fn generic_kernel_matches_the_reference() {
     generic_kernel::<f32>();
 }
 
-/// The pair-folded D3Q19 fast path (BGK, and TRT at two magic parameters) against `collide_cell`.
+/// The pair-folded D3Q19 fast path (BGK, TRT at two magic parameters, and
+/// regularised BGK) against `collide_cell`.
 fn fast_path<R: Real, const V: usize>() {
-    for (c, with_force) in [Collision::Bgk, Collision::Trt { magic: 0.25 }, Collision::Trt { magic: 3.0 / 16.0 }]
-        .into_iter()
-        .flat_map(|c| [(c, false), (c, true)])
-    {
+    for (c, with_force) in MODELS.into_iter().flat_map(|c| [(c, false), (c, true)]) {
         for (seed, omega) in [(5u64, 1.0 / 0.55), (6, 1.0), (7, 0.7)] {
             let cs = cases(seed, V, with_force);
             let f: [[R; V]; 19] =
@@ -132,20 +131,45 @@ fn fast_path<R: Real, const V: usize>() {
             // A different force per lane: the kernel takes them lane by lane.
             let force: [[R; V]; 3] = std::array::from_fn(|a| std::array::from_fn(|j| R::from_f64(cs[j].force[a])));
             let om = R::from_f64(omega);
-            let trt = matches!(c, Collision::Trt { .. });
-            let k = if trt { Coeffs::trt(om, R::from_f64(c.omega_minus(om.to_f64()))) } else { Coeffs::new(om) };
+            let k = match c {
+                Collision::Trt { .. } => Coeffs::trt(om, R::from_f64(c.omega_minus(om.to_f64()))),
+                Collision::Regularized => Coeffs::regularized(om),
+                Collision::Bgk => Coeffs::new(om),
+            };
             let mut got = vec![0.0; 19 * V];
             let mut store = |q: usize, o: &[R; V]| {
                 for j in 0..V {
                     got[j * 19 + q] = o[j].to_f64() + D3Q19::W[q];
                 }
             };
-            match (with_force, trt) {
-                (true, false) => d3q19::collide::<R, V, true, false>(&f, &force, &k, &mut store),
-                (false, false) => d3q19::collide::<R, V, false, false>(&f, &force, &k, &mut store),
-                (true, true) => d3q19::collide::<R, V, true, true>(&f, &force, &k, &mut store),
-                (false, true) => d3q19::collide::<R, V, false, true>(&f, &force, &k, &mut store),
+            let (rho_dev, u) = match (with_force, c) {
+                (true, Collision::Bgk) => d3q19::collide::<R, V, true, BGK>(&f, &force, &k, &mut store),
+                (false, Collision::Bgk) => d3q19::collide::<R, V, false, BGK>(&f, &force, &k, &mut store),
+                (true, Collision::Trt { .. }) => d3q19::collide::<R, V, true, TRT>(&f, &force, &k, &mut store),
+                (false, Collision::Trt { .. }) => d3q19::collide::<R, V, false, TRT>(&f, &force, &k, &mut store),
+                (true, Collision::Regularized) => d3q19::collide::<R, V, true, REG>(&f, &force, &k, &mut store),
+                (false, Collision::Regularized) => d3q19::collide::<R, V, false, REG>(&f, &force, &k, &mut store),
+            };
+            // The moments it hands back (to the special operations): rho - 1
+            // and Guo's u = (sum e f + F / 2) / rho.
+            let (mut got_m, mut want_m) = (vec![], vec![]);
+            for j in 0..V {
+                let cell: Vec<f64> = (0..19).map(|q| f[q][j].to_f64() + D3Q19::W[q]).collect();
+                let rho: f64 = cell.iter().sum();
+                want_m.push(rho - 1.0);
+                got_m.push(rho_dev[j].to_f64());
+                for a in 0..3 {
+                    let m: f64 = (0..19).map(|q| D3Q19::E[q][a] as f64 * cell[q]).sum();
+                    want_m.push((m + 0.5 * force[a][j].to_f64()) / rho);
+                    got_m.push(u[a][j].to_f64());
+                }
             }
+            check(
+                &format!("fast path moments {} V={V} {c:?} force {with_force}", R::NAME),
+                &got_m,
+                &want_m,
+                tol::<R>(),
+            );
             let c_model = c;
             let mut want = vec![];
             for j in 0..V {

@@ -1,4 +1,4 @@
-//! The D3Q19 BGK and TRT fast path of [`super::stream_collide`]: plain rows (no
+//! The D3Q19 BGK, TRT and regularised fast path of [`super::stream_collide`]: plain rows (no
 //! links, specials or interface nodes, which the caller redoes afterwards)
 //! collided in one pass per chunk with the lattice folded into the code.
 //!
@@ -15,8 +15,17 @@
 //! (`f - omega+ s/2 -+ omega- d/2` for the pair sum `s` and difference `d`)
 //! and the odd coefficients (`3 omega- w rho`, `(1 - omega-/2) 3 w e.F`)
 //! change.
+//!
+//! Regularised BGK is the same pass too: `f` is not kept, the equilibrium
+//! enters whole (`omega = 1` in its coefficients), and each pair adds
+//! `(1 - omega) 4.5 w Q : Pi_neq`, even in `e`. `Pi_neq` comes from the pair
+//! sums (`e e` is even, so `Pi = sum_p e_p e_p s_p`) less the equilibrium's
+//! exact second moment `rho_dev c_s^2 I + rho u u` (shifted storage). With a
+//! force the odd part of Guo's source and of the kept first-order term
+//! `-(1 - omega) 1.5 w e.F` sum to `1.5 w e.F` for any `omega`.
 
-use super::kernel::{Ctx, RowTables, wrap};
+use super::kernel::{Ctx, REG, RowTables, TRT, apply_special, wrap};
+use crate::lattice::D3Q19;
 use crate::real::Real;
 
 /// Cells per chunk for scalar `R`: one 64-byte line per direction.
@@ -24,46 +33,86 @@ pub(super) const fn lanes<R>() -> usize {
     64 / std::mem::size_of::<R>()
 }
 
-/// Runs the row `t` of `ctx` (`nx >= V`), BGK or (`TRT`) TRT, with or without a force.
+/// [`direct_row`] for the step's lane width, force and operator.
+pub(super) fn row<R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, gathered: Option<&[R]>) {
+    use super::kernel::BGK;
+    let g = gathered;
+    match (lanes::<R>(), ctx.relax.force, ctx.relax.model) {
+        (16, false, BGK) => direct_row::<R, 16, false, BGK>(ctx, t, g),
+        (16, true, BGK) => direct_row::<R, 16, true, BGK>(ctx, t, g),
+        (16, false, TRT) => direct_row::<R, 16, false, TRT>(ctx, t, g),
+        (16, true, TRT) => direct_row::<R, 16, true, TRT>(ctx, t, g),
+        (16, false, _) => direct_row::<R, 16, false, REG>(ctx, t, g),
+        (16, true, _) => direct_row::<R, 16, true, REG>(ctx, t, g),
+        (_, false, BGK) => direct_row::<R, 8, false, BGK>(ctx, t, g),
+        (_, true, BGK) => direct_row::<R, 8, true, BGK>(ctx, t, g),
+        (_, false, TRT) => direct_row::<R, 8, false, TRT>(ctx, t, g),
+        (_, true, TRT) => direct_row::<R, 8, true, TRT>(ctx, t, g),
+        (_, false, _) => direct_row::<R, 8, false, REG>(ctx, t, g),
+        (_, true, _) => direct_row::<R, 8, true, REG>(ctx, t, g),
+    }
+}
+
+/// Runs the row `t` of `ctx` (`nx >= V`), BGK, TRT or regularised BGK
+/// (`MODEL`, [`super::kernel::BGK`] ..), with or without a force, then the
+/// row's special operations (solid, inlet, outlet cells) on what it wrote.
+/// The pre-collision values come from the source rows shifted by `e_x`, or
+/// from `gathered` (`q * nx + x`, already shifted, with bounce-back links and
+/// interface values written in) when given. Without `gathered` the caller
+/// redoes the cells with links or interface values afterwards, specials
+/// included.
 #[inline(never)]
-pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool, const TRT: bool>(
+pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool, const MODEL: u8>(
     ctx: &Ctx<'_, R>,
     t: &RowTables<'_, R>,
+    gathered: Option<&[R]>,
 ) {
     let nx = ctx.nx;
-    // The source row of each direction, exact length: f_q(x) = rows[q][x - e_x].
+    // The source row of each direction, exact length: f_q(x) = rows[q][x - e_x]
+    // (or rows[q][x] gathered).
     let mut rows: [&[R]; 19] = [&[]; 19];
     for q in 0..19 {
-        rows[q] = &ctx.src[t.srow[q]..t.srow[q] + nx];
+        rows[q] = match gathered {
+            Some(g) => &g[q * nx..(q + 1) * nx],
+            None => &ctx.src[t.srow[q]..t.srow[q] + nx],
+        };
     }
     // The two sources outside the row, wrapped (periodic) or clamped.
     let lo = wrap(-1, nx, ctx.per_x);
     let hi = wrap(nx as i64, nx, ctx.per_x);
-    let k = if TRT { Coeffs::trt(ctx.p.omega, ctx.relax.omega_minus) } else { Coeffs::new(ctx.p.omega) };
+    let k = match MODEL {
+        TRT => Coeffs::trt(ctx.p.omega, ctx.relax.omega_minus),
+        REG => Coeffs::regularized(ctx.p.omega),
+        _ => Coeffs::new(ctx.p.omega),
+    };
     let mut x0 = 0;
     loop {
         let x = x0.min(nx - V);
-        let f: [[R; V]; 19] = [
-            run::<R, V, 0>(rows[0], x, lo, hi),
-            run::<R, V, 1>(rows[1], x, lo, hi),
-            run::<R, V, -1>(rows[2], x, lo, hi),
-            run::<R, V, 0>(rows[3], x, lo, hi),
-            run::<R, V, 0>(rows[4], x, lo, hi),
-            run::<R, V, 0>(rows[5], x, lo, hi),
-            run::<R, V, 0>(rows[6], x, lo, hi),
-            run::<R, V, 1>(rows[7], x, lo, hi),
-            run::<R, V, -1>(rows[8], x, lo, hi),
-            run::<R, V, 1>(rows[9], x, lo, hi),
-            run::<R, V, -1>(rows[10], x, lo, hi),
-            run::<R, V, 1>(rows[11], x, lo, hi),
-            run::<R, V, -1>(rows[12], x, lo, hi),
-            run::<R, V, 1>(rows[13], x, lo, hi),
-            run::<R, V, -1>(rows[14], x, lo, hi),
-            run::<R, V, 0>(rows[15], x, lo, hi),
-            run::<R, V, 0>(rows[16], x, lo, hi),
-            run::<R, V, 0>(rows[17], x, lo, hi),
-            run::<R, V, 0>(rows[18], x, lo, hi),
-        ];
+        let f: [[R; V]; 19] = if gathered.is_some() {
+            std::array::from_fn(|q| *rows[q][x..].first_chunk::<V>().expect("inside the row"))
+        } else {
+            [
+                run::<R, V, 0>(rows[0], x, lo, hi),
+                run::<R, V, 1>(rows[1], x, lo, hi),
+                run::<R, V, -1>(rows[2], x, lo, hi),
+                run::<R, V, 0>(rows[3], x, lo, hi),
+                run::<R, V, 0>(rows[4], x, lo, hi),
+                run::<R, V, 0>(rows[5], x, lo, hi),
+                run::<R, V, 0>(rows[6], x, lo, hi),
+                run::<R, V, 1>(rows[7], x, lo, hi),
+                run::<R, V, -1>(rows[8], x, lo, hi),
+                run::<R, V, 1>(rows[9], x, lo, hi),
+                run::<R, V, -1>(rows[10], x, lo, hi),
+                run::<R, V, 1>(rows[11], x, lo, hi),
+                run::<R, V, -1>(rows[12], x, lo, hi),
+                run::<R, V, 1>(rows[13], x, lo, hi),
+                run::<R, V, -1>(rows[14], x, lo, hi),
+                run::<R, V, 0>(rows[15], x, lo, hi),
+                run::<R, V, 0>(rows[16], x, lo, hi),
+                run::<R, V, 0>(rows[17], x, lo, hi),
+                run::<R, V, 0>(rows[18], x, lo, hi),
+            ]
+        };
         let mut force = [[R::zero(); V]; 3];
         if FORCE {
             for a in 0..3 {
@@ -72,10 +121,16 @@ pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool, const TRT: 
                 }
             }
         }
-        collide::<R, V, FORCE, TRT>(&f, &force, &k, |q, o| {
+        let (rho, u) = collide::<R, V, FORCE, MODEL>(&f, &force, &k, |q, o| {
             // SAFETY: this thread owns the row; x + V <= nx.
             unsafe { ctx.out.run_mut(q * ctx.n + t.base + x, V) }.copy_from_slice(o);
         });
+        // The chunk's specials, after its collision (a cell the overlapping
+        // last chunk recomputes gets its special op again).
+        for sp in t.specials.iter().filter(|sp| (x..x + V).contains(&(sp.x as usize))) {
+            let j = sp.x as usize - x;
+            apply_special::<D3Q19, R>(ctx, sp, t.base + sp.x as usize, rho[j], [u[0][j], u[1][j], u[2][j]]);
+        }
         if x + V == nx {
             break;
         }
@@ -103,8 +158,8 @@ fn run<R: Real, const V: usize, const EX: i32>(r: &[R], x: usize, lo: usize, hi:
     }
 }
 
-/// Per-step constants of the BGK or TRT update, by weight class (axis
-/// `w = 1/18`, edge `w = 1/36`, rest `w = 1/3`). For BGK the odd
+/// Per-step constants of the BGK, TRT or regularised update, by weight
+/// class (axis `w = 1/18`, edge `w = 1/36`, rest `w = 1/3`). For BGK the odd
 /// coefficients equal the even ones.
 pub(super) struct Coeffs<R> {
     /// `1 - omega`: what is kept of each population (BGK, and TRT's rest direction).
@@ -121,6 +176,9 @@ pub(super) struct Coeffs<R> {
     gw: [R; 3],
     /// `4.5 omega w` for rest, axis, edge.
     ow45: [R; 3],
+    /// Regularised: `(1 - omega) 4.5 w` for rest, axis, edge, the weight of
+    /// `Q : Pi_neq` (0 otherwise).
+    neq: [R; 3],
 }
 
 impl<R: Real> Coeffs<R> {
@@ -144,6 +202,26 @@ impl<R: Real> Coeffs<R> {
             ow,
             gw: w.map(|w| guo * w),
             ow45: ow.map(|v| c(4.5) * v),
+            neq: [R::zero(); 3],
+        }
+    }
+    /// Regularised BGK with relaxation rate `omega`: the equilibrium's
+    /// coefficients at `omega = 1`, Guo's even prefactor at `omega`, the odd
+    /// force coefficient `1.5 w` (`gw_odd = w / 2`), and the weight of the
+    /// regularised non-equilibrium part.
+    pub(super) fn regularized(omega: R) -> Self {
+        let c = R::from_f64;
+        let w = [c(1.0 / 3.0), c(1.0 / 18.0), c(1.0 / 36.0)];
+        let guo = R::one() - c(0.5) * omega;
+        Self {
+            keep: R::zero(),
+            half: [R::zero(); 2],
+            ow3_odd: w.map(|w| c(3.0) * w),
+            gw_odd: w.map(|w| c(0.5) * w),
+            ow: w,
+            gw: w.map(|w| guo * w),
+            ow45: w.map(|w| c(4.5) * w),
+            neq: w.map(|w| (R::one() - omega) * c(4.5) * w),
         }
     }
 }
@@ -175,6 +253,25 @@ fn proj<R: Real, const P: usize>(v: [R; 3]) -> R {
     }
 }
 
+/// `Q_p : Pi_neq` for the pair `P` (`Q = e e - c_s^2 I`), from the
+/// non-equilibrium stress `pi` (xx yy zz xy xz yz) and `t3 = tr / 3`.
+#[inline(always)]
+fn contract<R: Real, const P: usize>(pi: [R; 6], t3: R) -> R {
+    let two = R::from_f64(2.0);
+    let [xx, yy, zz, xy, xz, yz] = pi;
+    (match P {
+        0 => xx,
+        1 => yy,
+        2 => zz,
+        3 => xx + yy + two * xy,
+        4 => xx + yy - two * xy,
+        5 => xx + zz + two * xz,
+        6 => xx + zz - two * xz,
+        7 => yy + zz + two * yz,
+        _ => yy + zz - two * yz,
+    }) - t3
+}
+
 /// Per-lane quantities every pair of one chunk uses.
 struct Cell<R, const V: usize> {
     u: [[R; V]; 3],
@@ -184,11 +281,15 @@ struct Cell<R, const V: usize> {
     odd: [[R; V]; 2],
     /// `omega w 4.5 rho`, per class.
     quad: [[R; V]; 2],
+    /// Regularised: the non-equilibrium stress (xx yy zz xy xz yz) and a
+    /// third of its trace; zero and unused otherwise.
+    pi: [[R; V]; 6],
+    t3: [R; V],
 }
 
 /// The pair `P` (directions `2 P + 1` and `2 P + 2`, class `C`) of a chunk.
 #[inline(always)]
-fn pair<R: Real, const V: usize, const FORCE: bool, const TRT: bool, const P: usize, const C: usize>(
+fn pair<R: Real, const V: usize, const FORCE: bool, const MODEL: u8, const P: usize, const C: usize>(
     f: &[[R; V]; 19],
     force: &[[R; V]; 3],
     k: &Coeffs<R>,
@@ -209,11 +310,16 @@ fn pair<R: Real, const V: usize, const FORCE: bool, const TRT: bool, const P: us
             sym += g9 * eu * ef;
             asym += g3 * ef;
         }
-        if TRT {
+        if MODEL == TRT {
             // The pair's sum and difference, as the moments took them.
             let (ks, kd) = (k.half[0] * sum[j], k.half[1] * diff[j]);
             oa[j] = (f[qa][j] - ks - kd) + (sym + asym);
             ob[j] = (f[qb][j] - ks + kd) + (sym - asym);
+        } else if MODEL == REG {
+            let pi = [cell.pi[0][j], cell.pi[1][j], cell.pi[2][j], cell.pi[3][j], cell.pi[4][j], cell.pi[5][j]];
+            let sym = sym + k.neq[C + 1] * contract::<R, P>(pi, cell.t3[j]);
+            oa[j] = sym + asym;
+            ob[j] = sym - asym;
         } else {
             oa[j] = k.keep * f[qa][j] + (sym + asym);
             ob[j] = k.keep * f[qb][j] + (sym - asym);
@@ -223,20 +329,21 @@ fn pair<R: Real, const V: usize, const FORCE: bool, const TRT: bool, const P: us
     store(qb, &ob);
 }
 
-/// Moments and BGK (+ Guo) update of `V` cells of shifted populations `f`;
-/// hands each direction's post-collision values to `store`.
+/// Moments and the BGK, TRT or regularised (+ Guo) update of `V` cells of
+/// shifted populations `f`; hands each direction's post-collision values to
+/// `store`.
 ///
 /// With `A = rho_dev - 1.5 rho u.u`, the shifted equilibrium of direction
 /// `e` is `w (A + 4.5 rho (e.u)^2) + w 3 rho (e.u)`: even part, odd part.
 /// Guo's source `w [3 (e - u) + 9 (e.u) e] . F` splits the same way into
 /// `w (9 (e.u)(e.F) - 3 u.F)` and `w 3 e.F`.
 #[inline(always)]
-pub(super) fn collide<R: Real, const V: usize, const FORCE: bool, const TRT: bool>(
+pub(super) fn collide<R: Real, const V: usize, const FORCE: bool, const MODEL: u8>(
     f: &[[R; V]; 19],
     force: &[[R; V]; 3],
     k: &Coeffs<R>,
     mut store: impl FnMut(usize, &[R; V]),
-) {
+) -> ([R; V], [[R; V]; 3]) {
     let c = R::from_f64;
     // Pair sums and differences, pair p = directions (2 p + 1, 2 p + 2).
     let mut s = [[R::zero(); V]; 9];
@@ -272,22 +379,45 @@ pub(super) fn collide<R: Real, const V: usize, const FORCE: bool, const TRT: boo
         lane(|j| if FORCE { u[0][j] * force[0][j] + u[1][j] * force[1][j] + u[2][j] * force[2][j] } else { R::zero() });
     // Even part without (e.u)^2 (the source's -3 w u.F included), odd and quadratic coefficients.
     let even = |w: usize| lane(|j| if FORCE { k.ow[w] * a[j] - c(3.0) * k.gw[w] * uf[j] } else { k.ow[w] * a[j] });
+    // Regularised: Pi_neq = sum_p e_p e_p s_p - rho_dev c_s^2 I - rho u u.
+    let mut pi = [[R::zero(); V]; 6];
+    let mut t3 = [R::zero(); V];
+    if MODEL == REG {
+        let third = c(1.0 / 3.0);
+        let iso: [R; V] = lane(|j| third * rho_dev[j]);
+        pi = [
+            lane(|j| ((s[0][j] + s[3][j]) + (s[4][j] + (s[5][j] + s[6][j]))) - (iso[j] + rho[j] * u[0][j] * u[0][j])),
+            lane(|j| ((s[1][j] + s[3][j]) + (s[4][j] + (s[7][j] + s[8][j]))) - (iso[j] + rho[j] * u[1][j] * u[1][j])),
+            lane(|j| ((s[2][j] + s[5][j]) + (s[6][j] + (s[7][j] + s[8][j]))) - (iso[j] + rho[j] * u[2][j] * u[2][j])),
+            lane(|j| (s[3][j] - s[4][j]) - rho[j] * u[0][j] * u[1][j]),
+            lane(|j| (s[5][j] - s[6][j]) - rho[j] * u[0][j] * u[2][j]),
+            lane(|j| (s[7][j] - s[8][j]) - rho[j] * u[1][j] * u[2][j]),
+        ];
+        t3 = lane(|j| third * (pi[0][j] + pi[1][j] + pi[2][j]));
+    }
     let e0 = even(0);
-    store(0, &lane(|j| k.keep * f[0][j] + e0[j]));
+    if MODEL == REG {
+        store(0, &lane(|j| e0[j] - k.neq[0] * t3[j]));
+    } else {
+        store(0, &lane(|j| k.keep * f[0][j] + e0[j]));
+    }
     let cell = Cell {
         u,
         even: [even(1), even(2)],
         odd: [lane(|j| k.ow3_odd[1] * rho[j]), lane(|j| k.ow3_odd[2] * rho[j])],
         quad: [lane(|j| k.ow45[1] * rho[j]), lane(|j| k.ow45[2] * rho[j])],
+        pi,
+        t3,
     };
     let st = &mut store;
-    pair::<R, V, FORCE, TRT, 0, 0>(f, force, k, &cell, (&s[0], &d[0]), st);
-    pair::<R, V, FORCE, TRT, 1, 0>(f, force, k, &cell, (&s[1], &d[1]), st);
-    pair::<R, V, FORCE, TRT, 2, 0>(f, force, k, &cell, (&s[2], &d[2]), st);
-    pair::<R, V, FORCE, TRT, 3, 1>(f, force, k, &cell, (&s[3], &d[3]), st);
-    pair::<R, V, FORCE, TRT, 4, 1>(f, force, k, &cell, (&s[4], &d[4]), st);
-    pair::<R, V, FORCE, TRT, 5, 1>(f, force, k, &cell, (&s[5], &d[5]), st);
-    pair::<R, V, FORCE, TRT, 6, 1>(f, force, k, &cell, (&s[6], &d[6]), st);
-    pair::<R, V, FORCE, TRT, 7, 1>(f, force, k, &cell, (&s[7], &d[7]), st);
-    pair::<R, V, FORCE, TRT, 8, 1>(f, force, k, &cell, (&s[8], &d[8]), st);
+    pair::<R, V, FORCE, MODEL, 0, 0>(f, force, k, &cell, (&s[0], &d[0]), st);
+    pair::<R, V, FORCE, MODEL, 1, 0>(f, force, k, &cell, (&s[1], &d[1]), st);
+    pair::<R, V, FORCE, MODEL, 2, 0>(f, force, k, &cell, (&s[2], &d[2]), st);
+    pair::<R, V, FORCE, MODEL, 3, 1>(f, force, k, &cell, (&s[3], &d[3]), st);
+    pair::<R, V, FORCE, MODEL, 4, 1>(f, force, k, &cell, (&s[4], &d[4]), st);
+    pair::<R, V, FORCE, MODEL, 5, 1>(f, force, k, &cell, (&s[5], &d[5]), st);
+    pair::<R, V, FORCE, MODEL, 6, 1>(f, force, k, &cell, (&s[6], &d[6]), st);
+    pair::<R, V, FORCE, MODEL, 7, 1>(f, force, k, &cell, (&s[7], &d[7]), st);
+    pair::<R, V, FORCE, MODEL, 8, 1>(f, force, k, &cell, (&s[8], &d[8]), st);
+    (rho_dev, cell.u)
 }

@@ -1,11 +1,13 @@
 //! What the stream-collide kernels share: the per-step context, the
 //! boundary-table rows, the output pointer, the resolved collision operator
 //! and the source index rule at the row ends. [`super::stream_collide`]
-//! (generic) and [`super::d3q19`] (the D3Q19 BGK fast path) both build on
+//! (generic) and [`super::d3q19`] (the D3Q19 fast path) both build on
 //! it, and neither imports the other's internals.
 
-use super::boundaries::{Link, Special};
+use super::boundaries::{Link, Special, SpecialOp};
 use crate::backend::StepParams;
+use crate::backend::feq_shifted;
+use crate::lattice::Lattice;
 use crate::lattice::MAX_Q;
 use crate::real::Real;
 
@@ -93,4 +95,26 @@ pub(super) fn wrap(v: i64, n: usize, periodic: bool) -> usize {
     } else {
         v
     }) as usize
+}
+
+/// After collision: solid, inlet and fixed-density outlet cells.
+#[inline(always)]
+pub(super) fn apply_special<L: Lattice, R: Real>(
+    ctx: &Ctx<'_, R>,
+    sp: &Special<R>,
+    cell: usize,
+    rho_dev: R,
+    u: [R; 3],
+) {
+    for q in 0..L::Q {
+        // SAFETY: `cell` lies in the row this thread owns.
+        let o = unsafe { &mut ctx.out.run_mut(q * ctx.n + cell, 1)[0] };
+        *o = match sp.op {
+            SpecialOp::Solid => R::zero(),
+            SpecialOp::Inlet(uin) => feq_shifted::<L, R>(q, rho_dev, uin.map(|v| v * ctx.p.inlet)),
+            SpecialOp::Pressure(r0) => {
+                *o - feq_shifted::<L, R>(q, rho_dev, u) + feq_shifted::<L, R>(q, r0 - R::one(), u)
+            }
+        };
+    }
 }

@@ -7,16 +7,15 @@
 //! operations are then redone one by one from a small gathered block. A row
 //! with many such cells (a wall plane, a patch face) is gathered whole
 //! instead. Rows are independent, so the result does not depend on the
-//! number of threads. D3Q19 BGK and TRT plain rows run the hand-specialised
-//! kernel of [`super::d3q19`] instead, ends included.
+//! number of threads. D3Q19 plain rows (BGK, TRT and regularised BGK) run
+//! the hand-specialised kernel of [`super::d3q19`] instead, ends included.
 
 use rayon::prelude::*;
 
 use super::CpuGrid;
-use super::boundaries::{Special, SpecialOp};
 use super::d3q19;
-use super::kernel::{BGK, Ctx, OutPtr, REG, Relax, RowTables, TRT, wrap};
-use crate::backend::{StepParams, feq_shifted};
+use super::kernel::{BGK, Ctx, OutPtr, REG, Relax, RowTables, TRT, apply_special, wrap};
+use crate::backend::StepParams;
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 
@@ -80,11 +79,8 @@ pub(crate) fn run<L: Lattice, R: Real>(
         p,
         per_x: per[0],
     };
-    // D3Q19 BGK and TRT plain rows take the specialised kernel.
-    let fast = fast_paths
-        && std::any::TypeId::of::<L>() == std::any::TypeId::of::<crate::lattice::D3Q19>()
-        && (ctx.relax.model == BGK || ctx.relax.model == TRT);
-    let trt = ctx.relax.model == TRT;
+    // D3Q19 plain rows take the specialised kernel (BGK, TRT and regularised).
+    let fast = fast_paths && std::any::TypeId::of::<L>() == std::any::TypeId::of::<crate::lattice::D3Q19>();
     let scratch = || (Vec::<u32>::new(), vec![R::zero(); L::Q * nx]);
     (0..ny * nz).into_par_iter().with_min_len(2).for_each_init(scratch, |(rest, rows), row| {
         let (y, z) = (row % ny, row / ny);
@@ -110,7 +106,7 @@ pub(crate) fn run<L: Lattice, R: Real>(
             rest.extend(0..nx as u32);
         } else if dirty > nx / 8 {
             // Many boundary cells (a wall plane, a patch face): gather the whole row.
-            gathered_row::<L, R>(&ctx, &t, rows, iface);
+            gathered_row::<L, R>(&ctx, &t, rows, iface, fast);
             return;
         } else {
             // Interior chunks read the source rows in place (x - e_x stays inside
@@ -119,22 +115,17 @@ pub(crate) fn run<L: Lattice, R: Real>(
             let v = d3q19::lanes::<R>();
             if fast && nx >= v {
                 // One cache line per direction per chunk, ends included (wrapped or clamped source).
-                match (v, ctx.relax.force, trt) {
-                    (16, false, false) => d3q19::direct_row::<R, 16, false, false>(&ctx, &t),
-                    (16, true, false) => d3q19::direct_row::<R, 16, true, false>(&ctx, &t),
-                    (16, false, true) => d3q19::direct_row::<R, 16, false, true>(&ctx, &t),
-                    (16, true, true) => d3q19::direct_row::<R, 16, true, true>(&ctx, &t),
-                    (_, false, false) => d3q19::direct_row::<R, 8, false, false>(&ctx, &t),
-                    (_, true, false) => d3q19::direct_row::<R, 8, true, false>(&ctx, &t),
-                    (_, false, true) => d3q19::direct_row::<R, 8, false, true>(&ctx, &t),
-                    (_, true, true) => d3q19::direct_row::<R, 8, true, true>(&ctx, &t),
-                }
+                d3q19::row(&ctx, &t, None);
             } else {
                 direct_row::<L, R>(&ctx, &t);
                 rest.extend([0, nx as u32 - 1]);
             }
             rest.extend(t.links.iter().map(|l| l.x));
-            rest.extend(t.specials.iter().map(|sp| sp.x));
+            if !(fast && nx >= v) {
+                // The fast path applied the specials itself; those of cells
+                // with links or interface values come back with them.
+                rest.extend(t.specials.iter().map(|sp| sp.x));
+            }
             rest.extend(t.ifc.iter().map(|e| e.0));
             rest.sort_unstable();
             rest.dedup();
@@ -181,12 +172,14 @@ fn direct_row<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>) {
 
 /// A whole row gathered into `rows` (`q * nx + x`): shifted source rows
 /// copied with wrap/clamp at the ends, bounce-back links and interface
-/// values written over them, then collided in chunks (`nx >= W`).
+/// values written over them, then collided in chunks (`nx >= W`), by the
+/// D3Q19 fast path when `fast` and the row holds a chunk of its width.
 fn gathered_row<L: Lattice, R: Real>(
     ctx: &Ctx<'_, R>,
     t: &RowTables<'_, R>,
     rows: &mut [R],
     iface: Option<&InterfaceIn<'_, R>>,
+    fast: bool,
 ) {
     let nx = ctx.nx;
     for q in 0..L::Q {
@@ -217,6 +210,11 @@ fn gathered_row<L: Lattice, R: Real>(
                 rows[q * nx + x as usize] = i.face[q * i.m + slot as usize];
             }
         }
+    }
+    if fast && nx >= d3q19::lanes::<R>() {
+        // D3Q19: the fast path's collision on the gathered rows, specials included.
+        d3q19::row(ctx, t, Some(rows));
+        return;
     }
     let mut sp = 0;
     let mut x0 = 0;
@@ -335,22 +333,6 @@ fn chunk_force<R: Real>(ctx: &Ctx<'_, R>, cell: impl Fn(usize) -> usize) -> [[R;
         }
     }
     f
-}
-
-/// After collision: solid, inlet and fixed-density outlet cells.
-#[inline(always)]
-fn apply_special<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, sp: &Special<R>, cell: usize, rho_dev: R, u: [R; 3]) {
-    for q in 0..L::Q {
-        // SAFETY: `cell` lies in the row this thread owns.
-        let o = unsafe { &mut ctx.out.run_mut(q * ctx.n + cell, 1)[0] };
-        *o = match sp.op {
-            SpecialOp::Solid => R::zero(),
-            SpecialOp::Inlet(uin) => feq_shifted::<L, R>(q, rho_dev, uin.map(|v| v * ctx.p.inlet)),
-            SpecialOp::Pressure(r0) => {
-                *o - feq_shifted::<L, R>(q, rho_dev, u) + feq_shifted::<L, R>(q, r0 - R::one(), u)
-            }
-        };
-    }
 }
 
 /// Moments, then the collision (BGK, TRT or regularised, with Guo's forcing)
