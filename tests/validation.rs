@@ -402,16 +402,26 @@ fn schaefer_turek_2d1_drag_at_ten_cells_across() {
     assert!(i.cl > 0.0, "the cylinder sits below the channel's middle: lift {:.4} must be positive", i.cl);
 }
 
+/// The ducts of the inlet-ramp tests: periodic across, an inlet of 0.05 at
+/// x = 0 and a fixed-density outlet at x = max.
+fn duct_faces() -> Boundaries {
+    Boundaries::periodic()
+        .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
+        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 })
+}
+
+/// A CPU f64 duct `nx` x 3 x 3 at `tau`, its inlet ramped over `ramp` steps.
+fn ramped_duct(nx: usize, tau: f64, ramp: f64) -> Simulation<CpuBackend<D3Q19, f64>> {
+    let spec = GridSpec::new(Dims::new(nx, 3, 3), tau, duct_faces());
+    let params = RunParams { inlet_ramp: ramp, ..RunParams::default() };
+    Simulation::new(CpuBackend::<D3Q19, f64>::new(), spec, vec![], params).unwrap()
+}
+
 /// Largest `|rho - 1|` over the run, and `u_x` at an inlet node at its end,
 /// of a periodic-across duct 48 cells long started from rest with an inlet
 /// of 0.05 at x = 0 (ramped over `ramp` steps) and a fixed-density outlet.
 fn start_up_pulse(ramp: f64, steps: u64) -> (f64, f64) {
-    let b = Boundaries::periodic()
-        .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
-        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
-    let spec = GridSpec::new(Dims::new(48, 3, 3), 0.8, b);
-    let params = RunParams { inlet_ramp: ramp, ..RunParams::default() };
-    let mut s = Simulation::new(CpuBackend::<D3Q19, f64>::new(), spec, vec![], params).unwrap();
+    let mut s = ramped_duct(48, 0.8, ramp);
     let mut peak = 0.0f64;
     for _ in 0..steps {
         s.step().unwrap();
@@ -454,12 +464,7 @@ fn an_inlet_ramp_removes_the_start_up_pressure_pulse() {
 /// 32 cells long, periodic across, tau 0.52, an inlet of 0.05 ramped over
 /// `ramp` steps at x = 0 and a fixed-density outlet.
 fn inlet_density_after_ramp(ramp: f64, settle: u64, window: u64) -> Vec<f64> {
-    let b = Boundaries::periodic()
-        .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
-        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
-    let spec = GridSpec::new(Dims::new(32, 3, 3), 0.52, b);
-    let params = RunParams { inlet_ramp: ramp, ..RunParams::default() };
-    let mut s = Simulation::new(CpuBackend::<D3Q19, f64>::new(), spec, vec![], params).unwrap();
+    let mut s = ramped_duct(32, 0.52, ramp);
     for _ in 0..ramp.ceil() as u64 + settle {
         s.step().unwrap();
     }
@@ -477,10 +482,7 @@ fn the_channel_rings_at_its_quarter_wave_period_and_the_auto_ramp_leaves_it_quie
     // viscous decay time 1 / (nu k^2) = 6.2e4 steps, so over these runs the
     // ringing a start leaves is undamped. `ramp_ringing` predicts how much
     // of a sudden start's a ramp leaves, in the lossless linear limit.
-    let b = Boundaries::periodic()
-        .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
-        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
-    let c = b.channel_acoustics(Dims::new(32, 3, 3), GridSpec::viscosity_from_tau(0.52)).unwrap();
+    let c = duct_faces().channel_acoustics(Dims::new(32, 3, 3), GridSpec::viscosity_from_tau(0.52)).unwrap();
     let p = c.period;
     let window = (3.0 * p) as u64;
     let ringing = |ramp: f64| {
