@@ -1,6 +1,9 @@
-//! The D3Q19 BGK, TRT and regularised fast path of [`super::stream_collide`]: plain rows (no
-//! links, specials or interface nodes, which the caller redoes afterwards)
-//! collided in one pass per chunk with the lattice folded into the code.
+//! The D3Q19 BGK, TRT and regularised fast path of [`super::stream_collide`]:
+//! a row collided in one pass per chunk with the lattice folded into the
+//! code, then its special cells (solid, inlet, outlet) set from the moments
+//! of that pass. Read in place, the row's cells with bounce-back links or
+//! interface values are redone by the caller afterwards; a gathered row
+//! (links and interface values already written in) is done whole.
 //!
 //! Each direction pairs with its opposite: the moments take the pair's sum
 //! and difference, and the equilibrium and Guo's source split into a part
