@@ -402,17 +402,18 @@ fn schaefer_turek_2d1_drag_at_ten_cells_across() {
     assert!(i.cl > 0.0, "the cylinder sits below the channel's middle: lift {:.4} must be positive", i.cl);
 }
 
-/// The ducts of the inlet-ramp tests: periodic across, an inlet of 0.05 at
-/// x = 0 and a fixed-density outlet at x = max.
-fn duct_faces() -> Boundaries {
-    Boundaries::periodic()
+/// The ducts of the inlet-ramp tests: `nx` x 3 x 3 at `tau`, periodic
+/// across, an inlet of 0.05 at x = 0 and a fixed-density outlet at x = max.
+fn duct(nx: usize, tau: f64) -> GridSpec {
+    let b = Boundaries::periodic()
         .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
-        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 })
+        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
+    GridSpec::new(Dims::new(nx, 3, 3), tau, b)
 }
 
-/// A CPU f64 duct `nx` x 3 x 3 at `tau`, its inlet ramped over `ramp` steps.
+/// A CPU f64 [`duct`], its inlet ramped over `ramp` steps.
 fn ramped_duct(nx: usize, tau: f64, ramp: f64) -> Simulation<CpuBackend<D3Q19, f64>> {
-    let spec = GridSpec::new(Dims::new(nx, 3, 3), tau, duct_faces());
+    let spec = duct(nx, tau);
     let params = RunParams { inlet_ramp: ramp, ..RunParams::default() };
     Simulation::new(CpuBackend::<D3Q19, f64>::new(), spec, vec![], params).unwrap()
 }
@@ -482,7 +483,7 @@ fn the_channel_rings_at_its_quarter_wave_period_and_the_auto_ramp_leaves_it_quie
     // viscous decay time 1 / (nu k^2) = 6.2e4 steps, so over these runs the
     // ringing a start leaves is undamped. `ramp_ringing` predicts how much
     // of a sudden start's a ramp leaves, in the lossless linear limit.
-    let c = duct_faces().channel_acoustics(Dims::new(32, 3, 3), GridSpec::viscosity_from_tau(0.52)).unwrap();
+    let c = duct(32, 0.52).channel_acoustics().unwrap();
     let p = c.period;
     let window = (3.0 * p) as u64;
     let ringing = |ramp: f64| {

@@ -268,19 +268,36 @@ pub struct ChannelAcoustics {
 /// a mean flow still growing) 2.5 leaves about half of what 1.5 does.
 pub const QUIET_RAMP_PERIODS: f64 = 2.5;
 
-impl Boundaries {
-    /// The channel's lowest acoustic mode, when an inlet faces a pressure
-    /// outlet across axis `a` (`dims` its nodes, `nu` the grid's kinematic
-    /// viscosity in lattice units); the longest such axis if there are
-    /// several. `None` otherwise: a zero-gradient outflow lets the wave out
+/// How much of a sudden start's standing wave a raised-cosine inlet ramp of
+/// `ramp` steps leaves in a quarter-wave channel of lowest period `period`
+/// (1 for `ramp = 0`), in the lossless linear limit: the ramp's
+/// acceleration is a half sine of length `T`, whose spectrum at frequency
+/// `f`, normalised to 1 at `f = 0`, is `cos(pi f T) / (1 - 4 f^2 T^2)`. Each
+/// odd mode `m` (frequency `(2m + 1) / period`) is weighted by the `1/(2m+1)`
+/// of a step's modal content, and the largest of the first four is
+/// returned. Zero when `T / period` is `k + 1/2`, `k >= 1`.
+pub fn ramp_ringing(ramp: f64, period: f64) -> f64 {
+    let spectrum = |x: f64| {
+        let d = 1.0 - 4.0 * x * x;
+        if d.abs() < 1e-9 { std::f64::consts::FRAC_PI_4 } else { (std::f64::consts::PI * x).cos() / d }
+    };
+    let x = ramp.max(0.0) / period;
+    (0..4).map(|m| (spectrum((2 * m + 1) as f64 * x) / (2 * m + 1) as f64).abs()).fold(0.0, f64::max)
+}
+
+impl GridSpec {
+    /// The grid's lowest channel mode, when an inlet faces a pressure outlet
+    /// across an axis (the nodes along it give the length, the grid's
+    /// viscosity the decay); the longest such axis if there are several. `None` otherwise: a zero-gradient outflow lets the wave out
     /// (and the mean density float), so it is not counted.
-    pub fn channel_acoustics(&self, dims: Dims, nu: f64) -> Option<ChannelAcoustics> {
-        let n = [dims.nx, dims.ny, dims.nz];
+    pub fn channel_acoustics(&self) -> Option<ChannelAcoustics> {
+        let n = self.dims.arr();
+        let nu = self.viscosity();
         let mut best: Option<ChannelAcoustics> = None;
         for a in 0..3 {
             for (inlet, outlet) in [(2 * a, 2 * a + 1), (2 * a + 1, 2 * a)] {
                 let (FaceBc::Inlet { velocity, .. }, FaceBc::PressureOutlet { .. }) =
-                    (self.faces[inlet], self.faces[outlet])
+                    (self.boundaries.faces[inlet], self.boundaries.faces[outlet])
                 else {
                     continue;
                 };
@@ -297,23 +314,6 @@ impl Boundaries {
         }
         best
     }
-}
-
-/// How much of a sudden start's standing wave a raised-cosine inlet ramp of
-/// `ramp` steps leaves in a quarter-wave channel of lowest period `period`
-/// (1 for `ramp = 0`), in the lossless linear limit: the ramp's
-/// acceleration is a half sine of length `T`, whose spectrum at frequency
-/// `f`, normalised to 1 at `f = 0`, is `cos(pi f T) / (1 - 4 f^2 T^2)`. Each
-/// odd mode `m` (frequency `(2m + 1) / period`) is weighted by the `1/(2m+1)`
-/// of a step's modal content, and the largest of the first four is
-/// returned. Zero when `T / period` is `k + 1/2`, `k >= 1`.
-pub fn ramp_ringing(ramp: f64, period: f64) -> f64 {
-    let spectrum = |x: f64| {
-        let d = 1.0 - 4.0 * x * x;
-        if d.abs() < 1e-9 { std::f64::consts::FRAC_PI_4 } else { (std::f64::consts::PI * x).cos() / d }
-    };
-    let x = ramp.max(0.0) / period;
-    (0..4).map(|m| (spectrum((2 * m + 1) as f64 * x) / (2 * m + 1) as f64).abs()).fold(0.0, f64::max)
 }
 
 /// Lattice speed of sound, `1/sqrt(3)`.
@@ -543,7 +543,8 @@ mod tests {
         let b = Boundaries::periodic()
             .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
             .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
-        let c = b.channel_acoustics(Dims::new(64, 32, 32), 0.05 * 8.0 / 300.0).expect("a channel");
+        let spec = |dims, b| GridSpec::new(dims, GridSpec::tau_from_viscosity(0.05 * 8.0 / 300.0), b);
+        let c = spec(Dims::new(64, 32, 32), b).channel_acoustics().expect("a channel");
         // 4 L c_s / (c_s^2 - U^2) = 4 * 64 * 0.57735 / (1/3 - 0.0025) = 446.756 steps.
         println!("{c:?}");
         assert_eq!((c.inlet, c.outlet, c.length), (Face::XMin, Face::XMax, 64.0));
@@ -554,13 +555,13 @@ mod tests {
         let r = Boundaries::periodic()
             .with(Face::YMax, FaceBc::inlet([0.0, -0.05, 0.0]))
             .with(Face::YMin, FaceBc::PressureOutlet { rho: 1.0 });
-        let c = r.channel_acoustics(Dims::new(8, 64, 8), 0.01).expect("a channel along y");
+        let c = spec(Dims::new(8, 64, 8), r).channel_acoustics().expect("a channel along y");
         assert_eq!((c.inlet, c.outlet), (Face::YMax, Face::YMin));
         assert!((c.period - 446.7557).abs() < 1e-3);
         // A zero-gradient outflow, or no outlet, is not a quarter-wave channel.
         let o = b.with(Face::XMax, FaceBc::Outflow);
-        assert_eq!(o.channel_acoustics(Dims::new(64, 32, 32), 0.01), None);
-        assert_eq!(Boundaries::closed().channel_acoustics(Dims::new(8, 8, 8), 0.01), None);
+        assert_eq!(spec(Dims::new(64, 32, 32), o).channel_acoustics(), None);
+        assert_eq!(spec(Dims::new(8, 8, 8), Boundaries::closed()).channel_acoustics(), None);
     }
 
     #[test]

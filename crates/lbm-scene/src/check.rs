@@ -174,9 +174,12 @@ impl SceneFile {
             }
         }
         let boundaries = Boundaries { faces: parabolic };
+        // A bad tau or force was reported above under its own key: the grid
+        // is checked with stand-ins, so that its other problems still show.
+        let mut coarse = GridSpec::new(dims, tau.max(0.500001), boundaries);
         // The channel's lowest acoustic mode, if an inlet faces a pressure
         // outlet: what an inlet ramp must not excite.
-        let acoustics = boundaries.channel_acoustics(dims, GridSpec::viscosity_from_tau(tau.max(0.500001)));
+        let acoustics = coarse.channel_acoustics();
         let any_inlet = [&b.x_min, &b.x_max, &b.y_min, &b.y_max, &b.z_min, &b.z_max]
             .iter()
             .any(|d| d.as_ref().is_some_and(|d| d.kind == crate::file::FaceKind::Inlet));
@@ -233,9 +236,6 @@ impl SceneFile {
                 ));
             }
         }
-        // A bad tau or force was reported above under its own key: the grid
-        // is checked with stand-ins, so that its other problems still show.
-        let mut coarse = GridSpec::new(dims, tau.max(0.500001), boundaries);
         match self.fluid.collision() {
             Ok(c) => coarse.collision = c,
             Err((key, value, reason)) => p.push(problem(key, value, reason)),

@@ -182,7 +182,7 @@ pub struct Scene {
     /// Coarse steps of the inlet ramp (0: none).
     pub inlet_ramp: f64,
     /// The lowest acoustic mode of the channel, when an inlet faces a
-    /// pressure outlet (`Boundaries::channel_acoustics`).
+    /// pressure outlet (`GridSpec::channel_acoustics`).
     pub acoustics: Option<lbm_core::grid::ChannelAcoustics>,
     /// Output folder.
     pub out_dir: PathBuf,

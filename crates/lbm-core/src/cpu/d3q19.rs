@@ -128,9 +128,11 @@ pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool, const MODEL
             // SAFETY: this thread owns the row; x + V <= nx.
             unsafe { ctx.out.run_mut(q * ctx.n + t.base + x, V) }.copy_from_slice(o);
         });
-        // The chunk's specials, after its collision (a cell the overlapping
-        // last chunk recomputes gets its special op again).
-        for sp in t.specials.iter().filter(|sp| (x..x + V).contains(&(sp.x as usize))) {
+        // The chunk's specials (sorted by x), after its collision (a cell the
+        // overlapping last chunk recomputes gets its special op again).
+        let lo_sp = t.specials.partition_point(|sp| (sp.x as usize) < x);
+        let hi_sp = t.specials.partition_point(|sp| (sp.x as usize) < x + V);
+        for sp in &t.specials[lo_sp..hi_sp] {
             let j = sp.x as usize - x;
             apply_special::<D3Q19, R>(ctx, sp, t.base + sp.x as usize, rho[j], [u[0][j], u[1][j], u[2][j]]);
         }

@@ -79,8 +79,11 @@ pub(crate) fn run<L: Lattice, R: Real>(
         p,
         per_x: per[0],
     };
-    // D3Q19 plain rows take the specialised kernel (BGK, TRT and regularised).
-    let fast = fast_paths && std::any::TypeId::of::<L>() == std::any::TypeId::of::<crate::lattice::D3Q19>();
+    // D3Q19 rows of at least one chunk take the specialised kernel (BGK, TRT
+    // and regularised).
+    let fast = fast_paths
+        && std::any::TypeId::of::<L>() == std::any::TypeId::of::<crate::lattice::D3Q19>()
+        && nx >= d3q19::lanes::<R>();
     let scratch = || (Vec::<u32>::new(), vec![R::zero(); L::Q * nx]);
     (0..ny * nz).into_par_iter().with_min_len(2).for_each_init(scratch, |(rest, rows), row| {
         let (y, z) = (row % ny, row / ny);
@@ -112,20 +115,17 @@ pub(crate) fn run<L: Lattice, R: Real>(
             // Interior chunks read the source rows in place (x - e_x stays inside
             // the row); the row ends (generic kernel) and the few cells with links,
             // interface values or special ops are then gathered lane by lane and redone.
-            let v = d3q19::lanes::<R>();
-            if fast && nx >= v {
-                // One cache line per direction per chunk, ends included (wrapped or clamped source).
+            if fast {
+                // One cache line per direction per chunk, ends included (wrapped
+                // or clamped source), and the row's specials applied; those of
+                // cells with links or interface values come back with them.
                 d3q19::row(&ctx, &t, None);
             } else {
                 direct_row::<L, R>(&ctx, &t);
                 rest.extend([0, nx as u32 - 1]);
-            }
-            rest.extend(t.links.iter().map(|l| l.x));
-            if !(fast && nx >= v) {
-                // The fast path applied the specials itself; those of cells
-                // with links or interface values come back with them.
                 rest.extend(t.specials.iter().map(|sp| sp.x));
             }
+            rest.extend(t.links.iter().map(|l| l.x));
             rest.extend(t.ifc.iter().map(|e| e.0));
             rest.sort_unstable();
             rest.dedup();
@@ -173,7 +173,7 @@ fn direct_row<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>) {
 /// A whole row gathered into `rows` (`q * nx + x`): shifted source rows
 /// copied with wrap/clamp at the ends, bounce-back links and interface
 /// values written over them, then collided in chunks (`nx >= W`), by the
-/// D3Q19 fast path when `fast` and the row holds a chunk of its width.
+/// D3Q19 fast path when `fast`.
 fn gathered_row<L: Lattice, R: Real>(
     ctx: &Ctx<'_, R>,
     t: &RowTables<'_, R>,
@@ -211,7 +211,7 @@ fn gathered_row<L: Lattice, R: Real>(
             }
         }
     }
-    if fast && nx >= d3q19::lanes::<R>() {
+    if fast {
         // D3Q19: the fast path's collision on the gathered rows, specials included.
         d3q19::row(ctx, t, Some(rows));
         return;
