@@ -233,6 +233,49 @@ fn ray_shape(o: vec3<f32>, d: vec3<f32>, s: GpuShape) -> Hit {
     return Hit(m.x, m.yzw, m.x > 0.0);
 }
 
+// render.rs `outline_cover`: the products of (1 - coverage) over the box
+// edges in front of `mid` (x) and behind it (y).
+fn outline_cover(o: vec3<f32>, d: vec3<f32>, lo: vec3<f32>, hi: vec3<f32>, t_end: f32, mid: f32) -> vec2<f32> {
+    var front = 1.0;
+    var back = 1.0;
+    let width = view.outline.w;
+    let pixel = view.background.w;
+    for (var k = 0u; k < 3u; k++) {
+        let i = (k + 1u) % 3u;
+        let j = (k + 2u) % 3u;
+        let dd = d[i] * d[i] + d[j] * d[j];
+        if (dd < 1e-24) {
+            continue;
+        }
+        for (var corner = 0u; corner < 4u; corner++) {
+            let ci = select(lo[i], hi[i], (corner & 1u) == 1u);
+            let cj = select(lo[j], hi[j], (corner & 2u) == 2u);
+            let t = ((ci - o[i]) * d[i] + (cj - o[j]) * d[j]) / dd;
+            if (!(t > 0.0 && t < t_end)) {
+                continue;
+            }
+            let ri = o[i] + t * d[i] - ci;
+            let rj = o[j] + t * d[j] - cj;
+            let r = sqrt(ri * ri + rj * rj);
+            let px = pixel * t;
+            let half = 0.5 * width * px;
+            let along = o[k] + t * d[k];
+            if (along < lo[k] - half || along > hi[k] + half) {
+                continue;
+            }
+            let cover = clamp((half - r) / px + 0.5, 0.0, 1.0);
+            if (cover > 0.0) {
+                if (t < mid) {
+                    front *= 1.0 - cover;
+                } else {
+                    back *= 1.0 - cover;
+                }
+            }
+        }
+    }
+    return vec2<f32>(front, back);
+}
+
 // render.rs `trace`: colour of one ray, linear RGB.
 fn trace(o: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
     let n = vec3<f32>(view.size.xyz);
@@ -282,6 +325,12 @@ fn trace(o: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
         let lit = sample_light(trilinear(q + hit.normal * h)) / max(view.light.w, 1e-12);
         let s = ambient + (1.0 - ambient) * lambert * lit;
         behind = view.obstacle_color.xyz * s;
+    }
+    if (view.outline.w > 0.0) {
+        let mid = select(FAR, 0.5 * (bx.x + bx.y), bx.z != 0.0);
+        let keep = outline_cover(o, d, lo, hi, t_end, mid);
+        behind = view.outline.xyz * (1.0 - keep.y) + keep.y * behind;
+        return view.outline.xyz * (1.0 - keep.x) + keep.x * (color + tr * behind);
     }
     return color + tr * behind;
 }

@@ -28,7 +28,8 @@ struct SmokeField {
     size: vec4<u32>,
     // Origin (domain units); w: spacing.
     place: vec4<f32>,
-    // Per axis 1 where indices wrap (periodic), 0 where they clamp; w unused.
+    // Per axis 1 where indices wrap (periodic), 0 where they clamp; w: the
+    // density's resolution factor over its lattice grid (1 for velocity).
     wrap: vec4<u32>,
 }
 
@@ -42,7 +43,8 @@ struct SmokeUniform {
     field_count: u32,
     vel_count: u32,
     source_count: u32,
-    // SmokeParams::blend_width, fine nodes.
+    // SmokeParams::blend_width, lattice nodes of the patch (times a field's
+    // wrap.w in its own nodes).
     blend_width: f32,
     // Nodes of all fields (smoke_advect, smoke_sources).
     total: u32,
@@ -167,7 +169,7 @@ fn edge_weight(f: SmokeField, p: vec3<f32>, width: f32) -> f32 {
 fn density_at(p: vec3<f32>) -> f32 {
     for (var k = 1u; k < smoke.field_count; k++) {
         let f = fields[k];
-        let w = edge_weight(f, p, smoke.blend_width);
+        let w = edge_weight(f, p, smoke.blend_width * f32(f.wrap.w));
         if (w >= 1.0) {
             return sample_cubic(f, p);
         }

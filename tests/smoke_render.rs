@@ -104,12 +104,21 @@ fn mass_is_roughly_conserved_in_a_periodic_box() {
 }
 
 /// A fine field inside a patch takes the coarse density when it starts,
-/// and the blended sample is continuous across the patch edge.
+/// and the blended sample is continuous across the patch edge, at the
+/// patch's lattice resolution and at three density nodes per lattice node
+/// (where the blend keeps its width in space).
 #[test]
 fn patch_density_blends_into_the_coarse_field() {
+    for s in [1, 3] {
+        patch_density_blends_at(s);
+    }
+}
+
+fn patch_density_blends_at(s: usize) {
     let n = 20;
     let spec = GridSpec::new(Dims::new(n, n, n), 0.8, Boundaries::closed());
-    let mut smoke = Smoke::new(&spec, vec![], SmokeParams::default());
+    let params = SmokeParams { fine_resolution: vec![s], ..SmokeParams::default() };
+    let mut smoke = Smoke::new(&spec, vec![], params);
     blob(&mut smoke, [10.0, 10.0, 10.0], 4.0);
     let fine = GridSpec { dims: Dims::new(17, 17, 17), origin: [6.0; 3], spacing: 0.5, ..spec.clone() };
     smoke.sync_patches(&[Some(fine)]);
@@ -125,7 +134,8 @@ fn patch_density_blends_into_the_coarse_field() {
         worst = worst.max((b - a).abs() - (cb - ca).abs());
         x += 0.05;
     }
-    println!("largest extra jump across the patch edge: {worst:e}");
+    println!("density resolution {s}: largest extra jump across the patch edge: {worst:e}");
+    assert_eq!(smoke.fine(0).unwrap().dims, Dims::new(16 * s + 1, 16 * s + 1, 16 * s + 1));
     assert!(worst < 0.05, "seam at the patch edge: {worst}");
 }
 
@@ -247,7 +257,7 @@ mod rendering {
         for rho in [0.05f32, 0.2, 1.0] {
             let v = volume(12, rho);
             let lv = light_volume(&v, &[], &light, p.extinction);
-            let s = trace(&v, &lv, &[], &light, &p, [5.5, 5.5, 40.0], [0.0, 0.0, -1.0]);
+            let s = trace(&v, &lv, &[], &light, &p, [5.5, 5.5, 40.0], [0.0, 0.0, -1.0], 1e-3);
             // Path through the box is 11 units: transmittance exp(-extinction rho 11).
             let expect = (-p.extinction * rho as f64 * 11.0).exp();
             println!("rho {rho}: transmittance {:.4} (Beer-Lambert {expect:.4})", s.transmittance);
@@ -291,5 +301,99 @@ mod rendering {
         assert!((measured - r_px).abs() <= 1.5);
         assert_ne!(img.pixel(px / 2, px / 2), bg, "centre pixel should show the sphere");
         assert_eq!(img.pixel(2, 2), bg);
+    }
+}
+
+/// Smoke finer than the flow: LeVeque's (1996) swirling deformation in a
+/// 32 x 32 closed box, 2-D (one node in z). The velocity is known only at
+/// the lattice's 32 x 32 nodes and interpolated bilinearly, as a scene's
+/// is; it winds a disc of smoke into a thin spiral until half time, then
+/// runs backwards (`cos(pi t / T)`) and unwinds it. The exact density at
+/// the end is the disc again, so what is left is numerical diffusion (and
+/// the back-trace's O(dt) trajectory error, the same at every resolution).
+///
+/// Bar: each halving of the density's spacing at least halves the L1
+/// error. The monotone cubic is at least first order even where its
+/// limiter clips (a second-order interpolant whose slopes are cut to
+/// first-order ones at extrema), so a factor 2 per halving is the least
+/// any working resolution factor gives; a factor that did nothing (the
+/// density still on the lattice's nodes) would give 1.
+#[test]
+fn finer_smoke_keeps_the_detail_the_flow_winds_into_it() {
+    let n = 32usize;
+    let spec = GridSpec::new(Dims::new(n, n, 1), 0.8, Boundaries::closed());
+    let l = (n - 1) as f64;
+    let steps = 640usize;
+    let big_t = steps as f64;
+    let u_max = 0.1;
+    let pi = std::f64::consts::PI;
+    // The lattice velocity at node (i, j) and time t, bilinear in between.
+    let node_u = |i: usize, j: usize, t: f64| -> [f64; 2] {
+        let (x, y) = (i as f64 / l, j as f64 / l);
+        let c = (pi * t / big_t).cos();
+        [
+            u_max * (pi * x).sin().powi(2) * (2.0 * pi * y).sin() * c,
+            -u_max * (pi * y).sin().powi(2) * (2.0 * pi * x).sin() * c,
+        ]
+    };
+    let velocity = |p: [f64; 3], t: f64| -> [f64; 3] {
+        let (x, y) = (p[0].clamp(0.0, l), p[1].clamp(0.0, l));
+        let (i, j) = ((x.floor() as usize).min(n - 2), (y.floor() as usize).min(n - 2));
+        let (a, b) = (x - i as f64, y - j as f64);
+        let (u00, u10, u01, u11) = (node_u(i, j, t), node_u(i + 1, j, t), node_u(i, j + 1, t), node_u(i + 1, j + 1, t));
+        let v: [f64; 2] = std::array::from_fn(|k| {
+            (1.0 - a) * (1.0 - b) * u00[k] + a * (1.0 - b) * u10[k] + (1.0 - a) * b * u01[k] + a * b * u11[k]
+        });
+        [v[0], v[1], 0.0]
+    };
+    // A smoothed disc (edge width 1 lattice cell) of radius 0.15 L at (0.5, 0.75) L.
+    let disc = |p: [f64; 3]| -> f64 {
+        let r = ((p[0] - 0.5 * l).powi(2) + (p[1] - 0.75 * l).powi(2)).sqrt();
+        0.5 * (1.0 - ((r - 0.15 * l) / 1.0).tanh())
+    };
+    let mut errors = vec![];
+    for s in [1usize, 2, 4] {
+        let params = SmokeParams { coarse_resolution: s, ..SmokeParams::default() };
+        let mut smoke = Smoke::new(&spec, vec![], params);
+        let g = smoke.coarse_mut();
+        assert_eq!(g.dims, Dims::new((n - 1) * s + 1, (n - 1) * s + 1, 1));
+        let d = g.dims;
+        for c in 0..d.cells() {
+            g.data[c] = disc(g.position(d.coords(c))) as f32;
+        }
+        let m0 = smoke.coarse().mass();
+        let mut wound = 0.0;
+        for k in 0..steps {
+            // The velocity at mid-step, so that the time reversal is symmetric.
+            let t = k as f64 + 0.5;
+            smoke.advect(|p| velocity(p, t), 1.0);
+            if k + 1 == steps / 2 {
+                // At half time the disc is a spiral arm: its density off the
+                // disc shows how far the flow moved it.
+                let g = smoke.coarse();
+                wound = (0..g.dims.cells())
+                    .map(|c| (g.data[c] as f64 - disc(g.position(g.dims.coords(c)))).abs())
+                    .sum::<f64>()
+                    * g.spacing.powi(2);
+            }
+        }
+        let g = smoke.coarse();
+        let err =
+            (0..g.dims.cells()).map(|c| (g.data[c] as f64 - disc(g.position(g.dims.coords(c)))).abs()).sum::<f64>()
+                * g.spacing.powi(2);
+        let mass = (g.mass() - m0) / m0;
+        println!(
+            "resolution {s}: {} nodes, L1 error after the return {err:.3} (cells^2; {wound:.1} away at half time, disc {m0:.1}), \
+             mass change {mass:+.2e}",
+            g.dims.cells()
+        );
+        errors.push(err);
+        // Moved: more than the disc's own mass is off the disc (2 m0 would be all of it).
+        assert!(wound > m0, "the flow moved only {wound} of the smoke's {m0} off the disc");
+    }
+    for k in 1..errors.len() {
+        let ratio = errors[k - 1] / errors[k];
+        println!("error ratio resolution {} / {}: {ratio:.2}", 1 << (k - 1), 1 << k);
+        assert!(ratio >= 2.0, "halving the density's spacing cut the error only {ratio:.2}x");
     }
 }

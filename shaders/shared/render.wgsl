@@ -38,8 +38,10 @@ struct RenderUniform {
     smoke_color: vec4<f32>,
     // Obstacle colour; w: exposure (factor on the linear colour).
     obstacle_color: vec4<f32>,
-    // Background colour; w unused.
+    // Background colour; w: a pixel's width per unit of distance (Camera::pixel).
     background: vec4<f32>,
+    // Outline colour; w: its width in pixels (0: no outline).
+    outline: vec4<f32>,
 }
 
 // lbm_core::render::Encoding, as `image.w`.

@@ -75,6 +75,11 @@ impl Camera {
         cam
     }
 
+    /// A pixel's height (and width) per unit of distance along the view axis.
+    pub fn pixel(&self) -> f64 {
+        2.0 * (self.fov_deg.to_radians() / 2.0).tan() / self.height as f64
+    }
+
     /// Direction of the ray through pixel `(px, py)` (row 0 at the top), normalised.
     pub fn ray(&self, px: f64, py: f64) -> [f64; 3] {
         let fwd = normalize(sub(self.target, self.eye));
@@ -162,6 +167,81 @@ pub struct RenderParams {
     pub step: f64,
     /// Stop a ray once its transmittance falls below this (default 0.005).
     pub min_transmittance: f64,
+    /// Lines along the twelve edges of the density volume's box (default
+    /// none), to show where the domain is.
+    pub outline: Option<Outline>,
+}
+
+/// The domain box's outline ([`RenderParams::outline`]): lines of `width`
+/// pixels along its edges, anti-aliased, in front of the smoke where the
+/// edge is nearer than the volume's middle and behind it elsewhere, hidden
+/// by obstacles in front of them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outline {
+    /// Line colour, linear RGB (default sRGB 0.55 grey).
+    pub color: [f64; 3],
+    /// Line width, pixels (default 1.5).
+    pub width: f64,
+}
+
+impl Default for Outline {
+    fn default() -> Self {
+        Self { color: [srgb_to_linear(0.55); 3], width: 1.5 }
+    }
+}
+
+/// The outline's coverage of one ray: the product over the box edges in
+/// front of the volume's middle of `1 - coverage` (`front`), and the same
+/// for those behind it (`back`). Lines of one colour composite in any
+/// order as `L (1 - keep) + keep * behind`, so no sorting is needed.
+///
+/// For the edge along axis `k` through `(c_i, c_j)`, the ray's nearest
+/// approach to its line is found in the plane across `k`: at `t* = ((c - o)
+/// . d) / |d|^2` over the two other axes, at distance `r`. A pixel there is
+/// `pixel * t*` across; the line covers `clamp((w/2 - r) / (pixel t*) +
+/// 1/2, 0, 1)` of it, where the nearest point lies within the edge (ends
+/// extended by the half-width) and nearer than `t_end` (an obstacle).
+/// `mid`: the depth dividing front from back.
+pub fn outline_cover(
+    o: [f64; 3],
+    d: [f64; 3],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    width: f64,
+    pixel: f64,
+    t_end: f64,
+    mid: f64,
+) -> (f64, f64) {
+    let (mut front, mut back) = (1.0, 1.0);
+    for k in 0..3 {
+        let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+        let dd = d[i] * d[i] + d[j] * d[j];
+        if dd < 1e-24 {
+            // Looking along the edge: it is a point on screen.
+            continue;
+        }
+        for corner in 0..4 {
+            let ci = if corner & 1 == 1 { hi[i] } else { lo[i] };
+            let cj = if corner & 2 == 2 { hi[j] } else { lo[j] };
+            let t = ((ci - o[i]) * d[i] + (cj - o[j]) * d[j]) / dd;
+            if !(t > 0.0 && t < t_end) {
+                continue;
+            }
+            let (ri, rj) = (o[i] + t * d[i] - ci, o[j] + t * d[j] - cj);
+            let r = (ri * ri + rj * rj).sqrt();
+            let px = pixel * t;
+            let half = 0.5 * width * px;
+            let along = o[k] + t * d[k];
+            if along < lo[k] - half || along > hi[k] + half {
+                continue;
+            }
+            let cover = ((half - r) / px + 0.5).clamp(0.0, 1.0);
+            if cover > 0.0 {
+                if t < mid { front *= 1.0 - cover } else { back *= 1.0 - cover }
+            }
+        }
+    }
+    (front, back)
 }
 
 impl Default for RenderParams {
@@ -177,6 +257,7 @@ impl Default for RenderParams {
             encoding: Encoding::Srgb,
             step: 0.5,
             min_transmittance: 0.005,
+            outline: None,
         }
     }
 }
@@ -292,7 +373,9 @@ pub struct RaySample {
     pub hit_obstacle: bool,
 }
 
-/// Marches one ray from `o` along the unit vector `d`, front to back.
+/// Marches one ray from `o` along the unit vector `d`, front to back
+/// (`pixel`: a pixel's width per unit of distance, for the outline).
+#[allow(clippy::too_many_arguments)]
 pub fn trace(
     density: &ScalarGrid,
     light_vol: &ScalarGrid,
@@ -301,6 +384,7 @@ pub fn trace(
     p: &RenderParams,
     o: [f64; 3],
     d: [f64; 3],
+    pixel: f64,
 ) -> RaySample {
     let n = density.dims.arr();
     let lo = density.origin;
@@ -309,7 +393,8 @@ pub fn trace(
     let mut color = [0.0; 3];
     let mut tr = 1.0;
     let t_end = hit.map_or(f64::INFINITY, |h| h.0);
-    if let Some((t0, t1)) = ray_box(o, d, lo, hi) {
+    let entry = ray_box(o, d, lo, hi);
+    if let Some((t0, t1)) = entry {
         let ds = p.step * density.spacing;
         let stop = t1.min(t_end);
         let mut t = t0 + 0.5 * ds;
@@ -339,8 +424,23 @@ pub fn trace(
         }
         None => p.background,
     };
+    let (front, back) = match p.outline {
+        Some(ol) => {
+            let mid = entry.map_or(f64::INFINITY, |(t0, t1)| 0.5 * (t0 + t1));
+            let (f, b) = outline_cover(o, d, lo, hi, ol.width, pixel, t_end, mid);
+            (Some((ol.color, f)), Some((ol.color, b)))
+        }
+        None => (None, None),
+    };
+    let mut behind = behind;
+    if let Some((l, keep)) = back {
+        behind = std::array::from_fn(|c| l[c] * (1.0 - keep) + keep * behind[c]);
+    }
     for c in 0..3 {
         color[c] += tr * behind[c];
+    }
+    if let Some((l, keep)) = front {
+        color = std::array::from_fn(|c| l[c] * (1.0 - keep) + keep * color[c]);
     }
     RaySample { color, transmittance: tr, hit_obstacle: hit.is_some() }
 }
@@ -362,10 +462,11 @@ pub fn render_with_light(
     p: &RenderParams,
 ) -> Image {
     let (w, h) = (cam.width, cam.height);
+    let pixel = cam.pixel();
     let mut rgb = vec![0u8; 3 * w * h];
     rgb.par_chunks_mut(3 * w).enumerate().for_each(|(y, row)| {
         for x in 0..w {
-            let s = trace(density, light_vol, obstacles, light, p, cam.eye, cam.ray(x as f64, y as f64));
+            let s = trace(density, light_vol, obstacles, light, p, cam.eye, cam.ray(x as f64, y as f64), pixel);
             for c in 0..3 {
                 row[3 * x + c] = encode_channel(s.color[c], p.exposure, p.encoding);
             }
@@ -377,6 +478,36 @@ pub fn render_with_light(
 #[cfg(test)]
 mod framing_tests {
     use super::*;
+
+    /// The outline's coverage: a ray through an edge is covered, one a
+    /// half-width from it half covered, one far from every edge not at all;
+    /// an edge nearer than the middle is in front, farther behind; an
+    /// obstacle in front hides it, and an edge seen end-on is skipped.
+    #[test]
+    fn outline_covers_the_edges_and_nothing_else() {
+        let (lo, hi) = ([0.0; 3], [10.0, 8.0, 6.0]);
+        let pixel = 1e-3;
+        // From +z looking down -z at the edge along x through (y, z) = (0, 6).
+        let o = [5.0, 0.0, 50.0];
+        let d = [0.0, 0.0, -1.0];
+        // The edges along z (through (0, 0), (10, 0), ...) are seen end-on;
+        // the ray lies in the plane y = 0 and meets the edges along x at
+        // z = 6 (t = 44) and z = 0 (t = 50): the nearer in front of mid 47.
+        let (f, b) = outline_cover(o, d, lo, hi, 2.0, pixel, f64::INFINITY, 47.0);
+        println!("through the edges: front keep {f}, back keep {b}");
+        assert_eq!((f, b), (0.0, 0.0));
+        // A half-width (1 px at t = 44 is 0.044) off the front edge, in y: half covered.
+        let off = [5.0, 0.044, 50.0];
+        let (f, _) = outline_cover(off, d, lo, hi, 2.0, pixel, f64::INFINITY, 47.0);
+        println!("a half-width off: front keep {f}");
+        assert!((f - 0.5).abs() < 1e-9, "{f}");
+        // Far from every edge.
+        assert_eq!(outline_cover([5.0, 4.0, 50.0], d, lo, hi, 2.0, pixel, f64::INFINITY, 47.0), (1.0, 1.0));
+        // An obstacle at t = 45 hides the back edge but not the front one.
+        assert_eq!(outline_cover(o, d, lo, hi, 2.0, pixel, 45.0, 47.0), (0.0, 1.0));
+        // Past the end of an edge (x = 12 > 10 + half-width): not covered.
+        assert_eq!(outline_cover([12.0, 0.0, 50.0], d, lo, hi, 2.0, pixel, f64::INFINITY, 47.0), (1.0, 1.0));
+    }
 
     /// The sRGB curve against its defining values: continuous at the
     /// breakpoint (both pieces give 0.0404 there, to 1e-6), 18 % grey encodes

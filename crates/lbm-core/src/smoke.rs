@@ -5,6 +5,13 @@
 //! - [`Smoke`]: the coarse density plus one fine density per active patch,
 //!   advected by semi-Lagrangian back-tracing (Stam 1999) with velocity from
 //!   the finest grid covering each point, and blended across each patch edge.
+//! - Smoke finer than the flow ([`SmokeParams::coarse_resolution`],
+//!   [`SmokeParams::fine_resolution`]): a grid's density may sit on `s`
+//!   times its lattice's nodes per axis, the usual graphics trick. The
+//!   advection only ever asks the velocity at a point (trilinear within the
+//!   finest lattice grid there), so a finer density needs nothing else: it
+//!   keeps the fine structure the flow folds into it instead of averaging it
+//!   away onto the lattice's nodes.
 //!
 //! Units: positions in domain (coarse-lattice) units, velocities in lattice
 //! units, which are domain units per coarse step on every grid (acoustic
@@ -108,8 +115,15 @@ impl ScalarGrid {
     /// A zero field on the nodes of a lattice grid; a periodic axis wraps
     /// only if the grid spans it whole (the coarse grid).
     pub fn on_grid(spec: &GridSpec, whole_domain: bool) -> Self {
+        Self::on_grid_refined(spec, whole_domain, 1)
+    }
+
+    /// A zero field `s` times finer than a lattice grid per axis
+    /// ([`smoke_dims`]): its node `s * c` is the lattice's node `c`, spacing
+    /// `spacing / s`. `s = 1` is [`ScalarGrid::on_grid`].
+    pub fn on_grid_refined(spec: &GridSpec, whole_domain: bool, s: usize) -> Self {
         let periodic = std::array::from_fn(|a| whole_domain && spec.boundaries.periodic_axis(a));
-        Self::new(spec.dims, spec.origin, spec.spacing, periodic)
+        Self::new(smoke_dims(spec.dims, periodic, s), spec.origin, spec.spacing / s.max(1) as f64, periodic)
     }
 
     /// Bytes of the values.
@@ -233,11 +247,33 @@ impl ScalarGrid {
         ((m - 1.0) / width.max(1e-9)).clamp(0.0, 1.0)
     }
 
-    /// Sum of values times the cell volume (`spacing^3`): the smoke mass.
+    /// Sum of values times the cell volume: the smoke mass. The volume is
+    /// `spacing` along each axis with more than one node and 1 (the one
+    /// lattice cell of a 2-D slab) along an axis of one node, so that
+    /// fields of one slab at different spacings weigh alike.
     pub fn mass(&self) -> f64 {
-        self.data.iter().map(|&v| v as f64).sum::<f64>() * self.spacing.powi(3)
+        let volume: f64 = self.dims.arr().iter().map(|&n| if n > 1 { self.spacing } else { 1.0 }).product();
+        self.data.iter().map(|&v| v as f64).sum::<f64>() * volume
     }
 }
+
+/// Nodes per axis of a density `s` times finer than a lattice grid of
+/// `dims`: `(n - 1) s + 1` on a clamped axis (the same end nodes), `n s` on
+/// a wrapped one (the same period), and 1 on an axis of one node (2-D).
+pub fn smoke_dims(dims: Dims, periodic: [bool; 3], s: usize) -> Dims {
+    let s = s.max(1);
+    let n = dims.arr();
+    let m: [usize; 3] = std::array::from_fn(|a| match (n[a], periodic[a]) {
+        (1, _) => 1,
+        (k, true) => k * s,
+        (k, false) => (k - 1) * s + 1,
+    });
+    Dims::new(m[0], m[1], m[2])
+}
+
+/// Largest smoke resolution factor a scene may ask for: 8 is 512 times the
+/// grid's nodes, past any use a frame has.
+pub const MAX_SMOKE_RESOLUTION: usize = 8;
 
 /// A region that emits smoke: nodes inside `shape` are raised to `density`
 /// after every advection step.
@@ -250,16 +286,32 @@ pub struct SmokeSource {
 }
 
 /// Smoke parameters, with documented defaults.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct SmokeParams {
-    /// Width of the blend across a patch edge, in fine nodes, beyond the
-    /// one-node margin the cubic stencil needs (default 3).
+    /// Width of the blend across a patch edge, in the patch's lattice nodes
+    /// (so the same width in space whatever its smoke resolution), beyond
+    /// the one density node of margin the cubic stencil needs (default 3).
     pub blend_width: f64,
+    /// Density nodes per coarse lattice node per axis (default 1).
+    pub coarse_resolution: usize,
+    /// The same per patch slot (the order of `sync_patches`); a slot past
+    /// the end takes 1.
+    pub fine_resolution: Vec<usize>,
 }
 
 impl Default for SmokeParams {
     fn default() -> Self {
-        Self { blend_width: 3.0 }
+        Self { blend_width: 3.0, coarse_resolution: 1, fine_resolution: vec![] }
+    }
+}
+
+impl SmokeParams {
+    /// The resolution factor of the coarse field (`None`) or of slot `i`'s.
+    pub fn resolution(&self, slot: Option<usize>) -> usize {
+        match slot {
+            None => self.coarse_resolution.max(1),
+            Some(i) => self.fine_resolution.get(i).copied().unwrap_or(1).max(1),
+        }
     }
 }
 
@@ -267,6 +319,8 @@ impl Default for SmokeParams {
 /// active patch, each advected with the finest velocity available.
 #[derive(Clone, Debug)]
 pub struct Smoke {
+    /// The coarse lattice's nodes per axis (the density's may be finer).
+    domain: Dims,
     coarse: ScalarGrid,
     fine: Vec<Option<ScalarGrid>>,
     sources: Vec<SmokeSource>,
@@ -275,9 +329,17 @@ pub struct Smoke {
 }
 
 impl Smoke {
-    /// Zero density on the coarse grid `coarse` (spacing 1, whole domain).
+    /// Zero density on the coarse grid `coarse` (whole domain) at
+    /// `params.coarse_resolution` nodes per lattice node.
     pub fn new(coarse: &GridSpec, sources: Vec<SmokeSource>, params: SmokeParams) -> Self {
-        Self { coarse: ScalarGrid::on_grid(coarse, true), fine: vec![], sources, params, scratch: vec![] }
+        let domain = coarse.dims;
+        let coarse = ScalarGrid::on_grid_refined(coarse, true, params.resolution(None));
+        Self { domain, coarse, fine: vec![], sources, params, scratch: vec![] }
+    }
+
+    /// The parameters it was made with.
+    pub fn params(&self) -> &SmokeParams {
+        &self.params
     }
 
     /// The coarse density.
@@ -302,7 +364,7 @@ impl Smoke {
     }
 
     /// Matches the fine fields to the patches: slot `i` gets the grid of
-    /// `patches[i]` (`None`: inactive). A new or moved patch is filled by
+    /// `patches[i]` (`None`: inactive) at the slot's resolution factor. A new or moved patch is filled by
     /// sampling the current (blended) density at its nodes; a stopped one
     /// is dropped, its detail lost as in the paper's Fig. 7.
     pub fn sync_patches(&mut self, patches: &[Option<GridSpec>]) {
@@ -312,10 +374,12 @@ impl Smoke {
                 self.fine[i] = None;
                 continue;
             };
-            let same = self.fine[i].as_ref().is_some_and(|g| g.origin == s.origin && g.dims == s.dims);
+            let res = self.params.resolution(Some(i));
+            let want = smoke_dims(s.dims, [false; 3], res);
+            let same = self.fine[i].as_ref().is_some_and(|g| g.origin == s.origin && g.dims == want);
             if !same {
                 {
-                    let mut g = ScalarGrid::on_grid(s, false);
+                    let mut g = ScalarGrid::on_grid_refined(s, false, res);
                     let d = g.dims;
                     let vals: Vec<f32> = (0..d.cells())
                         .into_par_iter()
@@ -331,8 +395,9 @@ impl Smoke {
     /// Density at domain point `p`: the fine fields blended over the coarse
     /// one by their [`ScalarGrid::edge_weight`], first fine field first.
     pub fn density_at(&self, p: [f64; 3]) -> f64 {
-        for g in self.fine.iter().flatten() {
-            let w = g.edge_weight(p, self.params.blend_width);
+        for (i, g) in self.fine.iter().enumerate() {
+            let Some(g) = g else { continue };
+            let w = g.edge_weight(p, self.params.blend_width * self.params.resolution(Some(i)) as f64);
             if w >= 1.0 {
                 return g.sample_cubic(p);
             }
@@ -415,7 +480,8 @@ impl Smoke {
     /// and output. Trilinear within fine fields would show their nodes; the
     /// blended cubic sampler is used everywhere.
     pub fn resample(&self, spacing: f64) -> ScalarGrid {
-        let n = self.coarse.dims.arr();
+        // The lattice's nodes, not the density's (finer with a resolution factor).
+        let n = self.domain.arr();
         let m: [usize; 3] =
             std::array::from_fn(|a| if n[a] == 1 { 1 } else { (((n[a] - 1) as f64 / spacing).round() as usize) + 1 });
         let dims = Dims::new(m[0], m[1], m[2]);
@@ -430,6 +496,48 @@ impl Smoke {
 #[cfg(test)]
 mod nan_tests {
     use super::*;
+
+    /// A density `s` times finer than its lattice grid: node `s c` sits on
+    /// lattice node `c`, the clamped ends are the lattice's end nodes, and a
+    /// wrapped axis keeps the lattice's period (`n s` nodes of `h / s`).
+    #[test]
+    fn a_finer_density_shares_the_lattice_nodes_and_period() {
+        use crate::grid::{Boundaries, FaceBc};
+        let bc = Boundaries {
+            faces: [FaceBc::Periodic, FaceBc::Periodic, FaceBc::WALL, FaceBc::WALL, FaceBc::WALL, FaceBc::WALL],
+        };
+        let mut spec = GridSpec::new(Dims::new(6, 5, 1), 0.8, bc);
+        spec.origin = [1.5, -2.0, 0.25];
+        spec.spacing = 0.5;
+        for s in [1usize, 2, 3] {
+            let lattice = ScalarGrid::on_grid(&spec, true);
+            let g = ScalarGrid::on_grid_refined(&spec, true, s);
+            assert_eq!(g.dims, Dims::new(6 * s, 4 * s + 1, 1), "s = {s}");
+            assert_eq!(g.periodic, [true, false, false]);
+            assert_eq!(g.dims.nx as f64 * g.spacing, 6.0 * spec.spacing, "the period");
+            for c in 0..lattice.dims.cells() {
+                let [x, y, z] = lattice.dims.coords(c);
+                let (a, b) = (lattice.position([x, y, z]), g.position([s * x, s * y, z]));
+                for k in 0..3 {
+                    assert!((a[k] - b[k]).abs() < 1e-12, "s = {s}, node {:?}: {a:?} vs {b:?}", [x, y, z]);
+                }
+            }
+            // A patch (not the whole domain) clamps every axis.
+            assert_eq!(ScalarGrid::on_grid_refined(&spec, false, s).dims, Dims::new(5 * s + 1, 4 * s + 1, 1));
+        }
+        assert_eq!(SmokeParams::default().resolution(Some(4)), 1, "a slot past the list takes 1");
+        // The render volume spans the domain whatever the density's resolution.
+        let mut coarse = spec.clone();
+        coarse.origin = [0.0; 3];
+        coarse.spacing = 1.0;
+        let at = |s: usize| {
+            let params = SmokeParams { coarse_resolution: s, ..SmokeParams::default() };
+            let v = Smoke::new(&coarse, vec![], params).resample(0.25);
+            (v.dims, v.origin, v.spacing)
+        };
+        assert_eq!(at(3), at(1));
+        assert_eq!(at(1).0, Dims::new(21, 17, 1), "(n - 1) / spacing + 1 nodes over the lattice's n");
+    }
 
     /// A blown-up run's NaN and infinite densities pass through the smoke
     /// stage as NaN (for the instability check to report) instead of

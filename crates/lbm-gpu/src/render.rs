@@ -170,8 +170,10 @@ pub struct RenderUniform {
     pub smoke_color: [f32; 4],
     /// Obstacle colour; `[3]`: exposure.
     pub obstacle_color: [f32; 4],
-    /// Background colour.
+    /// Background colour; `[3]`: a pixel's width per unit of distance ([`Camera::pixel`]).
     pub background: [f32; 4],
+    /// Outline colour; `[3]`: its width in pixels (0: no outline).
+    pub outline: [f32; 4],
 }
 
 /// One slice of the light march (`LightSlice` in `shaders/render_light.wgsl`).
@@ -381,7 +383,8 @@ impl GpuRenderer {
             optics: [p.extinction as f32, p.albedo as f32, p.ambient as f32, p.step as f32],
             smoke_color: v4(p.smoke_color, p.min_transmittance),
             obstacle_color: v4(p.obstacle_color, p.exposure),
-            background: v4(p.background, 0.0),
+            background: v4(p.background, cam.pixel()),
+            outline: p.outline.map_or([0.0; 4], |o| v4(o.color, o.width)),
         }
     }
 

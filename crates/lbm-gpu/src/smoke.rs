@@ -21,7 +21,7 @@ use std::sync::Arc;
 use bytemuck::{Pod, Zeroable};
 use lbm_core::error::{LbmError, Result};
 use lbm_core::grid::{Dims, GridSpec};
-use lbm_core::smoke::{ScalarGrid, SmokeParams, SmokeSource};
+use lbm_core::smoke::{ScalarGrid, SmokeParams, SmokeSource, smoke_dims};
 
 use crate::backend::GpuBackend;
 use crate::context::kind;
@@ -42,7 +42,8 @@ pub struct SmokeField {
     pub size: [u32; 4],
     /// Origin in domain units; `[3]`: spacing.
     pub place: [f32; 4],
-    /// Per axis 1 where indices wrap (periodic); `[3]` unused.
+    /// Per axis 1 where indices wrap (periodic); `[3]`: the density's
+    /// resolution factor over its lattice grid (1 for a velocity grid).
     pub wrap: [u32; 4],
 }
 
@@ -62,7 +63,7 @@ pub struct SmokeUniform {
     pub vel_count: u32,
     /// Smoke sources.
     pub source_count: u32,
-    /// [`SmokeParams::blend_width`].
+    /// [`SmokeParams::blend_width`], lattice nodes (each field scales it by its factor).
     pub blend_width: f32,
     /// Nodes of all density fields.
     pub total: u32,
@@ -77,13 +78,17 @@ struct Place {
     origin: [f64; 3],
     spacing: f64,
     periodic: [bool; 3],
+    /// Nodes per lattice node per axis.
+    resolution: usize,
 }
 
 impl Place {
-    /// The place of `ScalarGrid::on_grid(spec, whole_domain)`, without its values.
-    fn on_grid(spec: &GridSpec, whole_domain: bool) -> Self {
+    /// The place of `ScalarGrid::on_grid_refined(spec, whole_domain, s)`, without its values.
+    fn on_grid(spec: &GridSpec, whole_domain: bool, s: usize) -> Self {
+        let s = s.max(1);
         let periodic = std::array::from_fn(|a| whole_domain && spec.boundaries.periodic_axis(a));
-        Self { dims: spec.dims, origin: spec.origin, spacing: spec.spacing, periodic }
+        let dims = smoke_dims(spec.dims, periodic, s);
+        Self { dims, origin: spec.origin, spacing: spec.spacing / s as f64, periodic, resolution: s }
     }
     fn grid(&self) -> ScalarGrid {
         ScalarGrid::new(self.dims, self.origin, self.spacing, self.periodic)
@@ -94,7 +99,7 @@ impl Place {
         SmokeField {
             size: [d[0] as u32, d[1] as u32, d[2] as u32, offset as u32],
             place: [o[0] as f32, o[1] as f32, o[2] as f32, self.spacing as f32],
-            wrap: [self.periodic[0] as u32, self.periodic[1] as u32, self.periodic[2] as u32, 0],
+            wrap: [self.periodic[0] as u32, self.periodic[1] as u32, self.periodic[2] as u32, self.resolution as u32],
         }
     }
 }
@@ -102,7 +107,7 @@ impl Place {
 /// The velocity grid of a lattice grid spec: wraps where the spec is
 /// periodic (as `refine::stencil`), node `c` at `origin + spacing * c`.
 fn velocity_field(spec: &GridSpec, offset: usize) -> SmokeField {
-    Place::on_grid(spec, true).field(offset)
+    Place::on_grid(spec, true, 1).field(offset)
 }
 
 /// The pipelines of `smoke_advect.wgsl` and their one bind group layout.
@@ -205,7 +210,7 @@ impl GpuSmoke {
         let ctx = backend.ctx.clone();
         ctx.checked("creating the smoke stage", || {
             let kernels = Kernels::new(&ctx)?;
-            let place = Place::on_grid(coarse, true);
+            let place = Place::on_grid(coarse, true, params.resolution(None));
             let shapes = sources
                 .iter()
                 .map(|s| {
@@ -344,7 +349,7 @@ impl GpuSmoke {
             self.relayout(fine, None)?;
         }
         for (i, p) in patches.iter().enumerate() {
-            let want = p.as_ref().map(|s| Place::on_grid(s, false));
+            let want = p.as_ref().map(|s| Place::on_grid(s, false, self.params.resolution(Some(i))));
             let same = match (&self.fine[i], &want) {
                 (None, None) => true,
                 (Some(g), Some(w)) => g.origin == w.origin && g.dims == w.dims,
@@ -475,11 +480,17 @@ impl GpuSmoke {
     /// regular grid over the coarse domain at `spacing`, left on the device
     /// for [`crate::GpuRenderer::render`].
     pub fn resample(&self, spacing: f64) -> Result<GpuVolume> {
-        let n = self.coarse.dims.arr();
+        // The lattice's nodes, not the density's (finer with a resolution factor).
+        let n = self.coarse_spec.dims.arr();
         let m: [usize; 3] =
             std::array::from_fn(|a| if n[a] == 1 { 1 } else { (((n[a] - 1) as f64 / spacing).round() as usize) + 1 });
-        let place =
-            Place { dims: Dims::new(m[0], m[1], m[2]), origin: self.coarse.origin, spacing, periodic: [false; 3] };
+        let place = Place {
+            dims: Dims::new(m[0], m[1], m[2]),
+            origin: self.coarse.origin,
+            spacing,
+            periodic: [false; 3],
+            resolution: 1,
+        };
         self.ctx.checked("smoke resample", || {
             let vol = GpuVolume::alloc(&self.ctx, place.dims, place.origin, spacing)?;
             self.resample_into(&place, vol.buffer(), 0)?;

@@ -229,6 +229,27 @@ fn render_matches_the_cpu_within_one_percent() {
     );
     assert!(mean < 0.01, "linear, exposure 2: mean pixel difference {:.3} % >= 1 %", 100.0 * mean);
     assert!(other > 0.01, "the encoding and exposure change the frame: {:.3} %", 100.0 * other);
+    // The domain box's outline, from the corner view (edges in front of and
+    // behind the smoke, and behind obstacles): the same bound.
+    let cam = scene_camera([-6.0, 30.0, 34.0], [22.0, 10.0, 12.0]);
+    let q = RenderParams { outline: Some(lbm_core::render::Outline { width: 2.0, ..Default::default() }), ..p };
+    let cpu = render(&density, &obstacles, &cam, &light, &q);
+    let gpu = r.render_grid(b, &density, &obstacles, &cam, &light, &q).unwrap();
+    let mean = gpu.mean_abs_diff(&cpu);
+    let (max, over2) = pixel_stats(&gpu, &cpu);
+    let bare = render(&density, &obstacles, &cam, &light, &p);
+    let lined =
+        (0..cpu.width * cpu.height).filter(|&i| cpu.rgb[3 * i..3 * i + 3] != bare.rgb[3 * i..3 * i + 3]).count();
+    println!(
+        "outline: mean |GPU - CPU| = {:.3e} % of 255, max {max}/255, {over2} channels off by more than 2; \
+         {lined} of {} pixels changed by the lines",
+        100.0 * mean,
+        cpu.width * cpu.height
+    );
+    assert!(mean < 0.01, "outline: mean pixel difference {:.3} % >= 1 %", 100.0 * mean);
+    // Twelve edges of a box filling much of the frame, 2 px wide: at least
+    // one frame height of line pixels.
+    assert!(lined > cpu.height, "the outline changed only {lined} pixels");
 }
 
 /// Coarse grid of the smoke tests: periodic in x (wrapped stencils), walls elsewhere.
@@ -265,10 +286,15 @@ fn flow_grid(b: &GpuBackend, spec: &GridSpec) -> lbm_gpu::GpuGrid {
 
 /// Two blobs and a box with a hard edge (a non-monotone cubic would overshoot it).
 fn initial_smoke(spec: &GridSpec) -> Vec<f32> {
-    let d = spec.dims;
+    initial_smoke_on(&ScalarGrid::on_grid(spec, true))
+}
+
+/// [`initial_smoke`] at the nodes of `g` (which may be finer than the lattice).
+fn initial_smoke_on(g: &ScalarGrid) -> Vec<f32> {
+    let d = g.dims;
     (0..d.cells())
         .map(|c| {
-            let p = d.coords(c).map(|v| v as f64);
+            let p = g.position(d.coords(c));
             let r2 = |q: [f64; 3]| (0..3).map(|a| (p[a] - q[a]).powi(2)).sum::<f64>();
             let mut v = 0.9 * (-r2([9.0, 8.0, 7.0]) / 9.0).exp() + 0.5 * (-r2([17.0, 12.0, 9.0]) / 4.0).exp();
             if (3.0..=6.0).contains(&p[0]) && (12.0..=15.0).contains(&p[1]) && (4.0..=11.0).contains(&p[2]) {
@@ -310,11 +336,14 @@ struct SmokePair {
 
 impl SmokePair {
     fn new(b: &GpuBackend) -> Self {
+        Self::with_params(b, SmokeParams::default(), smoke_sources())
+    }
+
+    fn with_params(b: &GpuBackend, params: SmokeParams, sources: Vec<SmokeSource>) -> Self {
         let spec = smoke_coarse();
-        let params = SmokeParams::default();
-        let mut cpu = Smoke::new(&spec, smoke_sources(), params);
-        let mut gpu = GpuSmoke::new(b, &spec, smoke_sources(), params).unwrap();
-        let init = initial_smoke(&spec);
+        let mut cpu = Smoke::new(&spec, sources.clone(), params.clone());
+        let mut gpu = GpuSmoke::new(b, &spec, sources, params).unwrap();
+        let init = initial_smoke_on(cpu.coarse());
         cpu.coarse_mut().data = init.clone();
         gpu.upload_coarse(&init).unwrap();
         // As lbm-scene's pipeline: the sources once at the start.
@@ -432,6 +461,55 @@ fn smoke_advection_matches_the_cpu_and_stays_in_range() {
     // The smoke moved: the comparison is not of two unchanged fields.
     let moved = max_abs_diff(&s.cpu.coarse().data, &init);
     assert!(moved > 0.1, "the flow moved the smoke by only {moved}");
+}
+
+/// Smoke finer than the flow (coarse density at 2 nodes per lattice node,
+/// the patch's at 3): the same fields on both backends, within the same
+/// tolerance as at the lattice's resolution (the argument of [`SMOKE_TOL`]
+/// holds per node whatever the spacing: densities change by at most ~1 per
+/// node and back-traced points round as before).
+///
+/// The sources are [`smoke_sources`] moved by a few hundredths of a cell:
+/// at half-cell spacing a node lies exactly on the first sphere (offsets
+/// 0.8, 1.2, 0.9 from its centre, radius 1.7), where f32 and f64 may decide
+/// "inside" differently and the node differs by the whole source density.
+#[test]
+fn finer_smoke_matches_the_cpu() {
+    let Some(b) = gpu() else { return };
+    let params = SmokeParams { coarse_resolution: 2, fine_resolution: vec![3], ..SmokeParams::default() };
+    let sources: Vec<SmokeSource> = smoke_sources()
+        .into_iter()
+        .map(|s| SmokeSource { shape: s.shape.translated([0.0137, 0.0213, 0.0171]), ..s })
+        .collect();
+    let mut s = SmokePair::with_params(b, params, sources);
+    assert!(s.compare("fine smoke, after the sources") == 0.0, "off the nodes, the sources are exact on both");
+    let d = s.spec.dims;
+    let want = Dims::new(2 * d.nx, 2 * d.ny - 1, 2 * d.nz - 1);
+    assert_eq!(s.cpu.coarse().dims, want, "x wraps (2 n nodes), y and z clamp (2 (n - 1) + 1)");
+    assert_eq!(s.gpu.download_coarse().unwrap().dims, want);
+    s.set_patch(b, Some([6.0, 5.0, 4.0]));
+    let f = s.cpu.fine(0).unwrap();
+    assert_eq!((f.dims, f.spacing), (Dims::new(49, 43, 37), 0.5 / 3.0), "17 x 15 x 13 fine nodes, 3 per node");
+    let mut worst = s.compare("fine smoke, patch started");
+    for k in 1..=6 {
+        s.step(b);
+        if k == 3 {
+            s.set_patch(b, Some([6.5, 5.5, 4.0]));
+            worst = worst.max(s.compare("fine smoke, patch moved"));
+        }
+        if k % 2 == 0 {
+            worst = worst.max(s.compare(&format!("fine smoke, step {k}")));
+        }
+    }
+    println!("finer smoke: worst max |GPU - CPU| = {worst:.3e} (tolerance {SMOKE_TOL:e})");
+    assert!(worst <= SMOKE_TOL, "finer smoke differs by {worst}");
+    // The render volume spans the lattice's domain on both, at the spacing asked.
+    let cpu = s.cpu.resample(0.5);
+    let gpu = s.gpu.resample(0.5).unwrap().download().unwrap();
+    assert_eq!((cpu.dims, gpu.dims), (Dims::new(47, 39, 31), Dims::new(47, 39, 31)));
+    let err = max_abs_diff(&cpu.data, &gpu.data);
+    println!("finer smoke resampled at 1/2: max |GPU - CPU| = {err:.3e}");
+    assert!(err <= SMOKE_TOL, "resampled finer smoke differs by {err}");
 }
 
 /// The hardest case for the range: noise in [-1, 2] (every node a local

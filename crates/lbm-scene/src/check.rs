@@ -396,6 +396,10 @@ impl SceneFile {
                 }
             }
         }
+        let smoke_resolution = self.smoke.as_ref().and_then(|s| s.resolution).unwrap_or(1);
+        if let Err(reason) = crate::patches::check_smoke_resolution(smoke_resolution, true) {
+            p.push(problem("smoke.resolution", smoke_resolution, reason));
+        }
         let vorticity = self.vorticity.as_ref().map_or(0.0, |v| v.strength);
         if !(vorticity.is_finite() && vorticity >= 0.0) {
             p.push(problem("vorticity.strength", vorticity, "must be zero or positive"));
@@ -477,6 +481,22 @@ impl SceneFile {
                 }
                 params.exposure = e;
             }
+            if let Some(o) = &g.outline {
+                let mut ol = lbm_core::render::Outline::default();
+                if let Some(c) = o.color {
+                    if !c.iter().all(|v| (0.0..=1.0).contains(v)) {
+                        p.push(problem("output.png.outline.color", format!("{c:?}"), "must be sRGB values in [0, 1]"));
+                    }
+                    ol.color = c.map(lbm_core::render::srgb_to_linear);
+                }
+                if let Some(w) = o.width {
+                    if !(0.25..=16.0).contains(&w) {
+                        p.push(problem("output.png.outline.width", w, "must be from 0.25 to 16 (pixels)"));
+                    }
+                    ol.width = w;
+                }
+                params.outline = Some(ol);
+            }
             if let Some(e) = g.encoding {
                 params.encoding = match e {
                     crate::EncodingDef::Srgb => lbm_core::render::Encoding::Srgb,
@@ -554,6 +574,7 @@ impl SceneFile {
             patches,
             smoke,
             smoke_blend: self.smoke.as_ref().and_then(|s| s.blend_width).unwrap_or(3.0),
+            smoke_resolution,
             vorticity,
             check_every: self.fluid.check_every.unwrap_or(50),
             inlet_ramp,

@@ -19,9 +19,14 @@ pub(crate) struct SmokeStage<B: FieldBackend> {
 }
 
 impl<B: FieldBackend> SmokeStage<B> {
-    /// Zero density plus the sources, on the backend.
-    pub(crate) fn new(backend: &B, scene: &Scene) -> Result<Self> {
-        let params = SmokeParams { blend_width: scene.smoke_blend };
+    /// Zero density plus the sources, on the backend (`order`: the scene's
+    /// patch index of each smoke slot).
+    pub(crate) fn new(backend: &B, scene: &Scene, order: &[usize]) -> Result<Self> {
+        let params = SmokeParams {
+            blend_width: scene.smoke_blend,
+            coarse_resolution: scene.smoke_resolution,
+            fine_resolution: order.iter().map(|&i| scene.patches[i].smoke_resolution).collect(),
+        };
         let mut smoke = backend.create_smoke(&scene.coarse, scene.smoke.clone(), params)?;
         backend.smoke_apply_sources(&mut smoke)?;
         Ok(Self { smoke })

@@ -614,6 +614,10 @@ pub struct PatchDef {
     /// cells, and the box must stay one parent cell inside the parent's
     /// interface. Default: on the coarse grid.
     pub parent: Option<usize>,
+    /// Smoke density nodes per lattice node of this patch per axis (default
+    /// 1; at most 8): smoke finer than the flow, advected with the patch's
+    /// velocity interpolated. Needs a `[smoke]` section.
+    pub smoke_resolution: Option<usize>,
 }
 
 impl PatchDef {
@@ -648,8 +652,11 @@ fn default_ratio() -> usize {
 pub struct SmokeDef {
     /// Emitting regions.
     pub sources: Vec<SourceDef>,
-    /// Blend width across patch edges, fine nodes (default 3).
+    /// Blend width across patch edges, the patch's lattice nodes (default 3).
     pub blend_width: Option<f64>,
+    /// Density nodes per coarse lattice node per axis (default 1; at most
+    /// 8). A patch sets its own with `smoke_resolution`.
+    pub resolution: Option<usize>,
 }
 
 with_shape_keys! {
@@ -722,6 +729,18 @@ pub struct PngDef {
     pub camera: Option<CameraDef>,
     /// Light (default from above-left).
     pub light: Option<LightDef>,
+    /// Lines along the edges of the domain box (default none).
+    pub outline: Option<OutlineDef>,
+}
+
+/// `output.png.outline`: `{}` for the defaults.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutlineDef {
+    /// Line colour, sRGB in [0, 1] (default 0.55 grey).
+    pub color: Option<[f64; 3]>,
+    /// Line width, pixels (default 1.5; 0.25 to 16).
+    pub width: Option<f64>,
 }
 
 /// `[output.animation]`.

@@ -118,6 +118,8 @@ pub struct PatchPlan {
     /// The patch it is nested in (an earlier index; `None`: the coarse
     /// grid). Its `spec.ratio` is relative to that patch.
     pub parent: Option<usize>,
+    /// Smoke density nodes per lattice node of the patch per axis.
+    pub smoke_resolution: usize,
 }
 
 /// PNG frame output, resolved.
@@ -173,8 +175,10 @@ pub struct Scene {
     pub patches: Vec<PatchPlan>,
     /// Smoke sources (empty: no smoke stage).
     pub smoke: Vec<SmokeSource>,
-    /// Smoke blend width across patch edges, fine nodes.
+    /// Smoke blend width across patch edges, the patch's lattice nodes.
     pub smoke_blend: f64,
+    /// Smoke density nodes per coarse lattice node per axis.
+    pub smoke_resolution: usize,
     /// Vorticity confinement strength `eps` (0: no stage).
     pub vorticity: f64,
     /// Instability check interval.

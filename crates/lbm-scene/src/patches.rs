@@ -227,9 +227,29 @@ impl SceneFile {
                 }
             }
         }
-        let plan = PatchPlan { spec, follow: pd.follow, schedule, parent: pd.parent };
+        let smoke_resolution = pd.smoke_resolution.unwrap_or(1);
+        if let Some(s) = pd.smoke_resolution {
+            if let Err(reason) = check_smoke_resolution(s, self.smoke.is_some()) {
+                p.push(problem(format!("{key}.smoke_resolution"), s, reason));
+                bad = true;
+            }
+        }
+        let plan = PatchPlan { spec, follow: pd.follow, schedule, parent: pd.parent, smoke_resolution };
         (!bad).then_some((plan, grid))
     }
+}
+
+/// Why a smoke resolution factor `s` is refused, if it is (`smoke`: the
+/// scene has a smoke section).
+pub(crate) fn check_smoke_resolution(s: usize, smoke: bool) -> Result<(), String> {
+    let max = lbm_core::smoke::MAX_SMOKE_RESOLUTION;
+    if !(1..=max).contains(&s) {
+        return Err(format!("must be a whole number from 1 to {max} (density nodes per lattice node per axis)"));
+    }
+    if !smoke {
+        return Err("sets the smoke's resolution, but the scene has no [smoke] section".into());
+    }
+    Ok(())
 }
 
 /// Nesting depth of checked patch `k` (1 on the coarse grid).

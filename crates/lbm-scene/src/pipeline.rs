@@ -80,7 +80,7 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
         // velocity read-back on the GPU).
         let smoke = match scene.smoke.is_empty() {
             true => None,
-            false => Some(SmokeStage::new(sim.backend(), &scene)?),
+            false => Some(SmokeStage::new(sim.backend(), &scene, &smoke_order)?),
         };
         let renderer = match scene.png.is_some() || scene.animation.is_some() {
             true => Some(Renderer::new(sim.backend())?),
@@ -379,11 +379,15 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
     /// The smoke and obstacles now, rendered as `plan` says.
     fn render_image(&mut self, plan: &PngPlan) -> Result<Image> {
         let now = self.sim.time();
+        // The finest density: a patch's ratio times its smoke resolution.
+        let smoke = |r: usize| if self.scene.smoke.is_empty() { 1 } else { r };
         let ratio = self
             .patch_ids
             .iter()
-            .filter(|id| self.sim.is_active(**id))
-            .map(|id| self.sim.total_ratio(*id))
+            .enumerate()
+            .filter(|(_, id)| self.sim.is_active(**id))
+            .map(|(i, id)| self.sim.total_ratio(*id) * smoke(self.scene.patches[i].smoke_resolution))
+            .chain([smoke(self.scene.smoke_resolution)])
             .max()
             .unwrap_or(1);
         let shapes: Vec<Shape> = self.scene.obstacles.iter().map(|o| o.shape_at(now as f64)).collect();

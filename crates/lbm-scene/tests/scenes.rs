@@ -603,3 +603,81 @@ fn exposure_and_encoding_keys() {
     println!("{p:?}");
     assert!(p.len() == 1 && p[0].contains("gamma") && p[0].contains("srgb"), "{p:?}");
 }
+
+/// `output.png.outline`: absent is none, `{}` the defaults, the keys reach
+/// the render parameters (colour as sRGB, stored linear), and bad values
+/// are named.
+#[test]
+fn outline_keys() {
+    use lbm_core::render::{Outline, srgb_to_linear};
+    let s = Scene::from_toml(&format!(
+        "{BASE}[output]
+png = {{ every = 2 }}
+"
+    ))
+    .unwrap();
+    assert_eq!(s.png.unwrap().params.outline, None);
+    let s = Scene::from_toml(&format!(
+        "{BASE}[output]
+png = {{ every = 2, outline = {{}} }}
+"
+    ))
+    .unwrap();
+    assert_eq!(s.png.unwrap().params.outline, Some(Outline::default()));
+    let s = Scene::from_toml(&format!(
+        "{BASE}[output]
+png = {{ every = 2, outline = {{ color = [1.0, 0.5, 0.0], width = 3.0 }} }}
+"
+    ))
+    .unwrap();
+    let o = s.png.unwrap().params.outline.unwrap();
+    assert_eq!(o.width, 3.0);
+    assert_eq!(o.color, [1.0, srgb_to_linear(0.5), 0.0]);
+    expect_one(
+        "[output]
+png = { every = 2, outline = { width = 0.0 } }
+",
+        "output.png.outline.width",
+        "0",
+    );
+    expect_one(
+        "[output]
+png = { every = 2, outline = { color = [2.0, 0.0, 0.0] } }
+",
+        "output.png.outline.color",
+        "2.0",
+    );
+}
+
+/// `smoke.resolution` and a patch's `smoke_resolution` size the density
+/// fields (the run's memory report and the budget say so), and bad values
+/// are named.
+#[test]
+fn smoke_resolution_keys_size_the_density_fields() {
+    let smoke =
+        "[smoke]\nresolution = 2\n[[smoke.sources]]\nshape = \"sphere\"\ncenter = [3.0, 6.0, 6.0]\nradius = 1.5\n";
+    let text = format!("{BASE}{smoke}{OUTER}smoke_resolution = 3\n");
+    let mut s = Scene::from_toml(&text).unwrap();
+    assert_eq!((s.smoke_resolution, s.patches[0].smoke_resolution), (2, 3));
+    // Closed in y and z, open in x: (n - 1) s + 1 nodes per axis.
+    let coarse_nodes = (15 * 2 + 1) * (11 * 2 + 1) * (11 * 2 + 1);
+    let fine_nodes = (10 * 3 + 1usize).pow(3);
+    let budget = lbm_scene::budget::estimate(&s);
+    let item = budget.iter().find(|i| i.what.starts_with("smoke densities")).expect("a smoke item");
+    println!("{item:?}");
+    assert_eq!(item.bytes, 8 * (coarse_nodes + fine_nodes) as u128, "two f32 copies of every node");
+    s.out_dir = std::env::temp_dir().join(format!("lbm-scene-smoke-res-{}", std::process::id()));
+    let mut p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), s).unwrap();
+    p.step().unwrap();
+    let bytes = p.bytes();
+    let get = |name: &str| bytes.iter().find(|(n, _)| n.starts_with(name)).map(|(_, b)| *b);
+    println!("{bytes:?}");
+    assert_eq!(get("smoke coarse density"), Some(4 * coarse_nodes as u128));
+    assert_eq!(get("smoke fine density"), Some(4 * fine_nodes as u128));
+
+    let source = "[[smoke.sources]]\nshape = \"sphere\"\ncenter = [3.0, 6.0, 6.0]\nradius = 1.5\n";
+    expect_one(&format!("[smoke]\nresolution = 0\n{source}"), "smoke.resolution", "0");
+    expect_one(&format!("[smoke]\nresolution = 9\n{source}"), "smoke.resolution", "9");
+    expect_one(&format!("{OUTER}smoke_resolution = 2\n"), "patches[0].smoke_resolution", "no [smoke] section");
+    expect_one(&format!("[smoke]\n{source}{OUTER}smoke_resolution = 12\n"), "patches[0].smoke_resolution", "12");
+}
