@@ -228,11 +228,11 @@ impl SceneFile {
             }
         }
         let smoke_resolution = pd.smoke_resolution.unwrap_or(1);
-        if let Some(s) = pd.smoke_resolution {
-            if let Err(reason) = check_smoke_resolution(s, self.smoke.is_some()) {
-                p.push(problem(format!("{key}.smoke_resolution"), s, reason));
-                bad = true;
-            }
+        if let Some(s) = pd.smoke_resolution
+            && let Err(reason) = check_smoke_resolution(s, self.smoke.is_some())
+        {
+            p.push(problem(format!("{key}.smoke_resolution"), s, reason));
+            bad = true;
         }
         let plan = PatchPlan { spec, follow: pd.follow, schedule, parent: pd.parent, smoke_resolution };
         (!bad).then_some((plan, grid))
