@@ -13,7 +13,7 @@ use lbm_core::cpu::CpuBackend;
 use lbm_core::lattice::D3Q19;
 use lbm_core::refine::PatchId;
 use lbm_core::render::Image;
-use lbm_scene::detail::{footprint, gradient_energy, image_detail};
+use lbm_scene::detail::{footprint, footprint_difference, gradient_energy, image_detail};
 use lbm_scene::{Pipeline, PngPlan, Scene};
 
 /// `lbm detail` arguments.
@@ -189,15 +189,15 @@ fn go(a: Args) -> Result<(), String> {
         h
     );
     println!(
-        "| run | steps | wall s | image high-pass energy (1e-4) | of the footprint's variance | vs fine | smoke gradient energy | vs fine |"
+        "| run | steps | wall s | image high-pass energy (1e-4) | of the footprint's variance | vs fine | smoke gradient energy | vs fine | RMS luminance difference from fine (1e-2) |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     let (ef, _) = image_detail(&f.frame, rect, sigma);
     let ratio = |a: f64, b: f64| if b > 0.0 { format!("{:.2}", a / b) } else { "-".to_string() };
     for m in [&r, &c, &f] {
         let (e, frac) = image_detail(&m.frame, rect, sigma);
         println!(
-            "| {} | {} | {:.1} | {:.3} | {:.3} | {} | {:.4e} | {} |",
+            "| {} | {} | {:.1} | {:.3} | {:.3} | {} | {:.4e} | {} | {:.2} |",
             m.name,
             m.steps,
             m.wall,
@@ -205,7 +205,8 @@ fn go(a: Args) -> Result<(), String> {
             frac,
             ratio(e, ef),
             m.smoke,
-            ratio(m.smoke, f.smoke)
+            ratio(m.smoke, f.smoke),
+            100.0 * footprint_difference(&m.frame, &f.frame, rect).expect("frame sizes were checked")
         );
     }
     // Side by side, a grey line between.

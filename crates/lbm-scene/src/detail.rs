@@ -8,6 +8,10 @@
 //!   carry); and that energy as a fraction of the footprint's luminance
 //!   variance. The footprint is the box's projected bounding rectangle
 //!   rounded outwards, so it holds up to a pixel of margin on each side.
+//! - Against the reference frame: the RMS luminance difference inside the
+//!   footprint. Energy counts any fine structure, right or wrong (noise,
+//!   ripples the reference does not have); the difference says how close
+//!   to the reference the frame is.
 //! - In the field: the smoke's gradient energy `mean |grad s|^2` over the
 //!   nodes inside the box, by central differences on the field's own nodes,
 //!   in per-coarse-length units.
@@ -140,6 +144,24 @@ pub fn image_detail(img: &Image, rect: Rect, sigma: f64) -> (f64, f64) {
     (hp, if var > 0.0 { hp / var } else { 0.0 })
 }
 
+/// RMS luminance difference of `a` and `b` inside `rect` (0 for an empty
+/// rectangle); `None` if the frames differ in size.
+pub fn footprint_difference(a: &Image, b: &Image, rect: Rect) -> Option<f64> {
+    if (a.width, a.height) != (b.width, b.height) {
+        return None;
+    }
+    let (la, lb) = (luminance(a), luminance(b));
+    let (mut n, mut sum) = (0.0, 0.0);
+    for y in rect.y0..rect.y1.min(a.height) {
+        for x in rect.x0..rect.x1.min(a.width) {
+            let d = la[x + a.width * y] - lb[x + a.width * y];
+            n += 1.0;
+            sum += d * d;
+        }
+    }
+    Some(if n > 0.0 { (sum / n).sqrt() } else { 0.0 })
+}
+
 /// Mean `|grad s|^2` over the nodes of `g` inside the box `[lo, hi]` (the
 /// grid's own domain units) whose six neighbours exist, by central
 /// differences; times `scale^2` (the grid's units per coarse unit, squared)
@@ -209,6 +231,23 @@ mod tests {
     /// The footprint of a box in front of a camera holds the projection of
     /// its centre, and a point projected lands on the pixel whose ray
     /// passes through it.
+    #[test]
+    fn footprint_difference_is_the_rms_inside_the_rectangle() {
+        let mut a = Image { width: 8, height: 6, rgb: vec![0; 8 * 6 * 3] };
+        let b = a.clone();
+        // Grey 255 (luminance 1) on two pixels inside the rectangle, one outside.
+        for (x, y) in [(2, 2), (3, 3), (7, 5)] {
+            a.rgb[3 * (x + 8 * y)..3 * (x + 8 * y) + 3].copy_from_slice(&[255; 3]);
+        }
+        let rect = Rect { x0: 1, x1: 5, y0: 1, y1: 5 };
+        let d = footprint_difference(&a, &b, rect).unwrap();
+        // Two of 16 pixels differ by 1: RMS sqrt(2 / 16).
+        assert!((d - (2.0f64 / 16.0).sqrt()).abs() < 1e-12, "{d}");
+        assert_eq!(footprint_difference(&a, &a, rect), Some(0.0));
+        let small = Image { width: 4, height: 6, rgb: vec![0; 4 * 6 * 3] };
+        assert_eq!(footprint_difference(&a, &small, rect), None);
+    }
+
     #[test]
     fn projection_inverts_the_camera_ray() {
         let cam = Camera { width: 320, height: 200, ..Camera::looking_at([5.0, 30.0, 60.0], [20.0, 10.0, 12.0]) };
