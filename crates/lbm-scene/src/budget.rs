@@ -139,8 +139,10 @@ pub fn estimate(scene: &Scene) -> Vec<Item> {
         });
     }
     if !scene.smoke.is_empty() {
+        // A resolution factor is what makes the densities large, when there is one.
+        let finer = scene.smoke_resolution > 1 || scene.patches.iter().any(|p| p.smoke_resolution > 1);
         items.push(Item {
-            key: "smoke.sources".into(),
+            key: if finer { "smoke.resolution" } else { "smoke.sources" }.into(),
             what: "smoke densities and their advection copies (every grid, at its smoke.resolution)".into(),
             bytes: all_smoke * 8,
         });

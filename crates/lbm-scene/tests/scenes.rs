@@ -666,6 +666,7 @@ fn smoke_resolution_keys_size_the_density_fields() {
     let item = budget.iter().find(|i| i.what.starts_with("smoke densities")).expect("a smoke item");
     println!("{item:?}");
     assert_eq!(item.bytes, 8 * (coarse_nodes + fine_nodes) as u128, "two f32 copies of every node");
+    assert_eq!(item.key, "smoke.resolution", "a refusal for size names the key that made it large");
     s.out_dir = std::env::temp_dir().join(format!("lbm-scene-smoke-res-{}", std::process::id()));
     let mut p = Pipeline::new(CpuBackend::<D3Q19, f32>::new(), s).unwrap();
     p.step().unwrap();
