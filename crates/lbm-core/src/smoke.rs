@@ -271,6 +271,16 @@ pub fn smoke_dims(dims: Dims, periodic: [bool; 3], s: usize) -> Dims {
     Dims::new(m[0], m[1], m[2])
 }
 
+/// Nodes per axis of a regular grid at `spacing` over a coarse lattice of
+/// `domain` nodes (spacing 1), from node 0 to node `n - 1`: what
+/// [`Smoke::resample`] (and the GPU's twin) fills for rendering.
+pub fn resample_dims(domain: Dims, spacing: f64) -> Dims {
+    let n = domain.arr();
+    let m: [usize; 3] =
+        std::array::from_fn(|a| if n[a] == 1 { 1 } else { (((n[a] - 1) as f64 / spacing).round() as usize) + 1 });
+    Dims::new(m[0], m[1], m[2])
+}
+
 /// Largest smoke resolution factor a scene may ask for: 8 is 512 times the
 /// grid's nodes, past any use a frame has.
 pub const MAX_SMOKE_RESOLUTION: usize = 8;
@@ -335,11 +345,6 @@ impl Smoke {
         let domain = coarse.dims;
         let coarse = ScalarGrid::on_grid_refined(coarse, true, params.resolution(None));
         Self { domain, coarse, fine: vec![], sources, params, scratch: vec![] }
-    }
-
-    /// The parameters it was made with.
-    pub fn params(&self) -> &SmokeParams {
-        &self.params
     }
 
     /// The coarse density.
@@ -481,10 +486,7 @@ impl Smoke {
     /// blended cubic sampler is used everywhere.
     pub fn resample(&self, spacing: f64) -> ScalarGrid {
         // The lattice's nodes, not the density's (finer with a resolution factor).
-        let n = self.domain.arr();
-        let m: [usize; 3] =
-            std::array::from_fn(|a| if n[a] == 1 { 1 } else { (((n[a] - 1) as f64 / spacing).round() as usize) + 1 });
-        let dims = Dims::new(m[0], m[1], m[2]);
+        let dims = resample_dims(self.domain, spacing);
         let mut g = ScalarGrid::new(dims, self.coarse.origin, spacing, [false; 3]);
         let vals: Vec<f32> =
             (0..dims.cells()).into_par_iter().map(|c| self.density_at(g.position(dims.coords(c))) as f32).collect();

@@ -21,7 +21,7 @@ use std::sync::Arc;
 use bytemuck::{Pod, Zeroable};
 use lbm_core::error::{LbmError, Result};
 use lbm_core::grid::{Dims, GridSpec};
-use lbm_core::smoke::{ScalarGrid, SmokeParams, SmokeSource, smoke_dims};
+use lbm_core::smoke::{ScalarGrid, SmokeParams, SmokeSource, resample_dims, smoke_dims};
 
 use crate::backend::GpuBackend;
 use crate::context::kind;
@@ -481,11 +481,8 @@ impl GpuSmoke {
     /// for [`crate::GpuRenderer::render`].
     pub fn resample(&self, spacing: f64) -> Result<GpuVolume> {
         // The lattice's nodes, not the density's (finer with a resolution factor).
-        let n = self.coarse_spec.dims.arr();
-        let m: [usize; 3] =
-            std::array::from_fn(|a| if n[a] == 1 { 1 } else { (((n[a] - 1) as f64 / spacing).round() as usize) + 1 });
         let place = Place {
-            dims: Dims::new(m[0], m[1], m[2]),
+            dims: resample_dims(self.coarse_spec.dims, spacing),
             origin: self.coarse.origin,
             spacing,
             periodic: [false; 3],

@@ -97,25 +97,20 @@ pub fn estimate(scene: &Scene) -> Vec<Item> {
     });
     let mut all_cells = n_coarse;
     let mut largest = n_coarse;
-    let mut max_ratio = 1usize;
     // Smoke density nodes, every grid at its resolution factor.
-    let has_smoke = !scene.smoke.is_empty();
     let smoke_cells = |d: Dims, whole: bool, s: usize| {
         let periodic = std::array::from_fn(|a| whole && coarse.boundaries.periodic_axis(a));
         lbm_core::smoke::smoke_dims(d, periodic, s).cells() as u128
     };
     let mut all_smoke = smoke_cells(coarse.dims, true, scene.smoke_resolution);
-    if has_smoke {
-        max_ratio = max_ratio.max(scene.smoke_resolution);
-    }
+    let mut max_ratio = scene.density_ratio(None).max(1);
     for (i, p) in scene.patches.iter().enumerate() {
         let d = p.spec.dims;
         let cells = d.cells() as u128;
         all_cells += cells;
         largest = largest.max(cells);
         all_smoke += smoke_cells(d, false, p.smoke_resolution);
-        let smoke_ratio = if has_smoke { p.smoke_resolution } else { 1 };
-        max_ratio = max_ratio.max(scene.total_ratio(i) * smoke_ratio);
+        max_ratio = max_ratio.max(scene.density_ratio(Some(i)));
         let key = format!("patches[{i}].dims");
         items.push(Item { key: key.clone(), what: format!("patch {i} populations"), bytes: cells * 2 * q * 4 });
         items.push(Item { key: key.clone(), what: format!("patch {i} geometry"), bytes: cells * GEOMETRY_BYTES });

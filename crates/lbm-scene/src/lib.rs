@@ -234,6 +234,17 @@ impl Scene {
         q.spec.ratio.saturating_mul(q.parent.map_or(1, |k| self.total_ratio(k)))
     }
 
+    /// Render-volume nodes per coarse node per axis that the coarse grid
+    /// (`None`) or patch `i` asks for: the grid's ratio to the coarse one,
+    /// times its smoke resolution when the scene has smoke.
+    pub fn density_ratio(&self, patch: Option<usize>) -> usize {
+        let (ratio, s) = match patch {
+            None => (1, self.smoke_resolution),
+            Some(i) => (self.total_ratio(i), self.patches[i].smoke_resolution),
+        };
+        if self.smoke.is_empty() { ratio } else { ratio.saturating_mul(s) }
+    }
+
     /// The names of the stages this scene needs, in pipeline order.
     pub fn stages(&self) -> Vec<Stage> {
         let mut s = vec![Stage::Lbm];

@@ -379,15 +379,14 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
     /// The smoke and obstacles now, rendered as `plan` says.
     fn render_image(&mut self, plan: &PngPlan) -> Result<Image> {
         let now = self.sim.time();
-        // The finest density: a patch's ratio times its smoke resolution.
-        let smoke = |r: usize| if self.scene.smoke.is_empty() { 1 } else { r };
+        // The finest density of the active grids (patch ids are the scene's indices).
         let ratio = self
             .patch_ids
             .iter()
             .enumerate()
             .filter(|(_, id)| self.sim.is_active(**id))
-            .map(|(i, id)| self.sim.total_ratio(*id) * smoke(self.scene.patches[i].smoke_resolution))
-            .chain([smoke(self.scene.smoke_resolution)])
+            .map(|(i, _)| self.scene.density_ratio(Some(i)))
+            .chain([self.scene.density_ratio(None)])
             .max()
             .unwrap_or(1);
         let shapes: Vec<Shape> = self.scene.obstacles.iter().map(|o| o.shape_at(now as f64)).collect();
