@@ -2,13 +2,18 @@
 //! of the Fig. 5 patch's interface (35x33x33, its outer layer: 6,532
 //! nodes): the rescaling (eq. 4) with each operator, temporal
 //! interpolation (eq. 1) and the spatial interpolation (eq. 2, trilinear,
-//! and the moment mode). Nodes per second.
+//! and the moment mode). Nodes per second. Then the two-way restriction
+//! (fine to coarse) of the Fig. 5 picture scene's patch (65x37x37, n = 2,
+//! on a 64x32x32 coarse grid), with and without Lagrava's filter: restricted
+//! coarse nodes per second.
 //!
 //! `cargo bench --bench transforms`
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use lbm::core::prelude::*;
-use lbm::core::refine::{FaceLayout, InterpMode, PatchSpec, RefineBackend, Rescale, TimeLevel, fine_spec};
+use lbm::core::refine::{
+    FaceLayout, InterpMode, PatchSpec, RefineBackend, Rescale, TimeLevel, fine_spec, restrict_layout,
+};
 use std::time::Duration;
 
 fn bench(c: &mut Criterion) {
@@ -51,6 +56,35 @@ fn bench(c: &mut Criterion) {
         let mut face = b.create_face_buffer(&layout).unwrap();
         g.bench_function(BenchmarkId::new("spatial", name), |bch| {
             bch.iter(|| b.spatial_interp(&grid, TimeLevel::Current, mode, &mut face).unwrap())
+        });
+    }
+    g.finish();
+    restriction(c, &b, &mut noise);
+}
+
+fn restriction(c: &mut Criterion, b: &CpuBackend<D3Q19, f32>, noise: &mut impl FnMut() -> f64) {
+    let coarse = GridSpec::new(Dims::new(64, 32, 32), 0.504, Boundaries::periodic()).with_force([1e-6, 0.0, 0.0]);
+    let patch = PatchSpec::new([8.0, 6.5, 6.5], Dims::new(65, 37, 37), 2);
+    let fine = fine_spec(&coarse, &patch).unwrap();
+    let (cg, fg) = (Geometry::from_faces(&coarse), Geometry::from_faces(&fine));
+    let layout = restrict_layout(&coarse, &cg, &fine, &fg);
+    let mut coarse_grid = b.create_grid(&coarse, &cg).unwrap();
+    let mut fine_grid = b.create_grid(&fine, &fg).unwrap();
+    let n = fine.dims.cells();
+    let f: Vec<f32> = (0..19 * n).map(|i| (D3Q19::W[i / n] * (1.0 + 0.02 * noise())) as f32).collect();
+    // Both buffers hold a state with a non-equilibrium part: the restriction
+    // reads the previous one.
+    b.upload_populations(&mut fine_grid, &f).unwrap();
+    b.stream_collide(&mut fine_grid, &StepParams::from_spec(&fine)).unwrap();
+    let r = Rescale::fine_to_coarse(&coarse.collision, coarse.tau, 2, coarse.force);
+    let p = StepParams::from_spec(&coarse);
+    let mut g = c.benchmark_group("restriction_f32");
+    g.sample_size(20).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
+    g.throughput(Throughput::Elements(layout.len() as u64));
+    for (name, mode) in [("moments", InterpMode::Moments), ("filtered", InterpMode::FilteredMoments)] {
+        let mut target = b.create_face_buffer(&layout).unwrap();
+        g.bench_function(BenchmarkId::new("restrict_65x37x37_n2", name), |bch| {
+            bch.iter(|| b.restrict(&fine_grid, mode, &r, &mut coarse_grid, &mut target, &p).unwrap())
         });
     }
     g.finish();

@@ -95,7 +95,11 @@ fn generic_kernel<R: Real>() {
                 }
                 let p = StepParams::new(R::from_f64(omega), force.map(R::from_f64));
                 let mut got = vec![0.0; 19 * m];
-                collide_soa::<D3Q19, R>(&c, &p, &data, m, |k, q, v| got[k * 19 + q] = v.to_f64() + D3Q19::W[q]);
+                collide_soa::<D3Q19, R>(&c, &p, &data, m, 0..m, |k0, q, v| {
+                    for (j, v) in v.iter().enumerate() {
+                        got[(k0 + j) * 19 + q] = v.to_f64() + D3Q19::W[q];
+                    }
+                });
                 let mut want = vec![];
                 for k in 0..m {
                     // The reference sees the inputs rounded to R, as the kernel does.

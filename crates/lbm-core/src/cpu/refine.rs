@@ -5,6 +5,7 @@
 use rayon::prelude::*;
 
 use super::boundaries::Bounce;
+use super::kernel::OutPtr;
 use super::stream_collide::{self, InterfaceIn};
 use super::{CpuBackend, CpuGrid};
 use crate::backend::{StepParams, feq_shifted};
@@ -13,8 +14,8 @@ use crate::geometry::{Source, pull_source};
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 use crate::refine::{
-    FaceLayout, InterpMode, RefineBackend, Rescale, STENCIL_LEN, Stencil, TimeLevel, filter_cells, mode_stencil,
-    rescale, shift_of, temporal_interp,
+    FaceLayout, InterpMode, RefineBackend, Rescale, Stencil, TimeLevel, filter_cells, mode_stencil, rescale, shift_of,
+    temporal_interp,
 };
 
 /// A face buffer in host memory: pre-collision populations over a layout,
@@ -24,7 +25,34 @@ pub struct CpuFace<R> {
     layout: FaceLayout,
     entries: Vec<(u32, u32)>,
     data: Vec<R>,
+    /// Whether the layout's cells strictly increase (so parallel writes at
+    /// them never meet); the layouts the driver builds always do.
+    distinct: bool,
     cache: Option<SpatialCache<R>>,
+    /// Per-call work space of spatial interpolation, kept between calls.
+    scratch: Scratch<R>,
+}
+
+/// Cells per block of the spatial interpolation's work space.
+const LANES: usize = 16;
+
+/// Work space of [`RefineBackend::spatial_interp`]: per gathered cell, its
+/// slots ([`at`]).
+#[derive(Clone, Debug, Default)]
+struct Scratch<R> {
+    /// Populations: the pre-collision values (`Q` slots). Moment modes:
+    /// `rho - 1`, `u` and `f - f^eq` (`4 + Q` slots).
+    cells: Vec<R>,
+    /// Filtered moments: each stencil cell's averaged `f - f^eq` (`Q` slots).
+    filtered: Vec<R>,
+}
+
+/// Slot `slot` of gathered cell `g` in a work space of `slots` slots per
+/// cell (each cell's slots side by side, so the sums over directions run
+/// over contiguous values).
+#[inline(always)]
+fn at(g: usize, slots: usize, slot: usize) -> usize {
+    g * slots + slot
 }
 
 /// What spatial interpolation derives from the coarse geometry alone, kept
@@ -36,16 +64,40 @@ struct SpatialCache<R> {
     /// (stencil order, the filter's neighbour lists), and whether the cells
     /// are read as stored ([`TimeLevel::Stored`]) rather than pulled.
     key: (u64, InterpMode, bool),
-    /// Per node: up to [`STENCIL_LEN`] (index into `cells`, weight); `None`: no fluid neighbour.
-    stencils: Vec<Option<[(u32, R); STENCIL_LEN]>>,
+    /// Per node, its stencil's entries of nonzero weight (index into
+    /// `cells`, index among the stencil cells, weight), in stencil order:
+    /// `entries[start[k]..start[k + 1]]`. None (no fluid coarse
+    /// neighbour): the rest state.
+    start: Vec<u32>,
+    entries: Vec<(u32, u32, R)>,
+    /// The gathered coarse cells, in increasing order: the stencils' cells
+    /// and the further cells the filter reads.
+    cells: Vec<u32>,
+    /// How many cells the stencils use.
+    centres: usize,
+    /// Per block of [`LANES`] gathered cells: whether they are consecutive
+    /// cells all read by the plain pull (so each direction is one
+    /// contiguous run of the source buffer).
+    runs: Vec<bool>,
+    /// Per gathered cell: [`PLAIN`] where every direction is read at
+    /// `q n + c + offset[q]`, else its row in `pulls`.
+    special: Vec<u32>,
+    /// The plain pull's offset per direction (`-e_q` as a cell index
+    /// step; 0 for cells read as stored).
+    offset: [isize; MAX_Q],
     /// Per cell and direction: how the pre-collision value is read (a
-    /// plain pull, or a bounce-back with Ladd's term, half-way or interpolated).
+    /// plain pull, a periodic wrap, or a bounce-back with Ladd's term,
+    /// half-way or interpolated), for cells whose reads are not all plain.
     pulls: Vec<[Pull<R>; MAX_Q]>,
-    /// Filtered moments: per gathered cell, the cells (indices into the
-    /// gathered list) whose non-equilibrium parts it averages; empty for
-    /// cells that are only neighbours.
-    filter: Vec<Vec<u32>>,
+    /// Filtered moments: per stencil cell, the gathered cells whose
+    /// non-equilibrium parts it averages (itself first):
+    /// `filter[filter_start[i]..filter_start[i + 1]]`.
+    filter_start: Vec<u32>,
+    filter: Vec<u32>,
 }
+
+/// [`SpatialCache::special`]: every read is the plain pull.
+const PLAIN: u32 = u32::MAX;
 
 /// One pre-collision read: `bounce.value(buf[at], buf)` (a plain pull
 /// or a half-way bounce-back reads only `buf[at]`).
@@ -67,7 +119,8 @@ impl<R: Real> Pull<R> {
 
 impl<R: Real> SpatialCache<R> {
     fn build<L: Lattice>(coarse: &CpuGrid<R>, layout: &FaceLayout, mode: InterpMode, stored: bool) -> Self {
-        let n = coarse.spec.dims.cells();
+        let d = coarse.spec.dims;
+        let n = d.cells();
         let filtered = mode == InterpMode::FilteredMoments;
         let st: Vec<Option<Stencil>> =
             layout.positions.par_iter().map(|&p| mode_stencil(mode, &coarse.spec, &coarse.geom, p)).collect();
@@ -80,50 +133,128 @@ impl<R: Real> SpatialCache<R> {
         } else {
             vec![]
         };
-        let mut cells: Vec<usize> = centres.clone();
-        cells.extend(lists.iter().flatten());
+        let mut cells: Vec<usize> = centres.iter().chain(lists.iter().flatten()).copied().collect();
         cells.sort_unstable();
         cells.dedup();
         let index = |c: usize| cells.binary_search(&c).expect("gathered") as u32;
-        let mut filter = vec![vec![]; cells.len()];
-        for (c, l) in centres.iter().zip(&lists) {
-            filter[index(*c) as usize] = l.iter().map(|&x| index(x)).collect();
+        let centre = |c: usize| centres.binary_search(&c).expect("a stencil cell") as u32;
+        let mut filter_start = vec![0u32];
+        let mut filter = vec![];
+        for l in &lists {
+            filter.extend(l.iter().map(|&x| index(x)));
+            filter_start.push(filter.len() as u32);
         }
-        let stencils = st
-            .iter()
-            .map(|s| {
-                s.map(|s| {
-                    s.map(|(c, w)| {
-                        if w == 0.0 {
-                            (0, R::zero())
-                        } else {
-                            (cells.binary_search(&c).expect("gathered") as u32, R::from_f64(w))
-                        }
-                    })
-                })
-            })
-            .collect();
+        let mut start = vec![0u32];
+        let mut entries = vec![];
+        for s in &st {
+            if let Some(s) = s {
+                entries.extend(s.iter().filter(|e| e.1 != 0.0).map(|&(c, w)| (index(c), centre(c), R::from_f64(w))));
+            }
+            start.push(entries.len() as u32);
+        }
+        let step = [1i64, d.nx as i64, (d.nx * d.ny) as i64];
+        let offset: [isize; MAX_Q] = std::array::from_fn(|q| {
+            if stored || q >= L::Q { 0 } else { -(0..3).map(|a| L::E[q][a] as i64 * step[a]).sum::<i64>() as isize }
+        });
         let faces = &coarse.spec.boundaries.faces;
-        let pulls = cells
+        let dn = d.arr();
+        // Each cell's reads, and whether they are all the plain pull.
+        let reads: Vec<Option<[Pull<R>; MAX_Q]>> = cells
             .par_iter()
             .map(|&c| {
-                std::array::from_fn(|q| {
+                if stored {
+                    return None;
+                }
+                let x = d.coords(c);
+                let mut plain = true;
+                let row = std::array::from_fn(|q| {
                     if q >= L::Q {
                         return Pull::plain(0);
                     }
-                    if stored {
-                        return Pull::plain(q * n + c);
-                    }
-                    match pull_source(&coarse.geom, faces, coarse.spec.dims.coords(c), L::E[q]) {
-                        Source::Cell(s) => Pull::plain(q * n + s),
+                    let e = L::E[q];
+                    let inside = (0..3).all(|a| {
+                        let s = x[a] as i64 - e[a] as i64;
+                        s >= 0 && s < dn[a] as i64
+                    });
+                    match pull_source(&coarse.geom, faces, x, e) {
+                        Source::Cell(s) => {
+                            plain &= inside && s as isize == c as isize + offset[q];
+                            Pull::plain(q * n + s)
+                        }
                         Source::BounceBack { velocity, wall, .. } => {
+                            plain = false;
                             Pull { at: (L::OPP[q] * n + c) as u32, bounce: Bounce::of::<L>(velocity, wall, q, c, n) }
                         }
                     }
-                })
+                });
+                (!plain).then_some(row)
             })
             .collect();
-        Self { key: (coarse.geom_key, mode, stored), stencils, pulls, filter }
+        let mut pulls = vec![];
+        let special: Vec<u32> = reads
+            .into_iter()
+            .map(|r| match r {
+                None => PLAIN,
+                Some(row) => {
+                    pulls.push(row);
+                    (pulls.len() - 1) as u32
+                }
+            })
+            .collect();
+        let runs = (0..cells.len().div_ceil(LANES))
+            .map(|b| {
+                let g = b * LANES..(b + 1) * LANES;
+                g.end <= cells.len()
+                    && cells[g.end - 1] - cells[g.start] == LANES - 1
+                    && special[g].iter().all(|&s| s == PLAIN)
+            })
+            .collect();
+        Self {
+            key: (coarse.geom_key, mode, stored),
+            start,
+            entries,
+            cells: cells.iter().map(|&c| c as u32).collect(),
+            centres: centres.len(),
+            runs,
+            special,
+            offset,
+            pulls,
+            filter_start,
+            filter,
+        }
+    }
+
+    /// The pre-collision values of gathered cells `g0..g0 + LANES` (lanes
+    /// past the end stay zero), direction by direction.
+    #[inline]
+    fn gather<L: Lattice>(&self, buf: &[R], n: usize, g0: usize) -> [[R; LANES]; MAX_Q] {
+        let mut f = [[R::zero(); LANES]; MAX_Q];
+        if self.runs[g0 / LANES] {
+            let c = self.cells[g0] as usize;
+            for q in 0..L::Q {
+                let i = (q * n + c).wrapping_add_signed(self.offset[q]);
+                f[q].copy_from_slice(&buf[i..i + LANES]);
+            }
+            return f;
+        }
+        for j in 0..LANES.min(self.cells.len() - g0) {
+            let g = g0 + j;
+            let c = self.cells[g] as usize;
+            match self.special[g] {
+                PLAIN => {
+                    for q in 0..L::Q {
+                        f[q][j] = buf[(q * n + c).wrapping_add_signed(self.offset[q])];
+                    }
+                }
+                row => {
+                    let p = &self.pulls[row as usize];
+                    for q in 0..L::Q {
+                        f[q][j] = p[q].read(buf);
+                    }
+                }
+            }
+        }
+        f
     }
 }
 
@@ -140,7 +271,14 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
     fn create_face_buffer(&self, layout: &FaceLayout) -> Result<CpuFace<R>> {
         let nx = layout.dims.nx as u32;
         let entries = layout.cells.iter().enumerate().map(|(k, &c)| (c % nx, k as u32)).collect();
-        Ok(CpuFace { layout: layout.clone(), entries, data: vec![R::zero(); L::Q * layout.len()], cache: None })
+        Ok(CpuFace {
+            layout: layout.clone(),
+            entries,
+            data: vec![R::zero(); L::Q * layout.len()],
+            distinct: layout.cells.windows(2).all(|w| w[0] < w[1]),
+            cache: None,
+            scratch: Scratch::default(),
+        })
     }
 
     fn upload_face(&self, face: &mut CpuFace<R>, f: &[R]) -> Result<()> {
@@ -189,103 +327,117 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         let half = R::from_f64(0.5);
         let force = coarse.spec.force.map(R::from_f64);
         let filtered = mode == InterpMode::FilteredMoments;
+        let moments = mode != InterpMode::Populations;
         if face.cache.as_ref().is_none_or(|c| c.key != (coarse.geom_key, mode, stored)) {
             face.cache = Some(self.run(|| SpatialCache::build::<L>(coarse, &face.layout, mode, stored)));
         }
-        let cache = face.cache.as_ref().expect("built above");
-        let nodes: Vec<[R; MAX_Q]> = self.run(|| {
+        let CpuFace { layout, data, cache, scratch, .. } = face;
+        let cache = cache.as_ref().expect("built above");
+        let (n, m) = (coarse.spec.dims.cells(), layout.len());
+        let slots = if moments { 4 + L::Q } else { L::Q };
+        let gathered = cache.cells.len();
+        scratch.cells.resize(gathered.div_ceil(LANES) * slots * LANES, R::zero());
+        self.run(|| {
             // The pre-collision populations of each coarse cell the stencils
-            // touch, pulled once (neighbouring fine nodes share cells).
-            let pre: Vec<[R; MAX_Q]> = cache
-                .pulls
-                .par_iter()
-                .map(|p| std::array::from_fn(|q| if q < L::Q { p[q].read(buf) } else { R::zero() }))
-                .collect();
-            // Moment modes: each cell's rho - 1, u and f - f^eq, once.
-            let cell_moments: Vec<(R, [R; 3], [R; MAX_Q])> = if mode == InterpMode::Populations {
-                vec![]
-            } else {
-                pre.par_iter()
-                    .map(|f| {
-                        let (rd, u) = moments::<L, R>(f, force, half);
-                        let neq = std::array::from_fn(|q| {
-                            if q < L::Q { f[q] - feq_shifted::<L, R>(q, rd, u) } else { R::zero() }
-                        });
-                        (rd, u, neq)
-                    })
-                    .collect()
-            };
-            // Filtered moments: the non-equilibrium part averaged over each
-            // stencil cell and its fluid neighbours.
-            let filtered_neq: Vec<[R; MAX_Q]> = if filtered {
-                cache
-                    .filter
-                    .par_iter()
-                    .map(|l| {
-                        let mut out = [R::zero(); MAX_Q];
-                        if l.is_empty() {
-                            return out;
-                        }
-                        for &j in l {
-                            let neq = &cell_moments[j as usize].2;
-                            for q in 0..L::Q {
-                                out[q] += neq[q];
-                            }
-                        }
-                        let inv = R::one() / R::from_f64(l.len() as f64);
-                        out.iter_mut().for_each(|v| *v *= inv);
-                        out
-                    })
-                    .collect()
-            } else {
-                vec![]
-            };
-            cache
-                .stencils
-                .par_iter()
-                .map(|st| {
-                    let mut out = [R::zero(); MAX_Q];
-                    // No fluid coarse neighbour: rest state (the driver marks such nodes solid).
-                    let Some(st) = st else { return out };
-                    match mode {
-                        InterpMode::Populations => {
-                            for &(c, w) in st.iter().filter(|e| e.1 != R::zero()) {
-                                let f = &pre[c as usize];
-                                for q in 0..L::Q {
-                                    out[q] += w * f[q];
-                                }
-                            }
-                        }
-                        InterpMode::Moments | InterpMode::FilteredMoments => {
-                            // Interpolate rho, u and f_neq; rebuild f = f^eq(rho, u) + f_neq.
-                            let (mut rd, mut u) = (R::zero(), [R::zero(); 3]);
-                            let mut neq = [R::zero(); MAX_Q];
-                            for &(c, w) in st.iter().filter(|e| e.1 != R::zero()) {
-                                let (crd, cu, cneq) = &cell_moments[c as usize];
-                                let cneq = if filtered { &filtered_neq[c as usize] } else { cneq };
-                                rd += w * *crd;
-                                for a in 0..3 {
-                                    u[a] += w * cu[a];
-                                }
-                                for q in 0..L::Q {
-                                    neq[q] += w * cneq[q];
-                                }
-                            }
-                            for q in 0..L::Q {
-                                out[q] = feq_shifted::<L, R>(q, rd, u) + neq[q];
-                            }
+            // touch, pulled once (neighbouring fine nodes share cells); in
+            // the moment modes, each cell's rho - 1, u and f - f^eq instead.
+            scratch.cells.par_chunks_mut(slots * LANES).enumerate().for_each(|(b, out)| {
+                let f = cache.gather::<L>(buf, n, b * LANES);
+                if !moments {
+                    for q in 0..L::Q {
+                        for j in 0..LANES {
+                            out[at(j, slots, q)] = f[q][j];
                         }
                     }
-                    out
-                })
-                .collect()
-        });
-        let m = face.layout.len();
-        for (k, v) in nodes.iter().enumerate() {
-            for q in 0..L::Q {
-                face.data[q * m + k] = v[q];
+                    return;
+                }
+                let (rd, u) = lane_moments::<L, R>(&f, force, half);
+                let mut neq = [[R::zero(); LANES]; MAX_Q];
+                for q in 0..L::Q {
+                    for j in 0..LANES {
+                        neq[q][j] = f[q][j] - feq_shifted::<L, R>(q, rd[j], [u[0][j], u[1][j], u[2][j]]);
+                    }
+                }
+                for j in 0..LANES {
+                    out[at(j, slots, 0)] = rd[j];
+                    for a in 0..3 {
+                        out[at(j, slots, 1 + a)] = u[a][j];
+                    }
+                    for q in 0..L::Q {
+                        out[at(j, slots, 4 + q)] = neq[q][j];
+                    }
+                }
+            });
+            // Filtered moments: the non-equilibrium part averaged over each
+            // stencil cell and its fluid neighbours.
+            if filtered {
+                let centres = cache.centres;
+                scratch.filtered.resize(centres.div_ceil(LANES) * L::Q * LANES, R::zero());
+                let cells = &scratch.cells;
+                scratch.filtered.par_chunks_mut(L::Q * LANES).enumerate().for_each(|(b, out)| {
+                    for j in 0..LANES.min(centres - b * LANES) {
+                        let i = b * LANES + j;
+                        let list = &cache.filter[cache.filter_start[i] as usize..cache.filter_start[i + 1] as usize];
+                        let mut sum = [R::zero(); MAX_Q];
+                        for &g in list {
+                            let neq = &cells[at(g as usize, slots, 4)..at(g as usize, slots, 4 + L::Q)];
+                            for (s, &x) in sum[..L::Q].iter_mut().zip(neq) {
+                                *s += x;
+                            }
+                        }
+                        let inv = R::one() / R::from_f64(list.len() as f64);
+                        for q in 0..L::Q {
+                            out[at(j, L::Q, q)] = sum[q] * inv;
+                        }
+                    }
+                });
             }
-        }
+            // Each node from its stencil, straight into the face buffer.
+            let (cells, filt) = (&scratch.cells, &scratch.filtered);
+            let out = OutPtr(data.as_mut_ptr());
+            const NODES: usize = 64;
+            (0..m.div_ceil(NODES)).into_par_iter().for_each(|b| {
+                for k in b * NODES..m.min((b + 1) * NODES) {
+                    let entries = &cache.entries[cache.start[k] as usize..cache.start[k + 1] as usize];
+                    // No fluid coarse neighbour: rest state (the driver marks such nodes solid).
+                    let mut v = [R::zero(); MAX_Q];
+                    if !moments {
+                        for &(g, _, w) in entries {
+                            let f = &cells[at(g as usize, slots, 0)..at(g as usize, slots, L::Q)];
+                            for (v, &x) in v[..L::Q].iter_mut().zip(f) {
+                                *v += w * x;
+                            }
+                        }
+                    } else if !entries.is_empty() {
+                        // Interpolate rho, u and f_neq; rebuild f = f^eq(rho, u) + f_neq.
+                        let (mut rd, mut u) = (R::zero(), [R::zero(); 3]);
+                        let mut neq = [R::zero(); MAX_Q];
+                        for &(g, i, w) in entries {
+                            let g = g as usize;
+                            rd += w * cells[at(g, slots, 0)];
+                            for a in 0..3 {
+                                u[a] += w * cells[at(g, slots, 1 + a)];
+                            }
+                            let x = if filtered {
+                                &filt[at(i as usize, L::Q, 0)..at(i as usize, L::Q, L::Q)]
+                            } else {
+                                &cells[at(g, slots, 4)..at(g, slots, 4 + L::Q)]
+                            };
+                            for (s, &x) in neq[..L::Q].iter_mut().zip(x) {
+                                *s += w * x;
+                            }
+                        }
+                        for q in 0..L::Q {
+                            v[q] = feq_shifted::<L, R>(q, rd, u) + neq[q];
+                        }
+                    }
+                    for q in 0..L::Q {
+                        // SAFETY: node k's values are written by this block only, inside `data`.
+                        unsafe { out.run_mut(q * m + k, 1)[0] = v[q] };
+                    }
+                }
+            });
+        });
         Ok(())
     }
 
@@ -303,27 +455,23 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         let m = face.layout.len();
         let shift = shift_of::<L, R>(true);
         const BLOCK: usize = 256;
-        let data = &face.data;
-        let blocks: Vec<(usize, Vec<R>)> = self.run(|| {
-            (0..m.div_ceil(BLOCK))
-                .into_par_iter()
-                .map(|b| {
-                    let (k0, len) = (b * BLOCK, BLOCK.min(m - b * BLOCK));
-                    let mut v = vec![R::zero(); L::Q * len];
-                    for q in 0..L::Q {
-                        v[q * len..(q + 1) * len].copy_from_slice(&data[q * m + k0..q * m + k0 + len]);
-                    }
-                    rescale::<L, R>(&mut v, len, r, &shift);
-                    (k0, v)
-                })
-                .collect()
+        let data = OutPtr(face.data.as_mut_ptr());
+        self.run(|| {
+            (0..m.div_ceil(BLOCK)).into_par_iter().for_each(|b| {
+                let (k0, len) = (b * BLOCK, BLOCK.min(m - b * BLOCK));
+                // SAFETY: block b alone reads and writes nodes k0..k0 + len
+                // of each direction, which lie inside the buffer.
+                let run = |q: usize| unsafe { data.run_mut(q * m + k0, len) };
+                let mut v = vec![R::zero(); L::Q * len];
+                for q in 0..L::Q {
+                    v[q * len..(q + 1) * len].copy_from_slice(run(q));
+                }
+                rescale::<L, R>(&mut v, len, r, &shift);
+                for q in 0..L::Q {
+                    run(q).copy_from_slice(&v[q * len..(q + 1) * len]);
+                }
+            })
         });
-        for (k0, v) in blocks {
-            let len = v.len() / L::Q;
-            for q in 0..L::Q {
-                face.data[q * m + k0..q * m + k0 + len].copy_from_slice(&v[q * len..(q + 1) * len]);
-            }
-        }
         Ok(())
     }
 
@@ -342,7 +490,7 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
     }
 
     fn fill_patch(&self, fine: &mut CpuGrid<R>, face: &CpuFace<R>, p: &StepParams<R>) -> Result<()> {
-        write_collided::<L, R>(fine, face, p, true);
+        write_collided::<L, R>(self, fine, face, p, true);
         Ok(())
     }
 
@@ -350,7 +498,7 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         if face.layout.dims != grid.spec.dims {
             return Err(LbmError::Backend("fill_current: the face layout does not match the grid".into()));
         }
-        write_collided::<L, R>(grid, face, p, false);
+        write_collided::<L, R>(self, grid, face, p, false);
         Ok(())
     }
 
@@ -385,31 +533,139 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
 
 /// The layout's pre-collision values collided once (the grid's operator,
 /// `p`'s uniform force) and written at its cells: into the current buffer,
-/// and into the previous one too when `both`.
-fn write_collided<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, face: &CpuFace<R>, p: &StepParams<R>, both: bool) {
+/// and into the previous one too when `both`. Blocks of nodes in parallel
+/// where the layout's cells are distinct (the per-node arithmetic does not
+/// depend on the blocks).
+fn write_collided<L: Lattice, R: Real>(
+    b: &CpuBackend<L, R>,
+    grid: &mut CpuGrid<R>,
+    face: &CpuFace<R>,
+    p: &StepParams<R>,
+    both: bool,
+) {
     let n = grid.spec.dims.cells();
     let cells = &face.layout.cells;
-    let cur = grid.cur;
-    stream_collide::collide_soa::<L, R>(&grid.spec.collision.clone(), p, &face.data, face.layout.len(), |k, q, v| {
-        let c = cells[k] as usize;
-        grid.f[cur][q * n + c] = v;
-        if both {
-            grid.f[1 - cur][q * n + c] = v;
-        }
+    let m = face.layout.len();
+    let collision = grid.spec.collision;
+    let [f0, f1] = &mut grid.f;
+    let (cur, prev) = if grid.cur == 0 { (f0, f1) } else { (f1, f0) };
+    if !face.distinct {
+        stream_collide::collide_soa::<L, R>(&collision, p, &face.data, m, 0..m, |k0, q, v| {
+            for (&c, &v) in cells[k0..k0 + v.len()].iter().zip(v) {
+                cur[q * n + c as usize] = v;
+                if both {
+                    prev[q * n + c as usize] = v;
+                }
+            }
+        });
+        return;
+    }
+    let (cur, prev) = (OutPtr(cur.as_mut_ptr()), OutPtr(prev.as_mut_ptr()));
+    const NODES: usize = 256;
+    b.run(|| {
+        (0..m.div_ceil(NODES)).into_par_iter().for_each(|blk| {
+            let range = blk * NODES..m.min((blk + 1) * NODES);
+            stream_collide::collide_soa::<L, R>(&collision, p, &face.data, m, range, |k0, q, v| {
+                let cells = &cells[k0..k0 + v.len()];
+                // SAFETY: the cells are distinct and inside the grid (the
+                // layout is over it), and nodes k0.. are in this block only.
+                let put = |out: &OutPtr<R>| {
+                    for (&c, &v) in cells.iter().zip(v) {
+                        unsafe { out.run_mut(q * n + c as usize, 1)[0] = v };
+                    }
+                };
+                put(&cur);
+                if both {
+                    put(&prev);
+                }
+            });
+        })
     });
 }
 
-/// Density deviation and velocity of shifted pre-collision populations.
-#[inline]
-fn moments<L: Lattice, R: Real>(f: &[R; MAX_Q], force: [R; 3], half: R) -> (R, [R; 3]) {
-    let mut rd = R::zero();
-    let mut j = [R::zero(); 3];
+/// Per lane of `f`: the density deviation `sum f_q` and Guo's velocity
+/// `(sum e_q f_q + F / 2) / rho`, the sums in the order of `q`; the zero
+/// components of `e_q` are skipped and the unit ones added or subtracted.
+#[inline(always)]
+fn lane_moments<L: Lattice, R: Real>(f: &[[R; LANES]; MAX_Q], force: [R; 3], half: R) -> ([R; LANES], [[R; LANES]; 3]) {
+    let mut rd = [R::zero(); LANES];
+    let mut j = [[R::zero(); LANES]; 3];
     for q in 0..L::Q {
-        rd += f[q];
+        for l in 0..LANES {
+            rd[l] += f[q][l];
+        }
         for a in 0..3 {
-            j[a] += R::from_f64(L::E[q][a] as f64) * f[q];
+            match L::E[q][a] {
+                1 => (0..LANES).for_each(|l| j[a][l] += f[q][l]),
+                -1 => (0..LANES).for_each(|l| j[a][l] -= f[q][l]),
+                _ => {}
+            }
         }
     }
-    let rho = R::one() + rd;
-    (rd, std::array::from_fn(|a| (j[a] + half * force[a]) / rho))
+    let mut u = [[R::zero(); LANES]; 3];
+    for l in 0..LANES {
+        let rho = R::one() + rd[l];
+        for a in 0..3 {
+            u[a][l] = (j[a][l] + half * force[a]) / rho;
+        }
+    }
+    (rd, u)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lattice::{D2Q9, D3Q19};
+
+    /// Density deviation and velocity of shifted pre-collision populations,
+    /// one cell at a time: the per-cell form the spatial interpolation
+    /// used before it worked on lanes.
+    fn moments<L: Lattice, R: Real>(f: &[R; MAX_Q], force: [R; 3], half: R) -> (R, [R; 3]) {
+        let mut rd = R::zero();
+        let mut j = [R::zero(); 3];
+        for q in 0..L::Q {
+            rd += f[q];
+            for a in 0..3 {
+                j[a] += R::from_f64(L::E[q][a] as f64) * f[q];
+            }
+        }
+        let rho = R::one() + rd;
+        (rd, std::array::from_fn(|a| (j[a] + half * force[a]) / rho))
+    }
+
+    fn lanes_have_the_per_cell_bits<L: Lattice, R: Real>() {
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut noise = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for _ in 0..500 {
+            let force = [0, 1, 2].map(|_| R::from_f64(1e-4 * noise()));
+            let f: [[R; LANES]; MAX_Q] = std::array::from_fn(|q| {
+                std::array::from_fn(|_| R::from_f64(if q < L::Q { 0.05 * noise() } else { 0.0 }))
+            });
+            let (rd, u) = lane_moments::<L, R>(&f, force, R::from_f64(0.5));
+            for l in 0..LANES {
+                let cell: [R; MAX_Q] = std::array::from_fn(|q| f[q][l]);
+                let (want_rd, want_u) = moments::<L, R>(&cell, force, R::from_f64(0.5));
+                assert_eq!(rd[l].to_f64().to_bits(), want_rd.to_f64().to_bits(), "rho - 1, lane {l}");
+                for a in 0..3 {
+                    assert_eq!(u[a][l].to_f64().to_bits(), want_u[a].to_f64().to_bits(), "u_{a}, lane {l}");
+                }
+            }
+        }
+    }
+
+    /// The lane form skips the zero components of `e_q` and adds or
+    /// subtracts the unit ones; on finite values that gives the per-cell
+    /// form's bits (x + 0 * f = x, x + (-1) * f = x - f).
+    #[test]
+    fn lane_moments_have_the_per_cell_bits() {
+        lanes_have_the_per_cell_bits::<D3Q19, f32>();
+        lanes_have_the_per_cell_bits::<D3Q19, f64>();
+        lanes_have_the_per_cell_bits::<D2Q9, f32>();
+        lanes_have_the_per_cell_bits::<D2Q9, f64>();
+    }
 }

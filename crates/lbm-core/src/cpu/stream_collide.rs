@@ -294,30 +294,30 @@ fn gathered_chunk<L: Lattice, R: Real>(
     }
 }
 
-/// BGK + Guo collision of `m` nodes of pre-collision (shifted) populations
-/// held SoA in `data` (`q * m + k`), uniform force only; `write(k, q, value)`
-/// receives each post-collision population. Used to fill patches.
+/// The collision (the grid's operator, Guo's forcing) of nodes `range` of
+/// `m` nodes of pre-collision (shifted) populations held SoA in `data`
+/// (`q * m + k`), uniform force only; `write(k0, q, values)` receives
+/// direction `q` after the collision of nodes `k0..k0 + values.len()`.
+/// Used to fill patches. Each node's arithmetic is the same whatever the
+/// range.
 pub(crate) fn collide_soa<L: Lattice, R: Real>(
     collision: &crate::grid::Collision,
     p: &StepParams<R>,
     data: &[R],
     m: usize,
-    mut write: impl FnMut(usize, usize, R),
+    range: std::ops::Range<usize>,
+    mut write: impl FnMut(usize, usize, &[R]),
 ) {
     let relax = Relax::new(collision, p, false);
     let force = [[p.force[0]; W], [p.force[1]; W], [p.force[2]; W]];
-    for k0 in (0..m).step_by(W) {
-        let lanes = W.min(m - k0);
+    for k0 in range.clone().step_by(W) {
+        let lanes = W.min(range.end - k0);
         let mut f = [[R::zero(); W]; MAX_Q];
         for q in 0..L::Q {
             f[q][..lanes].copy_from_slice(&data[q * m + k0..q * m + k0 + lanes]);
         }
         let ins: [&[R; W]; MAX_Q] = std::array::from_fn(|q| &f[q]);
-        collide_chunk::<L, R>(p, &ins, &force, &relax, |q, o| {
-            for j in 0..lanes {
-                write(k0 + j, q, o[j]);
-            }
-        });
+        collide_chunk::<L, R>(p, &ins, &force, &relax, |q, o| write(k0, q, &o[..lanes]));
     }
 }
 
