@@ -2,7 +2,8 @@
 //! field the size of the Fig. 5 picture scene (64x32x32 coarse nodes and a
 //! 65x37x37 fine field over the sphere's box), with an analytic velocity
 //! (a swirl plus a drift, 0.05 cells per step) so that only the smoke is
-//! timed; and `ScalarGrid::sample_cubic` alone at random points of a field
+//! timed, without and with the velocity's bound (which lets the empty
+//! runs of nodes be skipped); and `ScalarGrid::sample_cubic` alone at random points of a field
 //! with smoke in a quarter of it. Nodes (samples) per second.
 //!
 //! `cargo bench --bench smoke`
@@ -36,6 +37,12 @@ fn bench(c: &mut Criterion) {
     g.sample_size(20).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(4));
     g.throughput(Throughput::Elements(nodes as u64));
     g.bench_function("advect", |b| b.iter(|| smoke.advect(velocity, 1.0)));
+    // The same with the velocity's bound, |u| <= (0.083, 0.064, 0.0165) over
+    // the domain, so runs that can only see empty smoke are skipped.
+    let mut bounded = smoke.clone();
+    g.bench_function("advect_within_bound", |b| {
+        b.iter(|| bounded.advect_within(velocity, 1.0, [0.083, 0.064, 0.0165]))
+    });
     let field = smoke.coarse().clone();
     let mut s = 0x9e37_79b9_7f4a_7c15u64;
     let pts: Vec<[f64; 3]> = (0..100_000)

@@ -154,7 +154,8 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
         }
         grids.push((coarse.spec().clone(), self.macroscopic(coarse)?));
         let sampler = FieldSampler::new(grids);
-        self.run(|| smoke.advect(|p| sampler.sample(p).1, dt));
+        let speed = sampler.speed_bound();
+        self.run(|| smoke.advect_within(|p| sampler.sample(p).1, dt, speed));
         Ok(())
     }
 

@@ -257,6 +257,98 @@ impl ScalarGrid {
     }
 }
 
+/// Side of the blocks of nodes [`Occupancy`] flags.
+const BRICK: usize = 4;
+
+/// Which blocks of [`BRICK`]^3 nodes of a field hold a value other than
+/// +0.0 (bit for bit: -0.0 and NaN count as smoke). Where every node a
+/// sample can read is +0.0, [`ScalarGrid::sample_cubic`] returns +0.0 (its
+/// constant-stencil case), so whole runs of nodes whose back-traced points
+/// can only read such nodes take +0.0 without being traced.
+#[derive(Clone, Debug)]
+struct Occupancy {
+    bricks: [usize; 3],
+    full: Vec<bool>,
+}
+
+impl Occupancy {
+    fn of(g: &ScalarGrid) -> Self {
+        let n = g.dims.arr();
+        let bricks: [usize; 3] = std::array::from_fn(|a| n[a].div_ceil(BRICK));
+        let slab = bricks[0] * bricks[1];
+        let mut full = vec![false; slab * bricks[2]];
+        // One z layer of bricks per task.
+        full.par_chunks_mut(slab).enumerate().for_each(|(bz, flags)| {
+            for z in bz * BRICK..n[2].min((bz + 1) * BRICK) {
+                for y in 0..n[1] {
+                    let row = g.dims.idx(0, y, z);
+                    for (x, v) in g.data[row..row + n[0]].iter().enumerate() {
+                        if v.to_bits() != 0 {
+                            flags[(y / BRICK) * bricks[0] + x / BRICK] = true;
+                        }
+                    }
+                }
+            }
+        });
+        Self { bricks, full }
+    }
+
+    /// Whether every node that [`ScalarGrid::sample_cubic`] (and
+    /// [`ScalarGrid::sample_linear`]) can read for a point in the box
+    /// `[lo, hi]` (domain units) holds +0.0: nodes `floor(l) - 1 ..=
+    /// floor(l) + 2` per axis, with `l` widened by 1e-6 nodes for the
+    /// rounding of a back-traced point (about 1e-13 nodes).
+    fn empty(&self, g: &ScalarGrid, lo: [f64; 3], hi: [f64; 3]) -> bool {
+        let n = g.dims.arr();
+        // Per axis, up to two runs of brick indices.
+        let mut runs = [[(0usize, 0usize); 2]; 3];
+        let mut count = [1usize; 3];
+        for a in 0..3 {
+            let nb = self.bricks[a];
+            let (l, h) = ((lo[a] - g.origin[a]) / g.spacing, (hi[a] - g.origin[a]) / g.spacing);
+            if n[a] == 1 {
+                runs[a][0] = (0, 0);
+                continue;
+            }
+            if !(l.is_finite() && h.is_finite()) {
+                runs[a][0] = (0, nb - 1);
+                continue;
+            }
+            let (i0, i1) = ((l - 1e-6).floor() as i64 - 1, (h + 1e-6).floor() as i64 + 2);
+            let len = n[a] as i64;
+            if !g.periodic[a] {
+                let c = |i: i64| i.clamp(0, len - 1) as usize / BRICK;
+                runs[a][0] = (c(i0), c(i1));
+            } else if i1 - i0 + 1 >= len {
+                runs[a][0] = (0, nb - 1);
+            } else {
+                let (w0, w1) = (i0.rem_euclid(len) as usize, i1.rem_euclid(len) as usize);
+                if w0 <= w1 {
+                    runs[a][0] = (w0 / BRICK, w1 / BRICK);
+                } else {
+                    runs[a] = [(w0 / BRICK, nb - 1), (0, w1 / BRICK)];
+                    count[a] = 2;
+                }
+            }
+        }
+        for &(z0, z1) in &runs[2][..count[2]] {
+            for bz in z0..=z1 {
+                for &(y0, y1) in &runs[1][..count[1]] {
+                    for by in y0..=y1 {
+                        let row = (bz * self.bricks[1] + by) * self.bricks[0];
+                        for &(x0, x1) in &runs[0][..count[0]] {
+                            if self.full[row + x0..=row + x1].iter().any(|&f| f) {
+                                return false;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        true
+    }
+}
+
 /// Nodes per axis of a density `s` times finer than a lattice grid of
 /// `dims`: `(n - 1) s + 1` on a clamped axis (the same end nodes), `n s` on
 /// a wrapped one (the same period), and 1 on an axis of one node (2-D).
@@ -418,30 +510,33 @@ impl Smoke {
     /// (`velocity` should come from the finest grid covering a point), then
     /// the sources are applied.
     pub fn advect(&mut self, velocity: impl Fn([f64; 3]) -> [f64; 3] + Sync, dt: f64) {
+        self.advect_within(velocity, dt, [f64::INFINITY; 3]);
+    }
+
+    /// [`Smoke::advect`] where `speed[a]` bounds `|u_a|` at every node
+    /// position the velocity is asked at (a trilinear sample of lattice
+    /// velocities is bounded by their largest magnitude). A run of nodes
+    /// whose back-traced points, wherever within that bound, could only
+    /// read +0.0 from every field takes +0.0 without being traced: the
+    /// same bits as tracing it, at no cost where a scene is empty. An
+    /// infinite bound skips nothing unless every field is empty.
+    pub fn advect_within(&mut self, velocity: impl Fn([f64; 3]) -> [f64; 3] + Sync, dt: f64, speed: [f64; 3]) {
         // One Euler step back: scene speeds are below 0.1 cells per step, so
         // the midpoint correction, O(dt^2 |u| |grad u|), is ~1e-4 cells.
         let trace = |x: [f64; 3]| {
             let u = velocity(x);
             std::array::from_fn::<f64, 3, _>(|a| x[a] - dt * u[a])
         };
+        let reach: [f64; 3] = std::array::from_fn(|a| dt.abs() * speed[a]);
+        let occupancy = self.occupancy();
         let mut new_coarse = std::mem::take(&mut self.scratch);
-        let this = &*self;
-        let advect_grid = |g: &ScalarGrid, out: &mut Vec<f32>| {
-            let d = g.dims;
-            out.resize(d.cells(), 0.0);
-            out.par_chunks_mut(d.nx).enumerate().for_each(|(row, line)| {
-                let (y, z) = (row % d.ny, row / d.ny);
-                for (x, v) in line.iter_mut().enumerate() {
-                    *v = this.density_at(trace(g.position([x, y, z]))) as f32;
-                }
-            });
-        };
-        advect_grid(&self.coarse, &mut new_coarse);
+        new_coarse.resize(self.coarse.data.len(), 0.0);
+        self.fill_nodes(&self.coarse, &mut new_coarse, &occupancy, reach, |x| self.density_at(trace(x)));
         let mut new_fine: Vec<Option<Vec<f32>>> = Vec::with_capacity(self.fine.len());
         for g in &self.fine {
             new_fine.push(g.as_ref().map(|g| {
-                let mut v = Vec::new();
-                advect_grid(g, &mut v);
+                let mut v = vec![0.0; g.data.len()];
+                self.fill_nodes(g, &mut v, &occupancy, reach, |x| self.density_at(trace(x)));
                 v
             }));
         }
@@ -454,25 +549,112 @@ impl Smoke {
         self.apply_sources();
     }
 
+    /// Each field's [`Occupancy`]: the coarse field's, then each fine slot's.
+    fn occupancy(&self) -> Vec<Option<Occupancy>> {
+        std::iter::once(Some(&self.coarse))
+            .chain(self.fine.iter().map(Option::as_ref))
+            .map(|g| g.map(Occupancy::of))
+            .collect()
+    }
+
+    /// Whether [`Smoke::density_at`] is +0.0 everywhere in the box
+    /// `[lo, hi]`: the fields it can consult there read only +0.0. A fine
+    /// field is consulted only where its edge weight is positive, more
+    /// than one node in from its edge.
+    fn empty_in(&self, occupancy: &[Option<Occupancy>], lo: [f64; 3], hi: [f64; 3]) -> bool {
+        let fields = std::iter::once(Some(&self.coarse)).chain(self.fine.iter().map(Option::as_ref));
+        fields.zip(occupancy).enumerate().all(|(i, (g, o))| {
+            let (Some(g), Some(o)) = (g, o) else { return true };
+            let n = g.dims.arr();
+            let consulted = i == 0
+                || (0..3).all(|a| {
+                    let (l, h) = ((lo[a] - g.origin[a]) / g.spacing, (hi[a] - g.origin[a]) / g.spacing);
+                    h > 1.0 && l < n[a] as f64 - 2.0
+                });
+            !consulted || o.empty(g, lo, hi)
+        })
+    }
+
+    /// `out[c] = value(position of node c of g)` for every node of `g`, by
+    /// rows, then in runs of up to [`BRICK`] * 2 nodes along x: a row or
+    /// run whose points, each moved by up to `reach` per axis, can only see
+    /// empty smoke ([`Smoke::empty_in`]) is set to +0.0 without calling
+    /// `value`.
+    fn fill_nodes(
+        &self,
+        g: &ScalarGrid,
+        out: &mut [f32],
+        occupancy: &[Option<Occupancy>],
+        reach: [f64; 3],
+        value: impl Fn([f64; 3]) -> f64 + Sync,
+    ) {
+        const RUN: usize = 2 * BRICK;
+        let d = g.dims;
+        let boxed = |a: [f64; 3], b: [f64; 3]| -> ([f64; 3], [f64; 3]) {
+            (std::array::from_fn(|k| a[k] - reach[k]), std::array::from_fn(|k| b[k] + reach[k]))
+        };
+        out.par_chunks_mut(d.nx).enumerate().for_each(|(row, line)| {
+            let (y, z) = (row % d.ny, row / d.ny);
+            // The whole row first: most rows of a scene see no smoke at all.
+            let (lo, hi) = boxed(g.position([0, y, z]), g.position([d.nx - 1, y, z]));
+            if self.empty_in(occupancy, lo, hi) {
+                line.fill(0.0);
+                return;
+            }
+            for (r, run) in line.chunks_mut(RUN).enumerate() {
+                let x0 = r * RUN;
+                let (lo, hi) = boxed(g.position([x0, y, z]), g.position([x0 + run.len() - 1, y, z]));
+                if self.empty_in(occupancy, lo, hi) {
+                    run.fill(0.0);
+                    continue;
+                }
+                for (i, v) in run.iter_mut().enumerate() {
+                    *v = value(g.position([x0 + i, y, z])) as f32;
+                }
+            }
+        });
+    }
+
     /// Raises the nodes inside each source to its density, on every field.
     pub fn apply_sources(&mut self) {
         let sources = &self.sources;
         if sources.is_empty() {
             return;
         }
+        // Source by source over the nodes of its bounding box, one node
+        // wider: a node ends at the largest density of the sources holding
+        // it (or its own, if larger), whatever the order.
         let paint = |g: &mut ScalarGrid| {
             let (d, o, h) = (g.dims, g.origin, g.spacing);
-            g.data.par_chunks_mut(d.nx).enumerate().for_each(|(row, line)| {
-                let (y, z) = (row % d.ny, row / d.ny);
-                for (x, v) in line.iter_mut().enumerate() {
-                    let p = [o[0] + h * x as f64, o[1] + h * y as f64, o[2] + h * z as f64];
-                    for s in sources {
-                        if s.shape.contains(p) && *v < s.density {
-                            *v = s.density;
-                        }
+            let n = d.arr();
+            for s in sources {
+                let (lo, hi) = s.shape.bounds();
+                let range: [(i64, i64); 3] = std::array::from_fn(|a| {
+                    let (l, u) = ((lo[a] - o[a]) / h, (hi[a] - o[a]) / h);
+                    if l.is_finite() && u.is_finite() {
+                        ((l.floor() as i64 - 1).max(0), (u.ceil() as i64 + 1).min(n[a] as i64 - 1))
+                    } else {
+                        (0, n[a] as i64 - 1)
                     }
+                });
+                if range.iter().any(|r| r.0 > r.1) {
+                    continue;
                 }
-            });
+                let [xs, ys, zs] = range.map(|(a, b)| a as usize..=b as usize);
+                g.data.par_chunks_mut(d.nx * d.ny).enumerate().filter(|(z, _)| zs.contains(z)).for_each(
+                    |(z, plane)| {
+                        for y in ys.clone() {
+                            for x in xs.clone() {
+                                let v = &mut plane[y * d.nx + x];
+                                let p = [o[0] + h * x as f64, o[1] + h * y as f64, o[2] + h * z as f64];
+                                if s.shape.contains(p) && *v < s.density {
+                                    *v = s.density;
+                                }
+                            }
+                        }
+                    },
+                );
+            }
         };
         paint(&mut self.coarse);
         for g in self.fine.iter_mut().flatten() {
@@ -488,8 +670,8 @@ impl Smoke {
         // The lattice's nodes, not the density's (finer with a resolution factor).
         let dims = resample_dims(self.domain, spacing);
         let mut g = ScalarGrid::new(dims, self.coarse.origin, spacing, [false; 3]);
-        let vals: Vec<f32> =
-            (0..dims.cells()).into_par_iter().map(|c| self.density_at(g.position(dims.coords(c))) as f32).collect();
+        let mut vals = vec![0.0; dims.cells()];
+        self.fill_nodes(&g, &mut vals, &self.occupancy(), [0.0; 3], |x| self.density_at(x));
         g.data = vals;
         g
     }
@@ -640,5 +822,145 @@ mod nan_tests {
         assert!(g.sample_cubic([f64::NAN, 3.0, 4.0]).is_nan() && plain(&g, [f64::NAN, 3.0, 4.0]).is_nan());
         println!("{n} points agree bit for bit ({same} of them zero)");
         assert!(same > 100, "the shortcut was taken: {same} zero samples");
+    }
+
+    /// The occupancy query: one node of smoke in a periodic-x field is seen
+    /// from every box whose cubic stencils can reach it, across the wrap
+    /// too, and from no box whose stencils stay off its brick.
+    #[test]
+    fn the_occupancy_sees_a_node_from_every_stencil_that_reads_it() {
+        let mut g = ScalarGrid::new(Dims::new(24, 13, 9), [0.5, -1.0, 2.0], 0.5, [true, false, false]);
+        // The last node of its brick along x and y, so that a stencil one
+        // node short on the low side would miss it.
+        let node = [3usize, 7, 4];
+        g.data[g.dims.idx(node[0], node[1], node[2])] = 1e-30;
+        let o = Occupancy::of(&g);
+        let at = |c: [f64; 3]| std::array::from_fn::<f64, 3, _>(|a| g.origin[a] + g.spacing * c[a]);
+        // A point reads nodes floor(l) - 1 ..= floor(l) + 2 per axis.
+        for x in -30..60 {
+            for y in -4..18 {
+                let l = [x as f64 * 0.5 + 0.25, y as f64 * 0.5 + 0.25, 4.25];
+                let p = at(l);
+                let wrap = |i: i64| i.rem_euclid(24) as usize;
+                let reads_x = (-1..=2).any(|k| wrap(l[0].floor() as i64 + k) == node[0]);
+                let reads_y = (-1..=2).any(|k| (l[1].floor() as i64 + k).clamp(0, 12) as usize == node[1]);
+                let empty = o.empty(&g, p, p);
+                if reads_x && reads_y {
+                    assert!(!empty, "a stencil at local {l:?} reads the node but the box is called empty");
+                }
+                // The node's brick spans y = 4..=7: a box whose stencils stay
+                // outside those rows is empty.
+                let far_y = l[1].floor() as i64 - 1 > 7 || l[1].floor() as i64 + 2 < 4;
+                if far_y {
+                    assert!(empty, "local {l:?}: no stencil there reaches brick row 1, yet not empty");
+                }
+            }
+        }
+        // An unbounded box sees everything; a field of +0.0 (but -0.0 counts).
+        assert!(!o.empty(&g, [f64::NEG_INFINITY; 3], [f64::INFINITY; 3]));
+        let mut zero = ScalarGrid::new(Dims::new(8, 8, 8), [0.0; 3], 1.0, [false; 3]);
+        assert!(Occupancy::of(&zero).empty(&zero, [f64::NEG_INFINITY; 3], [f64::INFINITY; 3]));
+        zero.data[100] = -0.0;
+        assert!(!Occupancy::of(&zero).empty(&zero, [f64::NEG_INFINITY; 3], [f64::INFINITY; 3]));
+    }
+
+    /// With the speed bound, advection skips the empty runs and gives the
+    /// bits of tracing every node (`advect`, which with smoke present skips
+    /// nothing): a patch, periodic y, the velocity at the bound's magnitude
+    /// in places so back-traced points reach the edge of the bound. The
+    /// speeds (several nodes per step) are far above a flow's so that the
+    /// bound, not the query's one-node margin, is what keeps the bits.
+    #[test]
+    fn bounded_advection_has_the_bits_of_tracing_every_node() {
+        use crate::grid::{Boundaries, FaceBc};
+        let bc = Boundaries {
+            faces: [FaceBc::WALL, FaceBc::WALL, FaceBc::Periodic, FaceBc::Periodic, FaceBc::WALL, FaceBc::WALL],
+        };
+        let coarse = GridSpec::new(Dims::new(40, 20, 16), 0.6, bc);
+        let sources =
+            vec![SmokeSource { shape: Shape::Sphere { center: [3.0, 18.5, 8.0], radius: 1.5 }, density: 1.0 }];
+        for res in [1usize, 2] {
+            let params = SmokeParams { coarse_resolution: res, fine_resolution: vec![res], ..SmokeParams::default() };
+            let mut a = Smoke::new(&coarse, sources.clone(), params);
+            let mut fine = GridSpec::new(Dims::new(21, 17, 13), 0.6, Boundaries::closed());
+            fine.origin = [10.0, 2.0, 1.5];
+            fine.spacing = 0.5;
+            a.apply_sources();
+            a.sync_patches(&[Some(fine.clone())]);
+            let speed = [5.0, 3.5, 2.5];
+            let velocity = |p: [f64; 3]| {
+                let s = (0.3 * p[0]).sin() * (0.2 * p[2]).cos();
+                [speed[0] * s.signum() * s.abs().sqrt(), -speed[1] * (0.4 * p[1]).cos(), speed[2] * s]
+            };
+            let mut b = a.clone();
+            for step in 0..12 {
+                a.advect(velocity, 1.0);
+                b.advect_within(velocity, 1.0, speed);
+                let same = |x: &ScalarGrid, y: &ScalarGrid| {
+                    x.data.iter().zip(&y.data).all(|(p, q)| p.to_bits() == q.to_bits())
+                };
+                assert!(same(a.coarse(), b.coarse()), "coarse field, s = {res}, step {step}");
+                assert!(same(a.fine(0).unwrap(), b.fine(0).unwrap()), "fine field, s = {res}, step {step}");
+            }
+            let filled = a.coarse().data.iter().filter(|v| v.to_bits() != 0).count();
+            println!("s = {res}: {filled} of {} coarse nodes hold smoke after 12 steps", a.coarse().data.len());
+            assert!(filled > 0 && filled < a.coarse().data.len() / 2, "the test needs both smoke and empty space");
+            // The resampled volume skips too, with the bits of sampling every voxel.
+            let r = a.resample(0.5);
+            for c in 0..r.dims.cells() {
+                let want = a.density_at(r.position(r.dims.coords(c))) as f32;
+                assert_eq!(r.data[c].to_bits(), want.to_bits(), "resampled voxel {c}");
+            }
+        }
+    }
+
+    /// Sources painted over their bounding boxes raise exactly the nodes a
+    /// test of every node against every source raises, to the same values:
+    /// a sphere, a turned box, a slanted cylinder (whose boxes are not
+    /// tight), a source partly outside the field, and one wholly outside.
+    #[test]
+    fn sources_paint_the_nodes_inside_them_and_no_others() {
+        use crate::geometry::Rotation;
+        let sources = vec![
+            SmokeSource { shape: Shape::Sphere { center: [3.0, 4.2, 2.9], radius: 2.1 }, density: 0.7 },
+            SmokeSource {
+                shape: Shape::OrientedBox {
+                    center: [9.0, 5.0, 4.0],
+                    half: [2.0, 0.8, 1.1],
+                    rotation: Rotation::about_axis([0.3, 0.2, 1.0], 0.6),
+                },
+                density: 1.0,
+            },
+            SmokeSource {
+                shape: Shape::Cylinder { a: [1.0, 1.0, 1.0], b: [12.0, 8.0, 6.5], radius: 0.9 },
+                density: 0.4,
+            },
+            SmokeSource { shape: Shape::Cuboid { min: [-3.0, -1.0, 5.5], max: [1.2, 2.5, 20.0] }, density: 0.9 },
+            SmokeSource { shape: Shape::Sphere { center: [40.0, 4.0, 4.0], radius: 1.0 }, density: 5.0 },
+        ];
+        let coarse = GridSpec::new(Dims::new(14, 10, 8), 0.6, crate::grid::Boundaries::closed());
+        let params = SmokeParams { coarse_resolution: 3, ..SmokeParams::default() };
+        let mut smoke = Smoke::new(&coarse, sources.clone(), params);
+        // Some nodes already above or below the sources' densities.
+        for (i, v) in smoke.coarse_mut().data.iter_mut().enumerate() {
+            *v = [0.0, 0.5, 0.95][i % 3];
+        }
+        let mut want = smoke.coarse().clone();
+        for c in 0..want.dims.cells() {
+            let p = want.position(want.dims.coords(c));
+            for s in &sources {
+                if s.shape.contains(p) && want.data[c] < s.density {
+                    want.data[c] = s.density;
+                }
+            }
+        }
+        smoke.apply_sources();
+        let raised =
+            want.data.iter().zip(&smoke.coarse().data).filter(|(w, _)| [0.4f32, 0.7, 0.9, 1.0].contains(w)).count();
+        println!("{raised} of {} nodes raised", want.data.len());
+        assert!(raised > 100, "the sources cover nodes");
+        for (c, (w, g)) in want.data.iter().zip(&smoke.coarse().data).enumerate() {
+            assert_eq!(w.to_bits(), g.to_bits(), "node {:?}", want.dims.coords(c));
+        }
     }
 }

@@ -37,6 +37,22 @@ impl FieldSampler {
             .unwrap_or(last)
     }
 
+    /// Per axis, the largest `|u_a|` of any node of any grid; infinite
+    /// where a value is not finite. Inside a grid the trilinear weights of
+    /// [`FieldSampler::sample`] are non-negative and sum to one, so its
+    /// velocity at a point of the domain is bounded by this (to rounding).
+    pub fn speed_bound(&self) -> [f64; 3] {
+        let mut m = [0.0f64; 3];
+        for (_, _, u) in &self.grids {
+            for v in u {
+                for a in 0..3 {
+                    m[a] = if v[a].is_finite() { m[a].max(v[a].abs()) } else { f64::INFINITY };
+                }
+            }
+        }
+        m
+    }
+
     /// Density and velocity at `p` (domain units), trilinear on the finest grid there.
     pub fn sample(&self, p: [f64; 3]) -> (f64, [f64; 3]) {
         let (s, rho, u) = &self.grids[self.grid_at(p)];
