@@ -373,12 +373,79 @@ pub struct RaySample {
     pub hit_obstacle: bool,
 }
 
+/// Side of the blocks of voxels [`Lit`] flags.
+const BLOCK: usize = 4;
+
+/// Which blocks of [`BLOCK`]^3 voxels of a density could give a positive
+/// trilinear sample: a block is flagged if a voxel in it, or one past its
+/// upper end on any axis (the sample's second node), is above zero. A
+/// sample whose first node lies in an unflagged block reads only values
+/// that are not above zero (or NaN), so its `max(0)` is 0 and the ray
+/// marcher adds nothing for it: such steps need no sample at all.
+struct Lit {
+    blocks: [usize; 3],
+    flags: Vec<bool>,
+}
+
+impl Lit {
+    fn of(g: &ScalarGrid) -> Self {
+        let n = g.dims.arr();
+        let blocks: [usize; 3] = std::array::from_fn(|a| n[a].div_ceil(BLOCK));
+        let mut flags = vec![false; blocks[0] * blocks[1] * blocks[2]];
+        // The blocks a voxel index belongs to: its own, and the one before
+        // if it is that block's upper neighbour.
+        let owners = |i: usize| [Some(i / BLOCK), (i.is_multiple_of(BLOCK) && i > 0).then(|| i / BLOCK - 1)];
+        for (c, v) in g.data.iter().enumerate() {
+            if *v > 0.0 {
+                let [x, y, z] = g.dims.coords(c);
+                for bz in owners(z).into_iter().flatten() {
+                    for by in owners(y).into_iter().flatten() {
+                        for bx in owners(x).into_iter().flatten() {
+                            flags[(bz * blocks[1] + by) * blocks[0] + bx] = true;
+                        }
+                    }
+                }
+            }
+        }
+        Self { blocks, flags }
+    }
+
+    /// Whether a trilinear sample at `q` could be positive.
+    #[inline]
+    fn maybe(&self, g: &ScalarGrid, q: [f64; 3]) -> bool {
+        let l = g.local(q);
+        let n = g.dims.arr();
+        let b: [usize; 3] = std::array::from_fn(|a| {
+            // The clamped first node, as `sample_linear` takes it (NaN: 0).
+            (l[a].floor().max(0.0) as usize).min(n[a] - 1) / BLOCK
+        });
+        self.flags[(b[2] * self.blocks[1] + b[1]) * self.blocks[0] + b[0]]
+    }
+}
+
 /// Marches one ray from `o` along the unit vector `d`, front to back
 /// (`pixel`: a pixel's width per unit of distance, for the outline).
 #[allow(clippy::too_many_arguments)]
 pub fn trace(
     density: &ScalarGrid,
     light_vol: &ScalarGrid,
+    obstacles: &[Shape],
+    light: &Light,
+    p: &RenderParams,
+    o: [f64; 3],
+    d: [f64; 3],
+    pixel: f64,
+) -> RaySample {
+    trace_with(density, light_vol, None, obstacles, light, p, o, d, pixel)
+}
+
+/// [`trace`], skipping the samples `lit` says cannot be positive (the same
+/// result: the marcher adds nothing for those).
+#[allow(clippy::too_many_arguments)]
+fn trace_with(
+    density: &ScalarGrid,
+    light_vol: &ScalarGrid,
+    lit: Option<&Lit>,
     obstacles: &[Shape],
     light: &Light,
     p: &RenderParams,
@@ -400,7 +467,7 @@ pub fn trace(
         let mut t = t0 + 0.5 * ds;
         while t < stop && tr > p.min_transmittance {
             let q = at(o, d, t);
-            let rho = density.sample_linear(q).max(0.0);
+            let rho = if lit.is_none_or(|l| l.maybe(density, q)) { density.sample_linear(q).max(0.0) } else { 0.0 };
             if rho > 0.0 {
                 let alpha = 1.0 - (-p.extinction * rho * ds).exp();
                 let l = light_vol.sample_linear(q) * p.albedo + p.ambient;
@@ -464,9 +531,12 @@ pub fn render_with_light(
     let (w, h) = (cam.width, cam.height);
     let pixel = cam.pixel();
     let mut rgb = vec![0u8; 3 * w * h];
+    // The blocks' test takes clamped indices; a periodic volume renders without it.
+    let lit = (!density.periodic.iter().any(|&p| p)).then(|| Lit::of(density));
     rgb.par_chunks_mut(3 * w).enumerate().for_each(|(y, row)| {
         for x in 0..w {
-            let s = trace(density, light_vol, obstacles, light, p, cam.eye, cam.ray(x as f64, y as f64), pixel);
+            let ray = cam.ray(x as f64, y as f64);
+            let s = trace_with(density, light_vol, lit.as_ref(), obstacles, light, p, cam.eye, ray, pixel);
             for c in 0..3 {
                 row[3 * x + c] = encode_channel(s.color[c], p.exposure, p.encoding);
             }
@@ -478,6 +548,47 @@ pub fn render_with_light(
 #[cfg(test)]
 mod framing_tests {
     use super::*;
+
+    /// Rendering skips the samples the blocks rule out and gives, pixel for
+    /// pixel, the colour of marching every sample ([`trace`]): thin
+    /// streaks (so most samples are empty, and a streak's edge lies at
+    /// every offset to the blocks), negative and NaN voxels, a sphere, and
+    /// the volume's far corner seen from outside.
+    #[test]
+    fn skipping_empty_blocks_keeps_every_pixel() {
+        let mut density = ScalarGrid::new(crate::grid::Dims::new(37, 22, 19), [0.5, -1.0, 0.25], 0.5, [false; 3]);
+        for i in 0..density.dims.cells() {
+            let p = density.position(density.dims.coords(i));
+            let r2 = (p[1] - 4.3).powi(2) + (p[2] - 4.1).powi(2);
+            let r3 = (p[0] - 12.0).powi(2) + (p[1] - 7.0).powi(2);
+            density.data[i] = (1.0 - r2 / 1.3).max(0.0).max(0.8 - r3 / 2.0) as f32;
+        }
+        density.data[100] = -0.5;
+        density.data[2000] = f32::NAN;
+        let last = density.data.len() - 1;
+        density.data[last] = 0.7;
+        let obstacles = [Shape::Sphere { center: [9.0, 5.0, 4.5], radius: 1.5 }];
+        let light = Light { direction: [0.3, -1.0, -0.4], intensity: 1.0 };
+        let p = RenderParams::default();
+        let lv = light_volume(&density, &obstacles, &light, p.extinction);
+        for eye in [[-6.0, 14.0, 20.0], [30.0, 15.0, 18.0]] {
+            let mut cam = Camera::looking_at(eye, [9.0, 4.0, 4.5]);
+            (cam.width, cam.height) = (96, 64);
+            let img = render_with_light(&density, &lv, &obstacles, &cam, &light, &p);
+            let mut smoky = 0;
+            for y in 0..cam.height {
+                for x in 0..cam.width {
+                    let s =
+                        trace(&density, &lv, &obstacles, &light, &p, cam.eye, cam.ray(x as f64, y as f64), cam.pixel());
+                    let want: [u8; 3] = std::array::from_fn(|c| encode_channel(s.color[c], p.exposure, p.encoding));
+                    assert_eq!(img.pixel(x, y), want, "pixel ({x}, {y}) from {eye:?}");
+                    smoky += usize::from(s.transmittance < 0.99);
+                }
+            }
+            println!("from {eye:?}: {smoky} of {} pixels see smoke", cam.width * cam.height);
+            assert!(smoky > 200 && smoky < cam.width * cam.height / 2, "the view holds smoke and empty space");
+        }
+    }
 
     /// The outline's coverage: a ray through an edge is covered, one a
     /// half-width from it half covered, one far from every edge not at all;

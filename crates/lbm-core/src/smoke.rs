@@ -143,7 +143,7 @@ impl ScalarGrid {
         std::array::from_fn(|a| (p[a] - self.origin[a]) / self.spacing)
     }
 
-    #[inline]
+    #[inline(always)]
     fn index(&self, a: usize, i: i64) -> usize {
         let n = self.dims.arr()[a] as i64;
         if !self.periodic[a] {
