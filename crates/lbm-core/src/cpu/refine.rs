@@ -634,13 +634,8 @@ mod tests {
     }
 
     fn lanes_have_the_per_cell_bits<L: Lattice, R: Real>() {
-        let mut s = 0x2545_f491_4f6c_dd1du64;
-        let mut noise = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = crate::test_rng::Rng(0x2545_f491_4f6c_dd1d);
+        let mut noise = move || 0.5 * rng.sym();
         for _ in 0..500 {
             let force = [0, 1, 2].map(|_| R::from_f64(1e-4 * noise()));
             let f: [[R; LANES]; MAX_Q] = std::array::from_fn(|q| {
