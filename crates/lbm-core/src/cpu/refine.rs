@@ -549,7 +549,10 @@ fn write_collided<L: Lattice, R: Real>(
     let collision = grid.spec.collision;
     let [f0, f1] = &mut grid.f;
     let (cur, prev) = if grid.cur == 0 { (f0, f1) } else { (f1, f0) };
-    if !face.distinct {
+    // The parallel writes need distinct cells inside the grid; anything else
+    // takes the serial, bounds-checked path.
+    let inside = cells.last().is_none_or(|&c| (c as usize) < n) && cur.len() >= L::Q * n && prev.len() >= L::Q * n;
+    if !(face.distinct && inside) {
         stream_collide::collide_soa::<L, R>(&collision, p, &face.data, m, 0..m, |k0, q, v| {
             for (&c, &v) in cells[k0..k0 + v.len()].iter().zip(v) {
                 cur[q * n + c as usize] = v;
@@ -567,8 +570,8 @@ fn write_collided<L: Lattice, R: Real>(
             let range = blk * NODES..m.min((blk + 1) * NODES);
             stream_collide::collide_soa::<L, R>(&collision, p, &face.data, m, range, |k0, q, v| {
                 let cells = &cells[k0..k0 + v.len()];
-                // SAFETY: the cells are distinct and inside the grid (the
-                // layout is over it), and nodes k0.. are in this block only.
+                // SAFETY: the cells are distinct and below n (checked
+                // above), and nodes k0.. are in this block only.
                 let put = |out: &OutPtr<R>| {
                     for (&c, &v) in cells.iter().zip(v) {
                         unsafe { out.run_mut(q * n + c as usize, 1)[0] = v };
