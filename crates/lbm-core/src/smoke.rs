@@ -457,7 +457,7 @@ impl Smoke {
     }
     /// Bytes held: coarse field first, then each fine field.
     pub fn bytes(&self) -> Vec<usize> {
-        std::iter::once(self.coarse.bytes()).chain(self.fine.iter().flatten().map(ScalarGrid::bytes)).collect()
+        self.fields().flatten().map(ScalarGrid::bytes).collect()
     }
 
     /// Matches the fine fields to the patches: slot `i` gets the grid of
@@ -518,8 +518,8 @@ impl Smoke {
     /// velocities is bounded by their largest magnitude). A run of nodes
     /// whose back-traced points, wherever within that bound, could only
     /// read +0.0 from every field takes +0.0 without being traced: the
-    /// same bits as tracing it, at no cost where a scene is empty. An
-    /// infinite bound skips nothing unless every field is empty.
+    /// same bits as tracing it. An infinite bound skips nothing unless
+    /// every field is empty.
     pub fn advect_within(&mut self, velocity: impl Fn([f64; 3]) -> [f64; 3] + Sync, dt: f64, speed: [f64; 3]) {
         // One Euler step back: scene speeds are below 0.1 cells per step, so
         // the midpoint correction, O(dt^2 |u| |grad u|), is ~1e-4 cells.
@@ -549,12 +549,14 @@ impl Smoke {
         self.apply_sources();
     }
 
-    /// Each field's [`Occupancy`]: the coarse field's, then each fine slot's.
+    /// The coarse field, then each fine slot's field (`None`: inactive).
+    fn fields(&self) -> impl Iterator<Item = Option<&ScalarGrid>> {
+        std::iter::once(Some(&self.coarse)).chain(self.fine.iter().map(Option::as_ref))
+    }
+
+    /// Each field's [`Occupancy`], in the order of [`Smoke::fields`].
     fn occupancy(&self) -> Vec<Option<Occupancy>> {
-        std::iter::once(Some(&self.coarse))
-            .chain(self.fine.iter().map(Option::as_ref))
-            .map(|g| g.map(Occupancy::of))
-            .collect()
+        self.fields().map(|g| g.map(Occupancy::of)).collect()
     }
 
     /// Whether [`Smoke::density_at`] is +0.0 everywhere in the box
@@ -562,8 +564,7 @@ impl Smoke {
     /// field is consulted only where its edge weight is positive, more
     /// than one node in from its edge.
     fn empty_in(&self, occupancy: &[Option<Occupancy>], lo: [f64; 3], hi: [f64; 3]) -> bool {
-        let fields = std::iter::once(Some(&self.coarse)).chain(self.fine.iter().map(Option::as_ref));
-        fields.zip(occupancy).enumerate().all(|(i, (g, o))| {
+        self.fields().zip(occupancy).enumerate().all(|(i, (g, o))| {
             let (Some(g), Some(o)) = (g, o) else { return true };
             let n = g.dims.arr();
             let consulted = i == 0
@@ -869,7 +870,8 @@ mod nan_tests {
     /// nothing): a patch, periodic y, the velocity at the bound's magnitude
     /// in places so back-traced points reach the edge of the bound. The
     /// speeds (several nodes per step) are far above a flow's so that the
-    /// bound, not the query's one-node margin, is what keeps the bits.
+    /// bound, not the rounding of the query to whole blocks, is what keeps
+    /// the bits.
     #[test]
     fn bounded_advection_has_the_bits_of_tracing_every_node() {
         use crate::grid::{Boundaries, FaceBc};
