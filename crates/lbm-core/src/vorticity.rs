@@ -106,6 +106,13 @@ pub const FLAT_GRADIENT: f64 = 1e-12;
 /// planes. The arithmetic is that of [`vorticity`] and
 /// [`magnitude_gradient`], operation for operation, so the result is the
 /// same to the bit (a test holds it to that).
+///
+/// A row whose cells and four neighbouring rows hold no solid, away from
+/// the `y` and `z` edges ([`clear_row`]), takes its inner cells through
+/// straight-line central differences at fixed strides; its end cells and
+/// every other row go through the general neighbour search. Both compute
+/// `0.5 (v(i + s) - v(i - s))` per axis, so which path a cell takes does
+/// not change its bits.
 pub fn confinement_force(
     dims: Dims,
     u: &[[f32; 3]],
@@ -116,16 +123,26 @@ pub fn confinement_force(
 ) -> Vec<f32> {
     let n = dims.cells();
     let nx = dims.nx;
+    let (sy, sz) = (nx, nx * dims.ny);
     let mut w = vec![[0.0f64; 3]; n];
     let mut mag = vec![0.0f64; n];
     w.par_chunks_mut(nx).zip(mag.par_chunks_mut(nx)).enumerate().for_each(|(row, (wr, mr))| {
         let (y, z) = (row % dims.ny, row / dims.ny);
+        let inner = if clear_row(dims, solid, y, z) { 1..nx - 1 } else { 0..0 };
+        let d = |lo: usize, hi: usize, c: usize| 0.5 * (u[hi][c] as f64 - u[lo][c] as f64);
         for x in 0..nx {
             let i = row * nx + x;
-            if solid[i] {
+            let v = if inner.contains(&x) {
+                [
+                    d(i - sy, i + sy, 2) - d(i - sz, i + sz, 1),
+                    d(i - sz, i + sz, 0) - d(i - 1, i + 1, 2),
+                    d(i - 1, i + 1, 1) - d(i - sy, i + sy, 0),
+                ]
+            } else if solid[i] {
                 continue;
-            }
-            let v = curl_at(dims, u, solid, periodic, [x, y, z], i);
+            } else {
+                curl_at(dims, u, solid, periodic, [x, y, z], i)
+            };
             wr[x] = v;
             mr[x] = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         }
@@ -137,17 +154,22 @@ pub fn confinement_force(
     fx.par_chunks_mut(nx).zip(fy.par_chunks_mut(nx)).zip(fz.par_chunks_mut(nx)).enumerate().for_each(
         |(row, ((rx, ry), rz))| {
             let (y, z) = (row % dims.ny, row / dims.ny);
+            let inner = if clear_row(dims, solid, y, z) { 1..nx - 1 } else { 0..0 };
+            let d = |lo: usize, hi: usize| 0.5 * (mag[hi] - mag[lo]);
             for x in 0..nx {
                 let i = row * nx + x;
-                if solid[i] {
+                let g = if inner.contains(&x) {
+                    [d(i - 1, i + 1), d(i - sy, i + sy), d(i - sz, i + sz)]
+                } else if solid[i] {
                     continue;
-                }
-                let g = gradient_at(dims, mag, solid, periodic, [x, y, z], i);
+                } else {
+                    gradient_at(dims, mag, solid, periodic, [x, y, z], i)
+                };
                 let gl = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
                 if gl < FLAT_GRADIENT {
                     continue;
                 }
-                let nn = g.map(|v| v / gl);
+                let nn = [g[0] / gl, g[1] / gl, g[2] / gl];
                 let o = w[i];
                 let cross = [nn[1] * o[2] - nn[2] * o[1], nn[2] * o[0] - nn[0] * o[2], nn[0] * o[1] - nn[1] * o[0]];
                 rx[x] = (eps * h * cross[0]) as f32;
@@ -157,6 +179,23 @@ pub fn confinement_force(
         },
     );
     out
+}
+
+/// Whether row `(y, z)` lies off the `y` and `z` edges (so its cells'
+/// neighbours along those axes are the cells one stride away, periodic or
+/// not) and neither it nor the rows `y +- 1`, `z +- 1` hold a solid cell:
+/// then every cell of the row but its two ends has all six neighbours, in
+/// the grid and fluid.
+fn clear_row(dims: Dims, solid: &[bool], y: usize, z: usize) -> bool {
+    let nx = dims.nx;
+    if nx < 3 || y == 0 || z == 0 || y + 1 >= dims.ny || z + 1 >= dims.nz {
+        return false;
+    }
+    let row = |yy: usize, zz: usize| {
+        let s = (zz * dims.ny + yy) * nx;
+        !solid[s..s + nx].iter().any(|&b| b)
+    };
+    row(y, z) && row(y - 1, z) && row(y + 1, z) && row(y, z - 1) && row(y, z + 1)
 }
 
 #[cfg(test)]
@@ -198,14 +237,23 @@ mod tests {
             (Dims::new(13, 9, 7), [true, false, true]),
             (Dims::new(8, 11, 1), [false, true, false]),
             (Dims::new(5, 5, 5), [false; 3]),
+            (Dims::new(24, 10, 9), [true, false, true]),
+            (Dims::new(16, 7, 6), [false; 3]),
         ] {
             let n = dims.cells();
             let u: Vec<[f32; 3]> = (0..n).map(|_| std::array::from_fn(|_| (0.1 * (next() - 0.5)) as f32)).collect();
-            let solid: Vec<bool> = (0..n).map(|_| next() < 0.15).collect();
+            // Dense solids on the small grids; on the two larger ones so few
+            // that most rows are clear and take the straight-line path.
+            let p_solid = if n > 600 { 0.004 } else { 0.15 };
+            let solid: Vec<bool> = (0..n).map(|_| next() < p_solid).collect();
+            let clear = (0..dims.ny * dims.nz).filter(|r| clear_row(dims, &solid, r % dims.ny, r / dims.ny)).count();
+            if n > 600 {
+                assert!(clear > 0, "no clear row on {dims:?}: the straight-line path is untested");
+            }
             let got = confinement_force(dims, &u, &solid, periodic, 0.3, 0.5);
             let want = composed(dims, &u, &solid, periodic, 0.3, 0.5);
             let forced = got.iter().filter(|v| **v != 0.0).count();
-            println!("{dims:?} {periodic:?}: {forced} non-zero components of {}", 3 * n);
+            println!("{dims:?} {periodic:?}: {forced} non-zero components of {}, {clear} clear rows", 3 * n);
             assert!(forced > n, "too few forced cells to test anything");
             let same = got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
             assert!(same, "fused confinement force differs from the composed passes");
