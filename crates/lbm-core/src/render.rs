@@ -385,7 +385,13 @@ const BLOCK: usize = 4;
 struct Lit {
     blocks: [usize; 3],
     flags: Vec<bool>,
+    /// Groups of [`SUPER`]^3 blocks: flagged if any of their blocks is.
+    supers: [usize; 3],
+    super_flags: Vec<bool>,
 }
+
+/// Blocks per axis of a [`Lit`] super-block.
+const SUPER: usize = 4;
 
 impl Lit {
     fn of(g: &ScalarGrid) -> Self {
@@ -407,19 +413,85 @@ impl Lit {
                 }
             }
         }
-        Self { blocks, flags }
+        let supers: [usize; 3] = std::array::from_fn(|a| blocks[a].div_ceil(SUPER));
+        let mut super_flags = vec![false; supers[0] * supers[1] * supers[2]];
+        for (i, _) in flags.iter().enumerate().filter(|(_, f)| **f) {
+            let b = [i % blocks[0], i / blocks[0] % blocks[1], i / (blocks[0] * blocks[1])];
+            super_flags[((b[2] / SUPER) * supers[1] + b[1] / SUPER) * supers[0] + b[0] / SUPER] = true;
+        }
+        Self { blocks, flags, supers, super_flags }
     }
 
-    /// Whether a trilinear sample at `q` could be positive.
-    #[inline]
-    fn maybe(&self, g: &ScalarGrid, q: [f64; 3]) -> bool {
-        let l = g.local(q);
+    /// The first node of a trilinear sample at lattice point `l`, clamped,
+    /// as `sample_linear` takes it (NaN: 0).
+    #[inline(always)]
+    fn voxel(g: &ScalarGrid, l: [f64; 3]) -> [usize; 3] {
         let n = g.dims.arr();
-        let b: [usize; 3] = std::array::from_fn(|a| {
-            // The clamped first node, as `sample_linear` takes it (NaN: 0).
-            (l[a].floor().max(0.0) as usize).min(n[a] - 1) / BLOCK
-        });
+        std::array::from_fn(|a| (l[a].floor().max(0.0) as usize).min(n[a] - 1))
+    }
+
+    /// Whether a trilinear sample whose first node is `v` could be positive.
+    #[inline(always)]
+    fn maybe(&self, v: [usize; 3]) -> bool {
+        let b = v.map(|c| c / BLOCK);
         self.flags[(b[2] * self.blocks[1] + b[1]) * self.blocks[0] + b[0]]
+    }
+
+    /// For a ray at `t` whose sample's first node `v` lies in an unflagged
+    /// block: a later `t` of the march (`t + ds + ... + ds`, added one by
+    /// one as the marcher does) up to which every sample's first node stays
+    /// in that block, or in its super-block if that is unflagged too; `None`
+    /// when that is less than three steps away.
+    ///
+    /// Each axis of a sample point, `o_a + t d_a`, its lattice coordinate
+    /// and the clamped node index are monotone in `t` (rounding included),
+    /// so if the samples at `t` and at the returned `t` have their nodes in
+    /// one box of blocks, every sample between them has too: the estimate
+    /// of the distance is checked at its end, not trusted.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn skip(
+        &self,
+        g: &ScalarGrid,
+        v: [usize; 3],
+        l: [f64; 3],
+        o: [f64; 3],
+        d: [f64; 3],
+        t: f64,
+        ds: f64,
+        stop: f64,
+    ) -> Option<f64> {
+        let sb = v.map(|c| c / (BLOCK * SUPER));
+        let size = if self.super_flags[(sb[2] * self.supers[1] + sb[1]) * self.supers[0] + sb[0]] {
+            BLOCK
+        } else {
+            BLOCK * SUPER
+        };
+        let region = v.map(|c| c / size);
+        let n = g.dims.arr();
+        let mut k = ((stop - t) / ds).ceil() + 1.0;
+        for a in 0..3 {
+            let per = ds * d[a].abs() / g.spacing;
+            let (lo, hi) = (region[a] * size, (region[a] + 1) * size);
+            // A box at the grid's end holds every clamped point beyond it.
+            let room = if d[a] > 0.0 && hi < n[a] {
+                hi as f64 - l[a]
+            } else if d[a] < 0.0 && lo > 0 {
+                l[a] - lo as f64
+            } else {
+                continue;
+            };
+            k = k.min(room / per);
+        }
+        if k.is_nan() || k < 3.0 {
+            return None;
+        }
+        let mut tk = t;
+        for _ in 0..k as usize - 1 {
+            tk += ds;
+        }
+        let vk = Self::voxel(g, g.local(at(o, d, tk)));
+        (0..3).all(|a| vk[a] / size == region[a]).then_some(tk)
     }
 }
 
@@ -465,12 +537,27 @@ fn trace_with(
         let ds = p.step * density.spacing;
         let stop = t1.min(t_end);
         let mut t = t0 + 0.5 * ds;
+        // The light volume is laid out as the density (`light_volume`):
+        // one stencil serves both samples.
+        let shared = density.same_layout(light_vol);
         while t < stop && tr > p.min_transmittance {
             let q = at(o, d, t);
-            let rho = if lit.is_none_or(|l| l.maybe(density, q)) { density.sample_linear(q).max(0.0) } else { 0.0 };
+            let l = density.local(q);
+            if let Some(lit) = lit {
+                let v = Lit::voxel(density, l);
+                if !lit.maybe(v) {
+                    // Nothing to add here, nor (if it says so) up to the
+                    // step it returns.
+                    t = lit.skip(density, v, l, o, d, t, ds, stop).unwrap_or(t + ds);
+                    continue;
+                }
+            }
+            let st = density.linear_stencil_local(l);
+            let rho = density.apply_linear(&st).max(0.0);
             if rho > 0.0 {
                 let alpha = 1.0 - (-p.extinction * rho * ds).exp();
-                let l = light_vol.sample_linear(q) * p.albedo + p.ambient;
+                let light_here = if shared { light_vol.apply_linear(&st) } else { light_vol.sample_linear(q) };
+                let l = light_here * p.albedo + p.ambient;
                 for c in 0..3 {
                     color[c] += tr * alpha * l * p.smoke_color[c];
                 }
@@ -588,6 +675,63 @@ mod framing_tests {
             println!("from {eye:?}: {smoky} of {} pixels see smoke", cam.width * cam.height);
             assert!(smoky > 200 && smoky < cam.width * cam.height / 2, "the view holds smoke and empty space");
         }
+    }
+
+    /// Every sample a skip passes over reads an unflagged block: from
+    /// random points inside and outside a volume with two smoke blobs,
+    /// along random directions (axis-aligned ones included), the march
+    /// from `t` to the returned `t`, step by step, meets no flagged block,
+    /// and the skips cover both super-blocks (long skips) and blocks.
+    #[test]
+    fn a_skip_passes_only_empty_samples() {
+        let mut density = ScalarGrid::new(crate::grid::Dims::new(70, 41, 37), [0.5, -1.0, 0.25], 0.5, [false; 3]);
+        for i in 0..density.dims.cells() {
+            let p = density.position(density.dims.coords(i));
+            let r2 = (p[0] - 10.0).powi(2) + (p[1] - 6.0).powi(2) + (p[2] - 5.0).powi(2);
+            let r3 = (p[0] - 28.0).powi(2) + (p[2] - 14.0).powi(2);
+            density.data[i] = if r2 < 4.0 || r3 < 1.0 { 1.0 } else { 0.0 };
+        }
+        let lit = Lit::of(&density);
+        let mut rng = crate::test_rng::Rng(21);
+        let ds = 0.25;
+        let (mut skips, mut long, mut passed) = (0, 0, 0);
+        for i in 0..4000 {
+            let o: [f64; 3] = std::array::from_fn(|a| [-5.0, -6.0, -5.0][a] + [45.0, 32.0, 30.0][a] * rng.unit());
+            let mut d: [f64; 3] = std::array::from_fn(|_| rng.sym());
+            if i % 10 == 0 {
+                d = [0.0; 3];
+                d[i / 10 % 3] = if i % 20 == 0 { 1.0 } else { -1.0 };
+            }
+            let d = normalize(d);
+            let (mut t, stop) = (0.5 * ds, 40.0);
+            while t < stop {
+                let l = density.local(at(o, d, t));
+                let v = Lit::voxel(&density, l);
+                if lit.maybe(v) {
+                    t += ds;
+                    continue;
+                }
+                let Some(tk) = lit.skip(&density, v, l, o, d, t, ds, stop) else {
+                    t += ds;
+                    continue;
+                };
+                skips += 1;
+                let mut steps = 0;
+                while t < tk {
+                    let w = Lit::voxel(&density, density.local(at(o, d, t)));
+                    assert!(!lit.maybe(w), "ray {o:?} {d:?}: the skip to {tk} passes a flagged block at {t}");
+                    t += ds;
+                    steps += 1;
+                }
+                assert_eq!(t, tk, "the skip lands on a step of the march");
+                passed += steps;
+                // A path through one block (2 units of a diagonal at most
+                // 3.5) holds at most 14 steps: more is a super-block's skip.
+                long += usize::from(steps > 16);
+            }
+        }
+        println!("{skips} skips over {passed} samples, {long} longer than any path through one block");
+        assert!(skips > 1000 && long > 100, "both kinds of skip happen");
     }
 
     /// The outline's coverage: a ray through an edge is covered, one a

@@ -106,6 +106,15 @@ pub struct ScalarGrid {
     pub data: Vec<f32>,
 }
 
+/// Trilinear interpolation weights at a point ([`ScalarGrid::linear_stencil`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinearStencil {
+    /// The corners' indices into the values.
+    pub idx: [usize; 8],
+    /// The corners' weights.
+    pub w: [f64; 8],
+}
+
 impl ScalarGrid {
     /// A zero field.
     pub fn new(dims: Dims, origin: [f64; 3], spacing: f64, periodic: [bool; 3]) -> Self {
@@ -175,20 +184,7 @@ impl ScalarGrid {
         let l = self.local(p);
         let f = l.map(f64::floor);
         let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
-        let n = self.dims.arr();
-        let mut ix = [[0usize; 4]; 3];
-        for a in 0..3 {
-            for k in 0..4 {
-                ix[a][k] = if n[a] == 1 { 0 } else { self.index(a, f[a] as i64 - 1 + k as i64) };
-            }
-        }
-        let mut v = [[[0f32; 4]; 4]; 4];
-        for kz in 0..4 {
-            for ky in 0..4 {
-                let row = self.dims.idx(0, ix[1][ky], ix[2][kz]);
-                v[kz][ky] = ix[0].map(|i| self.data[row + i]);
-            }
-        }
+        let v = self.cubic_nodes(f);
         let v0 = v[0][0][0];
         if v0.is_finite()
             && t.iter().all(|x| x.is_finite())
@@ -211,27 +207,123 @@ impl ScalarGrid {
         mono_cubic(zs, t[2])
     }
 
-    /// Trilinear value at `p` (indices clamped or wrapped like [`ScalarGrid::sample_cubic`]).
-    pub fn sample_linear(&self, p: [f64; 3]) -> f64 {
-        let l = self.local(p);
-        let f = l.map(f64::floor);
-        let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
-        let i0: [usize; 3] = std::array::from_fn(|a| self.index(a, f[a] as i64));
-        let i1: [usize; 3] = std::array::from_fn(|a| self.index(a, f[a] as i64 + 1));
-        let mut v = 0.0;
-        for k in 0..8 {
-            let b = [k & 1, (k >> 1) & 1, (k >> 2) & 1];
-            let mut w = 1.0;
-            let mut c = [0usize; 3];
-            for a in 0..3 {
-                w *= if b[a] == 1 { t[a] } else { 1.0 - t[a] };
-                c[a] = if b[a] == 1 { i1[a] } else { i0[a] };
-            }
-            if w != 0.0 {
-                v += w * self.data[self.dims.idx(c[0], c[1], c[2])] as f64;
+    /// The 4 x 4 x 4 values [`ScalarGrid::sample_cubic`] interpolates at
+    /// lattice point `floor = f`, `[z][y][x]`: nodes `f - 1 .. f + 2` per
+    /// axis, clamped or wrapped. Where that block lies inside the grid, its
+    /// rows are read as four consecutive values.
+    #[inline(always)]
+    fn cubic_nodes(&self, f: [f64; 3]) -> [[[f32; 4]; 4]; 4] {
+        let n = self.dims.arr();
+        if (0..3).all(|a| f[a] >= 1.0 && f[a] + 3.0 <= n[a] as f64) {
+            self.cubic_nodes_inside(f)
+        } else {
+            self.cubic_nodes_indexed(f)
+        }
+    }
+
+    /// [`ScalarGrid::cubic_nodes`] for a block inside the grid.
+    #[inline(always)]
+    fn cubic_nodes_inside(&self, f: [f64; 3]) -> [[[f32; 4]; 4]; 4] {
+        let (sy, sz) = (self.dims.nx, self.dims.nx * self.dims.ny);
+        let base = self.dims.idx(f[0] as usize - 1, f[1] as usize - 1, f[2] as usize - 1);
+        let mut v = [[[0f32; 4]; 4]; 4];
+        for (kz, plane) in v.iter_mut().enumerate() {
+            for (ky, row) in plane.iter_mut().enumerate() {
+                let r = base + ky * sy + kz * sz;
+                row.copy_from_slice(&self.data[r..r + 4]);
             }
         }
         v
+    }
+
+    /// [`ScalarGrid::cubic_nodes`] through the clamped or wrapped index of
+    /// every node (any `f`; an axis of one node reads node 0).
+    #[inline(always)]
+    fn cubic_nodes_indexed(&self, f: [f64; 3]) -> [[[f32; 4]; 4]; 4] {
+        let n = self.dims.arr();
+        let mut ix = [[0usize; 4]; 3];
+        for a in 0..3 {
+            for k in 0..4 {
+                ix[a][k] = if n[a] == 1 { 0 } else { self.index(a, f[a] as i64 - 1 + k as i64) };
+            }
+        }
+        let mut v = [[[0f32; 4]; 4]; 4];
+        for kz in 0..4 {
+            for ky in 0..4 {
+                let row = self.dims.idx(0, ix[1][ky], ix[2][kz]);
+                v[kz][ky] = ix[0].map(|i| self.data[row + i]);
+            }
+        }
+        v
+    }
+
+    /// Trilinear value at `p` (indices clamped or wrapped like [`ScalarGrid::sample_cubic`]).
+    pub fn sample_linear(&self, p: [f64; 3]) -> f64 {
+        self.apply_linear(&self.linear_stencil(p))
+    }
+
+    /// The eight nodes and weights of [`ScalarGrid::sample_linear`] at `p`,
+    /// corner `k` at `(k & 1, k >> 1 & 1, k >> 2)` from the lower one, for
+    /// [`ScalarGrid::apply_linear`] on this grid or on another of the same
+    /// layout (dims, origin, spacing, wrapping). Where the cell lies inside
+    /// the grid the indices are the lower corner's plus fixed strides (what
+    /// the clamp or wrap gives there).
+    #[inline(always)]
+    pub fn linear_stencil(&self, p: [f64; 3]) -> LinearStencil {
+        self.linear_stencil_local(self.local(p))
+    }
+
+    /// [`ScalarGrid::linear_stencil`] at the lattice point `l =
+    /// self.local(p)`.
+    #[inline(always)]
+    pub fn linear_stencil_local(&self, l: [f64; 3]) -> LinearStencil {
+        let f = l.map(f64::floor);
+        let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
+        let n = self.dims.arr();
+        let (sy, sz) = (n[0], n[0] * n[1]);
+        let idx: [usize; 8] = if (0..3).all(|a| f[a] >= 0.0 && f[a] + 2.0 <= n[a] as f64) {
+            let base = self.dims.idx(f[0] as usize, f[1] as usize, f[2] as usize);
+            std::array::from_fn(|k| base + (k & 1) + ((k >> 1) & 1) * sy + ((k >> 2) & 1) * sz)
+        } else {
+            let i0: [usize; 3] = std::array::from_fn(|a| self.index(a, f[a] as i64));
+            let i1: [usize; 3] = std::array::from_fn(|a| self.index(a, f[a] as i64 + 1));
+            std::array::from_fn(|k| {
+                let c: [usize; 3] = std::array::from_fn(|a| if (k >> a) & 1 == 1 { i1[a] } else { i0[a] });
+                self.dims.idx(c[0], c[1], c[2])
+            })
+        };
+        let w = std::array::from_fn(|k| {
+            let mut w = 1.0;
+            for a in 0..3 {
+                w *= if (k >> a) & 1 == 1 { t[a] } else { 1.0 - t[a] };
+            }
+            w
+        });
+        LinearStencil { idx, w }
+    }
+
+    /// The weighted sum of a [`ScalarGrid::linear_stencil`] over this
+    /// grid's values, corner 0 first; a corner of weight 0 is left out (so
+    /// a NaN or infinite value there does not reach the sum).
+    #[inline(always)]
+    pub fn apply_linear(&self, st: &LinearStencil) -> f64 {
+        let mut v = 0.0;
+        for k in 0..8 {
+            if st.w[k] != 0.0 {
+                v += st.w[k] * self.data[st.idx[k]] as f64;
+            }
+        }
+        v
+    }
+
+    /// Whether `other` has this grid's dims, origin, spacing and wrapping,
+    /// so that a [`ScalarGrid::linear_stencil`] of one applies to the other.
+    pub fn same_layout(&self, other: &ScalarGrid) -> bool {
+        self.dims == other.dims
+            && self.origin == other.origin
+            && self.spacing == other.spacing
+            && self.periodic == other.periodic
+            && self.data.len() == other.data.len()
     }
 
     /// Weight of this grid where it is superposed on a coarser one: 0 within
@@ -727,6 +819,100 @@ mod nan_tests {
     /// A blown-up run's NaN and infinite densities pass through the smoke
     /// stage as NaN (for the instability check to report) instead of
     /// panicking in a clamp with NaN bounds (issue 14, defect 1).
+    /// The contiguous gather of a stencil inside the grid reads the nodes
+    /// the clamped or wrapped indices name, at every lattice point whose
+    /// block fits (both ends of each axis included), on a clamped and a
+    /// partly periodic grid; and `cubic_nodes` takes it exactly there.
+    #[test]
+    fn the_inner_gather_reads_the_indexed_nodes() {
+        let mut rng = crate::test_rng::Rng(5);
+        for periodic in [[false; 3], [true, false, true]] {
+            let mut g = ScalarGrid::new(Dims::new(7, 6, 5), [0.5, -1.0, 2.0], 0.5, periodic);
+            for v in &mut g.data {
+                *v = rng.sym() as f32;
+            }
+            let n = g.dims.arr();
+            let mut inside = 0;
+            for z in -2..n[2] as i64 + 1 {
+                for y in -2..n[1] as i64 + 1 {
+                    for x in -2..n[0] as i64 + 1 {
+                        let f = [x as f64, y as f64, z as f64];
+                        let fits = (0..3).all(|a| f[a] >= 1.0 && f[a] + 2.0 < n[a] as f64);
+                        let got = g.cubic_nodes(f);
+                        assert_eq!(got, g.cubic_nodes_indexed(f), "at {f:?}");
+                        if fits {
+                            inside += 1;
+                            assert_eq!(g.cubic_nodes_inside(f), got, "at {f:?}");
+                        }
+                    }
+                }
+            }
+            println!("{periodic:?}: {inside} blocks inside");
+            assert_eq!(inside, (n[0] - 3) * (n[1] - 3) * (n[2] - 3));
+        }
+    }
+
+    /// `sample_linear` through its stencil has the bits of the per-corner
+    /// definition (clamped or wrapped index of each corner, weight the
+    /// product of the axes' factors in axis order, corners of weight 0 left
+    /// out), inside the grid, on its faces and outside it, with a NaN
+    /// voxel; and the stencil applied to a second grid of the same layout
+    /// samples that grid.
+    #[test]
+    fn the_linear_stencil_has_the_bits_of_each_corner() {
+        let corner_sum = |g: &ScalarGrid, p: [f64; 3]| {
+            let l = g.local(p);
+            let f = l.map(f64::floor);
+            let mut v = 0.0;
+            for k in 0..8 {
+                let mut w = 1.0;
+                let mut c = [0usize; 3];
+                for a in 0..3 {
+                    let up = (k >> a) & 1 == 1;
+                    w *= if up { l[a] - f[a] } else { 1.0 - (l[a] - f[a]) };
+                    c[a] = g.index(a, f[a] as i64 + i64::from(up));
+                }
+                if w != 0.0 {
+                    v += w * g.data[g.dims.idx(c[0], c[1], c[2])] as f64;
+                }
+            }
+            v
+        };
+        let mut rng = crate::test_rng::Rng(9);
+        for periodic in [[false; 3], [true, false, true]] {
+            let mut g = ScalarGrid::new(Dims::new(6, 5, 4), [0.5, -1.0, 2.0], 0.5, periodic);
+            for v in &mut g.data {
+                *v = rng.sym() as f32;
+            }
+            g.data[37] = f32::NAN;
+            let mut other = g.clone();
+            for v in &mut other.data {
+                *v = 2.0 * *v + 1.0;
+            }
+            let mut nan = 0;
+            for i in 0..20_000 {
+                // Points from half a grid outside to half a grid past the end,
+                // every 16th on a node plane (weights 0 and 1).
+                let mut p: [f64; 3] = std::array::from_fn(|a| {
+                    let len = g.spacing * (g.dims.arr()[a] - 1) as f64;
+                    g.origin[a] + len * (2.0 * rng.unit() - 0.5)
+                });
+                if i % 16 == 0 {
+                    p[i / 16 % 3] = g.origin[i / 16 % 3] + g.spacing * (i / 48 % 4) as f64;
+                }
+                let (got, want) = (g.sample_linear(p), corner_sum(&g, p));
+                nan += usize::from(want.is_nan());
+                assert!(got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()), "{p:?}: {got} vs {want}");
+                let st = g.linear_stencil(p);
+                let (a, b) = (other.apply_linear(&st), corner_sum(&other, p));
+                assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{p:?} on the second grid");
+            }
+            println!("{periodic:?}: {nan} of 20000 samples read the NaN voxel");
+            assert!(nan > 0 && nan < 2000, "the NaN voxel is read by some samples and not others");
+            assert!(g.same_layout(&other) && !g.same_layout(&ScalarGrid::new(g.dims, g.origin, 0.25, periodic)));
+        }
+    }
+
     #[test]
     fn mono_cubic_passes_nan_through() {
         for f in [

@@ -6,20 +6,36 @@ use crate::grid::GridSpec;
 use crate::real::Real;
 
 /// Fields of several grids, finest first; the last is the coarse grid.
+/// The fields are kept in the backend's precision and widened to f64 as
+/// they are read (exactly, so a sample has the bits it would have from
+/// fields converted up front).
 #[derive(Clone, Debug)]
-pub struct FieldSampler {
-    grids: Vec<(GridSpec, Vec<f64>, Vec<[f64; 3]>)>,
+pub struct FieldSampler<R: Real = f64> {
+    grids: Vec<Sampled<R>>,
 }
 
-impl FieldSampler {
+/// One grid of a [`FieldSampler`].
+#[derive(Clone, Debug)]
+struct Sampled<R> {
+    spec: GridSpec,
+    /// `spec` with origin 0 and spacing 1: its lattice coordinates are the
+    /// domain coordinates the stencil takes.
+    unit: GridSpec,
+    /// The highest lattice coordinate per axis, `dims - 1`.
+    top: [f64; 3],
+    fields: MacroFields<R>,
+}
+
+impl<R: Real> FieldSampler<R> {
     /// From `(spec, fields)` pairs, finest first, coarse grid last.
-    pub fn new<R: Real>(grids: Vec<(GridSpec, MacroFields<R>)>) -> Self {
+    pub fn new(grids: Vec<(GridSpec, MacroFields<R>)>) -> Self {
         let grids = grids
             .into_iter()
-            .map(|(s, m)| {
-                let rho = m.rho.iter().map(|v| v.to_f64()).collect();
-                let u = m.u.iter().map(|v| v.map(R::to_f64)).collect();
-                (s, rho, u)
+            .map(|(spec, fields)| {
+                let unit = GridSpec { origin: [0.0; 3], spacing: 1.0, ..spec.clone() };
+                let d = spec.dims.arr();
+                let top = std::array::from_fn(|a| spec.spacing * (d[a] - 1) as f64);
+                Sampled { spec, unit, top, fields }
             })
             .collect();
         Self { grids }
@@ -30,10 +46,7 @@ impl FieldSampler {
         let last = self.grids.len() - 1;
         self.grids[..last]
             .iter()
-            .position(|(s, _, _)| {
-                let d = s.dims.arr();
-                (0..3).all(|a| p[a] >= s.origin[a] && p[a] <= s.origin[a] + s.spacing * (d[a] - 1) as f64)
-            })
+            .position(|g| (0..3).all(|a| p[a] >= g.spec.origin[a] && p[a] <= g.spec.origin[a] + g.top[a]))
             .unwrap_or(last)
     }
 
@@ -43,10 +56,11 @@ impl FieldSampler {
     /// velocity at a point of the domain is bounded by this (to rounding).
     pub fn speed_bound(&self) -> [f64; 3] {
         let mut m = [0.0f64; 3];
-        for (_, _, u) in &self.grids {
-            for v in u {
+        for g in &self.grids {
+            for v in &g.fields.u {
                 for a in 0..3 {
-                    m[a] = if v[a].is_finite() { m[a].max(v[a].abs()) } else { f64::INFINITY };
+                    let x = v[a].to_f64();
+                    m[a] = if x.is_finite() { m[a].max(x.abs()) } else { f64::INFINITY };
                 }
             }
         }
@@ -55,17 +69,17 @@ impl FieldSampler {
 
     /// Density and velocity at `p` (domain units), trilinear on the finest grid there.
     pub fn sample(&self, p: [f64; 3]) -> (f64, [f64; 3]) {
-        let (s, rho, u) = &self.grids[self.grid_at(p)];
+        let g = &self.grids[self.grid_at(p)];
         // Local lattice coordinates of the point on that grid.
-        let local: [f64; 3] = std::array::from_fn(|a| (p[a] - s.origin[a]) / s.spacing);
-        let unit = GridSpec { origin: [0.0; 3], spacing: 1.0, ..s.clone() };
-        let st = super::stencil(&unit, local);
+        let local: [f64; 3] = std::array::from_fn(|a| (p[a] - g.spec.origin[a]) / g.spec.spacing);
+        let st = super::stencil(&g.unit, local);
+        let (rho, u) = (&g.fields.rho, &g.fields.u);
         let mut r = 0.0;
         let mut v = [0.0; 3];
         for (c, w) in st {
-            r += w * rho[c];
+            r += w * rho[c].to_f64();
             for a in 0..3 {
-                v[a] += w * u[c][a];
+                v[a] += w * u[c][a].to_f64();
             }
         }
         (r, v)

@@ -13,15 +13,18 @@ use crate::lattice::Lattice;
 /// origin and spacing (exactly the point itself on the coarse grid). Periodic
 /// axes wrap; elsewhere a point outside the node range extrapolates linearly
 /// from the two boundary nodes.
+#[inline]
 pub fn stencil(grid: &GridSpec, p: [f64; 3]) -> [(usize, f64); 8] {
     lattice_stencil(grid, to_lattice(grid, p))
 }
 
 /// Domain point `p` in the lattice coordinates of `grid` (node `i` at `i`).
+#[inline]
 pub fn to_lattice(grid: &GridSpec, p: [f64; 3]) -> [f64; 3] {
     std::array::from_fn(|a| (p[a] - grid.origin[a]) / grid.spacing)
 }
 
+#[inline]
 fn lattice_stencil(grid: &GridSpec, p: [f64; 3]) -> [(usize, f64); 8] {
     let n = grid.dims.arr();
     let mut idx = [[0usize; 2]; 3];
