@@ -19,7 +19,9 @@ use crate::grid::Dims;
 fn neighbours(dims: Dims, solid: &[bool], periodic: [bool; 3], c: [usize; 3], i: usize) -> [[Option<usize>; 2]; 3] {
     let n = dims.arr();
     let stride = [1, n[0], n[0] * n[1]];
-    std::array::from_fn(|a| {
+    // A plain loop: `std::array::from_fn` over this body was left as a call.
+    let mut out = [[None; 2]; 3];
+    for a in 0..3 {
         let lo = if c[a] > 0 {
             Some(i - stride[a])
         } else if periodic[a] {
@@ -34,8 +36,9 @@ fn neighbours(dims: Dims, solid: &[bool], periodic: [bool; 3], c: [usize; 3], i:
         } else {
             None
         };
-        [lo.filter(|&j| !solid[j]), hi.filter(|&j| !solid[j])]
-    })
+        out[a] = [lo.filter(|&j| !solid[j]), hi.filter(|&j| !solid[j])];
+    }
+    out
 }
 
 /// Central difference along one axis, in cells: one-sided where one
@@ -62,7 +65,7 @@ fn curl_at(dims: Dims, u: &[[f32; 3]], solid: &[bool], periodic: [bool; 3], c: [
 #[inline(always)]
 fn gradient_at(dims: Dims, mag: &[f64], solid: &[bool], periodic: [bool; 3], c: [usize; 3], i: usize) -> [f64; 3] {
     let nb = neighbours(dims, solid, periodic, c, i);
-    std::array::from_fn(|a| diff(nb[a], i, |j| mag[j]))
+    [diff(nb[0], i, |j| mag[j]), diff(nb[1], i, |j| mag[j]), diff(nb[2], i, |j| mag[j])]
 }
 
 /// Vorticity `curl u` per cell in lattice units of the grid (zero in solids).
