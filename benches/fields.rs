@@ -83,12 +83,11 @@ fn bench(c: &mut Criterion) {
     let hi = spec.dims.arr().map(|n| n as f64 - 0.5);
     let camera = Camera::framing([-0.5; 3], hi, [0.2, -0.6, -2.2], 40.0, 512, 512, 0.92);
     let sphere = [Shape::Sphere { center: [20.0; 3], radius: 4.0 }];
-    let mut renderer = backend.create_renderer().unwrap();
+    // The CPU renderer keeps nothing between frames.
+    let () = backend.create_renderer().unwrap();
     g.throughput(Throughput::Elements(512 * 512));
     g.bench_function("render_512", |b| {
-        b.iter(|| {
-            backend.render(&mut renderer, &vol, &sphere, &camera, &Light::default(), &RenderParams::default()).unwrap()
-        })
+        b.iter(|| backend.render(&mut (), &vol, &sphere, &camera, &Light::default(), &RenderParams::default()).unwrap())
     });
     g.finish();
 }
