@@ -111,7 +111,7 @@ pub const FLAT_GRADIENT: f64 = 1e-12;
 /// same to the bit (a test holds it to that).
 ///
 /// A row whose cells and four neighbouring rows hold no solid, away from
-/// the `y` and `z` edges ([`clear_row`]), takes its inner cells through
+/// the `y` and `z` edges, takes its inner cells through
 /// straight-line central differences at fixed strides; its end cells and
 /// every other row go through the general neighbour search. Both compute
 /// `0.5 (v(i + s) - v(i - s))` per axis, so which path a cell takes does
