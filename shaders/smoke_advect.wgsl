@@ -48,7 +48,9 @@ struct SmokeUniform {
     blend_width: f32,
     // Nodes of all fields (smoke_advect, smoke_sources).
     total: u32,
-    pad0: u32,
+    // SmokeParams::density_floor: an advected value below it in magnitude
+    // becomes 0.
+    floor: f32,
     pad1: u32,
 }
 
@@ -261,7 +263,8 @@ fn smoke_advect(
     let f = fields[field_of(i)];
     let x = field_position(f, i - f.size.w);
     let p = x - smoke.dt * velocity_at(x);
-    density_out[i] = raise_by_sources(density_at(p), x);
+    let v = density_at(p);
+    density_out[i] = raise_by_sources(select(v, 0.0, abs(v) < smoke.floor), x);
 }
 
 // Smoke::apply_sources in place on `density_out`.

@@ -491,15 +491,31 @@ pub struct SmokeParams {
     /// The same per patch slot (the order of `sync_patches`); a slot past
     /// the end takes 1.
     pub fine_resolution: Vec<usize>,
+    /// An advected value smaller in magnitude than `cutoff` times the
+    /// largest source density becomes 0 (default 1e-6; 0 keeps every
+    /// value). The semi-Lagrangian step spreads a hair of density into
+    /// every node whose back-traced point lies a hair off a node next to
+    /// smoke, so without it a halo of values far below anything visible
+    /// (most under 1e-12) grows over the domain until they underflow, and
+    /// every node and ray sample in it costs a full interpolation.
+    pub cutoff: f64,
 }
 
 impl Default for SmokeParams {
     fn default() -> Self {
-        Self { blend_width: 3.0, coarse_resolution: 1, fine_resolution: vec![] }
+        Self { blend_width: 3.0, coarse_resolution: 1, fine_resolution: vec![], cutoff: 1e-6 }
     }
 }
 
 impl SmokeParams {
+    /// The density below which [`SmokeParams::cutoff`] sets an advected
+    /// value to 0: `cutoff` times the largest source density (0 without
+    /// sources or with `cutoff = 0`).
+    pub fn density_floor(&self, sources: &[SmokeSource]) -> f64 {
+        let top = sources.iter().map(|s| s.density as f64).fold(0.0, f64::max);
+        self.cutoff * top
+    }
+
     /// The resolution factor of the coarse field (`None`) or of slot `i`'s.
     pub fn resolution(&self, slot: Option<usize>) -> usize {
         match slot {
@@ -599,8 +615,9 @@ impl Smoke {
 
     /// One semi-Lagrangian step of length `dt` (coarse steps): every node of
     /// every field takes the density at its back-traced position `x - dt u(x)`
-    /// (`velocity` should come from the finest grid covering a point), then
-    /// the sources are applied.
+    /// (`velocity` should come from the finest grid covering a point), a
+    /// value below [`SmokeParams::density_floor`] in magnitude becomes 0,
+    /// then the sources are applied.
     pub fn advect(&mut self, velocity: impl Fn([f64; 3]) -> [f64; 3] + Sync, dt: f64) {
         self.advect_within(velocity, dt, [f64::INFINITY; 3]);
     }
@@ -621,14 +638,20 @@ impl Smoke {
         };
         let reach: [f64; 3] = std::array::from_fn(|a| dt.abs() * speed[a]);
         let occupancy = self.occupancy();
+        // Below the floor, 0 (NaN stays NaN for the instability check).
+        let floor = self.params.density_floor(&self.sources);
         let mut new_coarse = std::mem::take(&mut self.scratch);
         new_coarse.resize(self.coarse.data.len(), 0.0);
-        self.fill_nodes(&self.coarse, &mut new_coarse, &occupancy, reach, |x| self.density_at(trace(x)));
+        let advected = |x: [f64; 3]| {
+            let v = self.density_at(trace(x));
+            if v.abs() < floor { 0.0 } else { v }
+        };
+        self.fill_nodes(&self.coarse, &mut new_coarse, &occupancy, reach, advected);
         let mut new_fine: Vec<Option<Vec<f32>>> = Vec::with_capacity(self.fine.len());
         for g in &self.fine {
             new_fine.push(g.as_ref().map(|g| {
                 let mut v = vec![0.0; g.data.len()];
-                self.fill_nodes(g, &mut v, &occupancy, reach, |x| self.density_at(trace(x)));
+                self.fill_nodes(g, &mut v, &occupancy, reach, advected);
                 v
             }));
         }
@@ -911,6 +934,42 @@ mod nan_tests {
             assert!(nan > 0 && nan < 2000, "the NaN voxel is read by some samples and not others");
             assert!(g.same_layout(&other) && !g.same_layout(&ScalarGrid::new(g.dims, g.origin, 0.25, periodic)));
         }
+    }
+
+    /// A drift with a hair of sideways velocity spreads a halo of tiny
+    /// densities away from the smoke (each step takes a hair of the
+    /// neighbour's value into every node beside it). With the default
+    /// cutoff no node holds a value in `(0, floor)`, and the visible smoke
+    /// is what it is without it.
+    #[test]
+    fn the_cutoff_removes_the_halo_and_nothing_visible() {
+        let spec = GridSpec::new(Dims::new(32, 16, 16), 0.6, crate::grid::Boundaries::periodic());
+        let sources = vec![SmokeSource { shape: Shape::Sphere { center: [6.0, 7.5, 7.5], radius: 2.5 }, density: 1.0 }];
+        let velocity = |_: [f64; 3]| [0.05, 1e-7, -3e-8];
+        let run = |cutoff: f64| {
+            let mut smoke = Smoke::new(&spec, sources.clone(), SmokeParams { cutoff, ..SmokeParams::default() });
+            smoke.apply_sources();
+            for _ in 0..60 {
+                smoke.advect(velocity, 1.0);
+            }
+            smoke
+        };
+        let (kept, cut) = (run(0.0), run(SmokeParams::default().cutoff));
+        let floor = SmokeParams::default().density_floor(&sources);
+        let tiny = |s: &Smoke| s.coarse().data.iter().filter(|&&v| v > 0.0 && (v as f64) < floor).count();
+        let max_diff =
+            kept.coarse().data.iter().zip(&cut.coarse().data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        println!(
+            "floor {floor:e}: {} nodes below it without the cutoff, {} with; largest difference {max_diff:e}",
+            tiny(&kept),
+            tiny(&cut)
+        );
+        assert!(tiny(&kept) > 500, "the halo forms without the cutoff");
+        assert_eq!(tiny(&cut), 0, "no value is left between 0 and the floor");
+        // Each step drops at most `floor` at a node and the interpolation
+        // carries that on with weights of order 1: over 60 steps the
+        // visible smoke moves by well under 1e-4.
+        assert!(max_diff < 1e-4, "the cutoff changed visible smoke by {max_diff:e}");
     }
 
     #[test]

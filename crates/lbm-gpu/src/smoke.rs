@@ -67,8 +67,11 @@ pub struct SmokeUniform {
     pub blend_width: f32,
     /// Nodes of all density fields.
     pub total: u32,
+    /// [`SmokeParams::density_floor`]: an advected value below it in
+    /// magnitude becomes 0.
+    pub floor: f32,
     /// Padding to 16 bytes.
-    pub pad: [u32; 2],
+    pub pad: u32,
 }
 
 /// Where a density field's nodes sit (a [`ScalarGrid`] without its values).
@@ -186,6 +189,8 @@ pub struct GpuSmoke {
     fields: Fields,
     sources: wgpu::Buffer,
     source_count: u32,
+    /// [`SmokeParams::density_floor`] of the sources.
+    floor: f64,
     uniform: wgpu::Buffer,
     velocity: Option<Velocity>,
     /// Bound where an entry point does not read (velocity, sources).
@@ -226,6 +231,7 @@ impl GpuSmoke {
             let src_buf = ctx.storage("smoke sources", (std::mem::size_of::<GpuShape>() * shapes.len().max(1)) as u64);
             ctx.write(kind::SMOKE, &src_buf, 0, bytemuck::cast_slice(&shapes));
             let fields = Self::alloc_fields(&ctx, place, &[])?;
+            let floor = params.density_floor(&sources);
             Ok(Self {
                 uniform: ctx.uniform("smoke uniform", std::mem::size_of::<SmokeUniform>() as u64),
                 dummy: ctx.storage("smoke: unused binding", 16),
@@ -238,6 +244,7 @@ impl GpuSmoke {
                 fields,
                 sources: src_buf,
                 source_count: shapes.len() as u32,
+                floor,
                 velocity: None,
             })
         })
@@ -275,6 +282,7 @@ impl GpuSmoke {
             source_count: self.source_count,
             blend_width: self.params.blend_width as f32,
             total: self.fields.total as u32,
+            floor: self.floor as f32,
             ..Default::default()
         }
     }

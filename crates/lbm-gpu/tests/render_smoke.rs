@@ -426,8 +426,10 @@ fn smoke_advection_matches_the_cpu_and_stays_in_range() {
     let t0 = Instant::now();
     let mut s = SmokePair::new(b);
     let init = initial_smoke(&s.spec);
-    // The bound: the initial field (sources only raise values) and the sources' densities.
-    let lo = init.iter().cloned().fold(f32::INFINITY, f32::min);
+    // The bound: the initial field (sources only raise values) and the
+    // sources' densities; below, 0, where the cutoff sets a value that fell
+    // under its floor (SmokeParams::cutoff, on by default).
+    let lo = init.iter().cloned().fold(f32::INFINITY, f32::min).min(0.0);
     let hi = smoke_sources().iter().map(|s| s.density).fold(init.iter().cloned().fold(0.0, f32::max), f32::max);
     assert!(s.compare("after the sources") == 0.0, "the sources are exact on both");
     s.set_patch(b, Some([6.0, 5.0, 4.0]));
@@ -461,6 +463,15 @@ fn smoke_advection_matches_the_cpu_and_stays_in_range() {
     // The smoke moved: the comparison is not of two unchanged fields.
     let moved = max_abs_diff(&s.cpu.coarse().data, &init);
     assert!(moved > 0.1, "the flow moved the smoke by only {moved}");
+    // The cutoff on the device: the initial field's tail (down to 2e-18)
+    // was advected twelve times, and no value is left between 0 and the floor.
+    let floor = SmokeParams::default().density_floor(&smoke_sources()) as f32;
+    let gpu_coarse = s.gpu.download_coarse().unwrap().data;
+    let below = gpu_coarse.iter().filter(|&&v| v > 0.0 && v < floor).count();
+    let zero = gpu_coarse.iter().filter(|&&v| v == 0.0).count();
+    println!("GPU coarse field: {zero} nodes at 0, {below} between 0 and the floor {floor:e}");
+    assert!(zero > 0, "the initial field's tail was cut to 0");
+    assert_eq!(below, 0, "the GPU left values under the cutoff's floor");
 }
 
 /// Smoke finer than the flow (coarse density at 2 nodes per lattice node,

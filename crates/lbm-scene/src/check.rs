@@ -400,6 +400,14 @@ impl SceneFile {
         if let Err(reason) = crate::patches::check_smoke_resolution(smoke_resolution, true) {
             p.push(problem("smoke.resolution", smoke_resolution, reason));
         }
+        let smoke_cutoff = self.smoke.as_ref().and_then(|s| s.cutoff).unwrap_or(1e-6);
+        if !(0.0..1.0).contains(&smoke_cutoff) {
+            p.push(problem(
+                "smoke.cutoff",
+                smoke_cutoff,
+                "must be at least 0 and below 1 (a fraction of the largest source density)",
+            ));
+        }
         let vorticity = self.vorticity.as_ref().map_or(0.0, |v| v.strength);
         if !(vorticity.is_finite() && vorticity >= 0.0) {
             p.push(problem("vorticity.strength", vorticity, "must be zero or positive"));
@@ -575,6 +583,7 @@ impl SceneFile {
             smoke,
             smoke_blend: self.smoke.as_ref().and_then(|s| s.blend_width).unwrap_or(3.0),
             smoke_resolution,
+            smoke_cutoff,
             vorticity,
             check_every: self.fluid.check_every.unwrap_or(50),
             inlet_ramp,

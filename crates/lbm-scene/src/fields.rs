@@ -24,6 +24,7 @@ impl<B: FieldBackend> SmokeStage<B> {
     pub(crate) fn new(backend: &B, scene: &Scene, order: &[usize]) -> Result<Self> {
         let params = SmokeParams {
             blend_width: scene.smoke_blend,
+            cutoff: scene.smoke_cutoff,
             coarse_resolution: scene.smoke_resolution,
             fine_resolution: order.iter().map(|&i| scene.patches[i].smoke_resolution).collect(),
         };

@@ -657,6 +657,9 @@ pub struct SmokeDef {
     /// Density nodes per coarse lattice node per axis (default 1; at most
     /// 8). A patch sets its own with `smoke_resolution`.
     pub resolution: Option<usize>,
+    /// Advected values below this fraction of the largest source density
+    /// become 0 (default 1e-6; 0 keeps every value).
+    pub cutoff: Option<f64>,
 }
 
 with_shape_keys! {

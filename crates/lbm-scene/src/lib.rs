@@ -179,6 +179,9 @@ pub struct Scene {
     pub smoke_blend: f64,
     /// Smoke density nodes per coarse lattice node per axis.
     pub smoke_resolution: usize,
+    /// Advected smoke below this fraction of the largest source density
+    /// becomes 0 ([`lbm_core::smoke::SmokeParams::cutoff`]).
+    pub smoke_cutoff: f64,
     /// Vorticity confinement strength `eps` (0: no stage).
     pub vorticity: f64,
     /// Instability check interval.

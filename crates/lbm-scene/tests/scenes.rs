@@ -682,3 +682,18 @@ fn smoke_resolution_keys_size_the_density_fields() {
     expect_one(&format!("{OUTER}smoke_resolution = 2\n"), "patches[0].smoke_resolution", "no [smoke] section");
     expect_one(&format!("[smoke]\n{source}{OUTER}smoke_resolution = 12\n"), "patches[0].smoke_resolution", "12");
 }
+
+/// `smoke.cutoff` reaches the smoke stage (default 1e-6 of the largest
+/// source density, 0 to keep every value) and a value outside `[0, 1)` is
+/// refused naming the key and the value.
+#[test]
+fn smoke_cutoff_key_is_read_and_checked() {
+    let source = "[[smoke.sources]]\nshape = \"sphere\"\ncenter = [3.0, 6.0, 6.0]\nradius = 1.5\n";
+    let default = Scene::from_toml(&format!("{BASE}[smoke]\n{source}")).unwrap();
+    let off = Scene::from_toml(&format!("{BASE}[smoke]\ncutoff = 0.0\n{source}")).unwrap();
+    println!("default {}, off {}", default.smoke_cutoff, off.smoke_cutoff);
+    assert_eq!((default.smoke_cutoff, off.smoke_cutoff), (1e-6, 0.0));
+    expect_one(&format!("[smoke]\ncutoff = -1e-3\n{source}"), "smoke.cutoff", "-0.001");
+    expect_one(&format!("[smoke]\ncutoff = 1.0\n{source}"), "smoke.cutoff", "1");
+    expect_one(&format!("[smoke]\ncutoff = nan\n{source}"), "smoke.cutoff", "NaN");
+}
