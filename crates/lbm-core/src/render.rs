@@ -14,6 +14,7 @@
 use rayon::prelude::*;
 
 use crate::geometry::Shape;
+use crate::grid::Dims;
 use crate::smoke::ScalarGrid;
 
 /// A pinhole camera.
@@ -383,10 +384,10 @@ const BLOCK: usize = 4;
 /// that are not above zero (or NaN), so its `max(0)` is 0 and the ray
 /// marcher adds nothing for it: such steps need no sample at all.
 struct Lit {
-    blocks: [usize; 3],
+    blocks: Dims,
     flags: Vec<bool>,
     /// Groups of [`SUPER`]^3 blocks: flagged if any of their blocks is.
-    supers: [usize; 3],
+    supers: Dims,
     super_flags: Vec<bool>,
 }
 
@@ -396,8 +397,8 @@ const SUPER: usize = 4;
 impl Lit {
     fn of(g: &ScalarGrid) -> Self {
         let n = g.dims.arr();
-        let blocks: [usize; 3] = std::array::from_fn(|a| n[a].div_ceil(BLOCK));
-        let mut flags = vec![false; blocks[0] * blocks[1] * blocks[2]];
+        let blocks = Dims::new(n[0].div_ceil(BLOCK), n[1].div_ceil(BLOCK), n[2].div_ceil(BLOCK));
+        let mut flags = vec![false; blocks.cells()];
         // The blocks a voxel index belongs to: its own, and the one before
         // if it is that block's upper neighbour.
         let owners = |i: usize| [Some(i / BLOCK), (i.is_multiple_of(BLOCK) && i > 0).then(|| i / BLOCK - 1)];
@@ -407,17 +408,17 @@ impl Lit {
                 for bz in owners(z).into_iter().flatten() {
                     for by in owners(y).into_iter().flatten() {
                         for bx in owners(x).into_iter().flatten() {
-                            flags[(bz * blocks[1] + by) * blocks[0] + bx] = true;
+                            flags[blocks.idx(bx, by, bz)] = true;
                         }
                     }
                 }
             }
         }
-        let supers: [usize; 3] = std::array::from_fn(|a| blocks[a].div_ceil(SUPER));
-        let mut super_flags = vec![false; supers[0] * supers[1] * supers[2]];
+        let supers = Dims::new(blocks.nx.div_ceil(SUPER), blocks.ny.div_ceil(SUPER), blocks.nz.div_ceil(SUPER));
+        let mut super_flags = vec![false; supers.cells()];
         for (i, _) in flags.iter().enumerate().filter(|(_, f)| **f) {
-            let b = [i % blocks[0], i / blocks[0] % blocks[1], i / (blocks[0] * blocks[1])];
-            super_flags[((b[2] / SUPER) * supers[1] + b[1] / SUPER) * supers[0] + b[0] / SUPER] = true;
+            let [bx, by, bz] = blocks.coords(i).map(|c| c / SUPER);
+            super_flags[supers.idx(bx, by, bz)] = true;
         }
         Self { blocks, flags, supers, super_flags }
     }
@@ -433,8 +434,8 @@ impl Lit {
     /// Whether a trilinear sample whose first node is `v` could be positive.
     #[inline(always)]
     fn maybe(&self, v: [usize; 3]) -> bool {
-        let b = v.map(|c| c / BLOCK);
-        self.flags[(b[2] * self.blocks[1] + b[1]) * self.blocks[0] + b[0]]
+        let [bx, by, bz] = v.map(|c| c / BLOCK);
+        self.flags[self.blocks.idx(bx, by, bz)]
     }
 
     /// For a ray at `t` whose sample's first node `v` lies in an unflagged
@@ -461,12 +462,8 @@ impl Lit {
         ds: f64,
         stop: f64,
     ) -> Option<f64> {
-        let sb = v.map(|c| c / (BLOCK * SUPER));
-        let size = if self.super_flags[(sb[2] * self.supers[1] + sb[1]) * self.supers[0] + sb[0]] {
-            BLOCK
-        } else {
-            BLOCK * SUPER
-        };
+        let [sx, sy, sz] = v.map(|c| c / (BLOCK * SUPER));
+        let size = if self.super_flags[self.supers.idx(sx, sy, sz)] { BLOCK } else { BLOCK * SUPER };
         let region = v.map(|c| c / size);
         let n = g.dims.arr();
         let mut k = ((stop - t) / ds).ceil() + 1.0;

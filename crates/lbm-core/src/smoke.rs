@@ -839,9 +839,6 @@ mod nan_tests {
         assert_eq!(at(1).0, Dims::new(21, 17, 1), "(n - 1) / spacing + 1 nodes over the lattice's n");
     }
 
-    /// A blown-up run's NaN and infinite densities pass through the smoke
-    /// stage as NaN (for the instability check to report) instead of
-    /// panicking in a clamp with NaN bounds (issue 14, defect 1).
     /// The contiguous gather of a stencil inside the grid reads the nodes
     /// the clamped or wrapped indices name, at every lattice point whose
     /// block fits (both ends of each axis included), on a clamped and a
@@ -972,6 +969,9 @@ mod nan_tests {
         assert!(max_diff < 1e-4, "the cutoff changed visible smoke by {max_diff:e}");
     }
 
+    /// A blown-up run's NaN and infinite densities pass through the smoke
+    /// stage as NaN (for the instability check to report) instead of
+    /// panicking in a clamp with NaN bounds (issue 14, defect 1).
     #[test]
     fn mono_cubic_passes_nan_through() {
         for f in [

@@ -127,11 +127,13 @@ pub fn confinement_force(
     let n = dims.cells();
     let nx = dims.nx;
     let (sy, sz) = (nx, nx * dims.ny);
+    // Per row, whether it takes the straight-line differences (both passes).
+    let clear: Vec<bool> = (0..dims.ny * dims.nz).map(|r| clear_row(dims, solid, r % dims.ny, r / dims.ny)).collect();
     let mut w = vec![[0.0f64; 3]; n];
     let mut mag = vec![0.0f64; n];
     w.par_chunks_mut(nx).zip(mag.par_chunks_mut(nx)).enumerate().for_each(|(row, (wr, mr))| {
         let (y, z) = (row % dims.ny, row / dims.ny);
-        let inner = if clear_row(dims, solid, y, z) { 1..nx - 1 } else { 0..0 };
+        let inner = if clear[row] { 1..nx - 1 } else { 0..0 };
         let d = |lo: usize, hi: usize, c: usize| 0.5 * (u[hi][c] as f64 - u[lo][c] as f64);
         for x in 0..nx {
             let i = row * nx + x;
@@ -153,11 +155,11 @@ pub fn confinement_force(
     let mut out = vec![0.0f32; 3 * n];
     let (fx, rest) = out.split_at_mut(n);
     let (fy, fz) = rest.split_at_mut(n);
-    let (w, mag) = (&w, &mag);
+    let (w, mag, clear) = (&w, &mag, &clear);
     fx.par_chunks_mut(nx).zip(fy.par_chunks_mut(nx)).zip(fz.par_chunks_mut(nx)).enumerate().for_each(
         |(row, ((rx, ry), rz))| {
             let (y, z) = (row % dims.ny, row / dims.ny);
-            let inner = if clear_row(dims, solid, y, z) { 1..nx - 1 } else { 0..0 };
+            let inner = if clear[row] { 1..nx - 1 } else { 0..0 };
             let d = |lo: usize, hi: usize| 0.5 * (mag[hi] - mag[lo]);
             for x in 0..nx {
                 let i = row * nx + x;
@@ -195,7 +197,7 @@ fn clear_row(dims: Dims, solid: &[bool], y: usize, z: usize) -> bool {
         return false;
     }
     let row = |yy: usize, zz: usize| {
-        let s = (zz * dims.ny + yy) * nx;
+        let s = dims.idx(0, yy, zz);
         !solid[s..s + nx].iter().any(|&b| b)
     };
     row(y, z) && row(y - 1, z) && row(y + 1, z) && row(y, z - 1) && row(y, z + 1)

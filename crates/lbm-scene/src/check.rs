@@ -400,7 +400,8 @@ impl SceneFile {
         if let Err(reason) = crate::patches::check_smoke_resolution(smoke_resolution, true) {
             p.push(problem("smoke.resolution", smoke_resolution, reason));
         }
-        let smoke_cutoff = self.smoke.as_ref().and_then(|s| s.cutoff).unwrap_or(1e-6);
+        let smoke_cutoff =
+            self.smoke.as_ref().and_then(|s| s.cutoff).unwrap_or(lbm_core::smoke::SmokeParams::default().cutoff);
         if !(0.0..1.0).contains(&smoke_cutoff) {
             p.push(problem(
                 "smoke.cutoff",
