@@ -299,6 +299,27 @@ fn bad_flags_name_the_flag_and_write_nothing() {
         assert!(!out.exists(), "a rejected command created its output folder");
     }
 
+    // --magic: positive and finite, and only with TRT.
+    for (args, words) in [
+        (&["--collision", "trt", "--magic=-1"][..], "--magic = -1: the TRT magic parameter must be positive"),
+        (&["--collision", "trt", "--magic", "inf"][..], "--magic = inf: the TRT magic parameter must be positive"),
+        (&["--magic", "0.25"][..], "--magic = 0.25: only with --collision trt, not bgk"),
+        (&["--collision", "regularized", "--magic", "0.25"][..], "only with --collision trt, not regularized"),
+    ] {
+        let o = lbm()
+            .args(["accuracy", "--quick", "--no-gpu", "--cases", "shear-wave"])
+            .args(args)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        println!("{err}");
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(err.contains(words), "{args:?}: {err}");
+        assert!(!out.exists(), "a rejected command created its output folder");
+    }
+
     let file = d.join("a-file");
     std::fs::write(&file, "x").unwrap();
     let o = lbm().args(["accuracy", "--quick", "--no-gpu", "--out"]).arg(&file).output().unwrap();
@@ -307,4 +328,54 @@ fn bad_flags_name_the_flag_and_write_nothing() {
     assert_eq!(o.status.code(), Some(2));
     assert!(err.contains("--out") && err.contains("not a folder"), "{err}");
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
+}
+
+/// `--collision trt` reaches every grid: the shear wave's errors move off
+/// BGK's (the same tau, another operator: TRT's antisymmetric rate changes
+/// the wave's truncation error, not its viscosity), every configuration
+/// still converges at least at second order, and the document names the
+/// operator and its Lambda. Bounds: an error that moved by less than 1e-6
+/// relative would be rounding, i.e. the flag changed nothing; 1.5 is the
+/// lower end of the window the quick BGK run is held to above (a
+/// first-order defect gives about 1). There is no upper end: at Lambda 1/4
+/// this wave's TRT error falls faster than h^2 over the quick resolutions
+/// (measured: order 5.8 on the uniform grid), so a window fitted to BGK
+/// would not say anything about TRT.
+#[test]
+fn the_collision_flag_reaches_every_grid() {
+    let d = tmp("collision");
+    let run = |extra: &[&str], name: &str| {
+        let out = d.join(name);
+        let o = lbm()
+            .args(["accuracy", "--quick", "--no-gpu", "--cases", "shear-wave", "--devices", "cpu-f64"])
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        (read_csv(&out.join("accuracy.csv")), std::fs::read_to_string(out.join("accuracy.md")).unwrap())
+    };
+    let (bgk, bgk_md) = run(&[], "bgk");
+    let (trt, trt_md) = run(&["--collision", "trt", "--magic", "0.25"], "trt");
+    assert!(bgk_md.contains("All cases are D3Q19 BGK with Guo forcing"), "{bgk_md}");
+    assert!(
+        trt_md.contains("All cases are D3Q19 TRT") && trt_md.contains("Lambda = (tau+ - 1/2)(tau- - 1/2) = 0.250000")
+    );
+    assert_eq!(bgk.len(), trt.len());
+    for layout in LAYOUTS {
+        let pick = |rows: &[Row]| -> Vec<(f64, f64)> {
+            rows.iter().filter(|r| r.layout == layout).map(|r| (r.h, r.error)).collect()
+        };
+        let (b, t) = (pick(&bgk), pick(&trt));
+        assert_eq!(b.len(), 3, "{layout}");
+        for (x, y) in b.iter().zip(&t) {
+            let moved = (y.1 - x.1).abs() / x.1;
+            println!("{layout} h = {:.4}: BGK {:.4e}, TRT {:.4e} ({moved:.2e} relative)", x.0, x.1, y.1);
+            assert!(moved > 1e-6, "{layout} h = {}: TRT gave BGK's error {:.6e}", x.0, x.1);
+        }
+        let p = slope(&t);
+        println!("{layout}: TRT order {p:.2} (at least 1.5)");
+        assert!(p >= 1.5, "{layout}: TRT order {p:.2} below 1.5");
+    }
 }

@@ -3,7 +3,8 @@
 //! for the document, and the error measures. One run of a set-up is
 //! `runner::run`.
 //!
-//! Every case is D3Q19 BGK. A resolution `res` is the number of coarse cells
+//! Every case is D3Q19, BGK unless `--collision` says otherwise
+//! ([`Setup::with_collision`]). A resolution `res` is the number of coarse cells
 //! across the case's reference length (the wavelength, the channel width,
 //! the sphere diameter). The fine grids (uniform fine, patch) have ratio
 //! [`RATIO`] and follow the paper's acoustic scaling (`tau_f = n (tau_c -
@@ -258,6 +259,13 @@ impl Setup {
     /// The same set-up with every obstacle's wall rule `walls`.
     pub fn with_walls(mut self, walls: lbm_core::geometry::Walls) -> Setup {
         self.obstacles = self.obstacles.into_iter().map(|o| o.with_walls(walls)).collect();
+        self
+    }
+
+    /// The same set-up with the collision operator `c` on every grid (the
+    /// fine grids take the coarse grid's).
+    pub fn with_collision(mut self, c: Collision) -> Setup {
+        self.coarse.collision = c;
         self
     }
 

@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 
 use crate::machine::{cpu_description, load_average};
 pub use cases::{Case, Layout, Setup};
-use runner::{Device, GpuStatus, Outcome, SphereVariant, resolutions, run_case};
+use runner::{Device, GpuStatus, Outcome, Variant, resolutions, run_case};
 
 /// Arguments of `lbm accuracy`.
 #[derive(clap::Args)]
@@ -58,6 +58,59 @@ pub struct Args {
     /// on the side walls, U on the axis).
     #[arg(long, value_enum, default_value = "uniform")]
     sphere_inlet: InletArg,
+    /// Collision operator of every case and grid: BGK (the paper's), TRT
+    /// with the magic parameter of --magic, or regularised BGK.
+    #[arg(long, value_enum, default_value = "bgk")]
+    collision: CollisionArg,
+    /// TRT's magic parameter Lambda = (tau+ - 1/2)(tau- - 1/2), with
+    /// --collision trt only [default: 3/16, which puts half-way bounce-back
+    /// walls mid-link for Poiseuille flow at every tau].
+    #[arg(long)]
+    magic: Option<f64>,
+}
+
+/// `--collision`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum CollisionArg {
+    /// Single relaxation time.
+    Bgk,
+    /// Two relaxation times (Ginzburg), Lambda from --magic.
+    Trt,
+    /// Regularised BGK (Latt and Chopard).
+    Regularized,
+}
+
+impl CollisionArg {
+    /// The value on the command line.
+    fn key(self) -> &'static str {
+        match self {
+            CollisionArg::Bgk => "bgk",
+            CollisionArg::Trt => "trt",
+            CollisionArg::Regularized => "regularized",
+        }
+    }
+}
+
+/// TRT's magic parameter without `--magic`.
+pub const DEFAULT_MAGIC: f64 = 3.0 / 16.0;
+
+/// The operator `--collision` and `--magic` ask for, or why they cannot
+/// be run: a magic parameter that is not positive and finite, or one given
+/// without TRT.
+fn chosen_collision(args: &Args) -> Result<lbm_core::grid::Collision, String> {
+    use lbm_core::grid::Collision;
+    match (args.collision, args.magic) {
+        (CollisionArg::Trt, m) => {
+            let magic = m.unwrap_or(DEFAULT_MAGIC);
+            if !(magic.is_finite() && magic > 0.0) {
+                return Err(format!("--magic = {magic}: the TRT magic parameter must be positive and finite"));
+            }
+            Ok(Collision::Trt { magic })
+        }
+        (c, Some(m)) => Err(format!("--magic = {m}: only with --collision trt, not {}", c.key())),
+        (CollisionArg::Bgk, None) => Ok(Collision::Bgk),
+        (CollisionArg::Regularized, None) => Ok(Collision::Regularized),
+    }
 }
 
 /// `--sphere-inlet`.
@@ -134,7 +187,14 @@ pub fn run(args: Args) -> ExitCode {
     }
     devices.sort();
     devices.dedup();
-    let sphere = SphereVariant { walls: args.walls.walls(), parabolic: args.sphere_inlet == InletArg::Parabolic };
+    let collision = match chosen_collision(&args) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let variant = Variant { walls: args.walls.walls(), parabolic: args.sphere_inlet == InletArg::Parabolic, collision };
     let require_gpu = std::env::var("LBM_REQUIRE_GPU").is_ok_and(|v| v == "1");
     let (gpu, gpu_status) = if !devices.contains(&Device::GpuF32) {
         (None, GpuStatus::Skipped)
@@ -170,7 +230,7 @@ pub fn run(args: Args) -> ExitCode {
     if let Some(g) = &gpu {
         let t = Instant::now();
         for &case in &cases {
-            let mut s = sphere.apply(Setup::new(case, res_of(case)[0], args.quick));
+            let mut s = variant.apply(Setup::new(case, res_of(case)[0], args.quick));
             s.steps = 2;
             for layout in Layout::ALL {
                 if let Err(e) = runner::run(g.clone(), &s, layout) {
@@ -191,7 +251,7 @@ pub fn run(args: Args) -> ExitCode {
             case,
             &res_of(case),
             args.quick,
-            sphere,
+            variant,
             &devices,
             gpu.as_ref(),
             &mut rows,
@@ -215,7 +275,7 @@ pub fn run(args: Args) -> ExitCode {
         warmup_s,
         cpu: cpu_description(),
         load: load_start.zip(load_average()).map(|(a, b)| [a, b]),
-        sphere,
+        variant,
     };
     let t_report = Instant::now();
     let fits = report::fits(&outcome.rows);

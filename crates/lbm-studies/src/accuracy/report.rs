@@ -290,6 +290,19 @@ pub(super) fn sci(v: f64) -> String {
     if v == 0.0 { "0".into() } else { format!("{v:.3e}") }
 }
 
+/// The operator in words, for "All cases are D3Q19 ...": its name and, for
+/// TRT, Lambda and the command-line option that set it.
+fn operator(c: lbm_core::grid::Collision) -> String {
+    match c {
+        lbm_core::grid::Collision::Bgk => "BGK".into(),
+        lbm_core::grid::Collision::Trt { magic } => format!(
+            "TRT (two relaxation times, `--collision trt`; magic parameter Lambda = (tau+ - 1/2)(tau- - 1/2) = \
+             {magic:.6}, held at every tau, so the bounce-back walls' place does not move with the viscosity)"
+        ),
+        lbm_core::grid::Collision::Regularized => "regularised BGK (`--collision regularized`)".into(),
+    }
+}
+
 /// The document.
 pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
     let mut s = String::new();
@@ -328,7 +341,7 @@ pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
     let _ = writeln!(w, "## What runs\n");
     let _ = writeln!(
         w,
-        "All cases are D3Q19 BGK with Guo forcing. Every case runs at several resolutions in each \
+        "All cases are D3Q19 {} with Guo forcing, on every grid. Every case runs at several resolutions in each \
          configuration: a layout\n\n\
          - **uniform coarse**: the coarse grid alone;\n\
          - **uniform fine (n = 2)**: one grid at twice the resolution over the whole domain, with the patch's \
@@ -353,7 +366,8 @@ pub fn markdown(o: &Outcome, fits: &[Fit], draw_s: f64) -> String {
          on a device: CPU f32, CPU f64, GPU f32 (the GPU backend has f32 only). \"Resolution\" is the number of \
          coarse cells across the case's reference length; h is the finest spacing (1/res, 1/(2 res) with a \
          ratio-2 grid, 1/(4 res) with two levels) in reference lengths. The convergence order is the least-squares slope of log(error) on \
-         log(h) over a curve's points; \"last pair\" is the slope between its two finest points.\n"
+         log(h) over a curve's points; \"last pair\" is the slope between its two finest points.\n",
+        operator(o.variant.collision)
     );
     let _ = writeln!(w, "## Convergence orders\n");
     let _ = writeln!(w, "| case | layout | CPU f32 | CPU f64 | GPU f32 |");
@@ -538,12 +552,12 @@ fn case_section(w: &mut String, o: &Outcome, case: Case) {
              coarse steps (W = 4 D), {ratio:.0} times the run; the comparisons are at the same physical time in \
              every run, which the velocity error and C_d against the reference need, and the correlation does \
              not.\n",
-            match o.sphere.walls {
+            match o.variant.walls {
                 lbm_core::geometry::Walls::Staircase => "half-way bounce-back on its voxels (staircase)",
                 lbm_core::geometry::Walls::Interpolated =>
                     "Bouzidi's interpolated bounce-back, each link's wall distance from the exact sphere",
             },
-            if o.sphere.parabolic {
+            if o.variant.parabolic {
                 "the duct's parabolic profile, 16 y z (W - y)(W - z) / W^4 U with y, z from the side walls (zero on \
                  them, U on the axis, 4/9 U on average), which the fluid also starts with; Re and C_d are taken \
                  with the axis speed U (`--sphere-inlet parabolic`)"

@@ -6,6 +6,7 @@
 use std::f64::consts::PI;
 use std::time::{Duration, Instant};
 
+use lbm_core::grid::Collision;
 use lbm_core::prelude::*;
 use lbm_core::refine::{Coupling, InterpMode, PatchSchedule, RefineBackend, Refined, StageTimes};
 
@@ -212,23 +213,25 @@ pub struct Outcome {
     pub cpu: String,
     /// One-minute load average (/proc/loadavg) at the start and at the end of the runs.
     pub load: Option<[f64; 2]>,
-    /// The sphere's wall rule and inflow.
-    pub sphere: SphereVariant,
+    /// The sphere's wall rule and inflow, and every case's operator.
+    pub variant: Variant,
 }
 
-/// What `--walls` and `--sphere-inlet` change in the sphere's set-up.
+/// What `--walls`, `--sphere-inlet` and `--collision` change in the set-ups.
 #[derive(Clone, Copy, Debug)]
-pub struct SphereVariant {
+pub struct Variant {
     /// The sphere's wall rule.
     pub walls: lbm_core::geometry::Walls,
     /// The duct's parabolic inflow instead of a uniform one.
     pub parabolic: bool,
+    /// The collision operator of every case and grid.
+    pub collision: Collision,
 }
 
-impl SphereVariant {
-    /// `s` with this wall rule and inflow.
+impl Variant {
+    /// `s` with this wall rule, inflow and operator.
     pub fn apply(self, s: Setup) -> Setup {
-        let s = s.with_walls(self.walls);
+        let s = s.with_walls(self.walls).with_collision(self.collision);
         if self.parabolic { s.with_parabolic_inlet() } else { s }
     }
 }
@@ -238,7 +241,7 @@ pub(super) fn run_case(
     case: Case,
     res: &[usize],
     quick: bool,
-    sphere: SphereVariant,
+    variant: Variant,
     devices: &[Device],
     gpu: Option<&crate::gpu::Gpu>,
     rows: &mut Vec<Row>,
@@ -271,7 +274,7 @@ pub(super) fn run_case(
         if config.device == Device::GpuF32 && gpu.is_none() {
             continue;
         }
-        let setup = sphere.apply(Setup::new(case, r, quick));
+        let setup = variant.apply(Setup::new(case, r, quick));
         let (cells, updates) = setup.size(config.layout);
         let is_ref = case == Case::Sphere && config == reference && r == top;
         let index = res.iter().position(|&x| x == r).expect("a listed resolution");
