@@ -80,7 +80,9 @@ fn finish_cell(c: u32, kind: u32, p: vec3<u32>, f: ptr<function, array<f32, Q>>)
     for (var q = 0u; q < Q; q++) {
         var o = (*f)[q];
         if (inlet != NONE) {
-            o = feq_shifted(q, rd, uin);
+            // The equilibrium part moved to the inlet velocity, the collided
+            // non-equilibrium part kept (as at the outlet).
+            o = o - feq_shifted(q, rd, u) + feq_shifted(q, rd, uin);
         } else if (outlet != NONE) {
             o = o - feq_shifted(q, rd, u) + feq_shifted(q, params.faces[outlet].rho - 1.0, u);
         }

@@ -88,8 +88,11 @@ pub enum FaceBc {
         /// Wall velocity in lattice units.
         velocity: [f64; 3],
     },
-    /// Velocity inlet: the face's nodes take the equilibrium at the given
-    /// velocity (times the profile at the node) and their own (pulled) density.
+    /// Velocity inlet: after collision the face's nodes have their
+    /// equilibrium part moved to the given velocity (times the profile at
+    /// the node), at their own (pulled) density, and keep their collided
+    /// non-equilibrium part, so their density and velocity are the pulled
+    /// density and the inlet's (docs/numerics.md, "The velocity inlet").
     Inlet {
         /// Inflow velocity in lattice units (the peak, for a parabolic profile).
         velocity: [f64; 3],

@@ -87,7 +87,8 @@ pub struct Link<R> {
 pub enum SpecialOp<R> {
     /// Solid: carries the rest equilibrium, never read by fluid cells.
     Solid,
-    /// Velocity inlet: equilibrium at the pulled density and this velocity.
+    /// Velocity inlet: equilibrium part moved to this velocity (at the
+    /// pulled density), non-equilibrium part kept.
     Inlet([R; 3]),
     /// Fixed-density outlet: equilibrium part reset to this density.
     Pressure(R),

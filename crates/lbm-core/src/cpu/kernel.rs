@@ -111,7 +111,11 @@ pub(super) fn apply_special<L: Lattice, R: Real>(
         let o = unsafe { &mut ctx.out.run_mut(q * ctx.n + cell, 1)[0] };
         *o = match sp.op {
             SpecialOp::Solid => R::zero(),
-            SpecialOp::Inlet(uin) => feq_shifted::<L, R>(q, rho_dev, uin.map(|v| v * ctx.p.inlet)),
+            // The equilibrium part moved to the inlet velocity; the collided
+            // non-equilibrium part kept (docs/numerics.md, "The velocity inlet").
+            SpecialOp::Inlet(uin) => {
+                *o - feq_shifted::<L, R>(q, rho_dev, u) + feq_shifted::<L, R>(q, rho_dev, uin.map(|v| v * ctx.p.inlet))
+            }
             SpecialOp::Pressure(r0) => {
                 *o - feq_shifted::<L, R>(q, rho_dev, u) + feq_shifted::<L, R>(q, r0 - R::one(), u)
             }

@@ -170,9 +170,10 @@ fn face_bc(spec: &GridSpec, c: [usize; 3]) -> impl Iterator<Item = FaceBc> + '_ 
 }
 
 /// What replaces a cell's collided populations: solids carry the rest
-/// state; an inlet cell the equilibrium at its own density and the inlet
-/// velocity; a pressure-outlet cell has its equilibrium part moved to the
-/// outlet density.
+/// state; an inlet cell has its equilibrium part moved to the inlet
+/// velocity (at its own density); a pressure-outlet cell has its
+/// equilibrium part moved to the outlet density. Both keep the collided
+/// non-equilibrium part.
 fn after_collision<L: Lattice>(
     spec: &GridSpec,
     geom: &Geometry,
@@ -196,7 +197,7 @@ fn after_collision<L: Lattice>(
                 _ => None,
             }) {
                 for q in 0..L::Q {
-                    f[q] = feq::<L, f64>(q, rho, uin);
+                    f[q] += feq::<L, f64>(q, rho, uin) - feq::<L, f64>(q, rho, u);
                 }
             }
         }
