@@ -604,3 +604,71 @@ fn the_channel_rings_at_its_quarter_wave_period_and_the_auto_ramp_leaves_it_quie
     assert!((mid / loud / predicted(mid_t) - 1.0).abs() < 0.2, "T = 2 P: {}", mid / loud);
     assert!(quiet < 0.05 * loud, "auto ramp {quiet:e} against {loud:e}");
 }
+
+/// Shape error of each column `x` of a steady 2-D channel (walls on y,
+/// periodic z, one cell thick) fed by the parabolic inlet: the relative L2
+/// distance of `u_x(x, .)` from its least-squares multiple of the parabola
+/// between the half-way walls. Returns the errors by column.
+fn inlet_channel_shape_errors(collision: Collision, tau: f64) -> Vec<f64> {
+    let (nx, h, umax) = (24usize, 16usize, 0.02);
+    let faces = Boundaries::periodic().with(Face::YMin, FaceBc::WALL).with(Face::YMax, FaceBc::WALL);
+    let dims = Dims::new(nx, h, 1);
+    let profile = lbm::core::grid::InletProfile::parabolic(&faces.faces, Face::XMin, dims);
+    let b = faces
+        .with(Face::XMin, FaceBc::Inlet { velocity: [umax, 0.0, 0.0], profile })
+        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 });
+    let spec = GridSpec::new(dims, tau, b).with_collision(collision);
+    let shape: Vec<f64> = (0..h).map(|y| profile.factor([0.0, y as f64, 0.0])).collect();
+    let mut s = sim::<D3Q19, f64>(spec, vec![]);
+    s.set_equilibrium(|c| (1.0, [umax * shape[c[1]], 0.0, 0.0])).unwrap();
+    let mut last = vec![0.0; nx * h];
+    for _ in 0..200 {
+        s.run(200).unwrap();
+        let u = common::component(&s.fields().unwrap(), 0);
+        let change = u.iter().zip(&last).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        last = u;
+        if change < 1e-13 * umax {
+            break;
+        }
+    }
+    (0..nx)
+        .map(|x| {
+            let col: Vec<f64> = (0..h).map(|y| last[y * nx + x]).collect();
+            let a = col.iter().zip(&shape).map(|(u, s)| u * s).sum::<f64>() / shape.iter().map(|s| s * s).sum::<f64>();
+            let fit: Vec<f64> = shape.iter().map(|s| a * s).collect();
+            rel_l2(&col, &fit)
+        })
+        .collect()
+}
+
+/// The velocity inlet keeps its collided non-equilibrium part
+/// (docs/numerics.md, "The velocity inlet"), so a developed profile enters
+/// with at most a small kink: in a steady channel fed by the parabola, the
+/// three columns after the inlet row keep the parabola's shape to 2e-3.
+/// Why 2e-3: the inlet that took the bare equilibrium (before session 18)
+/// set its row's stress to zero and bent the profile there by 3.6e-3 to
+/// 1.9e-2 in these three set-ups (columns 1-3; measured by switching the
+/// rule back), while keeping the non-equilibrium part leaves 4.4e-4 to
+/// 1.3e-3, the residual of the populations that still enter from the
+/// inlet's own row (zero gradient). The bound sits between the two: it
+/// says the stress is carried in, not that the inlet is exact. The middle
+/// column's deviation is printed for scale (TRT at Lambda 3/16: weak
+/// compressibility only, 4e-5; BGK: its walls' tau-dependent place, 1e-3).
+#[test]
+fn a_parabolic_inlet_brings_the_developed_profile_in_without_a_kink() {
+    for (collision, tau) in [(Collision::Trt { magic: 3.0 / 16.0 }, 0.8), (Collision::Bgk, 0.8), (Collision::Bgk, 0.6)]
+    {
+        let e = inlet_channel_shape_errors(collision, tau);
+        let mid = e[e.len() / 2];
+        println!(
+            "{} tau {tau}: profile shape error x = 1, 2, 3: {:.3e} {:.3e} {:.3e}; middle column {mid:.3e}",
+            collision.name(),
+            e[1],
+            e[2],
+            e[3]
+        );
+        for (x, &ex) in e.iter().enumerate().take(4).skip(1) {
+            assert!(ex <= 2e-3, "{} tau {tau}: column {x} shape error {ex:.3e} over 2e-3", collision.name());
+        }
+    }
+}
