@@ -236,6 +236,28 @@ const GHIA_V: [(f64, f64); 17] = [
     (0.0000, 0.00000),
 ];
 
+/// Runs `s` in chunks of `chunk` steps, at most `chunks` of them, until no
+/// node's `u_x` changes by `tol` or more over a chunk; returns the last `u_x`
+/// field.
+fn run_until_steady<L: Lattice>(
+    s: &mut Simulation<CpuBackend<L, f64>>,
+    chunk: u64,
+    chunks: usize,
+    tol: f64,
+) -> Vec<f64> {
+    let mut prev = vec![0.0; s.spec().dims.cells()];
+    for _ in 0..chunks {
+        s.run(chunk).unwrap();
+        let u = common::component(&s.fields().unwrap(), 0);
+        let change = u.iter().zip(&prev).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        prev = u;
+        if change < tol {
+            break;
+        }
+    }
+    prev
+}
+
 #[test]
 fn lid_driven_cavity_re100_matches_ghia() {
     let (n, ulid, re) = (128usize, 0.1, 100.0);
@@ -250,16 +272,7 @@ fn lid_driven_cavity_re100_matches_ghia() {
             .with(Face::YMax, FaceBc::Wall { velocity: [ulid, 0.0, 0.0] }),
     );
     let mut s = sim::<D2Q9, f64>(spec, vec![]);
-    let mut prev = vec![0.0; n * n];
-    for _ in 0..100 {
-        s.run(1000).unwrap();
-        let u = common::component(&s.fields().unwrap(), 0);
-        let change = u.iter().zip(&prev).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        prev = u;
-        if change < 1e-7 * ulid {
-            break;
-        }
-    }
+    run_until_steady(&mut s, 1000, 100, 1e-7 * ulid);
     println!("cavity: tau {tau:.4}, {} steps", s.time());
     let m = s.fields().unwrap();
     let (ux, uy) = (common::component(&m, 0), common::component(&m, 1));
@@ -621,16 +634,7 @@ fn inlet_channel_shape_errors(collision: Collision, tau: f64) -> Vec<f64> {
     let shape: Vec<f64> = (0..h).map(|y| profile.factor([0.0, y as f64, 0.0])).collect();
     let mut s = sim::<D3Q19, f64>(spec, vec![]);
     s.set_equilibrium(|c| (1.0, [umax * shape[c[1]], 0.0, 0.0])).unwrap();
-    let mut last = vec![0.0; nx * h];
-    for _ in 0..200 {
-        s.run(200).unwrap();
-        let u = common::component(&s.fields().unwrap(), 0);
-        let change = u.iter().zip(&last).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        last = u;
-        if change < 1e-13 * umax {
-            break;
-        }
-    }
+    let last = run_until_steady(&mut s, 200, 200, 1e-13 * umax);
     (0..nx)
         .map(|x| {
             let col: Vec<f64> = (0..h).map(|y| last[y * nx + x]).collect();

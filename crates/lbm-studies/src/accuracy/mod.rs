@@ -80,17 +80,6 @@ pub enum CollisionArg {
     Regularized,
 }
 
-impl CollisionArg {
-    /// The value on the command line.
-    fn key(self) -> &'static str {
-        match self {
-            CollisionArg::Bgk => "bgk",
-            CollisionArg::Trt => "trt",
-            CollisionArg::Regularized => "regularized",
-        }
-    }
-}
-
 /// TRT's magic parameter without `--magic`.
 pub const DEFAULT_MAGIC: f64 = 3.0 / 16.0;
 
@@ -107,7 +96,11 @@ fn chosen_collision(args: &Args) -> Result<lbm_core::grid::Collision, String> {
             }
             Ok(Collision::Trt { magic })
         }
-        (c, Some(m)) => Err(format!("--magic = {m}: only with --collision trt, not {}", c.key())),
+        (c, Some(m)) => {
+            // As typed on the command line (clap's name of the value).
+            let name = clap::ValueEnum::to_possible_value(&c).map(|v| v.get_name().to_string()).unwrap_or_default();
+            Err(format!("--magic = {m}: only with --collision trt, not {name}"))
+        }
         (CollisionArg::Bgk, None) => Ok(Collision::Bgk),
         (CollisionArg::Regularized, None) => Ok(Collision::Regularized),
     }

@@ -293,13 +293,14 @@ pub(super) fn sci(v: f64) -> String {
 /// The operator in words, for "All cases are D3Q19 ...": its name and, for
 /// TRT, Lambda and the command-line option that set it.
 fn operator(c: lbm_core::grid::Collision) -> String {
+    let name = c.name();
     match c {
-        lbm_core::grid::Collision::Bgk => "BGK".into(),
+        lbm_core::grid::Collision::Bgk => name.into(),
         lbm_core::grid::Collision::Trt { magic } => format!(
-            "TRT (two relaxation times, `--collision trt`; magic parameter Lambda = (tau+ - 1/2)(tau- - 1/2) = \
+            "{name} (two relaxation times, `--collision trt`; magic parameter Lambda = (tau+ - 1/2)(tau- - 1/2) = \
              {magic:.6}, held at every tau, so the bounce-back walls' place does not move with the viscosity)"
         ),
-        lbm_core::grid::Collision::Regularized => "regularised BGK (`--collision regularized`)".into(),
+        lbm_core::grid::Collision::Regularized => format!("{name} (`--collision regularized`)"),
     }
 }
 
