@@ -244,7 +244,7 @@ impl ScalarGrid {
         let mut ix = [[0usize; 4]; 3];
         for a in 0..3 {
             for k in 0..4 {
-                ix[a][k] = if n[a] == 1 { 0 } else { self.index(a, f[a] as i64 - 1 + k as i64) };
+                ix[a][k] = if n[a] == 1 { 0 } else { self.index(a, node_i64(f[a]) - 1 + k as i64) };
             }
         }
         let mut v = [[[0f32; 4]; 4]; 4];
@@ -285,8 +285,8 @@ impl ScalarGrid {
             let base = self.dims.idx(f[0] as usize, f[1] as usize, f[2] as usize);
             std::array::from_fn(|k| base + (k & 1) + ((k >> 1) & 1) * sy + ((k >> 2) & 1) * sz)
         } else {
-            let i0: [usize; 3] = std::array::from_fn(|a| self.index(a, f[a] as i64));
-            let i1: [usize; 3] = std::array::from_fn(|a| self.index(a, f[a] as i64 + 1));
+            let i0: [usize; 3] = std::array::from_fn(|a| self.index(a, node_i64(f[a])));
+            let i1: [usize; 3] = std::array::from_fn(|a| self.index(a, node_i64(f[a]) + 1));
             std::array::from_fn(|k| {
                 let c: [usize; 3] = std::array::from_fn(|a| if (k >> a) & 1 == 1 { i1[a] } else { i0[a] });
                 self.dims.idx(c[0], c[1], c[2])
@@ -402,12 +402,17 @@ impl Occupancy {
                 runs[a][0] = (0, 0);
                 continue;
             }
-            if !(l.is_finite() && h.is_finite()) {
+            let len = n[a] as i64;
+            // A blown-up velocity back-traces points ~1e30 nodes away, whose
+            // saturated `as i64` would wrap on the `+ 2` below (and so give a
+            // run that ends before it starts): anything beyond a period of
+            // the grid checks every brick, as a non-finite point does.
+            let far = 2.0 * len as f64;
+            if !(l.is_finite() && h.is_finite()) || l < -far || h > far {
                 runs[a][0] = (0, nb - 1);
                 continue;
             }
             let (i0, i1) = ((l - 1e-6).floor() as i64 - 1, (h + 1e-6).floor() as i64 + 2);
-            let len = n[a] as i64;
             if !g.periodic[a] {
                 let c = |i: i64| i.clamp(0, len - 1) as usize / BRICK;
                 runs[a][0] = (c(i0), c(i1));
@@ -439,6 +444,16 @@ impl Occupancy {
         }
         true
     }
+}
+
+/// A node coordinate as an integer that a stencil may add a few to: `as
+/// i64` saturates (a blown-up velocity back-traces points ~1e30 nodes
+/// away), and the `+ 2` of a stencil on a saturated value would wrap; past
+/// 2^50 nodes the index means nothing anyway (NaN gives 0).
+#[inline(always)]
+fn node_i64(v: f64) -> i64 {
+    const FAR: f64 = (1u64 << 50) as f64;
+    v.clamp(-FAR, FAR) as i64
 }
 
 /// Nodes per axis of a density `s` times finer than a lattice grid of
@@ -748,7 +763,10 @@ impl Smoke {
                 let range: [(i64, i64); 3] = std::array::from_fn(|a| {
                     let (l, u) = ((lo[a] - o[a]) / h, (hi[a] - o[a]) / h);
                     if l.is_finite() && u.is_finite() {
-                        ((l.floor() as i64 - 1).max(0), (u.ceil() as i64 + 1).min(n[a] as i64 - 1))
+                        // Clamped in f64 first: `as i64` saturates, and the
+                        // `+ 1` on a saturated bound would wrap.
+                        let top = n[a] as f64 - 1.0;
+                        ((l.floor() - 1.0).clamp(0.0, top + 1.0) as i64, (u.ceil() + 1.0).clamp(-1.0, top) as i64)
                     } else {
                         (0, n[a] as i64 - 1)
                     }
@@ -1104,6 +1122,11 @@ mod nan_tests {
         }
         // An unbounded box sees everything; a field of +0.0 (but -0.0 counts).
         assert!(!o.empty(&g, [f64::NEG_INFINITY; 3], [f64::INFINITY; 3]));
+        // So does a huge finite one (what a blown-up velocity back-traces):
+        // `1e30 as i64` saturates, and the stencil's `+ 2` used to wrap it
+        // into a run that ended before it began (a slice-index panic).
+        assert!(!o.empty(&g, [-1e30; 3], [1e30; 3]));
+        assert!(!o.empty(&g, [0.0; 3], [1e30; 3]));
         let mut zero = ScalarGrid::new(Dims::new(8, 8, 8), [0.0; 3], 1.0, [false; 3]);
         assert!(Occupancy::of(&zero).empty(&zero, [f64::NEG_INFINITY; 3], [f64::INFINITY; 3]));
         zero.data[100] = -0.0;
