@@ -38,7 +38,7 @@ const EPS: f64 = 0.005;
 
 fn advance(sim: &mut Refined<CpuBackend<D3Q19, f32>>, steps: usize) {
     for _ in 0..steps {
-        sim.for_each_grid_mut(|b, _, spec, g| b.vorticity_confinement(g, EPS, spec.spacing)).unwrap();
+        sim.for_each_grid_mut(|b, _, spec, g| b.vorticity_confinement(g, EPS, spec.spacing, 0)).unwrap();
         sim.step().unwrap();
     }
 }
@@ -53,7 +53,7 @@ fn bench(c: &mut Criterion) {
     g.sample_size(20).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(4));
     g.throughput(Throughput::Elements(cells));
     g.bench_function("vorticity_confinement", |b| {
-        b.iter(|| sim.for_each_grid_mut(|b, _, spec, g| b.vorticity_confinement(g, EPS, spec.spacing)).unwrap())
+        b.iter(|| sim.for_each_grid_mut(|b, _, spec, g| b.vorticity_confinement(g, EPS, spec.spacing, 0)).unwrap())
     });
 
     let spec = sim.coarse().spec().clone();

@@ -61,7 +61,7 @@ fn run(cutoff: f64) {
     backend.smoke_apply_sources(&mut smoke).unwrap();
     let id = PatchId(0);
     for step in 1..=600 {
-        sim.for_each_grid_mut(|b, _, s, g| b.vorticity_confinement(g, 0.005, s.spacing)).unwrap();
+        sim.for_each_grid_mut(|b, _, s, g| b.vorticity_confinement(g, 0.005, s.spacing, 0)).unwrap();
         sim.step().unwrap();
         let fine = sim.patch_spec(id).cloned();
         backend.smoke_sync_patches(&mut smoke, &[fine]).unwrap();

@@ -17,7 +17,8 @@ const WG_VORT: u32 = 64u;
 struct VortParams {
     // eps h of the grid.
     eps_h: f32,
-    pad0: u32,
+    // Cells around a solid (per axis, a box) that get no force; 0: solids only.
+    wall_gap: u32,
     pad1: u32,
     pad2: u32,
 }
@@ -52,6 +53,50 @@ fn axis_neighbours(p: vec3<u32>, c: u32, a: u32) -> vec2<u32> {
         hi = NONE;
     }
     return vec2<u32>(lo, hi);
+}
+
+// Whether a solid lies in the box |d| <= vort.wall_gap around cell p on
+// every axis (vorticity.rs `wall_layer`): periodic axes wrap, past a closed
+// edge there is none. A gap wider than a periodic axis sees all of it.
+fn near_wall(p: vec3<u32>) -> bool {
+    let k = i32(vort.wall_gap);
+    if (k == 0) {
+        return false;
+    }
+    let n = vec3<i32>(i32(params.nx), i32(params.ny), i32(params.nz));
+    let lo = vec3<i32>(p) - vec3<i32>(k);
+    let hi = vec3<i32>(p) + vec3<i32>(k);
+    for (var z = lo.z; z <= hi.z; z++) {
+        var zz = z;
+        if (zz < 0 || zz >= n.z) {
+            if (!axis_periodic(2u)) {
+                continue;
+            }
+            zz = ((zz % n.z) + n.z) % n.z;
+        }
+        for (var y = lo.y; y <= hi.y; y++) {
+            var yy = y;
+            if (yy < 0 || yy >= n.y) {
+                if (!axis_periodic(1u)) {
+                    continue;
+                }
+                yy = ((yy % n.y) + n.y) % n.y;
+            }
+            for (var x = lo.x; x <= hi.x; x++) {
+                var xx = x;
+                if (xx < 0 || xx >= n.x) {
+                    if (!axis_periodic(0u)) {
+                        continue;
+                    }
+                    xx = ((xx % n.x) + n.x) % n.x;
+                }
+                if (is_solid(cell_kind(u32(xx) + u32(n.x) * (u32(yy) + u32(n.y) * u32(zz))))) {
+                    return true;
+                }
+            }
+        }
+    }
+    return false;
 }
 
 // The difference rule of vorticity.rs on values (here, lo, hi).
@@ -131,7 +176,7 @@ fn vorticity_force(
         return;
     }
     var f = vec3<f32>(0.0);
-    if (!is_solid(cell_kind(c))) {
+    if (!is_solid(cell_kind(c)) && !near_wall(cell_coords(c))) {
         let p = cell_coords(c);
         let g = vec3<f32>(
             dmag(axis_neighbours(p, c, 0u), c),

@@ -85,6 +85,10 @@ struct Measured {
     tight: usize,
     /// Cells with a non-zero CPU force.
     forced: usize,
+    /// Fluid cells inside the wall gap.
+    near: usize,
+    /// The CPU's force (structure of arrays).
+    force: Vec<f32>,
 }
 
 /// Compares the confinement force of grid `gg` (on `gpu`) with that of
@@ -98,6 +102,7 @@ fn compare_confinement(
     cg: &mut <Cpu as Backend>::Grid,
     eps: f64,
     h: f64,
+    gap: usize,
 ) -> Measured {
     let spec = cg.spec().clone();
     let dims = spec.dims;
@@ -113,8 +118,9 @@ fn compare_confinement(
     let grad = magnitude_gradient(dims, &mag, &solid, periodic);
     let w_max = mag.iter().copied().fold(0.0, f64::max);
 
-    cpu.vorticity_confinement(cg, eps, h).unwrap();
-    gpu.vorticity_confinement(gg, eps, h).unwrap();
+    cpu.vorticity_confinement(cg, eps, h, gap).unwrap();
+    gpu.vorticity_confinement(gg, eps, h, gap).unwrap();
+    let near = lbm::core::vorticity::wall_layer(dims, &solid, periodic, gap);
     let fc = cpu.download_force_field(cg).unwrap().expect("the CPU grid has a field now");
     let fg = gpu.download_force_field(gg).unwrap().expect("the GPU grid has a field now");
     assert_eq!(fc.len(), 3 * n);
@@ -152,6 +158,10 @@ fn compare_confinement(
         if solid[c] {
             assert!((0..3).all(|a| fg[a * n + c] == 0.0), "{what}: a solid cell got a force");
         }
+        if near[c] {
+            let none = (0..3).all(|a| fg[a * n + c] == 0.0 && fc[a * n + c] == 0.0);
+            assert!(none, "{what}: cell {:?} lies within {gap} cells of a solid but got a force", dims.coords(c));
+        }
     }
     println!(
         "{what}: {dims:?}, eps h = {:.3e}: max |F| {f_max:.3e}, max |dF| {worst_diff:.3e}, largest diff / bound \
@@ -159,7 +169,7 @@ fn compare_confinement(
         eps * h
     );
     assert!(f_max > 1e-6, "{what}: the force must not vanish for the comparison to mean anything");
-    Measured { tight, forced }
+    Measured { tight, forced, near: near.iter().zip(&solid).filter(|(w, s)| **w && !**s).count(), force: fc }
 }
 
 /// Plain grids: periodic in x, walls in y, an inlet/outlet pair in z; a
@@ -186,12 +196,45 @@ fn plain_case(what: &str, gpu: &lbm::gpu::GpuBackend) {
     gpu.upload_populations(&mut gg, &f0).unwrap();
     // First without a field (the GPU allocates one of zeros), then again
     // with the field the first call left, then with a field set from the host.
-    let m = compare_confinement(&format!("{what}, no field before"), gpu, &mut gg, &cpu, &mut cg, 0.02, 1.0);
+    let m = compare_confinement(&format!("{what}, no field before"), gpu, &mut gg, &cpu, &mut cg, 0.02, 1.0, 0);
     assert!(m.tight * 2 > m.forced, "{what}: the bound is loose on most cells ({} of {})", m.tight, m.forced);
-    compare_confinement(&format!("{what}, its own field before"), gpu, &mut gg, &cpu, &mut cg, 0.02, 1.0);
+    compare_confinement(&format!("{what}, its own field before"), gpu, &mut gg, &cpu, &mut cg, 0.02, 1.0, 0);
     cpu.set_force_field(&mut cg, Some(&field)).unwrap();
     gpu.set_force_field(&mut gg, Some(&field)).unwrap();
-    compare_confinement(&format!("{what}, a host field before"), gpu, &mut gg, &cpu, &mut cg, 0.05, 0.5);
+    compare_confinement(&format!("{what}, a host field before"), gpu, &mut gg, &cpu, &mut cg, 0.05, 0.5, 0);
+    // A wall gap of 2 cells: the same state as the first call with no gap,
+    // so the gap's cells are known to have had a force. A block by the
+    // periodic x_min edge and the closed y_min wall joins the sphere: the
+    // gap wraps to x = 18, 19 and must not wrap to y = 12, 13.
+    let block = Obstacle::fixed(Shape::Cuboid { min: [0.0, 0.0, 4.0], max: [1.0, 1.0, 7.0] });
+    let geom = Geometry::voxelise(&spec, &[obstacles[0].clone(), block], 0.0);
+    cpu.set_geometry(&mut cg, &geom).unwrap();
+    gpu.set_geometry(&mut gg, &geom).unwrap();
+    cpu.upload_populations(&mut cg, &f0).unwrap();
+    gpu.upload_populations(&mut gg, &f0).unwrap();
+    cpu.set_force_field(&mut cg, None).unwrap();
+    gpu.set_force_field(&mut gg, None).unwrap();
+    let open = compare_confinement(&format!("{what}, no gap"), gpu, &mut gg, &cpu, &mut cg, 0.02, 1.0, 0);
+    cpu.upload_populations(&mut cg, &f0).unwrap();
+    gpu.upload_populations(&mut gg, &f0).unwrap();
+    cpu.set_force_field(&mut cg, None).unwrap();
+    gpu.set_force_field(&mut gg, None).unwrap();
+    let gapped = compare_confinement(&format!("{what}, wall gap 2"), gpu, &mut gg, &cpu, &mut cg, 0.02, 1.0, 2);
+    let n = dims.cells();
+    let forced = |f: &[f32], c: usize| (0..3).any(|a| f[a * n + c] != 0.0);
+    let lost = (0..n).filter(|&c| forced(&open.force, c) && !forced(&gapped.force, c)).count();
+    println!("{what}: {} fluid cells within the gap, {lost} of them forced without it", gapped.near);
+    assert!(gapped.near > 50 && lost > gapped.near / 2, "{what}: the gap's cells had no force to take away");
+    // Outside the gap the force is the one without it, bit for bit (CPU).
+    let solid: Vec<bool> = cg.geometry().kind.iter().map(|&k| CellKind::from_u8(k).is_solid()).collect();
+    let periodic = std::array::from_fn(|a| spec.boundaries.periodic_axis(a));
+    let near = lbm::core::vorticity::wall_layer(dims, &solid, periodic, 2);
+    let same = (0..3 * n).filter(|&i| !near[i % n]).all(|i| open.force[i].to_bits() == gapped.force[i].to_bits());
+    assert!(same, "{what}: the gap changed the force outside it");
+    let wrapped = (0..n).filter(|&c| near[c] && dims.coords(c)[0] >= 18).count();
+    let far_side = (0..n).filter(|&c| near[c] && dims.coords(c)[1] >= 12).count();
+    println!("{what}: {wrapped} gap cells across the periodic x edge, {far_side} across the closed y edge");
+    assert!(wrapped > 0 && far_side == 0, "{what}: the gap must wrap on x and not on y");
 }
 
 #[test]
@@ -257,7 +300,7 @@ fn vorticity_confinement_matches_the_cpu_on_patches() {
         assert_eq!(*cid, id);
         assert_eq!(*h, s.spacing);
         b.upload_populations(g, &vortex_state(s.dims, 21 + k as u64))?;
-        let m = compare_confinement(&format!("{id} (h = {h})"), b, g, &cpu, cg, 0.03, *h);
+        let m = compare_confinement(&format!("{id} (h = {h})"), b, g, &cpu, cg, 0.03, *h, 0);
         assert!(m.tight * 2 > m.forced, "{id}: the bound is loose on most cells ({} of {})", m.tight, m.forced);
         k += 1;
         Ok(())

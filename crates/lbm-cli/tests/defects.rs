@@ -96,6 +96,15 @@ fn vorticity_strength_100_is_refused_naming_the_key() {
     refused("vort100", &scene(&[("strength = 0.01", "strength = 100")]), &["vorticity.strength = 100", "above 0.5"]);
 }
 
+#[test]
+fn a_negative_or_wide_wall_gap_is_refused_naming_the_key() {
+    let gap = |v: &str| scene(&[("strength = 0.01", &format!("strength = 0.01\nwall_gap = {v}"))]);
+    refused("gapneg", &gap("-1.0"), &["vorticity.wall_gap = -1", "zero or positive"]);
+    refused("gapinf", &gap("inf"), &["vorticity.wall_gap = inf", "must be finite"]);
+    // 2.5 coarse cells fit the coarse grid but are 5 of the ratio-2 patch.
+    refused("gapwide", &gap("2.5"), &["vorticity.wall_gap = 2.5", "5 cells of the finest grid", "at most 4"]);
+}
+
 /// Strength 0.45 is allowed but blows this scene up; with checks every
 /// 1000 steps none falls in the run. Before: a panic in the smoke stage
 /// (exit 101) or, with no smoke, exit 0 with a NaN state. Now the NaN

@@ -23,7 +23,8 @@ use crate::lattice::D3Q19;
 use crate::refine::{FieldSampler, RefineBackend};
 use crate::render::{Camera, Image, Light, RenderParams, render};
 use crate::smoke::{ScalarGrid, Smoke, SmokeParams, SmokeSource};
-use crate::vorticity::confinement_force;
+use crate::vorticity::{confinement_force, wall_layer};
+use rayon::prelude::*;
 
 /// Vorticity confinement, smoke and rendering where the backend's grids live.
 pub trait FieldBackend: RefineBackend {
@@ -39,8 +40,12 @@ pub trait FieldBackend: RefineBackend {
     /// of its current velocity (the velocity with the field it holds now),
     /// in the grid's lattice units, as [`crate::vorticity::confinement_force`]:
     /// `h` is the grid's spacing in coarse units, solid cells and cells where
-    /// `|grad|omega||` vanishes get none.
-    fn vorticity_confinement(&self, grid: &mut Self::Grid, eps: f64, h: f64) -> Result<()>;
+    /// `|grad|omega||` vanishes get none. Nor do the cells within
+    /// `wall_gap` cells of this grid of a solid ([`crate::vorticity::wall_layer`];
+    /// 0: only the solids themselves): the vorticity there is the walls'
+    /// shear layer, not a vortex that the grid lets decay, and pushing it
+    /// drives the near-wall cells unstable at low `tau` (docs/scenes.md).
+    fn vorticity_confinement(&self, grid: &mut Self::Grid, eps: f64, h: f64, wall_gap: usize) -> Result<()>;
 
     /// Zero density on the coarse grid `coarse` with its sources (not yet applied).
     fn create_smoke(&self, coarse: &GridSpec, sources: Vec<SmokeSource>, params: SmokeParams) -> Result<Self::Smoke>;
@@ -110,13 +115,23 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
     type Volume = ScalarGrid;
     type Renderer = ();
 
-    fn vorticity_confinement(&self, grid: &mut CpuGrid<f32>, eps: f64, h: f64) -> Result<()> {
+    fn vorticity_confinement(&self, grid: &mut CpuGrid<f32>, eps: f64, h: f64, wall_gap: usize) -> Result<()> {
         let m = self.macroscopic(grid)?;
         let spec = grid.spec();
         let solid: Vec<bool> =
             grid.geometry().kind.iter().map(|&k| crate::grid::CellKind::from_u8(k).is_solid()).collect();
         let periodic = std::array::from_fn(|a| spec.boundaries.periodic_axis(a));
-        let f = self.run(|| confinement_force(spec.dims, &m.u, &solid, periodic, eps, h));
+        let f = self.run(|| {
+            let mut f = confinement_force(spec.dims, &m.u, &solid, periodic, eps, h);
+            if wall_gap > 0 {
+                let n = spec.dims.cells();
+                let near = wall_layer(spec.dims, &solid, periodic, wall_gap);
+                f.par_chunks_mut(n).for_each(|plane| {
+                    plane.iter_mut().zip(&near).filter(|(_, w)| **w).for_each(|(v, _)| *v = 0.0);
+                });
+            }
+            f
+        });
         self.set_force_field(grid, Some(&f))
     }
 

@@ -186,6 +186,42 @@ pub fn confinement_force(
     out
 }
 
+/// The cells within `k` cells of a solid cell along every axis at once (the
+/// box `|dx|, |dy|, |dz| <= k` around the cell holds a solid; solids
+/// themselves included): where [`FieldBackend::vorticity_confinement`]
+/// with a wall gap puts no force. Periodic axes wrap; past a closed edge
+/// there is no solid. Three separable passes, one per axis (a box is the
+/// product of its three intervals), so the cost does not grow as `k^3`.
+///
+/// [`FieldBackend::vorticity_confinement`]: crate::fields::FieldBackend::vorticity_confinement
+pub fn wall_layer(dims: Dims, solid: &[bool], periodic: [bool; 3], k: usize) -> Vec<bool> {
+    let mut cur = solid.to_vec();
+    if k == 0 {
+        return cur;
+    }
+    let n = dims.arr();
+    let stride = [1, n[0], n[0] * n[1]];
+    for a in 0..3 {
+        let (len, st) = (n[a], stride[a]);
+        // Fewer than 2k + 1 cells on a periodic axis: the box wraps onto itself.
+        let reach = k.min(len);
+        let prev = cur.clone();
+        cur.par_iter_mut().enumerate().for_each(|(i, out)| {
+            if *out {
+                return;
+            }
+            let c = (i / st) % len;
+            let line = i - c * st;
+            *out = (1..=reach).any(|d| {
+                let lo = if c >= d { Some(c - d) } else { periodic[a].then(|| c + len - d) };
+                let hi = if c + d < len { Some(c + d) } else { periodic[a].then(|| c + d - len) };
+                lo.is_some_and(|j| prev[line + j * st]) || hi.is_some_and(|j| prev[line + j * st])
+            });
+        });
+    }
+    cur
+}
+
 /// Whether row `(y, z)` lies off the `y` and `z` edges (so its cells'
 /// neighbours along those axes are the cells one stride away, periodic or
 /// not) and neither it nor the rows `y +- 1`, `z +- 1` hold a solid cell:
@@ -230,6 +266,43 @@ mod tests {
             }
         }
         out
+    }
+
+    /// The separable wall layer is the box search it stands for: every cell
+    /// within `k` cells of a solid on every axis at once, wrapping on
+    /// periodic axes (also where `2k + 1` exceeds the axis), none past a
+    /// closed edge.
+    #[test]
+    fn the_wall_layer_is_the_box_around_each_solid() {
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        for (dims, periodic, k) in [
+            (Dims::new(13, 9, 7), [true, false, true], 1),
+            (Dims::new(13, 9, 7), [true, false, true], 2),
+            (Dims::new(8, 11, 1), [false, true, false], 3),
+            (Dims::new(5, 4, 6), [true, true, false], 3),
+        ] {
+            let n = dims.cells();
+            let solid: Vec<bool> = (0..n).map(|_| rng.unit() < 0.02).collect();
+            let got = wall_layer(dims, &solid, periodic, k);
+            let size = dims.arr();
+            let k = k as i64;
+            let mut layer = 0;
+            for i in 0..n {
+                let c = dims.coords(i);
+                let mut want = false;
+                for j in (0..n).filter(|&j| solid[j]) {
+                    let s = dims.coords(j);
+                    want |= (0..3).all(|a| {
+                        let (len, d) = (size[a] as i64, s[a] as i64 - c[a] as i64);
+                        if periodic[a] { (-k..=k).any(|o| (o - d).rem_euclid(len) == 0) } else { d.abs() <= k }
+                    });
+                }
+                assert_eq!(got[i], want, "{dims:?} {periodic:?} k {k}: cell {c:?}");
+                layer += usize::from(want && !solid[i]);
+            }
+            println!("{dims:?} {periodic:?} k {k}: {layer} fluid cells in the layer");
+            assert!(layer > 0, "no fluid cell in the layer: nothing tested");
+        }
     }
 
     /// Bit for bit the composition, on a random field with solids, across

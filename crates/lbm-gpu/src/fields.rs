@@ -51,7 +51,7 @@ impl FieldBackend for GpuBackend {
     type Volume = GpuVolume;
     type Renderer = GpuRenderer;
 
-    fn vorticity_confinement(&self, grid: &mut GpuGrid, eps: f64, h: f64) -> Result<()> {
+    fn vorticity_confinement(&self, grid: &mut GpuGrid, eps: f64, h: f64, wall_gap: usize) -> Result<()> {
         let curl = grid.kernels.get(&self.ctx, Kernel::VorticityCurl)?;
         let force = grid.kernels.get(&self.ctx, Kernel::VorticityForce)?;
         let launch = self.cell_launch(grid.cells())?;
@@ -63,7 +63,11 @@ impl FieldBackend for GpuBackend {
         let (macro_out, _) = s.macro_out.as_ref().expect("allocated by macroscopic_on_device");
         self.vort_scratch(grid, &mut s.vort, macro_out);
         let v = s.vort.as_ref().expect("allocated above");
-        let p = VortParams { eps_h: (eps * h) as f32, pad: [0; 3] };
+        // The shader takes it as an i32.
+        let wall_gap = i32::try_from(wall_gap)
+            .map_err(|_| lbm_core::error::invalid("vorticity wall gap (cells)", wall_gap, "must fit in 31 bits"))?
+            as u32;
+        let p = VortParams { eps_h: (eps * h) as f32, wall_gap, pad: [0; 2] };
         self.ctx.write(kind::PARAMS, &v.uniform, 0, bytemuck::bytes_of(&p));
         self.ctx.dispatch("vorticity_curl", &curl, &[Some(&grid.grid_bg), Some(&v.vel_bg), Some(&v.omega_bg)], launch);
         self.ctx.dispatch(

@@ -49,7 +49,7 @@ pub(crate) struct VortScratch {
     pub omega: Vec<wgpu::Buffer>,
     /// The force before the copy, split as the force field.
     pub fout: Vec<wgpu::Buffer>,
-    /// `VortParams` (eps h).
+    /// `VortParams` (eps h, the wall gap).
     pub uniform: wgpu::Buffer,
     /// The macroscopic output as group 1 (`vel`).
     pub vel_bg: wgpu::BindGroup,

@@ -256,6 +256,8 @@ pub struct ShiftParams {
 pub struct VortParams {
     /// `eps h` of the grid.
     pub eps_h: f32,
+    /// Cells of this grid around a solid that get no force (0: solids only).
+    pub wall_gap: u32,
     /// Padding to 16 bytes.
-    pub pad: [u32; 3],
+    pub pad: [u32; 2],
 }

@@ -683,6 +683,10 @@ fn one() -> f64 {
 pub struct VorticityDef {
     /// Confinement strength `eps` (0 disables the stage).
     pub strength: f64,
+    /// Distance from the obstacles, in coarse cells, inside which no cell
+    /// gets the force (default 0: every fluid cell does). Per axis, a box;
+    /// each grid rounds it up to whole cells of its own.
+    pub wall_gap: Option<f64>,
 }
 
 /// `[output]`.

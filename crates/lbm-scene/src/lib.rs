@@ -87,6 +87,17 @@ pub const MAX_RATIO: usize = 64;
 
 /// Largest `vorticity.strength` a scene may ask for (see the check's reason).
 pub const MAX_VORTICITY: f64 = 0.5;
+/// Largest `vorticity.wall_gap` a scene may ask for, in cells of its finest
+/// grid (see the check's reason).
+pub const MAX_WALL_GAP_CELLS: usize = 4;
+
+/// `vorticity.wall_gap` (coarse cells) in whole cells of a grid of spacing
+/// `h` (coarse units), rounded up: a gap of one coarse cell is one cell of
+/// the coarse grid and two of a ratio-2 patch. The `1e-9` keeps a gap that
+/// is a whole number of cells from rounding up past itself.
+pub fn wall_gap_cells(gap: f64, h: f64) -> usize {
+    if gap <= 0.0 { 0 } else { (gap / h - 1e-9).ceil().max(0.0) as usize }
+}
 
 /// `[x, y, z]` as the user writes it.
 fn format_vec(v: [f64; 3]) -> String {
@@ -184,6 +195,8 @@ pub struct Scene {
     pub smoke_cutoff: f64,
     /// Vorticity confinement strength `eps` (0: no stage).
     pub vorticity: f64,
+    /// `vorticity.wall_gap`: coarse cells around the obstacles without the force.
+    pub vorticity_wall_gap: f64,
     /// Instability check interval.
     pub check_every: u64,
     /// Coarse steps of the inlet ramp (0: none).
@@ -311,4 +324,27 @@ impl Scene {
 fn toml_problem(e: &toml::de::Error) -> Problem {
     let key = e.span().map_or_else(|| "scene".to_string(), |s| format!("scene bytes {}..{}", s.start, s.end));
     problem(key, "(see the marked line)", e.to_string().trim_end().to_string())
+}
+
+#[cfg(test)]
+mod wall_gap_tests {
+    use super::wall_gap_cells;
+
+    /// Whole coarse cells stay whole on every grid (no round-up past them
+    /// from `gap / h` landing an ulp high), fractions round up, none is none.
+    #[test]
+    fn the_wall_gap_is_whole_cells_of_each_grid() {
+        for (gap, h, want) in [
+            (0.0, 1.0, 0),
+            (1.0, 1.0, 1),
+            (1.0, 0.5, 2),
+            (2.0, 0.25, 8),
+            (0.3, 1.0, 1),
+            (0.3, 0.1, 3),
+            (0.5, 1.0 / 3.0, 2),
+            (1.5, 0.5, 3),
+        ] {
+            assert_eq!(wall_gap_cells(gap, h), want, "gap {gap} coarse cells on spacing {h}");
+        }
+    }
 }

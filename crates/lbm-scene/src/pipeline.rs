@@ -263,8 +263,10 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
     /// Each grid's confinement force from its current velocity, computed
     /// where the grid lives (`h`: the grid's spacing in coarse units).
     fn apply_vorticity(&mut self) -> Result<()> {
-        let eps = self.scene.vorticity;
-        self.sim.for_each_grid_mut(|b, _id, spec: &GridSpec, grid| b.vorticity_confinement(grid, eps, spec.spacing))
+        let (eps, gap) = (self.scene.vorticity, self.scene.vorticity_wall_gap);
+        self.sim.for_each_grid_mut(|b, _id, spec: &GridSpec, grid| {
+            b.vorticity_confinement(grid, eps, spec.spacing, crate::wall_gap_cells(gap, spec.spacing))
+        })
     }
 
     /// One coarse step through every active stage, then the outputs due.
