@@ -55,6 +55,18 @@ fn axis_neighbours(p: vec3<u32>, c: u32, a: u32) -> vec2<u32> {
     return vec2<u32>(lo, hi);
 }
 
+// Coordinate v along axis a inside the grid: itself, wrapped on a periodic
+// axis, or -1 past a closed edge (there is no cell there).
+fn box_coord(v: i32, n: i32, a: u32) -> i32 {
+    if (v >= 0 && v < n) {
+        return v;
+    }
+    if (!axis_periodic(a)) {
+        return -1;
+    }
+    return ((v % n) + n) % n;
+}
+
 // Whether a solid lies in the box |d| <= vort.wall_gap around cell p on
 // every axis (vorticity.rs `wall_layer`): periodic axes wrap, past a closed
 // edge there is none. A gap wider than a periodic axis sees all of it.
@@ -64,33 +76,21 @@ fn near_wall(p: vec3<u32>) -> bool {
         return false;
     }
     let n = vec3<i32>(i32(params.nx), i32(params.ny), i32(params.nz));
-    let lo = vec3<i32>(p) - vec3<i32>(k);
-    let hi = vec3<i32>(p) + vec3<i32>(k);
-    for (var z = lo.z; z <= hi.z; z++) {
-        var zz = z;
-        if (zz < 0 || zz >= n.z) {
-            if (!axis_periodic(2u)) {
+    let q = vec3<i32>(p);
+    for (var dz = -k; dz <= k; dz++) {
+        let z = box_coord(q.z + dz, n.z, 2u);
+        if (z < 0) {
+            continue;
+        }
+        for (var dy = -k; dy <= k; dy++) {
+            let y = box_coord(q.y + dy, n.y, 1u);
+            if (y < 0) {
                 continue;
             }
-            zz = ((zz % n.z) + n.z) % n.z;
-        }
-        for (var y = lo.y; y <= hi.y; y++) {
-            var yy = y;
-            if (yy < 0 || yy >= n.y) {
-                if (!axis_periodic(1u)) {
-                    continue;
-                }
-                yy = ((yy % n.y) + n.y) % n.y;
-            }
-            for (var x = lo.x; x <= hi.x; x++) {
-                var xx = x;
-                if (xx < 0 || xx >= n.x) {
-                    if (!axis_periodic(0u)) {
-                        continue;
-                    }
-                    xx = ((xx % n.x) + n.x) % n.x;
-                }
-                if (is_solid(cell_kind(u32(xx) + u32(n.x) * (u32(yy) + u32(n.y) * u32(zz))))) {
+            let row = u32(n.x) * (u32(y) + u32(n.y) * u32(z));
+            for (var dx = -k; dx <= k; dx++) {
+                let x = box_coord(q.x + dx, n.x, 0u);
+                if (x >= 0 && is_solid(cell_kind(u32(x) + row))) {
                     return true;
                 }
             }
@@ -176,8 +176,8 @@ fn vorticity_force(
         return;
     }
     var f = vec3<f32>(0.0);
-    if (!is_solid(cell_kind(c)) && !near_wall(cell_coords(c))) {
-        let p = cell_coords(c);
+    let p = cell_coords(c);
+    if (!is_solid(cell_kind(c)) && !near_wall(p)) {
         let g = vec3<f32>(
             dmag(axis_neighbours(p, c, 0u), c),
             dmag(axis_neighbours(p, c, 1u), c),

@@ -85,8 +85,10 @@ struct Measured {
     tight: usize,
     /// Cells with a non-zero CPU force.
     forced: usize,
-    /// Fluid cells inside the wall gap.
-    near: usize,
+    /// The wall gap's cells (`wall_layer`, solids included).
+    near: Vec<bool>,
+    /// How many of them are fluid.
+    near_fluid: usize,
     /// The CPU's force (structure of arrays).
     force: Vec<f32>,
 }
@@ -169,7 +171,8 @@ fn compare_confinement(
         eps * h
     );
     assert!(f_max > 1e-6, "{what}: the force must not vanish for the comparison to mean anything");
-    Measured { tight, forced, near: near.iter().zip(&solid).filter(|(w, s)| **w && !**s).count(), force: fc }
+    let near_fluid = near.iter().zip(&solid).filter(|(w, s)| **w && !**s).count();
+    Measured { tight, forced, near, near_fluid, force: fc }
 }
 
 /// Plain grids: periodic in x, walls in y, an inlet/outlet pair in z; a
@@ -210,25 +213,25 @@ fn plain_case(what: &str, gpu: &lbm::gpu::GpuBackend) {
     let geom = Geometry::voxelise(&spec, &[obstacles[0].clone(), block], 0.0);
     cpu.set_geometry(&mut cg, &geom).unwrap();
     gpu.set_geometry(&mut gg, &geom).unwrap();
-    cpu.upload_populations(&mut cg, &f0).unwrap();
-    gpu.upload_populations(&mut gg, &f0).unwrap();
-    cpu.set_force_field(&mut cg, None).unwrap();
-    gpu.set_force_field(&mut gg, None).unwrap();
+    // Both grids back to `f0` with no field, so the two calls below start alike.
+    let reset = |cg: &mut <Cpu as Backend>::Grid, gg: &mut <lbm::gpu::GpuBackend as Backend>::Grid| {
+        cpu.upload_populations(cg, &f0).unwrap();
+        gpu.upload_populations(gg, &f0).unwrap();
+        cpu.set_force_field(cg, None).unwrap();
+        gpu.set_force_field(gg, None).unwrap();
+    };
+    reset(&mut cg, &mut gg);
     let open = compare_confinement(&format!("{what}, no gap"), gpu, &mut gg, &cpu, &mut cg, 0.02, 1.0, 0);
-    cpu.upload_populations(&mut cg, &f0).unwrap();
-    gpu.upload_populations(&mut gg, &f0).unwrap();
-    cpu.set_force_field(&mut cg, None).unwrap();
-    gpu.set_force_field(&mut gg, None).unwrap();
+    reset(&mut cg, &mut gg);
     let gapped = compare_confinement(&format!("{what}, wall gap 2"), gpu, &mut gg, &cpu, &mut cg, 0.02, 1.0, 2);
     let n = dims.cells();
     let forced = |f: &[f32], c: usize| (0..3).any(|a| f[a * n + c] != 0.0);
     let lost = (0..n).filter(|&c| forced(&open.force, c) && !forced(&gapped.force, c)).count();
-    println!("{what}: {} fluid cells within the gap, {lost} of them forced without it", gapped.near);
-    assert!(gapped.near > 50 && lost > gapped.near / 2, "{what}: the gap's cells had no force to take away");
+    let near_fluid = gapped.near_fluid;
+    println!("{what}: {near_fluid} fluid cells within the gap, {lost} of them forced without it");
+    assert!(near_fluid > 50 && lost > near_fluid / 2, "{what}: the gap's cells had no force to take away");
     // Outside the gap the force is the one without it, bit for bit (CPU).
-    let solid: Vec<bool> = cg.geometry().kind.iter().map(|&k| CellKind::from_u8(k).is_solid()).collect();
-    let periodic = std::array::from_fn(|a| spec.boundaries.periodic_axis(a));
-    let near = lbm::core::vorticity::wall_layer(dims, &solid, periodic, 2);
+    let near = &gapped.near;
     let same = (0..3 * n).filter(|&i| !near[i % n]).all(|i| open.force[i].to_bits() == gapped.force[i].to_bits());
     assert!(same, "{what}: the gap changed the force outside it");
     let wrapped = (0..n).filter(|&c| near[c] && dims.coords(c)[0] >= 18).count();

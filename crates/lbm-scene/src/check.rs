@@ -427,32 +427,6 @@ impl SceneFile {
         let wall_gap = self.vorticity.as_ref().and_then(|v| v.wall_gap).unwrap_or(0.0);
         if !(wall_gap.is_finite() && wall_gap >= 0.0) {
             p.push(problem("vorticity.wall_gap", wall_gap, "must be finite, zero or positive (coarse cells)"));
-        } else if wall_gap > 0.0 {
-            // In cells of the finest grid: the GPU looks at every cell of the
-            // (2k + 1)^3 box around each cell (shaders/vorticity.wgsl).
-            let total = |mut i: usize| {
-                let mut r = 1usize;
-                loop {
-                    r = r.saturating_mul(patches[i].spec.ratio);
-                    match patches[i].parent {
-                        Some(k) if k < i => i = k,
-                        _ => return r,
-                    }
-                }
-            };
-            let finest = (0..patches.len()).map(total).max().unwrap_or(1);
-            let cells = crate::wall_gap_cells(wall_gap, 1.0 / finest as f64);
-            if cells > MAX_WALL_GAP_CELLS {
-                p.push(problem(
-                    "vorticity.wall_gap",
-                    wall_gap,
-                    format!(
-                        "is {cells} cells of the finest grid (spacing 1/{finest}); at most {MAX_WALL_GAP_CELLS}: \
-                         the shear layer it keeps the force off is a cell or two thick, and the GPU looks at \
-                         every cell of the (2 cells + 1)^3 box around each cell"
-                    ),
-                ));
-            }
         }
 
         // Outputs.
@@ -629,6 +603,23 @@ impl SceneFile {
             probes,
             warnings,
         };
+        // The wall gap in cells of the finest grid: the GPU looks at every
+        // cell of the (2k + 1)^3 box around each cell (shaders/vorticity.wgsl).
+        let finest = (0..scene.patches.len()).map(|i| scene.total_ratio(i)).max().unwrap_or(1);
+        let cells = crate::wall_gap_cells(wall_gap, 1.0 / finest as f64);
+        if cells > MAX_WALL_GAP_CELLS {
+            return Err(SceneError {
+                problems: vec![problem(
+                    "vorticity.wall_gap",
+                    wall_gap,
+                    format!(
+                        "is {cells} cells of the finest grid (spacing 1/{finest}); at most {MAX_WALL_GAP_CELLS}: \
+                         the shear layer it keeps the force off is a cell or two thick, and the GPU looks at \
+                         every cell of the (2 cells + 1)^3 box around each cell"
+                    ),
+                )],
+            });
+        }
         // One budget for every allocation the scene implies, before any is made.
         if let Some((limit, source)) = budget::available() {
             let items = budget::estimate(&scene);
