@@ -2,6 +2,8 @@
 //! value, every problem is reported, and a pipeline holds only its stages.
 
 use lbm_core::cpu::CpuBackend;
+use lbm_core::geometry::Shape;
+use lbm_core::grid::Dims;
 use lbm_core::lattice::D3Q19;
 use lbm_core::refine::{Coupling, PatchId};
 use lbm_scene::{Pipeline, Scene, Stage};
@@ -696,4 +698,95 @@ fn smoke_cutoff_key_is_read_and_checked() {
     expect_one(&format!("[smoke]\ncutoff = -1e-3\n{source}"), "smoke.cutoff", "-0.001");
     expect_one(&format!("[smoke]\ncutoff = 1.0\n{source}"), "smoke.cutoff", "1");
     expect_one(&format!("[smoke]\ncutoff = nan\n{source}"), "smoke.cutoff", "NaN");
+}
+
+/// `p` of a picture scene in its uniformly fine twin: spacing 1/2, both
+/// domains' walls coinciding, so node `i` of the coarse grid is node
+/// `2 i + 0.5` of the fine one.
+fn to_fine(p: [f64; 3]) -> [f64; 3] {
+    p.map(|c| 2.0 * c + 0.5)
+}
+
+/// The twins `lbm detail` compares (docs/scenes.md, "What the patch adds")
+/// are edited by hand beside their picture scene; this holds them to it.
+/// The uniform coarse twin is the scene less its patches. The fine twin is
+/// the scene on a grid twice as fine: every point mapped by `to_fine`,
+/// lengths doubled, steps doubled, the same lattice velocities, the
+/// patch's tau (`nu` in lattice units doubles), half the confinement
+/// strength (`F = eps h (N x omega)` at h = 1/2), the wall gap in its own
+/// cells doubled and the extinction per unit length halved. Exact
+/// comparisons: doubling is exact in f64, and the files' numbers are short
+/// decimals whose `2 p + 0.5` rounds to the fine file's decimal; tau
+/// (derived from Re through a division) is compared to 1e-12 and the
+/// inlet ramp (from the acoustic period) to 1e-9 relative.
+#[test]
+fn the_picture_twins_are_their_scene_without_the_patch_and_twice_as_fine() {
+    for fig in ["fig5", "fig6", "fig7"] {
+        let s = load_shipped(&format!("{fig}_picture.toml"));
+        let u = load_shipped(&format!("{fig}_picture_uniform.toml"));
+        let f = load_shipped(&format!("{fig}_picture_fine.toml"));
+        println!("{fig}: tau {} / fine {}, steps {} / {}", s.tau, f.tau, s.steps, f.steps);
+        assert!(!s.patches.is_empty() && u.patches.is_empty() && f.patches.is_empty(), "{fig}");
+        assert_eq!(s.patches[0].spec.ratio, 2, "{fig}: the fine twin is at the patch's spacing");
+
+        // Uniform coarse: the same scene less its patches.
+        assert_eq!(u.steps, s.steps, "{fig} uniform steps");
+        // Dims, tau, boundaries (the inlet's velocity) and collision.
+        assert_eq!(u.coarse, s.coarse, "{fig} uniform grid");
+        assert_eq!(u.inlet_ramp, s.inlet_ramp, "{fig} uniform inlet ramp");
+        assert_eq!(u.obstacles, s.obstacles, "{fig} uniform obstacles");
+        assert_eq!(u.smoke, s.smoke, "{fig} uniform smoke");
+        assert_eq!(u.smoke_resolution, s.smoke_resolution, "{fig} uniform smoke resolution");
+        assert_eq!((u.vorticity, u.vorticity_wall_gap), (s.vorticity, s.vorticity_wall_gap), "{fig} uniform vorticity");
+        assert_eq!(u.png, s.png, "{fig} uniform frames");
+        assert_eq!(u.animation, s.animation, "{fig} uniform animation");
+        let sp = s.png.as_ref().unwrap();
+
+        // Uniform fine.
+        assert_eq!(f.steps, 2 * s.steps, "{fig} fine steps");
+        let d = s.coarse.dims;
+        assert_eq!(f.coarse.dims, Dims::new(2 * d.nx, 2 * d.ny, 2 * d.nz), "{fig} fine dims");
+        let tau_f = 0.5 + 2.0 * (s.tau - 0.5);
+        assert!((f.tau - tau_f).abs() < 1e-12, "{fig}: fine tau {} against the patch's {tau_f}", f.tau);
+        assert_eq!(f.coarse.collision, s.coarse.collision, "{fig} fine collision");
+        // The same lattice velocities at the inlet, the same outlet density.
+        assert_eq!(f.coarse.boundaries, s.coarse.boundaries, "{fig} fine boundaries");
+        // The auto ramp is 2.5 periods of the channel's lowest acoustic
+        // mode: twice the nodes at the same lattice sound speed, twice the
+        // steps (to rounding in the period's computation).
+        let ramp = 2.0 * s.inlet_ramp;
+        assert!((f.inlet_ramp - ramp).abs() <= 1e-9 * ramp, "{fig}: fine inlet ramp {} against {ramp}", f.inlet_ramp);
+        assert_eq!(f.obstacles.len(), s.obstacles.len(), "{fig} fine obstacles");
+        for (a, b) in s.obstacles.iter().zip(&f.obstacles) {
+            match (&a.shape, &b.shape) {
+                (Shape::Sphere { center: c, radius: r }, Shape::Sphere { center: cf, radius: rf }) => {
+                    assert_eq!((*cf, *rf), (to_fine(*c), 2.0 * r), "{fig} fine sphere")
+                }
+                other => panic!("{fig}: the twins' obstacles are spheres, found {other:?}"),
+            }
+            // Cells per step: the same lattice velocity on both grids.
+            assert_eq!(a.motion, b.motion, "{fig} fine motion");
+        }
+        assert_eq!(f.smoke.len(), s.smoke.len(), "{fig} fine smoke sources");
+        for (a, b) in s.smoke.iter().zip(&f.smoke) {
+            match (&a.shape, &b.shape) {
+                (Shape::Cuboid { min, max }, Shape::Cuboid { min: fmin, max: fmax }) => {
+                    assert_eq!((*fmin, *fmax), (to_fine(*min), to_fine(*max)), "{fig} fine smoke box")
+                }
+                other => panic!("{fig}: the twins' smoke sources are boxes, found {other:?}"),
+            }
+            assert_eq!(a.density, b.density, "{fig} fine smoke density");
+        }
+        assert_eq!(f.vorticity, 0.5 * s.vorticity, "{fig} fine confinement strength");
+        assert_eq!(f.vorticity_wall_gap, 2.0 * s.vorticity_wall_gap, "{fig} fine wall gap");
+        let fp = f.png.as_ref().unwrap();
+        assert_eq!(fp.every, 2 * sp.every, "{fig} fine frame interval");
+        let (c, cf) = (&sp.camera, &fp.camera);
+        assert_eq!(
+            (cf.eye, cf.target, cf.up, cf.fov_deg, cf.width, cf.height),
+            (to_fine(c.eye), to_fine(c.target), c.up, c.fov_deg, c.width, c.height),
+            "{fig} fine camera"
+        );
+        assert_eq!(fp.params.extinction, 0.5 * sp.params.extinction, "{fig} fine extinction");
+    }
 }
