@@ -104,7 +104,7 @@ pub struct Special<R> {
 }
 
 /// Links and specials with per-row offsets (`rows + 1` entries each).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub(crate) struct BoundaryTables<R> {
     pub links: Vec<Link<R>>,
     pub row_links: Vec<u32>,
@@ -115,45 +115,111 @@ pub(crate) struct BoundaryTables<R> {
 impl<R: Real> BoundaryTables<R> {
     pub(crate) fn build<L: Lattice>(spec: &GridSpec, geom: &Geometry) -> Self {
         let d = spec.dims;
-        let faces = &spec.boundaries.faces;
-        let mut t = Self::default();
-        t.row_links.push(0);
-        t.row_specials.push(0);
+        let mut t = Self::with_row_capacity(d.ny * d.nz);
         for z in 0..d.nz {
             for y in 0..d.ny {
-                for x in 0..d.nx {
-                    let c = d.idx(x, y, z);
-                    let kind = geom.kind_at(c);
-                    let op = match kind {
-                        k if k.is_solid() => Some(SpecialOp::Solid),
-                        CellKind::Inlet => {
-                            inlet_velocity(spec, [x, y, z]).map(|u| SpecialOp::Inlet(u.map(R::from_f64)))
-                        }
-                        CellKind::Outlet => {
-                            outlet_density(spec, [x, y, z]).map(|r| SpecialOp::Pressure(R::from_f64(r)))
-                        }
-                        _ => None,
-                    };
-                    if let Some(op) = op {
-                        t.specials.push(Special { x: x as u32, op });
-                    }
-                    if kind.is_solid() {
-                        continue;
-                    }
-                    for q in 1..L::Q {
-                        if let Source::BounceBack { velocity, obstacle, wall } =
-                            pull_source(geom, faces, [x, y, z], L::E[q])
-                        {
-                            let bounce = Bounce::of::<L>(velocity, wall, q, c, d.cells());
-                            t.links.push(Link { x: x as u32, q: q as u8, obstacle, bounce });
-                        }
-                    }
-                }
-                t.row_links.push(t.links.len() as u32);
-                t.row_specials.push(t.specials.len() as u32);
+                t.push_row::<L>(spec, geom, y, z);
             }
         }
         t
+    }
+
+    /// The tables for `new`, given `self` built for `old` on the same grid:
+    /// only the rows whose entries can differ are built again, the others
+    /// are copied. A row's links read the kinds and obstacle ids of its own
+    /// cells and of their neighbours one cell away (in y and z: the rows
+    /// next to it, wrapped across any face, which at worst rebuilds a row
+    /// that did not need it), so a row is rebuilt where it or a row next to
+    /// it has a cell whose kind or obstacle id changed. Everything else a
+    /// link reads (the obstacles' velocities and spins, the interpolated
+    /// walls' distances) is compared whole, and any change there rebuilds
+    /// every row: a moving body with interpolated walls or a spin gets the
+    /// full build, as before. The result equals `build(spec, new)`.
+    pub(crate) fn rebuild<L: Lattice>(&self, spec: &GridSpec, old: &Geometry, new: &Geometry) -> Self {
+        let d = spec.dims;
+        let rows = d.ny * d.nz;
+        let same_rest =
+            old.dims == new.dims && old.velocity == new.velocity && old.spin == new.spin && old.links == new.links;
+        if !same_rest || self.row_links.len() != rows + 1 || self.row_specials.len() != rows + 1 {
+            return Self::build::<L>(spec, new);
+        }
+        let nx = d.nx;
+        let changed: Vec<bool> = (0..rows)
+            .map(|r| {
+                let s = r * nx..(r + 1) * nx;
+                old.kind[s.clone()] != new.kind[s.clone()] || old.solid_id[s.clone()] != new.solid_id[s]
+            })
+            .collect();
+        let (ny, nz) = (d.ny as i64, d.nz as i64);
+        let dirty = |y: usize, z: usize| {
+            (-1..=1i64).any(|dz| {
+                (-1..=1i64).any(|dy| {
+                    let yy = (y as i64 + dy).rem_euclid(ny) as usize;
+                    let zz = (z as i64 + dz).rem_euclid(nz) as usize;
+                    changed[zz * d.ny + yy]
+                })
+            })
+        };
+        let mut t = Self::with_row_capacity(rows);
+        t.links.reserve(self.links.len());
+        t.specials.reserve(self.specials.len());
+        for z in 0..d.nz {
+            for y in 0..d.ny {
+                if dirty(y, z) {
+                    t.push_row::<L>(spec, new, y, z);
+                } else {
+                    let r = z * d.ny + y;
+                    let links = self.row_links[r] as usize..self.row_links[r + 1] as usize;
+                    let specials = self.row_specials[r] as usize..self.row_specials[r + 1] as usize;
+                    t.links.extend_from_slice(&self.links[links]);
+                    t.specials.extend_from_slice(&self.specials[specials]);
+                    t.row_links.push(t.links.len() as u32);
+                    t.row_specials.push(t.specials.len() as u32);
+                }
+            }
+        }
+        t
+    }
+
+    fn with_row_capacity(rows: usize) -> Self {
+        let mut t = Self {
+            row_links: Vec::with_capacity(rows + 1),
+            row_specials: Vec::with_capacity(rows + 1),
+            ..Self::default()
+        };
+        t.row_links.push(0);
+        t.row_specials.push(0);
+        t
+    }
+
+    /// Appends row `(y, z)`'s specials and links and closes the row.
+    fn push_row<L: Lattice>(&mut self, spec: &GridSpec, geom: &Geometry, y: usize, z: usize) {
+        let d = spec.dims;
+        let faces = &spec.boundaries.faces;
+        for x in 0..d.nx {
+            let c = d.idx(x, y, z);
+            let kind = geom.kind_at(c);
+            let op = match kind {
+                k if k.is_solid() => Some(SpecialOp::Solid),
+                CellKind::Inlet => inlet_velocity(spec, [x, y, z]).map(|u| SpecialOp::Inlet(u.map(R::from_f64))),
+                CellKind::Outlet => outlet_density(spec, [x, y, z]).map(|r| SpecialOp::Pressure(R::from_f64(r))),
+                _ => None,
+            };
+            if let Some(op) = op {
+                self.specials.push(Special { x: x as u32, op });
+            }
+            if kind.is_solid() {
+                continue;
+            }
+            for q in 1..L::Q {
+                if let Source::BounceBack { velocity, obstacle, wall } = pull_source(geom, faces, [x, y, z], L::E[q]) {
+                    let bounce = Bounce::of::<L>(velocity, wall, q, c, d.cells());
+                    self.links.push(Link { x: x as u32, q: q as u8, obstacle, bounce });
+                }
+            }
+        }
+        self.row_links.push(self.links.len() as u32);
+        self.row_specials.push(self.specials.len() as u32);
     }
 }
 
@@ -275,5 +341,71 @@ pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, 
         for q in 0..L::Q {
             f[q * n + c as usize] = feq_shifted::<L, R>(q, rho_dev, u);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::BoundaryTables;
+    use crate::geometry::{Geometry, Obstacle, Shape, Walls};
+    use crate::grid::{Boundaries, Dims, Face, FaceBc, GridSpec};
+    use crate::lattice::{D2Q9, D3Q19, Lattice};
+
+    /// Steps `obstacles` through `times`, rebuilding the tables from the
+    /// previous step's each time, and compares with a full build: they must
+    /// be equal entry for entry (the rebuild promises `build`'s result).
+    /// Returns how many rows the geometry changed in, summed over the steps,
+    /// so the caller can see the rebuild was tested on changing rows.
+    fn rebuild_matches_build<L: Lattice>(spec: &GridSpec, obstacles: &[Obstacle], times: &[f64]) -> usize {
+        let mut old = Geometry::voxelise(spec, obstacles, times[0]);
+        let mut tables = BoundaryTables::<f32>::build::<L>(spec, &old);
+        let mut changed_rows = 0;
+        for &t in &times[1..] {
+            let new = Geometry::voxelise(spec, obstacles, t);
+            let nx = spec.dims.nx;
+            changed_rows += (0..spec.dims.ny * spec.dims.nz)
+                .filter(|r| old.kind[r * nx..(r + 1) * nx] != new.kind[r * nx..(r + 1) * nx])
+                .count();
+            let rebuilt = tables.rebuild::<L>(spec, &old, &new);
+            let full = BoundaryTables::<f32>::build::<L>(spec, &new);
+            assert!(rebuilt == full, "{} at t = {t}: the rebuilt tables differ from a full build", L::NAME);
+            (tables, old) = (rebuilt, new);
+        }
+        changed_rows
+    }
+
+    #[test]
+    fn rebuilding_the_rows_a_moving_body_changed_gives_the_full_build() {
+        // Periodic in y, walls in z (the dilation wraps either way), an inlet
+        // and an outlet in x; a sphere crossing the periodic y edge and a
+        // box, both moving, so rows change, appear and empty between steps.
+        let faces = Boundaries::periodic()
+            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
+            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 })
+            .with(Face::ZMin, FaceBc::Wall { velocity: [0.0; 3] })
+            .with(Face::ZMax, FaceBc::Wall { velocity: [0.02, 0.0, 0.0] });
+        let spec = GridSpec::new(Dims::new(20, 12, 10), 0.6, faces);
+        let sphere = Obstacle::moving(Shape::Sphere { center: [8.0, 10.5, 4.0], radius: 3.2 }, [-0.3, 0.35, 0.1]);
+        let block = Obstacle::moving(Shape::Cuboid { min: [14.0, 2.0, 0.0], max: [16.5, 4.5, 3.0] }, [0.0, 0.25, 0.3]);
+        let times: Vec<f64> = (0..12).map(|k| k as f64).collect();
+        let n = rebuild_matches_build::<D3Q19>(&spec, &[sphere.clone(), block], &times);
+        println!("D3Q19 staircase: {n} changed rows over {} steps", times.len() - 1);
+        assert!(n > 20, "the bodies should change rows at most steps ({n})");
+
+        // Interpolated walls (the wall distances change: every row rebuilt).
+        let round = sphere.clone().with_walls(Walls::Interpolated);
+        let n = rebuild_matches_build::<D3Q19>(&spec, &[round], &times);
+        println!("D3Q19 interpolated: {n} changed rows");
+        // A spinning body at rest: the geometry does not change, the spin does not either.
+        let spun = Obstacle::fixed(Shape::Sphere { center: [10.0, 6.0, 5.0], radius: 3.0 })
+            .with_spin([0.0, 0.0, 0.01], [10.0, 6.0, 5.0]);
+        rebuild_matches_build::<D3Q19>(&spec, &[spun], &times);
+
+        // D2Q9: one row per y.
+        let spec2 = GridSpec::new(Dims::new(24, 16, 1), 0.6, Boundaries::periodic());
+        let disc = Obstacle::moving(Shape::Sphere { center: [6.0, 8.0, 0.0], radius: 3.5 }, [0.4, 0.3, 0.0]);
+        let n = rebuild_matches_build::<D2Q9>(&spec2, &[disc], &times);
+        println!("D2Q9: {n} changed rows");
+        assert!(n > 10, "the disc should change rows ({n})");
     }
 }

@@ -158,7 +158,8 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
 
     fn set_geometry(&self, grid: &mut CpuGrid<R>, geom: &Geometry) -> Result<()> {
         check_geom(&grid.spec, geom)?;
-        grid.bc = boundaries::BoundaryTables::build::<L>(&grid.spec, geom);
+        // A moving body changes a few rows per step: rebuild those only.
+        grid.bc = grid.bc.rebuild::<L>(&grid.spec, &grid.geom, geom);
         grid.geom = geom.clone();
         grid.geom_key = next_key();
         Ok(())
