@@ -5,17 +5,17 @@
 use rayon::prelude::*;
 
 use super::boundaries::Bounce;
-use super::kernel::OutPtr;
+use super::kernel::{OutPtr, wrap};
 use super::stream_collide::{self, InterfaceIn};
 use super::{CpuBackend, CpuGrid};
 use crate::backend::{StepParams, feq_shifted};
 use crate::error::{LbmError, Result};
-use crate::geometry::{Source, pull_source};
+use crate::grid::FaceBc;
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 use crate::refine::{
-    FaceLayout, InterpMode, RefineBackend, Rescale, Stencil, TimeLevel, filter_cells, mode_stencil, rescale, shift_of,
-    temporal_interp,
+    FaceLayout, InterpMode, RefineBackend, Rescale, Stencil, TimeLevel, filter_cells_into, mode_stencil, rescale,
+    shift_of, temporal_interp,
 };
 
 /// A face buffer in host memory: pre-collision populations over a layout,
@@ -101,7 +101,7 @@ const PLAIN: u32 = u32::MAX;
 
 /// One pre-collision read: `bounce.value(buf[at], buf)` (a plain pull
 /// or a half-way bounce-back reads only `buf[at]`).
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Pull<R> {
     at: u32,
     bounce: Bounce<R>,
@@ -124,31 +124,72 @@ impl<R: Real> SpatialCache<R> {
         let filtered = mode == InterpMode::FilteredMoments;
         let st: Vec<Option<Stencil>> =
             layout.positions.par_iter().map(|&p| mode_stencil(mode, &coarse.spec, &coarse.geom, p)).collect();
-        let mut centres: Vec<usize> =
-            st.iter().flatten().flat_map(|s| s.iter().filter(|e| e.1 != 0.0).map(|e| e.0)).collect();
-        centres.sort_unstable();
-        centres.dedup();
-        let lists: Vec<Vec<usize>> = if filtered {
-            centres.par_iter().map(|&c| filter_cells::<L>(&coarse.spec, &coarse.geom, c)).collect()
-        } else {
-            vec![]
-        };
-        let mut cells: Vec<usize> = centres.iter().chain(lists.iter().flatten()).copied().collect();
-        cells.sort_unstable();
-        cells.dedup();
-        let index = |c: usize| cells.binary_search(&c).expect("gathered") as u32;
-        let centre = |c: usize| centres.binary_search(&c).expect("a stencil cell") as u32;
-        let mut filter_start = vec![0u32];
-        let mut filter = vec![];
-        for l in &lists {
-            filter.extend(l.iter().map(|&x| index(x)));
-            filter_start.push(filter.len() as u32);
+        // The cells read, marked on the grid so that they come out in
+        // increasing order without a sort: the stencils' cells (of nonzero
+        // weight), then the further cells the filter averages.
+        const CENTRE: u8 = 2;
+        const FILTERED: u8 = 1;
+        let mut mark = vec![0u8; n];
+        for s in st.iter().flatten() {
+            for &(c, w) in s.iter() {
+                if w != 0.0 {
+                    mark[c] = CENTRE;
+                }
+            }
         }
-        let mut start = vec![0u32];
+        let centres: Vec<usize> = (0..n).filter(|&c| mark[c] == CENTRE).collect();
+        // Per centre, the cells its filter averages (itself first), flat.
+        let (lists, list_len): (Vec<usize>, Vec<u32>) = if filtered {
+            let parts: Vec<(Vec<usize>, Vec<u32>)> = centres
+                .par_chunks(256)
+                .map(|chunk| {
+                    let mut flat = Vec::with_capacity(chunk.len() * L::Q);
+                    let mut len = Vec::with_capacity(chunk.len());
+                    for &c in chunk {
+                        let k = flat.len();
+                        filter_cells_into::<L>(&coarse.spec, &coarse.geom, c, &mut flat);
+                        len.push((flat.len() - k) as u32);
+                    }
+                    (flat, len)
+                })
+                .collect();
+            parts.into_iter().fold((vec![], vec![]), |(mut f, mut l), (pf, pl)| {
+                f.extend(pf);
+                l.extend(pl);
+                (f, l)
+            })
+        } else {
+            (vec![], vec![])
+        };
+        for &c in &lists {
+            if mark[c] == 0 {
+                mark[c] = FILTERED;
+            }
+        }
+        let cells: Vec<usize> = (0..n).filter(|&c| mark[c] != 0).collect();
+        // Each marked cell's index among the gathered cells, and each
+        // centre's among the centres.
+        let mut slot = vec![u32::MAX; n];
+        for (i, &c) in cells.iter().enumerate() {
+            slot[c] = i as u32;
+        }
+        let mut centre_slot = vec![u32::MAX; n];
+        for (i, &c) in centres.iter().enumerate() {
+            centre_slot[c] = i as u32;
+        }
+        let mut filter_start = Vec::with_capacity(list_len.len() + 1);
+        filter_start.push(0u32);
+        for &l in &list_len {
+            filter_start.push(filter_start.last().expect("pushed") + l);
+        }
+        let filter: Vec<u32> = lists.iter().map(|&x| slot[x]).collect();
+        let mut start = Vec::with_capacity(st.len() + 1);
+        start.push(0u32);
         let mut entries = vec![];
         for s in &st {
             if let Some(s) = s {
-                entries.extend(s.iter().filter(|e| e.1 != 0.0).map(|&(c, w)| (index(c), centre(c), R::from_f64(w))));
+                entries
+                    .extend(s.iter().filter(|e| e.1 != 0.0).map(|&(c, w)| (slot[c], centre_slot[c], R::from_f64(w))));
             }
             start.push(entries.len() as u32);
         }
@@ -156,40 +197,8 @@ impl<R: Real> SpatialCache<R> {
         let offset: [isize; MAX_Q] = std::array::from_fn(|q| {
             if stored || q >= L::Q { 0 } else { -(0..3).map(|a| L::E[q][a] as i64 * step[a]).sum::<i64>() as isize }
         });
-        let faces = &coarse.spec.boundaries.faces;
-        let dn = d.arr();
         // Each cell's reads, and whether they are all the plain pull.
-        let reads: Vec<Option<[Pull<R>; MAX_Q]>> = cells
-            .par_iter()
-            .map(|&c| {
-                if stored {
-                    return None;
-                }
-                let x = d.coords(c);
-                let mut plain = true;
-                let row = std::array::from_fn(|q| {
-                    if q >= L::Q {
-                        return Pull::plain(0);
-                    }
-                    let e = L::E[q];
-                    let inside = (0..3).all(|a| {
-                        let s = x[a] as i64 - e[a] as i64;
-                        s >= 0 && s < dn[a] as i64
-                    });
-                    match pull_source(&coarse.geom, faces, x, e) {
-                        Source::Cell(s) => {
-                            plain &= inside && s as isize == c as isize + offset[q];
-                            Pull::plain(q * n + s)
-                        }
-                        Source::BounceBack { velocity, wall, .. } => {
-                            plain = false;
-                            Pull { at: (L::OPP[q] * n + c) as u32, bounce: Bounce::of::<L>(velocity, wall, q, c, n) }
-                        }
-                    }
-                });
-                (!plain).then_some(row)
-            })
-            .collect();
+        let reads = if stored { vec![None; cells.len()] } else { pull_rows::<L, R>(coarse, &cells, &offset) };
         let mut pulls = vec![];
         let special: Vec<u32> = reads
             .into_iter()
@@ -256,6 +265,53 @@ impl<R: Real> SpatialCache<R> {
         }
         f
     }
+}
+
+/// The pre-collision reads of each of `cells` (fluid cells of `grid`),
+/// direction by direction, from the grid's boundary tables: a direction
+/// with a bounce-back link reads through it, any other is the pull from
+/// the cell `-e_q` away (wrapped across a periodic face, clamped at any
+/// other, as the stream-collide kernel pulls). `None` for a cell whose
+/// every read is the plain pull `q n + c + offset[q]` from inside the grid.
+#[allow(clippy::type_complexity)]
+fn pull_rows<L: Lattice, R: Real>(
+    grid: &CpuGrid<R>,
+    cells: &[usize],
+    offset: &[isize; MAX_Q],
+) -> Vec<Option<[Pull<R>; MAX_Q]>> {
+    let d = grid.spec.dims;
+    let (n, dn) = (d.cells(), d.arr());
+    let faces = &grid.spec.boundaries.faces;
+    let per = [0, 1, 2].map(|a| faces[2 * a] == FaceBc::Periodic);
+    let bc = &grid.bc;
+    cells
+        .par_iter()
+        .map(|&c| {
+            debug_assert!(!grid.geom.kind_at(c).is_solid(), "a gathered cell is fluid");
+            let x = d.coords(c);
+            let r = x[1] + d.ny * x[2];
+            let links = &bc.links[bc.row_links[r] as usize..bc.row_links[r + 1] as usize];
+            let lo = links.partition_point(|l| (l.x as usize) < x[0]);
+            let mine = &links[lo..lo + links[lo..].partition_point(|l| l.x as usize == x[0])];
+            let mut plain = mine.is_empty();
+            let row = std::array::from_fn(|q| {
+                if q >= L::Q {
+                    return Pull::plain(0);
+                }
+                if let Some(l) = mine.iter().find(|l| usize::from(l.q) == q) {
+                    return Pull { at: (L::OPP[q] * n + c) as u32, bounce: l.bounce };
+                }
+                let e = L::E[q];
+                let v: [i64; 3] = std::array::from_fn(|a| x[a] as i64 - e[a] as i64);
+                let inside = (0..3).all(|a| v[a] >= 0 && v[a] < dn[a] as i64);
+                let s: [usize; 3] = std::array::from_fn(|a| wrap(v[a], dn[a], per[a]));
+                let s = d.idx(s[0], s[1], s[2]);
+                plain &= inside && s as isize == c as isize + offset[q];
+                Pull::plain(q * n + s)
+            });
+            (!plain).then_some(row)
+        })
+        .collect()
 }
 
 impl<R> CpuFace<R> {
@@ -665,5 +721,92 @@ mod tests {
         lanes_have_the_per_cell_bits::<D3Q19, f64>();
         lanes_have_the_per_cell_bits::<D2Q9, f32>();
         lanes_have_the_per_cell_bits::<D2Q9, f64>();
+    }
+}
+
+#[cfg(test)]
+mod pull_tests {
+    use super::*;
+    use crate::backend::Backend;
+    use crate::geometry::{Geometry, Obstacle, Shape, Source, Walls, pull_source};
+    use crate::grid::{Boundaries, Dims, Face, GridSpec};
+    use crate::lattice::{D2Q9, D3Q19};
+
+    /// Each cell's reads from `pull_source` itself, the form the cache was
+    /// built with before it read the boundary tables.
+    fn by_pull_source<L: Lattice>(grid: &CpuGrid<f64>, c: usize) -> [Pull<f64>; MAX_Q] {
+        let d = grid.spec.dims;
+        let n = d.cells();
+        std::array::from_fn(|q| {
+            if q >= L::Q {
+                return Pull::plain(0);
+            }
+            match pull_source(&grid.geom, &grid.spec.boundaries.faces, d.coords(c), L::E[q]) {
+                Source::Cell(s) => Pull::plain(q * n + s),
+                Source::BounceBack { velocity, wall, .. } => {
+                    Pull { at: (L::OPP[q] * n + c) as u32, bounce: Bounce::of::<L>(velocity, wall, q, c, n) }
+                }
+            }
+        })
+    }
+
+    /// Every fluid cell's row from the tables against `pull_source`; returns
+    /// how many cells had a read other than the plain pull.
+    fn rows_match<L: Lattice>(spec: &GridSpec, obstacles: &[Obstacle]) -> usize {
+        let geom = Geometry::voxelise(spec, obstacles, 0.0);
+        let grid = CpuBackend::<L, f64>::new().create_grid(spec, &geom).expect("grid");
+        let d = spec.dims;
+        let step = [1i64, d.nx as i64, (d.nx * d.ny) as i64];
+        let offset: [isize; MAX_Q] = std::array::from_fn(|q| {
+            if q >= L::Q { 0 } else { -(0..3).map(|a| L::E[q][a] as i64 * step[a]).sum::<i64>() as isize }
+        });
+        let cells: Vec<usize> = (0..d.cells()).filter(|&c| !geom.kind_at(c).is_solid()).collect();
+        let rows = pull_rows::<L, f64>(&grid, &cells, &offset);
+        let mut special = 0;
+        for (&c, row) in cells.iter().zip(&rows) {
+            let want = by_pull_source::<L>(&grid, c);
+            match row {
+                Some(row) => {
+                    assert_eq!(row, &want, "{} cell {:?}: the reads differ", L::NAME, d.coords(c));
+                    special += 1;
+                }
+                // All plain: each read is the pull from inside the grid.
+                None => {
+                    for q in 0..L::Q {
+                        let at = (q * d.cells()).wrapping_add_signed(offset[q] + c as isize);
+                        assert_eq!(want[q], Pull::plain(at), "{} cell {:?}, q {q}: not plain", L::NAME, d.coords(c));
+                    }
+                }
+            }
+        }
+        special
+    }
+
+    /// The spatial interpolation's cache reads the boundary tables the
+    /// grid keeps (rebuilt where a moving body changed rows) instead of
+    /// calling `pull_source` for every direction of every gathered cell:
+    /// the reads must be the same, entry for entry, for walls (one
+    /// moving), an inlet, an outlet, periodic wraps, half-way and
+    /// interpolated obstacles, and on D2Q9.
+    #[test]
+    fn the_cache_reads_from_the_tables_are_pull_source_reads() {
+        let faces = Boundaries::periodic()
+            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
+            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 })
+            .with(Face::ZMin, FaceBc::Wall { velocity: [0.0; 3] })
+            .with(Face::ZMax, FaceBc::Wall { velocity: [0.02, 0.0, 0.0] });
+        let spec = GridSpec::new(Dims::new(20, 12, 10), 0.6, faces);
+        let sphere = Obstacle::moving(Shape::Sphere { center: [8.0, 10.5, 4.0], radius: 3.2 }, [-0.03, 0.0, 0.0]);
+        let block = Obstacle::fixed(Shape::Cuboid { min: [14.0, 2.0, 0.0], max: [16.5, 4.5, 3.0] });
+        let k = rows_match::<D3Q19>(&spec, &[sphere.clone(), block.clone()]);
+        println!("D3Q19 half-way: {k} cells with a special read");
+        assert!(k > 100, "walls and bodies give special reads ({k})");
+        let k = rows_match::<D3Q19>(&spec, &[sphere.with_walls(Walls::Interpolated), block]);
+        println!("D3Q19 interpolated: {k} cells with a special read");
+        let spec2 = GridSpec::new(Dims::new(24, 16, 1), 0.6, Boundaries::periodic());
+        let disc = Obstacle::fixed(Shape::Sphere { center: [6.0, 15.0, 0.0], radius: 3.5 });
+        let k = rows_match::<D2Q9>(&spec2, &[disc]);
+        println!("D2Q9: {k} cells with a special read");
+        assert!(k > 10, "the disc across the periodic edge gives special reads ({k})");
     }
 }

@@ -26,7 +26,9 @@ pub use driver::{
 pub use patch::{Coupling, InterpMode, PatchSpec, check_overlap, fine_spec, rescale_factor, tau_fine};
 pub use rescale::{Rescale, TrtRescale, rescale};
 pub use sampling::FieldSampler;
-pub use stencil::{STENCIL_LEN, Stencil, filter_cells, fluid_stencil, mode_stencil, stencil, to_lattice};
+pub use stencil::{
+    STENCIL_LEN, Stencil, filter_cells, filter_cells_into, fluid_stencil, mode_stencil, stencil, to_lattice,
+};
 
 use crate::backend::{Backend, StepParams};
 use crate::error::Result;

@@ -154,10 +154,17 @@ fn quadratic_stencil(grid: &GridSpec, x: [f64; 3]) -> Stencil {
 /// averages for stencil cell `c`: `c` itself, then each neighbour `c + e_q`
 /// (`q = 1..Q`) that lies inside the grid (no wrapping) and is not solid.
 pub fn filter_cells<L: Lattice>(grid: &GridSpec, geom: &Geometry, c: usize) -> Vec<usize> {
+    let mut out = Vec::with_capacity(L::Q);
+    filter_cells_into::<L>(grid, geom, c, &mut out);
+    out
+}
+
+/// [`filter_cells`] appended to `out` (no allocation where `out` has room).
+pub fn filter_cells_into<L: Lattice>(grid: &GridSpec, geom: &Geometry, c: usize, out: &mut Vec<usize>) {
     let d = grid.dims;
     let p = d.coords(c);
     let n = d.arr();
-    let mut out = vec![c];
+    out.push(c);
     for q in 1..L::Q {
         let e = L::E[q];
         let s: [i64; 3] = std::array::from_fn(|a| p[a] as i64 + e[a] as i64);
@@ -168,5 +175,4 @@ pub fn filter_cells<L: Lattice>(grid: &GridSpec, geom: &Geometry, c: usize) -> V
             }
         }
     }
-    out
 }
