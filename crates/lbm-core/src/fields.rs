@@ -121,13 +121,19 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
         let solid: Vec<bool> =
             grid.geometry().kind.iter().map(|&k| crate::grid::CellKind::from_u8(k).is_solid()).collect();
         let periodic = std::array::from_fn(|a| spec.boundaries.periodic_axis(a));
+        // The wall layer is kept while the geometry and the gap stay the same.
+        let key = (grid.geom_key, wall_gap);
+        if wall_gap > 0 && grid.wall_layer.as_ref().is_none_or(|(k, _)| *k != key) {
+            let near = self.run(|| wall_layer(spec.dims, &solid, periodic, wall_gap));
+            grid.wall_layer = Some((key, near));
+        }
+        let spec = grid.spec();
         let f = self.run(|| {
             let mut f = confinement_force(spec.dims, &m.u, &solid, periodic, eps, h);
-            if wall_gap > 0 {
+            if let Some((_, near)) = grid.wall_layer.as_ref().filter(|_| wall_gap > 0) {
                 let n = spec.dims.cells();
-                let near = wall_layer(spec.dims, &solid, periodic, wall_gap);
                 f.par_chunks_mut(n).for_each(|plane| {
-                    plane.iter_mut().zip(&near).filter(|(_, w)| **w).for_each(|(v, _)| *v = 0.0);
+                    plane.iter_mut().zip(near).filter(|(_, w)| **w).for_each(|(v, _)| *v = 0.0);
                 });
             }
             f
@@ -226,5 +232,70 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
         params: &RenderParams,
     ) -> Result<Image> {
         Ok(self.run(|| render(volume, obstacles, camera, light, params)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::equilibrium_populations;
+    use crate::geometry::{Geometry, Obstacle};
+    use crate::grid::{Boundaries, Dims};
+
+    /// The confinement force of a fresh grid of `geom` holding `f`.
+    fn fresh_force(spec: &GridSpec, geom: &Geometry, f: &[f32], gap: usize) -> Vec<f32> {
+        let cpu = CpuBackend::<D3Q19, f32>::new();
+        let mut g = cpu.create_grid(spec, geom).unwrap();
+        cpu.upload_populations(&mut g, f).unwrap();
+        cpu.vorticity_confinement(&mut g, 0.05, 1.0, gap).unwrap();
+        cpu.download_force_field(&g).unwrap().expect("a field")
+    }
+
+    /// A grid keeps its wall layer between calls; a new geometry (the
+    /// sphere moved one cell) or another gap must not reuse it: the force
+    /// after each change is, bit for bit, that of a fresh grid.
+    #[test]
+    fn the_kept_wall_layer_follows_the_geometry_and_the_gap() {
+        let dims = Dims::new(18, 14, 12);
+        let spec = GridSpec::new(dims, 0.6, Boundaries::periodic());
+        let n = dims.cells();
+        // A swirl about the z axis, so the confinement force is nonzero.
+        let rho = vec![1.0f32; n];
+        let u: Vec<[f32; 3]> = (0..n)
+            .map(|c| {
+                let p = dims.coords(c);
+                let (x, y) = (p[0] as f32 - 9.0, p[1] as f32 - 7.0);
+                let s = 0.02 * (-(x * x + y * y) / 20.0).exp();
+                [-s * y, s * x, 0.001 * p[2] as f32]
+            })
+            .collect();
+        let f = equilibrium_populations::<D3Q19, f32>(&rho, &u);
+        let at = |x: f64| {
+            Geometry::voxelise(&spec, &[Obstacle::fixed(Shape::Sphere { center: [x, 7.0, 6.0], radius: 2.5 })], 0.0)
+        };
+        let cpu = CpuBackend::<D3Q19, f32>::new();
+        let (g1, g2) = (at(5.0), at(6.0));
+        let mut grid = cpu.create_grid(&spec, &g1).unwrap();
+        let step = |grid: &mut CpuGrid<f32>, geom: &Geometry, gap: usize, what: &str| {
+            cpu.upload_populations(grid, &f).unwrap();
+            cpu.set_force_field(grid, None).unwrap();
+            cpu.vorticity_confinement(grid, 0.05, 1.0, gap).unwrap();
+            let got = cpu.download_force_field(grid).unwrap().expect("a field");
+            let want = fresh_force(&spec, geom, &f, gap);
+            let zeros = got.iter().filter(|v| **v == 0.0).count();
+            println!("{what}: {zeros} zero components of {}", got.len());
+            assert!(
+                got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{what}: not the fresh grid's force"
+            );
+            zeros
+        };
+        let z1 = step(&mut grid, &g1, 2, "gap 2");
+        step(&mut grid, &g1, 2, "gap 2 again");
+        cpu.set_geometry(&mut grid, &g2).unwrap();
+        step(&mut grid, &g2, 2, "gap 2, sphere moved");
+        let z3 = step(&mut grid, &g2, 1, "gap 1");
+        assert!(z3 < z1, "a narrower gap leaves fewer cells without force ({z3} vs {z1})");
+        assert!(g1 != g2, "the sphere's move must change the cells");
     }
 }

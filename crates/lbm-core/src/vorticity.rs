@@ -191,7 +191,8 @@ pub fn confinement_force(
 /// themselves included): where [`FieldBackend::vorticity_confinement`]
 /// with a wall gap puts no force. Periodic axes wrap; past a closed edge
 /// there is no solid. Three separable passes, one per axis (a box is the
-/// product of its three intervals), so the cost does not grow as `k^3`.
+/// product of its three intervals); each pass ORs its input shifted by
+/// `1..=k` cells each way into it, a whole row or plane at a time.
 ///
 /// [`FieldBackend::vorticity_confinement`]: crate::fields::FieldBackend::vorticity_confinement
 pub fn wall_layer(dims: Dims, solid: &[bool], periodic: [bool; 3], k: usize) -> Vec<bool> {
@@ -200,26 +201,53 @@ pub fn wall_layer(dims: Dims, solid: &[bool], periodic: [bool; 3], k: usize) -> 
         return cur;
     }
     let n = dims.arr();
-    let stride = [1, n[0], n[0] * n[1]];
-    for a in 0..3 {
-        let (len, st) = (n[a], stride[a]);
-        // Fewer than 2k + 1 cells on a periodic axis: the box wraps onto itself.
-        let reach = k.min(len);
-        let prev = cur.clone();
-        cur.par_iter_mut().enumerate().for_each(|(i, out)| {
-            if *out {
-                return;
+    let mut prev = vec![false; cur.len()];
+    // Along x, within each row.
+    let (len, reach) = (n[0], k.min(n[0]));
+    prev.copy_from_slice(&cur);
+    cur.par_chunks_mut(len).zip(prev.par_chunks(len)).for_each(|(out, row)| {
+        for d in 1..=reach {
+            // Cell x takes x - d and x + d: inside the row, then wrapped.
+            or_into(&mut out[d..], &row[..len - d]);
+            or_into(&mut out[..len - d], &row[d..]);
+            if periodic[0] {
+                or_into(&mut out[..d], &row[len - d..]);
+                or_into(&mut out[len - d..], &row[..d]);
             }
-            let c = (i / st) % len;
-            let line = i - c * st;
-            *out = (1..=reach).any(|d| {
-                let lo = if c >= d { Some(c - d) } else { periodic[a].then(|| c + len - d) };
-                let hi = if c + d < len { Some(c + d) } else { periodic[a].then(|| c + d - len) };
-                lo.is_some_and(|j| prev[line + j * st]) || hi.is_some_and(|j| prev[line + j * st])
-            });
+        }
+    });
+    // Along y and z: whole rows (planes) of the line at c - d and c + d.
+    for a in 1..3 {
+        let (len, reach) = (n[a], k.min(n[a]));
+        let line = if a == 1 { n[0] } else { n[0] * n[1] };
+        prev.copy_from_slice(&cur);
+        cur.par_chunks_mut(line).enumerate().for_each(|(r, out)| {
+            let c = r % len;
+            let base = r - c;
+            let src = |j: usize| &prev[(base + j) * line..(base + j + 1) * line];
+            for d in 1..=reach {
+                if c >= d {
+                    or_into(out, src(c - d));
+                } else if periodic[a] {
+                    or_into(out, src(c + len - d));
+                }
+                if c + d < len {
+                    or_into(out, src(c + d));
+                } else if periodic[a] {
+                    or_into(out, src(c + d - len));
+                }
+            }
         });
     }
     cur
+}
+
+/// `out[i] |= v[i]` over the shorter of the two.
+#[inline]
+fn or_into(out: &mut [bool], v: &[bool]) {
+    for (o, &v) in out.iter_mut().zip(v) {
+        *o |= v;
+    }
 }
 
 /// Whether row `(y, z)` lies off the `y` and `z` edges (so its cells'

@@ -111,6 +111,10 @@ pub struct CpuGrid<R> {
     pub(crate) geom_key: u64,
     pub(crate) bc: boundaries::BoundaryTables<R>,
     pub(crate) force_field: Option<Vec<R>>,
+    /// The cells near a solid where vorticity confinement puts no force
+    /// ([`crate::vorticity::wall_layer`]), for the `geom_key` and wall gap
+    /// it was built with.
+    pub(crate) wall_layer: Option<((u64, usize), Vec<bool>)>,
 }
 
 impl<R: Real> CpuGrid<R> {
@@ -153,6 +157,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
             geom_key: next_key(),
             bc,
             force_field: None,
+            wall_layer: None,
         })
     }
 
