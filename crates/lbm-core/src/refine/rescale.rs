@@ -170,74 +170,261 @@ pub fn rescale<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, shift
     }
 }
 
-/// TRT and regularised rescaling, node by node (see [`TrtRescale`] and
+/// Nodes per block of [`rescale_general`]: each per-node value is an array
+/// over the block's nodes, so the loops over them vectorise.
+const LANES: usize = 8;
+
+/// TRT and regularised rescaling (see [`TrtRescale`] and
 /// [`Rescale::regularize`]); the force parts are split off first and rebuilt
-/// for the fine grid.
+/// for the fine grid. [`LANES`] nodes at a time, each node's arithmetic
+/// the per-node form's, operation for operation (the sums folded from the
+/// same start as `Iterator::sum`, in the same order), so the result has
+/// its bits (`lanes_have_the_per_node_bits`).
 fn rescale_general<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, shift: &[R]) {
     let q_n = L::Q;
     let force = r.force;
     let (fm, cf, ff) = r.general_weights();
-    // Per-node scratch on the stack: this runs once per interface node and
-    // substep, so nothing is allocated inside the loop, and f^eq and the
-    // source are evaluated once per direction.
-    let mut f = [0.0f64; MAX_Q];
-    let mut fe = [0.0f64; MAX_Q];
-    let mut src = [0.0f64; MAX_Q];
-    let mut neq = [0.0f64; MAX_Q];
-    let mut s_plus = [0.0f64; MAX_Q];
-    let mut s_minus = [0.0f64; MAX_Q];
-    for k in 0..m {
-        for q in 0..q_n {
-            f[q] = (face[q * m + k] + shift[q]).to_f64();
+    // The start `Iterator::sum` folds from (so each sum below is its sum).
+    let z: f64 = std::iter::empty::<f64>().sum();
+    // `e_q . F` per direction, as the per-node form sums it.
+    let ef: [f64; MAX_Q] = std::array::from_fn(|q| {
+        if q >= q_n {
+            return 0.0;
         }
-        let rho: f64 = f[..q_n].iter().sum();
-        let u: [f64; 3] =
-            std::array::from_fn(|a| ((0..q_n).map(|q| L::E[q][a] as f64 * f[q]).sum::<f64>() + 0.5 * force[a]) / rho);
+        let e = L::E[q].map(|v| v as f64);
+        (0..3).map(|a| e[a] * force[a]).sum()
+    });
+    type Lanes = [[f64; LANES]; MAX_Q];
+    let mut f: Lanes = [[0.0; LANES]; MAX_Q];
+    let mut fe: Lanes = [[0.0; LANES]; MAX_Q];
+    let mut src: Lanes = [[0.0; LANES]; MAX_Q];
+    let mut sp: Lanes = [[0.0; LANES]; MAX_Q];
+    let mut sm: Lanes = [[0.0; LANES]; MAX_Q];
+    let mut neq: Lanes = [[0.0; LANES]; MAX_Q];
+    for k0 in (0..m).step_by(LANES) {
+        let len = LANES.min(m - k0);
+        // Lanes past the end repeat the block's first node (and are dropped).
         for q in 0..q_n {
-            fe[q] = feq::<L, f64>(q, rho, u);
+            for l in 0..LANES {
+                let k = k0 + if l < len { l } else { 0 };
+                f[q][l] = (face[q * m + k] + shift[q]).to_f64();
+            }
+        }
+        let mut rho = [z; LANES];
+        for q in 0..q_n {
+            for l in 0..LANES {
+                rho[l] += f[q][l];
+            }
+        }
+        let mut u = [[z; LANES]; 3];
+        for a in 0..3 {
+            for q in 0..q_n {
+                let e = L::E[q][a] as f64;
+                for l in 0..LANES {
+                    u[a][l] += e * f[q][l];
+                }
+            }
+            for l in 0..LANES {
+                u[a][l] = (u[a][l] + 0.5 * force[a]) / rho[l];
+            }
+        }
+        // f^eq and Guo's source per direction; the source's symmetric and
+        // antisymmetric parts, and the non-equilibrium part without them
+        // (coarse weights).
+        for q in 0..q_n {
             let e = L::E[q].map(|v| v as f64);
-            let eu: f64 = (0..3).map(|a| e[a] * u[a]).sum();
-            let ef: f64 = (0..3).map(|a| e[a] * force[a]).sum();
-            let uf: f64 = (0..3).map(|a| u[a] * force[a]).sum();
-            src[q] = L::W[q] * (3.0 * (ef - uf) + 9.0 * eu * ef);
+            for l in 0..LANES {
+                let ul = [u[0][l], u[1][l], u[2][l]];
+                fe[q][l] = feq::<L, f64>(q, rho[l], ul);
+                let eu = z + e[0] * ul[0] + e[1] * ul[1] + e[2] * ul[2];
+                let uf = z + ul[0] * force[0] + ul[1] * force[1] + ul[2] * force[2];
+                src[q][l] = L::W[q] * (3.0 * (ef[q] - uf) + 9.0 * eu * ef[q]);
+            }
         }
-        // Non-equilibrium part without its force parts (coarse weights).
         for q in 0..q_n {
             let o = L::OPP[q];
-            s_plus[q] = 0.5 * (src[q] + src[o]);
-            s_minus[q] = 0.5 * (src[q] - src[o]);
-            neq[q] = f[q] - fe[q] - cf[0] * s_plus[q] - cf[1] * s_minus[q];
+            for l in 0..LANES {
+                sp[q][l] = 0.5 * (src[q][l] + src[o][l]);
+                sm[q][l] = 0.5 * (src[q][l] - src[o][l]);
+                neq[q][l] = f[q][l] - fe[q][l] - cf[0] * sp[q][l] - cf[1] * sm[q][l];
+            }
         }
         if r.regularize {
             // Project on w_q [e_q . m / c_s^2 + Q_q : Pi / (2 c_s^4)], the first- and
             // second-order Hermite parts (m = sum e neq, Pi = sum e e neq).
-            let mut pi = [[0.0f64; 3]; 3];
-            let mut mom = [0.0f64; 3];
+            let mut pi = [[[0.0f64; LANES]; 3]; 3];
+            let mut mom = [[0.0f64; LANES]; 3];
             for q in 0..q_n {
+                let e = L::E[q];
                 for a in 0..3 {
-                    mom[a] += L::E[q][a] as f64 * neq[q];
+                    for l in 0..LANES {
+                        mom[a][l] += e[a] as f64 * neq[q][l];
+                    }
                     for b in 0..3 {
-                        pi[a][b] += (L::E[q][a] * L::E[q][b]) as f64 * neq[q];
+                        let eab = (e[a] * e[b]) as f64;
+                        for l in 0..LANES {
+                            pi[a][b][l] += eab * neq[q][l];
+                        }
                     }
                 }
             }
             for q in 0..q_n {
-                let em: f64 = (0..3).map(|a| L::E[q][a] as f64 * mom[a]).sum();
-                let mut c = 0.0;
+                let e = L::E[q];
+                let mut em = [z; LANES];
                 for a in 0..3 {
-                    for b in 0..3 {
-                        let qab = (L::E[q][a] * L::E[q][b]) as f64 - if a == b { L::CS2 } else { 0.0 };
-                        c += qab * pi[a][b];
+                    for l in 0..LANES {
+                        em[l] += e[a] as f64 * mom[a][l];
                     }
                 }
-                neq[q] = L::W[q] * (em / L::CS2 + c / (2.0 * L::CS2 * L::CS2));
+                let mut c = [0.0f64; LANES];
+                for a in 0..3 {
+                    for b in 0..3 {
+                        let qab = (e[a] * e[b]) as f64 - if a == b { L::CS2 } else { 0.0 };
+                        for l in 0..LANES {
+                            c[l] += qab * pi[a][b][l];
+                        }
+                    }
+                }
+                for l in 0..LANES {
+                    neq[q][l] = L::W[q] * (em[l] / L::CS2 + c[l] / (2.0 * L::CS2 * L::CS2));
+                }
             }
         }
         for q in 0..q_n {
             let o = L::OPP[q];
-            let (np, nm) = (0.5 * (neq[q] + neq[o]), 0.5 * (neq[q] - neq[o]));
-            let v = fe[q] + r.factor * np + fm * nm + ff[0] * s_plus[q] + ff[1] * s_minus[q];
-            face[q * m + k] = R::from_f64(v) - shift[q];
+            for l in 0..len {
+                let (np, nm) = (0.5 * (neq[q][l] + neq[o][l]), 0.5 * (neq[q][l] - neq[o][l]));
+                let v = fe[q][l] + r.factor * np + fm * nm + ff[0] * sp[q][l] + ff[1] * sm[q][l];
+                face[q * m + k0 + l] = R::from_f64(v) - shift[q];
+            }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Collision;
+    use crate::lattice::{D2Q9, D3Q19};
+
+    /// The node-by-node form [`rescale_general`] replaced, kept to hold it
+    /// to its bits.
+    fn per_node<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, shift: &[R]) {
+        let q_n = L::Q;
+        let force = r.force;
+        let (fm, cf, ff) = r.general_weights();
+        let mut f = [0.0f64; MAX_Q];
+        let mut fe = [0.0f64; MAX_Q];
+        let mut src = [0.0f64; MAX_Q];
+        let mut neq = [0.0f64; MAX_Q];
+        let mut s_plus = [0.0f64; MAX_Q];
+        let mut s_minus = [0.0f64; MAX_Q];
+        for k in 0..m {
+            for q in 0..q_n {
+                f[q] = (face[q * m + k] + shift[q]).to_f64();
+            }
+            let rho: f64 = f[..q_n].iter().sum();
+            let u: [f64; 3] = std::array::from_fn(|a| {
+                ((0..q_n).map(|q| L::E[q][a] as f64 * f[q]).sum::<f64>() + 0.5 * force[a]) / rho
+            });
+            for q in 0..q_n {
+                fe[q] = feq::<L, f64>(q, rho, u);
+                let e = L::E[q].map(|v| v as f64);
+                let eu: f64 = (0..3).map(|a| e[a] * u[a]).sum();
+                let ef: f64 = (0..3).map(|a| e[a] * force[a]).sum();
+                let uf: f64 = (0..3).map(|a| u[a] * force[a]).sum();
+                src[q] = L::W[q] * (3.0 * (ef - uf) + 9.0 * eu * ef);
+            }
+            for q in 0..q_n {
+                let o = L::OPP[q];
+                s_plus[q] = 0.5 * (src[q] + src[o]);
+                s_minus[q] = 0.5 * (src[q] - src[o]);
+                neq[q] = f[q] - fe[q] - cf[0] * s_plus[q] - cf[1] * s_minus[q];
+            }
+            if r.regularize {
+                let mut pi = [[0.0f64; 3]; 3];
+                let mut mom = [0.0f64; 3];
+                for q in 0..q_n {
+                    for a in 0..3 {
+                        mom[a] += L::E[q][a] as f64 * neq[q];
+                        for b in 0..3 {
+                            pi[a][b] += (L::E[q][a] * L::E[q][b]) as f64 * neq[q];
+                        }
+                    }
+                }
+                for q in 0..q_n {
+                    let em: f64 = (0..3).map(|a| L::E[q][a] as f64 * mom[a]).sum();
+                    let mut c = 0.0;
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            let qab = (L::E[q][a] * L::E[q][b]) as f64 - if a == b { L::CS2 } else { 0.0 };
+                            c += qab * pi[a][b];
+                        }
+                    }
+                    neq[q] = L::W[q] * (em / L::CS2 + c / (2.0 * L::CS2 * L::CS2));
+                }
+            }
+            for q in 0..q_n {
+                let o = L::OPP[q];
+                let (np, nm) = (0.5 * (neq[q] + neq[o]), 0.5 * (neq[q] - neq[o]));
+                let v = fe[q] + r.factor * np + fm * nm + ff[0] * s_plus[q] + ff[1] * s_minus[q];
+                face[q * m + k] = R::from_f64(v) - shift[q];
+            }
+        }
+    }
+
+    fn same_bits<L: Lattice, R: Real>(seed: u64) -> usize {
+        let mut rng = crate::test_rng::Rng(seed);
+        let mut cases = 0;
+        let trt = Collision::Trt { magic: 3.0 / 16.0 };
+        for (c, force) in [
+            (Collision::Regularized, [0.0; 3]),
+            (Collision::Regularized, [1e-5, -2e-5, 3e-6]),
+            (trt, [0.0; 3]),
+            (trt, [-4e-6, 1e-5, 2e-5]),
+        ] {
+            for (r, shifted) in [
+                (Rescale::for_collision(&c, 0.52, 2, force), true),
+                (Rescale::fine_to_coarse(&c, 0.503, 4, force), false),
+            ] {
+                // Block ends inside and at a lane boundary.
+                for m in [1, 7, 8, 29] {
+                    let shift = crate::refine::shift_of::<L, R>(shifted);
+                    let face: Vec<R> = (0..L::Q * m)
+                        .map(|i| {
+                            let q = i / m;
+                            let w = L::W[q] * (1.0 + 0.1 * rng.sym());
+                            R::from_f64(if shifted { w - L::W[q] } else { w })
+                        })
+                        .collect();
+                    let (mut got, mut want) = (face.clone(), face);
+                    rescale_general::<L, R>(&mut got, m, &r, &shift);
+                    per_node::<L, R>(&mut want, m, &r, &shift);
+                    for (i, (a, b)) in got.iter().zip(&want).enumerate() {
+                        assert_eq!(
+                            a.to_f64().to_bits(),
+                            b.to_f64().to_bits(),
+                            "{} {}: {c:?}, m {m}, entry {i}: {a} vs {b}",
+                            L::NAME,
+                            R::NAME
+                        );
+                    }
+                    assert!(got.iter().all(|v| v.is_finite()));
+                    cases += 1;
+                }
+            }
+        }
+        cases
+    }
+
+    /// The lane form of the TRT and regularised rescaling gives the
+    /// per-node form's bits, with and without a force, coarse to fine and
+    /// fine to coarse, on stored (shifted) and plain populations, for block
+    /// lengths that end inside a lane block and on its boundary.
+    #[test]
+    fn lanes_have_the_per_node_bits() {
+        let n = same_bits::<D3Q19, f32>(1) + same_bits::<D3Q19, f64>(2) + same_bits::<D2Q9, f32>(3);
+        println!("{n} cases, bit for bit");
+        assert_eq!(n, 3 * 4 * 2 * 4);
     }
 }
