@@ -219,10 +219,7 @@ fn rescale_general<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, s
         let mut u = [[z; LANES]; 3];
         for a in 0..3 {
             for q in 0..q_n {
-                let e = L::E[q][a] as f64;
-                for l in 0..LANES {
-                    u[a][l] += e * f[q][l];
-                }
+                add_unit(&mut u[a], L::E[q][a], &f[q]);
             }
             for l in 0..LANES {
                 u[a][l] = (u[a][l] + 0.5 * force[a]) / rho[l];
@@ -252,36 +249,42 @@ fn rescale_general<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, s
         if r.regularize {
             // Project on w_q [e_q . m / c_s^2 + Q_q : Pi / (2 c_s^4)], the first- and
             // second-order Hermite parts (m = sum e neq, Pi = sum e e neq).
+            // The weights e_a, e_a e_b and (off the diagonal) Q_ab are 0 or
+            // +-1: their products are added or subtracted, their zeros skipped.
+            // Pi is symmetric term for term (e_a e_b = e_b e_a), so its lower
+            // half is a copy.
             let mut pi = [[[0.0f64; LANES]; 3]; 3];
             let mut mom = [[0.0f64; LANES]; 3];
             for q in 0..q_n {
                 let e = L::E[q];
                 for a in 0..3 {
-                    for l in 0..LANES {
-                        mom[a][l] += e[a] as f64 * neq[q][l];
+                    add_unit(&mut mom[a], e[a], &neq[q]);
+                    for b in a..3 {
+                        add_unit(&mut pi[a][b], e[a] * e[b], &neq[q]);
                     }
-                    for b in 0..3 {
-                        let eab = (e[a] * e[b]) as f64;
-                        for l in 0..LANES {
-                            pi[a][b][l] += eab * neq[q][l];
-                        }
-                    }
+                }
+            }
+            for a in 0..3 {
+                for b in 0..a {
+                    pi[a][b] = pi[b][a];
                 }
             }
             for q in 0..q_n {
                 let e = L::E[q];
                 let mut em = [z; LANES];
                 for a in 0..3 {
-                    for l in 0..LANES {
-                        em[l] += e[a] as f64 * mom[a][l];
-                    }
+                    add_unit(&mut em, e[a], &mom[a]);
                 }
                 let mut c = [0.0f64; LANES];
                 for a in 0..3 {
                     for b in 0..3 {
-                        let qab = (e[a] * e[b]) as f64 - if a == b { L::CS2 } else { 0.0 };
-                        for l in 0..LANES {
-                            c[l] += qab * pi[a][b][l];
+                        if a == b {
+                            let qab = (e[a] * e[b]) as f64 - L::CS2;
+                            for l in 0..LANES {
+                                c[l] += qab * pi[a][b][l];
+                            }
+                        } else {
+                            add_unit(&mut c, e[a] * e[b], &pi[a][b]);
                         }
                     }
                 }
@@ -298,6 +301,21 @@ fn rescale_general<L: Lattice, R: Real>(face: &mut [R], m: usize, r: &Rescale, s
                 face[q * m + k0 + l] = R::from_f64(v) - shift[q];
             }
         }
+    }
+}
+
+/// `acc += w x` lane by lane for a weight `w` of -1, 0 or 1: `x` added or
+/// subtracted (the product's exact value), nothing for 0. Skipping the zero
+/// products keeps the sum's bits wherever the sum has a nonzero term or
+/// starts at `+0` (only an all-zero sum folded from `-0` could differ in
+/// the sign of zero).
+#[inline(always)]
+fn add_unit(acc: &mut [f64; LANES], w: i32, x: &[f64; LANES]) {
+    match w {
+        1 => (0..LANES).for_each(|l| acc[l] += x[l]),
+        -1 => (0..LANES).for_each(|l| acc[l] -= x[l]),
+        0 => {}
+        _ => (0..LANES).for_each(|l| acc[l] += w as f64 * x[l]),
     }
 }
 
