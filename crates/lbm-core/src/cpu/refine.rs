@@ -197,19 +197,9 @@ impl<R: Real> SpatialCache<R> {
         let offset: [isize; MAX_Q] = std::array::from_fn(|q| {
             if stored || q >= L::Q { 0 } else { -(0..3).map(|a| L::E[q][a] as i64 * step[a]).sum::<i64>() as isize }
         });
-        // Each cell's reads, and whether they are all the plain pull.
-        let reads = if stored { vec![None; cells.len()] } else { pull_rows::<L, R>(coarse, &cells, &offset) };
-        let mut pulls = vec![];
-        let special: Vec<u32> = reads
-            .into_iter()
-            .map(|r| match r {
-                None => PLAIN,
-                Some(row) => {
-                    pulls.push(row);
-                    (pulls.len() - 1) as u32
-                }
-            })
-            .collect();
+        // Each cell's reads, unless they are all the plain pull.
+        let (special, pulls) =
+            if stored { (vec![PLAIN; cells.len()], vec![]) } else { pull_rows::<L, R>(coarse, &cells, &offset) };
         let runs = (0..cells.len().div_ceil(LANES))
             .map(|b| {
                 let g = b * LANES..(b + 1) * LANES;
@@ -271,47 +261,71 @@ impl<R: Real> SpatialCache<R> {
 /// direction by direction, from the grid's boundary tables: a direction
 /// with a bounce-back link reads through it, any other is the pull from
 /// the cell `-e_q` away (wrapped across a periodic face, clamped at any
-/// other, as the stream-collide kernel pulls). `None` for a cell whose
-/// every read is the plain pull `q n + c + offset[q]` from inside the grid.
+/// other, as the stream-collide kernel pulls). Per cell, [`PLAIN`] where
+/// every read is the plain pull `q n + c + offset[q]` from inside the grid,
+/// else its row in the second vector, which holds only those cells' rows
+/// (most cells are plain, and a row per cell would be 380 bytes each).
 #[allow(clippy::type_complexity)]
 fn pull_rows<L: Lattice, R: Real>(
     grid: &CpuGrid<R>,
     cells: &[usize],
     offset: &[isize; MAX_Q],
-) -> Vec<Option<[Pull<R>; MAX_Q]>> {
+) -> (Vec<u32>, Vec<[Pull<R>; MAX_Q]>) {
     let d = grid.spec.dims;
     let (n, dn) = (d.cells(), d.arr());
     let faces = &grid.spec.boundaries.faces;
     let per = [0, 1, 2].map(|a| faces[2 * a] == FaceBc::Periodic);
     let bc = &grid.bc;
-    cells
-        .par_iter()
-        .map(|&c| {
-            debug_assert!(!grid.geom.kind_at(c).is_solid(), "a gathered cell is fluid");
-            let x = d.coords(c);
-            let r = x[1] + d.ny * x[2];
-            let links = &bc.links[bc.row_links[r] as usize..bc.row_links[r + 1] as usize];
-            let lo = links.partition_point(|l| (l.x as usize) < x[0]);
-            let mine = &links[lo..lo + links[lo..].partition_point(|l| l.x as usize == x[0])];
-            let mut plain = mine.is_empty();
-            let row = std::array::from_fn(|q| {
-                if q >= L::Q {
-                    return Pull::plain(0);
+    let row_of = |c: usize| -> Option<[Pull<R>; MAX_Q]> {
+        debug_assert!(!grid.geom.kind_at(c).is_solid(), "a gathered cell is fluid");
+        let x = d.coords(c);
+        let r = x[1] + d.ny * x[2];
+        let links = &bc.links[bc.row_links[r] as usize..bc.row_links[r + 1] as usize];
+        let lo = links.partition_point(|l| (l.x as usize) < x[0]);
+        let mine = &links[lo..lo + links[lo..].partition_point(|l| l.x as usize == x[0])];
+        let mut plain = mine.is_empty();
+        let row = std::array::from_fn(|q| {
+            if q >= L::Q {
+                return Pull::plain(0);
+            }
+            if let Some(l) = mine.iter().find(|l| usize::from(l.q) == q) {
+                return Pull { at: (L::OPP[q] * n + c) as u32, bounce: l.bounce };
+            }
+            let e = L::E[q];
+            let v: [i64; 3] = std::array::from_fn(|a| x[a] as i64 - e[a] as i64);
+            let inside = (0..3).all(|a| v[a] >= 0 && v[a] < dn[a] as i64);
+            let s: [usize; 3] = std::array::from_fn(|a| wrap(v[a], dn[a], per[a]));
+            let s = d.idx(s[0], s[1], s[2]);
+            plain &= inside && s as isize == c as isize + offset[q];
+            Pull::plain(q * n + s)
+        });
+        (!plain).then_some(row)
+    };
+    let parts: Vec<(Vec<u32>, Vec<[Pull<R>; MAX_Q]>)> = cells
+        .par_chunks(1024)
+        .map(|chunk| {
+            let mut special = Vec::with_capacity(chunk.len());
+            let mut rows = vec![];
+            for &c in chunk {
+                match row_of(c) {
+                    None => special.push(PLAIN),
+                    Some(row) => {
+                        special.push(rows.len() as u32);
+                        rows.push(row);
+                    }
                 }
-                if let Some(l) = mine.iter().find(|l| usize::from(l.q) == q) {
-                    return Pull { at: (L::OPP[q] * n + c) as u32, bounce: l.bounce };
-                }
-                let e = L::E[q];
-                let v: [i64; 3] = std::array::from_fn(|a| x[a] as i64 - e[a] as i64);
-                let inside = (0..3).all(|a| v[a] >= 0 && v[a] < dn[a] as i64);
-                let s: [usize; 3] = std::array::from_fn(|a| wrap(v[a], dn[a], per[a]));
-                let s = d.idx(s[0], s[1], s[2]);
-                plain &= inside && s as isize == c as isize + offset[q];
-                Pull::plain(q * n + s)
-            });
-            (!plain).then_some(row)
+            }
+            (special, rows)
         })
-        .collect()
+        .collect();
+    let mut special = Vec::with_capacity(cells.len());
+    let mut rows = Vec::with_capacity(parts.iter().map(|p| p.1.len()).sum());
+    for (s, r) in parts {
+        let base = rows.len() as u32;
+        special.extend(s.into_iter().map(|i| if i == PLAIN { PLAIN } else { base + i }));
+        rows.extend(r);
+    }
+    (special, rows)
 }
 
 impl<R> CpuFace<R> {
@@ -761,24 +775,25 @@ mod pull_tests {
             if q >= L::Q { 0 } else { -(0..3).map(|a| L::E[q][a] as i64 * step[a]).sum::<i64>() as isize }
         });
         let cells: Vec<usize> = (0..d.cells()).filter(|&c| !geom.kind_at(c).is_solid()).collect();
-        let rows = pull_rows::<L, f64>(&grid, &cells, &offset);
+        let (rows, pulls) = pull_rows::<L, f64>(&grid, &cells, &offset);
+        assert_eq!(rows.len(), cells.len());
         let mut special = 0;
-        for (&c, row) in cells.iter().zip(&rows) {
+        for (&c, &row) in cells.iter().zip(&rows) {
             let want = by_pull_source::<L>(&grid, c);
             match row {
-                Some(row) => {
-                    assert_eq!(row, &want, "{} cell {:?}: the reads differ", L::NAME, d.coords(c));
-                    special += 1;
-                }
-                // All plain: each read is the pull from inside the grid.
-                None => {
+                PLAIN => {
                     for q in 0..L::Q {
                         let at = (q * d.cells()).wrapping_add_signed(offset[q] + c as isize);
                         assert_eq!(want[q], Pull::plain(at), "{} cell {:?}, q {q}: not plain", L::NAME, d.coords(c));
                     }
                 }
+                row => {
+                    assert_eq!(pulls[row as usize], want, "{} cell {:?}: the reads differ", L::NAME, d.coords(c));
+                    special += 1;
+                }
             }
         }
+        assert_eq!(special, pulls.len(), "each special row belongs to one cell");
         special
     }
 
