@@ -276,6 +276,8 @@ fn pull_rows<L: Lattice, R: Real>(
     let faces = &grid.spec.boundaries.faces;
     let per = [0, 1, 2].map(|a| faces[2 * a] == FaceBc::Periodic);
     let bc = &grid.bc;
+    // The axes some direction moves along (z is not one on D2Q9).
+    let moves: [bool; 3] = std::array::from_fn(|a| (0..L::Q).any(|q| L::E[q][a] != 0));
     let row_of = |c: usize| -> Option<[Pull<R>; MAX_Q]> {
         debug_assert!(!grid.geom.kind_at(c).is_solid(), "a gathered cell is fluid");
         let x = d.coords(c);
@@ -283,22 +285,34 @@ fn pull_rows<L: Lattice, R: Real>(
         let links = &bc.links[bc.row_links[r] as usize..bc.row_links[r + 1] as usize];
         let lo = links.partition_point(|l| (l.x as usize) < x[0]);
         let mine = &links[lo..lo + links[lo..].partition_point(|l| l.x as usize == x[0])];
+        // No link and one cell or more from every edge a direction crosses:
+        // each read is `c - e_q`, inside the grid, the plain pull.
+        let mut interior = mine.is_empty();
+        for a in 0..3 {
+            interior &= !moves[a] || (x[a] >= 1 && x[a] + 1 < dn[a]);
+        }
+        if interior {
+            return None;
+        }
         let mut plain = mine.is_empty();
-        let row = std::array::from_fn(|q| {
-            if q >= L::Q {
-                return Pull::plain(0);
-            }
+        let mut row = [Pull::plain(0); MAX_Q];
+        for q in 0..L::Q {
             if let Some(l) = mine.iter().find(|l| usize::from(l.q) == q) {
-                return Pull { at: (L::OPP[q] * n + c) as u32, bounce: l.bounce };
+                row[q] = Pull { at: (L::OPP[q] * n + c) as u32, bounce: l.bounce };
+                continue;
             }
             let e = L::E[q];
-            let v: [i64; 3] = std::array::from_fn(|a| x[a] as i64 - e[a] as i64);
-            let inside = (0..3).all(|a| v[a] >= 0 && v[a] < dn[a] as i64);
-            let s: [usize; 3] = std::array::from_fn(|a| wrap(v[a], dn[a], per[a]));
+            let mut inside = true;
+            let mut s = [0usize; 3];
+            for a in 0..3 {
+                let v = x[a] as i64 - e[a] as i64;
+                inside &= v >= 0 && v < dn[a] as i64;
+                s[a] = wrap(v, dn[a], per[a]);
+            }
             let s = d.idx(s[0], s[1], s[2]);
             plain &= inside && s as isize == c as isize + offset[q];
-            Pull::plain(q * n + s)
-        });
+            row[q] = Pull::plain(q * n + s);
+        }
         (!plain).then_some(row)
     };
     let parts: Vec<(Vec<u32>, Vec<[Pull<R>; MAX_Q]>)> = cells
