@@ -315,6 +315,7 @@ fn link_forces<L: Lattice, R: Real>(
 /// another's refilled value, so the order does not matter (and the GPU
 /// refills every cell at once).
 pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, [f64; 3])]) {
+    grid.changed();
     let d = grid.spec.dims;
     let n = d.cells();
     let f = &mut grid.f[grid.cur];

@@ -115,6 +115,22 @@ pub struct CpuGrid<R> {
     /// ([`crate::vorticity::wall_layer`]), for the `geom_key` and wall gap
     /// it was built with.
     pub(crate) wall_layer: Option<((u64, usize), Vec<bool>)>,
+    /// Density and velocity of the current state, computed by the first
+    /// [`Backend::macroscopic`] after a change and kept until the next
+    /// (vorticity confinement at the start of a step reads what the smoke
+    /// advection at the end of the last one computed). Every method that
+    /// changes the populations, the force field, the geometry or the spec
+    /// empties it ([`CpuGrid::changed`]).
+    pub(crate) macros: std::sync::OnceLock<MacroFields<R>>,
+}
+
+impl<R> CpuGrid<R> {
+    /// Drops what was derived from the state (called by every method that
+    /// changes it).
+    #[inline]
+    pub(crate) fn changed(&mut self) {
+        self.macros.take();
+    }
 }
 
 impl<R: Real> CpuGrid<R> {
@@ -158,11 +174,13 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
             bc,
             force_field: None,
             wall_layer: None,
+            macros: std::sync::OnceLock::new(),
         })
     }
 
     fn set_geometry(&self, grid: &mut CpuGrid<R>, geom: &Geometry) -> Result<()> {
         check_geom(&grid.spec, geom)?;
+        grid.changed();
         // A moving body changes a few rows per step: rebuild those only.
         grid.bc = grid.bc.rebuild::<L>(&grid.spec, &grid.geom, geom);
         grid.geom = geom.clone();
@@ -176,6 +194,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
             return Err(LbmError::LengthMismatch { what: "populations", expected: want, got: f.len() });
         }
         let n = grid.spec.dims.cells();
+        grid.changed();
         for q in 0..L::Q {
             let w = R::from_f64(L::W[q]);
             for (d, &s) in grid.f[0][q * n..(q + 1) * n].iter_mut().zip(&f[q * n..(q + 1) * n]) {
@@ -198,6 +217,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
                 return Err(LbmError::LengthMismatch { what: "force field", expected: want, got: f.len() });
             }
         }
+        grid.changed();
         grid.force_field = force.map(<[R]>::to_vec);
         Ok(())
     }
@@ -217,6 +237,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
             return Err(crate::error::invalid("saved current buffer", s.current, "must be 0 or 1"));
         }
         self.set_force_field(grid, s.force.as_deref())?;
+        grid.changed();
         grid.f = s.buffers.clone();
         grid.cur = s.current;
         Ok(())
@@ -232,7 +253,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     }
 
     fn macroscopic(&self, grid: &CpuGrid<R>) -> Result<MacroFields<R>> {
-        Ok(self.run(|| macroscopic::run::<L, R>(grid)))
+        Ok(grid.macros.get_or_init(|| self.run(|| macroscopic::run::<L, R>(grid))).clone())
     }
 
     fn diagnostics(&self, grid: &CpuGrid<R>) -> Result<Diagnostics> {
@@ -274,4 +295,82 @@ fn check_geom(spec: &GridSpec, geom: &Geometry) -> Result<()> {
         return Err(LbmError::LengthMismatch { what: "geometry", expected: n, got: geom.kind.len() });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Obstacle, Shape};
+    use crate::grid::{Boundaries, Face, FaceBc};
+    use crate::lattice::D3Q19;
+    use crate::refine::{FaceLayout, InterpMode, RefineBackend, TimeLevel};
+
+    /// The kept density and velocity are never stale: after each method
+    /// that changes a grid (and a first read that fills the cache), the
+    /// backend's `macroscopic` equals a computation from the state itself.
+    #[test]
+    fn the_kept_velocity_follows_every_change() {
+        let b = CpuBackend::<D3Q19, f32>::new();
+        let spec = GridSpec::new(
+            Dims::new(14, 10, 8),
+            0.6,
+            Boundaries::periodic()
+                .with(Face::XMin, FaceBc::inlet([0.04, 0.0, 0.0]))
+                .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 }),
+        );
+        // Moving, so the cells it uncovers are refilled with its velocity
+        // (not the rest state they held as solids).
+        let ball =
+            |x: f64| vec![Obstacle::moving(Shape::Sphere { center: [x, 5.0, 4.0], radius: 2.2 }, [0.05, 0.0, 0.0])];
+        let geom = Geometry::voxelise(&spec, &ball(6.0), 0.0);
+        let mut g = b.create_grid(&spec, &geom).unwrap();
+        let p = StepParams::from_spec(&spec);
+        let mut checked = 0;
+        let mut check = |g: &CpuGrid<f32>, what: &str| {
+            let kept = b.macroscopic(g).unwrap();
+            assert!(g.macros.get().is_some(), "{what}: the read is kept");
+            assert_eq!(kept, macroscopic::run::<D3Q19, f32>(g), "{what}: stale density or velocity");
+            checked += 1;
+        };
+        check(&g, "created");
+        for _ in 0..3 {
+            b.stream_collide(&mut g, &p).unwrap();
+        }
+        check(&g, "stream-collide");
+        let n = spec.dims.cells();
+        let field: Vec<f32> = (0..3 * n).map(|i| 1e-4 * ((i % 7) as f32 - 3.0)).collect();
+        b.set_force_field(&mut g, Some(&field)).unwrap();
+        check(&g, "force field");
+        let moved = Geometry::voxelise(&spec, &ball(7.0), 0.0);
+        b.set_geometry(&mut g, &moved).unwrap();
+        check(&g, "geometry");
+        b.refill(&mut g, &crate::solver::uncovered_cells(&geom, &moved)).unwrap();
+        check(&g, "refill");
+        let saved = b.save_state(&g).unwrap();
+        b.stream_collide(&mut g, &p).unwrap();
+        check(&g, "another step");
+        // (load_state sets the saved force field first, which empties the
+        // cache too.)
+        b.load_state(&mut g, &saved).unwrap();
+        check(&g, "load state");
+        let f = b.download_populations(&g).unwrap();
+        b.upload_populations(&mut g, &f.iter().map(|v| v * 1.001).collect::<Vec<_>>()).unwrap();
+        check(&g, "upload");
+        // A layout over the grid's own interior, interpolated from it and
+        // collided back in (the restriction's last stage).
+        let layout = FaceLayout::from_cells(&spec, |c| {
+            c[0] > 2 && c[0] < 10 && !moved.kind_at(spec.dims.idx(c[0], c[1], c[2])).is_solid()
+        });
+        let mut face = b.create_face_buffer(&layout).unwrap();
+        b.spatial_interp(&g, TimeLevel::Current, InterpMode::Moments, &mut face).unwrap();
+        b.fill_current(&mut g, &face, &p).unwrap();
+        check(&g, "fill current");
+        b.fill_patch(&mut g, &face, &p).unwrap();
+        check(&g, "fill patch");
+        b.shift_patch(&mut g, [1, 0, 0]).unwrap();
+        check(&g, "shift");
+        b.stream_collide_patch(&mut g, &face, &p).unwrap();
+        check(&g, "patch step");
+        assert_eq!(checked, 12);
+    }
 }

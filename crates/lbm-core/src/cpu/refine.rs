@@ -590,6 +590,7 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         for a in 0..3 {
             fine.spec.origin[a] += by[a] as f64 * fine.spec.spacing;
         }
+        fine.changed();
         // Stencils read through the origin: caches built on the old one are stale.
         fine.geom_key = super::next_key();
         let d = fine.spec.dims;
@@ -627,6 +628,7 @@ fn write_collided<L: Lattice, R: Real>(
     p: &StepParams<R>,
     both: bool,
 ) {
+    grid.changed();
     let n = grid.spec.dims.cells();
     let cells = &face.layout.cells;
     let m = face.layout.len();

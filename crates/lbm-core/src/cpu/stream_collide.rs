@@ -60,6 +60,7 @@ pub(crate) fn run<L: Lattice, R: Real>(
     iface: Option<&InterfaceIn<'_, R>>,
     fast_paths: bool,
 ) {
+    grid.changed();
     let d = grid.spec.dims;
     let (nx, ny, nz) = (d.nx, d.ny, d.nz);
     let n = d.cells();
