@@ -308,7 +308,6 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
     let step: [f64; 3] = dir.map(|c| c / dir[ax].abs());
     let path = h * dot(step, step).sqrt();
     let mut out = density.clone();
-    let idx = |c: [usize; 3]| density.dims.idx(c[0], c[1], c[2]);
     let slices: Vec<usize> = if dir[ax] >= 0.0 { (0..n[ax]).collect() } else { (0..n[ax]).rev().collect() };
     let (nu, nv) = (n[u], n[v]);
     // The nodes inside an obstacle (they get no light), once for the volume.
@@ -338,30 +337,25 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
     let mut prev = vec![light.intensity as f32; nu * nv];
     let mut prev_density = vec![0.0f32; nu * nv];
     let (mut next, mut next_density) = (prev.clone(), prev_density.clone());
+    // Node (iu, iv) of slice s is s st[ax] + iu st[u] + iv st[v]. Plain
+    // arithmetic and functions, not closures: whether nested closures in
+    // this loop were inlined changed with unrelated edits elsewhere in the
+    // crate (the frame took 1.4x as long when they were not).
+    let st = [1, n[0], n[0] * n[1]];
     for (k, &s) in slices.iter().enumerate() {
-        let node = |iu: usize, iv: usize| {
-            let mut c = [0usize; 3];
-            c[ax] = s;
-            c[u] = iu;
-            c[v] = iv;
-            idx(c)
-        };
+        let base = s * st[ax];
         next.par_chunks_mut(nu).zip(next_density.par_chunks_mut(nu)).enumerate().for_each(|(iv, (row, drow))| {
+            let line = base + iv * st[v];
             for iu in 0..nu {
-                let i = node(iu, iv);
+                let i = line + iu * st[u];
                 let d = density.data[i];
                 drow[iu] = d;
                 row[iu] = if blocked[i] {
                     0.0
                 } else if k == 0 {
                     light.intensity as f32
-                } else if let (Some((fu, gu, tu)), Some((fv, gv, tv))) = (from_u[iu], from_v[iv]) {
-                    let bil = |f: &[f32]| {
-                        let g = |a: usize, b: usize| f[a + nu * b] as f64;
-                        (1.0 - tv) * ((1.0 - tu) * g(fu, fv) + tu * g(gu, fv))
-                            + tv * ((1.0 - tu) * g(fu, gv) + tu * g(gu, gv))
-                    };
-                    let (l0, d0) = (bil(&prev), bil(&prev_density));
+                } else if let (Some(su), Some(sv)) = (from_u[iu], from_v[iv]) {
+                    let (l0, d0) = (bilinear(&prev, nu, su, sv), bilinear(&prev_density, nu, su, sv));
                     // Trapezoid rule for the density along the segment.
                     (l0 * (-extinction * 0.5 * (d0 + d as f64) * path).exp()) as f32
                 } else {
@@ -371,14 +365,24 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
             }
         });
         for iv in 0..nv {
+            let line = base + iv * st[v];
             for iu in 0..nu {
-                out.data[node(iu, iv)] = next[iu + nu * iv];
+                out.data[line + iu * st[u]] = next[iu + nu * iv];
             }
         }
         std::mem::swap(&mut prev, &mut next);
         std::mem::swap(&mut prev_density, &mut next_density);
     }
     out
+}
+
+/// The bilinear interpolation of a slice `f` (rows of `nu`) between its
+/// nodes `(fu, fv)`, `(gu, fv)`, `(fu, gv)` and `(gu, gv)` with weights
+/// `tu` and `tv` of the second ones.
+#[inline(always)]
+fn bilinear(f: &[f32], nu: usize, (fu, gu, tu): (usize, usize, f64), (fv, gv, tv): (usize, usize, f64)) -> f64 {
+    let (a, b, c, d) = (f[fu + nu * fv] as f64, f[gu + nu * fv] as f64, f[fu + nu * gv] as f64, f[gu + nu * gv] as f64);
+    (1.0 - tv) * ((1.0 - tu) * a + tu * b) + tv * ((1.0 - tu) * c + tu * d)
 }
 
 /// What one ray gathered: colour in linear [0, 1] and the transmittance
