@@ -345,11 +345,25 @@ pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, 
     }
 }
 
+/// A 20 x 12 x 10 grid with every kind of face the tables handle: an inlet
+/// and a pressure outlet in x, periodic in y, a wall at rest and a moving
+/// wall in z (for tests).
+#[cfg(test)]
+pub(crate) fn every_face_kind() -> GridSpec {
+    use crate::grid::{Boundaries, Dims};
+    let faces = Boundaries::periodic()
+        .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
+        .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 })
+        .with(Face::ZMin, FaceBc::Wall { velocity: [0.0; 3] })
+        .with(Face::ZMax, FaceBc::Wall { velocity: [0.02, 0.0, 0.0] });
+    GridSpec::new(Dims::new(20, 12, 10), 0.6, faces)
+}
+
 #[cfg(test)]
 mod tests {
-    use super::BoundaryTables;
+    use super::{BoundaryTables, every_face_kind};
     use crate::geometry::{Geometry, Obstacle, Shape, Walls};
-    use crate::grid::{Boundaries, Dims, Face, FaceBc, GridSpec};
+    use crate::grid::{Boundaries, Dims, GridSpec};
     use crate::lattice::{D2Q9, D3Q19, Lattice};
 
     /// Steps `obstacles` through `times`, rebuilding the tables from the
@@ -380,12 +394,7 @@ mod tests {
         // Periodic in y, walls in z (the dilation wraps either way), an inlet
         // and an outlet in x; a sphere crossing the periodic y edge and a
         // box, both moving, so rows change, appear and empty between steps.
-        let faces = Boundaries::periodic()
-            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
-            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 })
-            .with(Face::ZMin, FaceBc::Wall { velocity: [0.0; 3] })
-            .with(Face::ZMax, FaceBc::Wall { velocity: [0.02, 0.0, 0.0] });
-        let spec = GridSpec::new(Dims::new(20, 12, 10), 0.6, faces);
+        let spec = every_face_kind();
         let sphere = Obstacle::moving(Shape::Sphere { center: [8.0, 10.5, 4.0], radius: 3.2 }, [-0.3, 0.35, 0.1]);
         let block = Obstacle::moving(Shape::Cuboid { min: [14.0, 2.0, 0.0], max: [16.5, 4.5, 3.0] }, [0.0, 0.25, 0.3]);
         let times: Vec<f64> = (0..12).map(|k| k as f64).collect();

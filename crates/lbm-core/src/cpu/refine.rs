@@ -126,7 +126,11 @@ impl<R: Real> SpatialCache<R> {
             layout.positions.par_iter().map(|&p| mode_stencil(mode, &coarse.spec, &coarse.geom, p)).collect();
         // The cells read, marked on the grid so that they come out in
         // increasing order without a sort: the stencils' cells (of nonzero
-        // weight), then the further cells the filter averages.
+        // weight), then the further cells the filter averages. This costs
+        // about 9 bytes and two scans per cell of the source grid on every
+        // build, which a moving body pays every step: cheap on the grids
+        // measured (docs/performance.md), a cost on a large coarse grid
+        // with a small face.
         const CENTRE: u8 = 2;
         const FILTERED: u8 = 1;
         let mut mark = vec![0u8; n];
@@ -759,7 +763,7 @@ mod pull_tests {
     use super::*;
     use crate::backend::Backend;
     use crate::geometry::{Geometry, Obstacle, Shape, Source, Walls, pull_source};
-    use crate::grid::{Boundaries, Dims, Face, GridSpec};
+    use crate::grid::{Boundaries, Dims, GridSpec};
     use crate::lattice::{D2Q9, D3Q19};
 
     /// Each cell's reads from `pull_source` itself, the form the cache was
@@ -821,12 +825,7 @@ mod pull_tests {
     /// interpolated obstacles, and on D2Q9.
     #[test]
     fn the_cache_reads_from_the_tables_are_pull_source_reads() {
-        let faces = Boundaries::periodic()
-            .with(Face::XMin, FaceBc::inlet([0.05, 0.0, 0.0]))
-            .with(Face::XMax, FaceBc::PressureOutlet { rho: 1.0 })
-            .with(Face::ZMin, FaceBc::Wall { velocity: [0.0; 3] })
-            .with(Face::ZMax, FaceBc::Wall { velocity: [0.02, 0.0, 0.0] });
-        let spec = GridSpec::new(Dims::new(20, 12, 10), 0.6, faces);
+        let spec = super::super::boundaries::every_face_kind();
         let sphere = Obstacle::moving(Shape::Sphere { center: [8.0, 10.5, 4.0], radius: 3.2 }, [-0.03, 0.0, 0.0]);
         let block = Obstacle::fixed(Shape::Cuboid { min: [14.0, 2.0, 0.0], max: [16.5, 4.5, 3.0] });
         let k = rows_match::<D3Q19>(&spec, &[sphere.clone(), block.clone()]);
