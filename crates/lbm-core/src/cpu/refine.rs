@@ -763,7 +763,7 @@ mod pull_tests {
     use super::*;
     use crate::backend::Backend;
     use crate::geometry::{Geometry, Obstacle, Shape, Source, Walls, pull_source};
-    use crate::grid::{Boundaries, Dims, GridSpec};
+    use crate::grid::{Boundaries, Dims, Face, GridSpec};
     use crate::lattice::{D2Q9, D3Q19};
 
     /// Each cell's reads from `pull_source` itself, the form the cache was
@@ -833,6 +833,20 @@ mod pull_tests {
         assert!(k > 100, "walls and bodies give special reads ({k})");
         let k = rows_match::<D3Q19>(&spec, &[sphere.with_walls(Walls::Interpolated), block]);
         println!("D3Q19 interpolated: {k} cells with a special read");
+        // Axes of 2 and 1 cells: periodic in y (the wrap lands inside the
+        // axis both ways), walls in z, where no cell is one cell from both edges.
+        let thin = GridSpec::new(
+            Dims::new(9, 2, 2),
+            0.6,
+            Boundaries::periodic()
+                .with(Face::ZMin, FaceBc::Wall { velocity: [0.0; 3] })
+                .with(Face::ZMax, FaceBc::Wall { velocity: [0.01, 0.0, 0.0] }),
+        );
+        let k = rows_match::<D3Q19>(&thin, &[]);
+        assert_eq!(k, 9 * 2 * 2, "every cell of a 2-cell axis reads across an edge");
+        let flat = GridSpec::new(Dims::new(9, 2, 1), 0.6, Boundaries::periodic());
+        let k = rows_match::<D3Q19>(&flat, &[]);
+        println!("D3Q19 on 9x2x2 and 9x2x1: {k} special cells on the flat one");
         let spec2 = GridSpec::new(Dims::new(24, 16, 1), 0.6, Boundaries::periodic());
         let disc = Obstacle::fixed(Shape::Sphere { center: [6.0, 15.0, 0.0], radius: 3.5 });
         let k = rows_match::<D2Q9>(&spec2, &[disc]);
