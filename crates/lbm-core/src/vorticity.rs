@@ -201,10 +201,9 @@ pub fn wall_layer(dims: Dims, solid: &[bool], periodic: [bool; 3], k: usize) -> 
         return cur;
     }
     let n = dims.arr();
-    let mut prev = vec![false; cur.len()];
+    let mut prev = cur.clone();
     // Along x, within each row.
     let (len, reach) = (n[0], k.min(n[0]));
-    prev.copy_from_slice(&cur);
     cur.par_chunks_mut(len).zip(prev.par_chunks(len)).for_each(|(out, row)| {
         for d in 1..=reach {
             // Cell x takes x - d and x + d: inside the row, then wrapped.

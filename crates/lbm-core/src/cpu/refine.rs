@@ -10,7 +10,7 @@ use super::stream_collide::{self, InterfaceIn};
 use super::{CpuBackend, CpuGrid};
 use crate::backend::{StepParams, feq_shifted};
 use crate::error::{LbmError, Result};
-use crate::grid::FaceBc;
+use crate::grid::Dims;
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
 use crate::refine::{
@@ -197,10 +197,7 @@ impl<R: Real> SpatialCache<R> {
             }
             start.push(entries.len() as u32);
         }
-        let step = [1i64, d.nx as i64, (d.nx * d.ny) as i64];
-        let offset: [isize; MAX_Q] = std::array::from_fn(|q| {
-            if stored || q >= L::Q { 0 } else { -(0..3).map(|a| L::E[q][a] as i64 * step[a]).sum::<i64>() as isize }
-        });
+        let offset = if stored { [0; MAX_Q] } else { plain_offsets::<L>(d) };
         // Each cell's reads, unless they are all the plain pull.
         let (special, pulls) =
             if stored { (vec![PLAIN; cells.len()], vec![]) } else { pull_rows::<L, R>(coarse, &cells, &offset) };
@@ -261,6 +258,17 @@ impl<R: Real> SpatialCache<R> {
     }
 }
 
+/// The plain pull's offset per direction on a grid of `d`: `-e_q` as a
+/// cell index step (0 past `L::Q`).
+fn plain_offsets<L: Lattice>(d: Dims) -> [isize; MAX_Q] {
+    let step = [1i64, d.nx as i64, (d.nx * d.ny) as i64];
+    std::array::from_fn(
+        |q| {
+            if q >= L::Q { 0 } else { -(0..3).map(|a| L::E[q][a] as i64 * step[a]).sum::<i64>() as isize }
+        },
+    )
+}
+
 /// The pre-collision reads of each of `cells` (fluid cells of `grid`),
 /// direction by direction, from the grid's boundary tables: a direction
 /// with a bounce-back link reads through it, any other is the pull from
@@ -277,8 +285,7 @@ fn pull_rows<L: Lattice, R: Real>(
 ) -> (Vec<u32>, Vec<[Pull<R>; MAX_Q]>) {
     let d = grid.spec.dims;
     let (n, dn) = (d.cells(), d.arr());
-    let faces = &grid.spec.boundaries.faces;
-    let per = [0, 1, 2].map(|a| faces[2 * a] == FaceBc::Periodic);
+    let per: [bool; 3] = std::array::from_fn(|a| grid.spec.boundaries.periodic_axis(a));
     let bc = &grid.bc;
     // The axes some direction moves along (z is not one on D2Q9).
     let moves: [bool; 3] = std::array::from_fn(|a| (0..L::Q).any(|q| L::E[q][a] != 0));
@@ -763,7 +770,7 @@ mod pull_tests {
     use super::*;
     use crate::backend::Backend;
     use crate::geometry::{Geometry, Obstacle, Shape, Source, Walls, pull_source};
-    use crate::grid::{Boundaries, Dims, Face, GridSpec};
+    use crate::grid::{Boundaries, Face, FaceBc, GridSpec};
     use crate::lattice::{D2Q9, D3Q19};
 
     /// Each cell's reads from `pull_source` itself, the form the cache was
@@ -790,10 +797,7 @@ mod pull_tests {
         let geom = Geometry::voxelise(spec, obstacles, 0.0);
         let grid = CpuBackend::<L, f64>::new().create_grid(spec, &geom).expect("grid");
         let d = spec.dims;
-        let step = [1i64, d.nx as i64, (d.nx * d.ny) as i64];
-        let offset: [isize; MAX_Q] = std::array::from_fn(|q| {
-            if q >= L::Q { 0 } else { -(0..3).map(|a| L::E[q][a] as i64 * step[a]).sum::<i64>() as isize }
-        });
+        let offset = plain_offsets::<L>(d);
         let cells: Vec<usize> = (0..d.cells()).filter(|&c| !geom.kind_at(c).is_solid()).collect();
         let (rows, pulls) = pull_rows::<L, f64>(&grid, &cells, &offset);
         assert_eq!(rows.len(), cells.len());
