@@ -1,9 +1,13 @@
 //! The D3Q19 BGK, TRT and regularised fast path of [`super::stream_collide`]:
 //! a row collided in one pass per chunk with the lattice folded into the
 //! code, then its special cells (solid, inlet, outlet) set from the moments
-//! of that pass. Read in place, the row's cells with bounce-back links or
-//! interface values are redone by the caller afterwards; a gathered row
-//! (links and interface values already written in) is done whole.
+//! of that pass. A row with a few cells that do not pull (bounce-back
+//! links, patch-interface values) is read in place: a chunk's pulls are
+//! loaded and those cells' values written over them before the collision
+//! ([`own_reads`]), so a row through a body or with interface nodes at its
+//! ends takes one pass like any other. A row with many (beside a wall, in
+//! a patch face) comes gathered, its links and interface values already
+//! written in.
 //!
 //! Each direction pairs with its opposite: the moments take the pair's sum
 //! and difference, and the equilibrium and Guo's source split into a part
@@ -28,7 +32,7 @@
 //! `-(1 - omega) 1.5 w e.F` sum to `1.5 w e.F` for any `omega`.
 
 use super::kernel::{Ctx, REG, RowTables, TRT, apply_special, wrap};
-use crate::lattice::D3Q19;
+use crate::lattice::{D3Q19, Lattice};
 use crate::real::Real;
 
 /// Cells per chunk for scalar `R`: one 64-byte line per direction.
@@ -36,36 +40,46 @@ pub(super) const fn lanes<R>() -> usize {
     64 / std::mem::size_of::<R>()
 }
 
-/// [`direct_row`] for the step's lane width, force and operator.
+/// [`direct_row`] for the row's reads and the step's lane width, force and
+/// operator.
 pub(super) fn row<R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, gathered: Option<&[R]>) {
+    if gathered.is_none() && (!t.links.is_empty() || !t.ifc.is_empty()) {
+        row_with::<R, true>(ctx, t, None);
+    } else {
+        row_with::<R, false>(ctx, t, gathered);
+    }
+}
+
+/// [`row`] for rows with (`OWN`) or without cells that do not pull: a
+/// separate instance, so that a plain row's code is not touched by them.
+fn row_with<R: Real, const OWN: bool>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, gathered: Option<&[R]>) {
     use super::kernel::BGK;
     let g = gathered;
     match (lanes::<R>(), ctx.relax.force, ctx.relax.model) {
-        (16, false, BGK) => direct_row::<R, 16, false, BGK>(ctx, t, g),
-        (16, true, BGK) => direct_row::<R, 16, true, BGK>(ctx, t, g),
-        (16, false, TRT) => direct_row::<R, 16, false, TRT>(ctx, t, g),
-        (16, true, TRT) => direct_row::<R, 16, true, TRT>(ctx, t, g),
-        (16, false, _) => direct_row::<R, 16, false, REG>(ctx, t, g),
-        (16, true, _) => direct_row::<R, 16, true, REG>(ctx, t, g),
-        (_, false, BGK) => direct_row::<R, 8, false, BGK>(ctx, t, g),
-        (_, true, BGK) => direct_row::<R, 8, true, BGK>(ctx, t, g),
-        (_, false, TRT) => direct_row::<R, 8, false, TRT>(ctx, t, g),
-        (_, true, TRT) => direct_row::<R, 8, true, TRT>(ctx, t, g),
-        (_, false, _) => direct_row::<R, 8, false, REG>(ctx, t, g),
-        (_, true, _) => direct_row::<R, 8, true, REG>(ctx, t, g),
+        (16, false, BGK) => direct_row::<R, 16, false, BGK, OWN>(ctx, t, g),
+        (16, true, BGK) => direct_row::<R, 16, true, BGK, OWN>(ctx, t, g),
+        (16, false, TRT) => direct_row::<R, 16, false, TRT, OWN>(ctx, t, g),
+        (16, true, TRT) => direct_row::<R, 16, true, TRT, OWN>(ctx, t, g),
+        (16, false, _) => direct_row::<R, 16, false, REG, OWN>(ctx, t, g),
+        (16, true, _) => direct_row::<R, 16, true, REG, OWN>(ctx, t, g),
+        (_, false, BGK) => direct_row::<R, 8, false, BGK, OWN>(ctx, t, g),
+        (_, true, BGK) => direct_row::<R, 8, true, BGK, OWN>(ctx, t, g),
+        (_, false, TRT) => direct_row::<R, 8, false, TRT, OWN>(ctx, t, g),
+        (_, true, TRT) => direct_row::<R, 8, true, TRT, OWN>(ctx, t, g),
+        (_, false, _) => direct_row::<R, 8, false, REG, OWN>(ctx, t, g),
+        (_, true, _) => direct_row::<R, 8, true, REG, OWN>(ctx, t, g),
     }
 }
 
 /// Runs the row `t` of `ctx` (`nx >= V`), BGK, TRT or regularised BGK
 /// (`MODEL`, [`super::kernel::BGK`] ..), with or without a force, then the
 /// row's special operations (solid, inlet, outlet cells) on what it wrote.
-/// The pre-collision values come from the source rows shifted by `e_x`, or
-/// from `gathered` (`q * nx + x`, already shifted, with bounce-back links and
-/// interface values written in) when given. Without `gathered` the caller
-/// redoes the cells with links or interface values afterwards, specials
-/// included.
+/// The pre-collision values come from the source rows shifted by `e_x`, with
+/// the row's bounce-back links and interface values written over them when
+/// `OWN` ([`own_reads`]), or from `gathered` (`q * nx + x`, already shifted,
+/// links and interface values written in) when given.
 #[inline(never)]
-pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool, const MODEL: u8>(
+pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool, const MODEL: u8, const OWN: bool>(
     ctx: &Ctx<'_, R>,
     t: &RowTables<'_, R>,
     gathered: Option<&[R]>,
@@ -116,6 +130,13 @@ pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool, const MODEL
                 run::<R, V, 0>(rows[18], x, lo, hi),
             ]
         };
+        let f = if OWN {
+            let mut f = f;
+            own_reads(ctx, t, x, &mut f);
+            f
+        } else {
+            f
+        };
         let mut force = [[R::zero(); V]; 3];
         if FORCE {
             for a in 0..3 {
@@ -140,6 +161,28 @@ pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool, const MODEL
             break;
         }
         x0 += V;
+    }
+}
+
+/// Writes, over the pulls `f` of the chunk from `x`, the values of its cells
+/// that do not pull: a bounce-back link's (Ladd's moving-wall form, or the
+/// interpolated wall's blend), then a patch-interface node's 19 values from
+/// the face buffer, in the order the generic kernel's gathered paths write
+/// them.
+#[inline(never)]
+fn own_reads<R: Real, const V: usize>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, x: usize, f: &mut [[R; V]; 19]) {
+    let lo = t.links.partition_point(|l| (l.x as usize) < x);
+    for l in t.links[lo..].iter().take_while(|l| (l.x as usize) < x + V) {
+        let (q, c) = (l.q as usize, l.x as usize);
+        f[q][c - x] = l.bounce.value(ctx.src[D3Q19::OPP[q] * ctx.n + t.base + c], ctx.src);
+    }
+    if let Some(i) = ctx.iface {
+        let lo = t.ifc.partition_point(|e| (e.0 as usize) < x);
+        for &(c, slot) in t.ifc[lo..].iter().take_while(|e| (e.0 as usize) < x + V) {
+            for (q, fq) in f.iter_mut().enumerate() {
+                fq[c as usize - x] = i.face[q * i.m + slot as usize];
+            }
+        }
     }
 }
 

@@ -28,6 +28,19 @@ impl<R> OutPtr<R> {
     }
 }
 
+/// Interface nodes of a patch, by row: node `(x, row)` reads its
+/// pre-collision populations from `face[q * m + slot]`.
+pub(crate) struct InterfaceIn<'a, R> {
+    /// Per-row offsets into `entries` (`rows + 1`).
+    pub row_start: &'a [u32],
+    /// `(x, slot)` per interface node, sorted by row, then x.
+    pub entries: &'a [(u32, u32)],
+    /// Packed face buffer, SoA over the `m` interface nodes.
+    pub face: &'a [R],
+    /// Number of interface nodes.
+    pub m: usize,
+}
+
 /// What every chunk of a step shares.
 pub(super) struct Ctx<'a, R> {
     pub n: usize,
@@ -38,6 +51,8 @@ pub(super) struct Ctx<'a, R> {
     pub relax: Relax<R>,
     pub p: &'a StepParams<R>,
     pub per_x: bool,
+    /// A patch's interface nodes, which read the face buffer instead of pulling.
+    pub iface: Option<&'a InterfaceIn<'a, R>>,
 }
 
 /// The rows of one boundary-table row.

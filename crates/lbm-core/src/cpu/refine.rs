@@ -5,8 +5,9 @@
 use rayon::prelude::*;
 
 use super::boundaries::Bounce;
+use super::kernel::InterfaceIn;
 use super::kernel::{OutPtr, wrap};
-use super::stream_collide::{self, InterfaceIn};
+use super::stream_collide;
 use super::{CpuBackend, CpuGrid};
 use crate::backend::{StepParams, feq_shifted};
 use crate::error::{LbmError, Result};

@@ -7,30 +7,19 @@
 //! operations are then redone one by one from a small gathered block. A row
 //! with many such cells (a wall plane, a patch face) is gathered whole
 //! instead. Rows are independent, so the result does not depend on the
-//! number of threads. D3Q19 plain rows (BGK, TRT and regularised BGK) run
-//! the hand-specialised kernel of [`super::d3q19`] instead, ends included.
+//! number of threads. D3Q19 rows of at least one fast-path chunk (BGK, TRT
+//! and regularised BGK) run the hand-specialised kernel of [`super::d3q19`]
+//! instead, in one pass: ends, links, interface values and specials
+//! included, in place or, for a row with many such cells, gathered whole.
 
 use rayon::prelude::*;
 
 use super::CpuGrid;
 use super::d3q19;
-use super::kernel::{BGK, Ctx, OutPtr, REG, Relax, RowTables, TRT, apply_special, wrap};
+use super::kernel::{BGK, Ctx, InterfaceIn, OutPtr, REG, Relax, RowTables, TRT, apply_special, wrap};
 use crate::backend::StepParams;
 use crate::lattice::{Lattice, MAX_Q};
 use crate::real::Real;
-
-/// Interface nodes of a patch, by row: node `(x, row)` reads its
-/// pre-collision populations from `face[q * m + slot]`.
-pub(crate) struct InterfaceIn<'a, R> {
-    /// Per-row offsets into `entries` (`rows + 1`).
-    pub row_start: &'a [u32],
-    /// `(x, slot)` per interface node, sorted by row, then x.
-    pub entries: &'a [(u32, u32)],
-    /// Packed face buffer, SoA over the `m` interface nodes.
-    pub face: &'a [R],
-    /// Number of interface nodes.
-    pub m: usize,
-}
 
 /// Runs `$body` once per direction with `$q` a compile-time constant, so that
 /// lattice tables indexed by it fold into the code (no loop over a runtime
@@ -79,6 +68,7 @@ pub(crate) fn run<L: Lattice, R: Real>(
         relax: Relax::new(&grid.spec.collision, p, field.is_some()),
         p,
         per_x: per[0],
+        iface,
     };
     // D3Q19 rows of at least one chunk take the specialised kernel (BGK, TRT
     // and regularised).
@@ -110,29 +100,29 @@ pub(crate) fn run<L: Lattice, R: Real>(
             rest.extend(0..nx as u32);
         } else if dirty > nx / 8 {
             // Many boundary cells (a wall plane, a patch face): gather the whole row.
-            gathered_row::<L, R>(&ctx, &t, rows, iface, fast);
+            gathered_row::<L, R>(&ctx, &t, rows, fast);
+            return;
+        } else if fast {
+            // One cache line per direction per chunk, read in place: the ends
+            // from their wrapped or clamped source, the cells with links or
+            // interface values with those written over their pulls, and the
+            // row's specials applied.
+            d3q19::row(&ctx, &t, None);
             return;
         } else {
             // Interior chunks read the source rows in place (x - e_x stays inside
-            // the row); the row ends (generic kernel) and the few cells with links,
-            // interface values or special ops are then gathered lane by lane and redone.
-            if fast {
-                // One cache line per direction per chunk, ends included (wrapped
-                // or clamped source), and the row's specials applied; those of
-                // cells with links or interface values come back with them.
-                d3q19::row(&ctx, &t, None);
-            } else {
-                direct_row::<L, R>(&ctx, &t);
-                rest.extend([0, nx as u32 - 1]);
-                rest.extend(t.specials.iter().map(|sp| sp.x));
-            }
+            // the row); the row ends and the few cells with links, interface
+            // values or special ops are then gathered lane by lane and redone.
+            direct_row::<L, R>(&ctx, &t);
+            rest.extend([0, nx as u32 - 1]);
+            rest.extend(t.specials.iter().map(|sp| sp.x));
             rest.extend(t.links.iter().map(|l| l.x));
             rest.extend(t.ifc.iter().map(|e| e.0));
             rest.sort_unstable();
             rest.dedup();
         }
         for xs in rest.chunks(W) {
-            gathered_chunk::<L, R>(&ctx, &t, xs, iface);
+            gathered_chunk::<L, R>(&ctx, &t, xs);
         }
     });
     grid.cur = 1 - grid.cur;
@@ -175,13 +165,7 @@ fn direct_row<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>) {
 /// copied with wrap/clamp at the ends, bounce-back links and interface
 /// values written over them, then collided in chunks (`nx >= W`), by the
 /// D3Q19 fast path when `fast`.
-fn gathered_row<L: Lattice, R: Real>(
-    ctx: &Ctx<'_, R>,
-    t: &RowTables<'_, R>,
-    rows: &mut [R],
-    iface: Option<&InterfaceIn<'_, R>>,
-    fast: bool,
-) {
+fn gathered_row<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, rows: &mut [R], fast: bool) {
     let nx = ctx.nx;
     for q in 0..L::Q {
         let srow = &ctx.src[t.srow[q]..t.srow[q] + nx];
@@ -205,7 +189,7 @@ fn gathered_row<L: Lattice, R: Real>(
         rows[q * nx + x] = l.bounce.value(ctx.src[L::OPP[q] * ctx.n + t.base + x], ctx.src);
     }
     // Patch interface nodes: pre-collision populations from the face buffer.
-    if let Some(i) = iface {
+    if let Some(i) = ctx.iface {
         for &(x, slot) in t.ifc {
             for q in 0..L::Q {
                 rows[q * nx + x as usize] = i.face[q * i.m + slot as usize];
@@ -248,12 +232,7 @@ fn gathered_row<L: Lattice, R: Real>(
 
 /// Up to `W` cells `xs` of the row (sorted), gathered with their wrap/clamp
 /// sources, bounce-back links and interface values, then scattered back.
-fn gathered_chunk<L: Lattice, R: Real>(
-    ctx: &Ctx<'_, R>,
-    t: &RowTables<'_, R>,
-    xs: &[u32],
-    iface: Option<&InterfaceIn<'_, R>>,
-) {
+fn gathered_chunk<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, xs: &[u32]) {
     let mut f = [[R::zero(); W]; MAX_Q];
     for (j, &x) in xs.iter().enumerate() {
         let x = x as usize;
@@ -269,7 +248,7 @@ fn gathered_chunk<L: Lattice, R: Real>(
             f[q][j] = l.bounce.value(ctx.src[L::OPP[q] * ctx.n + t.base + x], ctx.src);
         }
         // Patch interface node: pre-collision populations from the face buffer.
-        if let Some(i) = iface {
+        if let Some(i) = ctx.iface {
             let k = t.ifc.partition_point(|e| (e.0 as usize) < x);
             if let Some(&(_, slot)) = t.ifc.get(k).filter(|e| e.0 as usize == x) {
                 for q in 0..L::Q {
@@ -522,4 +501,124 @@ fn edot<R: Real>(e: [i32; 3], v: [R; 3]) -> R {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{InterfaceIn, run};
+    use crate::backend::{Backend, StepParams, feq_shifted};
+    use crate::cpu::CpuBackend;
+    use crate::geometry::{Geometry, Obstacle, Shape, Walls};
+    use crate::grid::Collision;
+    use crate::lattice::{D3Q19, Lattice};
+    use crate::real::Real;
+    use crate::test_rng::Rng;
+
+    /// Near-equilibrium populations (|u| <= 0.05, rho 1 +- 0.01) with 1e-3 noise.
+    fn state<R: Real>(m: usize, rng: &mut Rng) -> Vec<R> {
+        let mut f = vec![R::zero(); D3Q19::Q * m];
+        for c in 0..m {
+            let rho = R::from_f64(0.01 * rng.sym());
+            let u = [0; 3].map(|_| R::from_f64(0.05 * rng.sym()));
+            for q in 0..D3Q19::Q {
+                let noise = R::from_f64(1e-3 * rng.sym());
+                f[q * m + c] = R::from_f64(D3Q19::W[q]) + feq_shifted::<D3Q19, R>(q, rho, u) + noise;
+            }
+        }
+        f
+    }
+
+    /// One step of the fast path and of the generic kernel from the same
+    /// state on a grid with every kind of cell a row can hold: an inlet and
+    /// an outlet cell in every row, wall planes (one moving), a sphere and a
+    /// box (half-way or interpolated walls) that put a few links into
+    /// otherwise plain rows, and patch-interface nodes at both row ends, at
+    /// x = 7 and on a whole row. Since the fast path does every cell of a
+    /// row in one pass, reading the links and interface values into its
+    /// chunk, the two kernels may differ only by the rounding of their
+    /// different summation orders.
+    ///
+    /// Tolerance: both evaluate the same polynomial of about 40 terms in the
+    /// populations (|f| < 0.4, moments |rho| < 1.1) in another order, so the
+    /// difference is a few ulp of 1: 64 eps covers it (7.6e-6 in f32,
+    /// 1.4e-14 in f64). A cell that pulled where it should have read its
+    /// link or interface value differs by the state's spread, about 1e-3.
+    fn fast_matches_generic<R: Real>(tol: f64) {
+        let spec = super::super::boundaries::every_face_kind();
+        let d = spec.dims;
+        let (nx, rows, n) = (d.nx, d.ny * d.nz, d.cells());
+        let sphere = Obstacle::fixed(Shape::Sphere { center: [8.0, 6.5, 5.0], radius: 2.2 });
+        let block = Obstacle::fixed(Shape::Cuboid { min: [14.0, 2.0, 0.0], max: [16.5, 4.5, 3.0] });
+        let mut rng = Rng(0x5eed_fa57);
+        // Interface nodes: the row ends and x = 7 of every third row, and
+        // the whole of row 40.
+        let mut row_start = vec![0u32];
+        let mut entries = Vec::new();
+        for row in 0..rows {
+            let xs: Vec<usize> = if row == 40 {
+                (0..nx).collect()
+            } else if row % 3 == 0 {
+                vec![0, 7, nx - 1]
+            } else {
+                vec![]
+            };
+            for x in xs {
+                entries.push((x as u32, entries.len() as u32));
+            }
+            row_start.push(entries.len() as u32);
+        }
+        let m = entries.len();
+        // The face holds shifted values, as the grid does.
+        let face: Vec<R> =
+            state::<R>(m, &mut rng).iter().enumerate().map(|(i, &v)| v - R::from_f64(D3Q19::W[i / m])).collect();
+        let iface = InterfaceIn { row_start: &row_start, entries: &entries, face: &face, m };
+        let operators = [Collision::Bgk, Collision::Trt { magic: 0.25 }, Collision::Regularized];
+        let walls = [Walls::Staircase, Walls::Interpolated];
+        for (collision, walls, force) in
+            operators.iter().flat_map(|c| walls.iter().flat_map(move |w| [(c, w, false), (c, w, true)]))
+        {
+            let spec =
+                spec.clone().with_collision(*collision).with_force(if force { [1e-5, -2e-5, 3e-6] } else { [0.0; 3] });
+            let obstacles = [sphere.clone().with_walls(*walls), block.clone()];
+            let geom = Geometry::voxelise(&spec, &obstacles, 0.0);
+            let be = CpuBackend::<D3Q19, R>::new();
+            let mut fast = be.create_grid(&spec, &geom).expect("grid");
+            be.upload_populations(&mut fast, &state::<R>(n, &mut rng)).expect("upload");
+            let mut generic = fast.clone();
+            // Rows in place with a few links: the case the fast path used to hand back.
+            let few = (0..rows)
+                .filter(|&r| {
+                    let k = (fast.bc.row_links[r + 1] - fast.bc.row_links[r]) as usize;
+                    k > 0 && k / 4 <= nx / 8
+                })
+                .count();
+            assert!(few > 5, "the bodies put a few links into some rows ({few})");
+            let p = StepParams::<R>::from_spec(&spec);
+            run::<D3Q19, R>(&mut fast, &p, Some(&iface), true);
+            run::<D3Q19, R>(&mut generic, &p, Some(&iface), false);
+            let (a, b) = (&fast.f[fast.cur], &generic.f[generic.cur]);
+            let mut worst = (0.0, 0, 0);
+            for q in 0..D3Q19::Q {
+                for c in 0..n {
+                    let e = (a[q * n + c] - b[q * n + c]).to_f64().abs();
+                    if !(e <= worst.0) {
+                        worst = (e, q, c);
+                    }
+                }
+            }
+            let (e, q, c) = worst;
+            println!(
+                "{} {collision:?} {walls:?} force {force}: max |fast - generic| {e:.2e} (q {q}, cell {:?}); {few} rows with a few links",
+                R::NAME,
+                d.coords(c)
+            );
+            assert!(e <= tol, "{} {collision:?} {walls:?}: q {q} cell {:?} differs by {e:e}", R::NAME, d.coords(c));
+        }
+    }
+
+    #[test]
+    fn the_fast_path_does_links_interface_nodes_and_specials_in_place() {
+        fast_matches_generic::<f32>(64.0 * f32::EPSILON as f64);
+        fast_matches_generic::<f64>(64.0 * f64::EPSILON);
+    }
 }
