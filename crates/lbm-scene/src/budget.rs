@@ -7,8 +7,9 @@
 //! same fields on the device and a copy of the geometry on the host), in
 //! f32 populations: per grid two population buffers and the geometry, each
 //! patch's face buffers (and, two-way, its restriction buffer), the
-//! vorticity force fields and the scratch of computing them, the smoke
-//! fields and the velocity the advection samples, the render volume (at
+//! vorticity force fields and the scratch of computing them, the density
+//! and velocity the CPU grids keep from a read until the next step, the
+//! smoke fields and the velocity the advection samples, the render volume (at
 //! the finest spacing, capped by [`MAX_RENDER_CELLS`]) with its light volume
 //! and the image. Each item names the scene key that sizes it, which is the
 //! key a refusal names.
@@ -31,6 +32,9 @@ const GEOMETRY_BYTES: u128 = 7;
 /// largest grid: omega (24), |omega| (8), its gradient (24), the per-cell
 /// force (12), the SoA force (12) and the macroscopic fields (16).
 const VORTICITY_SCRATCH_BYTES: u128 = 96;
+/// The density and velocity a CPU grid keeps from its first read after a
+/// change, per cell: four f32.
+const KEPT_MACRO_BYTES: u128 = 16;
 /// The CPU smoke advection's sampler per cell of every grid: f64 density
 /// and velocity (32) from the f32 macroscopic fields (16).
 const SAMPLER_BYTES: u128 = 48;
@@ -131,6 +135,23 @@ pub fn estimate(scene: &Scene) -> Vec<Item> {
             key: "vorticity.strength".into(),
             what: "vorticity scratch (largest grid)".into(),
             bytes: largest * VORTICITY_SCRATCH_BYTES,
+        });
+    }
+    if scene.vorticity > 0.0 || !scene.smoke.is_empty() || scene.vtk_every.is_some() {
+        // The first read of a grid's velocity after a step is kept for the
+        // next reader (confinement at the start of a step reads what the
+        // smoke read at the end of the last): f32 density and velocity.
+        let key = if scene.vorticity > 0.0 {
+            "vorticity.strength"
+        } else if scene.smoke.is_empty() {
+            "output.vtk"
+        } else {
+            "smoke.sources"
+        };
+        items.push(Item {
+            key: key.into(),
+            what: "density and velocity kept from a read (every grid, CPU backend)".into(),
+            bytes: all_cells * KEPT_MACRO_BYTES,
         });
     }
     if !scene.smoke.is_empty() {

@@ -685,6 +685,27 @@ fn smoke_resolution_keys_size_the_density_fields() {
     expect_one(&format!("[smoke]\n{source}{OUTER}smoke_resolution = 12\n"), "patches[0].smoke_resolution", "12");
 }
 
+/// The budget counts the density and velocity a CPU grid keeps from its
+/// first read after a step (16 bytes per cell of every grid) when a stage
+/// reads them: vorticity confinement, smoke or VTK output; and not when none
+/// does.
+#[test]
+fn the_kept_velocity_is_in_the_budget_when_read() {
+    let cells = (16 * 12 * 12 + 11 * 11 * 11) as u128;
+    let kept = |text: &str| {
+        let s = Scene::from_toml(text).unwrap();
+        lbm_scene::budget::estimate(&s).into_iter().find(|i| i.what.starts_with("density and velocity kept"))
+    };
+    let item = kept(&format!("{BASE}{OUTER}[vorticity]\nstrength = 0.01\n")).expect("vorticity reads the velocity");
+    println!("{item:?}");
+    assert_eq!(item.bytes, 16 * cells, "four f32 per cell of the coarse grid and the patch");
+    assert_eq!(item.key, "vorticity.strength");
+    let source = "[[smoke.sources]]\nshape = \"sphere\"\ncenter = [3.0, 6.0, 6.0]\nradius = 1.5\n";
+    let item = kept(&format!("{BASE}[smoke]\n{source}{OUTER}")).expect("smoke reads the velocity");
+    assert_eq!((item.bytes, item.key.as_str()), (16 * cells, "smoke.sources"));
+    assert!(kept(&format!("{BASE}{OUTER}")).is_none(), "no stage reads the velocity: nothing is kept");
+}
+
 /// `smoke.cutoff` reaches the smoke stage (default 1e-6 of the largest
 /// source density, 0 to keep every value) and a value outside `[0, 1)` is
 /// refused naming the key and the value.
