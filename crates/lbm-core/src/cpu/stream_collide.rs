@@ -601,7 +601,7 @@ mod tests {
             for q in 0..D3Q19::Q {
                 for c in 0..n {
                     let e = (a[q * n + c] - b[q * n + c]).to_f64().abs();
-                    if !(e <= worst.0) {
+                    if e > worst.0 || e.is_nan() {
                         worst = (e, q, c);
                     }
                 }
