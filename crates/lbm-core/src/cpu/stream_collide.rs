@@ -533,7 +533,9 @@ mod tests {
     /// an outlet cell in every row, wall planes (one moving), a sphere and a
     /// box (half-way or interpolated walls) that put a few links into
     /// otherwise plain rows, and patch-interface nodes at both row ends, at
-    /// x = 7 and on a whole row. Since the fast path does every cell of a
+    /// x = 7 and on a whole row; the rows with a few links and those with a
+    /// few interface nodes are counted, so that both are known to run in
+    /// place. Since the fast path does every cell of a
     /// row in one pass, reading the links and interface values into its
     /// chunk, the two kernels may differ only by the rounding of their
     /// different summation orders.
@@ -544,21 +546,27 @@ mod tests {
     /// 1.4e-14 in f64). A cell that pulled where it should have read its
     /// link or interface value differs by the state's spread, about 1e-3.
     fn fast_matches_generic<R: Real>(tol: f64) {
-        let spec = super::super::boundaries::every_face_kind();
+        // Every face kind, 40 cells in x: a row with its inlet and outlet
+        // cells and up to three interface nodes (or about a dozen links)
+        // stays under the kernel's threshold for gathering it whole.
+        let mut spec = super::super::boundaries::every_face_kind();
+        spec.dims = crate::grid::Dims::new(40, 12, 10);
         let d = spec.dims;
         let (nx, rows, n) = (d.nx, d.ny * d.nz, d.cells());
         let sphere = Obstacle::fixed(Shape::Sphere { center: [8.0, 6.5, 5.0], radius: 2.2 });
         let block = Obstacle::fixed(Shape::Cuboid { min: [14.0, 2.0, 0.0], max: [16.5, 4.5, 3.0] });
         let mut rng = Rng(0x5eed_fa57);
-        // Interface nodes: the row ends and x = 7 of every third row, and
-        // the whole of row 40.
+        // Interface nodes: the row ends of every third row, x = 7 too in
+        // every sixth, and the whole of row 40.
         let mut row_start = vec![0u32];
         let mut entries = Vec::new();
         for row in 0..rows {
             let xs: Vec<usize> = if row == 40 {
                 (0..nx).collect()
-            } else if row % 3 == 0 {
+            } else if row % 6 == 0 {
                 vec![0, 7, nx - 1]
+            } else if row % 3 == 0 {
+                vec![0, nx - 1]
             } else {
                 vec![]
             };
@@ -586,13 +594,23 @@ mod tests {
             be.upload_populations(&mut fast, &state::<R>(n, &mut rng)).expect("upload");
             let mut generic = fast.clone();
             // Rows in place with a few links: the case the fast path used to hand back.
-            let few = (0..rows)
-                .filter(|&r| {
-                    let k = (fast.bc.row_links[r + 1] - fast.bc.row_links[r]) as usize;
-                    k > 0 && k / 4 <= nx / 8
-                })
-                .count();
-            assert!(few > 5, "the bodies put a few links into some rows ({few})");
+            // The rows the fast path takes in place (the kernel's own test
+            // for gathering a row whole) with links, and with interface nodes.
+            let (mut with_links, mut with_ifc) = (0, 0);
+            for r in 0..rows {
+                let links = (fast.bc.row_links[r + 1] - fast.bc.row_links[r]) as usize;
+                let specials = (fast.bc.row_specials[r + 1] - fast.bc.row_specials[r]) as usize;
+                let ifc = (row_start[r + 1] - row_start[r]) as usize;
+                if links / 4 + specials + ifc <= nx / 8 {
+                    with_links += usize::from(links > 0);
+                    with_ifc += usize::from(ifc > 0);
+                }
+            }
+            assert!(
+                with_links > 5 && with_ifc > 5,
+                "rows in place: {with_links} with links, {with_ifc} with interface nodes"
+            );
+            let few = format!("{with_links} rows in place with links, {with_ifc} with interface nodes");
             let p = StepParams::<R>::from_spec(&spec);
             run::<D3Q19, R>(&mut fast, &p, Some(&iface), true);
             run::<D3Q19, R>(&mut generic, &p, Some(&iface), false);
@@ -608,7 +626,7 @@ mod tests {
             }
             let (e, q, c) = worst;
             println!(
-                "{} {collision:?} {walls:?} force {force}: max |fast - generic| {e:.2e} (q {q}, cell {:?}); {few} rows with a few links",
+                "{} {collision:?} {walls:?} force {force}: max |fast - generic| {e:.2e} (q {q}, cell {:?}); {few}",
                 R::NAME,
                 d.coords(c)
             );
