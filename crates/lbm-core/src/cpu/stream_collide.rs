@@ -94,11 +94,10 @@ pub(crate) fn run<L: Lattice, R: Real>(
             ifc: iface.map_or(&[][..], |i| &i.entries[i.row_start[row] as usize..i.row_start[row + 1] as usize]),
         };
         rest.clear();
-        let dirty = t.links.len() / 4 + t.specials.len() + t.ifc.len();
         if nx < W + 2 {
             // Short rows: every cell gathered lane by lane.
             rest.extend(0..nx as u32);
-        } else if dirty > nx / 8 {
+        } else if gathered_whole(t.links.len(), t.specials.len(), t.ifc.len(), nx) {
             // Many boundary cells (a wall plane, a patch face): gather the whole row.
             gathered_row::<L, R>(&ctx, &t, rows, fast);
             return;
@@ -126,6 +125,13 @@ pub(crate) fn run<L: Lattice, R: Real>(
         }
     });
     grid.cur = 1 - grid.cur;
+}
+
+/// Whether a row of `nx` cells with `links` bounce-back links, `specials`
+/// special cells and `ifc` interface nodes is gathered whole rather than
+/// read in place (links count a quarter: a cell beside a wall has about five).
+fn gathered_whole(links: usize, specials: usize, ifc: usize, nx: usize) -> bool {
+    links / 4 + specials + ifc > nx / 8
 }
 
 /// The row's interior `1..nx-1` in chunks of `W` cells read in place (the
@@ -505,7 +511,7 @@ fn edot<R: Real>(e: [i32; 3], v: [R; 3]) -> R {
 
 #[cfg(test)]
 mod tests {
-    use super::{InterfaceIn, run};
+    use super::{InterfaceIn, gathered_whole, run};
     use crate::backend::{Backend, StepParams, feq_shifted};
     use crate::cpu::CpuBackend;
     use crate::geometry::{Geometry, Obstacle, Shape, Walls};
@@ -535,10 +541,10 @@ mod tests {
     /// otherwise plain rows, and patch-interface nodes at both row ends, at
     /// x = 7 and on a whole row; the rows with a few links and those with a
     /// few interface nodes are counted, so that both are known to run in
-    /// place. Since the fast path does every cell of a
-    /// row in one pass, reading the links and interface values into its
-    /// chunk, the two kernels may differ only by the rounding of their
-    /// different summation orders.
+    /// place. Since the fast path does every cell of a row in one pass,
+    /// reading the links and interface values into its chunk, the two
+    /// kernels may differ only by the rounding of their different summation
+    /// orders.
     ///
     /// Tolerance: both evaluate the same polynomial of about 40 terms in the
     /// populations (|f| < 0.4, moments |rho| < 1.1) in another order, so the
@@ -593,7 +599,6 @@ mod tests {
             let mut fast = be.create_grid(&spec, &geom).expect("grid");
             be.upload_populations(&mut fast, &state::<R>(n, &mut rng)).expect("upload");
             let mut generic = fast.clone();
-            // Rows in place with a few links: the case the fast path used to hand back.
             // The rows the fast path takes in place (the kernel's own test
             // for gathering a row whole) with links, and with interface nodes.
             let (mut with_links, mut with_ifc) = (0, 0);
@@ -601,7 +606,7 @@ mod tests {
                 let links = (fast.bc.row_links[r + 1] - fast.bc.row_links[r]) as usize;
                 let specials = (fast.bc.row_specials[r + 1] - fast.bc.row_specials[r]) as usize;
                 let ifc = (row_start[r + 1] - row_start[r]) as usize;
-                if links / 4 + specials + ifc <= nx / 8 {
+                if !gathered_whole(links, specials, ifc, nx) {
                     with_links += usize::from(links > 0);
                     with_ifc += usize::from(ifc > 0);
                 }
