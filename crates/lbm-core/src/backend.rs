@@ -95,6 +95,43 @@ impl CellBox {
     }
 }
 
+/// The rayon pool a backend's host-side parallel work runs on, as a handle
+/// the drivers can hold while they borrow the backend's grids.
+///
+/// Every parallel loop entered from a thread outside the pool is handed to
+/// a worker, which has to be woken, while the caller sleeps until it is
+/// done: a coarse step of a refined scene enters a few dozen such loops,
+/// and those wake-ups took about a fifth of a one-thread Fig. 5 step
+/// (docs/performance.md, "One pool entry per step"). [`HostPool::run`]
+/// moves a whole step onto a worker, so that the loops inside it start
+/// where they are called.
+#[derive(Clone, Debug, Default)]
+pub struct HostPool(Option<std::sync::Arc<rayon::ThreadPool>>);
+
+impl HostPool {
+    /// Rayon's global pool (the default).
+    pub fn global() -> Self {
+        Self(None)
+    }
+    /// A private pool.
+    pub fn private(pool: std::sync::Arc<rayon::ThreadPool>) -> Self {
+        Self(Some(pool))
+    }
+    /// Runs `f` on a thread of the pool and returns its result: in place
+    /// when the calling thread is already one of the pool's (for the global
+    /// pool: any rayon worker), else handed to a worker while the caller
+    /// waits.
+    pub fn run<T: Send>(&self, f: impl FnOnce() -> T + Send) -> T {
+        match &self.0 {
+            Some(p) => p.install(f),
+            // `scope` runs its closure on a worker of the current pool (the
+            // global one from outside every pool), unlike `in_place_scope`.
+            None if rayon::current_thread_index().is_none() => rayon::scope(|_| f()),
+            None => f(),
+        }
+    }
+}
+
 /// A compute device that holds grids and runs the kernels on them.
 pub trait Backend: Send + Sync {
     /// Scalar type of the populations.
@@ -188,6 +225,13 @@ pub trait Backend: Send + Sync {
     /// each call eagerly, as the CPU one, have nothing to do.
     fn submit(&self) -> Result<()> {
         Ok(())
+    }
+
+    /// The pool this backend's host-side parallel loops run on: the drivers
+    /// run each whole step there ([`HostPool::run`]). The global pool by
+    /// default.
+    fn host_pool(&self) -> HostPool {
+        HostPool::global()
     }
 
     /// Submissions and host<->device transfers since the backend was made,
@@ -312,4 +356,32 @@ pub fn equilibrium_populations<L: Lattice, R: Real>(rho: &[R], u: &[[R; 3]]) -> 
         }
     }
     f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::HostPool;
+
+    /// A step handed to the pool runs on one of its workers, and a step
+    /// already on a worker runs in place (the same thread), so nesting the
+    /// drivers' steps costs no hand-over.
+    #[test]
+    fn host_pool_runs_on_a_worker_and_in_place_when_on_one() {
+        assert_eq!(rayon::current_thread_index(), None, "the test starts outside every pool");
+        let global = HostPool::global();
+        let (outer, inner) = global.run(|| {
+            let here = std::thread::current().id();
+            (
+                rayon::current_thread_index(),
+                global.run(|| (std::thread::current().id() == here, rayon::current_thread_index())),
+            )
+        });
+        assert!(outer.is_some(), "the global pool's step ran outside it");
+        assert_eq!(inner, (true, outer), "a nested step left its worker");
+        let pool = std::sync::Arc::new(rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool"));
+        let private = HostPool::private(pool.clone());
+        let (mine, nested) = private.run(|| (pool.current_thread_index(), private.run(|| pool.current_thread_index())));
+        assert_eq!(mine, Some(0), "the private pool's step ran outside it");
+        assert_eq!(nested, Some(0));
+    }
 }

@@ -182,8 +182,12 @@ impl<B: Backend> Simulation<B> {
     /// Advances one step: moves obstacles (re-voxelise, refill uncovered
     /// cells), streams and collides, and runs the check when due.
     pub fn step(&mut self) -> Result<()> {
-        self.prepare()?;
-        self.advance()
+        // The whole step on one of the pool's threads: its parallel loops
+        // then start without waking a worker each ([`crate::backend::HostPool`]).
+        self.backend.host_pool().run(|| {
+            self.prepare()?;
+            self.advance()
+        })
     }
 
     /// Brings the geometry to the current time (moving obstacles are

@@ -271,6 +271,13 @@ impl<B: FieldBackend<Lattice = D3Q19, Real = f32>> Pipeline<B> {
 
     /// One coarse step through every active stage, then the outputs due.
     pub fn step(&mut self) -> Result<()> {
+        // On one of the pool's threads, as `Simulation::step`: the stages'
+        // parallel loops then start without waking a worker each.
+        self.sim.backend().host_pool().run(|| self.step_here())
+    }
+
+    /// [`Self::step`] on the calling thread.
+    fn step_here(&mut self) -> Result<()> {
         let start = Instant::now();
         if self.scene.vorticity > 0.0 {
             let t = Instant::now();

@@ -16,7 +16,7 @@ mod stream_collide;
 use std::marker::PhantomData;
 use std::sync::Arc;
 
-use crate::backend::{Backend, Diagnostics, MacroFields, StepParams};
+use crate::backend::{Backend, Diagnostics, HostPool, MacroFields, StepParams};
 use crate::error::{LbmError, Result};
 use crate::geometry::Geometry;
 use crate::grid::{Dims, GridSpec};
@@ -156,6 +156,10 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     fn name(&self) -> String {
         let kernels = if self.fast_paths { "" } else { ", generic kernels" };
         format!("cpu (rayon, {} threads, {} {}{kernels})", self.threads(), L::NAME, R::NAME)
+    }
+
+    fn host_pool(&self) -> HostPool {
+        self.pool.clone().map_or_else(HostPool::global, HostPool::private)
     }
 
     fn create_grid(&self, spec: &GridSpec, geom: &Geometry) -> Result<CpuGrid<R>> {

@@ -415,6 +415,12 @@ impl<B: RefineBackend> Refined<B> {
     /// parent, and (two-way) each child's restriction into the parent
     /// (see the module docs of [`crate::refine`]).
     pub fn step(&mut self) -> Result<()> {
+        // On one of the pool's threads, as `Simulation::step`.
+        self.coarse.backend().host_pool().run(|| self.step_here())
+    }
+
+    /// [`Self::step`] on the calling thread.
+    fn step_here(&mut self) -> Result<()> {
         let t = self.coarse.time();
         let clock = Instant::now();
         self.coarse.prepare()?;
