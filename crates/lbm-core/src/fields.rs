@@ -14,7 +14,6 @@
 //! [`crate::vorticity::confinement_force`], [`crate::smoke::Smoke`] advected
 //! with a [`FieldSampler`] of the grids, and [`crate::render::render`].
 
-use crate::backend::Backend;
 use crate::cpu::{CpuBackend, CpuGrid};
 use crate::error::{LbmError, Result};
 use crate::geometry::Shape;
@@ -23,7 +22,7 @@ use crate::lattice::D3Q19;
 use crate::refine::{FieldSampler, RefineBackend};
 use crate::render::{Camera, Image, Light, RenderParams, render};
 use crate::smoke::{ScalarGrid, Smoke, SmokeParams, SmokeSource};
-use crate::vorticity::{confinement_force, wall_layer};
+use crate::vorticity::{confinement_force_into, wall_layer};
 use rayon::prelude::*;
 
 /// Vorticity confinement, smoke and rendering where the backend's grids live.
@@ -116,29 +115,40 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
     type Renderer = ();
 
     fn vorticity_confinement(&self, grid: &mut CpuGrid<f32>, eps: f64, h: f64, wall_gap: usize) -> Result<()> {
-        let m = self.macroscopic(grid)?;
-        let spec = grid.spec();
-        let solid: Vec<bool> =
-            grid.geometry().kind.iter().map(|&k| crate::grid::CellKind::from_u8(k).is_solid()).collect();
+        let spec = grid.spec().clone();
         let periodic = std::array::from_fn(|a| spec.boundaries.periodic_axis(a));
-        // The wall layer is kept while the geometry and the gap stay the same.
+        // The solid mask and the wall layer are kept while the geometry (and
+        // the gap) stay the same.
+        if grid.solid_mask.as_ref().is_none_or(|(k, _)| *k != grid.geom_key) {
+            let solid = grid.geometry().kind.iter().map(|&k| crate::grid::CellKind::from_u8(k).is_solid()).collect();
+            grid.solid_mask = Some((grid.geom_key, solid));
+        }
         let key = (grid.geom_key, wall_gap);
         if wall_gap > 0 && grid.wall_layer.as_ref().is_none_or(|(k, _)| *k != key) {
-            let near = self.run(|| wall_layer(spec.dims, &solid, periodic, wall_gap));
+            let solid = &grid.solid_mask.as_ref().expect("built above").1;
+            let near = self.run(|| wall_layer(spec.dims, solid, periodic, wall_gap));
             grid.wall_layer = Some((key, near));
         }
-        let spec = grid.spec();
-        let f = self.run(|| {
-            let mut f = confinement_force(spec.dims, &m.u, &solid, periodic, eps, h);
-            if let Some((_, near)) = grid.wall_layer.as_ref().filter(|_| wall_gap > 0) {
+        // The velocity of the current state, with the force field it was
+        // made with, before that field is replaced in place.
+        self.kept_macroscopic(grid);
+        let mut f = grid.force_field.take().unwrap_or_default();
+        f.resize(3 * spec.dims.cells(), 0.0);
+        let m = grid.macros.get().expect("computed above");
+        let solid = &grid.solid_mask.as_ref().expect("built above").1;
+        let near = grid.wall_layer.as_ref().filter(|_| wall_gap > 0).map(|(_, near)| near);
+        self.run(|| {
+            confinement_force_into(spec.dims, &m.u, solid, periodic, eps, h, &mut f);
+            if let Some(near) = near {
                 let n = spec.dims.cells();
                 f.par_chunks_mut(n).for_each(|plane| {
                     plane.iter_mut().zip(near).filter(|(_, w)| **w).for_each(|(v, _)| *v = 0.0);
                 });
             }
-            f
         });
-        self.set_force_field(grid, Some(&f))
+        grid.force_field = Some(f);
+        grid.changed();
+        Ok(())
     }
 
     fn create_smoke(&self, coarse: &GridSpec, sources: Vec<SmokeSource>, params: SmokeParams) -> Result<Smoke> {
@@ -171,10 +181,10 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
                     g.dims()
                 )));
             }
-            grids.push(((*spec).clone(), self.macroscopic(g)?));
+            grids.push(((*spec).clone(), self.kept_macroscopic(g)));
         }
-        grids.push((coarse.spec().clone(), self.macroscopic(coarse)?));
-        let sampler = FieldSampler::new(grids);
+        grids.push((coarse.spec().clone(), self.kept_macroscopic(coarse)));
+        let sampler = FieldSampler::borrowed(grids);
         let speed = sampler.speed_bound();
         self.run(|| smoke.advect_within(|p| sampler.sample(p).1, dt, speed));
         Ok(())
@@ -238,7 +248,7 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::backend::equilibrium_populations;
+    use crate::backend::{Backend, equilibrium_populations};
     use crate::geometry::{Geometry, Obstacle};
     use crate::grid::{Boundaries, Dims};
 

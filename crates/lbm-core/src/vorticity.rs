@@ -124,7 +124,24 @@ pub fn confinement_force(
     eps: f64,
     h: f64,
 ) -> Vec<f32> {
+    let mut out = vec![0.0f32; 3 * dims.cells()];
+    confinement_force_into(dims, u, solid, periodic, eps, h, &mut out);
+    out
+}
+
+/// [`confinement_force`] written into `out` (`3 * cells`, every value
+/// overwritten), so a grid's force field can take it in place.
+pub fn confinement_force_into(
+    dims: Dims,
+    u: &[[f32; 3]],
+    solid: &[bool],
+    periodic: [bool; 3],
+    eps: f64,
+    h: f64,
+    out: &mut [f32],
+) {
     let n = dims.cells();
+    assert_eq!(out.len(), 3 * n, "the force field holds three values per cell");
     let nx = dims.nx;
     let (sy, sz) = (nx, nx * dims.ny);
     // Per row, whether it takes the straight-line differences (both passes).
@@ -152,13 +169,16 @@ pub fn confinement_force(
             mr[x] = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         }
     });
-    let mut out = vec![0.0f32; 3 * n];
     let (fx, rest) = out.split_at_mut(n);
     let (fy, fz) = rest.split_at_mut(n);
     let (w, mag, clear) = (&w, &mag, &clear);
     fx.par_chunks_mut(nx).zip(fy.par_chunks_mut(nx)).zip(fz.par_chunks_mut(nx)).enumerate().for_each(
         |(row, ((rx, ry), rz))| {
             let (y, z) = (row % dims.ny, row / dims.ny);
+            // Solid cells and flat gradients get no force.
+            for r in [&mut *rx, &mut *ry, &mut *rz] {
+                r.fill(0.0);
+            }
             let inner = if clear[row] { 1..nx - 1 } else { 0..0 };
             let d = |lo: usize, hi: usize| 0.5 * (mag[hi] - mag[lo]);
             for x in 0..nx {
@@ -183,7 +203,6 @@ pub fn confinement_force(
             }
         },
     );
-    out
 }
 
 /// The cells within `k` cells of a solid cell along every axis at once (the
@@ -362,6 +381,13 @@ mod tests {
             assert!(forced > n, "too few forced cells to test anything");
             let same = got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
             assert!(same, "fused confinement force differs from the composed passes");
+            // Written in place over a field that held something else (a
+            // grid's last force field): the cells it puts no force on
+            // (solids, flat gradients) must not keep the old values.
+            let mut reused = vec![f32::NAN; 3 * n];
+            confinement_force_into(dims, &u, &solid, periodic, 0.3, 0.5, &mut reused);
+            let same = reused.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "the force written over an old field differs");
         }
     }
 }

@@ -72,6 +72,16 @@ impl<L, R> CpuBackend<L, R> {
             .map_err(|e| LbmError::Backend(format!("rayon pool: {e}")))?;
         Ok(Self { pool: Some(Arc::new(pool)), fast_paths: true, _m: PhantomData })
     }
+    /// [`Backend::macroscopic`] where it is kept: computed on the first call
+    /// after a change, then read in place (the field stages read it without
+    /// a copy).
+    pub(crate) fn kept_macroscopic<'g>(&self, grid: &'g CpuGrid<R>) -> &'g MacroFields<R>
+    where
+        L: Lattice,
+        R: Real,
+    {
+        grid.macros.get_or_init(|| self.run(|| macroscopic::run::<L, R>(grid)))
+    }
     /// Number of worker threads.
     pub fn threads(&self) -> usize {
         self.pool.as_ref().map_or_else(rayon::current_num_threads, |p| p.current_num_threads())
@@ -115,6 +125,9 @@ pub struct CpuGrid<R> {
     /// ([`crate::vorticity::wall_layer`]), for the `geom_key` and wall gap
     /// it was built with.
     pub(crate) wall_layer: Option<((u64, usize), Vec<bool>)>,
+    /// Which cells are solid, for the `geom_key` it was built with (what
+    /// vorticity confinement reads every step).
+    pub(crate) solid_mask: Option<(u64, Vec<bool>)>,
     /// Density and velocity of the current state, computed by the first
     /// [`Backend::macroscopic`] after a change and kept until the next
     /// (vorticity confinement at the start of a step reads what the smoke
@@ -178,6 +191,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
             bc,
             force_field: None,
             wall_layer: None,
+            solid_mask: None,
             macros: std::sync::OnceLock::new(),
         })
     }
@@ -257,7 +271,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     }
 
     fn macroscopic(&self, grid: &CpuGrid<R>) -> Result<MacroFields<R>> {
-        Ok(grid.macros.get_or_init(|| self.run(|| macroscopic::run::<L, R>(grid))).clone())
+        Ok(self.kept_macroscopic(grid).clone())
     }
 
     fn diagnostics(&self, grid: &CpuGrid<R>) -> Result<Diagnostics> {

@@ -555,7 +555,7 @@ impl<B: RefineBackend> Refined<B> {
     }
 
     /// A sampler over the current fields, finest grid first.
-    pub fn sampler(&self) -> Result<super::FieldSampler<B::Real>> {
+    pub fn sampler(&self) -> Result<super::FieldSampler<'static, B::Real>> {
         let mut grids = Vec::new();
         let mut order: Vec<usize> = (0..self.patches.len()).collect();
         // Deepest first: the finest grid covering a point answers for it.

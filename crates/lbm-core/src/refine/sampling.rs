@@ -1,6 +1,8 @@
 //! Velocity and density at any domain point from the finest grid covering
 //! it (smoke advection and rendering query this).
 
+use std::borrow::Cow;
+
 use crate::backend::MacroFields;
 use crate::grid::GridSpec;
 use crate::real::Real;
@@ -8,29 +10,42 @@ use crate::real::Real;
 /// Fields of several grids, finest first; the last is the coarse grid.
 /// The fields are kept in the backend's precision and widened to f64 as
 /// they are read (exactly, so a sample has the bits it would have from
-/// fields converted up front).
+/// fields converted up front). They are owned ([`FieldSampler::new`]) or
+/// borrowed from where they are kept ([`FieldSampler::borrowed`]: the CPU
+/// backend's smoke step samples the velocity its grids hold, without a
+/// copy per step).
 #[derive(Clone, Debug)]
-pub struct FieldSampler<R: Real = f64> {
-    grids: Vec<Sampled<R>>,
+pub struct FieldSampler<'a, R: Real = f64> {
+    grids: Vec<Sampled<'a, R>>,
 }
 
 /// One grid of a [`FieldSampler`].
 #[derive(Clone, Debug)]
-struct Sampled<R> {
+struct Sampled<'a, R: Real> {
     spec: GridSpec,
     /// `spec` with origin 0 and spacing 1: its lattice coordinates are the
     /// domain coordinates the stencil takes.
     unit: GridSpec,
     /// The highest lattice coordinate per axis, `dims - 1`.
     top: [f64; 3],
-    fields: MacroFields<R>,
+    fields: Cow<'a, MacroFields<R>>,
 }
 
-impl<R: Real> FieldSampler<R> {
+impl<R: Real> FieldSampler<'static, R> {
     /// From `(spec, fields)` pairs, finest first, coarse grid last.
     pub fn new(grids: Vec<(GridSpec, MacroFields<R>)>) -> Self {
+        Self::of(grids.into_iter().map(|(spec, fields)| (spec, Cow::Owned(fields))))
+    }
+}
+
+impl<'a, R: Real> FieldSampler<'a, R> {
+    /// [`FieldSampler::new`] on fields kept elsewhere.
+    pub fn borrowed(grids: Vec<(GridSpec, &'a MacroFields<R>)>) -> Self {
+        Self::of(grids.into_iter().map(|(spec, fields)| (spec, Cow::Borrowed(fields))))
+    }
+
+    fn of(grids: impl Iterator<Item = (GridSpec, Cow<'a, MacroFields<R>>)>) -> Self {
         let grids = grids
-            .into_iter()
             .map(|(spec, fields)| {
                 let unit = GridSpec { origin: [0.0; 3], spacing: 1.0, ..spec.clone() };
                 let d = spec.dims.arr();
