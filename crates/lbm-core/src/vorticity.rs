@@ -99,6 +99,44 @@ pub fn magnitude_gradient(dims: Dims, mag: &[f64], solid: &[bool], periodic: [bo
 /// `|omega|`) and the cell gets no force (the WGSL twin uses the same).
 pub const FLAT_GRADIENT: f64 = 1e-12;
 
+/// The vorticity and its magnitude at the inner cells `1..nx-1` of a clear
+/// row (all its neighbours one stride away and fluid) from the velocity of
+/// the row and of the rows at `y - 1`, `y + 1`, `z - 1`, `z + 1` (`u`, in
+/// that order): central differences, the operations of [`curl_at`]. Its
+/// own function, so that the outputs are known not to overlap and the
+/// loop vectorises.
+#[inline(never)]
+fn curl_inner(u: [&[[f32; 3]]; 5], wx: &mut [f64], wy: &mut [f64], wz: &mut [f64], mag: &mut [f64]) {
+    let nx = wx.len();
+    let (wy, wz, mag) = (&mut wy[..nx], &mut wz[..nx], &mut mag[..nx]);
+    let [c, ym, yp, zm, zp] = u.map(|r| &r[..nx]);
+    let d = |lo: &[f32; 3], hi: &[f32; 3], k: usize| 0.5 * (hi[k] as f64 - lo[k] as f64);
+    for x in 1..nx - 1 {
+        let v0 = d(&ym[x], &yp[x], 2) - d(&zm[x], &zp[x], 1);
+        let v1 = d(&zm[x], &zp[x], 0) - d(&c[x - 1], &c[x + 1], 2);
+        let v2 = d(&c[x - 1], &c[x + 1], 1) - d(&ym[x], &yp[x], 0);
+        (wx[x], wy[x], wz[x]) = (v0, v1, v2);
+        mag[x] = (v0 * v0 + v1 * v1 + v2 * v2).sqrt();
+    }
+}
+
+/// The confinement force at the inner cells `1..nx-1` of a clear row from
+/// the vorticity magnitude of the row and its four neighbouring rows (`m`,
+/// as in [`curl_inner`]) and the row's vorticity `o`: central differences,
+/// the operations of [`gradient_at`], then [`confine`].
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn force_inner(m: [&[f64]; 5], o: [&[f64]; 3], rx: &mut [f32], ry: &mut [f32], rz: &mut [f32], eps: f64, h: f64) {
+    let nx = rx.len();
+    let (ry, rz) = (&mut ry[..nx], &mut rz[..nx]);
+    let [c, ym, yp, zm, zp] = m.map(|r| &r[..nx]);
+    let [ox, oy, oz] = o.map(|r| &r[..nx]);
+    for x in 1..nx - 1 {
+        let g = [0.5 * (c[x + 1] - c[x - 1]), 0.5 * (yp[x] - ym[x]), 0.5 * (zp[x] - zm[x])];
+        [rx[x], ry[x], rz[x]] = confine(g, [ox[x], oy[x], oz[x]], eps, h);
+    }
+}
+
 /// The confinement force `eps h (N x omega)` per cell, structure of arrays
 /// `a * cells + i` as [`crate::backend::Backend::set_force_field`] takes it,
 /// in the grid's lattice units (see the module docs for `h`). Solid cells and
@@ -146,63 +184,79 @@ pub fn confinement_force_into(
     let (sy, sz) = (nx, nx * dims.ny);
     // Per row, whether it takes the straight-line differences (both passes).
     let clear: Vec<bool> = (0..dims.ny * dims.nz).map(|r| clear_row(dims, solid, r % dims.ny, r / dims.ny)).collect();
-    let mut w = vec![[0.0f64; 3]; n];
+    // The vorticity by component (x, y, z planes of `n`) and its magnitude.
+    let mut w = vec![0.0f64; 3 * n];
     let mut mag = vec![0.0f64; n];
-    w.par_chunks_mut(nx).zip(mag.par_chunks_mut(nx)).enumerate().for_each(|(row, (wr, mr))| {
-        let (y, z) = (row % dims.ny, row / dims.ny);
-        let inner = if clear[row] { 1..nx - 1 } else { 0..0 };
-        let d = |lo: usize, hi: usize, c: usize| 0.5 * (u[hi][c] as f64 - u[lo][c] as f64);
-        for x in 0..nx {
-            let i = row * nx + x;
-            let v = if inner.contains(&x) {
-                [
-                    d(i - sy, i + sy, 2) - d(i - sz, i + sz, 1),
-                    d(i - sz, i + sz, 0) - d(i - 1, i + 1, 2),
-                    d(i - 1, i + 1, 1) - d(i - sy, i + sy, 0),
-                ]
-            } else if solid[i] {
-                continue;
-            } else {
-                curl_at(dims, u, solid, periodic, [x, y, z], i)
+    {
+        let (wx, rest) = w.split_at_mut(n);
+        let (wy, wz) = rest.split_at_mut(n);
+        let rows = wx.par_chunks_mut(nx).zip(wy.par_chunks_mut(nx)).zip(wz.par_chunks_mut(nx));
+        rows.zip(mag.par_chunks_mut(nx)).enumerate().for_each(|(row, (((wx, wy), wz), mr))| {
+            // Exact lengths, so the inner loop needs no bounds checks.
+            let (wx, wy, wz, mr) = (&mut wx[..nx], &mut wy[..nx], &mut wz[..nx], &mut mr[..nx]);
+            let (y, z) = (row % dims.ny, row / dims.ny);
+            let base = row * nx;
+            let mut general = |x: usize| {
+                let i = base + x;
+                if !solid[i] {
+                    let v = curl_at(dims, u, solid, periodic, [x, y, z], i);
+                    (wx[x], wy[x], wz[x]) = (v[0], v[1], v[2]);
+                    mr[x] = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                }
             };
-            wr[x] = v;
-            mr[x] = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        }
-    });
+            if !clear[row] {
+                (0..nx).for_each(&mut general);
+                return;
+            }
+            general(0);
+            general(nx - 1);
+            // The inner cells: every neighbour one stride away and fluid,
+            // read from the row and its four neighbouring rows, the loop
+            // without a branch so that it vectorises.
+            let r = |at: usize| &u[at..at + nx];
+            curl_inner([r(base), r(base - sy), r(base + sy), r(base - sz), r(base + sz)], wx, wy, wz, mr);
+        });
+    }
     let (fx, rest) = out.split_at_mut(n);
     let (fy, fz) = rest.split_at_mut(n);
     let (w, mag, clear) = (&w, &mag, &clear);
-    fx.par_chunks_mut(nx).zip(fy.par_chunks_mut(nx)).zip(fz.par_chunks_mut(nx)).enumerate().for_each(
-        |(row, ((rx, ry), rz))| {
-            let (y, z) = (row % dims.ny, row / dims.ny);
-            // Solid cells and flat gradients get no force.
-            for r in [&mut *rx, &mut *ry, &mut *rz] {
-                r.fill(0.0);
-            }
-            let inner = if clear[row] { 1..nx - 1 } else { 0..0 };
-            let d = |lo: usize, hi: usize| 0.5 * (mag[hi] - mag[lo]);
-            for x in 0..nx {
-                let i = row * nx + x;
-                let g = if inner.contains(&x) {
-                    [d(i - 1, i + 1), d(i - sy, i + sy), d(i - sz, i + sz)]
-                } else if solid[i] {
-                    continue;
-                } else {
-                    gradient_at(dims, mag, solid, periodic, [x, y, z], i)
-                };
-                let gl = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-                if gl < FLAT_GRADIENT {
-                    continue;
-                }
-                let nn = [g[0] / gl, g[1] / gl, g[2] / gl];
-                let o = w[i];
-                let cross = [nn[1] * o[2] - nn[2] * o[1], nn[2] * o[0] - nn[0] * o[2], nn[0] * o[1] - nn[1] * o[0]];
-                rx[x] = (eps * h * cross[0]) as f32;
-                ry[x] = (eps * h * cross[1]) as f32;
-                rz[x] = (eps * h * cross[2]) as f32;
-            }
-        },
-    );
+    let rows = fx.par_chunks_mut(nx).zip(fy.par_chunks_mut(nx)).zip(fz.par_chunks_mut(nx));
+    rows.enumerate().for_each(|(row, ((rx, ry), rz))| {
+        let (rx, ry, rz) = (&mut rx[..nx], &mut ry[..nx], &mut rz[..nx]);
+        let (y, z) = (row % dims.ny, row / dims.ny);
+        let base = row * nx;
+        let r = |at: usize| &mag[at..at + nx];
+        let (ox, oy, oz) = (&w[base..base + nx], &w[n + base..n + base + nx], &w[2 * n + base..2 * n + base + nx]);
+        let mut general = |x: usize| {
+            let i = base + x;
+            [rx[x], ry[x], rz[x]] = if solid[i] {
+                [0.0; 3]
+            } else {
+                confine(gradient_at(dims, mag, solid, periodic, [x, y, z], i), [ox[x], oy[x], oz[x]], eps, h)
+            };
+        };
+        if !clear[row] {
+            (0..nx).for_each(&mut general);
+            return;
+        }
+        general(0);
+        general(nx - 1);
+        let m = [r(base), r(base - sy), r(base + sy), r(base - sz), r(base + sz)];
+        force_inner(m, [ox, oy, oz], rx, ry, rz, eps, h);
+    });
+}
+
+/// The confinement force `eps h (N x omega)` of a cell with vorticity `o`
+/// and gradient `g` of its magnitude, `N = g / |g|`; none where the
+/// gradient is flat (a NaN gradient is not flat: it passes on). Without a
+/// branch, so that the loops calling it vectorise.
+#[inline(always)]
+fn confine(g: [f64; 3], o: [f64; 3], eps: f64, h: f64) -> [f32; 3] {
+    let gl = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    let nn = [g[0] / gl, g[1] / gl, g[2] / gl];
+    let cross = [nn[1] * o[2] - nn[2] * o[1], nn[2] * o[0] - nn[0] * o[2], nn[0] * o[1] - nn[1] * o[0]];
+    let flat = gl < FLAT_GRADIENT;
+    cross.map(|c| if flat { 0.0 } else { (eps * h * c) as f32 })
 }
 
 /// The cells within `k` cells of a solid cell along every axis at once (the
