@@ -22,7 +22,7 @@ use crate::lattice::D3Q19;
 use crate::refine::{FieldSampler, RefineBackend};
 use crate::render::{Camera, Image, Light, RenderParams, render};
 use crate::smoke::{ScalarGrid, Smoke, SmokeParams, SmokeSource};
-use crate::vorticity::{confinement_force_into, wall_layer};
+use crate::vorticity::{ConfinementPlan, confinement_force_into, wall_layer};
 use rayon::prelude::*;
 
 /// Vorticity confinement, smoke and rendering where the backend's grids live.
@@ -117,15 +117,16 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
     fn vorticity_confinement(&self, grid: &mut CpuGrid<f32>, eps: f64, h: f64, wall_gap: usize) -> Result<()> {
         let spec = grid.spec().clone();
         let periodic = std::array::from_fn(|a| spec.boundaries.periodic_axis(a));
-        // The solid mask and the wall layer are kept while the geometry (and
-        // the gap) stay the same.
-        if grid.solid_mask.as_ref().is_none_or(|(k, _)| *k != grid.geom_key) {
+        // The plan (solid cells, straight-line runs) and the wall layer are
+        // kept while the geometry (and the gap) stay the same.
+        if grid.confinement.as_ref().is_none_or(|(k, _)| *k != grid.geom_key) {
             let solid = grid.geometry().kind.iter().map(|&k| crate::grid::CellKind::from_u8(k).is_solid()).collect();
-            grid.solid_mask = Some((grid.geom_key, solid));
+            let plan = self.run(|| ConfinementPlan::new(spec.dims, solid, periodic));
+            grid.confinement = Some((grid.geom_key, plan));
         }
         let key = (grid.geom_key, wall_gap);
         if wall_gap > 0 && grid.wall_layer.as_ref().is_none_or(|(k, _)| *k != key) {
-            let solid = &grid.solid_mask.as_ref().expect("built above").1;
+            let solid = grid.confinement.as_ref().expect("built above").1.solid();
             let near = self.run(|| wall_layer(spec.dims, solid, periodic, wall_gap));
             grid.wall_layer = Some((key, near));
         }
@@ -135,10 +136,10 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
         let mut f = grid.force_field.take().unwrap_or_default();
         f.resize(3 * spec.dims.cells(), 0.0);
         let m = grid.macros.get().expect("computed above");
-        let solid = &grid.solid_mask.as_ref().expect("built above").1;
+        let plan = &grid.confinement.as_ref().expect("built above").1;
         let near = grid.wall_layer.as_ref().filter(|_| wall_gap > 0).map(|(_, near)| near);
         self.run(|| {
-            confinement_force_into(spec.dims, &m.u, solid, periodic, eps, h, &mut f);
+            confinement_force_into(plan, &m.u, eps, h, &mut f);
             if let Some(near) = near {
                 let n = spec.dims.cells();
                 f.par_chunks_mut(n).for_each(|plane| {

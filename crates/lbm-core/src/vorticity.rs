@@ -99,10 +99,10 @@ pub fn magnitude_gradient(dims: Dims, mag: &[f64], solid: &[bool], periodic: [bo
 /// `|omega|`) and the cell gets no force (the WGSL twin uses the same).
 pub const FLAT_GRADIENT: f64 = 1e-12;
 
-/// The vorticity and its magnitude at the inner cells `1..nx-1` of a clear
-/// row (all its neighbours one stride away and fluid) from the velocity of
-/// the row and of the rows at `y - 1`, `y + 1`, `z - 1`, `z + 1` (`u`, in
-/// that order): central differences, the operations of [`curl_at`]. Its
+/// The vorticity and its magnitude at the inner cells `1..len-1` of a run
+/// (all their neighbours one stride away and fluid) from the velocity of
+/// the run and of the runs beside it at `y - 1`, `y + 1`, `z - 1`, `z + 1`
+/// (`u`, in that order): central differences, the operations of [`curl_at`]. Its
 /// own function, so that the outputs are known not to overlap and the
 /// loop vectorises.
 #[inline(never)]
@@ -120,9 +120,9 @@ fn curl_inner(u: [&[[f32; 3]]; 5], wx: &mut [f64], wy: &mut [f64], wz: &mut [f64
     }
 }
 
-/// The confinement force at the inner cells `1..nx-1` of a clear row from
-/// the vorticity magnitude of the row and its four neighbouring rows (`m`,
-/// as in [`curl_inner`]) and the row's vorticity `o`: central differences,
+/// The confinement force at the inner cells `1..len-1` of a run from the
+/// vorticity magnitude of the run and of the four beside it (`m`, as in
+/// [`curl_inner`]) and the run's vorticity `o`: central differences,
 /// the operations of [`gradient_at`], then [`confine`].
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
@@ -148,12 +148,12 @@ fn force_inner(m: [&[f64]; 5], o: [&[f64]; 3], rx: &mut [f32], ry: &mut [f32], r
 /// [`magnitude_gradient`], operation for operation, so the result is the
 /// same to the bit (a test holds it to that).
 ///
-/// A row whose cells and four neighbouring rows hold no solid, away from
-/// the `y` and `z` edges, takes its inner cells through
-/// straight-line central differences at fixed strides; its end cells and
-/// every other row go through the general neighbour search. Both compute
-/// `0.5 (v(i + s) - v(i - s))` per axis, so which path a cell takes does
-/// not change its bits.
+/// The runs of cells whose six neighbours are one stride away and fluid
+/// ([`ConfinementPlan`]) take straight-line central differences in loops
+/// that vectorise; the other cells (row ends, the rows on the `y` and `z`
+/// edges, cells beside a solid) go through the general neighbour search.
+/// Both compute `0.5 (v(i + s) - v(i - s))` per axis, so which path a cell
+/// takes does not change its bits.
 pub fn confinement_force(
     dims: Dims,
     u: &[[f32; 3]],
@@ -163,27 +163,88 @@ pub fn confinement_force(
     h: f64,
 ) -> Vec<f32> {
     let mut out = vec![0.0f32; 3 * dims.cells()];
-    confinement_force_into(dims, u, solid, periodic, eps, h, &mut out);
+    confinement_force_into(&ConfinementPlan::new(dims, solid.to_vec(), periodic), u, eps, h, &mut out);
     out
 }
 
-/// [`confinement_force`] written into `out` (`3 * cells`, every value
-/// overwritten), so a grid's force field can take it in place.
-pub fn confinement_force_into(
+/// What [`confinement_force`] needs of a grid's geometry: its solid cells
+/// and, per row, the runs of cells whose six neighbours are one stride away
+/// and fluid. It depends on the geometry only, so a grid keeps it while
+/// that stays the same.
+#[derive(Clone, Debug)]
+pub struct ConfinementPlan {
     dims: Dims,
-    u: &[[f32; 3]],
-    solid: &[bool],
     periodic: [bool; 3],
-    eps: f64,
-    h: f64,
-    out: &mut [f32],
-) {
+    solid: Vec<bool>,
+    /// Row `r`'s runs are `runs[row_start[r]..row_start[r + 1]]`.
+    row_start: Vec<u32>,
+    /// Runs `[a, b)` of x, inside `1..nx - 1`.
+    runs: Vec<(u32, u32)>,
+}
+
+impl ConfinementPlan {
+    /// The plan of a grid of `dims` with these solid cells.
+    pub fn new(dims: Dims, solid: Vec<bool>, periodic: [bool; 3]) -> Self {
+        assert_eq!(solid.len(), dims.cells(), "one solid flag per cell");
+        let (nx, ny, nz) = (dims.nx, dims.ny, dims.nz);
+        let (sy, sz) = (nx, nx * ny);
+        let mut row_start = vec![0u32];
+        let mut runs = Vec::new();
+        for row in 0..ny * nz {
+            let (y, z) = (row % ny, row / ny);
+            // Off the y and z edges a neighbour is one stride away, periodic
+            // or not; along x only the ends wrap or clamp.
+            if nx >= 3 && y > 0 && z > 0 && y + 1 < ny && z + 1 < nz {
+                let i0 = row * nx;
+                let free = |x: usize| {
+                    let i = i0 + x;
+                    ![i, i - 1, i + 1, i - sy, i + sy, i - sz, i + sz].iter().any(|&j| solid[j])
+                };
+                let mut x = 1;
+                while x < nx - 1 {
+                    if free(x) {
+                        let a = x;
+                        while x < nx - 1 && free(x) {
+                            x += 1;
+                        }
+                        runs.push((a as u32, x as u32));
+                    } else {
+                        x += 1;
+                    }
+                }
+            }
+            row_start.push(runs.len() as u32);
+        }
+        Self { dims, periodic, solid, row_start, runs }
+    }
+
+    /// The solid flag of every cell.
+    pub fn solid(&self) -> &[bool] {
+        &self.solid
+    }
+
+    /// The cells that take the straight-line differences.
+    pub fn straight_cells(&self) -> usize {
+        self.runs.iter().map(|&(a, b)| (b - a) as usize).sum()
+    }
+
+    /// Row `row`'s runs, as ranges of x.
+    fn row_runs(&self, row: usize) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+        let rs = &self.runs[self.row_start[row] as usize..self.row_start[row + 1] as usize];
+        rs.iter().map(|&(a, b)| a as usize..b as usize)
+    }
+}
+
+/// [`confinement_force`] on a grid's [`ConfinementPlan`], written into
+/// `out` (`3 * cells`, every value overwritten), so a grid's force field
+/// can take it in place.
+pub fn confinement_force_into(plan: &ConfinementPlan, u: &[[f32; 3]], eps: f64, h: f64, out: &mut [f32]) {
+    let (dims, solid, periodic) = (plan.dims, &plan.solid[..], plan.periodic);
     let n = dims.cells();
+    assert_eq!(u.len(), n, "one velocity per cell");
     assert_eq!(out.len(), 3 * n, "the force field holds three values per cell");
     let nx = dims.nx;
     let (sy, sz) = (nx, nx * dims.ny);
-    // Per row, whether it takes the straight-line differences (both passes).
-    let clear: Vec<bool> = (0..dims.ny * dims.nz).map(|r| clear_row(dims, solid, r % dims.ny, r / dims.ny)).collect();
     // The vorticity by component (x, y, z planes of `n`) and its magnitude.
     let mut w = vec![0.0f64; 3 * n];
     let mut mag = vec![0.0f64; n];
@@ -192,11 +253,9 @@ pub fn confinement_force_into(
         let (wy, wz) = rest.split_at_mut(n);
         let rows = wx.par_chunks_mut(nx).zip(wy.par_chunks_mut(nx)).zip(wz.par_chunks_mut(nx));
         rows.zip(mag.par_chunks_mut(nx)).enumerate().for_each(|(row, (((wx, wy), wz), mr))| {
-            // Exact lengths, so the inner loop needs no bounds checks.
-            let (wx, wy, wz, mr) = (&mut wx[..nx], &mut wy[..nx], &mut wz[..nx], &mut mr[..nx]);
             let (y, z) = (row % dims.ny, row / dims.ny);
             let base = row * nx;
-            let mut general = |x: usize| {
+            let general = |x: usize, wx: &mut [f64], wy: &mut [f64], wz: &mut [f64], mr: &mut [f64]| {
                 let i = base + x;
                 if !solid[i] {
                     let v = curl_at(dims, u, solid, periodic, [x, y, z], i);
@@ -204,30 +263,28 @@ pub fn confinement_force_into(
                     mr[x] = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
                 }
             };
-            if !clear[row] {
-                (0..nx).for_each(&mut general);
-                return;
+            let mut x = 0;
+            for run in plan.row_runs(row) {
+                (x..run.start).for_each(|x| general(x, wx, wy, wz, mr));
+                // The run and a cell either side: its inner cells are the run.
+                let (a, b) = (run.start - 1, run.end + 1);
+                let r = |at: usize| &u[at + a..at + b];
+                let rows = [r(base), r(base - sy), r(base + sy), r(base - sz), r(base + sz)];
+                curl_inner(rows, &mut wx[a..b], &mut wy[a..b], &mut wz[a..b], &mut mr[a..b]);
+                x = run.end;
             }
-            general(0);
-            general(nx - 1);
-            // The inner cells: every neighbour one stride away and fluid,
-            // read from the row and its four neighbouring rows, the loop
-            // without a branch so that it vectorises.
-            let r = |at: usize| &u[at..at + nx];
-            curl_inner([r(base), r(base - sy), r(base + sy), r(base - sz), r(base + sz)], wx, wy, wz, mr);
+            (x..nx).for_each(|x| general(x, wx, wy, wz, mr));
         });
     }
     let (fx, rest) = out.split_at_mut(n);
     let (fy, fz) = rest.split_at_mut(n);
-    let (w, mag, clear) = (&w, &mag, &clear);
+    let (w, mag) = (&w, &mag);
     let rows = fx.par_chunks_mut(nx).zip(fy.par_chunks_mut(nx)).zip(fz.par_chunks_mut(nx));
     rows.enumerate().for_each(|(row, ((rx, ry), rz))| {
-        let (rx, ry, rz) = (&mut rx[..nx], &mut ry[..nx], &mut rz[..nx]);
         let (y, z) = (row % dims.ny, row / dims.ny);
         let base = row * nx;
-        let r = |at: usize| &mag[at..at + nx];
         let (ox, oy, oz) = (&w[base..base + nx], &w[n + base..n + base + nx], &w[2 * n + base..2 * n + base + nx]);
-        let mut general = |x: usize| {
+        let general = |x: usize, rx: &mut [f32], ry: &mut [f32], rz: &mut [f32]| {
             let i = base + x;
             [rx[x], ry[x], rz[x]] = if solid[i] {
                 [0.0; 3]
@@ -235,14 +292,16 @@ pub fn confinement_force_into(
                 confine(gradient_at(dims, mag, solid, periodic, [x, y, z], i), [ox[x], oy[x], oz[x]], eps, h)
             };
         };
-        if !clear[row] {
-            (0..nx).for_each(&mut general);
-            return;
+        let mut x = 0;
+        for run in plan.row_runs(row) {
+            (x..run.start).for_each(|x| general(x, rx, ry, rz));
+            let (a, b) = (run.start - 1, run.end + 1);
+            let r = |at: usize| &mag[at + a..at + b];
+            let m = [r(base), r(base - sy), r(base + sy), r(base - sz), r(base + sz)];
+            force_inner(m, [&ox[a..b], &oy[a..b], &oz[a..b]], &mut rx[a..b], &mut ry[a..b], &mut rz[a..b], eps, h);
+            x = run.end;
         }
-        general(0);
-        general(nx - 1);
-        let m = [r(base), r(base - sy), r(base + sy), r(base - sz), r(base + sz)];
-        force_inner(m, [ox, oy, oz], rx, ry, rz, eps, h);
+        (x..nx).for_each(|x| general(x, rx, ry, rz));
     });
 }
 
@@ -322,27 +381,27 @@ fn or_into(out: &mut [bool], v: &[bool]) {
     }
 }
 
-/// Whether row `(y, z)` lies off the `y` and `z` edges (so its cells'
-/// neighbours along those axes are the cells one stride away, periodic or
-/// not) and neither it nor the rows `y +- 1`, `z +- 1` hold a solid cell:
-/// then every cell of the row but its two ends has all six neighbours, in
-/// the grid and fluid.
-fn clear_row(dims: Dims, solid: &[bool], y: usize, z: usize) -> bool {
-    let nx = dims.nx;
-    if nx < 3 || y == 0 || z == 0 || y + 1 >= dims.ny || z + 1 >= dims.nz {
-        return false;
-    }
-    let row = |yy: usize, zz: usize| {
-        let s = dims.idx(0, yy, zz);
-        !solid[s..s + nx].iter().any(|&b| b)
-    };
-    row(y, z) && row(y - 1, z) && row(y + 1, z) && row(y, z - 1) && row(y, z + 1)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::test_rng::Rng;
+
+    /// Whether row `(y, z)` lies off the `y` and `z` edges (so its cells'
+    /// neighbours along those axes are the cells one stride away, periodic or
+    /// not) and neither it nor the rows `y +- 1`, `z +- 1` hold a solid cell:
+    /// then every cell of the row but its two ends has all six neighbours, in
+    /// the grid and fluid.
+    fn clear_row(dims: Dims, solid: &[bool], y: usize, z: usize) -> bool {
+        let nx = dims.nx;
+        if nx < 3 || y == 0 || z == 0 || y + 1 >= dims.ny || z + 1 >= dims.nz {
+            return false;
+        }
+        let row = |yy: usize, zz: usize| {
+            let s = dims.idx(0, yy, zz);
+            !solid[s..s + nx].iter().any(|&b| b)
+        };
+        row(y, z) && row(y - 1, z) && row(y + 1, z) && row(y, z - 1) && row(y, z + 1)
+    }
 
     /// The multi-pass composition the fused [`confinement_force`] replaced:
     /// [`vorticity`], `|omega|`, [`magnitude_gradient`], then the force.
@@ -411,6 +470,7 @@ mod tests {
     fn fused_force_equals_the_composed_passes() {
         let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
         let mut next = || rng.unit();
+        let mut straight_beside_solids = 0;
         for (dims, periodic) in [
             (Dims::new(13, 9, 7), [true, false, true]),
             (Dims::new(8, 11, 1), [false, true, false]),
@@ -425,13 +485,25 @@ mod tests {
             let p_solid = if n > 600 { 0.004 } else { 0.15 };
             let solid: Vec<bool> = (0..n).map(|_| next() < p_solid).collect();
             let clear = (0..dims.ny * dims.nz).filter(|r| clear_row(dims, &solid, r % dims.ny, r / dims.ny)).count();
+            let plan = ConfinementPlan::new(dims, solid.clone(), periodic);
+            // Straight-line cells in rows that hold or border a solid.
+            let beside: usize = (0..dims.ny * dims.nz)
+                .filter(|r| !clear_row(dims, &solid, r % dims.ny, r / dims.ny))
+                .map(|r| plan.row_runs(r).map(|x| x.len()).sum::<usize>())
+                .sum();
+            straight_beside_solids += beside;
             if n > 600 {
                 assert!(clear > 0, "no clear row on {dims:?}: the straight-line path is untested");
             }
             let got = confinement_force(dims, &u, &solid, periodic, 0.3, 0.5);
             let want = composed(dims, &u, &solid, periodic, 0.3, 0.5);
             let forced = got.iter().filter(|v| **v != 0.0).count();
-            println!("{dims:?} {periodic:?}: {forced} non-zero components of {}, {clear} clear rows", 3 * n);
+            println!(
+                "{dims:?} {periodic:?}: {forced} non-zero components of {}, {clear} clear rows, {} straight-line \
+                 cells ({beside} in rows beside a solid)",
+                3 * n,
+                plan.straight_cells()
+            );
             assert!(forced > n, "too few forced cells to test anything");
             let same = got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
             assert!(same, "fused confinement force differs from the composed passes");
@@ -439,9 +511,12 @@ mod tests {
             // grid's last force field): the cells it puts no force on
             // (solids, flat gradients) must not keep the old values.
             let mut reused = vec![f32::NAN; 3 * n];
-            confinement_force_into(dims, &u, &solid, periodic, 0.3, 0.5, &mut reused);
+            confinement_force_into(&plan, &u, 0.3, 0.5, &mut reused);
             let same = reused.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits());
             assert!(same, "the force written over an old field differs");
         }
+        // The runs between solids, not only whole clear rows, must have been
+        // taken, or that half of the plan went untested.
+        assert!(straight_beside_solids > 0, "no straight-line cell beside a solid");
     }
 }

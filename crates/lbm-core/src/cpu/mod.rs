@@ -125,9 +125,9 @@ pub struct CpuGrid<R> {
     /// ([`crate::vorticity::wall_layer`]), for the `geom_key` and wall gap
     /// it was built with.
     pub(crate) wall_layer: Option<((u64, usize), Vec<bool>)>,
-    /// Which cells are solid, for the `geom_key` it was built with (what
-    /// vorticity confinement reads every step).
-    pub(crate) solid_mask: Option<(u64, Vec<bool>)>,
+    /// What vorticity confinement reads of the geometry every step (solid
+    /// cells, straight-line runs), for the `geom_key` it was built with.
+    pub(crate) confinement: Option<(u64, crate::vorticity::ConfinementPlan)>,
     /// Density and velocity of the current state, computed by the first
     /// [`Backend::macroscopic`] after a change and kept until the next
     /// (vorticity confinement at the start of a step reads what the smoke
@@ -191,7 +191,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
             bc,
             force_field: None,
             wall_layer: None,
-            solid_mask: None,
+            confinement: None,
             macros: std::sync::OnceLock::new(),
         })
     }
