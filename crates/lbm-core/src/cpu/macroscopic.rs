@@ -63,18 +63,36 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> MacroFields<R> {
                 }
             }
         }
-        for k in 0..len {
-            let c = c0 + k;
-            if grid.geom.kind_at(c).is_solid() {
-                rb[k] = R::one();
-                ub[k] = grid.geom.solid_velocity(c).map(R::from_f64);
-                continue;
+        // u = (j - F/2) / rho lane by lane (the loops vectorise), then
+        // interleaved; the solid cells after.
+        let mut r = [R::zero(); BLOCK];
+        for (r, &d) in r[..len].iter_mut().zip(rb.iter()) {
+            *r = R::one() + d;
+        }
+        for a in 0..3 {
+            let ja = &mut j[a][..len];
+            match field {
+                Some(ff) => {
+                    let fa = &ff[a * n + c0..a * n + c0 + len];
+                    for ((v, &f), &r) in ja.iter_mut().zip(fa).zip(&r[..len]) {
+                        *v = (*v - half * (uniform[a] + f)) / r;
+                    }
+                }
+                None => {
+                    for (v, &r) in ja.iter_mut().zip(&r[..len]) {
+                        *v = (*v - half * (uniform[a] + R::zero())) / r;
+                    }
+                }
             }
-            let r = R::one() + rb[k];
-            rb[k] = r;
-            for a in 0..3 {
-                let fa = uniform[a] + field.map_or(R::zero(), |ff| ff[a * n + c]);
-                ub[k][a] = (j[a][k] - half * fa) / r;
+        }
+        for k in 0..len {
+            rb[k] = r[k];
+            ub[k] = [j[0][k], j[1][k], j[2][k]];
+        }
+        for (k, &kind) in grid.geom.kind[c0..c0 + len].iter().enumerate() {
+            if crate::grid::CellKind::from_u8(kind).is_solid() {
+                rb[k] = R::one();
+                ub[k] = grid.geom.solid_velocity(c0 + k).map(R::from_f64);
             }
         }
     });
@@ -107,6 +125,17 @@ mod tests {
         let pops: Vec<R> = (0..19 * n).map(|k| R::from_f64(D3Q19::W[k / n] * (1.0 + 0.2 * (next() - 0.5)))).collect();
         be.upload_populations(&mut g, &pops).unwrap();
         let field: Vec<R> = (0..3 * n).map(|_| R::from_f64(1e-4 * (next() - 0.5))).collect();
+        // Without a force field (the uniform force only), then with one.
+        let got = run::<D3Q19, R>(&g);
+        let (f, half) = (&g.f[g.cur], R::from_f64(0.5));
+        for c in (0..n).filter(|&c| !g.geom.kind_at(c).is_solid()) {
+            let (rd, j) = cell_moments::<D3Q19, R>(f, n, c);
+            let rho = R::one() + rd;
+            for a in 0..3 {
+                let want = (j[a] - half * (R::from_f64(spec.force[a]) + R::zero())) / rho;
+                assert!(got.u[c][a].to_f64().to_bits() == want.to_f64().to_bits(), "u[{a}] at {c}, no field");
+            }
+        }
         be.set_force_field(&mut g, Some(&field)).unwrap();
         let got = run::<D3Q19, R>(&g);
         let (f, half) = (&g.f[g.cur], R::from_f64(0.5));
