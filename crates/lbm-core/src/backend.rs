@@ -101,33 +101,49 @@ impl CellBox {
 /// Every parallel loop entered from a thread outside the pool is handed to
 /// a worker, which has to be woken, while the caller sleeps until it is
 /// done: a coarse step of a refined scene enters a few dozen such loops,
-/// and those wake-ups took about a fifth of a one-thread Fig. 5 step
+/// and the wake-ups had 5.6 % of a one-thread Fig. 5 profile's samples
 /// (docs/performance.md, "One pool entry per step"). [`HostPool::run`]
 /// moves a whole step onto a worker, so that the loops inside it start
 /// where they are called.
 #[derive(Clone, Debug, Default)]
-pub struct HostPool(Option<std::sync::Arc<rayon::ThreadPool>>);
+pub struct HostPool(Where);
+
+#[derive(Clone, Debug, Default)]
+enum Where {
+    #[default]
+    Global,
+    Private(std::sync::Arc<rayon::ThreadPool>),
+    Here,
+}
 
 impl HostPool {
     /// Rayon's global pool (the default).
     pub fn global() -> Self {
-        Self(None)
+        Self(Where::Global)
     }
     /// A private pool.
     pub fn private(pool: std::sync::Arc<rayon::ThreadPool>) -> Self {
-        Self(Some(pool))
+        Self(Where::Private(pool))
+    }
+    /// No pool: the step runs on the calling thread (a backend whose host
+    /// side only records and submits device work gains nothing from a
+    /// worker).
+    pub fn here() -> Self {
+        Self(Where::Here)
     }
     /// Runs `f` on a thread of the pool and returns its result: in place
     /// when the calling thread is already one of the pool's (for the global
     /// pool: any rayon worker), else handed to a worker while the caller
-    /// waits.
+    /// waits. A caller on a worker of another pool waits there as rayon's
+    /// `install` does; one of several threads handing over steps at once may
+    /// find its step run on a worker that is waiting inside another's.
     pub fn run<T: Send>(&self, f: impl FnOnce() -> T + Send) -> T {
         match &self.0 {
-            Some(p) => p.install(f),
+            Where::Private(p) => p.install(f),
             // `scope` runs its closure on a worker of the current pool (the
             // global one from outside every pool), unlike `in_place_scope`.
-            None if rayon::current_thread_index().is_none() => rayon::scope(|_| f()),
-            None => f(),
+            Where::Global if rayon::current_thread_index().is_none() => rayon::scope(|_| f()),
+            Where::Global | Where::Here => f(),
         }
     }
 }
@@ -378,10 +394,19 @@ mod tests {
         });
         assert!(outer.is_some(), "the global pool's step ran outside it");
         assert_eq!(inner, (true, outer), "a nested step left its worker");
-        let pool = std::sync::Arc::new(rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool"));
+        let pool = std::sync::Arc::new(rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool"));
         let private = HostPool::private(pool.clone());
-        let (mine, nested) = private.run(|| (pool.current_thread_index(), private.run(|| pool.current_thread_index())));
-        assert_eq!(mine, Some(0), "the private pool's step ran outside it");
-        assert_eq!(nested, Some(0));
+        let (mine, nested) = private.run(|| {
+            let here = std::thread::current().id();
+            (
+                pool.current_thread_index(),
+                private.run(|| (std::thread::current().id() == here, pool.current_thread_index())),
+            )
+        });
+        assert!(mine.is_some(), "the private pool's step ran outside it");
+        assert_eq!(nested, (true, mine), "a nested step left its worker");
+        let caller = std::thread::current().id();
+        let here = HostPool::here().run(|| (std::thread::current().id() == caller, rayon::current_thread_index()));
+        assert_eq!(here, (true, None), "a step without a pool left the calling thread");
     }
 }

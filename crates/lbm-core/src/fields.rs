@@ -309,4 +309,49 @@ mod tests {
         assert!(z3 < z1, "a narrower gap leaves fewer cells without force ({z3} vs {z1})");
         assert!(g1 != g2, "the sphere's move must change the cells");
     }
+
+    /// Confinement writes its force over the grid's last one in place, so
+    /// the velocity it reads must be taken with that last force (Guo's
+    /// `u = (j - F/2) / rho`) before the field is replaced: a second call
+    /// gives, bit for bit, the force of the velocity under the first call's
+    /// field, which differs from the velocity without a field.
+    #[test]
+    fn a_second_confinement_reads_the_velocity_under_the_first_force() {
+        let dims = Dims::new(18, 14, 12);
+        let spec = GridSpec::new(dims, 0.6, Boundaries::periodic());
+        let n = dims.cells();
+        let rho = vec![1.0f32; n];
+        let u: Vec<[f32; 3]> = (0..n)
+            .map(|c| {
+                let p = dims.coords(c);
+                let (x, y) = (p[0] as f32 - 9.0, p[1] as f32 - 7.0);
+                let s = 0.02 * (-(x * x + y * y) / 20.0).exp();
+                [-s * y, s * x, 0.001 * p[2] as f32]
+            })
+            .collect();
+        let f = equilibrium_populations::<D3Q19, f32>(&rho, &u);
+        let geom =
+            Geometry::voxelise(&spec, &[Obstacle::fixed(Shape::Sphere { center: [6.0, 7.0, 6.0], radius: 2.5 })], 0.0);
+        let solid: Vec<bool> = geom.kind.iter().map(|&k| crate::grid::CellKind::from_u8(k).is_solid()).collect();
+        let cpu = CpuBackend::<D3Q19, f32>::new();
+        let mut grid = cpu.create_grid(&spec, &geom).unwrap();
+        cpu.upload_populations(&mut grid, &f).unwrap();
+        let force_of = |g: &CpuGrid<f32>| {
+            // On a copy, so that the grid's own kept velocity stays unmade.
+            let m = cpu.macroscopic(&g.clone()).unwrap();
+            crate::vorticity::confinement_force(dims, &m.u, &solid, [true; 3], 0.05, 1.0)
+        };
+        let unforced = force_of(&grid);
+        cpu.vorticity_confinement(&mut grid, 0.05, 1.0, 0).unwrap();
+        let want = force_of(&grid);
+        cpu.vorticity_confinement(&mut grid, 0.05, 1.0, 0).unwrap();
+        let got = cpu.download_force_field(&grid).unwrap().expect("a field");
+        let moved = want.iter().zip(&unforced).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
+        println!("{moved} of {} force components move with the first field", want.len());
+        assert!(moved > 0, "the first field does not change the velocity: nothing tested");
+        assert!(
+            got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "not the velocity under the first force"
+        );
+    }
 }

@@ -4,7 +4,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use lbm_core::backend::{Backend, CellBox, DeviceCounters, Diagnostics, MacroFields, StepParams};
+use lbm_core::backend::{Backend, CellBox, DeviceCounters, Diagnostics, HostPool, MacroFields, StepParams};
 use lbm_core::error::{LbmError, Result, invalid};
 use lbm_core::geometry::Geometry;
 use lbm_core::grid::GridSpec;
@@ -561,5 +561,12 @@ impl Backend for GpuBackend {
 
     fn counters(&self) -> Option<DeviceCounters> {
         Some(self.ctx.counters())
+    }
+
+    /// The calling thread: the host side records and submits the device's
+    /// work (and compiles its pipelines on first use), which a rayon worker
+    /// would not run faster.
+    fn host_pool(&self) -> HostPool {
+        HostPool::here()
     }
 }
