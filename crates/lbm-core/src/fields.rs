@@ -262,15 +262,10 @@ mod tests {
         cpu.download_force_field(&g).unwrap().expect("a field")
     }
 
-    /// A grid keeps its wall layer between calls; a new geometry (the
-    /// sphere moved one cell) or another gap must not reuse it: the force
-    /// after each change is, bit for bit, that of a fresh grid.
-    #[test]
-    fn the_kept_wall_layer_follows_the_geometry_and_the_gap() {
-        let dims = Dims::new(18, 14, 12);
-        let spec = GridSpec::new(dims, 0.6, Boundaries::periodic());
+    /// Equilibrium populations of a swirl about the z axis through (9, 7),
+    /// so that the confinement force is nonzero.
+    fn swirl(dims: Dims) -> Vec<f32> {
         let n = dims.cells();
-        // A swirl about the z axis, so the confinement force is nonzero.
         let rho = vec![1.0f32; n];
         let u: Vec<[f32; 3]> = (0..n)
             .map(|c| {
@@ -280,7 +275,17 @@ mod tests {
                 [-s * y, s * x, 0.001 * p[2] as f32]
             })
             .collect();
-        let f = equilibrium_populations::<D3Q19, f32>(&rho, &u);
+        equilibrium_populations::<D3Q19, f32>(&rho, &u)
+    }
+
+    /// A grid keeps its wall layer between calls; a new geometry (the
+    /// sphere moved one cell) or another gap must not reuse it: the force
+    /// after each change is, bit for bit, that of a fresh grid.
+    #[test]
+    fn the_kept_wall_layer_follows_the_geometry_and_the_gap() {
+        let dims = Dims::new(18, 14, 12);
+        let spec = GridSpec::new(dims, 0.6, Boundaries::periodic());
+        let f = swirl(dims);
         let at = |x: f64| {
             Geometry::voxelise(&spec, &[Obstacle::fixed(Shape::Sphere { center: [x, 7.0, 6.0], radius: 2.5 })], 0.0)
         };
@@ -319,17 +324,7 @@ mod tests {
     fn a_second_confinement_reads_the_velocity_under_the_first_force() {
         let dims = Dims::new(18, 14, 12);
         let spec = GridSpec::new(dims, 0.6, Boundaries::periodic());
-        let n = dims.cells();
-        let rho = vec![1.0f32; n];
-        let u: Vec<[f32; 3]> = (0..n)
-            .map(|c| {
-                let p = dims.coords(c);
-                let (x, y) = (p[0] as f32 - 9.0, p[1] as f32 - 7.0);
-                let s = 0.02 * (-(x * x + y * y) / 20.0).exp();
-                [-s * y, s * x, 0.001 * p[2] as f32]
-            })
-            .collect();
-        let f = equilibrium_populations::<D3Q19, f32>(&rho, &u);
+        let f = swirl(dims);
         let geom =
             Geometry::voxelise(&spec, &[Obstacle::fixed(Shape::Sphere { center: [6.0, 7.0, 6.0], radius: 2.5 })], 0.0);
         let solid: Vec<bool> = geom.kind.iter().map(|&k| crate::grid::CellKind::from_u8(k).is_solid()).collect();
