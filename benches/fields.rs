@@ -25,7 +25,6 @@ mod common;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use lbm::core::fields::FieldBackend;
-use lbm::core::grid::CellKind;
 use lbm::core::prelude::*;
 use lbm::core::refine::{PatchId, Refined};
 use lbm::core::render::{Camera, Light, RenderParams, light_volume};
@@ -58,7 +57,7 @@ fn bench(c: &mut Criterion) {
 
     let spec = sim.coarse().spec().clone();
     let m = sim.coarse().fields().unwrap();
-    let solid: Vec<bool> = sim.coarse().geometry().kind.iter().map(|&k| CellKind::from_u8(k).is_solid()).collect();
+    let solid = sim.coarse().geometry().solid_mask();
     g.throughput(Throughput::Elements(spec.dims.cells() as u64));
     g.bench_function("confinement_force", |b| {
         b.iter(|| confinement_force(spec.dims, &m.u, &solid, [false; 3], EPS, 1.0))

@@ -113,7 +113,7 @@ fn compare_confinement(
     let (uc, ug) = (cpu.macroscopic(cg).unwrap().u, gpu.macroscopic(gg).unwrap().u);
     let du = uc.iter().zip(&ug).flat_map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs() as f64)).fold(0.0, f64::max);
     let u_max = uc.iter().flat_map(|v| v.iter().map(|x| x.abs() as f64)).fold(0.0, f64::max);
-    let solid: Vec<bool> = cg.geometry().kind.iter().map(|&k| CellKind::from_u8(k).is_solid()).collect();
+    let solid = cg.geometry().solid_mask();
     let periodic = std::array::from_fn(|a| spec.boundaries.periodic_axis(a));
     let omega = vorticity(dims, &uc, &solid, periodic);
     let mag: Vec<f64> = omega.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).collect();

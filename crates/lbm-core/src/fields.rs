@@ -120,7 +120,7 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
         // The plan (solid cells, straight-line runs) and the wall layer are
         // kept while the geometry (and the gap) stay the same.
         if grid.confinement.as_ref().is_none_or(|(k, _)| *k != grid.geom_key) {
-            let solid = grid.geometry().kind.iter().map(|&k| crate::grid::CellKind::from_u8(k).is_solid()).collect();
+            let solid = grid.geometry().solid_mask();
             let plan = self.run(|| ConfinementPlan::new(spec.dims, solid, periodic));
             grid.confinement = Some((grid.geom_key, plan));
         }
@@ -327,7 +327,7 @@ mod tests {
         let f = swirl(dims);
         let geom =
             Geometry::voxelise(&spec, &[Obstacle::fixed(Shape::Sphere { center: [6.0, 7.0, 6.0], radius: 2.5 })], 0.0);
-        let solid: Vec<bool> = geom.kind.iter().map(|&k| crate::grid::CellKind::from_u8(k).is_solid()).collect();
+        let solid = geom.solid_mask();
         let cpu = CpuBackend::<D3Q19, f32>::new();
         let mut grid = cpu.create_grid(&spec, &geom).unwrap();
         cpu.upload_populations(&mut grid, &f).unwrap();

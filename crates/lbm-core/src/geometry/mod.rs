@@ -761,6 +761,11 @@ impl Geometry {
         CellKind::from_u8(self.kind[i])
     }
 
+    /// Whether each cell is solid (wall or obstacle), cell by cell.
+    pub fn solid_mask(&self) -> Vec<bool> {
+        self.kind.iter().map(|&k| CellKind::from_u8(k).is_solid()).collect()
+    }
+
     /// Number of fluid (non-solid) cells.
     pub fn fluid_cells(&self) -> usize {
         self.kind.iter().filter(|&&k| !CellKind::from_u8(k).is_solid()).count()
