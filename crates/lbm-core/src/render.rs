@@ -83,13 +83,40 @@ impl Camera {
 
     /// Direction of the ray through pixel `(px, py)` (row 0 at the top), normalised.
     pub fn ray(&self, px: f64, py: f64) -> [f64; 3] {
+        self.rays().ray(px, py)
+    }
+
+    /// What every ray of this camera shares, for a frame's many
+    /// [`Camera::ray`] calls (the view axes and the tangent of half the
+    /// field of view, once).
+    fn rays(&self) -> Rays {
         let fwd = normalize(sub(self.target, self.eye));
         let right = normalize(cross(fwd, self.up));
         let up = cross(right, fwd);
         let t = (self.fov_deg.to_radians() / 2.0).tan();
         let aspect = self.width as f64 / self.height as f64;
-        let sx = (2.0 * (px + 0.5) / self.width as f64 - 1.0) * t * aspect;
-        let sy = (1.0 - 2.0 * (py + 0.5) / self.height as f64) * t;
+        Rays { fwd, right, up, t, aspect, width: self.width as f64, height: self.height as f64 }
+    }
+}
+
+/// [`Camera::rays`]: a camera's view axes and field of view, computed once.
+struct Rays {
+    fwd: [f64; 3],
+    right: [f64; 3],
+    up: [f64; 3],
+    t: f64,
+    aspect: f64,
+    width: f64,
+    height: f64,
+}
+
+impl Rays {
+    /// [`Camera::ray`]: the same expressions, so the same bits.
+    #[inline]
+    fn ray(&self, px: f64, py: f64) -> [f64; 3] {
+        let (fwd, right, up, t) = (self.fwd, self.right, self.up, self.t);
+        let sx = (2.0 * (px + 0.5) / self.width - 1.0) * t * self.aspect;
+        let sy = (1.0 - 2.0 * (py + 0.5) / self.height) * t;
         normalize(std::array::from_fn(|a| fwd[a] + sx * right[a] + sy * up[a]))
     }
 }
@@ -134,13 +161,85 @@ pub fn srgb_to_linear(c: f64) -> f64 {
 
 /// A pixel channel's 8-bit value: linear `c` times `exposure`, clamped to
 /// [0, 1], encoded, then rounded (half away from zero).
+///
+/// The value is looked up, not computed: [`Steps`] holds, per encoding,
+/// the smallest clamped value that reaches each code, so the result is
+/// the code the curve and the rounding give (unit test
+/// `the_steps_give_the_codes_of_the_curve`), without a `powf` per channel
+/// (three per pixel were a tenth of a 512x512 frame).
 pub fn encode_channel(c: f64, exposure: f64, encoding: Encoding) -> u8 {
     let v = (c * exposure).clamp(0.0, 1.0);
+    Steps::of(encoding).code(v)
+}
+
+/// [`encode_channel`] computed: the clamped value encoded, then rounded.
+fn encode_clamped(v: f64, encoding: Encoding) -> u8 {
     let e = match encoding {
         Encoding::Srgb => linear_to_srgb(v),
         Encoding::Linear => v,
     };
     (e * 255.0).round() as u8
+}
+
+/// Buckets of [`Steps`] over [0, 1]: the curve's steepest part (12.92 x 255
+/// codes per unit, at 0) puts at most one step in a bucket.
+const BUCKETS: usize = 4096;
+
+/// Where an encoding's 8-bit code steps up. `first[k]` is the smallest
+/// value in [0, 1] whose code ([`encode_clamped`]) is above `k`, found by
+/// bisection over the bits (non-negative floats order as their bits); the
+/// code of `v` is then the number of those at or below it, as the curve is
+/// monotone. `start[b]` counts the steps in the buckets below `v`'s
+/// (`b = (v BUCKETS) as usize`, monotone in `v`), all below `v`, so a
+/// lookup begins there and walks at most a step or two.
+struct Steps {
+    first: [f64; 255],
+    start: Vec<u8>,
+}
+
+impl Steps {
+    fn build(encoding: Encoding) -> Self {
+        let mut first = [0.0; 255];
+        for (k, f) in first.iter_mut().enumerate() {
+            // The smallest bits in (lo, hi] whose code is above k.
+            let (mut lo, mut hi) = (0u64, 1f64.to_bits());
+            if encode_clamped(0.0, encoding) as usize > k {
+                hi = 0;
+            }
+            while hi > lo + 1 {
+                let mid = lo + (hi - lo) / 2;
+                if encode_clamped(f64::from_bits(mid), encoding) as usize > k {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            *f = f64::from_bits(hi);
+        }
+        let bucket = |v: f64| ((v * BUCKETS as f64) as usize).min(BUCKETS);
+        let start = (0..=BUCKETS).map(|b| first.iter().filter(|&&f| bucket(f) < b).count() as u8).collect();
+        Self { first, start }
+    }
+
+    /// The table of `encoding`, built on first use.
+    fn of(encoding: Encoding) -> &'static Self {
+        static SRGB: std::sync::OnceLock<Steps> = std::sync::OnceLock::new();
+        static LINEAR: std::sync::OnceLock<Steps> = std::sync::OnceLock::new();
+        match encoding {
+            Encoding::Srgb => SRGB.get_or_init(|| Self::build(Encoding::Srgb)),
+            Encoding::Linear => LINEAR.get_or_init(|| Self::build(Encoding::Linear)),
+        }
+    }
+
+    /// The code of a value in [0, 1] (NaN: 0, as the rounding's cast gives).
+    #[inline]
+    fn code(&self, v: f64) -> u8 {
+        let mut k = self.start[((v * BUCKETS as f64) as usize).min(BUCKETS)] as usize;
+        while k < 255 && self.first[k] <= v {
+            k += 1;
+        }
+        k as u8
+    }
 }
 
 /// Optical and colour parameters, with documented defaults. Colours are
@@ -461,57 +560,72 @@ impl Lit {
         self.flags[self.blocks.idx(bx, by, bz)]
     }
 
-    /// For a ray at `t` whose sample's first node `v` lies in an unflagged
-    /// block: a later `t` of the march (`t + ds + ... + ds`, added one by
-    /// one as the marcher does) up to which every sample's first node stays
-    /// in that block, or in its super-block if that is unflagged too; `None`
-    /// when that is less than three steps away.
+    /// For a ray's sample `i` whose first node `v` lies in an unflagged
+    /// block: the index of a later sample such that every sample from `i`
+    /// up to the one before it has its first node in that block, or in its
+    /// super-block if that is unflagged too; `None` when that is less than
+    /// three samples away. `end` bounds the index (the samples the ray
+    /// takes at most).
     ///
-    /// Each axis of a sample point, `o_a + t d_a`, its lattice coordinate
-    /// and the clamped node index are monotone in `t` (rounding included),
-    /// so if the samples at `t` and at the returned `t` have their nodes in
-    /// one box of blocks, every sample between them has too: the estimate
-    /// of the distance is checked at its end, not trusted.
-    #[allow(clippy::too_many_arguments)]
+    /// Each axis of a sample's lattice point ([`March::at`]), and so its
+    /// clamped node index, is monotone in the sample's index (rounding
+    /// included), so if the samples at `i` and at the one before the
+    /// returned index have their nodes in one box of blocks, every sample
+    /// between them has too: the estimate of the distance is checked at its
+    /// end, not trusted.
     #[inline]
-    fn skip(
-        &self,
-        g: &ScalarGrid,
-        v: [usize; 3],
-        l: [f64; 3],
-        o: [f64; 3],
-        d: [f64; 3],
-        t: f64,
-        ds: f64,
-        stop: f64,
-    ) -> Option<f64> {
+    fn skip(&self, g: &ScalarGrid, march: &March, v: [usize; 3], l: [f64; 3], i: usize, end: usize) -> Option<usize> {
         let [sx, sy, sz] = v.map(|c| c / (BLOCK * SUPER));
         let size = if self.super_flags[self.supers.idx(sx, sy, sz)] { BLOCK } else { BLOCK * SUPER };
         let region = v.map(|c| c / size);
         let n = g.dims.arr();
-        let mut k = ((stop - t) / ds).ceil() + 1.0;
+        // Samples left to the ray, then the fewest on any axis to the box's side.
+        let mut k = end.saturating_sub(i) as f64;
         for a in 0..3 {
-            let per = ds * d[a].abs() / g.spacing;
             let (lo, hi) = (region[a] * size, (region[a] + 1) * size);
             // A box at the grid's end holds every clamped point beyond it.
-            let room = if d[a] > 0.0 && hi < n[a] {
+            let room = if march.dl[a] > 0.0 && hi < n[a] {
                 hi as f64 - l[a]
-            } else if d[a] < 0.0 && lo > 0 {
+            } else if march.dl[a] < 0.0 && lo > 0 {
                 l[a] - lo as f64
             } else {
                 continue;
             };
-            k = k.min(room / per);
+            k = k.min(room * march.per[a]);
         }
-        if k.is_nan() || k < 3.0 {
+        // Samples `i + 1 ..= i + s` lie within the estimate's distance.
+        let s = k.ceil() - 1.0;
+        if !(s >= 2.0) {
             return None;
         }
-        let mut tk = t;
-        for _ in 0..k as usize - 1 {
-            tk += ds;
-        }
-        let vk = Self::voxel(g, g.local(at(o, d, tk)));
-        (0..3).all(|a| vk[a] / size == region[a]).then_some(tk)
+        let last = i + s as usize;
+        let vk = Self::voxel(g, march.at(last));
+        (0..3).all(|a| vk[a] / size == region[a]).then_some(last + 1)
+    }
+}
+
+/// Where a ray's samples lie: sample `i` at lattice point `l0 + i dl` of
+/// the density's nodes (the point `o + (t0 + i ds) d`), so each axis is
+/// monotone in `i` and any sample is found without stepping to it.
+struct March {
+    l0: [f64; 3],
+    dl: [f64; 3],
+    /// Samples per lattice unit along each axis, `1 / |dl|`.
+    per: [f64; 3],
+}
+
+impl March {
+    fn new(g: &ScalarGrid, o: [f64; 3], d: [f64; 3], t0: f64, ds: f64) -> Self {
+        let l0 = g.local(at(o, d, t0));
+        let dl: [f64; 3] = std::array::from_fn(|a| ds * d[a] / g.spacing);
+        Self { l0, dl, per: dl.map(|x| 1.0 / x.abs()) }
+    }
+
+    /// Sample `i`'s lattice point.
+    #[inline(always)]
+    fn at(&self, i: usize) -> [f64; 3] {
+        let k = i as f64;
+        std::array::from_fn(|a| self.l0[a] + k * self.dl[a])
     }
 }
 
@@ -556,19 +670,22 @@ fn trace_with(
     if let Some((t0, t1)) = entry {
         let ds = p.step * density.spacing;
         let stop = t1.min(t_end);
-        let mut t = t0 + 0.5 * ds;
+        // Sample i at t = first + i ds, while t < stop: at most `end` of them.
+        let first = t0 + 0.5 * ds;
+        let march = March::new(density, o, d, first, ds);
+        let end = ((stop - first) / ds).clamp(0.0, 1e15) as usize + 2;
         // The light volume is laid out as the density (`light_volume`):
         // one stencil serves both samples.
         let shared = density.same_layout(light_vol);
-        while t < stop && tr > p.min_transmittance {
-            let q = at(o, d, t);
-            let l = density.local(q);
+        let mut i = 0;
+        while first + i as f64 * ds < stop && tr > p.min_transmittance {
+            let l = march.at(i);
             if let Some(lit) = lit {
                 let v = Lit::voxel(density, l);
                 if !lit.maybe(v) {
                     // Nothing to add here, nor (if it says so) up to the
-                    // step it returns.
-                    t = lit.skip(density, v, l, o, d, t, ds, stop).unwrap_or(t + ds);
+                    // sample it returns.
+                    i = lit.skip(density, &march, v, l, i, end).unwrap_or(i + 1);
                     continue;
                 }
             }
@@ -576,14 +693,18 @@ fn trace_with(
             let rho = density.apply_linear(&st).max(0.0);
             if rho > 0.0 {
                 let alpha = 1.0 - (-p.extinction * rho * ds).exp();
-                let light_here = if shared { light_vol.apply_linear(&st) } else { light_vol.sample_linear(q) };
+                let light_here = if shared {
+                    light_vol.apply_linear(&st)
+                } else {
+                    light_vol.sample_linear(at(o, d, first + i as f64 * ds))
+                };
                 let l = light_here * p.albedo + p.ambient;
                 for c in 0..3 {
                     color[c] += tr * alpha * l * p.smoke_color[c];
                 }
                 tr *= 1.0 - alpha;
             }
-            t += ds;
+            i += 1;
         }
     }
     let behind = match hit {
@@ -637,12 +758,13 @@ pub fn render_with_light(
 ) -> Image {
     let (w, h) = (cam.width, cam.height);
     let pixel = cam.pixel();
+    let rays = cam.rays();
     let mut rgb = vec![0u8; 3 * w * h];
     // The blocks' test takes clamped indices; a periodic volume renders without it.
     let lit = (!density.periodic.iter().any(|&p| p)).then(|| Lit::of(density));
     rgb.par_chunks_mut(3 * w).enumerate().for_each(|(y, row)| {
         for x in 0..w {
-            let ray = cam.ray(x as f64, y as f64);
+            let ray = rays.ray(x as f64, y as f64);
             let s = trace_with(density, light_vol, lit.as_ref(), obstacles, light, p, cam.eye, ray, pixel);
             for c in 0..3 {
                 row[3 * x + c] = encode_channel(s.color[c], p.exposure, p.encoding);
@@ -699,9 +821,11 @@ mod framing_tests {
 
     /// Every sample a skip passes over reads an unflagged block: from
     /// random points inside and outside a volume with two smoke blobs,
-    /// along random directions (axis-aligned ones included), the march
-    /// from `t` to the returned `t`, step by step, meets no flagged block,
-    /// and the skips cover both super-blocks (long skips) and blocks.
+    /// along random directions (axis-aligned ones included), the samples
+    /// from the skip's to the one it returns, one by one, meet no flagged
+    /// block (and lie where `o + t d` is, to 1e-9 nodes), no skip leaves
+    /// the ray's samples, and the skips cover both super-blocks (long
+    /// skips) and blocks.
     #[test]
     fn a_skip_passes_only_empty_samples() {
         let mut density = ScalarGrid::new(crate::grid::Dims::new(70, 41, 37), [0.5, -1.0, 0.25], 0.5, [false; 3]);
@@ -723,27 +847,35 @@ mod framing_tests {
                 d[i / 10 % 3] = if i % 20 == 0 { 1.0 } else { -1.0 };
             }
             let d = normalize(d);
-            let (mut t, stop) = (0.5 * ds, 40.0);
-            while t < stop {
-                let l = density.local(at(o, d, t));
+            let march = March::new(&density, o, d, 0.5 * ds, ds);
+            // 40 units of path; the last skips end at `end`.
+            let end = 160;
+            let mut k = 0;
+            while k < end {
+                let l = march.at(k);
                 let v = Lit::voxel(&density, l);
                 if lit.maybe(v) {
-                    t += ds;
+                    k += 1;
                     continue;
                 }
-                let Some(tk) = lit.skip(&density, v, l, o, d, t, ds, stop) else {
-                    t += ds;
+                let Some(next) = lit.skip(&density, &march, v, l, k, end) else {
+                    k += 1;
                     continue;
                 };
+                assert!(next > k + 2 && next <= end, "ray {o:?} {d:?}: a skip from {k} to {next}");
                 skips += 1;
                 let mut steps = 0;
-                while t < tk {
-                    let w = Lit::voxel(&density, density.local(at(o, d, t)));
-                    assert!(!lit.maybe(w), "ray {o:?} {d:?}: the skip to {tk} passes a flagged block at {t}");
-                    t += ds;
+                while k < next {
+                    // The point as the marcher before this one found it
+                    // (o + t d, t stepped by ds), and as `March` does: the
+                    // flags agree on both.
+                    let w = Lit::voxel(&density, march.at(k));
+                    assert!(!lit.maybe(w), "ray {o:?} {d:?}: the skip to {next} passes a flagged block at {k}");
+                    let q = density.local(at(o, d, 0.5 * ds + k as f64 * ds));
+                    assert!((0..3).all(|a| (q[a] - march.at(k)[a]).abs() < 1e-9), "{q:?} {:?}", march.at(k));
+                    k += 1;
                     steps += 1;
                 }
-                assert_eq!(t, tk, "the skip lands on a step of the march");
                 passed += steps;
                 // A path through one block (2 units of a diagonal at most
                 // 3.5) holds at most 14 steps: more is a super-block's skip.
@@ -806,6 +938,42 @@ mod framing_tests {
         assert_eq!(encode_channel(0.09, 2.0, Encoding::Srgb), 118);
         assert_eq!(encode_channel(0.9, 2.0, Encoding::Srgb), 255);
         assert_eq!(encode_channel(-0.1, 1.0, Encoding::Srgb), 0);
+    }
+
+    /// The looked-up codes are those of the curve and the rounding:
+    /// around every step (2000 floats either side of it, where a lookup
+    /// could go wrong), at 200,000 random values in [0, 1] and at the ends,
+    /// NaN and values outside [0, 1] included (clamped first).
+    #[test]
+    fn the_steps_give_the_codes_of_the_curve() {
+        let mut rng = crate::test_rng::Rng(17);
+        for enc in [Encoding::Srgb, Encoding::Linear] {
+            let steps = Steps::of(enc);
+            let mut checked = 0usize;
+            let mut check = |v: f64| {
+                let want = encode_clamped(v.clamp(0.0, 1.0), enc);
+                assert_eq!(encode_channel(v, 1.0, enc), want, "{enc:?} at {v:e} ({:#x})", v.to_bits());
+                checked += 1;
+            };
+            for (k, f) in steps.first.iter().enumerate() {
+                assert_eq!(encode_clamped(*f, enc) as usize, k + 1, "{enc:?}: step {k} at {f:e}");
+                let b = f.to_bits();
+                for bits in b.saturating_sub(2000)..=(b + 2000).min(1f64.to_bits()) {
+                    check(f64::from_bits(bits));
+                }
+            }
+            // Uniform in value, and uniform in bits (small values as often
+            // as large ones).
+            for _ in 0..100_000 {
+                check(rng.unit());
+                rng.unit();
+                check(f64::from_bits(rng.0 % (1f64.to_bits() + 1)));
+            }
+            for v in [0.0, -0.0, 1.0, -1e-300, 1e-300, 2.0, -3.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                check(v);
+            }
+            println!("{enc:?}: {checked} values, every code as computed");
+        }
     }
 
     #[test]
