@@ -15,7 +15,7 @@ use rayon::prelude::*;
 
 use crate::geometry::Shape;
 use crate::grid::Dims;
-use crate::smoke::ScalarGrid;
+use crate::smoke::{LinearStencil, ScalarGrid};
 
 /// A pinhole camera.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -511,7 +511,13 @@ struct Lit {
     /// Groups of [`SUPER`]^3 blocks: flagged if any of their blocks is.
     supers: Dims,
     super_flags: Vec<bool>,
+    /// Per axis, the voxels of the flagged blocks lie in `lo ..= hi`
+    /// (`None`: no block is flagged).
+    bounds: Option<[(usize, usize); 3]>,
 }
+
+/// Samples a ray computes side by side ([`trace_with`]).
+const BATCH: usize = 4;
 
 /// Blocks per axis of a [`Lit`] super-block.
 const SUPER: usize = 4;
@@ -542,7 +548,17 @@ impl Lit {
             let [bx, by, bz] = blocks.coords(i).map(|c| c / SUPER);
             super_flags[supers.idx(bx, by, bz)] = true;
         }
-        Self { blocks, flags, supers, super_flags }
+        let mut bounds: Option<[(usize, usize); 3]> = None;
+        for (i, _) in flags.iter().enumerate().filter(|(_, f)| **f) {
+            let b = blocks.coords(i);
+            let r: [(usize, usize); 3] =
+                std::array::from_fn(|a| (b[a] * BLOCK, (b[a] * BLOCK + BLOCK - 1).min(n[a] - 1)));
+            bounds = Some(match bounds {
+                None => r,
+                Some(o) => std::array::from_fn(|a| (o[a].0.min(r[a].0), o[a].1.max(r[a].1))),
+            });
+        }
+        Self { blocks, flags, supers, super_flags, bounds }
     }
 
     /// The first node of a trilinear sample at lattice point `l`, clamped,
@@ -627,6 +643,59 @@ impl March {
         let k = i as f64;
         std::array::from_fn(|a| self.l0[a] + k * self.dl[a])
     }
+
+    /// The samples among `0..end` whose first node ([`Lit::voxel`]) lies
+    /// in `lit`'s bounds on every axis, as `first..last` (empty if `first
+    /// >= last`): any other sample's node lies in an unflagged block, so
+    /// the march need not visit it.
+    ///
+    /// A node index is monotone in the sample's index on each axis, so the
+    /// samples within an axis's bounds are one run of indices; its ends are
+    /// estimated from the distances and then walked to exactly (a step or
+    /// two), not trusted.
+    fn within(&self, g: &ScalarGrid, lit: &Lit, end: usize) -> (usize, usize) {
+        let Some(bounds) = lit.bounds else { return (0, 0) };
+        let n = g.dims.arr();
+        let (mut first, mut last) = (0, end);
+        for (a, &(lo, hi)) in bounds.iter().enumerate() {
+            let node = |i: usize| Lit::voxel(g, self.at(i))[a];
+            // Where the node passes lo and hi (in samples from sample 0);
+            // a bound at the grid's end holds every clamped node beyond it.
+            let (to_lo, to_hi) = ((lo as f64 - self.l0[a]) * self.per[a], ((hi + 1) as f64 - self.l0[a]) * self.per[a]);
+            let (lo_open, hi_open) = (lo == 0, hi == n[a] - 1);
+            let (f, l) = if self.dl[a] > 0.0 {
+                (
+                    if lo_open { 0 } else { first_true(to_lo, end, |i| node(i) >= lo) },
+                    if hi_open { end } else { first_true(to_hi, end, |i| node(i) > hi) },
+                )
+            } else if self.dl[a] < 0.0 {
+                (
+                    if hi_open { 0 } else { first_true(-to_hi, end, |i| node(i) <= hi) },
+                    if lo_open { end } else { first_true(-to_lo, end, |i| node(i) < lo) },
+                )
+            } else if (lo..=hi).contains(&node(0)) {
+                (0, end)
+            } else {
+                (0, 0)
+            };
+            (first, last) = (first.max(f), last.min(l));
+        }
+        (first, last)
+    }
+}
+
+/// The smallest `i` in `0..=end` with `pred(i)` (`end` if none below it),
+/// for a `pred` that is false up to some index and true from there on,
+/// walked to from the estimate `est`.
+fn first_true(est: f64, end: usize, pred: impl Fn(usize) -> bool) -> usize {
+    let mut i = if est >= 0.0 { est.min(end as f64) as usize } else { 0 };
+    while i < end && !pred(i) {
+        i += 1;
+    }
+    while i > 0 && pred(i - 1) {
+        i -= 1;
+    }
+    i
 }
 
 /// Marches one ray from `o` along the unit vector `d`, front to back
@@ -677,8 +746,9 @@ fn trace_with(
         // The light volume is laid out as the density (`light_volume`):
         // one stencil serves both samples.
         let shared = density.same_layout(light_vol);
-        let mut i = 0;
-        while first + i as f64 * ds < stop && tr > p.min_transmittance {
+        // Only the samples within the flagged blocks' bounds can add anything.
+        let (mut i, last) = lit.map_or((0, end), |lit| march.within(density, lit, end));
+        while i < last && first + i as f64 * ds < stop && tr > p.min_transmittance {
             let l = march.at(i);
             if let Some(lit) = lit {
                 let v = Lit::voxel(density, l);
@@ -689,22 +759,40 @@ fn trace_with(
                     continue;
                 }
             }
-            let st = density.linear_stencil_local(l);
-            let rho = density.apply_linear(&st).max(0.0);
-            if rho > 0.0 {
-                let alpha = 1.0 - (-p.extinction * rho * ds).exp();
-                let light_here = if shared {
-                    light_vol.apply_linear(&st)
-                } else {
-                    light_vol.sample_linear(at(o, d, first + i as f64 * ds))
-                };
-                let l = light_here * p.albedo + p.ambient;
-                for c in 0..3 {
-                    color[c] += tr * alpha * l * p.smoke_color[c];
+            // The next BATCH samples side by side (independent chains the
+            // CPU overlaps), then composited one by one in order, each as
+            // the loop's condition admits it. A sample past the ray's end
+            // is computed and dropped; one in an unflagged block adds
+            // nothing, as if skipped.
+            let sts: [LinearStencil; BATCH] = std::array::from_fn(|j| density.linear_stencil_local(march.at(i + j)));
+            let rho: [f64; BATCH] = std::array::from_fn(|j| density.apply_linear(&sts[j]).max(0.0));
+            let mut alpha = [0.0; BATCH];
+            let mut light_here = [0.0; BATCH];
+            for j in 0..BATCH {
+                if rho[j] > 0.0 {
+                    alpha[j] = 1.0 - (-p.extinction * rho[j] * ds).exp();
+                    light_here[j] = if shared {
+                        light_vol.apply_linear(&sts[j])
+                    } else {
+                        light_vol.sample_linear(at(o, d, first + (i + j) as f64 * ds))
+                    };
                 }
-                tr *= 1.0 - alpha;
             }
-            i += 1;
+            let start = i;
+            for j in 0..BATCH {
+                i = start + j;
+                if j > 0 && !(i < last && first + i as f64 * ds < stop && tr > p.min_transmittance) {
+                    break;
+                }
+                if rho[j] > 0.0 {
+                    let l = light_here[j] * p.albedo + p.ambient;
+                    for c in 0..3 {
+                        color[c] += tr * alpha[j] * l * p.smoke_color[c];
+                    }
+                    tr *= 1.0 - alpha[j];
+                }
+                i += 1;
+            }
         }
     }
     let behind = match hit {
@@ -884,6 +972,60 @@ mod framing_tests {
         }
         println!("{skips} skips over {passed} samples, {long} longer than any path through one block");
         assert!(skips > 1000 && long > 100, "both kinds of skip happen");
+    }
+
+    /// The march's bounds miss no sample that reads a flagged block: along
+    /// random rays (axis-aligned ones included) through a volume with two
+    /// smoke blobs, every sample outside [`March::within`]'s run lies in an
+    /// unflagged block, the run's end samples lie within the bounds (it is
+    /// tight), and many rays are cut short or skipped whole. An empty
+    /// volume has no run at all.
+    #[test]
+    fn the_bounds_keep_every_sample_of_a_flagged_block() {
+        let mut density = ScalarGrid::new(crate::grid::Dims::new(70, 41, 37), [0.5, -1.0, 0.25], 0.5, [false; 3]);
+        for i in 0..density.dims.cells() {
+            let p = density.position(density.dims.coords(i));
+            let r2 = (p[0] - 10.0).powi(2) + (p[1] - 6.0).powi(2) + (p[2] - 5.0).powi(2);
+            let r3 = (p[0] - 28.0).powi(2) + (p[2] - 14.0).powi(2);
+            density.data[i] = if r2 < 4.0 || (r3 < 1.0 && p[1] > 3.0) { 1.0 } else { 0.0 };
+        }
+        let lit = Lit::of(&density);
+        let bounds = lit.bounds.expect("smoke");
+        println!("bounds {bounds:?} of a grid of {:?}", density.dims.arr());
+        let inside = |v: [usize; 3]| (0..3).all(|a| (bounds[a].0..=bounds[a].1).contains(&v[a]));
+        let mut rng = crate::test_rng::Rng(23);
+        let (ds, end) = (0.25, 160);
+        let (mut missed, mut cut, mut flagged) = (0, 0, 0);
+        for r in 0..4000 {
+            let o: [f64; 3] = std::array::from_fn(|a| [-5.0, -6.0, -5.0][a] + [45.0, 32.0, 30.0][a] * rng.unit());
+            let mut d: [f64; 3] = std::array::from_fn(|_| rng.sym());
+            if r % 10 == 0 {
+                d = [0.0; 3];
+                d[r / 10 % 3] = if r % 20 == 0 { 1.0 } else { -1.0 };
+            }
+            let march = March::new(&density, o, normalize(d), 0.5 * ds, ds);
+            let (first, last) = march.within(&density, &lit, end);
+            for k in 0..end {
+                let v = Lit::voxel(&density, march.at(k));
+                if !(first..last).contains(&k) {
+                    assert!(!lit.maybe(v), "ray {o:?} {d:?}: sample {k} of a flagged block outside {first}..{last}");
+                } else {
+                    flagged += usize::from(lit.maybe(v));
+                }
+            }
+            if first < last {
+                let ends = [first, last - 1].map(|k| Lit::voxel(&density, march.at(k)));
+                assert!(ends.iter().all(|&v| inside(v)), "ray {o:?} {d:?}: the run {first}..{last} is not tight");
+                cut += usize::from(last - first < end);
+            } else {
+                missed += 1;
+            }
+        }
+        println!("{missed} rays skipped whole, {cut} cut short; {flagged} samples in flagged blocks kept");
+        assert!(missed > 400 && cut > 400 && flagged > 1000, "rays of every kind");
+        let empty = ScalarGrid::new(crate::grid::Dims::new(9, 8, 7), [0.0; 3], 1.0, [false; 3]);
+        let march = March::new(&empty, [-1.0, 2.0, 3.0], normalize([1.0, 0.1, 0.2]), 0.5, 0.5);
+        assert_eq!(march.within(&empty, &Lit::of(&empty), 40), (0, 0));
     }
 
     /// The outline's coverage: a ray through an edge is covered, one a
