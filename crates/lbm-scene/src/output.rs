@@ -46,6 +46,9 @@ pub fn encode_png(width: u32, height: u32, rgb: &[u8]) -> std::io::Result<Vec<u8
     let mut enc = png::Encoder::new(&mut buf, width, height);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
+    // fdeflate's level: a Fig. 5 frame (512x512) in 0.5 ms instead of the
+    // default level's 11.9 ms, at 38 KB instead of 26 KB (docs/performance.md).
+    enc.set_compression(png::Compression::Fast);
     let mut w = enc.write_header().map_err(std::io::Error::other)?;
     w.write_image_data(rgb).map_err(std::io::Error::other)?;
     w.finish().map_err(std::io::Error::other)?;
@@ -332,6 +335,24 @@ mod tests {
         let img = Image { width: w as usize, height: h as usize, rgb: rgb.clone() };
         let p = dir.join("rgb.png");
         write_png(&p, &img).unwrap();
+        assert_eq!(read_png_rgb(&p).unwrap(), (w, h, rgb));
+        // A frame-sized picture: smooth gradients, flat runs and noise, the
+        // kinds of rows the compressor handles differently.
+        let (w, h) = (320u32, 200u32);
+        let mut seed = 7u32;
+        let rgb: Vec<u8> = (0..3 * w * h)
+            .map(|i| {
+                let (x, y) = ((i / 3) % w, (i / 3) / w);
+                seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                match y / 50 {
+                    0 => (x + i % 3 * 40) as u8,
+                    1 => 30,
+                    2 => (seed >> 24) as u8,
+                    _ => ((x * y) % 256) as u8,
+                }
+            })
+            .collect();
+        write_png(&p, &Image { width: w as usize, height: h as usize, rgb: rgb.clone() }).unwrap();
         assert_eq!(read_png_rgb(&p).unwrap(), (w, h, rgb));
 
         let mut buf = Vec::new();
