@@ -974,6 +974,83 @@ mod framing_tests {
         assert!(skips > 1000 && long > 100, "both kinds of skip happen");
     }
 
+    /// The light volume, slice by slice (its nodes and weights per axis
+    /// computed once, two slice buffers swapped), has the bits of the
+    /// formula evaluated node by node on the volume itself: lights along
+    /// each axis both ways, with an obstacle, empty space and smoke.
+    #[test]
+    fn the_light_volume_has_the_bits_of_the_node_by_node_formula() {
+        let mut density = ScalarGrid::new(crate::grid::Dims::new(13, 11, 9), [0.5, -1.0, 0.25], 0.5, [false; 3]);
+        for i in 0..density.dims.cells() {
+            let p = density.position(density.dims.coords(i));
+            let r2 = (p[0] - 3.5).powi(2) + (p[1] - 1.5).powi(2) + (p[2] - 2.0).powi(2);
+            density.data[i] = (1.0 - r2 / 3.0).max(0.0) as f32;
+        }
+        let obstacles = [Shape::Sphere { center: [5.0, 3.0, 3.0], radius: 0.8 }];
+        let ext = 0.7;
+        let n = density.dims.arr();
+        let lights = [
+            [0.3, -1.0, -0.4],
+            [-1.0, 0.2, 0.3],
+            [0.1, 0.3, 1.0],
+            [1.0, 0.5, -0.2],
+            [0.2, 1.0, 0.1],
+            [0.4, -0.2, -1.0],
+        ];
+        for dir in lights {
+            let light = Light { direction: dir, intensity: 0.9 };
+            let got = light_volume(&density, &obstacles, &light, ext);
+            let d = normalize(dir);
+            let ax = (0..3).max_by(|&a, &b| d[a].abs().total_cmp(&d[b].abs())).unwrap();
+            let (u, v) = ((ax + 1) % 3, (ax + 2) % 3);
+            let step: [f64; 3] = d.map(|c| c / d[ax].abs());
+            let path = density.spacing * dot(step, step).sqrt();
+            let mut want = density.clone();
+            let order: Vec<usize> = if d[ax] >= 0.0 { (0..n[ax]).collect() } else { (0..n[ax]).rev().collect() };
+            let source = |i: usize, st: f64, len: usize| {
+                let s = i as f64 - st;
+                (s >= 0.0 && s <= (len - 1) as f64)
+                    .then(|| (s.floor() as usize, (s.floor() as usize + 1).min(len - 1), s - s.floor()))
+            };
+            for (k, &sl) in order.iter().enumerate() {
+                for iv in 0..n[v] {
+                    for iu in 0..n[u] {
+                        let mut c = [0; 3];
+                        (c[ax], c[u], c[v]) = (sl, iu, iv);
+                        let i = density.dims.idx(c[0], c[1], c[2]);
+                        let dn = density.data[i];
+                        want.data[i] = if obstacles[0].contains(density.position(c)) {
+                            0.0
+                        } else if k == 0 {
+                            light.intensity as f32
+                        } else if let (Some((fu, gu, tu)), Some((fv, gv, tv))) =
+                            (source(iu, step[u], n[u]), source(iv, step[v], n[v]))
+                        {
+                            let at = |f: &[f32], a: usize, b: usize| {
+                                let mut q = [0; 3];
+                                (q[ax], q[u], q[v]) = (order[k - 1], a, b);
+                                f[density.dims.idx(q[0], q[1], q[2])] as f64
+                            };
+                            let bil = |f: &[f32]| {
+                                (1.0 - tv) * ((1.0 - tu) * at(f, fu, fv) + tu * at(f, gu, fv))
+                                    + tv * ((1.0 - tu) * at(f, fu, gv) + tu * at(f, gu, gv))
+                            };
+                            let (l0, d0) = (bil(&want.data), bil(&density.data));
+                            (l0 * (-ext * 0.5 * (d0 + dn as f64) * path).exp()) as f32
+                        } else {
+                            (light.intensity * (-ext * dn as f64 * 0.5 * path).exp()) as f32
+                        };
+                    }
+                }
+            }
+            let same = got.data.iter().zip(&want.data).filter(|(a, b)| a.to_bits() == b.to_bits()).count();
+            let lit = want.data.iter().filter(|&&x| x > 0.0 && x < light.intensity as f32).count();
+            println!("light {dir:?} (axis {ax}): {same} of {} nodes the same bits, {lit} in shadow", got.data.len());
+            assert_eq!(same, got.data.len(), "light {dir:?}");
+            assert!(lit > 50, "the smoke shades some nodes");
+        }
+    }
+
     /// The march's bounds miss no sample that reads a flagged block: along
     /// random rays (axis-aligned ones included) through a volume with two
     /// smoke blobs, every sample outside [`March::within`]'s run lies in an
