@@ -187,7 +187,7 @@ impl FieldBackend for CpuBackend<D3Q19, f32> {
         grids.push((coarse.spec().clone(), self.kept_macroscopic(coarse)));
         let sampler = FieldSampler::borrowed(grids);
         let speed = sampler.speed_bound();
-        self.run(|| smoke.advect_within(|p| sampler.sample(p).1, dt, speed));
+        self.run(|| smoke.advect_within(|p| sampler.velocity(p), dt, speed));
         Ok(())
     }
 

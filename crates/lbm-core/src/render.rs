@@ -611,7 +611,7 @@ impl Lit {
         }
         // Samples `i + 1 ..= i + s` lie within the estimate's distance.
         let s = k.ceil() - 1.0;
-        if !(s >= 2.0) {
+        if s.is_nan() || s < 2.0 {
             return None;
         }
         let last = i + s as usize;
@@ -645,9 +645,9 @@ impl March {
     }
 
     /// The samples among `0..end` whose first node ([`Lit::voxel`]) lies
-    /// in `lit`'s bounds on every axis, as `first..last` (empty if `first
-    /// >= last`): any other sample's node lies in an unflagged block, so
-    /// the march need not visit it.
+    /// in `lit`'s bounds on every axis, as `first..last` (empty unless
+    /// `first < last`): any other sample's node lies in an unflagged block,
+    /// so the march need not visit it.
     ///
     /// A node index is monotone in the sample's index on each axis, so the
     /// samples within an axis's bounds are one run of indices; its ends are

@@ -17,6 +17,8 @@ use crate::real::Real;
 #[derive(Clone, Debug)]
 pub struct FieldSampler<'a, R: Real = f64> {
     grids: Vec<Sampled<'a, R>>,
+    /// Whether every velocity of every grid is finite, found on first use.
+    finite: std::sync::OnceLock<bool>,
 }
 
 /// One grid of a [`FieldSampler`].
@@ -53,7 +55,7 @@ impl<'a, R: Real> FieldSampler<'a, R> {
                 Sampled { spec, unit, top, fields }
             })
             .collect();
-        Self { grids }
+        Self { grids, finite: std::sync::OnceLock::new() }
     }
 
     /// Index of the grid used at `p`: the first whose box holds it.
@@ -69,17 +71,29 @@ impl<'a, R: Real> FieldSampler<'a, R> {
     /// where a value is not finite. Inside a grid the trilinear weights of
     /// [`FieldSampler::sample`] are non-negative and sum to one, so its
     /// velocity at a point of the domain is bounded by this (to rounding).
+    /// (It also tells [`FieldSampler::velocity`] whether every value is
+    /// finite, so that a caller of both scans the fields once.)
     pub fn speed_bound(&self) -> [f64; 3] {
+        let m = self.scan_speed();
+        let _ = self.finite.set(m.iter().all(|s| s.is_finite()));
+        m
+    }
+
+    fn scan_speed(&self) -> [f64; 3] {
+        // Without a branch per value: `max` passes NaN over, and a flag
+        // per axis remembers any value that is not finite.
         let mut m = [0.0f64; 3];
+        let mut bad = [false; 3];
         for g in &self.grids {
             for v in &g.fields.u {
                 for a in 0..3 {
-                    let x = v[a].to_f64();
-                    m[a] = if x.is_finite() { m[a].max(x.abs()) } else { f64::INFINITY };
+                    let x = v[a].to_f64().abs();
+                    bad[a] |= !(x <= f64::MAX);
+                    m[a] = m[a].max(x);
                 }
             }
         }
-        m
+        std::array::from_fn(|a| if bad[a] { f64::INFINITY } else { m[a] })
     }
 
     /// Density and velocity at `p` (domain units), trilinear on the finest grid there.
@@ -98,5 +112,141 @@ impl<'a, R: Real> FieldSampler<'a, R> {
             }
         }
         (r, v)
+    }
+
+    /// The velocity of [`FieldSampler::sample`] at `p`, with its bits.
+    ///
+    /// At a node of the grid used (each node of a smoke field at its
+    /// lattice's resolution, on every grid), the trilinear weights are
+    /// exactly one 1 and seven 0s, so while every velocity is finite the
+    /// sum is that node's value (`+ 0.0`, as the sum from `0.0` turns -0.0
+    /// into +0.0): it is read without the stencil. Elsewhere, or with a
+    /// value that is not finite (whose product with 0 is NaN), the sum is
+    /// taken as `sample` takes it.
+    pub fn velocity(&self, p: [f64; 3]) -> [f64; 3] {
+        let g = &self.grids[self.grid_at(p)];
+        let local: [f64; 3] = std::array::from_fn(|a| (p[a] - g.spec.origin[a]) / g.spec.spacing);
+        let n = g.spec.dims.arr();
+        let mut node = [0usize; 3];
+        let mut on_node = true;
+        for a in 0..3 {
+            let l = local[a];
+            node[a] = if n[a] == 1 {
+                // One node: the stencil's two corners are both node 0.
+                0
+            } else if l.fract() != 0.0 {
+                on_node = false;
+                break;
+            } else if g.unit.boundaries.periodic_axis(a) {
+                (l as i64).rem_euclid(n[a] as i64) as usize
+            } else if l >= 0.0 && l <= (n[a] - 1) as f64 {
+                l as usize
+            } else {
+                // Outside the grid the stencil extrapolates.
+                on_node = false;
+                break;
+            };
+        }
+        if on_node && self.all_finite() {
+            let u = g.fields.u[g.spec.dims.idx(node[0], node[1], node[2])];
+            return std::array::from_fn(|a| u[a].to_f64() + 0.0);
+        }
+        let st = super::stencil(&g.unit, local);
+        let u = &g.fields.u;
+        let mut v = [0.0; 3];
+        for (c, w) in st {
+            for a in 0..3 {
+                v[a] += w * u[c][a].to_f64();
+            }
+        }
+        v
+    }
+
+    /// Whether every velocity component of every grid is finite.
+    fn all_finite(&self) -> bool {
+        *self.finite.get_or_init(|| self.scan_speed().iter().all(|s| s.is_finite()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{Boundaries, Dims};
+
+    fn fields(dims: Dims, rng: &mut crate::test_rng::Rng) -> MacroFields<f32> {
+        let cells = dims.cells();
+        let mut u: Vec<[f32; 3]> = (0..cells).map(|_| std::array::from_fn(|_| (0.1 * rng.sym()) as f32)).collect();
+        // Signed zeros, which the sum from 0.0 turns into +0.0.
+        for c in (0..cells).step_by(7) {
+            u[c] = [-0.0, 0.0, -0.0];
+        }
+        MacroFields { rho: (0..cells).map(|_| 1.0 + (0.01 * rng.sym()) as f32).collect(), u }
+    }
+
+    /// The velocity has the bits of the sample's at every node of a patch
+    /// and of the coarse grid (ratio 2: the coarse nodes inside the patch
+    /// are its odd nodes), at random points inside and outside the domain,
+    /// on a periodic grid and a grid of one node across, and, with one
+    /// velocity NaN (so no shortcut), everywhere again.
+    #[test]
+    fn the_velocity_has_the_bits_of_the_sample() {
+        let mut rng = crate::test_rng::Rng(31);
+        let coarse = GridSpec::new(Dims::new(12, 10, 9), 0.6, Boundaries::closed());
+        let periodic = GridSpec::new(Dims::new(8, 7, 1), 0.6, Boundaries::periodic());
+        let patch = GridSpec {
+            origin: [2.5, 3.0, 2.0],
+            spacing: 0.5,
+            ..GridSpec::new(Dims::new(9, 7, 9), 0.6, Boundaries::closed())
+        };
+        for nan in [false, true] {
+            let mut sets = vec![
+                vec![(patch.clone(), fields(patch.dims, &mut rng)), (coarse.clone(), fields(coarse.dims, &mut rng))],
+                vec![(periodic.clone(), fields(periodic.dims, &mut rng))],
+            ];
+            if nan {
+                for set in &mut sets {
+                    let last = set.len() - 1;
+                    set[last].1.u[5][1] = f32::NAN;
+                }
+            }
+            for set in sets {
+                let specs: Vec<GridSpec> = set.iter().map(|(s, _)| s.clone()).collect();
+                let sampler = FieldSampler::new(set);
+                let mut points: Vec<[f64; 3]> = Vec::new();
+                for spec in &specs {
+                    let d = spec.dims;
+                    points.extend((0..d.cells()).map(|c| {
+                        let q = d.coords(c);
+                        std::array::from_fn(|a| spec.origin[a] + spec.spacing * q[a] as f64)
+                    }));
+                }
+                points.extend(
+                    (0..3000)
+                        .map(|_| std::array::from_fn(|a| [-3.0, -3.0, -3.0][a] + [18.0, 16.0, 15.0][a] * rng.unit())),
+                );
+                points.extend([[-2.0, 4.0, 3.0], [11.0, 9.0, 8.0], [12.0, 3.0, 3.0], [3.0, 25.0, 0.0]]);
+                let mut differ = 0;
+                for p in &points {
+                    let (want, got) = (sampler.sample(*p).1, sampler.velocity(*p));
+                    differ += usize::from((0..3).any(|a| got[a].to_bits() != want[a].to_bits()));
+                }
+                println!("NaN {nan}, {} grids: {} points, {differ} differ", specs.len(), points.len());
+                assert_eq!(differ, 0);
+                // The bound is the largest magnitude per axis, infinite
+                // on the axis of the NaN.
+                let mut want = [0.0f64; 3];
+                for g in &sampler.grids {
+                    for v in &g.fields.u {
+                        for a in 0..3 {
+                            want[a] = if v[a].is_nan() { f64::INFINITY } else { want[a].max(v[a].abs() as f64) };
+                        }
+                    }
+                }
+                let got = sampler.speed_bound();
+                println!("speed bound {got:?}");
+                assert_eq!(got, want);
+                assert_eq!(got.iter().all(|s| s.is_finite()), !nan);
+            }
+        }
     }
 }
