@@ -88,7 +88,7 @@ impl<'a, R: Real> FieldSampler<'a, R> {
             for v in &g.fields.u {
                 for a in 0..3 {
                     let x = v[a].to_f64().abs();
-                    bad[a] |= !(x <= f64::MAX);
+                    bad[a] |= !x.is_finite();
                     m[a] = m[a].max(x);
                 }
             }
