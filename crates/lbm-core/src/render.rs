@@ -190,7 +190,7 @@ const BUCKETS: usize = 4096;
 /// bisection over the bits (non-negative floats order as their bits); the
 /// code of `v` is then the number of those at or below it, as the curve is
 /// monotone. `start[b]` counts the steps in the buckets below `v`'s
-/// (`b = (v BUCKETS) as usize`, monotone in `v`), all below `v`, so a
+/// (`b = (v * BUCKETS) as usize`, monotone in `v`), all below `v`, so a
 /// lookup begins there and walks at most a step or two.
 struct Steps {
     first: [f64; 255],
@@ -516,7 +516,8 @@ struct Lit {
     bounds: Option<[(usize, usize); 3]>,
 }
 
-/// Samples a ray computes side by side ([`trace_with`]).
+/// Samples a ray computes side by side ([`trace_with`]; 1 is the plain
+/// march, sample by sample).
 const BATCH: usize = 4;
 
 /// Blocks per axis of a [`Lit`] super-block.
@@ -621,8 +622,9 @@ impl Lit {
 }
 
 /// Where a ray's samples lie: sample `i` at lattice point `l0 + i dl` of
-/// the density's nodes (the point `o + (t0 + i ds) d`), so each axis is
-/// monotone in `i` and any sample is found without stepping to it.
+/// the density's nodes (the point `o + (t0 + i ds) d`, to rounding: not
+/// the bits of stepping `t` by `ds`, as the marcher did before), so each
+/// axis is monotone in `i` and any sample is found without stepping to it.
 struct March {
     l0: [f64; 3],
     dl: [f64; 3],
@@ -711,13 +713,13 @@ pub fn trace(
     d: [f64; 3],
     pixel: f64,
 ) -> RaySample {
-    trace_with(density, light_vol, None, obstacles, light, p, o, d, pixel)
+    trace_with::<BATCH>(density, light_vol, None, obstacles, light, p, o, d, pixel)
 }
 
 /// [`trace`], skipping the samples `lit` says cannot be positive (the same
 /// result: the marcher adds nothing for those).
 #[allow(clippy::too_many_arguments)]
-fn trace_with(
+fn trace_with<const B: usize>(
     density: &ScalarGrid,
     light_vol: &ScalarGrid,
     lit: Option<&Lit>,
@@ -759,16 +761,16 @@ fn trace_with(
                     continue;
                 }
             }
-            // The next BATCH samples side by side (independent chains the
+            // The next B samples side by side (independent chains the
             // CPU overlaps), then composited one by one in order, each as
             // the loop's condition admits it. A sample past the ray's end
             // is computed and dropped; one in an unflagged block adds
             // nothing, as if skipped.
-            let sts: [LinearStencil; BATCH] = std::array::from_fn(|j| density.linear_stencil_local(march.at(i + j)));
-            let rho: [f64; BATCH] = std::array::from_fn(|j| density.apply_linear(&sts[j]).max(0.0));
-            let mut alpha = [0.0; BATCH];
-            let mut light_here = [0.0; BATCH];
-            for j in 0..BATCH {
+            let sts: [LinearStencil; B] = std::array::from_fn(|j| density.linear_stencil_local(march.at(i + j)));
+            let rho: [f64; B] = std::array::from_fn(|j| density.apply_linear(&sts[j]).max(0.0));
+            let mut alpha = [0.0; B];
+            let mut light_here = [0.0; B];
+            for j in 0..B {
                 if rho[j] > 0.0 {
                     alpha[j] = 1.0 - (-p.extinction * rho[j] * ds).exp();
                     light_here[j] = if shared {
@@ -779,7 +781,7 @@ fn trace_with(
                 }
             }
             let start = i;
-            for j in 0..BATCH {
+            for j in 0..B {
                 i = start + j;
                 if j > 0 && !(i < last && first + i as f64 * ds < stop && tr > p.min_transmittance) {
                     break;
@@ -853,7 +855,7 @@ pub fn render_with_light(
     rgb.par_chunks_mut(3 * w).enumerate().for_each(|(y, row)| {
         for x in 0..w {
             let ray = rays.ray(x as f64, y as f64);
-            let s = trace_with(density, light_vol, lit.as_ref(), obstacles, light, p, cam.eye, ray, pixel);
+            let s = trace_with::<BATCH>(density, light_vol, lit.as_ref(), obstacles, light, p, cam.eye, ray, pixel);
             for c in 0..3 {
                 row[3 * x + c] = encode_channel(s.color[c], p.exposure, p.encoding);
             }
@@ -907,6 +909,45 @@ mod framing_tests {
         }
     }
 
+    /// Samples taken [`BATCH`] at a time and composited in order give the
+    /// bits of the march sample by sample (`trace_with::<1>`), with and
+    /// without the block flags: on rays that end early on opacity (a
+    /// `min_transmittance` the smoke crosses), at an obstacle and at the
+    /// volume's side, so that a ray's end falls inside a batch.
+    #[test]
+    fn batched_samples_have_the_bits_of_one_by_one() {
+        let mut density = ScalarGrid::new(crate::grid::Dims::new(37, 22, 19), [0.5, -1.0, 0.25], 0.5, [false; 3]);
+        for i in 0..density.dims.cells() {
+            let p = density.position(density.dims.coords(i));
+            let r2 = (p[1] - 4.3).powi(2) + (p[2] - 4.1).powi(2);
+            density.data[i] = (3.0 * (1.0 - r2 / 4.0)).max(0.0) as f32;
+        }
+        density.data[500] = f32::NAN;
+        let obstacles = [Shape::Sphere { center: [9.0, 5.0, 4.5], radius: 1.5 }];
+        let light = Light::default();
+        let lv = light_volume(&density, &obstacles, &light, 0.25);
+        let lit = Lit::of(&density);
+        let mut rng = crate::test_rng::Rng(41);
+        let (mut ended_early, mut hit) = (0, 0);
+        for (k, min_t) in [0.005, 0.3, 0.6, 0.9].into_iter().enumerate() {
+            let p = RenderParams { min_transmittance: min_t, extinction: 0.8, ..RenderParams::default() };
+            for _ in 0..1500 {
+                let o: [f64; 3] = std::array::from_fn(|a| [-4.0, -6.0, -5.0][a] + [26.0, 20.0, 18.0][a] * rng.unit());
+                let d = normalize(std::array::from_fn(|a| [9.0, 4.0, 4.5][a] + 3.0 * rng.sym() - o[a]));
+                for flags in [None, Some(&lit)] {
+                    let one = trace_with::<1>(&density, &lv, flags, &obstacles, &light, &p, o, d, 1e-3);
+                    let many = trace_with::<BATCH>(&density, &lv, flags, &obstacles, &light, &p, o, d, 1e-3);
+                    let bits = |s: &RaySample| (s.color.map(f64::to_bits), s.transmittance.to_bits(), s.hit_obstacle);
+                    assert_eq!(bits(&one), bits(&many), "ray {o:?} {d:?}, min transmittance {min_t}");
+                    ended_early += usize::from(k > 0 && one.transmittance <= min_t && flags.is_none());
+                    hit += usize::from(one.hit_obstacle && flags.is_none());
+                }
+            }
+        }
+        println!("{ended_early} rays ended on opacity, {hit} at the obstacle");
+        assert!(ended_early > 500 && hit > 200, "rays end in every way");
+    }
+
     /// Every sample a skip passes over reads an unflagged block: from
     /// random points inside and outside a volume with two smoke blobs,
     /// along random directions (axis-aligned ones included), the samples
@@ -954,9 +995,8 @@ mod framing_tests {
                 skips += 1;
                 let mut steps = 0;
                 while k < next {
-                    // The point as the marcher before this one found it
-                    // (o + t d, t stepped by ds), and as `March` does: the
-                    // flags agree on both.
+                    // The sample's node is in no flagged block, and the
+                    // sample lies where `o + t d` puts it (to 1e-9 nodes).
                     let w = Lit::voxel(&density, march.at(k));
                     assert!(!lit.maybe(w), "ray {o:?} {d:?}: the skip to {next} passes a flagged block at {k}");
                     let q = density.local(at(o, d, 0.5 * ds + k as f64 * ds));
