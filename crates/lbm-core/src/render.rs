@@ -162,11 +162,11 @@ pub fn srgb_to_linear(c: f64) -> f64 {
 /// A pixel channel's 8-bit value: linear `c` times `exposure`, clamped to
 /// [0, 1], encoded, then rounded (half away from zero).
 ///
-/// The value is looked up, not computed: [`Steps`] holds, per encoding,
-/// the smallest clamped value that reaches each code, so the result is
-/// the code the curve and the rounding give (unit test
+/// The value is looked up, not computed: a table (`Steps`) holds, per
+/// encoding, the smallest clamped value that reaches each code, so the
+/// result is the code the curve and the rounding give (unit test
 /// `the_steps_give_the_codes_of_the_curve`), without a `powf` per channel
-/// (three per pixel were a tenth of a 512x512 frame).
+/// (three per pixel were a tenth of an early Fig. 5 frame).
 pub fn encode_channel(c: f64, exposure: f64, encoding: Encoding) -> u8 {
     let v = (c * exposure).clamp(0.0, 1.0);
     Steps::of(encoding).code(v)
