@@ -96,22 +96,22 @@ impl<'a, R: Real> FieldSampler<'a, R> {
         std::array::from_fn(|a| if bad[a] { f64::INFINITY } else { m[a] })
     }
 
+    /// The grid used at `p` and the point's lattice coordinates on it.
+    fn locate(&self, p: [f64; 3]) -> (&Sampled<'a, R>, [f64; 3]) {
+        let g = &self.grids[self.grid_at(p)];
+        (g, std::array::from_fn(|a| (p[a] - g.spec.origin[a]) / g.spec.spacing))
+    }
+
     /// Density and velocity at `p` (domain units), trilinear on the finest grid there.
     pub fn sample(&self, p: [f64; 3]) -> (f64, [f64; 3]) {
-        let g = &self.grids[self.grid_at(p)];
-        // Local lattice coordinates of the point on that grid.
-        let local: [f64; 3] = std::array::from_fn(|a| (p[a] - g.spec.origin[a]) / g.spec.spacing);
+        let (g, local) = self.locate(p);
         let st = super::stencil(&g.unit, local);
-        let (rho, u) = (&g.fields.rho, &g.fields.u);
+        let rho = &g.fields.rho;
         let mut r = 0.0;
-        let mut v = [0.0; 3];
-        for (c, w) in st {
+        for &(c, w) in &st {
             r += w * rho[c].to_f64();
-            for a in 0..3 {
-                v[a] += w * u[c][a].to_f64();
-            }
         }
-        (r, v)
+        (r, weighted_velocity(&g.fields.u, &st))
     }
 
     /// The velocity of [`FieldSampler::sample`] at `p`, with its bits.
@@ -124,48 +124,53 @@ impl<'a, R: Real> FieldSampler<'a, R> {
     /// value that is not finite (whose product with 0 is NaN), the sum is
     /// taken as `sample` takes it.
     pub fn velocity(&self, p: [f64; 3]) -> [f64; 3] {
-        let g = &self.grids[self.grid_at(p)];
-        let local: [f64; 3] = std::array::from_fn(|a| (p[a] - g.spec.origin[a]) / g.spec.spacing);
-        let n = g.spec.dims.arr();
-        let mut node = [0usize; 3];
-        let mut on_node = true;
-        for a in 0..3 {
-            let l = local[a];
-            node[a] = if n[a] == 1 {
-                // One node: the stencil's two corners are both node 0.
-                0
-            } else if l.fract() != 0.0 {
-                on_node = false;
-                break;
-            } else if g.unit.boundaries.periodic_axis(a) {
-                (l as i64).rem_euclid(n[a] as i64) as usize
-            } else if l >= 0.0 && l <= (n[a] - 1) as f64 {
-                l as usize
-            } else {
-                // Outside the grid the stencil extrapolates.
-                on_node = false;
-                break;
-            };
-        }
-        if on_node && self.all_finite() {
-            let u = g.fields.u[g.spec.dims.idx(node[0], node[1], node[2])];
+        let (g, local) = self.locate(p);
+        if let Some([x, y, z]) = node_at(&g.unit, local).filter(|_| self.all_finite()) {
+            let u = g.fields.u[g.spec.dims.idx(x, y, z)];
             return std::array::from_fn(|a| u[a].to_f64() + 0.0);
         }
-        let st = super::stencil(&g.unit, local);
-        let u = &g.fields.u;
-        let mut v = [0.0; 3];
-        for (c, w) in st {
-            for a in 0..3 {
-                v[a] += w * u[c][a].to_f64();
-            }
-        }
-        v
+        weighted_velocity(&g.fields.u, &super::stencil(&g.unit, local))
     }
 
     /// Whether every velocity component of every grid is finite.
     fn all_finite(&self) -> bool {
         *self.finite.get_or_init(|| self.scan_speed().iter().all(|s| s.is_finite()))
     }
+}
+
+/// The node of `grid` at lattice point `l`, if `l` is one, where the
+/// trilinear stencil has one weight 1 and seven 0s: an integer coordinate
+/// within the grid (wrapped on a periodic axis); an axis of one node is
+/// node 0 wherever `l` lies on it (both corners are node 0). Outside the
+/// grid the stencil extrapolates: `None`.
+fn node_at(grid: &GridSpec, l: [f64; 3]) -> Option<[usize; 3]> {
+    let n = grid.dims.arr();
+    let mut node = [0; 3];
+    for a in 0..3 {
+        node[a] = if n[a] == 1 {
+            0
+        } else if l[a].fract() != 0.0 {
+            return None;
+        } else if grid.boundaries.periodic_axis(a) {
+            (l[a] as i64).rem_euclid(n[a] as i64) as usize
+        } else if l[a] >= 0.0 && l[a] <= (n[a] - 1) as f64 {
+            l[a] as usize
+        } else {
+            return None;
+        };
+    }
+    Some(node)
+}
+
+/// The velocity summed over a stencil's nodes and weights, corner 0 first.
+fn weighted_velocity<R: Real>(u: &[[R; 3]], st: &[(usize, f64); 8]) -> [f64; 3] {
+    let mut v = [0.0; 3];
+    for &(c, w) in st {
+        for a in 0..3 {
+            v[a] += w * u[c][a].to_f64();
+        }
+    }
+    v
 }
 
 #[cfg(test)]
