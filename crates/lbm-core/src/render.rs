@@ -544,14 +544,12 @@ impl Lit {
             }
         }
         let supers = Dims::new(blocks.nx.div_ceil(SUPER), blocks.ny.div_ceil(SUPER), blocks.nz.div_ceil(SUPER));
+        // Each flagged block flags its super-block and widens the bounds.
         let mut super_flags = vec![false; supers.cells()];
-        for (i, _) in flags.iter().enumerate().filter(|(_, f)| **f) {
-            let [bx, by, bz] = blocks.coords(i).map(|c| c / SUPER);
-            super_flags[supers.idx(bx, by, bz)] = true;
-        }
         let mut bounds: Option<[(usize, usize); 3]> = None;
         for (i, _) in flags.iter().enumerate().filter(|(_, f)| **f) {
             let b = blocks.coords(i);
+            super_flags[supers.idx(b[0] / SUPER, b[1] / SUPER, b[2] / SUPER)] = true;
             let r: [(usize, usize); 3] =
                 std::array::from_fn(|a| (b[a] * BLOCK, (b[a] * BLOCK + BLOCK - 1).min(n[a] - 1)));
             bounds = Some(match bounds {
@@ -1094,8 +1092,8 @@ mod framing_tests {
     /// The march's bounds miss no sample that reads a flagged block: along
     /// random rays (axis-aligned ones included) through a volume with two
     /// smoke blobs, every sample outside [`March::within`]'s run lies in an
-    /// unflagged block, the run's end samples lie within the bounds (it is
-    /// tight), and many rays are cut short or skipped whole. An empty
+    /// unflagged block, the run's first and last samples lie within the
+    /// bounds, and many rays are cut short or skipped whole. An empty
     /// volume has no run at all.
     #[test]
     fn the_bounds_keep_every_sample_of_a_flagged_block() {
@@ -1132,7 +1130,10 @@ mod framing_tests {
             }
             if first < last {
                 let ends = [first, last - 1].map(|k| Lit::voxel(&density, march.at(k)));
-                assert!(ends.iter().all(|&v| inside(v)), "ray {o:?} {d:?}: the run {first}..{last} is not tight");
+                assert!(
+                    ends.iter().all(|&v| inside(v)),
+                    "ray {o:?} {d:?}: the run {first}..{last} ends outside the bounds"
+                );
                 cut += usize::from(last - first < end);
             } else {
                 missed += 1;
