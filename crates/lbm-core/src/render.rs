@@ -15,7 +15,7 @@ use rayon::prelude::*;
 
 use crate::geometry::Shape;
 use crate::grid::Dims;
-use crate::smoke::{LinearStencil, ScalarGrid};
+use crate::smoke::ScalarGrid;
 
 /// A pinhole camera.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -714,6 +714,57 @@ pub fn trace(
     trace_with::<BATCH>(density, light_vol, None, obstacles, light, p, o, d, pixel)
 }
 
+/// The density (clamped at 0, as the march takes it) and the light of
+/// `B` samples at lattice points `l` side by side, each interpolation a
+/// lane: the operations of [`ScalarGrid::linear_stencil_local`] and
+/// [`ScalarGrid::apply_linear`] in their order, lane by lane, so that each
+/// lane has their bits; `None` unless every sample's cell lies inside the
+/// grid (`light` has `density`'s layout).
+///
+/// The corner of weight 0 that `apply_linear` leaves out adds `+0.0`
+/// here: a sum that starts at `+0.0` never becomes `-0.0` (round to
+/// nearest gives `+0.0` for an exact cancellation), so adding `+0.0`
+/// leaves it as it is, and a NaN or infinite value at that corner still
+/// does not reach it.
+#[inline(always)]
+fn lanes_inside<const B: usize>(
+    density: &ScalarGrid,
+    light: &ScalarGrid,
+    l: &[[f64; 3]; B],
+) -> Option<([f64; B], [f64; B])> {
+    let n = density.dims.arr();
+    let (sy, sz) = (n[0], n[0] * n[1]);
+    let mut t = [[0.0; B]; 3];
+    let mut base = [0usize; B];
+    for j in 0..B {
+        let f = l[j].map(f64::floor);
+        if !(0..3).all(|a| f[a] >= 0.0 && f[a] + 2.0 <= n[a] as f64) {
+            return None;
+        }
+        for a in 0..3 {
+            t[a][j] = l[j][a] - f[a];
+        }
+        base[j] = density.dims.idx(f[0] as usize, f[1] as usize, f[2] as usize);
+    }
+    let (mut rho, mut lit) = ([0.0; B], [0.0; B]);
+    for k in 0..8 {
+        let off = (k & 1) + ((k >> 1) & 1) * sy + ((k >> 2) & 1) * sz;
+        let mut w = [1.0; B];
+        for a in 0..3 {
+            for j in 0..B {
+                w[j] *= if (k >> a) & 1 == 1 { t[a][j] } else { 1.0 - t[a][j] };
+            }
+        }
+        for j in 0..B {
+            let c = base[j] + off;
+            let (dv, lv) = (w[j] * density.data[c] as f64, w[j] * light.data[c] as f64);
+            rho[j] += if w[j] != 0.0 { dv } else { 0.0 };
+            lit[j] += if w[j] != 0.0 { lv } else { 0.0 };
+        }
+    }
+    Some((rho.map(|r| r.max(0.0)), lit))
+}
+
 /// [`trace`], skipping the samples `lit` says cannot be positive (the same
 /// result: the marcher adds nothing for those).
 #[allow(clippy::too_many_arguments)]
@@ -764,18 +815,35 @@ fn trace_with<const B: usize>(
             // the loop's condition admits it. A sample past the ray's end
             // is computed and dropped; one in an unflagged block adds
             // nothing, as if skipped.
-            let sts: [LinearStencil; B] = std::array::from_fn(|j| density.linear_stencil_local(march.at(i + j)));
-            let rho: [f64; B] = std::array::from_fn(|j| density.apply_linear(&sts[j]).max(0.0));
+            // (A plain loop: `array::from_fn` over the stencils was left
+            // as a call per stencil, each copied through the stack.)
+            let mut rho = [0.0; B];
             let mut alpha = [0.0; B];
             let mut light_here = [0.0; B];
-            for j in 0..B {
-                if rho[j] > 0.0 {
-                    alpha[j] = 1.0 - (-p.extinction * rho[j] * ds).exp();
-                    light_here[j] = if shared {
-                        light_vol.apply_linear(&sts[j])
-                    } else {
-                        light_vol.sample_linear(at(o, d, first + (i + j) as f64 * ds))
-                    };
+            let mut ls = [[0.0; 3]; B];
+            for (j, l) in ls.iter_mut().enumerate() {
+                *l = march.at(i + j);
+            }
+            if let Some((r, lt)) = shared.then(|| lanes_inside(density, light_vol, &ls)).flatten() {
+                for j in 0..B {
+                    rho[j] = r[j];
+                    if rho[j] > 0.0 {
+                        alpha[j] = 1.0 - (-p.extinction * rho[j] * ds).exp();
+                        light_here[j] = lt[j];
+                    }
+                }
+            } else {
+                for j in 0..B {
+                    let st = density.linear_stencil_local(ls[j]);
+                    rho[j] = density.apply_linear(&st).max(0.0);
+                    if rho[j] > 0.0 {
+                        alpha[j] = 1.0 - (-p.extinction * rho[j] * ds).exp();
+                        light_here[j] = if shared {
+                            light_vol.apply_linear(&st)
+                        } else {
+                            light_vol.sample_linear(at(o, d, first + (i + j) as f64 * ds))
+                        };
+                    }
                 }
             }
             let start = i;
@@ -905,6 +973,74 @@ mod framing_tests {
             println!("from {eye:?}: {smoky} of {} pixels see smoke", cam.width * cam.height);
             assert!(smoky > 200 && smoky < cam.width * cam.height / 2, "the view holds smoke and empty space");
         }
+    }
+
+    /// The batch's lanes have the bits of the stencil and sum sample by
+    /// sample (`linear_stencil_local`, `apply_linear`, clamped at 0): at
+    /// random points, at points on a node along some axes (corners of
+    /// weight 0, left out by the sum and adding +0.0 in the lanes), over
+    /// values with -0.0, infinities and NaN among them (in the density:
+    /// a NaN sum is clamped to 0, as the march takes it); and a batch with
+    /// a sample whose cell leaves the grid gives `None`.
+    #[test]
+    fn the_lanes_have_the_bits_of_the_stencil_sample_by_sample() {
+        let mut rng = crate::test_rng::Rng(41);
+        let d = Dims::new(13, 11, 9);
+        let mut density = ScalarGrid::new(d, [0.5, -1.0, 2.0], 0.5, [false; 3]);
+        let mut light = density.clone();
+        for (a, b) in density.data.iter_mut().zip(light.data.iter_mut()) {
+            let u = rng.unit();
+            *a = match u {
+                u if u < 0.01 => f32::NAN,
+                u if u < 0.02 => f32::INFINITY,
+                u if u < 0.05 => -0.0,
+                u if u < 0.3 => 0.0,
+                _ => rng.sym() as f32,
+            };
+            *b = if u > 0.99 {
+                f32::NAN
+            } else if u > 0.97 {
+                f32::NEG_INFINITY
+            } else {
+                rng.unit() as f32
+            };
+        }
+        let n = d.arr();
+        let (mut batches, mut outside, mut zero_weights, mut nan) = (0, 0, 0, 0);
+        for _ in 0..20_000 {
+            let ls: [[f64; 3]; 4] = std::array::from_fn(|_| {
+                std::array::from_fn(|a| {
+                    let x = rng.unit() * (n[a] as f64 + 0.4) - 0.2;
+                    if rng.unit() < 0.3 { x.floor() } else { x }
+                })
+            });
+            let got = lanes_inside(&density, &light, &ls);
+            let inside = ls.iter().all(|l| (0..3).all(|a| l[a] >= 0.0 && l[a].floor() + 2.0 <= n[a] as f64));
+            let Some((rho, lit)) = got else {
+                assert!(!inside, "{ls:?}: every cell is inside");
+                outside += 1;
+                continue;
+            };
+            assert!(inside, "{ls:?}: a cell is outside");
+            batches += 1;
+            for j in 0..4 {
+                let st = density.linear_stencil_local(ls[j]);
+                zero_weights += usize::from(st.w.contains(&0.0));
+                let want = (density.apply_linear(&st).max(0.0), light.apply_linear(&st));
+                nan += usize::from(!want.1.is_finite());
+                let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+                assert!(
+                    same(rho[j], want.0) && same(lit[j], want.1),
+                    "{:?}: {:?} vs {want:?}",
+                    ls[j],
+                    (rho[j], lit[j])
+                );
+            }
+        }
+        println!(
+            "{batches} batches agree bit for bit, {outside} outside; {zero_weights} samples with a corner of weight 0, {nan} with a light not finite"
+        );
+        assert!(batches > 1000 && outside > 1000 && zero_weights > 1000 && nan > 100, "every case checked");
     }
 
     /// Samples taken [`BATCH`] at a time and composited in order give the
