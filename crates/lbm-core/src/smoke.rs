@@ -90,6 +90,81 @@ fn mono_cubic_lanes(f: [[f64; 4]; 4], t: f64) -> [f64; 4] {
     out
 }
 
+/// The block of nodes a [`ScalarGrid::sample_cubic`] reads (`[z][y][x]`),
+/// whether they all have one value (bit for bit), and whether they are all
+/// [`plain_value`]s.
+struct Nodes {
+    v: [[[f32; 4]; 4]; 4],
+    same: bool,
+    plain: bool,
+}
+
+impl Nodes {
+    #[inline(always)]
+    fn of(v: [[[f32; 4]; 4]; 4]) -> Self {
+        let flat = v.as_flattened().as_flattened();
+        let b0 = flat[0].to_bits();
+        let same = flat.iter().all(|x| x.to_bits() == b0);
+        let plain = flat.iter().all(|x| plain_value(*x));
+        Self { v, same, plain }
+    }
+}
+
+/// Whether `x` is finite and not -0.0: on such values every pass of
+/// [`ScalarGrid::sample_cubic`] gives a finite result that is not -0.0
+/// either (it is clamped between two of its inputs, or is `f1 + t s` with
+/// `f1` not -0.0, which round to nearest never makes -0.0), and a pass at
+/// `t = 0` gives `f1 + 0 s = f1` exactly.
+#[inline(always)]
+fn plain_value(x: f32) -> bool {
+    x.is_finite() && x.to_bits() != (-0.0f32).to_bits()
+}
+
+/// [`ScalarGrid::sample_cubic`] of the nodes `v` (`[z][y][x]`) at `t` where
+/// `on[a]` says `t[a] = 0` on some axis and every value is
+/// [`plain_value`]: a pass along such an axis gives its `f1` exactly, so it
+/// is not computed, and only the rows and planes a later pass reads are.
+/// Each cubic that is computed is the one the full evaluation computes
+/// (a lane of [`mono_cubic_lanes`] has the bits of [`mono_cubic`]), so the
+/// result has the full evaluation's bits.
+#[inline(always)]
+fn cubic_on_nodes(v: &[[[f32; 4]; 4]; 4], t: [f64; 3], on: [bool; 3]) -> f64 {
+    let row = |kz: usize, ky: usize| v[kz][ky].map(|x| x as f64);
+    // ys[ky][kz]: along x on row (ky, kz); only ky = 1 is read where the
+    // y pass is at t = 0, only kz = 1 where the z pass is.
+    let mut ys = [[0.0; 4]; 4];
+    match (on[0], on[1], on[2]) {
+        (true, _, _) => {
+            for kz in 0..4 {
+                for (ky, y) in ys.iter_mut().enumerate() {
+                    y[kz] = v[kz][ky][1] as f64;
+                }
+            }
+        }
+        (false, false, _) => {
+            let planes: &[usize] = if on[2] { &[1] } else { &[0, 1, 2, 3] };
+            for &kz in planes {
+                let rows: [[f64; 4]; 4] = std::array::from_fn(|kx| std::array::from_fn(|ky| v[kz][ky][kx] as f64));
+                let along_x = mono_cubic_lanes(rows, t[0]);
+                for ky in 0..4 {
+                    ys[ky][kz] = along_x[ky];
+                }
+            }
+        }
+        (false, true, false) => {
+            let rows: [[f64; 4]; 4] = std::array::from_fn(|kx| std::array::from_fn(|kz| v[kz][1][kx] as f64));
+            ys[1] = mono_cubic_lanes(rows, t[0]);
+        }
+        (false, true, true) => ys[1][1] = mono_cubic(row(1, 1), t[0]),
+    }
+    let zs = match (on[1], on[2]) {
+        (true, _) => ys[1],
+        (false, true) => [0.0, mono_cubic(std::array::from_fn(|ky| ys[ky][1]), t[1]), 0.0, 0.0],
+        (false, false) => mono_cubic_lanes(ys, t[1]),
+    };
+    if on[2] { zs[1] } else { mono_cubic(zs, t[2]) }
+}
+
 /// A scalar field on a regular grid: node `(i, j, k)` sits at
 /// `origin + spacing * (i, j, k)` in domain units; x fastest.
 #[derive(Clone, Debug, PartialEq)]
@@ -180,18 +255,25 @@ impl ScalarGrid {
     /// that value exactly (zero slopes, `f1 + t * 0`, clamped to `[f1, f1]`),
     /// so this is the same number, not an approximation. Most of a smoke
     /// scene is empty, and there it saves most of the work.
+    ///
+    /// Where `p` lies on a node along some axis (`t = 0` exactly there) and
+    /// the nodes are finite and none is -0.0, the passes along those axes
+    /// are their middle values exactly and are skipped ([`cubic_on_nodes`]):
+    /// the render volume's voxels lie on the nodes of a patch's density,
+    /// and on every other node of the coarse density along each axis.
     pub fn sample_cubic(&self, p: [f64; 3]) -> f64 {
         let l = self.local(p);
         let f = l.map(f64::floor);
         let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
-        let v = self.cubic_nodes(f);
+        let Nodes { v, same, plain } = self.cubic_nodes(f);
         let v0 = v[0][0][0];
-        if v0.is_finite()
-            && t.iter().all(|x| x.is_finite())
-            && v.as_flattened().as_flattened().iter().all(|x| x.to_bits() == v0.to_bits())
-        {
+        if same && v0.is_finite() && t.iter().all(|x| x.is_finite()) {
             // `+ 0.0` as the cubics' `f1 + t * 0` does: -0.0 comes out as +0.0.
             return v0 as f64 + 0.0;
+        }
+        let on = t.map(|x| x == 0.0);
+        if plain && on.iter().any(|&b| b) {
+            return cubic_on_nodes(&v, t, on);
         }
         // Along x, the four rows of each z plane as four lanes; then along
         // y, the four planes as lanes; then along z.
@@ -209,31 +291,42 @@ impl ScalarGrid {
 
     /// The 4 x 4 x 4 values [`ScalarGrid::sample_cubic`] interpolates at
     /// lattice point `floor = f`, `[z][y][x]`: nodes `f - 1 .. f + 2` per
-    /// axis, clamped or wrapped. Where that block lies inside the grid, its
-    /// rows are read as four consecutive values.
+    /// axis, clamped or wrapped, and what its shortcuts ask of them. Where
+    /// that block lies inside the grid, its rows are read as four
+    /// consecutive values and checked as they are read (one bounds check
+    /// for the block; the checks over the block once stored cost as much as
+    /// the load again, read back from the stack).
     #[inline(always)]
-    fn cubic_nodes(&self, f: [f64; 3]) -> [[[f32; 4]; 4]; 4] {
+    fn cubic_nodes(&self, f: [f64; 3]) -> Nodes {
         let n = self.dims.arr();
         if (0..3).all(|a| f[a] >= 1.0 && f[a] + 3.0 <= n[a] as f64) {
             self.cubic_nodes_inside(f)
         } else {
-            self.cubic_nodes_indexed(f)
+            Nodes::of(self.cubic_nodes_indexed(f))
         }
     }
 
     /// [`ScalarGrid::cubic_nodes`] for a block inside the grid.
     #[inline(always)]
-    fn cubic_nodes_inside(&self, f: [f64; 3]) -> [[[f32; 4]; 4]; 4] {
+    fn cubic_nodes_inside(&self, f: [f64; 3]) -> Nodes {
         let (sy, sz) = (self.dims.nx, self.dims.nx * self.dims.ny);
         let base = self.dims.idx(f[0] as usize - 1, f[1] as usize - 1, f[2] as usize - 1);
+        let block = &self.data[base..base + 3 * sz + 3 * sy + 4];
+        let b0 = block[0].to_bits();
         let mut v = [[[0f32; 4]; 4]; 4];
+        let (mut same, mut plain) = (true, true);
         for (kz, plane) in v.iter_mut().enumerate() {
             for (ky, row) in plane.iter_mut().enumerate() {
-                let r = base + ky * sy + kz * sz;
-                row.copy_from_slice(&self.data[r..r + 4]);
+                let r = ky * sy + kz * sz;
+                let vals: [f32; 4] = block[r..r + 4].try_into().expect("four values");
+                for x in vals {
+                    same &= x.to_bits() == b0;
+                    plain &= plain_value(x);
+                }
+                *row = vals;
             }
         }
-        v
+        Nodes { v, same, plain }
     }
 
     /// [`ScalarGrid::cubic_nodes`] through the clamped or wrapped index of
@@ -804,8 +897,13 @@ impl Smoke {
         // The lattice's nodes, not the density's (finer with a resolution factor).
         let dims = resample_dims(self.domain, spacing);
         let mut g = ScalarGrid::new(dims, self.coarse.origin, spacing, [false; 3]);
+        let t0 = std::time::Instant::now();
         let mut vals = vec![0.0; dims.cells()];
-        self.fill_nodes(&g, &mut vals, &self.occupancy(), [0.0; 3], |x| self.density_at(x));
+        let occ = self.occupancy();
+        let t1 = std::time::Instant::now();
+        self.fill_nodes(&g, &mut vals, &occ, [0.0; 3], |x| self.density_at(x));
+        let t2 = std::time::Instant::now();
+        eprintln!("TR occ {:.3} fill {:.3}", (t1 - t0).as_secs_f64() * 1e3, (t2 - t1).as_secs_f64() * 1e3);
         g.data = vals;
         g
     }
@@ -860,34 +958,64 @@ mod nan_tests {
     /// The contiguous gather of a stencil inside the grid reads the nodes
     /// the clamped or wrapped indices name, at every lattice point whose
     /// block fits (both ends of each axis included), on a clamped and a
-    /// partly periodic grid; and `cubic_nodes` takes it exactly there.
+    /// partly periodic grid; and `cubic_nodes` takes it exactly there. The
+    /// flags the inner gather computes as it reads (one value, all plain)
+    /// are those of the block read: checked on random values with -0.0,
+    /// NaN and infinities among them, and on constant fields with and
+    /// without a -0.0 or another value in a corner.
     #[test]
     fn the_inner_gather_reads_the_indexed_nodes() {
         let mut rng = crate::test_rng::Rng(5);
+        let (mut same, mut not_plain) = (0, 0);
         for periodic in [[false; 3], [true, false, true]] {
-            let mut g = ScalarGrid::new(Dims::new(7, 6, 5), [0.5, -1.0, 2.0], 0.5, periodic);
-            for v in &mut g.data {
-                *v = rng.sym() as f32;
-            }
-            let n = g.dims.arr();
-            let mut inside = 0;
-            for z in -2..n[2] as i64 + 1 {
-                for y in -2..n[1] as i64 + 1 {
-                    for x in -2..n[0] as i64 + 1 {
-                        let f = [x as f64, y as f64, z as f64];
-                        let fits = (0..3).all(|a| f[a] >= 1.0 && f[a] + 2.0 < n[a] as f64);
-                        let got = g.cubic_nodes(f);
-                        assert_eq!(got, g.cubic_nodes_indexed(f), "at {f:?}");
-                        if fits {
-                            inside += 1;
-                            assert_eq!(g.cubic_nodes_inside(f), got, "at {f:?}");
+            for fill in 0..4 {
+                let mut g = ScalarGrid::new(Dims::new(7, 6, 5), [0.5, -1.0, 2.0], 0.5, periodic);
+                for v in &mut g.data {
+                    let u = rng.unit();
+                    *v = match fill {
+                        0 if u < 0.02 => -0.0,
+                        0 if u < 0.03 => f32::NAN,
+                        0 if u < 0.04 => f32::NEG_INFINITY,
+                        0 => rng.sym() as f32,
+                        _ => 0.25,
+                    };
+                }
+                match fill {
+                    2 => g.data[3] = -0.0,
+                    3 => g.data[40] = 0.5,
+                    _ => {}
+                }
+                let n = g.dims.arr();
+                let mut inside = 0;
+                for z in -2..n[2] as i64 + 1 {
+                    for y in -2..n[1] as i64 + 1 {
+                        for x in -2..n[0] as i64 + 1 {
+                            let f = [x as f64, y as f64, z as f64];
+                            let fits = (0..3).all(|a| f[a] >= 1.0 && f[a] + 2.0 < n[a] as f64);
+                            let got = g.cubic_nodes(f);
+                            let want = Nodes::of(g.cubic_nodes_indexed(f));
+                            let bits = |v: &[[[f32; 4]; 4]; 4]| -> Vec<u32> {
+                                v.as_flattened().as_flattened().iter().map(|x| x.to_bits()).collect()
+                            };
+                            assert_eq!(bits(&got.v), bits(&want.v), "at {f:?}");
+                            assert_eq!((got.same, got.plain), (want.same, want.plain), "at {f:?}");
+                            same += usize::from(got.same);
+                            not_plain += usize::from(!got.plain);
+                            if fits {
+                                inside += 1;
+                                let direct = g.cubic_nodes_inside(f);
+                                assert_eq!(bits(&direct.v), bits(&want.v), "at {f:?}");
+                                assert_eq!((direct.same, direct.plain), (want.same, want.plain), "at {f:?}");
+                            }
                         }
                     }
                 }
+                println!("{periodic:?}, fill {fill}: {inside} blocks inside");
+                assert_eq!(inside, (n[0] - 3) * (n[1] - 3) * (n[2] - 3));
             }
-            println!("{periodic:?}: {inside} blocks inside");
-            assert_eq!(inside, (n[0] - 3) * (n[1] - 3) * (n[2] - 3));
         }
+        println!("{same} blocks of one value, {not_plain} not plain");
+        assert!(same > 100 && not_plain > 100, "both flags were exercised both ways");
     }
 
     /// `sample_linear` through its stencil has the bits of the per-corner
@@ -1037,28 +1165,84 @@ mod nan_tests {
         }
     }
 
+    /// The tricubic of `sample_cubic` as its definition reads: 16 cubics
+    /// along x, 4 along y, one along z, each by the scalar [`mono_cubic`],
+    /// through the clamped or wrapped index of every node.
+    fn plain(g: &ScalarGrid, p: [f64; 3]) -> f64 {
+        let l = g.local(p);
+        let f = l.map(f64::floor);
+        let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
+        let at = |a: usize, k: usize| g.index(a, f[a] as i64 - 1 + k as i64);
+        let mut zs = [0.0; 4];
+        for (kz, z) in zs.iter_mut().enumerate() {
+            let mut ys = [0.0; 4];
+            for (ky, y) in ys.iter_mut().enumerate() {
+                let xs = std::array::from_fn(|kx| g.data[g.dims.idx(at(0, kx), at(1, ky), at(2, kz))] as f64);
+                *y = mono_cubic(xs, t[0]);
+            }
+            *z = mono_cubic(ys, t[1]);
+        }
+        mono_cubic(zs, t[2])
+    }
+
+    /// The shortcut at points on a node along some axes (`t = 0` there)
+    /// has the bits of the 21 cubics: every one of the seven patterns of
+    /// axes on a node, on random values with -0.0, infinities and NaN
+    /// among them (blocks holding one falls back to the full evaluation),
+    /// inside the grid and across its clamped and wrapped edges.
+    #[test]
+    fn samples_on_a_node_along_an_axis_give_the_cubics_bits() {
+        let mut rng = crate::test_rng::Rng(29);
+        let d = Dims::new(22, 19, 17);
+        let mut g = ScalarGrid::new(d, [0.5, -1.0, 2.0], 0.5, [false, true, false]);
+        for v in &mut g.data {
+            let u = rng.unit();
+            *v = if u < 0.004 {
+                -0.0
+            } else if u < 0.006 {
+                f32::INFINITY
+            } else if u < 0.007 {
+                f32::NAN
+            } else if u < 0.2 {
+                0.0
+            } else {
+                (4.0 * rng.sym()) as f32
+            };
+        }
+        let mut counts = [0usize; 8];
+        let mut special = 0;
+        for k in 0..60_000 {
+            let on = [k & 1 == 1, k & 2 == 2, k & 4 == 4];
+            if !on.iter().any(|&b| b) {
+                continue;
+            }
+            // A node index from -2 to n + 1, plus a fraction off the node
+            // on the other axes.
+            let l: [f64; 3] = std::array::from_fn(|a| {
+                let i = (rng.unit() * (d.arr()[a] + 4) as f64).floor() - 2.0;
+                if on[a] { i } else { i + rng.unit() }
+            });
+            let p: [f64; 3] = std::array::from_fn(|a| g.origin[a] + g.spacing * l[a]);
+            let back = g.local(p);
+            if (0..3).any(|a| on[a] != (back[a] == back[a].floor())) {
+                continue;
+            }
+            let (a, b) = (g.sample_cubic(p), plain(&g, p));
+            assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{p:?} (on {on:?}): {a} vs {b}");
+            counts[k & 7] += 1;
+            special += usize::from(!a.is_finite() || a.to_bits() == (-0.0f64).to_bits());
+        }
+        println!("points per pattern of axes on a node: {:?}; {special} non-finite or -0.0", &counts[1..]);
+        assert!(counts[1..].iter().all(|&c| c > 3000), "every pattern checked");
+        assert!(special > 100, "the fallback was exercised");
+    }
+
     /// The constant-stencil shortcut of `sample_cubic` returns the same bits
     /// as the 21 cubics: checked against the plain evaluation on a field of
     /// constant blocks (0, -0, 1, 0.25), random values, an infinite and a
     /// NaN node, at points inside blocks, across their edges, and NaN.
     #[test]
     fn constant_stencils_give_the_cubics_bits() {
-        fn plain(g: &ScalarGrid, p: [f64; 3]) -> f64 {
-            let l = g.local(p);
-            let f = l.map(f64::floor);
-            let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
-            let at = |a: usize, k: usize| g.index(a, f[a] as i64 - 1 + k as i64);
-            let mut zs = [0.0; 4];
-            for (kz, z) in zs.iter_mut().enumerate() {
-                let mut ys = [0.0; 4];
-                for (ky, y) in ys.iter_mut().enumerate() {
-                    let xs = std::array::from_fn(|kx| g.data[g.dims.idx(at(0, kx), at(1, ky), at(2, kz))] as f64);
-                    *y = mono_cubic(xs, t[0]);
-                }
-                *z = mono_cubic(ys, t[1]);
-            }
-            mono_cubic(zs, t[2])
-        }
         let mut rng = crate::test_rng::Rng(7);
         let d = Dims::new(24, 20, 18);
         let mut g = ScalarGrid::new(d, [0.5, -1.0, 2.0], 0.5, [true, false, false]);
