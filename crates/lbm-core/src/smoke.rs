@@ -1187,9 +1187,11 @@ mod nan_tests {
 
     /// The shortcut at points on a node along some axes (`t = 0` there)
     /// has the bits of the 21 cubics: every one of the seven patterns of
-    /// axes on a node, on random values with -0.0, infinities and NaN
-    /// among them (blocks holding one falls back to the full evaluation),
-    /// inside the grid and across its clamped and wrapped edges.
+    /// axes on a node and points on none, on random values with -0.0,
+    /// infinities and NaN among them (a block holding one takes the full
+    /// evaluation), inside the grid and across its clamped and wrapped
+    /// edges; and a NaN or infinite coordinate, the others on a node or
+    /// not.
     #[test]
     fn samples_on_a_node_along_an_axis_give_the_cubics_bits() {
         let mut rng = crate::test_rng::Rng(29);
@@ -1213,9 +1215,6 @@ mod nan_tests {
         let mut special = 0;
         for k in 0..60_000 {
             let on = [k & 1 == 1, k & 2 == 2, k & 4 == 4];
-            if !on.iter().any(|&b| b) {
-                continue;
-            }
             // A node index from -2 to n + 1, plus a fraction off the node
             // on the other axes.
             let l: [f64; 3] = std::array::from_fn(|a| {
@@ -1232,8 +1231,26 @@ mod nan_tests {
             counts[k & 7] += 1;
             special += usize::from(!a.is_finite() || a.to_bits() == (-0.0f64).to_bits());
         }
-        println!("points per pattern of axes on a node: {:?}; {special} non-finite or -0.0", &counts[1..]);
-        assert!(counts[1..].iter().all(|&c| c > 3000), "every pattern checked");
+        // A NaN or infinite coordinate over plain values (a blown-up
+        // velocity back-traces to one): NaN, as the 21 cubics give.
+        let mut calm = g.clone();
+        for v in &mut calm.data {
+            *v = if plain_value(*v) { *v } else { 0.5 };
+        }
+        for (bad, rest) in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY]
+            .into_iter()
+            .flat_map(|b| [(b, [3.1, 1.7, 4.3]), (b, [3.0, 1.5, 4.25])])
+        {
+            for a in 0..3 {
+                let mut p = rest;
+                p[a] = bad;
+                let (got, want) = (calm.sample_cubic(p), plain(&calm, p));
+                println!("at {p:?}: {got} (the cubics: {want})");
+                assert!(got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()), "{p:?}: {got} vs {want}");
+            }
+        }
+        println!("points per pattern of axes on a node (none first): {counts:?}; {special} non-finite or -0.0");
+        assert!(counts.iter().all(|&c| c > 3000), "every pattern checked");
         assert!(special > 100, "the fallback was exercised");
     }
 
