@@ -92,7 +92,7 @@ fn mono_cubic_lanes(f: [[f64; 4]; 4], t: f64) -> [f64; 4] {
 
 /// The block of nodes a [`ScalarGrid::sample_cubic`] reads (`[z][y][x]`),
 /// whether they all have one value (bit for bit), and whether they are all
-/// [`plain_value`]s.
+/// [`plain_value`]s (where that was asked for).
 struct Nodes {
     v: [[[f32; 4]; 4]; 4],
     same: bool,
@@ -101,11 +101,11 @@ struct Nodes {
 
 impl Nodes {
     #[inline(always)]
-    fn of(v: [[[f32; 4]; 4]; 4]) -> Self {
+    fn of<const PLAIN: bool>(v: [[[f32; 4]; 4]; 4]) -> Self {
         let flat = v.as_flattened().as_flattened();
         let b0 = flat[0].to_bits();
         let same = flat.iter().all(|x| x.to_bits() == b0);
-        let plain = flat.iter().all(|x| plain_value(*x));
+        let plain = PLAIN && flat.iter().all(|x| plain_value(*x));
         Self { v, same, plain }
     }
 }
@@ -265,14 +265,16 @@ impl ScalarGrid {
         let l = self.local(p);
         let f = l.map(f64::floor);
         let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
-        let Nodes { v, same, plain } = self.cubic_nodes(f);
+        let on = t.map(|x| x == 0.0);
+        let on_any = on.iter().any(|&b| b);
+        // Whether the values are plain matters only on a node.
+        let Nodes { v, same, plain } = if on_any { self.cubic_nodes::<true>(f) } else { self.cubic_nodes::<false>(f) };
         let v0 = v[0][0][0];
         if same && v0.is_finite() && t.iter().all(|x| x.is_finite()) {
             // `+ 0.0` as the cubics' `f1 + t * 0` does: -0.0 comes out as +0.0.
             return v0 as f64 + 0.0;
         }
-        let on = t.map(|x| x == 0.0);
-        if plain && on.iter().any(|&b| b) {
+        if plain && on_any {
             return cubic_on_nodes(&v, t, on);
         }
         // Along x, the four rows of each z plane as four lanes; then along
@@ -297,31 +299,35 @@ impl ScalarGrid {
     /// for the block; the checks over the block once stored cost as much as
     /// the load again, read back from the stack).
     #[inline(always)]
-    fn cubic_nodes(&self, f: [f64; 3]) -> Nodes {
+    /// `PLAIN`: whether to find if the values are plain (else `plain` is
+    /// false).
+    fn cubic_nodes<const PLAIN: bool>(&self, f: [f64; 3]) -> Nodes {
         let n = self.dims.arr();
         if (0..3).all(|a| f[a] >= 1.0 && f[a] + 3.0 <= n[a] as f64) {
-            self.cubic_nodes_inside(f)
+            self.cubic_nodes_inside::<PLAIN>(f)
         } else {
-            Nodes::of(self.cubic_nodes_indexed(f))
+            Nodes::of::<PLAIN>(self.cubic_nodes_indexed(f))
         }
     }
 
     /// [`ScalarGrid::cubic_nodes`] for a block inside the grid.
     #[inline(always)]
-    fn cubic_nodes_inside(&self, f: [f64; 3]) -> Nodes {
+    fn cubic_nodes_inside<const PLAIN: bool>(&self, f: [f64; 3]) -> Nodes {
         let (sy, sz) = (self.dims.nx, self.dims.nx * self.dims.ny);
         let base = self.dims.idx(f[0] as usize - 1, f[1] as usize - 1, f[2] as usize - 1);
         let block = &self.data[base..base + 3 * sz + 3 * sy + 4];
         let b0 = block[0].to_bits();
         let mut v = [[[0f32; 4]; 4]; 4];
-        let (mut same, mut plain) = (true, true);
+        let (mut same, mut plain) = (true, PLAIN);
         for (kz, plane) in v.iter_mut().enumerate() {
             for (ky, row) in plane.iter_mut().enumerate() {
                 let r = ky * sy + kz * sz;
                 let vals: [f32; 4] = block[r..r + 4].try_into().expect("four values");
                 for x in vals {
                     same &= x.to_bits() == b0;
-                    plain &= plain_value(x);
+                    if PLAIN {
+                        plain &= plain_value(x);
+                    }
                 }
                 *row = vals;
             }
@@ -992,18 +998,21 @@ mod nan_tests {
                         for x in -2..n[0] as i64 + 1 {
                             let f = [x as f64, y as f64, z as f64];
                             let fits = (0..3).all(|a| f[a] >= 1.0 && f[a] + 2.0 < n[a] as f64);
-                            let got = g.cubic_nodes(f);
-                            let want = Nodes::of(g.cubic_nodes_indexed(f));
+                            let got = g.cubic_nodes::<true>(f);
+                            let want = Nodes::of::<true>(g.cubic_nodes_indexed(f));
+                            let unasked = g.cubic_nodes::<false>(f);
                             let bits = |v: &[[[f32; 4]; 4]; 4]| -> Vec<u32> {
                                 v.as_flattened().as_flattened().iter().map(|x| x.to_bits()).collect()
                             };
                             assert_eq!(bits(&got.v), bits(&want.v), "at {f:?}");
                             assert_eq!((got.same, got.plain), (want.same, want.plain), "at {f:?}");
+                            assert_eq!(bits(&unasked.v), bits(&want.v), "at {f:?}");
+                            assert_eq!((unasked.same, unasked.plain), (want.same, false), "at {f:?}");
                             same += usize::from(got.same);
                             not_plain += usize::from(!got.plain);
                             if fits {
                                 inside += 1;
-                                let direct = g.cubic_nodes_inside(f);
+                                let direct = g.cubic_nodes_inside::<true>(f);
                                 assert_eq!(bits(&direct.v), bits(&want.v), "at {f:?}");
                                 assert_eq!((direct.same, direct.plain), (want.same, want.plain), "at {f:?}");
                             }
