@@ -258,7 +258,7 @@ impl ScalarGrid {
     ///
     /// Where `p` lies on a node along some axis (`t = 0` exactly there) and
     /// the nodes are finite and none is -0.0, the passes along those axes
-    /// are their middle values exactly and are skipped ([`cubic_on_nodes`]):
+    /// are their middle values exactly and are skipped (`cubic_on_nodes`):
     /// the render volume's voxels lie on the nodes of a patch's density,
     /// and on every other node of the coarse density along each axis.
     pub fn sample_cubic(&self, p: [f64; 3]) -> f64 {
