@@ -981,7 +981,8 @@ mod framing_tests {
     /// weight 0, left out by the sum and adding +0.0 in the lanes), over
     /// values with -0.0, infinities and NaN among them (in the density:
     /// a NaN sum is clamped to 0, as the march takes it); and a batch with
-    /// a sample whose cell leaves the grid gives `None`.
+    /// a sample whose cell leaves the grid, or at a NaN or infinite point,
+    /// gives `None`.
     #[test]
     fn the_lanes_have_the_bits_of_the_stencil_sample_by_sample() {
         let mut rng = crate::test_rng::Rng(41);
@@ -1035,6 +1036,15 @@ mod framing_tests {
                     ls[j],
                     (rho[j], lit[j])
                 );
+            }
+        }
+        // A NaN or infinite point (a ray through a blown-up volume's
+        // bounds) is outside: the stencil's own path takes it.
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for a in 0..3 {
+                let mut ls = [[2.5, 3.25, 4.5]; 4];
+                ls[2][a] = bad;
+                assert!(lanes_inside(&density, &light, &ls).is_none(), "{ls:?}");
             }
         }
         println!(

@@ -298,9 +298,9 @@ impl ScalarGrid {
     /// consecutive values and checked as they are read (one bounds check
     /// for the block; the checks over the block once stored cost as much as
     /// the load again, read back from the stack).
-    #[inline(always)]
     /// `PLAIN`: whether to find if the values are plain (else `plain` is
     /// false).
+    #[inline(always)]
     fn cubic_nodes<const PLAIN: bool>(&self, f: [f64; 3]) -> Nodes {
         let n = self.dims.arr();
         if (0..3).all(|a| f[a] >= 1.0 && f[a] + 3.0 <= n[a] as f64) {
@@ -903,13 +903,8 @@ impl Smoke {
         // The lattice's nodes, not the density's (finer with a resolution factor).
         let dims = resample_dims(self.domain, spacing);
         let mut g = ScalarGrid::new(dims, self.coarse.origin, spacing, [false; 3]);
-        let t0 = std::time::Instant::now();
         let mut vals = vec![0.0; dims.cells()];
-        let occ = self.occupancy();
-        let t1 = std::time::Instant::now();
-        self.fill_nodes(&g, &mut vals, &occ, [0.0; 3], |x| self.density_at(x));
-        let t2 = std::time::Instant::now();
-        eprintln!("TR occ {:.3} fill {:.3}", (t1 - t0).as_secs_f64() * 1e3, (t2 - t1).as_secs_f64() * 1e3);
+        self.fill_nodes(&g, &mut vals, &self.occupancy(), [0.0; 3], |x| self.density_at(x));
         g.data = vals;
         g
     }
@@ -1181,7 +1176,7 @@ mod nan_tests {
         let l = g.local(p);
         let f = l.map(f64::floor);
         let t: [f64; 3] = std::array::from_fn(|a| l[a] - f[a]);
-        let at = |a: usize, k: usize| g.index(a, f[a] as i64 - 1 + k as i64);
+        let at = |a: usize, k: usize| g.index(a, node_i64(f[a]) - 1 + k as i64);
         let mut zs = [0.0; 4];
         for (kz, z) in zs.iter_mut().enumerate() {
             let mut ys = [0.0; 4];
