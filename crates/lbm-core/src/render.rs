@@ -406,21 +406,35 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
     // Moving one slice along the light moves `step` in the other two axes.
     let step: [f64; 3] = dir.map(|c| c / dir[ax].abs());
     let path = h * dot(step, step).sqrt();
-    let mut out = density.clone();
     let slices: Vec<usize> = if dir[ax] >= 0.0 { (0..n[ax]).collect() } else { (0..n[ax]).rev().collect() };
     let (nu, nv) = (n[u], n[v]);
-    // The nodes inside an obstacle (they get no light), once for the volume.
-    let blocked: Vec<bool> = if obstacles.is_empty() {
-        vec![false; density.dims.cells()]
-    } else {
-        (0..density.dims.cells())
-            .into_par_iter()
-            .map(|i| {
-                let p = density.position(density.dims.coords(i));
-                obstacles.iter().any(|s| s.contains(p))
-            })
-            .collect()
-    };
+    // The nodes inside an obstacle (they get no light), once for the
+    // volume: only those within a node of an obstacle's bounding box can
+    // be (the margin covers the box's rounding).
+    let mut blocked = vec![false; density.dims.cells()];
+    for shape in obstacles {
+        let (lo, hi) = shape.bounds();
+        let range: [(usize, usize); 3] = std::array::from_fn(|a| {
+            let (l, u) = ((lo[a] - density.origin[a]) / h, (hi[a] - density.origin[a]) / h);
+            if l.is_finite() && u.is_finite() {
+                let top = n[a] as f64 - 1.0;
+                ((l.floor() - 1.0).clamp(0.0, top) as usize, (u.ceil() + 1.0).clamp(0.0, top) as usize)
+            } else {
+                (0, n[a] - 1)
+            }
+        });
+        let plane = n[0] * n[1];
+        blocked.par_chunks_mut(plane).enumerate().filter(|(z, _)| (range[2].0..=range[2].1).contains(z)).for_each(
+            |(z, flags)| {
+                for y in range[1].0..=range[1].1 {
+                    for x in range[0].0..=range[0].1 {
+                        let i = y * n[0] + x;
+                        flags[i] = flags[i] || shape.contains(density.position([x, y, z]));
+                    }
+                }
+            },
+        );
+    }
     // Where a node's light comes from on the previous slice, per axis (the
     // same on every slice): the linear interpolation's two nodes and the
     // weight of the second, or `None` when the point lies outside.
@@ -436,6 +450,10 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
     let mut prev = vec![light.intensity as f32; nu * nv];
     let mut prev_density = vec![0.0f32; nu * nv];
     let (mut next, mut next_density) = (prev.clone(), prev_density.clone());
+    // Every slice's light in the order computed, laid out into the volume
+    // at the end in one parallel pass (slice k of `lit` is slice
+    // `slices[k]` of the volume, its node (iu, iv) at `iu + nu iv`).
+    let mut lit = vec![0.0f32; density.dims.cells()];
     // Node (iu, iv) of slice s is s st[ax] + iu st[u] + iv st[v]. Plain
     // arithmetic and functions, not closures: whether nested closures in
     // this loop were inlined changed with unrelated edits elsewhere in the
@@ -463,15 +481,23 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
                 };
             }
         });
-        for iv in 0..nv {
-            let line = base + iv * st[v];
-            for iu in 0..nu {
-                out.data[line + iu * st[u]] = next[iu + nu * iv];
-            }
-        }
+        lit[k * nu * nv..(k + 1) * nu * nv].copy_from_slice(&next);
         std::mem::swap(&mut prev, &mut next);
         std::mem::swap(&mut prev_density, &mut next_density);
     }
+    // The slice index k of each position along the light's axis.
+    let mut order = vec![0usize; n[ax]];
+    for (k, &s) in slices.iter().enumerate() {
+        order[s] = k;
+    }
+    let mut out = ScalarGrid::new(density.dims, density.origin, density.spacing, density.periodic);
+    out.data.par_chunks_mut(n[0]).enumerate().for_each(|(row, line)| {
+        let c = [0, row % n[1], row / n[1]];
+        for (x, o) in line.iter_mut().enumerate() {
+            let at = [x, c[1], c[2]];
+            *o = lit[order[at[ax]] * nu * nv + at[u] + nu * at[v]];
+        }
+    });
     out
 }
 
@@ -1161,7 +1187,9 @@ mod framing_tests {
     /// The light volume, slice by slice (its nodes and weights per axis
     /// computed once, two slice buffers swapped), has the bits of the
     /// formula evaluated node by node on the volume itself: lights along
-    /// each axis both ways, with an obstacle, empty space and smoke.
+    /// each axis both ways, with obstacles of four shapes (the nodes inside
+    /// them found within their bounding boxes by the light volume, over
+    /// every node here), empty space and smoke.
     #[test]
     fn the_light_volume_has_the_bits_of_the_node_by_node_formula() {
         let mut density = ScalarGrid::new(crate::grid::Dims::new(13, 11, 9), [0.5, -1.0, 0.25], 0.5, [false; 3]);
@@ -1170,7 +1198,28 @@ mod framing_tests {
             let r2 = (p[0] - 3.5).powi(2) + (p[1] - 1.5).powi(2) + (p[2] - 2.0).powi(2);
             density.data[i] = (1.0 - r2 / 3.0).max(0.0) as f32;
         }
-        let obstacles = [Shape::Sphere { center: [5.0, 3.0, 3.0], radius: 0.8 }];
+        // A sphere; a box whose faces lie on nodes (the node on a face is
+        // inside); a turned box and a cylinder; a sphere reaching out of
+        // the volume.
+        let obstacles = [
+            Shape::Sphere { center: [5.0, 3.0, 3.0], radius: 0.8 },
+            Shape::Cuboid { min: [1.5, 0.0, 0.75], max: [2.5, 1.0, 1.75] },
+            Shape::OrientedBox {
+                center: [3.2, 2.1, 2.6],
+                half: [0.9, 0.3, 0.5],
+                rotation: crate::geometry::Rotation::about_axis([0.3, 1.0, 0.2], 0.7),
+            },
+            Shape::Cylinder { a: [0.6, 3.5, 0.5], b: [2.0, 4.0, 1.5], radius: 0.45 },
+            Shape::Sphere { center: [6.6, -1.2, 4.4], radius: 1.1 },
+        ];
+        let inside: Vec<usize> = obstacles
+            .iter()
+            .map(|s| {
+                (0..density.dims.cells()).filter(|&i| s.contains(density.position(density.dims.coords(i)))).count()
+            })
+            .collect();
+        println!("nodes inside each obstacle: {inside:?}");
+        assert!(inside.iter().all(|&c| c > 0), "each obstacle holds nodes");
         let ext = 0.7;
         let n = density.dims.arr();
         let lights = [
@@ -1203,7 +1252,7 @@ mod framing_tests {
                         (c[ax], c[u], c[v]) = (sl, iu, iv);
                         let i = density.dims.idx(c[0], c[1], c[2]);
                         let dn = density.data[i];
-                        want.data[i] = if obstacles[0].contains(density.position(c)) {
+                        want.data[i] = if obstacles.iter().any(|s| s.contains(density.position(c))) {
                             0.0
                         } else if k == 0 {
                             light.intensity as f32
