@@ -120,15 +120,17 @@ fn plain_value(x: f32) -> bool {
     x.is_finite() && x.to_bits() != (-0.0f32).to_bits()
 }
 
-/// [`ScalarGrid::sample_cubic`] of the nodes `v` (`[z][y][x]`) at `t` where
-/// `on[a]` says `t[a] = 0` on some axis and every value is
-/// [`plain_value`]: a pass along such an axis gives its `f1` exactly, so it
-/// is not computed, and only the rows and planes a later pass reads are.
-/// Each cubic that is computed is the one the full evaluation computes
-/// (a lane of [`mono_cubic_lanes`] has the bits of [`mono_cubic`]), so the
-/// result has the full evaluation's bits.
+/// The 21 cubics of [`ScalarGrid::sample_cubic`] on the nodes `v`
+/// (`[z][y][x]`) at `t`: along x, the four rows of each z plane as four
+/// lanes; then along y, the four planes as lanes; then along z. An axis
+/// `on[a]` is one where `t[a] = 0` and every value is [`plain_value`]: a
+/// pass along it gives its `f1` exactly, so it is not computed, and only
+/// the rows and planes a later pass reads are. Each cubic that is computed
+/// is the one the full evaluation computes (a lane of
+/// [`mono_cubic_lanes`] has the bits of [`mono_cubic`]), so the result has
+/// the full evaluation's bits; with no axis `on` it is that evaluation.
 #[inline(always)]
-fn cubic_on_nodes(v: &[[[f32; 4]; 4]; 4], t: [f64; 3], on: [bool; 3]) -> f64 {
+fn tricubic(v: &[[[f32; 4]; 4]; 4], t: [f64; 3], on: [bool; 3]) -> f64 {
     let row = |kz: usize, ky: usize| v[kz][ky].map(|x| x as f64);
     // ys[ky][kz]: along x on row (ky, kz); only ky = 1 is read where the
     // y pass is at t = 0, only kz = 1 where the z pass is.
@@ -258,7 +260,7 @@ impl ScalarGrid {
     ///
     /// Where `p` lies on a node along some axis (`t = 0` exactly there) and
     /// the nodes are finite and none is -0.0, the passes along those axes
-    /// are their middle values exactly and are skipped (`cubic_on_nodes`):
+    /// are their middle values exactly and are skipped (`tricubic`):
     /// the render volume's voxels lie on the nodes of a patch's density,
     /// and on every other node of the coarse density along each axis.
     pub fn sample_cubic(&self, p: [f64; 3]) -> f64 {
@@ -274,21 +276,8 @@ impl ScalarGrid {
             // `+ 0.0` as the cubics' `f1 + t * 0` does: -0.0 comes out as +0.0.
             return v0 as f64 + 0.0;
         }
-        if plain && on_any {
-            return cubic_on_nodes(&v, t, on);
-        }
-        // Along x, the four rows of each z plane as four lanes; then along
-        // y, the four planes as lanes; then along z.
-        let mut ys = [[0.0; 4]; 4];
-        for kz in 0..4 {
-            let rows: [[f64; 4]; 4] = std::array::from_fn(|kx| std::array::from_fn(|ky| v[kz][ky][kx] as f64));
-            let along_x = mono_cubic_lanes(rows, t[0]);
-            for ky in 0..4 {
-                ys[ky][kz] = along_x[ky];
-            }
-        }
-        let zs = mono_cubic_lanes(ys, t[1]);
-        mono_cubic(zs, t[2])
+        // The passes at t = 0 are skipped only on plain values.
+        tricubic(&v, t, if plain { on } else { [false; 3] })
     }
 
     /// The 4 x 4 x 4 values [`ScalarGrid::sample_cubic`] interpolates at
@@ -354,6 +343,30 @@ impl ScalarGrid {
             }
         }
         v
+    }
+
+    /// The nodes within one node of the box `[lo, hi]` (domain units), per
+    /// axis, or `None` when the box lies more than a node outside the
+    /// grid; a bound that is not finite spans the axis. What a shape's
+    /// bounding box holds of the grid, with a node of margin for the box's
+    /// rounding.
+    pub fn nodes_near(&self, lo: [f64; 3], hi: [f64; 3]) -> Option<[std::ops::RangeInclusive<usize>; 3]> {
+        let n = self.dims.arr();
+        let range: [(i64, i64); 3] = std::array::from_fn(|a| {
+            let (l, u) = ((lo[a] - self.origin[a]) / self.spacing, (hi[a] - self.origin[a]) / self.spacing);
+            if l.is_finite() && u.is_finite() {
+                // Clamped in f64 first: `as i64` saturates, and the `+ 1`
+                // on a saturated bound would wrap.
+                let top = n[a] as f64 - 1.0;
+                ((l.floor() - 1.0).clamp(0.0, top + 1.0) as i64, (u.ceil() + 1.0).clamp(-1.0, top) as i64)
+            } else {
+                (0, n[a] as i64 - 1)
+            }
+        });
+        if range.iter().any(|r| r.0 > r.1) {
+            return None;
+        }
+        Some(range.map(|(a, b)| a as usize..=b as usize))
     }
 
     /// Trilinear value at `p` (indices clamped or wrapped like [`ScalarGrid::sample_cubic`]).
@@ -856,24 +869,9 @@ impl Smoke {
         // it (or its own, if larger), whatever the order.
         let paint = |g: &mut ScalarGrid| {
             let (d, o, h) = (g.dims, g.origin, g.spacing);
-            let n = d.arr();
             for s in sources {
                 let (lo, hi) = s.shape.bounds();
-                let range: [(i64, i64); 3] = std::array::from_fn(|a| {
-                    let (l, u) = ((lo[a] - o[a]) / h, (hi[a] - o[a]) / h);
-                    if l.is_finite() && u.is_finite() {
-                        // Clamped in f64 first: `as i64` saturates, and the
-                        // `+ 1` on a saturated bound would wrap.
-                        let top = n[a] as f64 - 1.0;
-                        ((l.floor() - 1.0).clamp(0.0, top + 1.0) as i64, (u.ceil() + 1.0).clamp(-1.0, top) as i64)
-                    } else {
-                        (0, n[a] as i64 - 1)
-                    }
-                });
-                if range.iter().any(|r| r.0 > r.1) {
-                    continue;
-                }
-                let [xs, ys, zs] = range.map(|(a, b)| a as usize..=b as usize);
+                let Some([xs, ys, zs]) = g.nodes_near(lo, hi) else { continue };
                 g.data.par_chunks_mut(d.nx * d.ny).enumerate().filter(|(z, _)| zs.contains(z)).for_each(
                     |(z, plane)| {
                         for y in ys.clone() {
