@@ -414,26 +414,15 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
     let mut blocked = vec![false; density.dims.cells()];
     for shape in obstacles {
         let (lo, hi) = shape.bounds();
-        let range: [(usize, usize); 3] = std::array::from_fn(|a| {
-            let (l, u) = ((lo[a] - density.origin[a]) / h, (hi[a] - density.origin[a]) / h);
-            if l.is_finite() && u.is_finite() {
-                let top = n[a] as f64 - 1.0;
-                ((l.floor() - 1.0).clamp(0.0, top) as usize, (u.ceil() + 1.0).clamp(0.0, top) as usize)
-            } else {
-                (0, n[a] - 1)
+        let Some([xs, ys, zs]) = density.nodes_near(lo, hi) else { continue };
+        blocked.par_chunks_mut(n[0] * n[1]).enumerate().filter(|(z, _)| zs.contains(z)).for_each(|(z, flags)| {
+            for y in ys.clone() {
+                for x in xs.clone() {
+                    let i = y * n[0] + x;
+                    flags[i] = flags[i] || shape.contains(density.position([x, y, z]));
+                }
             }
         });
-        let plane = n[0] * n[1];
-        blocked.par_chunks_mut(plane).enumerate().filter(|(z, _)| (range[2].0..=range[2].1).contains(z)).for_each(
-            |(z, flags)| {
-                for y in range[1].0..=range[1].1 {
-                    for x in range[0].0..=range[0].1 {
-                        let i = y * n[0] + x;
-                        flags[i] = flags[i] || shape.contains(density.position([x, y, z]));
-                    }
-                }
-            },
-        );
     }
     // Where a node's light comes from on the previous slice, per axis (the
     // same on every slice): the linear interpolation's two nodes and the
@@ -447,12 +436,13 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
     };
     let from_u: Vec<_> = (0..nu).map(|i| source(i, step[u], nu)).collect();
     let from_v: Vec<_> = (0..nv).map(|i| source(i, step[v], nv)).collect();
-    let mut prev = vec![light.intensity as f32; nu * nv];
     let mut prev_density = vec![0.0f32; nu * nv];
-    let (mut next, mut next_density) = (prev.clone(), prev_density.clone());
-    // Every slice's light in the order computed, laid out into the volume
-    // at the end in one parallel pass (slice k of `lit` is slice
-    // `slices[k]` of the volume, its node (iu, iv) at `iu + nu iv`).
+    let mut next_density = prev_density.clone();
+    // Every slice's light in the order computed, each slice read by the
+    // next, then laid out into the volume in one parallel pass (slice k of
+    // `lit` is slice `slices[k]` of the volume, its node (iu, iv) at
+    // `iu + nu iv`).
+    let m = nu * nv;
     let mut lit = vec![0.0f32; density.dims.cells()];
     // Node (iu, iv) of slice s is s st[ax] + iu st[u] + iv st[v]. Plain
     // arithmetic and functions, not closures: whether nested closures in
@@ -461,7 +451,10 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
     let st = [1, n[0], n[0] * n[1]];
     for (k, &s) in slices.iter().enumerate() {
         let base = s * st[ax];
-        next.par_chunks_mut(nu).zip(next_density.par_chunks_mut(nu)).enumerate().for_each(|(iv, (row, drow))| {
+        // The previous slice (none for the first, which reads none).
+        let (done, rest) = lit.split_at_mut(k * m);
+        let prev = &done[done.len().saturating_sub(m)..];
+        rest[..m].par_chunks_mut(nu).zip(next_density.par_chunks_mut(nu)).enumerate().for_each(|(iv, (row, drow))| {
             let line = base + iv * st[v];
             for iu in 0..nu {
                 let i = line + iu * st[u];
@@ -472,7 +465,7 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
                 } else if k == 0 {
                     light.intensity as f32
                 } else if let (Some(su), Some(sv)) = (from_u[iu], from_v[iv]) {
-                    let (l0, d0) = (bilinear(&prev, nu, su, sv), bilinear(&prev_density, nu, su, sv));
+                    let (l0, d0) = (bilinear(prev, nu, su, sv), bilinear(&prev_density, nu, su, sv));
                     // Trapezoid rule for the density along the segment.
                     (l0 * (-extinction * 0.5 * (d0 + d as f64) * path).exp()) as f32
                 } else {
@@ -481,8 +474,6 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
                 };
             }
         });
-        lit[k * nu * nv..(k + 1) * nu * nv].copy_from_slice(&next);
-        std::mem::swap(&mut prev, &mut next);
         std::mem::swap(&mut prev_density, &mut next_density);
     }
     // The slice index k of each position along the light's axis.
@@ -495,7 +486,7 @@ pub fn light_volume(density: &ScalarGrid, obstacles: &[Shape], light: &Light, ex
         let c = [0, row % n[1], row / n[1]];
         for (x, o) in line.iter_mut().enumerate() {
             let at = [x, c[1], c[2]];
-            *o = lit[order[at[ax]] * nu * nv + at[u] + nu * at[v]];
+            *o = lit[order[at[ax]] * m + at[u] + nu * at[v]];
         }
     });
     out
@@ -850,26 +841,25 @@ fn trace_with<const B: usize>(
             for (j, l) in ls.iter_mut().enumerate() {
                 *l = march.at(i + j);
             }
+            // (The light is read only where the density is positive.)
             if let Some((r, lt)) = shared.then(|| lanes_inside(density, light_vol, &ls)).flatten() {
-                for j in 0..B {
-                    rho[j] = r[j];
-                    if rho[j] > 0.0 {
-                        alpha[j] = 1.0 - (-p.extinction * rho[j] * ds).exp();
-                        light_here[j] = lt[j];
-                    }
-                }
+                (rho, light_here) = (r, lt);
             } else {
                 for j in 0..B {
                     let st = density.linear_stencil_local(ls[j]);
                     rho[j] = density.apply_linear(&st).max(0.0);
                     if rho[j] > 0.0 {
-                        alpha[j] = 1.0 - (-p.extinction * rho[j] * ds).exp();
                         light_here[j] = if shared {
                             light_vol.apply_linear(&st)
                         } else {
                             light_vol.sample_linear(at(o, d, first + (i + j) as f64 * ds))
                         };
                     }
+                }
+            }
+            for j in 0..B {
+                if rho[j] > 0.0 {
+                    alpha[j] = 1.0 - (-p.extinction * rho[j] * ds).exp();
                 }
             }
             let start = i;
