@@ -33,8 +33,8 @@ impl<R: Real> Bounce<R> {
     pub fn plain(add: R) -> Self {
         Self { own: R::one(), other: R::zero(), second: 0, add }
     }
-    /// The read of population `q` of cell `c` (of `n`, SoA storage)
-    /// bounced back from a wall moving with `velocity` at `wall`.
+    /// The read of population `q` of cell `c` (SoA storage, planes `n`
+    /// cells apart) bounced back from a wall moving with `velocity` at `wall`.
     pub(crate) fn of<L: Lattice>(velocity: [f64; 3], wall: Wall, q: usize, c: usize, n: usize) -> Self {
         let e = L::E[q];
         let eu: f64 = (0..3).map(|a| e[a] as f64 * velocity[a]).sum();
@@ -213,7 +213,7 @@ impl<R: Real> BoundaryTables<R> {
             }
             for q in 1..L::Q {
                 if let Source::BounceBack { velocity, obstacle, wall } = pull_source(geom, faces, [x, y, z], L::E[q]) {
-                    let bounce = Bounce::of::<L>(velocity, wall, q, c, d.cells());
+                    let bounce = Bounce::of::<L>(velocity, wall, q, c, super::plane_stride::<R>(d.cells()));
                     self.links.push(Link { x: x as u32, q: q as u8, obstacle, bounce });
                 }
             }
@@ -275,7 +275,7 @@ fn link_forces<L: Lattice, R: Real>(
     rest: f64,
 ) -> Vec<[f64; 3]> {
     let d = grid.spec.dims;
-    let cells = d.cells();
+    let stride = grid.stride();
     let prev = &grid.f[1 - grid.cur];
     let mut out = vec![[0.0f64; 3]; n];
     let rows = d.ny * d.nz;
@@ -295,7 +295,7 @@ fn link_forces<L: Lattice, R: Real>(
             let i = L::OPP[l.q as usize];
             // Sent f*_i(c), got back the link's value; stored values are
             // shifted by w_i: add it back to each.
-            let sent = prev[i * cells + c];
+            let sent = prev[i * stride + c];
             let got = l.bounce.value(sent, prev);
             let dp = sent.to_f64() + got.to_f64() + 2.0 * rest * L::W[i];
             let e = L::E[i];
@@ -317,7 +317,7 @@ fn link_forces<L: Lattice, R: Real>(
 pub(crate) fn refill<L: Lattice, R: Real>(grid: &mut CpuGrid<R>, cells: &[(u32, [f64; 3])]) {
     grid.changed();
     let d = grid.spec.dims;
-    let n = d.cells();
+    let n = grid.stride();
     let f = &mut grid.f[grid.cur];
     let mut listed: Vec<u32> = cells.iter().map(|c| c.0).collect();
     listed.sort_unstable();

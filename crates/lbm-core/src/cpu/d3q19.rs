@@ -13,9 +13,13 @@
 //! and difference, and the equilibrium and Guo's source split into a part
 //! even in `e` (shared by the pair) and one odd in `e` (added to one,
 //! subtracted from the other), so a pair costs about what one direction of
-//! the generic kernel does. The chunk is one cache line per direction (16
-//! f32 or 8 f64 cells) and covers the whole row, the two end cells reading
-//! their wrapped or clamped source in place of the one outside the row.
+//! the generic kernel does. The chunk is one vector register per direction
+//! in f32 (8 cells with AVX2) and one cache line in f64 (8 cells), and
+//! covers the whole row, the two end cells reading their wrapped or
+//! clamped source in place of the one outside the row. Chunks this narrow
+//! need the grid's buffer layout ([`super::plane_stride`],
+//! [`super::planes::Planes`]): without it a power-of-two grid runs slower
+//! than with chunks of a whole line.
 //!
 //! TRT is the same pass: the pair's symmetric part relaxes with `omega+`
 //! and its antisymmetric part with `omega-`, so only the kept part
@@ -35,9 +39,16 @@ use super::kernel::{Ctx, REG, RowTables, TRT, apply_special, wrap};
 use crate::lattice::{D3Q19, Lattice};
 use crate::real::Real;
 
-/// Cells per chunk for scalar `R`: one 64-byte line per direction.
+/// Bytes of the widest vector register the build targets (AVX-512: 64,
+/// else 32, AVX2's).
+const VECTOR_BYTES: usize = if cfg!(target_feature = "avx512f") { 64 } else { 32 };
+
+/// Cells per chunk for scalar `R`: f32 one vector register per direction
+/// (8 cells with AVX2, 16 with AVX-512), f64 one 64-byte line (8 cells;
+/// with AVX2, four f64 cells per chunk were no faster: 60-63 against 64
+/// MLUPS at 128^3).
 pub(super) const fn lanes<R>() -> usize {
-    64 / std::mem::size_of::<R>()
+    if std::mem::size_of::<R>() == 4 { VECTOR_BYTES / 4 } else { 8 }
 }
 
 /// [`direct_row`] for the row's reads and the step's lane width, force and
@@ -53,21 +64,25 @@ pub(super) fn row<R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, gathered: Opt
 /// [`row`] for rows with (`OWN`) or without cells that do not pull: a
 /// separate instance, so that a plain row's code is not touched by them.
 fn row_with<R: Real, const OWN: bool>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, gathered: Option<&[R]>) {
+    // The two widths in use: f32's and f64's (one instance when they agree).
+    const F32: usize = VECTOR_BYTES / 4;
+    if lanes::<R>() == F32 {
+        by_model::<R, F32, OWN>(ctx, t, gathered);
+    } else {
+        by_model::<R, 8, OWN>(ctx, t, gathered);
+    }
+}
+
+/// [`direct_row`] for the step's force and operator.
+fn by_model<R: Real, const V: usize, const OWN: bool>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, g: Option<&[R]>) {
     use super::kernel::BGK;
-    let g = gathered;
-    match (lanes::<R>(), ctx.relax.force, ctx.relax.model) {
-        (16, false, BGK) => direct_row::<R, 16, false, BGK, OWN>(ctx, t, g),
-        (16, true, BGK) => direct_row::<R, 16, true, BGK, OWN>(ctx, t, g),
-        (16, false, TRT) => direct_row::<R, 16, false, TRT, OWN>(ctx, t, g),
-        (16, true, TRT) => direct_row::<R, 16, true, TRT, OWN>(ctx, t, g),
-        (16, false, _) => direct_row::<R, 16, false, REG, OWN>(ctx, t, g),
-        (16, true, _) => direct_row::<R, 16, true, REG, OWN>(ctx, t, g),
-        (_, false, BGK) => direct_row::<R, 8, false, BGK, OWN>(ctx, t, g),
-        (_, true, BGK) => direct_row::<R, 8, true, BGK, OWN>(ctx, t, g),
-        (_, false, TRT) => direct_row::<R, 8, false, TRT, OWN>(ctx, t, g),
-        (_, true, TRT) => direct_row::<R, 8, true, TRT, OWN>(ctx, t, g),
-        (_, false, _) => direct_row::<R, 8, false, REG, OWN>(ctx, t, g),
-        (_, true, _) => direct_row::<R, 8, true, REG, OWN>(ctx, t, g),
+    match (ctx.relax.force, ctx.relax.model) {
+        (false, BGK) => direct_row::<R, V, false, BGK, OWN>(ctx, t, g),
+        (true, BGK) => direct_row::<R, V, true, BGK, OWN>(ctx, t, g),
+        (false, TRT) => direct_row::<R, V, false, TRT, OWN>(ctx, t, g),
+        (true, TRT) => direct_row::<R, V, true, TRT, OWN>(ctx, t, g),
+        (false, _) => direct_row::<R, V, false, REG, OWN>(ctx, t, g),
+        (true, _) => direct_row::<R, V, true, REG, OWN>(ctx, t, g),
     }
 }
 
@@ -147,7 +162,7 @@ pub(super) fn direct_row<R: Real, const V: usize, const FORCE: bool, const MODEL
         }
         let (rho, u) = collide::<R, V, FORCE, MODEL>(&f, &force, &k, |q, o| {
             // SAFETY: this thread owns the row; x + V <= nx.
-            unsafe { ctx.out.run_mut(q * ctx.n + t.base + x, V) }.copy_from_slice(o);
+            unsafe { ctx.out.run_mut(q * ctx.stride + t.base + x, V) }.copy_from_slice(o);
         });
         // The chunk's specials (sorted by x), after its collision (a cell the
         // overlapping last chunk recomputes gets its special op again).
@@ -174,7 +189,7 @@ fn own_reads<R: Real, const V: usize>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, x:
     let lo = t.links.partition_point(|l| (l.x as usize) < x);
     for l in t.links[lo..].iter().take_while(|l| (l.x as usize) < x + V) {
         let (q, c) = (l.q as usize, l.x as usize);
-        f[q][c - x] = l.bounce.value(ctx.src[D3Q19::OPP[q] * ctx.n + t.base + c], ctx.src);
+        f[q][c - x] = l.bounce.value(ctx.src[D3Q19::OPP[q] * ctx.stride + t.base + c], ctx.src);
     }
     if let Some(i) = ctx.iface {
         let lo = t.ifc.partition_point(|e| (e.0 as usize) < x);

@@ -13,7 +13,7 @@ use crate::real::Real;
 
 pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> Diagnostics {
     let d = grid.spec.dims;
-    let n = d.cells();
+    let (n, stride) = (d.cells(), grid.stride());
     let f = &grid.f[grid.cur];
     let uniform = grid.spec.force;
     let field = grid.force_field.as_deref();
@@ -26,7 +26,7 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> Diagnostics {
                 if grid.geom.kind_at(c).is_solid() {
                     continue;
                 }
-                let (rd, j) = cell_moments::<L, R>(f, n, c);
+                let (rd, j) = cell_moments::<L, R>(f, stride, c);
                 let (rd, mut j) = (rd.to_f64(), j.map(R::to_f64));
                 let rho = 1.0 + rd;
                 for a in 0..3 {
@@ -34,7 +34,7 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> Diagnostics {
                 }
                 let mut bad = !rho.is_finite();
                 for q in 0..L::Q {
-                    let v = f[q * n + c].to_f64() + L::W[q];
+                    let v = f[q * stride + c].to_f64() + L::W[q];
                     bad |= !v.is_finite();
                     if v < p.min_population {
                         p.min_population = v;

@@ -43,7 +43,10 @@ pub(crate) struct InterfaceIn<'a, R> {
 
 /// What every chunk of a step shares.
 pub(super) struct Ctx<'a, R> {
+    /// Cells of the grid (the force field's plane length).
     pub n: usize,
+    /// Distance between two population planes ([`super::plane_stride`]).
+    pub stride: usize,
     pub nx: usize,
     pub src: &'a [R],
     pub out: OutPtr<R>,
@@ -123,7 +126,7 @@ pub(super) fn apply_special<L: Lattice, R: Real>(
 ) {
     for q in 0..L::Q {
         // SAFETY: `cell` lies in the row this thread owns.
-        let o = unsafe { &mut ctx.out.run_mut(q * ctx.n + cell, 1)[0] };
+        let o = unsafe { &mut ctx.out.run_mut(q * ctx.stride + cell, 1)[0] };
         *o = match sp.op {
             SpecialOp::Solid => R::zero(),
             // The equilibrium part moved to the inlet velocity; the collided

@@ -9,13 +9,14 @@ use crate::backend::MacroFields;
 use crate::lattice::Lattice;
 use crate::real::Real;
 
-/// Density deviation `rho - 1` and first moment of cell `c` from shifted SoA populations `f` of `n` cells.
+/// Density deviation `rho - 1` and first moment of cell `c` from shifted SoA
+/// populations `f`, planes `stride` cells apart.
 #[inline(always)]
-pub(crate) fn cell_moments<L: Lattice, R: Real>(f: &[R], n: usize, c: usize) -> (R, [R; 3]) {
+pub(crate) fn cell_moments<L: Lattice, R: Real>(f: &[R], stride: usize, c: usize) -> (R, [R; 3]) {
     let mut rho = R::zero();
     let mut j = [R::zero(); 3];
     for q in 0..L::Q {
-        let v = f[q * n + c];
+        let v = f[q * stride + c];
         rho += v;
         for a in 0..3 {
             match L::E[q][a] {
@@ -38,7 +39,7 @@ const BLOCK: usize = 256;
 /// the result is that of a per-cell loop to the bit (a test holds it to
 /// that). Solid cells get density 1 and their wall's velocity.
 pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> MacroFields<R> {
-    let n = grid.spec.dims.cells();
+    let (n, stride) = (grid.spec.dims.cells(), grid.stride());
     let f = &grid.f[grid.cur];
     let half = R::from_f64(0.5);
     let uniform = grid.spec.force.map(R::from_f64);
@@ -50,7 +51,7 @@ pub(crate) fn run<L: Lattice, R: Real>(grid: &CpuGrid<R>) -> MacroFields<R> {
         let len = rb.len();
         let mut j = [[R::zero(); BLOCK]; 3];
         for q in 0..L::Q {
-            let plane = &f[q * n + c0..q * n + c0 + len];
+            let plane = &f[q * stride + c0..q * stride + c0 + len];
             for (r, &v) in rb.iter_mut().zip(plane) {
                 *r += v;
             }
@@ -129,7 +130,7 @@ mod tests {
         let got = run::<D3Q19, R>(&g);
         let (f, half) = (&g.f[g.cur], R::from_f64(0.5));
         for c in (0..n).filter(|&c| !g.geom.kind_at(c).is_solid()) {
-            let (rd, j) = cell_moments::<D3Q19, R>(f, n, c);
+            let (rd, j) = cell_moments::<D3Q19, R>(f, g.stride(), c);
             let rho = R::one() + rd;
             for a in 0..3 {
                 let want = (j[a] - half * (R::from_f64(spec.force[a]) + R::zero())) / rho;
@@ -146,7 +147,7 @@ mod tests {
                 solids += 1;
                 (R::one(), g.geom.solid_velocity(c).map(R::from_f64))
             } else {
-                let (rd, j) = cell_moments::<D3Q19, R>(f, n, c);
+                let (rd, j) = cell_moments::<D3Q19, R>(f, g.stride(), c);
                 let rho = R::one() + rd;
                 (rho, std::array::from_fn(|a| (j[a] - half * (uniform[a] + field[a * n + c])) / rho))
             };

@@ -10,6 +10,7 @@ mod d3q19;
 mod diagnostics;
 mod kernel;
 mod macroscopic;
+mod planes;
 mod refine;
 mod stream_collide;
 
@@ -95,24 +96,47 @@ impl<L, R> CpuBackend<L, R> {
     }
 }
 
-/// Adds the weights back to shifted populations (see [`CpuGrid`]).
-pub(crate) fn unshift<L: Lattice, R: Real>(f: &[R], n: usize) -> Vec<R> {
-    let mut out = f.to_vec();
+/// The distance, in cells, from one population plane of a [`CpuGrid`] of
+/// `cells` cells to the next: the cells rounded up to whole 64-byte lines,
+/// and to an odd number of lines. With planes a multiple of 4 KiB apart (a
+/// 128^3 or 256^3 grid unpadded) the 19 lines a chunk of the stream-collide
+/// kernel writes, one per plane at the same cell, all fall in the same
+/// L1 set (8 ways) and evict each other; an odd number of lines puts each
+/// plane's line in a set of its own (docs/performance.md, "Planes padded
+/// to an odd number of lines"). At most two lines per plane are added.
+pub(crate) fn plane_stride<R>(cells: usize) -> usize {
+    let per_line = (64 / std::mem::size_of::<R>()).max(1);
+    (cells.div_ceil(per_line) | 1) * per_line
+}
+
+/// The planes of padded storage `f` (planes `stride` apart) without their
+/// padding, with `add[q]` added to plane `q`'s values.
+pub(crate) fn unpad<L: Lattice, R: Real>(f: &[R], n: usize, stride: usize, add: impl Fn(usize) -> R) -> Vec<R> {
+    let mut out = Vec::with_capacity(L::Q * n);
     for q in 0..L::Q {
-        let w = R::from_f64(L::W[q]);
-        out[q * n..(q + 1) * n].iter_mut().for_each(|v| *v += w);
+        let w = add(q);
+        out.extend(f[q * stride..q * stride + n].iter().map(|&v| v + w));
     }
     out
+}
+
+/// Adds the weights back to shifted, padded populations (see [`CpuGrid`]):
+/// the plain SoA populations, planes `n` apart.
+pub(crate) fn unshift<L: Lattice, R: Real>(f: &[R], n: usize, stride: usize) -> Vec<R> {
+    unpad::<L, R>(f, n, stride, |q| R::from_f64(L::W[q]))
 }
 
 /// A grid held in host memory: two SoA population buffers and the
 /// pre-computed boundary links of its geometry. Populations are stored
 /// shifted by their weights, `f_i - w_i` (see [`crate::backend::feq_shifted`]);
-/// uploads and downloads convert, so callers always see `f_i`.
+/// uploads and downloads convert, so callers always see `f_i`. The planes
+/// are a little more than the cell count apart (rounded up to an odd
+/// number of 64-byte lines, for the kernel's cache behaviour); downloads
+/// and saved states have them `cells` apart.
 #[derive(Clone, Debug)]
 pub struct CpuGrid<R> {
     pub(crate) spec: GridSpec,
-    pub(crate) f: [Vec<R>; 2],
+    pub(crate) f: [planes::Planes<R>; 2],
     /// Which of `f` holds the current (post-collision) state.
     pub(crate) cur: usize,
     pub(crate) geom: Geometry,
@@ -159,6 +183,11 @@ impl<R: Real> CpuGrid<R> {
     pub fn geometry(&self) -> &Geometry {
         &self.geom
     }
+    /// The distance in cells between two population planes of the buffers
+    /// ([`plane_stride`]).
+    pub(crate) fn stride(&self) -> usize {
+        plane_stride::<R>(self.spec.dims.cells())
+    }
 }
 
 impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
@@ -178,13 +207,13 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     fn create_grid(&self, spec: &GridSpec, geom: &Geometry) -> Result<CpuGrid<R>> {
         spec.validate(L::Q, std::mem::size_of::<R>(), L::D)?;
         check_geom(spec, geom)?;
-        let n = spec.dims.cells();
         // Stored shifted by the weights: the rest equilibrium is all zeros.
-        let f0 = vec![R::zero(); L::Q * n];
+        let len = L::Q * plane_stride::<R>(spec.dims.cells());
+        let buffer = |i| planes::Planes::zeroed(len, planes::Planes::<R>::phase_of(i));
         let bc = boundaries::BoundaryTables::build::<L>(spec, geom);
         Ok(CpuGrid {
             spec: spec.clone(),
-            f: [f0.clone(), f0],
+            f: [buffer(0), buffer(1)],
             cur: 0,
             geom: geom.clone(),
             geom_key: next_key(),
@@ -211,11 +240,11 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
         if f.len() != want {
             return Err(LbmError::LengthMismatch { what: "populations", expected: want, got: f.len() });
         }
-        let n = grid.spec.dims.cells();
+        let (n, stride) = (grid.spec.dims.cells(), grid.stride());
         grid.changed();
         for q in 0..L::Q {
             let w = R::from_f64(L::W[q]);
-            for (d, &s) in grid.f[0][q * n..(q + 1) * n].iter_mut().zip(&f[q * n..(q + 1) * n]) {
+            for (d, &s) in grid.f[0][q * stride..q * stride + n].iter_mut().zip(&f[q * n..(q + 1) * n]) {
                 *d = s - w;
             }
         }
@@ -225,7 +254,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     }
 
     fn download_populations(&self, grid: &CpuGrid<R>) -> Result<Vec<R>> {
-        Ok(unshift::<L, R>(&grid.f[grid.cur], grid.spec.dims.cells()))
+        Ok(unshift::<L, R>(&grid.f[grid.cur], grid.spec.dims.cells(), grid.stride()))
     }
 
     fn set_force_field(&self, grid: &mut CpuGrid<R>, force: Option<&[R]>) -> Result<()> {
@@ -241,7 +270,10 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     }
 
     fn save_state(&self, grid: &CpuGrid<R>) -> Result<crate::backend::GridState<R>> {
-        Ok(crate::backend::GridState { buffers: grid.f.clone(), current: grid.cur, force: grid.force_field.clone() })
+        // Saved without the padding: planes `cells` apart, as documented.
+        let (n, s) = (grid.spec.dims.cells(), grid.stride());
+        let buffers = grid.f.each_ref().map(|f| unpad::<L, R>(f, n, s, |_| R::zero()));
+        Ok(crate::backend::GridState { buffers, current: grid.cur, force: grid.force_field.clone() })
     }
 
     fn load_state(&self, grid: &mut CpuGrid<R>, s: &crate::backend::GridState<R>) -> Result<()> {
@@ -256,7 +288,12 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
         }
         self.set_force_field(grid, s.force.as_deref())?;
         grid.changed();
-        grid.f = s.buffers.clone();
+        let (cells, stride) = (grid.spec.dims.cells(), grid.stride());
+        for (f, b) in grid.f.iter_mut().zip(&s.buffers) {
+            for q in 0..L::Q {
+                f[q * stride..q * stride + cells].copy_from_slice(&b[q * cells..(q + 1) * cells]);
+            }
+        }
         grid.cur = s.current;
         Ok(())
     }
@@ -390,5 +427,62 @@ mod tests {
         b.stream_collide_patch(&mut g, &face, &p).unwrap();
         check(&g, "patch step");
         assert_eq!(checked, 12);
+    }
+
+    /// The plane stride is the cells rounded up to an odd number of whole
+    /// lines, at most two lines more, for f32 and f64.
+    #[test]
+    fn planes_are_an_odd_number_of_lines_apart() {
+        fn check<R>(cells: usize) {
+            let per_line = 64 / std::mem::size_of::<R>();
+            let s = plane_stride::<R>(cells);
+            assert!(s >= cells && s - cells < 2 * per_line, "{cells} cells: stride {s}");
+            assert!(
+                s.is_multiple_of(per_line) && (s / per_line) % 2 == 1,
+                "{cells} cells: stride {s} not an odd number of lines"
+            );
+        }
+        for cells in (1..5000).chain([128usize.pow(3), 256usize.pow(3), 130usize.pow(3), 82 * 42 * 42]) {
+            check::<f32>(cells);
+            check::<f64>(cells);
+        }
+        assert_eq!(plane_stride::<f32>(128usize.pow(3)), 128usize.pow(3) + 16);
+    }
+
+    /// Downloads and saved states show the planes `cells` apart, without
+    /// the padding, and a saved state loads back into a grid's padded
+    /// planes: the values, cell by cell, of a random state after a step.
+    #[test]
+    fn the_padding_is_not_seen_outside_the_grid() {
+        let spec = GridSpec::new(Dims::new(13, 7, 5), 0.7, Boundaries::periodic());
+        let (b, geom) = (CpuBackend::<D3Q19, f32>::new(), Geometry::from_faces(&spec));
+        let n = spec.dims.cells();
+        let mut g = b.create_grid(&spec, &geom).unwrap();
+        let stride = g.stride();
+        assert!(stride > n, "455 cells are not an odd number of lines: padded to {stride}");
+        let mut rng = crate::test_rng::Rng(0x9e37_79b9);
+        let f: Vec<f32> = (0..19 * n).map(|k| (D3Q19::W[k / n] * (1.0 + 0.1 * (rng.unit() - 0.5))) as f32).collect();
+        b.upload_populations(&mut g, &f).unwrap();
+        b.stream_collide(&mut g, &StepParams::from_spec(&spec)).unwrap();
+        let saved = b.save_state(&g).unwrap();
+        let down = b.download_populations(&g).unwrap();
+        assert_eq!(down.len(), 19 * n);
+        for (i, buf) in saved.buffers.iter().enumerate() {
+            assert_eq!(buf.len(), 19 * n);
+            for q in 0..19 {
+                for c in 0..n {
+                    let stored = g.f[i][q * stride + c];
+                    assert_eq!(buf[q * n + c].to_bits(), stored.to_bits(), "buffer {i}, q {q}, cell {c}");
+                    if i == g.cur {
+                        assert_eq!(down[q * n + c].to_bits(), (stored + D3Q19::W[q] as f32).to_bits());
+                    }
+                }
+            }
+        }
+        let mut h = b.create_grid(&spec, &geom).unwrap();
+        b.load_state(&mut h, &saved).unwrap();
+        assert_eq!(b.save_state(&h).unwrap(), saved);
+        assert_eq!(b.download_populations(&h).unwrap(), down);
+        println!("{n} cells, planes {stride} apart: downloads and states unpadded");
     }
 }

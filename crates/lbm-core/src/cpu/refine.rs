@@ -226,7 +226,8 @@ impl<R: Real> SpatialCache<R> {
     }
 
     /// The pre-collision values of gathered cells `g0..g0 + LANES` (lanes
-    /// past the end stay zero), direction by direction.
+    /// past the end stay zero), direction by direction, from `buf` (planes
+    /// `n` cells apart, [`CpuGrid::stride`]).
     #[inline]
     fn gather<L: Lattice>(&self, buf: &[R], n: usize, g0: usize) -> [[R; LANES]; MAX_Q] {
         let mut f = [[R::zero(); LANES]; MAX_Q];
@@ -275,7 +276,8 @@ fn plain_offsets<L: Lattice>(d: Dims) -> [isize; MAX_Q] {
 /// with a bounce-back link reads through it, any other is the pull from
 /// the cell `-e_q` away (wrapped across a periodic face, clamped at any
 /// other, as the stream-collide kernel pulls). Per cell, [`PLAIN`] where
-/// every read is the plain pull `q n + c + offset[q]` from inside the grid,
+/// every read is the plain pull `q s + c + offset[q]` from inside the grid
+/// (planes `s` cells apart, [`CpuGrid::stride`]),
 /// else its row in the second vector, which holds only those cells' rows
 /// (most cells are plain, and a row per cell would be 380 bytes each).
 #[allow(clippy::type_complexity)]
@@ -285,7 +287,7 @@ fn pull_rows<L: Lattice, R: Real>(
     offset: &[isize; MAX_Q],
 ) -> (Vec<u32>, Vec<[Pull<R>; MAX_Q]>) {
     let d = grid.spec.dims;
-    let (n, dn) = (d.cells(), d.arr());
+    let (n, dn) = (grid.stride(), d.arr());
     let per: [bool; 3] = std::array::from_fn(|a| grid.spec.boundaries.periodic_axis(a));
     let bc = &grid.bc;
     // The axes some direction moves along (z is not one on D2Q9).
@@ -389,7 +391,7 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
     }
 
     fn download_face(&self, face: &CpuFace<R>) -> Result<Vec<R>> {
-        Ok(super::unshift::<L, R>(&face.data, face.layout.len()))
+        Ok(super::unshift::<L, R>(&face.data, face.layout.len(), face.layout.len()))
     }
 
     fn save_face(&self, face: &CpuFace<R>) -> Result<Vec<R>> {
@@ -429,7 +431,7 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         }
         let CpuFace { layout, data, cache, scratch, .. } = face;
         let cache = cache.as_ref().expect("built above");
-        let (n, m) = (coarse.spec.dims.cells(), layout.len());
+        let (n, m) = (coarse.stride(), layout.len());
         let slots = if moments { 4 + L::Q } else { L::Q };
         let gathered = cache.cells.len();
         scratch.cells.resize(gathered.div_ceil(LANES) * slots * LANES, R::zero());
@@ -606,7 +608,7 @@ impl<L: Lattice, R: Real> RefineBackend for CpuBackend<L, R> {
         // Stencils read through the origin: caches built on the old one are stale.
         fine.geom_key = super::next_key();
         let d = fine.spec.dims;
-        let n = d.cells();
+        let n = fine.stride();
         let dn = d.arr();
         for buf in fine.f.iter_mut() {
             let old = buf.clone();
@@ -641,7 +643,7 @@ fn write_collided<L: Lattice, R: Real>(
     both: bool,
 ) {
     grid.changed();
-    let n = grid.spec.dims.cells();
+    let (n, stride) = (grid.spec.dims.cells(), grid.stride());
     let cells = &face.layout.cells;
     let m = face.layout.len();
     let collision = grid.spec.collision;
@@ -649,13 +651,14 @@ fn write_collided<L: Lattice, R: Real>(
     let (cur, prev) = if grid.cur == 0 { (f0, f1) } else { (f1, f0) };
     // The parallel writes need distinct cells inside the grid; anything else
     // takes the serial, bounds-checked path.
-    let inside = cells.last().is_none_or(|&c| (c as usize) < n) && cur.len() >= L::Q * n && prev.len() >= L::Q * n;
+    let inside =
+        cells.last().is_none_or(|&c| (c as usize) < n) && cur.len() >= L::Q * stride && prev.len() >= L::Q * stride;
     if !(face.distinct && inside) {
         stream_collide::collide_soa::<L, R>(&collision, p, &face.data, m, 0..m, |k0, q, v| {
             for (&c, &v) in cells[k0..k0 + v.len()].iter().zip(v) {
-                cur[q * n + c as usize] = v;
+                cur[q * stride + c as usize] = v;
                 if both {
-                    prev[q * n + c as usize] = v;
+                    prev[q * stride + c as usize] = v;
                 }
             }
         });
@@ -672,7 +675,7 @@ fn write_collided<L: Lattice, R: Real>(
                 // above), and nodes k0.. are in this block only.
                 let put = |out: &OutPtr<R>| {
                     for (&c, &v) in cells.iter().zip(v) {
-                        unsafe { out.run_mut(q * n + c as usize, 1)[0] = v };
+                        unsafe { out.run_mut(q * stride + c as usize, 1)[0] = v };
                     }
                 };
                 put(&cur);
@@ -778,7 +781,7 @@ mod pull_tests {
     /// built with before it read the boundary tables.
     fn by_pull_source<L: Lattice>(grid: &CpuGrid<f64>, c: usize) -> [Pull<f64>; MAX_Q] {
         let d = grid.spec.dims;
-        let n = d.cells();
+        let n = grid.stride();
         std::array::from_fn(|q| {
             if q >= L::Q {
                 return Pull::plain(0);
@@ -808,7 +811,7 @@ mod pull_tests {
             match row {
                 PLAIN => {
                     for q in 0..L::Q {
-                        let at = (q * d.cells()).wrapping_add_signed(offset[q] + c as isize);
+                        let at = (q * grid.stride()).wrapping_add_signed(offset[q] + c as isize);
                         assert_eq!(want[q], Pull::plain(at), "{} cell {:?}, q {q}: not plain", L::NAME, d.coords(c));
                     }
                 }

@@ -52,7 +52,7 @@ pub(crate) fn run<L: Lattice, R: Real>(
     grid.changed();
     let d = grid.spec.dims;
     let (nx, ny, nz) = (d.nx, d.ny, d.nz);
-    let n = d.cells();
+    let (n, stride) = (d.cells(), grid.stride());
     let (a, b) = grid.f.split_at_mut(1);
     let (src, dst) = if grid.cur == 0 { (&a[0][..], &mut b[0][..]) } else { (&b[0][..], &mut a[0][..]) };
     let faces = grid.spec.boundaries.faces;
@@ -61,6 +61,7 @@ pub(crate) fn run<L: Lattice, R: Real>(
     let field = grid.force_field.as_deref();
     let ctx = Ctx {
         n,
+        stride,
         nx,
         src,
         out: OutPtr(dst.as_mut_ptr()),
@@ -84,7 +85,7 @@ pub(crate) fn run<L: Lattice, R: Real>(
             let e = L::E[q];
             let sy = wrap(y as i64 - e[1] as i64, ny, per[1]);
             let sz = wrap(z as i64 - e[2] as i64, nz, per[2]);
-            srow[q] = q * n + (sy + ny * sz) * nx;
+            srow[q] = q * stride + (sy + ny * sz) * nx;
         }
         let t = RowTables {
             base: row * nx,
@@ -145,7 +146,7 @@ fn direct_row<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>) {
         let q = q.min(L::Q - 1);
         t.srow[q] as isize - L::E[q][0] as isize
     });
-    let dst0: [usize; MAX_Q] = std::array::from_fn(|q| q * ctx.n + t.base);
+    let dst0: [usize; MAX_Q] = std::array::from_fn(|q| q * ctx.stride + t.base);
     let last = nx - 1 - W;
     let mut x0 = 1;
     loop {
@@ -192,7 +193,7 @@ fn gathered_row<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, row
     // or the interpolated wall's blend.
     for l in t.links {
         let (q, x) = (l.q as usize, l.x as usize);
-        rows[q * nx + x] = l.bounce.value(ctx.src[L::OPP[q] * ctx.n + t.base + x], ctx.src);
+        rows[q * nx + x] = l.bounce.value(ctx.src[L::OPP[q] * ctx.stride + t.base + x], ctx.src);
     }
     // Patch interface nodes: pre-collision populations from the face buffer.
     if let Some(i) = ctx.iface {
@@ -216,7 +217,7 @@ fn gathered_row<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, row
         let force = chunk_force(ctx, |j| t.base + x + j);
         let (rho, u) = collide_chunk::<L, R>(ctx.p, &ins, &force, &ctx.relax, |q, o| {
             // SAFETY: this thread owns the row; x + W <= nx.
-            unsafe { ctx.out.run_mut(q * ctx.n + t.base + x, W) }.copy_from_slice(o);
+            unsafe { ctx.out.run_mut(q * ctx.stride + t.base + x, W) }.copy_from_slice(o);
         });
         // Specials of this chunk, after its collision (a cell the overlapping
         // last chunk recomputes gets its special op again).
@@ -251,7 +252,7 @@ fn gathered_chunk<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, x
         let lo = t.links.partition_point(|l| (l.x as usize) < x);
         for l in t.links[lo..].iter().take_while(|l| l.x as usize == x) {
             let q = l.q as usize;
-            f[q][j] = l.bounce.value(ctx.src[L::OPP[q] * ctx.n + t.base + x], ctx.src);
+            f[q][j] = l.bounce.value(ctx.src[L::OPP[q] * ctx.stride + t.base + x], ctx.src);
         }
         // Patch interface node: pre-collision populations from the face buffer.
         if let Some(i) = ctx.iface {
@@ -268,7 +269,7 @@ fn gathered_chunk<L: Lattice, R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, x
     let (rho, u) = collide_chunk::<L, R>(ctx.p, &ins, &force, &ctx.relax, |q, o| {
         for (j, &x) in xs.iter().enumerate() {
             // SAFETY: cell `x` lies in the row this thread owns.
-            let cell = unsafe { ctx.out.run_mut(q * ctx.n + t.base + x as usize, 1) };
+            let cell = unsafe { ctx.out.run_mut(q * ctx.stride + t.base + x as usize, 1) };
             cell[0] = o[j];
         }
     });
@@ -551,12 +552,14 @@ mod tests {
     /// difference is a few ulp of 1: 64 eps covers it (7.6e-6 in f32,
     /// 1.4e-14 in f64). A cell that pulled where it should have read its
     /// link or interface value differs by the state's spread, about 1e-3.
-    fn fast_matches_generic<R: Real>(tol: f64) {
+    fn fast_matches_generic<R: Real>(tol: f64, nx: usize) {
         // Every face kind, 40 cells in x: a row with its inlet and outlet
         // cells and up to three interface nodes (or about a dozen links)
-        // stays under the kernel's threshold for gathering it whole.
+        // stays under the kernel's threshold for gathering it whole. Rows
+        // of 37 and 11 cells end in a chunk that overlaps the one before
+        // (40 is a whole number of 8-cell chunks).
         let mut spec = super::super::boundaries::every_face_kind();
-        spec.dims = crate::grid::Dims::new(40, 12, 10);
+        spec.dims = crate::grid::Dims::new(nx, 12, 10);
         let d = spec.dims;
         let (nx, rows, n) = (d.nx, d.ny * d.nz, d.cells());
         let sphere = Obstacle::fixed(Shape::Sphere { center: [8.0, 6.5, 5.0], radius: 2.2 });
@@ -611,19 +614,21 @@ mod tests {
                     with_ifc += usize::from(ifc > 0);
                 }
             }
+            // (Rows of 11 cells with their inlet and outlet cells are all
+            // gathered whole, which the fast path runs too.)
             assert!(
-                with_links > 5 && with_ifc > 5,
+                nx < 37 || (with_links > 5 && with_ifc > 5),
                 "rows in place: {with_links} with links, {with_ifc} with interface nodes"
             );
             let few = format!("{with_links} rows in place with links, {with_ifc} with interface nodes");
             let p = StepParams::<R>::from_spec(&spec);
             run::<D3Q19, R>(&mut fast, &p, Some(&iface), true);
             run::<D3Q19, R>(&mut generic, &p, Some(&iface), false);
-            let (a, b) = (&fast.f[fast.cur], &generic.f[generic.cur]);
+            let (a, b, s) = (&fast.f[fast.cur], &generic.f[generic.cur], fast.stride());
             let mut worst = (0.0, 0, 0);
             for q in 0..D3Q19::Q {
                 for c in 0..n {
-                    let e = (a[q * n + c] - b[q * n + c]).to_f64().abs();
+                    let e = (a[q * s + c] - b[q * s + c]).to_f64().abs();
                     if e > worst.0 || e.is_nan() {
                         worst = (e, q, c);
                     }
@@ -631,7 +636,7 @@ mod tests {
             }
             let (e, q, c) = worst;
             println!(
-                "{} {collision:?} {walls:?} force {force}: max |fast - generic| {e:.2e} (q {q}, cell {:?}); {few}",
+                "{} nx {nx} {collision:?} {walls:?} force {force}: max |fast - generic| {e:.2e} (q {q}, cell {:?}); {few}",
                 R::NAME,
                 d.coords(c)
             );
@@ -641,7 +646,9 @@ mod tests {
 
     #[test]
     fn the_fast_path_does_links_interface_nodes_and_specials_in_place() {
-        fast_matches_generic::<f32>(64.0 * f32::EPSILON as f64);
-        fast_matches_generic::<f64>(64.0 * f64::EPSILON);
+        for nx in [40, 37, 11] {
+            fast_matches_generic::<f32>(64.0 * f32::EPSILON as f64, nx);
+            fast_matches_generic::<f64>(64.0 * f64::EPSILON, nx);
+        }
     }
 }
