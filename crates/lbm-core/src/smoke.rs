@@ -167,6 +167,25 @@ fn tricubic(v: &[[[f32; 4]; 4]; 4], t: [f64; 3], on: [bool; 3]) -> f64 {
     if on[2] { zs[1] } else { mono_cubic(zs, t[2]) }
 }
 
+/// [`tricubic`] with no axis on a node, written out: the same cubics in
+/// the same order (the same bits), but the advection's samples, which are
+/// almost never on a node, ran 1.3-1.6 ms per Fig. 5 step slower through
+/// `tricubic` with its flags cleared, even with them a constant
+/// (docs/performance.md, "The smoke's full tricubic written out again").
+#[inline(always)]
+fn full_tricubic(v: &[[[f32; 4]; 4]; 4], t: [f64; 3]) -> f64 {
+    let mut ys = [[0.0; 4]; 4];
+    for kz in 0..4 {
+        let rows: [[f64; 4]; 4] = std::array::from_fn(|kx| std::array::from_fn(|ky| v[kz][ky][kx] as f64));
+        let along_x = mono_cubic_lanes(rows, t[0]);
+        for ky in 0..4 {
+            ys[ky][kz] = along_x[ky];
+        }
+    }
+    let zs = mono_cubic_lanes(ys, t[1]);
+    mono_cubic(zs, t[2])
+}
+
 /// A scalar field on a regular grid: node `(i, j, k)` sits at
 /// `origin + spacing * (i, j, k)` in domain units; x fastest.
 #[derive(Clone, Debug, PartialEq)]
@@ -276,8 +295,11 @@ impl ScalarGrid {
             // `+ 0.0` as the cubics' `f1 + t * 0` does: -0.0 comes out as +0.0.
             return v0 as f64 + 0.0;
         }
-        // The passes at t = 0 are skipped only on plain values.
-        tricubic(&v, t, if plain { on } else { [false; 3] })
+        if plain && on_any {
+            // The passes at t = 0 are skipped only on plain values.
+            return tricubic(&v, t, on);
+        }
+        full_tricubic(&v, t)
     }
 
     /// The 4 x 4 x 4 values [`ScalarGrid::sample_cubic`] interpolates at
