@@ -178,8 +178,9 @@ pub trait Backend: Send + Sync {
     fn set_force_field(&self, grid: &mut Self::Grid, force: Option<&[Self::Real]>) -> Result<()>;
 
     /// The grid's whole state exactly as the backend stores it (both
-    /// population buffers in its own storage form, which buffer is current,
-    /// the force field), for checkpoints: [`Backend::load_state`] of it on a
+    /// population buffers in its own storage form, every value's bits kept,
+    /// planes `cells` apart whatever padding the backend keeps between
+    /// them; which buffer is current; the force field), for checkpoints: [`Backend::load_state`] of it on a
     /// grid made with the same spec and geometry continues bit for bit.
     fn save_state(&self, grid: &Self::Grid) -> Result<GridState<Self::Real>>;
 
@@ -260,8 +261,8 @@ pub trait Backend: Send + Sync {
 /// A grid's state as the backend stores it (see [`Backend::save_state`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct GridState<R> {
-    /// Both population buffers, SoA, in the backend's storage form (the
-    /// CPU and wgpu backends store `f_i - w_i`).
+    /// Both population buffers, SoA with planes `cells` apart, in the
+    /// backend's storage form (the CPU and wgpu backends store `f_i - w_i`).
     pub buffers: [Vec<R>; 2],
     /// Which buffer holds the current post-collision state.
     pub current: usize,

@@ -22,7 +22,9 @@ pub struct Bounce<R> {
     pub own: R,
     /// Weight of the second population: 0 half-way.
     pub other: R,
-    /// Index `j n + cell` of the second population in the source buffer.
+    /// Index `j stride + cell` of the second population in the source
+    /// buffer (planes `stride` cells apart: the cells rounded up to an odd
+    /// number of 64-byte lines).
     pub second: u32,
     /// Moving-wall term.
     pub add: R,

@@ -13,9 +13,8 @@
 //! and difference, and the equilibrium and Guo's source split into a part
 //! even in `e` (shared by the pair) and one odd in `e` (added to one,
 //! subtracted from the other), so a pair costs about what one direction of
-//! the generic kernel does. The chunk is one vector register per direction
-//! in f32 (8 cells with AVX2) and one cache line in f64 (8 cells), and
-//! covers the whole row, the two end cells reading their wrapped or
+//! the generic kernel does. The chunk is 8 cells (one AVX2 register per
+//! direction in f32, one cache line in f64) and covers the whole row, the two end cells reading their wrapped or
 //! clamped source in place of the one outside the row. Chunks this narrow
 //! need the grid's buffer layout ([`super::plane_stride`],
 //! [`super::planes::Planes`]): without it a power-of-two grid runs slower
@@ -39,37 +38,23 @@ use super::kernel::{Ctx, REG, RowTables, TRT, apply_special, wrap};
 use crate::lattice::{D3Q19, Lattice};
 use crate::real::Real;
 
-/// Bytes of the widest vector register the build targets (AVX-512: 64,
-/// else 32, AVX2's).
-const VECTOR_BYTES: usize = if cfg!(target_feature = "avx512f") { 64 } else { 32 };
+/// Cells per chunk, f32 and f64: 8, one AVX2 register of f32 (and one
+/// 64-byte line of f64) per direction. Not wider with AVX-512: LLVM keeps
+/// to 256-bit vectors on most AVX-512 targets, and a chunk of two
+/// registers per value spills them (16-cell f32 chunks ran at 65.6 MLUPS
+/// on one core against 86.9 for 8, docs/performance.md, "Chunks of one
+/// register"); with AVX2, four f64 cells per chunk were no faster (60-63
+/// against 64 MLUPS at 128^3).
+pub(super) const LANES: usize = 8;
 
-/// Cells per chunk for scalar `R`: f32 one vector register per direction
-/// (8 cells with AVX2, 16 with AVX-512), f64 one 64-byte line (8 cells;
-/// with AVX2, four f64 cells per chunk were no faster: 60-63 against 64
-/// MLUPS at 128^3).
-pub(super) const fn lanes<R>() -> usize {
-    if std::mem::size_of::<R>() == 4 { VECTOR_BYTES / 4 } else { 8 }
-}
-
-/// [`direct_row`] for the row's reads and the step's lane width, force and
-/// operator.
+/// [`direct_row`] for the row's reads and the step's force and operator.
+/// Rows with cells that do not pull (`OWN`) take a separate instance, so
+/// that a plain row's code is not touched by them.
 pub(super) fn row<R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, gathered: Option<&[R]>) {
     if gathered.is_none() && (!t.links.is_empty() || !t.ifc.is_empty()) {
-        row_with::<R, true>(ctx, t, None);
+        by_model::<R, LANES, true>(ctx, t, None);
     } else {
-        row_with::<R, false>(ctx, t, gathered);
-    }
-}
-
-/// [`row`] for rows with (`OWN`) or without cells that do not pull: a
-/// separate instance, so that a plain row's code is not touched by them.
-fn row_with<R: Real, const OWN: bool>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, gathered: Option<&[R]>) {
-    // The two widths in use: f32's and f64's (one instance when they agree).
-    const F32: usize = VECTOR_BYTES / 4;
-    if lanes::<R>() == F32 {
-        by_model::<R, F32, OWN>(ctx, t, gathered);
-    } else {
-        by_model::<R, 8, OWN>(ctx, t, gathered);
+        by_model::<R, LANES, false>(ctx, t, gathered);
     }
 }
 

@@ -102,20 +102,20 @@ impl<L, R> CpuBackend<L, R> {
 /// 128^3 or 256^3 grid unpadded) the 19 lines a chunk of the stream-collide
 /// kernel writes, one per plane at the same cell, all fall in the same
 /// L1 set (8 ways) and evict each other; an odd number of lines puts each
-/// plane's line in a set of its own (docs/performance.md, "Planes padded
-/// to an odd number of lines"). At most two lines per plane are added.
+/// plane's line in a set of its own (docs/performance.md, "Chunks of one
+/// register, planes an odd number of lines apart, buffers half a page
+/// apart"). At most two lines per plane are added.
 pub(crate) fn plane_stride<R>(cells: usize) -> usize {
     let per_line = (64 / std::mem::size_of::<R>()).max(1);
     (cells.div_ceil(per_line) | 1) * per_line
 }
 
-/// The planes of padded storage `f` (planes `stride` apart) without their
-/// padding, with `add[q]` added to plane `q`'s values.
-pub(crate) fn unpad<L: Lattice, R: Real>(f: &[R], n: usize, stride: usize, add: impl Fn(usize) -> R) -> Vec<R> {
+/// The `n` values of each plane of padded storage `f` (planes `stride`
+/// apart), copied bit for bit, planes `n` apart.
+pub(crate) fn unpad<L: Lattice, R: Real>(f: &[R], n: usize, stride: usize) -> Vec<R> {
     let mut out = Vec::with_capacity(L::Q * n);
     for q in 0..L::Q {
-        let w = add(q);
-        out.extend(f[q * stride..q * stride + n].iter().map(|&v| v + w));
+        out.extend_from_slice(&f[q * stride..q * stride + n]);
     }
     out
 }
@@ -123,7 +123,12 @@ pub(crate) fn unpad<L: Lattice, R: Real>(f: &[R], n: usize, stride: usize, add: 
 /// Adds the weights back to shifted, padded populations (see [`CpuGrid`]):
 /// the plain SoA populations, planes `n` apart.
 pub(crate) fn unshift<L: Lattice, R: Real>(f: &[R], n: usize, stride: usize) -> Vec<R> {
-    unpad::<L, R>(f, n, stride, |q| R::from_f64(L::W[q]))
+    let mut out = unpad::<L, R>(f, n, stride);
+    for q in 0..L::Q {
+        let w = R::from_f64(L::W[q]);
+        out[q * n..(q + 1) * n].iter_mut().for_each(|v| *v += w);
+    }
+    out
 }
 
 /// A grid held in host memory: two SoA population buffers and the
@@ -272,7 +277,7 @@ impl<L: Lattice, R: Real> Backend for CpuBackend<L, R> {
     fn save_state(&self, grid: &CpuGrid<R>) -> Result<crate::backend::GridState<R>> {
         // Saved without the padding: planes `cells` apart, as documented.
         let (n, s) = (grid.spec.dims.cells(), grid.stride());
-        let buffers = grid.f.each_ref().map(|f| unpad::<L, R>(f, n, s, |_| R::zero()));
+        let buffers = grid.f.each_ref().map(|f| unpad::<L, R>(f, n, s));
         Ok(crate::backend::GridState { buffers, current: grid.cur, force: grid.force_field.clone() })
     }
 
@@ -459,11 +464,23 @@ mod tests {
         let n = spec.dims.cells();
         let mut g = b.create_grid(&spec, &geom).unwrap();
         let stride = g.stride();
-        assert!(stride > n, "455 cells are not an odd number of lines: padded to {stride}");
+        assert!(stride > n, "455 cells are not a whole number of lines: padded to {stride}");
         let mut rng = crate::test_rng::Rng(0x9e37_79b9);
         let f: Vec<f32> = (0..19 * n).map(|k| (D3Q19::W[k / n] * (1.0 + 0.1 * (rng.unit() - 0.5))) as f32).collect();
         b.upload_populations(&mut g, &f).unwrap();
         b.stream_collide(&mut g, &StepParams::from_spec(&spec)).unwrap();
+        // A stored -0.0 is saved as -0.0 (the state keeps every value's bits).
+        let cur = g.cur;
+        g.f[cur][3 * stride + 5] = -0.0;
+        // Nothing writes into the padding.
+        for (i, buf) in g.f.iter().enumerate() {
+            for q in 0..19 {
+                assert!(
+                    buf[q * stride + n..(q + 1) * stride].iter().all(|&v| v.to_bits() == 0),
+                    "buffer {i}, plane {q}"
+                );
+            }
+        }
         let saved = b.save_state(&g).unwrap();
         let down = b.download_populations(&g).unwrap();
         assert_eq!(down.len(), 19 * n);

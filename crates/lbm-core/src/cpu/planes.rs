@@ -13,8 +13,9 @@ use crate::real::Real;
 /// Two large allocations usually start at the same place in the page, so a
 /// load and a pending store then share their address's low 12 bits, which
 /// the core takes for a possible overlap and makes the load wait. Buffer 0
-/// starts on a page, buffer 1 half a page on (docs/performance.md, "The
-/// buffers half a page apart").
+/// starts on a page, buffer 1 half a page on (docs/performance.md, "Chunks
+/// of one register, planes an odd number of lines apart, buffers half a
+/// page apart").
 #[derive(Debug)]
 pub(crate) struct Planes<R> {
     data: Vec<R>,

@@ -81,7 +81,8 @@ struct SpatialCache<R> {
     /// contiguous run of the source buffer).
     runs: Vec<bool>,
     /// Per gathered cell: [`PLAIN`] where every direction is read at
-    /// `q n + c + offset[q]`, else its row in `pulls`.
+    /// `q s + c + offset[q]` (planes `s` cells apart, [`CpuGrid::stride`]),
+    /// else its row in `pulls`.
     special: Vec<u32>,
     /// The plain pull's offset per direction (`-e_q` as a cell index
     /// step; 0 for cells read as stored).

@@ -7,8 +7,9 @@
 //! operations are then redone one by one from a small gathered block. A row
 //! with many such cells (a wall plane, a patch face) is gathered whole
 //! instead. Rows are independent, so the result does not depend on the
-//! number of threads. D3Q19 rows of at least one fast-path chunk (BGK, TRT
-//! and regularised BGK) run the hand-specialised kernel of [`super::d3q19`]
+//! number of threads. D3Q19 rows of at least 10 cells (one fast-path chunk,
+//! and not the short rows gathered lane by lane; BGK, TRT and regularised
+//! BGK) run the hand-specialised kernel of [`super::d3q19`]
 //! instead, in one pass: ends, links, interface values and specials
 //! included, in place or, for a row with many such cells, gathered whole.
 
@@ -75,7 +76,7 @@ pub(crate) fn run<L: Lattice, R: Real>(
     // and regularised).
     let fast = fast_paths
         && std::any::TypeId::of::<L>() == std::any::TypeId::of::<crate::lattice::D3Q19>()
-        && nx >= d3q19::lanes::<R>();
+        && nx >= d3q19::LANES;
     let scratch = || (Vec::<u32>::new(), vec![R::zero(); L::Q * nx]);
     (0..ny * nz).into_par_iter().with_min_len(2).for_each_init(scratch, |(rest, rows), row| {
         let (y, z) = (row % ny, row / ny);
@@ -103,7 +104,7 @@ pub(crate) fn run<L: Lattice, R: Real>(
             gathered_row::<L, R>(&ctx, &t, rows, fast);
             return;
         } else if fast {
-            // One cache line per direction per chunk, read in place: the ends
+            // Chunks of 8 cells per direction, read in place: the ends
             // from their wrapped or clamped source, the cells with links or
             // interface values with those written over their pulls, and the
             // row's specials applied.
@@ -558,6 +559,7 @@ mod tests {
         // stays under the kernel's threshold for gathering it whole. Rows
         // of 37 and 11 cells end in a chunk that overlaps the one before
         // (40 is a whole number of 8-cell chunks).
+        assert!(nx >= super::super::d3q19::LANES.max(super::W + 2), "rows of {nx} cells take the fast path");
         let mut spec = super::super::boundaries::every_face_kind();
         spec.dims = crate::grid::Dims::new(nx, 12, 10);
         let d = spec.dims;
