@@ -52,22 +52,22 @@ pub(super) const LANES: usize = 8;
 /// that a plain row's code is not touched by them.
 pub(super) fn row<R: Real>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, gathered: Option<&[R]>) {
     if gathered.is_none() && (!t.links.is_empty() || !t.ifc.is_empty()) {
-        by_model::<R, LANES, true>(ctx, t, None);
+        by_model::<R, true>(ctx, t, None);
     } else {
-        by_model::<R, LANES, false>(ctx, t, gathered);
+        by_model::<R, false>(ctx, t, gathered);
     }
 }
 
 /// [`direct_row`] for the step's force and operator.
-fn by_model<R: Real, const V: usize, const OWN: bool>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, g: Option<&[R]>) {
+fn by_model<R: Real, const OWN: bool>(ctx: &Ctx<'_, R>, t: &RowTables<'_, R>, g: Option<&[R]>) {
     use super::kernel::BGK;
     match (ctx.relax.force, ctx.relax.model) {
-        (false, BGK) => direct_row::<R, V, false, BGK, OWN>(ctx, t, g),
-        (true, BGK) => direct_row::<R, V, true, BGK, OWN>(ctx, t, g),
-        (false, TRT) => direct_row::<R, V, false, TRT, OWN>(ctx, t, g),
-        (true, TRT) => direct_row::<R, V, true, TRT, OWN>(ctx, t, g),
-        (false, _) => direct_row::<R, V, false, REG, OWN>(ctx, t, g),
-        (true, _) => direct_row::<R, V, true, REG, OWN>(ctx, t, g),
+        (false, BGK) => direct_row::<R, LANES, false, BGK, OWN>(ctx, t, g),
+        (true, BGK) => direct_row::<R, LANES, true, BGK, OWN>(ctx, t, g),
+        (false, TRT) => direct_row::<R, LANES, false, TRT, OWN>(ctx, t, g),
+        (true, TRT) => direct_row::<R, LANES, true, TRT, OWN>(ctx, t, g),
+        (false, _) => direct_row::<R, LANES, false, REG, OWN>(ctx, t, g),
+        (true, _) => direct_row::<R, LANES, true, REG, OWN>(ctx, t, g),
     }
 }
 
