@@ -1175,7 +1175,8 @@ mod framing_tests {
     }
 
     /// The light volume, slice by slice (its nodes and weights per axis
-    /// computed once, two slice buffers swapped), has the bits of the
+    /// computed once, each slice reading the previous one's light from the
+    /// kept slices, laid into the volume at the end), has the bits of the
     /// formula evaluated node by node on the volume itself: lights along
     /// each axis both ways, with obstacles of four shapes (the nodes inside
     /// them found within their bounding boxes by the light volume, over
